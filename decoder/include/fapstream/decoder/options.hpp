@@ -1,0 +1,23 @@
+// Everything `decoder` can be told on its command line; filled by decoder/main.cpp.
+#pragma once
+#include <string>
+
+namespace fapstream {
+
+struct DecoderOptions {
+  std::string connect;     // HOST:PORT
+  bool lower = false;      // lower mode: FAP frames only, own model
+  std::string play;        // --play FILE.fap
+  std::string model_dir;   // --model DIR (from encoder --extract)
+  bool window = false;     // --window (default when a display exists and no --dump)
+  std::string dump;        // --dump DIR
+  std::string format = "png";  // png | obj | ply
+  int width = 640, height = 480;
+  std::string save_fap;    // --save-fap FILE.fap
+  std::string stats_json;  // --stats-json FILE
+  std::string token;
+  bool reconnect = false;
+  bool quiet = false;
+};
+
+}  // namespace fapstream

@@ -1,0 +1,50 @@
+// decoder: options only; every mode lives in the fapstream_decoder / _client / _render libraries.
+#include <cstdio>
+#include <exception>
+
+#include <CLI/CLI.hpp>
+
+#include "fapstream/common/error.hpp"
+#include "fapstream/decoder/options.hpp"
+
+int main(int argc, char** argv) {
+  fapstream::DecoderOptions o;
+  CLI::App app{
+      "fapstream decoder: receives an MPEG-4 face stream (or plays a .fap file), applies the FAT to\n"
+      "the model and shows it in a window or dumps frames.",
+      "decoder"};
+  app.set_version_flag("--version", "decoder (fapstream) " FAPSTREAM_VERSION);
+  app.get_formatter()->column_width(34);
+
+  app.add_option("--connect", o.connect, "Receive from an encoder at HOST:PORT");
+  app.add_flag("--lower", o.lower, "Lower mode: receive FAP frames only, animate our own model");
+  app.add_option("--play", o.play, "Play a standard .fap file (no network)");
+  app.add_option("--model", o.model_dir, "Model folder from 'encoder --extract' (default: built-in face)");
+  app.add_flag("--window", o.window, "Show a window (default when a display exists and no --dump)");
+  app.add_option("--dump", o.dump, "Write one file per frame to DIR (frame_000000.png ...)");
+  app.add_option("--format", o.format, "Dump format: png, obj or ply")
+      ->check(CLI::IsMember({"png", "obj", "ply"}))->capture_default_str();
+  app.add_option("--save-fap", o.save_fap, "Write the received FAPs as a .fap file");
+  app.add_option("--stats-json", o.stats_json, "Write stream statistics as JSON");
+  app.add_option("--token", o.token, "Shared secret for the encoder");
+  app.add_flag("--reconnect", o.reconnect, "Reconnect to a live stream when it drops");
+  app.add_flag("-q,--quiet", o.quiet, "Print only errors");
+  std::string size;
+  app.add_option("--size", size, "Image size WxH for PNG dumps and the window (default 640x480)");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    std::fputs(app.help().c_str(), stdout);
+    return 0;
+  } catch (const fapstream::Error& e) {
+    std::fprintf(stderr, "decoder: %s\n", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "decoder: error: %s\n", e.what());
+    return 1;
+  }
+}

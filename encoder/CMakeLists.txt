@@ -1,0 +1,18 @@
+# fapstream_encoder: import, synth (built-in face), analysis. fapstream_serve: the Asio server.
+file(GLOB FAPSTREAM_ENCODER_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(fapstream_encoder STATIC ${FAPSTREAM_ENCODER_SRC})
+target_include_directories(fapstream_encoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(fapstream_encoder PUBLIC fapstream_protocol PRIVATE TinyGLTF::TinyGLTF Threads::Threads)
+
+file(GLOB FAPSTREAM_SERVE_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/serve/*.cpp)
+if(FAPSTREAM_SERVE_SRC)
+  add_library(fapstream_serve STATIC ${FAPSTREAM_SERVE_SRC})
+  target_include_directories(fapstream_serve PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_link_libraries(fapstream_serve PUBLIC fapstream_encoder PRIVATE fapstream_asio)
+endif()
+
+add_executable(encoder main.cpp)
+target_link_libraries(encoder PRIVATE fapstream_encoder CLI11::CLI11)
+if(TARGET fapstream_serve)
+  target_link_libraries(encoder PRIVATE fapstream_serve)
+endif()

@@ -1,0 +1,46 @@
+// Everything `encoder` can be told on its command line; filled by encoder/main.cpp, read by
+// the mode functions (run_synth_out, run_extract, run_listen).
+#pragma once
+#include <cstdint>
+#include <string>
+
+namespace fapstream {
+
+struct EncoderOptions {
+  // Input (no --input: the built-in face).
+  std::string input;          // .gltf/.glb, .obj (with --cache), or 'dir/frame_*.obj'
+  std::string cache;          // .pc2 / .mdd point cache for an OBJ input
+  std::string weights;        // Live Link Face CSV driving a glTF's morph targets
+  std::string fdp;            // FDP map
+  double fps = 0;             // 0: the input's own rate (glTF key rate, or 30)
+  int neutral_frame = 0;
+  std::string fat_fit = "lsq";         // lsq | paper
+  std::string head_motion = "lsq";     // lsq | three-point
+
+  // Built-in face.
+  std::uint32_t vertices = 20000;
+  double seconds = 10.0;
+  std::uint64_t seed = 1;
+  double synth_fps = 25.0;
+
+  // Modes.
+  std::string synth_out;      // --synth-out DIR
+  std::string extract;        // --extract DIR
+  std::string listen;         // --listen [HOST:]PORT
+
+  // Streaming.
+  std::string fap_file;       // --fap FILE.fap
+  std::string model_dir;      // --model DIR (from --extract)
+  std::string codec = "fapstream";  // fapstream | mpeg4
+  int fap_quant = 1;
+  double intra_period_s = 2.0;
+  bool live = false;
+  bool realtime = false;
+  bool loop = false;
+  int max_clients = 64;
+  std::string token;
+  std::string port_file;      // write the bound port here (for --listen ...:0)
+  bool quiet = false;
+};
+
+}  // namespace fapstream

@@ -1,0 +1,29 @@
+#include <string>
+
+#include "fapstream/common/error.hpp"
+#include "fapstream/encoder/app.hpp"
+
+namespace fapstream {
+
+void check_encoder_options(const EncoderOptions& o) {
+  auto ends_with = [](const std::string& s, const char* suffix) {
+    const std::string t(suffix);
+    return s.size() >= t.size() && s.compare(s.size() - t.size(), t.size(), t) == 0;
+  };
+  if (!o.cache.empty() && !ends_with(o.input, ".obj"))
+    throw Error("--cache needs an OBJ --input (got '" + o.input + "')");
+  if (!o.weights.empty() && !(ends_with(o.input, ".glb") || ends_with(o.input, ".gltf")))
+    throw Error("--weights needs a glTF --input (got '" + o.input + "')");
+  if (!o.input.empty() && !o.fap_file.empty())
+    throw Error("--input and --fap are alternatives: give one");
+  if (!o.input.empty() && o.fdp.empty())
+    throw Error("--input needs --fdp: the FDP map of that model");
+  if (o.vertices < 2000 || o.vertices > 400000)
+    throw Error("--vertices " + std::to_string(o.vertices) + " is outside 2000..400000");
+  if (!(o.seconds > 0) || o.seconds > 3600) throw Error("--seconds must be in (0, 3600]");
+  if (o.fps < 0 || o.fps > 1000) throw Error("--fps must be in (0, 1000]");
+  if (o.intra_period_s <= 0) throw Error("--intra-period must be positive");
+  if (o.max_clients < 1) throw Error("--max-clients must be at least 1");
+}
+
+}  // namespace fapstream
