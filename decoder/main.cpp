@@ -5,7 +5,7 @@
 #include <CLI/CLI.hpp>
 
 #include "fapstream/common/error.hpp"
-#include "fapstream/decoder/options.hpp"
+#include "fapstream/decoder/app.hpp"
 
 int main(int argc, char** argv) {
   fapstream::DecoderOptions o;
@@ -38,7 +38,9 @@ int main(int argc, char** argv) {
     return app.exit(e);
   }
   try {
-    std::fputs(app.help().c_str(), stdout);
+    if (!size.empty()) fapstream::parse_size(size, o);
+    // Mode dispatch: one line per mode, in order of precedence.
+    std::fputs(app.help().c_str(), stdout);  // no mode given
     return 0;
   } catch (const fapstream::Error& e) {
     std::fprintf(stderr, "decoder: %s\n", e.what());

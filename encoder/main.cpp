@@ -5,7 +5,7 @@
 #include <CLI/CLI.hpp>
 
 #include "fapstream/common/error.hpp"
-#include "fapstream/encoder/options.hpp"
+#include "fapstream/encoder/app.hpp"
 
 int main(int argc, char** argv) {
   fapstream::EncoderOptions o;
@@ -62,7 +62,9 @@ int main(int argc, char** argv) {
     return app.exit(e);
   }
   try {
-    std::fputs(app.help().c_str(), stdout);
+    fapstream::check_encoder_options(o);
+    // Mode dispatch: one line per mode, in order of precedence.
+    std::fputs(app.help().c_str(), stdout);  // no mode given
     return 0;
   } catch (const fapstream::Error& e) {
     std::fprintf(stderr, "encoder: %s\n", e.what());
