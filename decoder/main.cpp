@@ -6,6 +6,8 @@
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/decoder/app.hpp"
+#include "fapstream/decoder/client.hpp"
+#include "fapstream/decoder/play.hpp"
 
 int main(int argc, char** argv) {
   fapstream::DecoderOptions o;
@@ -40,6 +42,9 @@ int main(int argc, char** argv) {
   try {
     if (!size.empty()) fapstream::parse_size(size, o);
     // Mode dispatch: one line per mode, in order of precedence.
+    if (!o.connect.empty()) return fapstream::run_connect(o);
+    if (!o.play.empty()) return fapstream::run_play(o);
+    if (!o.dump.empty() || o.window) return fapstream::run_demo(o);  // built-in performance
     std::fputs(app.help().c_str(), stdout);  // no mode given
     return 0;
   } catch (const fapstream::Error& e) {

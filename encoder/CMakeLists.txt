@@ -3,6 +3,9 @@ file(GLOB FAPSTREAM_ENCODER_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/sr
 add_library(fapstream_encoder STATIC ${FAPSTREAM_ENCODER_SRC})
 target_include_directories(fapstream_encoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(fapstream_encoder PUBLIC fapstream_protocol PRIVATE TinyGLTF::TinyGLTF Threads::Threads)
+# Eigen (header-only) for the small dense solves of the analysis; stb headers for tiny_gltf.h.
+target_include_directories(fapstream_encoder SYSTEM PRIVATE /usr/include/eigen3)
+target_link_libraries(fapstream_encoder PRIVATE PkgConfig::STB)
 
 file(GLOB FAPSTREAM_SERVE_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/serve/*.cpp)
 if(FAPSTREAM_SERVE_SRC)

@@ -6,6 +6,8 @@
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/encoder/app.hpp"
+#include "fapstream/encoder/serve.hpp"
+#include "fapstream/encoder/synth_out.hpp"
 
 int main(int argc, char** argv) {
   fapstream::EncoderOptions o;
@@ -54,6 +56,8 @@ int main(int argc, char** argv) {
   st->add_option("--max-clients", o.max_clients, "Refuse decoders beyond this many")->capture_default_str();
   st->add_option("--token", o.token, "Shared secret a decoder must present");
   st->add_option("--port-file", o.port_file, "Write the bound port number to this file");
+  st->add_option("--clients", o.clients, "Exit after N client streams ended (default: serve until signalled)");
+  st->add_option("--handshake-timeout", o.handshake_timeout_s, "Seconds a decoder has to send its Hello")->capture_default_str();
   app.add_flag("-q,--quiet", o.quiet, "Print only errors");
 
   try {
@@ -64,6 +68,9 @@ int main(int argc, char** argv) {
   try {
     fapstream::check_encoder_options(o);
     // Mode dispatch: one line per mode, in order of precedence.
+    if (!o.synth_out.empty()) return fapstream::run_synth_out(o);
+    if (!o.extract.empty()) return fapstream::run_extract(o);
+    if (!o.listen.empty()) return fapstream::run_listen(o);
     std::fputs(app.help().c_str(), stdout);  // no mode given
     return 0;
   } catch (const fapstream::Error& e) {

@@ -16,7 +16,9 @@ function(fapstream_test_room room)
       FAPSTREAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
       FAPSTREAM_ENCODER_EXE="$<TARGET_FILE:encoder>"
       FAPSTREAM_DECODER_EXE="$<TARGET_FILE:decoder>")
-  add_dependencies(tests_${room} encoder decoder)
+  if(NOT room STREQUAL "common" AND NOT room STREQUAL "protocol")
+    add_dependencies(tests_${room} encoder decoder)  # these rooms run the executables
+  endif()
   gtest_discover_tests(tests_${room} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
                        PROPERTIES TIMEOUT 300)
 endfunction()

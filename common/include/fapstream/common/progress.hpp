@@ -3,8 +3,13 @@
 #include <chrono>
 #include <cstddef>
 #include <string>
+#include <string_view>
 
 namespace fapstream {
+
+// The text one redraw prints: "\r<label> 45% (450/1000) 1.2 s" (percent rounded down,
+// 100% when done >= total or total == 0; seconds with one decimal).
+std::string format_progress(std::string_view label, std::size_t done, std::size_t total, double seconds);
 
 class Progress {
  public:

@@ -40,6 +40,8 @@ struct EncoderOptions {
   int max_clients = 64;
   std::string token;
   std::string port_file;      // write the bound port here (for --listen ...:0)
+  int clients = 0;            // --clients N: exit after N client streams ended (0 = serve until signalled)
+  double handshake_timeout_s = 5.0;  // --handshake-timeout: seconds a client has to send its Hello
   bool quiet = false;
 };
 

@@ -1,0 +1,143 @@
+// Analysis: animated face in world space -> neutral model in the MPEG-4 head frame, FAPUs,
+// per-frame FAPs (incl. head rotation 48-50 and the head-translation channel) and a FAT.
+// Method and measurements: docs/extraction.md.
+#pragma once
+#include <cstdint>
+#include <functional>
+#include <utility>
+#include <span>
+#include <string>
+#include <vector>
+
+#include <glm/mat3x3.hpp>
+#include <glm/vec3.hpp>
+
+#include "fapstream/common/face_model.hpp"
+#include "fapstream/common/fap_frame.hpp"
+#include "fapstream/common/fdp_map.hpp"
+#include "fapstream/encoder/animated_mesh.hpp"
+
+namespace fapstream {
+
+enum class HeadMotionMethod : std::uint8_t { kThreePoint, kLeastSquares };
+enum class FatFitMethod : std::uint8_t { kPaper, kLeastSquares };
+
+struct AnalysisOptions {
+  int neutral_frame = 0;
+  HeadMotionMethod head_motion = HeadMotionMethod::kLeastSquares;
+  FatFitMethod fat_fit = FatFitMethod::kLeastSquares;
+  int threads = 2;              // worker threads for the per-frame / per-vertex stages
+  int intervals_per_side = 2;   // FAT intervals on each side of 0 (quantile borders)
+  bool progress = true;         // progress line on a terminal (stderr)
+};
+
+// World -> head frame: head = rotation * (world - origin). origin = FDP 7.1 of the neutral
+// frame, so the neutral model has 7.1 at (0,0,0) (the head-rotation pivot).
+struct NeutralPose {
+  glm::mat3 rotation{1.f};
+  glm::vec3 origin{0.f};
+  glm::vec3 apply(glm::vec3 world) const { return rotation * (world - origin); }
+};
+
+// Finds the pose from one frame's world positions. x (the face's left) is the sum of the
+// left-minus-right vectors of every mapped symmetric FDP pair (at least two pairs; else the
+// normal of the plane through 2.1, 11.4, 7.1, the paper's choice), y is the eyelid direction
+// 3.1-3.3 (+ 3.2-3.4) made orthogonal to x ("eyelids vertical", the paper), z = x cross y.
+// Throws Error naming the missing FDPs (7.1, and 3.1/3.3 or 3.2/3.4; 2.1/11.4 when fewer
+// than two pairs are mapped).
+NeutralPose find_neutral_pose(std::span<const glm::vec3> world, const FdpMap& fdps);
+
+// Head motion of one frame in the neutral head frame: posed = rotation * neutral + translation
+// (7.1 is the origin, so this is "rotate about 7.1, then translate").
+struct RigidMotion {
+  glm::mat3 rotation{1.f};
+  glm::vec3 translation{0.f};
+};
+
+// Weighted least-squares rigid fit (Kabsch/Horn): minimises sum w_i |R a_i + t - b_i|^2.
+// `w` empty = all 1. Needs >= 3 points with positive weight (else identity).
+RigidMotion fit_rigid(std::span<const glm::vec3> a, std::span<const glm::vec3> b,
+                      std::span<const float> w = {});
+
+// Euler angles of R = Ry(yaw) Rx(pitch) Rz(roll) (head_rotation() in fat.hpp), radians.
+glm::vec3 head_angles(const glm::mat3& r);  // returns (pitch, yaw, roll)
+
+// Head motion of every frame of `anim` (already in the head frame) relative to `neutral`.
+// kThreePoint: the paper, from 7.1, 11.4 and 9.15 (Error naming missing ones). kLeastSquares:
+// robust fit over points whose motion is rigid: a first IRLS fit per frame over a sample of
+// non-eye vertices, then the most stable 30% of them (smallest mean residual over all frames)
+// refitted with IRLS. `eye_submeshes` are excluded.
+std::vector<RigidMotion> estimate_head_motion(const AnimatedMesh& anim,
+                                              std::span<const glm::vec3> neutral,
+                                              const FdpMap& fdps, HeadMotionMethod method,
+                                              std::span<const int> eye_submeshes, int threads);
+
+struct StageSeconds {
+  double import = 0, neutral = 0, head_motion = 0, faps = 0, fat_stage1 = 0, fat_stage2 = 0,
+         fat_fit = 0, reconstruction = 0, total = 0;
+};
+
+// Runs fn(begin, end) over [0, n) split into `threads` contiguous chunks (inline when 1).
+void parallel_for(std::size_t n, int threads,
+                  const std::function<void(std::size_t, std::size_t)>& fn);
+
+// A rigid eyeball: the sub-mesh holding a pupil FDP (3.5 left, 3.6 right) when it is not the
+// sub-mesh holding FDP 7.1. centre = its rotation centre in the neutral head frame (least-
+// squares fixed point of its per-frame rigid motions, pulled toward the sub-mesh centroid).
+struct EyeInfo {
+  int submesh = -1;
+  std::uint32_t pupil = 0;   // vertex
+  int yaw_fap = 0, pitch_fap = 0;  // 23/25 (left) or 24/26 (right)
+  glm::vec3 centre{0.f};
+};
+std::vector<EyeInfo> find_eyes(const Mesh& mesh, const FdpMap& fdps);
+
+// Per-frame FAP values from `frames` (head frame, head motion removed) against `neutral`:
+// translation FAPs by the paper's eq. 1, FAP = dot(FDP displacement, direction) / FAPU, for
+// every FAP whose FDP is mapped; eyeball yaw/pitch (23-26, AU) from the rigid fit of each
+// eye sub-mesh (R = Rx(pitch) Ry(yaw), the FAT's order), which also sets EyeInfo::centre;
+// head FAPs 48-50 (AU) from `head` and head_translation from its translations. Values are
+// rounded to integers (FAP units), as the standard's .fap streams carry them.
+FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
+                         const FdpMap& fdps, const FapuValues& fapu,
+                         std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes,
+                         int threads);
+
+// FAT from the head-removed frames and the FAPs (docs/extraction.md): stage 1 (a vertex
+// depends on a FAP when it is displaced by > 0.1% ES0 in >= 90% of the frames where the FAP
+// is above 30% of its peak), stage 2 (grown over mesh edges from the FAP's FDP through
+// stage-1 vertices; disconnected sub-meshes that are >= 90% stage-1 join whole), interval
+// borders at 0 and quantiles of the values on each side, displacements by the paper's
+// extreme-frame method or the joint least-squares fit (then vertices whose fitted peak
+// motion is < kFatKeepPctEs0 % of ES0 are dropped and the rest refitted), and rigid entries
+// for the eyeballs. Stage times are added to `seconds`.
+inline constexpr double kFatKeepPctEs0 = 0.4;
+Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, const Mesh& mesh,
+              const FdpMap& fdps, const FapuValues& fapu, const FapSequence& faps,
+              std::span<const EyeInfo> eyes, const AnalysisOptions& options,
+              StageSeconds& seconds);
+
+
+struct AnalysisResult {
+  FaceModel model;           // neutral mesh (head frame, vertex order kept), FDPs, FAPUs, FAT
+  FapSequence faps;          // per frame; 48-50 and head_translation carry the head motion
+  NeutralPose pose;
+  std::vector<RigidMotion> head_motion;
+  std::vector<int> active_faps;       // FAPs that move (peak FDP motion >= 0.1% ES0 / >= 0.1 deg)
+  double recon_rms_pct_es0 = 0;       // neutral + FAT(FAPs) vs head-removed source, % of ES0
+  double recon_max_pct_es0 = 0;
+  StageSeconds seconds;
+  std::size_t face_lost_frames = 0;   // Live Link input (--weights): face-lost rows held (set by extract())
+};
+
+// Runs the whole analysis. `anim` is transformed IN PLACE into the neutral head frame with
+// the head motion removed (the memory budget allows no second copy of the frames).
+// Throws Error for a bad neutral frame, missing FDPs (named), FDP indices out of range.
+AnalysisResult analyse(AnimatedMesh& anim, const FdpMap& fdps, const AnalysisOptions& options);
+
+// Reconstruction error of `model` driven by `faps` (head rotation and translation zeroed)
+// against `frames` (head frame, head motion removed): {rms, max} in model units.
+std::pair<double, double> reconstruction_error(const FaceModel& model, const FapSequence& faps,
+                                               const AnimatedMesh& frames, int threads);
+
+}  // namespace fapstream

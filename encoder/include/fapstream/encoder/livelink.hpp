@@ -1,0 +1,76 @@
+// Live Link Face CSV captures (ARKit blendshape weights + head and eye angles) driving a
+// glTF head's morph targets and nodes (the Face Cap head; docs/facecap.md).
+#pragma once
+#include <cstddef>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "fapstream/encoder/animated_mesh.hpp"
+
+namespace fapstream {
+
+inline constexpr std::size_t kArkitShapes = 52;
+
+// One Live Link Face recording, one entry per CSV row (face-lost rows already replaced by the
+// last good row, see face_lost_frames).
+struct LiveLinkCapture {
+  double fps = 30.0;                // rows per second, from the timecodes (see parse_livelink_csv)
+  double timecode_rate = 60.0;      // frame rate of the timecode's FF field
+  std::vector<std::string> shapes;  // the 52 ARKit names in column order ("EyeBlinkLeft")
+  std::vector<float> weights;       // rows x shapes.size(), 0..1
+  // Per row, radians: (yaw, pitch, roll) as the CSV gives them.
+  std::vector<glm::vec3> head, left_eye, right_eye;
+  std::vector<double> seconds;      // timecode of each row, seconds since the first row
+  std::size_t face_lost_frames = 0;  // rows with BlendShapeCount 0 (held)
+  std::size_t rows() const { return head.size(); }
+};
+
+// Parses a Live Link Face CSV: header "Timecode,BlendShapeCount," + the 52 ARKit weights in
+// any order + HeadYaw,HeadPitch,HeadRoll,LeftEyeYaw,LeftEyePitch,LeftEyeRoll,RightEyeYaw,
+// RightEyePitch,RightEyeRoll (any order after the first two). Rows: timecode HH:MM:SS:FF.mmm,
+// BlendShapeCount, then one number per column; a row whose BlendShapeCount is 0 (face lost)
+// may have only the first two fields and repeats the last good row (leading face-lost rows
+// take the first good row). The timecode rate is the smallest of 24/25/30/48/50/60 above the
+// largest FF seen; fps = (rows - 1) / (last - first timecode) (30 with fewer than two rows).
+// max_rows > 0 keeps only the first max_rows data rows.
+// Throws Error("<source>:<line>: <reason>") for a bad header (missing, duplicate or unknown
+// column), a row with the wrong field count, a non-number, a malformed or decreasing
+// timecode, a weight outside [-1, 2] (captures reach ~1.08), an angle beyond 2 pi, and for a
+// file without any good row. A row with BlendShapeCount 0 and all fields is also face-lost.
+LiveLinkCapture parse_livelink_csv(std::string_view text, std::string_view source,
+                                   std::size_t max_rows = 0);
+LiveLinkCapture read_livelink_csv(const std::string& path, std::size_t max_rows = 0);
+
+// ARKit CamelCase name -> Face Cap glTF morph target name: "EyeBlinkLeft" -> "eyeBlink_L",
+// "JawOpen" -> "jawOpen" (first letter lowered, Left/Right suffix -> _L/_R; both sides are the
+// performer's). Empty for an empty name.
+std::string arkit_to_facecap_name(std::string_view arkit);
+
+// A per-frame drive of a glTF head: morph weights by target name plus head and eye angles.
+struct MorphDrive {
+  double fps = 30.0;
+  std::vector<std::string> targets;  // target names (mesh.extras.targetNames), e.g. "eyeBlink_L"
+  std::vector<float> weights;        // frames x targets.size()
+  // Optional per frame (empty = rest pose), radians, (yaw, pitch, roll). Applied as
+  // R = Ry(yaw) Rx(pitch) Rz(roll) in the head's rest frame (x = face's left, y = up,
+  // z = out of the face): head about the head group node's origin, eyes about each eye group
+  // node's origin on top of the head.
+  std::vector<glm::vec3> head, left_eye, right_eye;  // left = the performer's left
+  std::size_t frames() const { return targets.empty() ? 0 : weights.size() / targets.size(); }
+};
+
+// The drive of a capture: weights renamed by arkit_to_facecap_name, angles copied.
+MorphDrive drive_from_livelink(const LiveLinkCapture& capture);
+
+// Imports `gltf_path` (as import_gltf does: merged vertex order, world space) with its own
+// animations replaced by `drive`: frame f has time f / drive.fps. The morph targets are those
+// of the mesh whose mesh.extras.targetNames holds the drive's names; the head group node is
+// the lowest common ancestor of all meshes, the eye group nodes the parents of the nodes named
+// eyeLeft / eyeRight (performer's right / left). Throws Error naming the file for a glTF
+// import error, a target name the file does not have, or a missing node when angles are given.
+AnimatedMesh import_gltf_driven(const std::string& gltf_path, const MorphDrive& drive);
+
+}  // namespace fapstream

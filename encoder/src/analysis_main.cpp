@@ -1,0 +1,134 @@
+// The analysis pipeline: pose -> FAPUs -> head motion -> FAPs -> FAT -> reconstruction check.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include <glm/geometric.hpp>
+#include <glm/mat3x3.hpp>
+
+#include "fapstream/common/error.hpp"
+#include "fapstream/common/progress.hpp"
+#include "fapstream/encoder/analysis.hpp"
+
+namespace fapstream {
+namespace {
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+}  // namespace
+
+std::pair<double, double> reconstruction_error(const FaceModel& model, const FapSequence& faps,
+                                               const AnimatedMesh& frames, int threads) {
+  const std::size_t nv = model.mesh.vertex_count();
+  const std::size_t nf = std::min(frames.frame_count(), faps.frames.size());
+  double sum = 0, worst = 0;
+  std::mutex mu;
+  Progress progress("reconstruction check", nf);
+  parallel_for(nf, threads, [&](std::size_t b, std::size_t e) {
+    std::vector<glm::vec3> out(nv);
+    double s = 0, w = 0;
+    for (std::size_t f = b; f < e; ++f) {
+      FapFrame fr = faps.frames[f];
+      for (int h : {48, 49, 50}) fr.clear(h);
+      deform_reference(model, fr, nullptr, out);
+      const auto src = frames.frame(f);
+      for (std::size_t v = 0; v < nv; ++v) {
+        const glm::vec3 d = out[v] - src[v];
+        const double m = glm::dot(d, d);
+        s += m;
+        w = std::max(w, m);
+      }
+      if (b == 0) progress.update(f + 1);
+    }
+    const std::lock_guard<std::mutex> lock(mu);
+    sum += s;
+    worst = std::max(worst, w);
+  });
+  const double n = static_cast<double>(nv) * static_cast<double>(std::max<std::size_t>(nf, 1));
+  return {std::sqrt(sum / n), std::sqrt(worst)};
+}
+
+AnalysisResult analyse(AnimatedMesh& anim, const FdpMap& fdps, const AnalysisOptions& options) {
+  const auto t_total = Clock::now();
+  AnalysisResult res;
+  const std::size_t nv = anim.vertex_count();
+  const std::size_t nf = anim.frame_count();
+  if (nv == 0 || nf == 0) throw Error("analysis: the input has no vertices or no frames");
+  if (options.neutral_frame < 0 || static_cast<std::size_t>(options.neutral_frame) >= nf)
+    throw Error("--neutral-frame " + std::to_string(options.neutral_frame) + " is outside 0.." +
+                std::to_string(nf - 1));
+  for (const auto& [id, v] : fdps.points)
+    if (v >= nv)
+      throw Error("FDP " + id.str() + " is vertex " + std::to_string(v) + " but the model has " +
+                  std::to_string(nv) + " vertices");
+  const int threads = std::max(options.threads, 1);
+
+  // 1. Neutral pose; every frame into the head frame, in place.
+  auto t = Clock::now();
+  res.pose = find_neutral_pose(anim.frame(static_cast<std::size_t>(options.neutral_frame)), fdps);
+  {
+    const NeutralPose pose = res.pose;
+    parallel_for(nf, threads, [&](std::size_t b, std::size_t e) {
+      for (std::size_t f = b; f < e; ++f)
+        for (glm::vec3& p : anim.frame(f)) p = pose.apply(p);
+    });
+    for (glm::vec3& p : anim.mesh.positions) p = pose.apply(p);
+  }
+  std::vector<glm::vec3> neutral(anim.frame(static_cast<std::size_t>(options.neutral_frame)).begin(),
+                                 anim.frame(static_cast<std::size_t>(options.neutral_frame)).end());
+  res.seconds.neutral = since(t);
+
+  // 2. FAPUs.
+  const FdpPositions fdp_pos = fdp_positions(fdps, neutral);
+  res.model.fapu = compute_fapus(fdp_pos);
+  res.model.fdps = fdps;
+  res.model.mesh = anim.mesh;
+  res.model.mesh.positions = neutral;
+
+  // 3. Head motion, then removed in place.
+  t = Clock::now();
+  std::vector<EyeInfo> eyes = find_eyes(anim.mesh, fdps);
+  std::vector<int> eye_sub;
+  for (const EyeInfo& e : eyes) eye_sub.push_back(e.submesh);
+  res.head_motion = estimate_head_motion(anim, neutral, fdps, options.head_motion, eye_sub, threads);
+  parallel_for(nf, threads, [&](std::size_t b, std::size_t e) {
+    for (std::size_t f = b; f < e; ++f) {
+      const glm::mat3 rt = glm::transpose(res.head_motion[f].rotation);
+      const glm::vec3 tr = res.head_motion[f].translation;
+      for (glm::vec3& p : anim.frame(f)) p = rt * (p - tr);
+    }
+  });
+  res.seconds.head_motion = since(t);
+
+  // 4. FAPs.
+  t = Clock::now();
+  res.faps = extract_faps(anim, neutral, fdps, res.model.fapu, res.head_motion, eyes, threads);
+  res.faps.fps = anim.fps;
+  res.seconds.faps = since(t);
+  const double es0 = res.model.fapu.ES0;
+  for (int fap = 3; fap <= kNumFaps; ++fap) {
+    if (!res.faps.frames[0].has(fap)) continue;
+    double peak = 0;
+    for (const FapFrame& fr : res.faps.frames) peak = std::max(peak, std::abs(static_cast<double>(fr.get(fap))));
+    const double unit = res.model.fapu.unit_of_fap(fap);
+    const bool angle = fap_info(fap).fapu == Fapu::kAU;
+    // Moving: 0.1% of ES0 for translations, 0.1 degree for rotations.
+    if (angle ? peak * unit >= 0.1 * 3.14159265358979 / 180 : peak * unit >= 1e-3 * es0) res.active_faps.push_back(fap);
+  }
+
+  // 5. FAT.
+  res.model.fat = build_fat(anim, neutral, res.model.mesh, fdps, res.model.fapu, res.faps, eyes, options, res.seconds);
+
+  // 6. Reconstruction check against the head-removed source.
+  t = Clock::now();
+  const auto [rms, worst] = reconstruction_error(res.model, res.faps, anim, threads);
+  res.recon_rms_pct_es0 = 100.0 * rms / es0;
+  res.recon_max_pct_es0 = 100.0 * worst / es0;
+  res.seconds.reconstruction = since(t);
+  res.seconds.total = since(t_total);
+  return res;
+}
+
+}  // namespace fapstream

@@ -1,0 +1,125 @@
+// --extract: import, analyse, write the model folder, the FAPs and report.json.
+#include <chrono>
+#include <cstdio>
+#include <sstream>
+#include <string>
+
+#include "fapstream/common/builtin_face.hpp"
+#include "fapstream/common/error.hpp"
+#include "fapstream/common/fap_file.hpp"
+#include "fapstream/common/fat_file.hpp"
+#include "fapstream/common/files.hpp"
+#include "fapstream/encoder/extract.hpp"
+#include "fapstream/encoder/import.hpp"
+#include "fapstream/encoder/livelink.hpp"
+
+namespace fapstream {
+namespace {
+
+AnalysisOptions analysis_options(const EncoderOptions& o) {
+  AnalysisOptions a;
+  a.neutral_frame = o.neutral_frame;
+  a.head_motion = o.head_motion == "three-point" ? HeadMotionMethod::kThreePoint : HeadMotionMethod::kLeastSquares;
+  a.fat_fit = o.fat_fit == "paper" ? FatFitMethod::kPaper : FatFitMethod::kLeastSquares;
+  a.progress = !o.quiet;
+  return a;
+}
+
+std::string num(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.9g", v);
+  return buf;
+}
+
+}  // namespace
+
+AnalysisResult extract(const EncoderOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  AnimatedMesh anim;
+  FdpMap fdps;
+  std::string name = "fapstream";
+  std::size_t face_lost = 0;
+  if (o.input.empty()) {
+    const BuiltinFace face = make_builtin_face(o.vertices, o.seed);
+    const FapSequence perf = make_builtin_performance(face, o.seconds, o.fps > 0 ? o.fps : o.synth_fps, o.seed);
+    anim = builtin_animated(face, perf);
+    fdps = o.fdp.empty() ? face.model.fdps : read_fdp_map(o.fdp, anim.vertex_count());
+    name = "builtin";
+  } else {
+    if (!o.weights.empty()) {
+      // Live Link Face capture driving the glTF's morph targets, at the capture's own rate.
+      const LiveLinkCapture cap = read_livelink_csv(o.weights);
+      face_lost = cap.face_lost_frames;
+      MorphDrive drive = drive_from_livelink(cap);
+      if (o.fps > 0) drive.fps = o.fps;
+      anim = import_gltf_driven(o.input, drive);
+    } else {
+      anim = import_animated(o.input, o.cache, o.fps);
+    }
+    fdps = read_fdp_map(o.fdp, anim.vertex_count());
+  }
+  const double import_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  AnalysisResult r = analyse(anim, fdps, analysis_options(o));
+  r.seconds.import = import_s;
+  r.seconds.total += import_s;
+  r.faps.name = name;
+  r.face_lost_frames = face_lost;
+  return r;
+}
+
+void write_extraction(const std::string& dir, const AnalysisResult& r, const EncoderOptions& o) {
+  make_dirs(dir);
+  save_model_dir(dir, r.model);
+  write_file_atomic(dir + "/face.wrl", format_fat_vrml(r.model.fat, r.model.mesh));
+  write_fap_file(dir + "/anim.fap", r.faps);
+  std::ostringstream j;
+  const FapuValues& u = r.model.fapu;
+  j << "{\n";
+  j << "  \"vertices\": " << r.model.mesh.vertex_count() << ",\n";
+  j << "  \"frames\": " << r.faps.frames.size() << ",\n";
+  j << "  \"fps\": " << num(r.faps.fps) << ",\n";
+  j << "  \"fapu\": {\"ES0\": " << num(u.ES0) << ", \"IRISD0\": " << num(u.IRISD0) << ", \"ENS0\": " << num(u.ENS0)
+    << ", \"MNS0\": " << num(u.MNS0) << ", \"MW0\": " << num(u.MW0) << "},\n";
+  j << "  \"active_faps\": [";
+  for (std::size_t i = 0; i < r.active_faps.size(); ++i) j << (i ? ", " : "") << r.active_faps[i];
+  j << "],\n  \"fat_vertices\": {";
+  bool first = true;
+  for (const FatTable& t : r.model.fat.tables) {
+    std::size_t n = 0;
+    for (const FatMeshEntry& e : t.meshes) n += e.vertices.size();
+    for (const FatRigidEntry& e : t.rigids) n += e.vertex_count;
+    j << (first ? "" : ", ") << "\"" << t.fap << "\": " << n;
+    first = false;
+  }
+  j << "},\n";
+  j << "  \"recon_rms_pct_es0\": " << num(r.recon_rms_pct_es0) << ",\n";
+  j << "  \"recon_max_pct_es0\": " << num(r.recon_max_pct_es0) << ",\n";
+  const StageSeconds& s = r.seconds;
+  j << "  \"seconds\": {\"import\": " << num(s.import) << ", \"neutral\": " << num(s.neutral)
+    << ", \"head_motion\": " << num(s.head_motion) << ", \"faps\": " << num(s.faps)
+    << ", \"fat_stage1\": " << num(s.fat_stage1) << ", \"fat_stage2\": " << num(s.fat_stage2)
+    << ", \"fat_fit\": " << num(s.fat_fit) << ", \"reconstruction\": " << num(s.reconstruction)
+    << ", \"total\": " << num(s.total) << "},\n";
+  j << "  \"fat_fit\": \"" << (o.fat_fit == "paper" ? "paper" : "lsq") << "\",\n";
+  j << "  \"head_motion\": \"" << (o.head_motion == "three-point" ? "three-point" : "lsq") << "\",\n";
+  if (!o.weights.empty()) j << "  \"face_lost_frames\": " << r.face_lost_frames << ",\n";
+  j << "  \"neutral_frame\": " << o.neutral_frame << "\n";
+  j << "}\n";
+  write_file_atomic(dir + "/report.json", j.str());
+}
+
+int run_extract(const EncoderOptions& o) {
+  const AnalysisResult r = extract(o);
+  write_extraction(o.extract, r, o);
+  if (!o.quiet)
+    std::fprintf(stderr,
+                 "extracted %zu vertices x %zu frames: %zu active FAPs, %zu FAT tables, reconstruction "
+                 "rms %.3f%% / max %.3f%% of ES0, %.2f s -> %s\n",
+                 r.model.mesh.vertex_count(), r.faps.frames.size(), r.active_faps.size(), r.model.fat.tables.size(),
+                 r.recon_rms_pct_es0, r.recon_max_pct_es0, r.seconds.total, o.extract.c_str());
+  if (!o.quiet && !o.weights.empty())
+    std::fprintf(stderr, "Live Link capture: %zu face-lost frames held\n", r.face_lost_frames);
+  return 0;
+}
+
+}  // namespace fapstream

@@ -1,0 +1,543 @@
+// The Asio server behind `encoder --listen`. One thread, one io_context, C++20 coroutines: per
+// connection a reader (feeds EncoderSession) and a writer (drains a bounded queue); per
+// connection a producer coroutine (own timeline) or one shared live timeline; one sweeper for
+// every timeout. Single-threaded on purpose: no locks, and the machine has few cores.
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cstdio>
+#include <deque>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <asio.hpp>
+
+#include "fapstream/common/error.hpp"
+#include "fapstream/common/files.hpp"
+#include "fapstream/encoder/serve.hpp"
+#include "fapstream/protocol/session.hpp"
+
+namespace fapstream {
+namespace {
+
+using asio::ip::tcp;
+using Clock = std::chrono::steady_clock;
+
+// Same clock as the decoder's latency measurement (CLOCK_MONOTONIC is shared by processes).
+std::uint64_t steady_us() {
+  return static_cast<std::uint64_t>(
+      std::chrono::duration_cast<std::chrono::microseconds>(Clock::now().time_since_epoch())
+          .count());
+}
+
+Clock::duration seconds_to_duration(double s) {
+  return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
+}
+
+// Token compare whose time does not depend on where the tokens differ (nor on the secret's
+// length: both are compared over the full kMaxTokenBytes).
+bool tokens_match(const std::string& got, const std::string& secret) {
+  unsigned diff = got.size() == secret.size() ? 0u : 1u;
+  for (std::size_t i = 0; i < kMaxTokenBytes; ++i) {
+    const unsigned a = i < got.size() ? static_cast<unsigned char>(got[i]) : 0u;
+    const unsigned b = i < secret.size() ? static_cast<unsigned char>(secret[i]) : 0u;
+    diff |= a ^ b;
+  }
+  return diff == 0;
+}
+
+// One queued write. Frames and EndOfStream are coded by the writer just before they are
+// written, so the send time in a frame is the moment it goes to the socket, and the session's
+// frame count always matches what was coded.
+struct Out {
+  enum Kind { kBytes, kFrame, kEnd } kind = kBytes;
+  Bytes bytes;             // kBytes
+  std::uint64_t frame = 0;  // kFrame: timeline index
+};
+
+struct Conn {
+  Conn(tcp::socket s, std::uint64_t n) : id(n), socket(std::move(s)),
+        wake(socket.get_executor()), drained(socket.get_executor()) {}
+
+  std::uint64_t id;
+  std::string peer;
+  tcp::socket socket;
+  std::optional<EncoderSession> session;  // empty for a refused connection
+  std::deque<Out> queue;                  // writes waiting for the writer
+  asio::steady_timer wake;                // the writer waits here for work
+  asio::steady_timer drained;             // a producer waits here for the queue to shrink
+  Clock::time_point connected_at = Clock::now();
+  Clock::time_point write_started;
+  bool write_pending = false;
+  bool streaming = false;         // completed the handshake (counts as a stream)
+  bool flushing = false;          // write what is queued, then close
+  bool shut_send = false;         // our side is shut down, waiting for the peer's EOF
+  bool reader_done = false;
+  bool closed = false;
+  Clock::time_point linger_deadline;
+  std::string reason;
+  // --live
+  bool joined = false, skipping = false;
+  std::uint64_t skipped = 0, skip_events = 0;
+
+  std::size_t pending() const { return queue.size() + (write_pending ? 1 : 0); }
+};
+using ConnPtr = std::shared_ptr<Conn>;
+
+class Server {
+ public:
+  Server(const EncoderOptions& o, ServeSource src)
+      : o_(o), src_(std::move(src)), acceptor_(io_), signals_(io_, SIGINT, SIGTERM),
+        sweep_timer_(io_), stop_timer_(io_) {
+    const std::size_t n = src_.faps.frames.size();
+    // The token is checked here, in constant time (tokens_match), not by the session's string
+    // compare: the session sees an open server and the transport refuses a wrong token.
+    config_.token.clear();
+    config_.codec.codec = o.codec == "mpeg4" ? CodecId::kMpeg4 : CodecId::kFapstream;
+    config_.codec.fap_quant = o.fap_quant;
+    config_.codec.intra_period = intra_period_for(src_.faps.fps, o.intra_period_s);
+    config_.codec.mask = sequence_mask(src_.faps);
+    config_.fps = src_.faps.fps;
+    config_.frame_count = (o.live || o.loop) ? 0u : static_cast<std::uint32_t>(n);
+    config_.has_head_translation = src_.faps.head_translation.size() == n;
+    check_codec_params(config_.codec);
+    preamble_ = build_preamble(src_.model);
+    period_ = seconds_to_duration(1.0 / config_.fps);
+    // Bounded queue: about two seconds of frames (never fewer than 16).
+    queue_frames_ = std::max<std::size_t>(16, static_cast<std::size_t>(2 * config_.fps));
+  }
+
+  int run() {
+    const HostPort hp = parse_listen_address(o_.listen);
+    std::error_code ec;
+    const auto address = asio::ip::make_address(hp.host, ec);
+    tcp::endpoint ep;
+    if (!ec) {
+      ep = tcp::endpoint(address, hp.port);
+    } else {
+      tcp::resolver resolver(io_);
+      auto results = resolver.resolve(hp.host, std::to_string(hp.port), ec);
+      if (ec || results.empty())
+        throw Error("--listen: cannot resolve '" + hp.host + "': " + ec.message());
+      ep = results.begin()->endpoint();
+    }
+    acceptor_.open(ep.protocol(), ec);
+    if (!ec) acceptor_.set_option(tcp::acceptor::reuse_address(true), ec);
+    if (!ec) acceptor_.bind(ep, ec);
+    if (!ec) acceptor_.listen(asio::socket_base::max_listen_connections, ec);
+    if (ec) throw Error("--listen " + o_.listen + ": " + ec.message());
+    const tcp::endpoint bound = acceptor_.local_endpoint();
+    if (!o_.port_file.empty())
+      write_file_atomic(o_.port_file, std::to_string(bound.port()) + "\n");
+    if (!o_.quiet)
+      std::fprintf(stderr, "listening on %s:%u (%zu frames at %g fps, %s, fap_quant %d%s%s%s)\n",
+                   bound.address().to_string().c_str(), static_cast<unsigned>(bound.port()),
+                   src_.faps.frames.size(), config_.fps, o_.codec.c_str(), o_.fap_quant,
+                   o_.live ? ", live" : "", o_.realtime ? ", realtime" : "",
+                   o_.loop ? ", loop" : "");
+
+    signals_.async_wait([this](const std::error_code& e, int sig) {
+      if (!e) shutdown(sig == SIGINT ? "SIGINT" : "SIGTERM", true);
+    });
+    asio::co_spawn(io_, accept_loop(), asio::detached);
+    asio::co_spawn(io_, sweeper(), asio::detached);
+    io_.run();
+    if (!o_.quiet)
+      std::fprintf(stderr, "encoder: served %d stream%s\n", streams_ended_,
+                   streams_ended_ == 1 ? "" : "s");
+    return 0;
+  }
+
+ private:
+  void log(const Conn& c, const std::string& what) {
+    if (!o_.quiet)
+      std::fprintf(stderr, "encoder: client %llu %s %s\n",
+                   static_cast<unsigned long long>(c.id), c.peer.c_str(), what.c_str());
+  }
+
+  std::size_t accepted_open() const {
+    std::size_t n = 0;
+    for (const auto& [id, c] : conns_) n += (c->session && !c->flushing) ? 1 : 0;
+    return n;
+  }
+
+  asio::awaitable<void> accept_loop() {
+    for (;;) {
+      std::error_code ec;
+      tcp::socket s = co_await acceptor_.async_accept(asio::redirect_error(asio::use_awaitable, ec));
+      if (stopping_) co_return;
+      if (ec) {
+        if (ec == asio::error::operation_aborted) co_return;
+        // E.g. out of descriptors: back off briefly instead of spinning on the error.
+        if (!o_.quiet) std::fprintf(stderr, "encoder: accept failed: %s\n", ec.message().c_str());
+        asio::steady_timer t(io_, std::chrono::milliseconds(100));
+        co_await t.async_wait(asio::redirect_error(asio::use_awaitable, ec));
+        continue;
+      }
+      if (conns_.size() >= static_cast<std::size_t>(o_.max_clients) + 64) {
+        s.close(ec);  // flood: not even an Error message
+        continue;
+      }
+      auto c = std::make_shared<Conn>(std::move(s), next_id_++);
+      c->socket.set_option(tcp::no_delay(true), ec);
+      const auto remote = c->socket.remote_endpoint(ec);
+      c->peer = ec ? std::string("?") : remote.address().to_string() + ":" + std::to_string(remote.port());
+      const bool full = accepted_open() >= static_cast<std::size_t>(o_.max_clients);
+      conns_[c->id] = c;
+      if (full) {
+        log(*c, "refused: too many clients");
+        enqueue(*c, error_frame(ErrorCode::kTooManyClients,
+                                "server has " + std::to_string(o_.max_clients) + " clients"));
+        flush_then_close(c, "refused: too many clients");
+      } else {
+        c->session.emplace(config_, &src_.model, preamble_, "client " + std::to_string(c->id));
+        log(*c, "connected");
+      }
+      asio::co_spawn(io_, reader(c), asio::detached);
+      asio::co_spawn(io_, writer(c), asio::detached);
+    }
+  }
+
+  asio::awaitable<void> reader(ConnPtr c) {
+    std::array<std::uint8_t, 4096> buf;
+    for (;;) {
+      std::error_code ec;
+      const std::size_t n = co_await c->socket.async_read_some(
+          asio::buffer(buf), asio::redirect_error(asio::use_awaitable, ec));
+      if (c->closed) co_return;
+      if (ec) {
+        c->reader_done = true;
+        if (c->flushing) {
+          // Our last message is queued or written; the peer has gone, nothing left to read.
+          if (c->shut_send || c->pending() == 0) close_conn(c, c->reason);
+          co_return;
+        }
+        // Decoders never half-close: EOF while streaming means the decoder went away.
+        std::string why = ec == asio::error::eof
+                              ? (c->streaming ? "client closed the connection" : "closed before Hello")
+                              : "read failed: " + ec.message();
+        close_conn(c, why);
+        co_return;
+      }
+      // While refusing / closing, input is discarded (the linger deadline bounds it).
+      if (c->flushing || !c->session || c->session->state() == EncoderSession::State::kClosed)
+        continue;
+      Bytes out;
+      const auto before = c->session->state();
+      c->session->on_received(std::span<const std::uint8_t>(buf.data(), n), out);
+      if (!out.empty()) enqueue(*c, std::move(out));
+      const auto after = c->session->state();
+      if (after == EncoderSession::State::kClosed) {
+        std::string why = c->session->close_reason();
+        flush_then_close(c, "refused: " + (why.empty() ? std::string("bad message") : why));
+      } else if (before == EncoderSession::State::kAwaitHello &&
+                 after == EncoderSession::State::kStreaming) {
+        if (!o_.token.empty() && !tokens_match(c->session->hello().token, o_.token)) {
+          c->queue.clear();  // SessionInfo and preamble must not leave
+          enqueue(*c, error_frame(ErrorCode::kBadToken, "the token does not match"));
+          flush_then_close(c, "refused: bad token");
+          continue;
+        }
+        start_stream(c);
+      }
+    }
+  }
+
+  asio::awaitable<void> writer(ConnPtr c) {
+    for (;;) {
+      while (c->queue.empty() && !c->closed && !c->flushing) {
+        std::error_code ec;
+        c->wake.expires_at(Clock::time_point::max());
+        co_await c->wake.async_wait(asio::redirect_error(asio::use_awaitable, ec));
+      }
+      if (c->closed) co_return;
+      if (c->queue.empty()) {  // flushing and everything written
+        if (c->reader_done) {
+          close_conn(c, c->reason);
+        } else {
+          // Half-close and let the peer read our last message before the socket goes.
+          std::error_code ec;
+          c->socket.shutdown(tcp::socket::shutdown_send, ec);
+          c->shut_send = true;
+          c->linger_deadline = Clock::now() + seconds_to_duration(kLingerSeconds);
+        }
+        co_return;
+      }
+      Out next = std::move(c->queue.front());
+      c->queue.pop_front();
+      Bytes buf = std::move(next.bytes);
+      if (next.kind != Out::kBytes) {
+        if (!c->session || c->session->state() != EncoderSession::State::kStreaming) continue;
+        const std::uint64_t k = next.frame;
+        if (next.kind == Out::kFrame) {
+          c->session->append_frame(static_cast<std::uint32_t>(k),
+                                   src_.faps.frames[k % src_.faps.frames.size()],
+                                   head_translation(k), steady_us(), buf);
+        } else {
+          c->session->append_end_of_stream(buf);
+        }
+      }
+      c->write_pending = true;
+      c->write_started = Clock::now();
+      std::error_code ec;
+      // One contiguous buffer per frame: async_write completes it in as few syscalls as the
+      // kernel allows, and no other write can interleave.
+      co_await asio::async_write(c->socket, asio::buffer(buf),
+                                 asio::redirect_error(asio::use_awaitable, ec));
+      c->write_pending = false;
+      c->drained.cancel();
+      if (c->closed) co_return;
+      if (ec) {
+        close_conn(c, "write failed: " + ec.message());
+        co_return;
+      }
+    }
+  }
+
+  asio::awaitable<void> sweeper() {
+    const auto handshake = seconds_to_duration(o_.handshake_timeout_s);
+    const auto write_timeout = seconds_to_duration(kWriteTimeoutSeconds);
+    while (!io_.stopped()) {
+      std::error_code ec;
+      sweep_timer_.expires_after(std::chrono::milliseconds(50));
+      co_await sweep_timer_.async_wait(asio::redirect_error(asio::use_awaitable, ec));
+      if (ec) co_return;
+      const auto now = Clock::now();
+      std::vector<ConnPtr> all;
+      for (const auto& [id, c] : conns_) all.push_back(c);
+      for (const auto& c : all) {
+        if (c->closed) continue;
+        if (c->shut_send && now > c->linger_deadline) {
+          close_conn(c, c->reason);
+        } else if (c->write_pending && now - c->write_started > write_timeout) {
+          close_conn(c, "dropped: write timeout (client not reading)");
+        } else if (c->session && !c->flushing &&
+                   c->session->state() == EncoderSession::State::kAwaitHello &&
+                   now - c->connected_at > handshake) {
+          enqueue(*c, error_frame(ErrorCode::kBadMessage, "handshake timeout: no Hello"));
+          flush_then_close(c, "dropped: handshake timeout");
+        }
+      }
+      if (stopping_ && conns_.empty()) io_.stop();
+    }
+  }
+
+  void enqueue(Conn& c, Bytes bytes) {
+    c.queue.push_back(Out{Out::kBytes, std::move(bytes), 0});
+    c.wake.cancel();
+  }
+  void enqueue_frame(Conn& c, std::uint64_t k) {
+    c.queue.push_back(Out{Out::kFrame, {}, k});
+    c.wake.cancel();
+  }
+  void enqueue_end(Conn& c) {
+    c.queue.push_back(Out{Out::kEnd, {}, 0});
+    c.wake.cancel();
+  }
+
+  void flush_then_close(const ConnPtr& c, std::string reason) {
+    if (c->closed || c->flushing) return;
+    c->flushing = true;
+    c->reason = std::move(reason);
+    c->wake.cancel();
+    c->drained.cancel();
+  }
+
+  void close_conn(const ConnPtr& c, const std::string& reason) {
+    if (c->closed) return;
+    c->closed = true;
+    std::error_code ec;
+    c->socket.shutdown(tcp::socket::shutdown_both, ec);
+    c->socket.close(ec);
+    c->wake.cancel();
+    c->drained.cancel();
+    std::string what = "disconnected: " + reason;
+    if (c->session && c->streaming)
+      what += " (" + std::to_string(c->session->frames_sent()) + " frames sent";
+    if (c->streaming && o_.live) what += ", " + std::to_string(c->skipped) + " skipped";
+    if (c->session && c->streaming) what += ")";
+    log(*c, what);
+    conns_.erase(c->id);
+    if (c->streaming) {
+      ++streams_ended_;
+      if (o_.clients > 0 && streams_ended_ >= o_.clients && !stopping_)
+        shutdown("served " + std::to_string(streams_ended_) + " streams", false);
+    }
+    if (stopping_ && conns_.empty()) io_.stop();
+  }
+
+  void start_stream(const ConnPtr& c) {
+    c->streaming = true;
+    log(*c, std::string("streaming (") + (c->session->higher() ? "higher" : "lower") + " mode)");
+    if (o_.live) {
+      if (!live_running_) {
+        live_running_ = true;
+        asio::co_spawn(io_, live_timeline(), asio::detached);
+      }
+    } else {
+      asio::co_spawn(io_, own_timeline(c), asio::detached);
+    }
+  }
+
+  const glm::vec3* head_translation(std::uint64_t k) const {
+    const auto& ht = src_.faps.head_translation;
+    return ht.empty() ? nullptr : &ht[k % ht.size()];
+  }
+
+  bool can_stream(const Conn& c) const {
+    return !c.closed && !c.flushing && c.session &&
+           c.session->state() == EncoderSession::State::kStreaming;
+  }
+
+  // Each client from frame 0: paced at fps (--realtime) or by the client's reading speed.
+  asio::awaitable<void> own_timeline(ConnPtr c) {
+    const std::size_t n = src_.faps.frames.size();
+    asio::steady_timer timer(io_);
+    const auto start = Clock::now();
+    for (std::uint64_t k = 0; o_.loop || k < n; ++k) {
+      std::error_code ec;
+      if (o_.realtime) {
+        timer.expires_at(start + period_ * static_cast<long long>(k));
+        co_await timer.async_wait(asio::redirect_error(asio::use_awaitable, ec));
+        if (!can_stream(*c)) co_return;
+        if (c->pending() >= queue_frames_) {
+          c->queue.clear();
+          enqueue(*c, error_frame(ErrorCode::kBadMessage, "client too slow for real time"));
+          flush_then_close(c, "dropped: too slow for --realtime (queue full)");
+          co_return;
+        }
+      } else {
+        // Backpressure: produce the next frame only when the previous one is written, so the
+        // send time stamped into it is close to the moment it leaves.
+        while (can_stream(*c) && c->pending() >= 1) {
+          c->drained.expires_at(Clock::time_point::max());
+          co_await c->drained.async_wait(asio::redirect_error(asio::use_awaitable, ec));
+        }
+      }
+      if (!can_stream(*c)) co_return;
+      enqueue_frame(*c, k);
+    }
+    if (!can_stream(*c)) co_return;
+    enqueue_end(*c);
+    flush_then_close(c, "end of stream");
+  }
+
+  // --live: one timeline paced at fps, started by the first client; late joiners (and clients
+  // that fell behind) enter at an intra frame.
+  asio::awaitable<void> live_timeline() {
+    const std::size_t n = src_.faps.frames.size();
+    const int intra_period = config_.codec.intra_period;
+    asio::steady_timer timer(io_);
+    const auto start = Clock::now();
+    std::uint64_t k = 0;
+    for (; !stopping_ && (o_.loop || k < n); ++k) {
+      std::error_code ec;
+      timer.expires_at(start + period_ * static_cast<long long>(k));
+      co_await timer.async_wait(asio::redirect_error(asio::use_awaitable, ec));
+      if (stopping_) break;
+      const bool intra = is_intra_index(k, intra_period);
+      std::vector<ConnPtr> all;
+      for (const auto& [id, c] : conns_)
+        if (can_stream(*c) && c->streaming) all.push_back(c);
+      for (const auto& c : all) {
+        if (!c->joined) {
+          if (!intra) continue;  // a late joiner waits for the next intra frame
+          c->joined = true;
+        }
+        if (c->skipping) {
+          if (intra && c->pending() <= queue_frames_ / 4) {
+            c->skipping = false;
+          } else {
+            ++c->skipped;
+            continue;
+          }
+        }
+        if (c->pending() >= queue_frames_) {
+          c->skipping = true;
+          ++c->skipped;
+          ++c->skip_events;
+          log(*c, "too slow: skipping to the next intra frame");
+          continue;
+        }
+        enqueue_frame(*c, k);
+      }
+    }
+    live_running_ = false;
+    if (stopping_) co_return;
+    std::vector<ConnPtr> all;
+    for (const auto& [id, c] : conns_)
+      if (can_stream(*c) && c->streaming) all.push_back(c);
+    for (const auto& c : all) {
+      enqueue_end(*c);
+      flush_then_close(c, "end of stream");
+    }
+  }
+
+  // Stops accepting; open sessions get Error(kShuttingDown) after the frame being written.
+  void shutdown(const std::string& why, bool signalled) {
+    if (stopping_) return;
+    stopping_ = true;
+    if (!o_.quiet) std::fprintf(stderr, "encoder: shutting down (%s)\n", why.c_str());
+    std::error_code ec;
+    acceptor_.close(ec);
+    signals_.cancel();
+    std::vector<ConnPtr> all;
+    for (const auto& [id, c] : conns_) all.push_back(c);
+    for (const auto& c : all) {
+      if (c->closed || c->flushing) continue;
+      c->queue.clear();
+      if (c->session && c->session->state() != EncoderSession::State::kClosed) {
+        Bytes out;
+        c->session->append_error(ErrorCode::kShuttingDown,
+                                 signalled ? "server shutting down (" + why + ")"
+                                           : "server shutting down",
+                                 out);
+        enqueue(*c, std::move(out));
+      }
+      flush_then_close(c, "server shutting down");
+    }
+    if (conns_.empty()) {
+      io_.stop();
+      return;
+    }
+    // Whatever is still open after this is cut.
+    stop_timer_.expires_after(seconds_to_duration(kLingerSeconds + 1.0));
+    stop_timer_.async_wait([this](const std::error_code& e) {
+      if (!e) io_.stop();
+    });
+  }
+
+  const EncoderOptions& o_;
+  ServeSource src_;
+  asio::io_context io_;
+  tcp::acceptor acceptor_;
+  asio::signal_set signals_;
+  asio::steady_timer sweep_timer_, stop_timer_;
+  ServerConfig config_;
+  std::shared_ptr<const Bytes> preamble_;
+  Clock::duration period_{};
+  std::size_t queue_frames_ = 16;
+  std::map<std::uint64_t, ConnPtr> conns_;
+  std::uint64_t next_id_ = 1;
+  int streams_ended_ = 0;
+  bool stopping_ = false;
+  bool live_running_ = false;
+};
+
+}  // namespace
+
+int run_listen(const EncoderOptions& o) {
+  if (o.handshake_timeout_s <= 0 || o.handshake_timeout_s > 3600)
+    throw Error("--handshake-timeout must be in (0, 3600] seconds");
+  if (o.clients < 0) throw Error("--clients must be 0 (serve until signalled) or more");
+  if (o.token.size() > kMaxTokenBytes)
+    throw Error("--token is longer than " + std::to_string(kMaxTokenBytes) + " bytes");
+  parse_listen_address(o.listen);  // bad flags fail before the (slow) model build
+  Server server(o, load_serve_source(o));
+  return server.run();
+}
+
+}  // namespace fapstream

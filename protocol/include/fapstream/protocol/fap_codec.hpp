@@ -1,0 +1,142 @@
+// The FAP frame codecs that fill FapFrame payloads: `mpeg4` (ISO 14496-2 predictive mode, the
+// anchor) and `fapstream` (default). Both share one quantiser, so for the same parameters they
+// reconstruct identical values; docs/codec.md describes the bitstreams and design.
+//
+// Units: FAP values are in their own FAP unit (FAPU for translations, AU = 1e-5 rad for
+// rotations), as in FapFrame. Reconstructed values are integer multiples of the step
+// QP[i] x fap_quant (QP = fap_info(i).quant_step).
+#pragma once
+#include <array>
+#include <bitset>
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "fapstream/common/fap_frame.hpp"
+#include "fapstream/protocol/wire.hpp"
+
+namespace fapstream {
+
+struct CodecParams {
+  CodecId codec = CodecId::kFapstream;
+  int fap_quant = 1;       // global quantiser 1..31 (kMaxFapQuant)
+  int intra_period = 50;   // frames between intra frames, 1..65535 (the session decides intra)
+  std::bitset<kNumFaps> mask;  // FAPs coded in every frame (bit n-1 = FAP n); FAPs 1/2 included
+  auto operator==(const CodecParams& o) const {
+    return codec == o.codec && fap_quant == o.fap_quant && intra_period == o.intra_period &&
+           mask == o.mask;
+  }
+};
+
+// Throws Error("codec: <reason>") for an unknown codec id, fap_quant outside 1..31, an intra
+// period outside 1..65535 or an empty mask.
+void check_codec_params(const CodecParams& params);
+
+// Intra refresh period in frames for `seconds` at `fps` (at least 1, at most kMaxIntraPeriod).
+int intra_period_for(double fps, double seconds = 2.0);
+
+// Simple success/failure result with a reason (for untrusted input on the decode path).
+struct Status {
+  bool ok = true;
+  std::string reason;
+  explicit operator bool() const { return ok; }
+  static Status success() { return {}; }
+  static Status failure(std::string why) { return {false, std::move(why)}; }
+};
+
+// ---- Quantiser (shared by both codecs, and the reference) ----
+
+// Step of FAP `fap` (3..68) in FAP units: QP[fap] * fap_quant.
+int fap_step(int fap, int fap_quant);
+
+// Alphabets in quantiser levels: the table's range rounded up to a multiple of RANGE_DELTA
+// (60) and made symmetric (max(|min|, |max|)), divided by fap_quant (NOT by QP, as the
+// reference software does). Levels outside are clamped to [-r, r] by the encoder.
+inline constexpr int kRangeDelta = 60;
+int intra_range(int fap, int fap_quant);  // r: levels in [-r, r]
+int inter_range(int fap, int fap_quant);
+
+// Reconstructed values are kept in [-kReconLimit, kReconLimit] FAP units (exact in float).
+inline constexpr std::int32_t kReconLimit = 1 << 23;
+
+// Rounding with no dead zone: level = sign(x) * floor(|x| / step + 1/2).
+std::int32_t quantise(double x, int step);
+
+// Per-FAP closed-loop state: the reconstructed value (integer FAP units) of the last frame.
+struct ReconState {
+  std::array<std::int32_t, kNumFaps> value{};  // index fap-1; unused for FAPs 1/2
+  Viseme viseme;
+  Expression expression;
+  bool valid = false;  // false before the first intra frame
+};
+
+// The quantiser's closed-loop reconstruction of one frame, i.e. exactly what a decoder
+// outputs. `levels_out` (optional) receives the coded level per FAP (index fap-1): the
+// clamped absolute level for intra frames, the clamped delta level for inter frames.
+// Rules: FAPs in params.mask but absent from frame.mask hold the previous reconstructed value
+// (0 before any); FAPs outside params.mask are dropped. Viseme/expression fields are copied
+// exactly (clamped to their field ranges). `state` is updated. Output mask = params.mask.
+// Precondition: params checked; an inter frame needs state.valid (else it is coded as intra).
+FapFrame reconstruct(const CodecParams& params, const FapFrame& frame, bool intra,
+                     ReconState& state, std::array<std::int32_t, kNumFaps>* levels_out = nullptr);
+
+// Closed-loop reference over a sequence: frame k is intra when k % params.intra_period == 0.
+std::vector<FapFrame> reconstruct_sequence(const CodecParams& params,
+                                           std::span<const FapFrame> frames);
+
+// True when frame k of a stream is an intra frame for this intra period.
+inline bool is_intra_index(std::uint64_t k, int intra_period) {
+  return intra_period <= 1 || k % static_cast<std::uint64_t>(intra_period) == 0;
+}
+
+// ---- Codec ----
+
+class FapCodecImpl;  // private (fap_codec.cpp)
+
+// Encodes frames of one stream. Not thread-safe; one per client stream.
+class FapFrameEncoder {
+ public:
+  // Throws Error when params are invalid (check_codec_params).
+  explicit FapFrameEncoder(const CodecParams& params);
+  ~FapFrameEncoder();
+  FapFrameEncoder(FapFrameEncoder&&) noexcept;
+  FapFrameEncoder& operator=(FapFrameEncoder&&) noexcept;
+
+  // Replaces `out` with the codec payload of `frame` (at most kMaxFapCodecPayload bytes).
+  // The first frame is always coded as intra (intra is forced when there is no state).
+  // Returns whether the frame was coded as intra.
+  bool encode(const FapFrame& frame, bool intra, std::vector<std::uint8_t>& out);
+  // The reconstruction of the last encoded frame (what the decoder outputs).
+  const FapFrame& reconstructed() const;
+  // Bits of the last payload before byte padding and trailing-zero trimming.
+  std::size_t last_bit_count() const;
+  const CodecParams& params() const;
+
+ private:
+  std::unique_ptr<FapCodecImpl> impl_;
+};
+
+// Decodes the payloads of one stream. Never crashes or over-allocates on corrupt input.
+class FapFrameDecoder {
+ public:
+  explicit FapFrameDecoder(const CodecParams& params);  // throws Error on invalid params
+  ~FapFrameDecoder();
+  FapFrameDecoder(FapFrameDecoder&&) noexcept;
+  FapFrameDecoder& operator=(FapFrameDecoder&&) noexcept;
+
+  // Decodes one payload into `out` (mask = params.mask). A fresh decoder can start at any
+  // intra frame. Fails (state unchanged) on an inter frame before the first intra frame, a
+  // truncated / corrupt payload, a header that disagrees with `intra` or the params, or
+  // decoded values out of range. After a failure the decoder waits for the next intra frame
+  // (has_state() is false).
+  Status decode(std::span<const std::uint8_t> payload, bool intra, FapFrame& out);
+  bool has_state() const;  // true once an intra frame was decoded
+  const CodecParams& params() const;
+
+ private:
+  std::unique_ptr<FapCodecImpl> impl_;
+};
+
+}  // namespace fapstream

@@ -1,0 +1,698 @@
+#include "fapstream/protocol/fap_codec.hpp"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <string>
+
+#include "fapstream/common/error.hpp"
+#include "arith.hpp"
+
+namespace fapstream {
+
+// ---------------- Parameters and quantiser ----------------
+
+void check_codec_params(const CodecParams& p) {
+  if (p.codec != CodecId::kMpeg4 && p.codec != CodecId::kFapstream) {
+    throw Error("codec: unknown codec id " + std::to_string(static_cast<int>(p.codec)));
+  }
+  if (p.fap_quant < 1 || p.fap_quant > kMaxFapQuant) {
+    throw Error("codec: fap_quant " + std::to_string(p.fap_quant) + " outside 1..31");
+  }
+  if (p.intra_period < 1 || p.intra_period > kMaxIntraPeriod) {
+    throw Error("codec: intra period " + std::to_string(p.intra_period) + " outside 1..65535");
+  }
+  if (p.mask.none()) throw Error("codec: empty FAP mask");
+}
+
+int intra_period_for(double fps, double seconds) {
+  const double n = std::round(fps * seconds);
+  if (!std::isfinite(n) || n < 1) return 1;
+  return n > kMaxIntraPeriod ? kMaxIntraPeriod : static_cast<int>(n);
+}
+
+int fap_step(int fap, int fap_quant) { return fap_info(fap).quant_step * fap_quant; }
+
+namespace {
+
+int round_up_range(int lo, int hi, int fap_quant) {
+  const int m = std::max(std::abs(lo), std::abs(hi));
+  const int r = (m + kRangeDelta - 1) / kRangeDelta * kRangeDelta;
+  return std::max(1, r / fap_quant);
+}
+
+}  // namespace
+
+int intra_range(int fap, int fap_quant) {
+  const FapInfo& f = fap_info(fap);
+  return round_up_range(f.i_min, f.i_max, fap_quant);
+}
+
+int inter_range(int fap, int fap_quant) {
+  const FapInfo& f = fap_info(fap);
+  return round_up_range(f.p_min, f.p_max, fap_quant);
+}
+
+std::int32_t quantise(double x, int step) {
+  if (!(x == x)) return 0;  // NaN: treated as no motion
+  const double a = std::min(std::fabs(x), 1e12);
+  const double level = std::floor(a / step + 0.5);
+  const auto l = static_cast<std::int64_t>(std::min(level, 2e9));
+  return static_cast<std::int32_t>(x < 0 ? -l : l);
+}
+
+namespace {
+
+template <typename T>
+T clampv(T v, T lo, T hi) {
+  return v < lo ? lo : (v > hi ? hi : v);
+}
+
+Viseme clamp_viseme(Viseme v) {
+  v.select1 = std::min<std::uint8_t>(v.select1, 14);
+  v.select2 = std::min<std::uint8_t>(v.select2, 14);
+  v.blend = std::min<std::uint8_t>(v.blend, 63);
+  v.def = std::min<std::uint8_t>(v.def, 1);
+  return v;
+}
+
+Expression clamp_expression(Expression e) {
+  e.select1 = std::min<std::uint8_t>(e.select1, 6);
+  e.select2 = std::min<std::uint8_t>(e.select2, 6);
+  e.intensity1 = std::min<std::uint8_t>(e.intensity1, 63);
+  e.intensity2 = std::min<std::uint8_t>(e.intensity2, 63);
+  e.init_face = std::min<std::uint8_t>(e.init_face, 1);
+  e.def = std::min<std::uint8_t>(e.def, 1);
+  return e;
+}
+
+using Levels = std::array<std::int32_t, kNumFaps>;
+
+// The one rule that turns coded levels into reconstructed values; the encoder's reference and
+// every decoder go through it, which is what makes both codecs exact.
+FapFrame apply_levels(const CodecParams& p, const Levels& levels, bool intra, const Viseme& vis,
+                      const Expression& expr, ReconState& st) {
+  FapFrame out;
+  out.mask = p.mask;
+  for (int fap = 3; fap <= kNumFaps; ++fap) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    if (!p.mask.test(i)) continue;
+    const std::int64_t step = fap_step(fap, p.fap_quant);
+    const std::int64_t base = intra ? 0 : st.value[i];
+    const std::int64_t v = clampv<std::int64_t>(base + levels[i] * step, -kReconLimit, kReconLimit);
+    st.value[i] = static_cast<std::int32_t>(v);
+    out.value[i] = static_cast<float>(v);
+  }
+  if (p.mask.test(0)) {
+    st.viseme = vis;
+    out.viseme = vis;
+  }
+  if (p.mask.test(1)) {
+    st.expression = expr;
+    out.expression = expr;
+  }
+  st.valid = true;
+  return out;
+}
+
+}  // namespace
+
+FapFrame reconstruct(const CodecParams& p, const FapFrame& frame, bool intra, ReconState& st,
+                     std::array<std::int32_t, kNumFaps>* levels_out) {
+  if (!st.valid) intra = true;
+  Levels levels{};
+  for (int fap = 3; fap <= kNumFaps; ++fap) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    if (!p.mask.test(i)) continue;
+    const int step = fap_step(fap, p.fap_quant);
+    const double prev = st.valid ? st.value[i] : 0.0;
+    // Absent FAPs hold their value: quantising the previous reconstruction gives exactly it.
+    const double x = frame.mask.test(i) ? static_cast<double>(frame.value[i]) : prev;
+    if (intra) {
+      const int r = intra_range(fap, p.fap_quant);
+      levels[i] = clampv(quantise(x, step), -r, r);
+    } else {
+      const int r = inter_range(fap, p.fap_quant);
+      levels[i] = clampv(quantise(x - prev, step), -r, r);
+    }
+  }
+  const Viseme vis = clamp_viseme(frame.mask.test(0) ? frame.viseme : st.viseme);
+  const Expression expr = clamp_expression(frame.mask.test(1) ? frame.expression : st.expression);
+  if (levels_out) *levels_out = levels;
+  return apply_levels(p, levels, intra, vis, expr, st);
+}
+
+std::vector<FapFrame> reconstruct_sequence(const CodecParams& params,
+                                           std::span<const FapFrame> frames) {
+  check_codec_params(params);
+  ReconState st;
+  std::vector<FapFrame> out;
+  out.reserve(frames.size());
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    out.push_back(reconstruct(params, frames[k], is_intra_index(k, params.intra_period), st));
+  }
+  return out;
+}
+
+// ---------------- Entropy models ----------------
+
+namespace {
+
+// MPEG-4 predictive mode: one adaptive frequency model per FAP and per intra/inter, all counts
+// 1 over the range alphabet, +1 per symbol, halved (rounding up) when the total reaches 16383.
+class FreqModel {
+ public:
+  void reset(int symbols) {
+    counts_.assign(static_cast<std::size_t>(symbols), 1);
+    total_ = static_cast<std::uint32_t>(symbols);
+  }
+  bool empty() const { return counts_.empty(); }
+  void encode(ArithEncoder& enc, int s) {
+    std::uint32_t lo = 0;
+    for (int j = 0; j < s; ++j) lo += counts_[static_cast<std::size_t>(j)];
+    enc.encode(lo, lo + counts_[static_cast<std::size_t>(s)], total_);
+    update(s);
+  }
+  int decode(ArithDecoder& dec) {
+    const std::uint32_t target = dec.target(total_);
+    std::uint32_t lo = 0;
+    std::size_t s = 0;
+    // target < total_ always, so the scan stops inside the alphabet.
+    while (s + 1 < counts_.size() && lo + counts_[s] <= target) lo += counts_[s++];
+    dec.consume(lo, lo + counts_[s], total_);
+    update(static_cast<int>(s));
+    return static_cast<int>(s);
+  }
+
+ private:
+  void update(int s) {
+    ++counts_[static_cast<std::size_t>(s)];
+    if (++total_ >= 16383) {
+      total_ = 0;
+      for (auto& c : counts_) {
+        c = static_cast<std::uint16_t>((c + 1) / 2);
+        total_ += c;
+      }
+    }
+  }
+  std::vector<std::uint16_t> counts_;
+  std::uint32_t total_ = 0;
+};
+
+// fapstream: adaptive binary contexts. p1 is P(bit = 1) in 1/65536; the update divides by
+// (n + 2) with n counting up to `limit`, so a context starts as a counting (KT-like) estimate
+// and settles into an exponential window of about `limit` symbols.
+struct BitCtx {
+  std::uint16_t p1 = 32768;
+  std::uint8_t n = 0;
+  std::uint8_t limit = 30;
+};
+
+BitCtx prior(double p1, int n0, int limit) {
+  BitCtx c;
+  c.p1 = static_cast<std::uint16_t>(std::clamp(p1, 0.01, 0.99) * 65536.0);
+  c.n = static_cast<std::uint8_t>(n0);
+  c.limit = static_cast<std::uint8_t>(limit);
+  return c;
+}
+
+constexpr std::uint32_t kBinTotal = 4096;
+
+std::uint32_t p0_of(const BitCtx& c) {
+  const std::uint32_t p0 = kBinTotal - (c.p1 >> 4);
+  return std::clamp<std::uint32_t>(p0, 16, kBinTotal - 16);
+}
+
+void update(BitCtx& c, int bit) {
+  const int target = bit ? 65535 : 0;
+  const int delta = (target - static_cast<int>(c.p1)) / (static_cast<int>(c.n) + 2);
+  c.p1 = static_cast<std::uint16_t>(static_cast<int>(c.p1) + delta);
+  if (c.n < c.limit) ++c.n;
+}
+
+void put_bit(ArithEncoder& enc, BitCtx& c, int bit) {
+  const std::uint32_t p0 = p0_of(c);
+  if (bit) {
+    enc.encode(p0, kBinTotal, kBinTotal);
+  } else {
+    enc.encode(0, p0, kBinTotal);
+  }
+  update(c, bit);
+}
+
+int get_bit(ArithDecoder& dec, BitCtx& c) {
+  const std::uint32_t p0 = p0_of(c);
+  const int bit = dec.target(kBinTotal) >= p0 ? 1 : 0;
+  if (bit) {
+    dec.consume(p0, kBinTotal, kBinTotal);
+  } else {
+    dec.consume(0, p0, kBinTotal);
+  }
+  update(c, bit);
+  return bit;
+}
+
+// Equiprobable bits through the coder (fixed fields of FAPs 1/2 in the fapstream codec).
+void put_raw(ArithEncoder& enc, std::uint32_t v, int bits) {
+  for (int b = bits - 1; b >= 0; --b) {
+    const std::uint32_t bit = (v >> b) & 1u;
+    enc.encode(bit ? 2048 : 0, bit ? 4096 : 2048, kBinTotal);
+  }
+}
+std::uint32_t get_raw(ArithDecoder& dec, int bits) {
+  std::uint32_t v = 0;
+  for (int b = 0; b < bits; ++b) {
+    const std::uint32_t bit = dec.target(kBinTotal) >= 2048 ? 1u : 0u;
+    dec.consume(bit ? 2048 : 0, bit ? 4096 : 2048, kBinTotal);
+    v = (v << 1) | bit;
+  }
+  return v;
+}
+
+constexpr int kMaxExp = 15;  // magnitudes < 2^16: every range alphabet fits (<= 3721 levels)
+constexpr int kClasses = 5;
+
+int mag_class(std::int32_t prev) {
+  const auto a = static_cast<std::uint32_t>(prev < 0 ? -prev : prev);
+  return std::min(static_cast<int>(std::bit_width(a)), kClasses - 1);
+}
+
+// Contexts of the fapstream coder. Index [m] is 0 for inter, 1 for intra frames.
+struct FsContexts {
+  BitCtx zero[2][kNumFaps][3][2];  // [m][fap][prev-delta class 0..2][previous FAP nonzero]
+  BitCtx sign[2][kNumFaps][3];     // [m][fap][prev sign: none, +, -]
+  BitCtx twin_same[2][kNumFaps][2];  // [m][fap][twin value zero]
+  BitCtx twin_sign[2][3];          // [m][sign of the twin's value]
+  BitCtx prefix[2][2][kClasses][kMaxExp + 1];  // [m][twin residual][class][position]
+  BitCtx suffix[2][kMaxExp + 1][2];            // [m][exponent][first bit / others]
+  BitCtx vis_same[2];                           // [0 viseme, 1 expression] inter only
+
+  void reset() {
+    for (int m = 0; m < 2; ++m) {
+      for (int f = 0; f < kNumFaps; ++f) {
+        for (int c = 0; c < 3; ++c) {
+          for (int a = 0; a < 2; ++a) {
+            // P(nonzero): intra values are mostly nonzero; inter deltas follow the previous one.
+            const double p = m ? 0.6 : (c == 0 ? (a ? 0.45 : 0.2) : (a ? 0.8 : 0.6));
+            zero[m][f][c][a] = prior(p, 2, 30);
+          }
+          sign[m][f][c] = prior(c == 1 ? 0.25 : (c == 2 ? 0.75 : 0.5), c == 0 ? 0 : 2, 30);
+        }
+        twin_same[m][f][0] = prior(0.85, 2, 40);
+        twin_same[m][f][1] = prior(0.9, 2, 40);
+      }
+      for (auto& s : twin_sign[m]) s = prior(0.5, 0, 30);
+      for (auto& t : prefix[m]) {
+        for (int c = 0; c < kClasses; ++c) {
+          for (int j = 0; j <= kMaxExp; ++j) {
+            // Continue the unary exponent with a probability that falls as it passes the
+            // previous delta's exponent.
+            const double p = m ? 0.85 : (j + 1 < c ? 0.8 : (j + 1 == c ? 0.5 : 0.3));
+            t[c][j] = prior(p, 1, 30);
+          }
+        }
+      }
+      for (auto& e : suffix[m]) {
+        e[0] = prior(0.4, 0, 30);
+        e[1] = prior(0.5, 0, 30);
+      }
+    }
+    vis_same[0] = prior(0.8, 2, 30);
+    vis_same[1] = prior(0.8, 2, 30);
+  }
+};
+
+// Magnitude >= 1: Elias-gamma binarisation (unary exponent, then the bits below the top one),
+// every bit through an adaptive context.
+void put_mag(ArithEncoder& enc, FsContexts& c, int m, int twin, int cls, std::uint32_t a) {
+  const int k = static_cast<int>(std::bit_width(a)) - 1;
+  for (int j = 0; j < k; ++j) put_bit(enc, c.prefix[m][twin][cls][j], 1);
+  if (k < kMaxExp) put_bit(enc, c.prefix[m][twin][cls][k], 0);
+  for (int b = k - 1; b >= 0; --b) {
+    put_bit(enc, c.suffix[m][k][b == k - 1 ? 0 : 1], static_cast<int>((a >> b) & 1u));
+  }
+}
+
+bool get_mag(ArithDecoder& dec, FsContexts& c, int m, int twin, int cls, std::uint32_t& a) {
+  int k = 0;
+  while (k < kMaxExp && get_bit(dec, c.prefix[m][twin][cls][k])) ++k;
+  a = 1;
+  for (int b = k - 1; b >= 0; --b) {
+    a = (a << 1) | static_cast<std::uint32_t>(get_bit(dec, c.suffix[m][k][b == k - 1 ? 0 : 1]));
+  }
+  return true;
+}
+
+}  // namespace
+
+// ---------------- Codec state (shared by encoder and decoder) ----------------
+
+class FapCodecImpl {
+ public:
+  explicit FapCodecImpl(const CodecParams& p) : params(p) {
+    check_codec_params(p);
+    for (int fap = 3; fap <= kNumFaps; ++fap) {
+      const auto i = static_cast<std::size_t>(fap - 1);
+      if (!p.mask.test(i)) continue;
+      faps.push_back(fap);
+      const int t = fap_info(fap).twin;
+      twin_of[i] = (t > 0 && t < fap && p.mask.test(static_cast<std::size_t>(t - 1))) ? t : 0;
+    }
+  }
+
+  void reset_models() {
+    if (params.codec == CodecId::kMpeg4) {
+      for (int fap : faps) {
+        const auto i = static_cast<std::size_t>(fap - 1);
+        intra_model[i].reset(2 * intra_range(fap, params.fap_quant) + 1);
+        inter_model[i].reset(2 * inter_range(fap, params.fap_quant) + 1);
+      }
+    } else {
+      if (!fs) fs = std::make_unique<FsContexts>();
+      fs->reset();
+    }
+    prev_levels.fill(0);
+  }
+
+  void write_mpeg4(BitWriter& bw, const Levels& lv, bool intra, const Viseme& vis,
+                   const Expression& expr);
+  Status read_mpeg4(BitReader& br, bool intra, Levels& lv, Viseme& vis, Expression& expr);
+  void write_fs(ArithEncoder& enc, const Levels& lv, bool intra, const Viseme& vis,
+                const Expression& expr);
+  Status read_fs(ArithDecoder& dec, bool intra, Levels& lv, Viseme& vis, Expression& expr);
+
+  CodecParams params;
+  std::vector<int> faps;        // masked low-level FAPs, ascending
+  Levels twin_of{};             // earlier masked twin per FAP (index fap-1), 0 if none
+  ReconState state;
+  FapFrame last;
+  std::size_t last_bits = 0;
+  Levels prev_levels{};         // last frame's coded delta levels (0 after an intra frame)
+  FreqModel intra_model[kNumFaps], inter_model[kNumFaps];
+  std::unique_ptr<FsContexts> fs;
+};
+
+// MPEG-4 frame: header bits (docs/codec.md), FAP 1/2 as fixed-width bits, then one arithmetic
+// coder session over the masked low-level FAPs, flushed.
+void FapCodecImpl::write_mpeg4(BitWriter& bw, const Levels& lv, bool intra, const Viseme& vis,
+                               const Expression& expr) {
+  bw.put(intra ? 1 : 0, 1);
+  bw.put(1, 2);  // fba_object_mask: FAPs present
+  if (intra) {
+    bw.put(0, 1);  // is_frame_rate
+    bw.put(0, 1);  // is_time_code
+  }
+  bw.put(0, 1);  // skip_frames
+  if (intra) {
+    bw.put(static_cast<std::uint32_t>(params.fap_quant), 5);
+    for (int g = 1; g <= kNumFapGroups; ++g) {
+      const int first = fap_group_first(g), n = fap_group_size(g);
+      int count = 0;
+      for (int k = 0; k < n; ++k) count += params.mask.test(static_cast<std::size_t>(first - 1 + k));
+      bw.put(1, 1);  // marker
+      const int type = count == 0 ? 0 : (count == n ? 3 : 1);
+      bw.put(static_cast<std::uint32_t>(type), 2);
+      if (type == 1) {
+        for (int k = 0; k < n; ++k) bw.put(params.mask.test(static_cast<std::size_t>(first - 1 + k)), 1);
+      }
+    }
+    bw.put(0, 1);  // gender
+    bw.put(0, 1);  // coding_type: predictive
+    bw.put(0, 4);  // is_i_new_max/min, is_p_new_max/min: default ranges (levels are clamped)
+  }
+  if (params.mask.test(0)) {
+    bw.put(vis.select1, 4);
+    bw.put(vis.select2, 4);
+    bw.put(vis.blend, 6);
+    bw.put(vis.def, 1);
+  }
+  if (params.mask.test(1)) {
+    bw.put(expr.select1, 3);
+    bw.put(expr.intensity1, 6);
+    bw.put(expr.select2, 3);
+    bw.put(expr.intensity2, 6);
+    bw.put(expr.init_face, 1);
+    bw.put(expr.def, 1);
+  }
+  if (faps.empty()) return;
+  ArithEncoder enc(bw);
+  for (int fap : faps) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    const int r = intra ? intra_range(fap, params.fap_quant) : inter_range(fap, params.fap_quant);
+    (intra ? intra_model[i] : inter_model[i]).encode(enc, lv[i] + r);
+  }
+  enc.finish();
+}
+
+Status FapCodecImpl::read_mpeg4(BitReader& br, bool intra, Levels& lv, Viseme& vis,
+                                Expression& expr) {
+  if (br.get(1) != (intra ? 1u : 0u)) {
+    return Status::failure(std::string("is_intra bit disagrees with the frame flags"));
+  }
+  if (br.get(2) != 1) return Status::failure("fba_object_mask is not 'FAPs only'");
+  if (intra && (br.get(1) || br.get(1))) {
+    return Status::failure("frame rate / time code fields are not supported");
+  }
+  if (br.get(1)) return Status::failure("skip_frames is not supported");
+  if (intra) {
+    const auto q = br.get(5);
+    if (static_cast<int>(q) != params.fap_quant) {
+      return Status::failure("fap_quant " + std::to_string(q) + " differs from the session's " +
+                             std::to_string(params.fap_quant));
+    }
+    std::bitset<kNumFaps> mask;
+    for (int g = 1; g <= kNumFapGroups; ++g) {
+      const int first = fap_group_first(g), n = fap_group_size(g);
+      if (br.get(1) != 1) return Status::failure("missing marker bit in group " + std::to_string(g));
+      const auto type = br.get(2);
+      for (int k = 0; k < n; ++k) {
+        const bool on = type == 3 || ((type == 1 || type == 2) && br.get(1));
+        mask.set(static_cast<std::size_t>(first - 1 + k), on);
+      }
+    }
+    if (mask != params.mask) return Status::failure("FAP mask differs from the session's");
+    br.get(1);  // gender: not used
+    if (br.get(1)) return Status::failure("DCT coding_type is not supported");
+    if (br.get(4)) return Status::failure("new ranges are not supported");
+  }
+  if (params.mask.test(0)) {
+    vis.select1 = static_cast<std::uint8_t>(br.get(4));
+    vis.select2 = static_cast<std::uint8_t>(br.get(4));
+    vis.blend = static_cast<std::uint8_t>(br.get(6));
+    vis.def = static_cast<std::uint8_t>(br.get(1));
+    if (vis.select1 > 14 || vis.select2 > 14) return Status::failure("viseme_select out of 0..14");
+  }
+  if (params.mask.test(1)) {
+    expr.select1 = static_cast<std::uint8_t>(br.get(3));
+    expr.intensity1 = static_cast<std::uint8_t>(br.get(6));
+    expr.select2 = static_cast<std::uint8_t>(br.get(3));
+    expr.intensity2 = static_cast<std::uint8_t>(br.get(6));
+    expr.init_face = static_cast<std::uint8_t>(br.get(1));
+    expr.def = static_cast<std::uint8_t>(br.get(1));
+    if (expr.select1 > 6 || expr.select2 > 6) return Status::failure("expression_select out of 0..6");
+  }
+  if (faps.empty()) return Status::success();
+  ArithDecoder dec(br);
+  for (int fap : faps) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    const int r = intra ? intra_range(fap, params.fap_quant) : inter_range(fap, params.fap_quant);
+    lv[i] = (intra ? intra_model[i] : inter_model[i]).decode(dec) - r;
+  }
+  return Status::success();
+}
+
+// fapstream frame: everything through one adaptive binary arithmetic coder session.
+void FapCodecImpl::write_fs(ArithEncoder& enc, const Levels& lv, bool intra, const Viseme& vis,
+                            const Expression& expr) {
+  FsContexts& c = *fs;
+  const int m = intra ? 1 : 0;
+  if (params.mask.test(0)) {
+    const bool same = !intra && vis == state.viseme;
+    if (!intra) put_bit(enc, c.vis_same[0], same ? 1 : 0);
+    if (!same) {
+      put_raw(enc, vis.select1, 4);
+      put_raw(enc, vis.select2, 4);
+      put_raw(enc, vis.blend, 6);
+      put_raw(enc, vis.def, 1);
+    }
+  }
+  if (params.mask.test(1)) {
+    const bool same = !intra && expr == state.expression;
+    if (!intra) put_bit(enc, c.vis_same[1], same ? 1 : 0);
+    if (!same) {
+      put_raw(enc, expr.select1, 3);
+      put_raw(enc, expr.intensity1, 6);
+      put_raw(enc, expr.select2, 3);
+      put_raw(enc, expr.intensity2, 6);
+      put_raw(enc, expr.init_face, 1);
+      put_raw(enc, expr.def, 1);
+    }
+  }
+  int prev_nonzero = 0;
+  for (int fap : faps) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    const std::int32_t v = lv[i];
+    const int cls = intra ? 0 : mag_class(prev_levels[i]);
+    if (const int t = twin_of[i]) {
+      const std::int32_t tv = lv[static_cast<std::size_t>(t - 1)];
+      const bool same = v == tv;
+      put_bit(enc, c.twin_same[m][i][tv == 0 ? 1 : 0], same ? 1 : 0);
+      if (!same) {
+        const std::int32_t d = v - tv;
+        put_bit(enc, c.twin_sign[m][tv == 0 ? 0 : (tv > 0 ? 1 : 2)], d < 0 ? 1 : 0);
+        put_mag(enc, c, m, 1, cls, static_cast<std::uint32_t>(d < 0 ? -d : d));
+      }
+    } else {
+      put_bit(enc, c.zero[m][i][std::min(cls, 2)][prev_nonzero], v != 0 ? 1 : 0);
+      if (v != 0) {
+        const std::int32_t pl = prev_levels[i];
+        put_bit(enc, c.sign[m][i][intra || pl == 0 ? 0 : (pl > 0 ? 1 : 2)], v < 0 ? 1 : 0);
+        put_mag(enc, c, m, 0, cls, static_cast<std::uint32_t>(v < 0 ? -v : v));
+      }
+    }
+    prev_nonzero = v != 0 ? 1 : 0;
+  }
+  enc.finish();
+}
+
+Status FapCodecImpl::read_fs(ArithDecoder& dec, bool intra, Levels& lv, Viseme& vis,
+                             Expression& expr) {
+  FsContexts& c = *fs;
+  const int m = intra ? 1 : 0;
+  if (params.mask.test(0)) {
+    const bool same = !intra && get_bit(dec, c.vis_same[0]);
+    if (same) {
+      vis = state.viseme;
+    } else {
+      vis.select1 = static_cast<std::uint8_t>(get_raw(dec, 4));
+      vis.select2 = static_cast<std::uint8_t>(get_raw(dec, 4));
+      vis.blend = static_cast<std::uint8_t>(get_raw(dec, 6));
+      vis.def = static_cast<std::uint8_t>(get_raw(dec, 1));
+      if (vis.select1 > 14 || vis.select2 > 14) return Status::failure("viseme_select out of 0..14");
+    }
+  }
+  if (params.mask.test(1)) {
+    const bool same = !intra && get_bit(dec, c.vis_same[1]);
+    if (same) {
+      expr = state.expression;
+    } else {
+      expr.select1 = static_cast<std::uint8_t>(get_raw(dec, 3));
+      expr.intensity1 = static_cast<std::uint8_t>(get_raw(dec, 6));
+      expr.select2 = static_cast<std::uint8_t>(get_raw(dec, 3));
+      expr.intensity2 = static_cast<std::uint8_t>(get_raw(dec, 6));
+      expr.init_face = static_cast<std::uint8_t>(get_raw(dec, 1));
+      expr.def = static_cast<std::uint8_t>(get_raw(dec, 1));
+      if (expr.select1 > 6 || expr.select2 > 6) return Status::failure("expression_select out of 0..6");
+    }
+  }
+  int prev_nonzero = 0;
+  for (int fap : faps) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    const int cls = intra ? 0 : mag_class(prev_levels[i]);
+    std::int64_t v = 0;
+    if (const int t = twin_of[i]) {
+      const std::int32_t tv = lv[static_cast<std::size_t>(t - 1)];
+      if (get_bit(dec, c.twin_same[m][i][tv == 0 ? 1 : 0])) {
+        v = tv;
+      } else {
+        const int neg = get_bit(dec, c.twin_sign[m][tv == 0 ? 0 : (tv > 0 ? 1 : 2)]);
+        std::uint32_t a = 0;
+        get_mag(dec, c, m, 1, cls, a);
+        v = static_cast<std::int64_t>(tv) + (neg ? -static_cast<std::int64_t>(a) : a);
+      }
+    } else if (get_bit(dec, c.zero[m][i][std::min(cls, 2)][prev_nonzero])) {
+      const std::int32_t pl = prev_levels[i];
+      const int neg = get_bit(dec, c.sign[m][i][intra || pl == 0 ? 0 : (pl > 0 ? 1 : 2)]);
+      std::uint32_t a = 0;
+      get_mag(dec, c, m, 0, cls, a);
+      v = neg ? -static_cast<std::int64_t>(a) : a;
+    }
+    const int r = intra ? intra_range(fap, params.fap_quant) : inter_range(fap, params.fap_quant);
+    if (v < -r || v > r) {
+      return Status::failure("FAP " + std::to_string(fap) + " level " + std::to_string(v) +
+                             " outside its range +-" + std::to_string(r));
+    }
+    lv[i] = static_cast<std::int32_t>(v);
+    prev_nonzero = v != 0 ? 1 : 0;
+  }
+  return Status::success();
+}
+
+// ---------------- Public classes ----------------
+
+FapFrameEncoder::FapFrameEncoder(const CodecParams& params)
+    : impl_(std::make_unique<FapCodecImpl>(params)) {}
+FapFrameEncoder::~FapFrameEncoder() = default;
+FapFrameEncoder::FapFrameEncoder(FapFrameEncoder&&) noexcept = default;
+FapFrameEncoder& FapFrameEncoder::operator=(FapFrameEncoder&&) noexcept = default;
+const FapFrame& FapFrameEncoder::reconstructed() const { return impl_->last; }
+const CodecParams& FapFrameEncoder::params() const { return impl_->params; }
+std::size_t FapFrameEncoder::last_bit_count() const { return impl_->last_bits; }
+
+bool FapFrameEncoder::encode(const FapFrame& frame, bool intra, std::vector<std::uint8_t>& out) {
+  FapCodecImpl& s = *impl_;
+  if (!s.state.valid) intra = true;
+  if (intra) s.reset_models();
+  Levels lv{};
+  // The coder needs the previous viseme/expression, so code before updating the state.
+  ReconState next = s.state;
+  s.last = reconstruct(s.params, frame, intra, next, &lv);
+  out.clear();
+  BitWriter bw(out);
+  if (s.params.codec == CodecId::kMpeg4) {
+    s.write_mpeg4(bw, lv, intra, s.last.viseme, s.last.expression);
+  } else {
+    ArithEncoder enc(bw);
+    s.write_fs(enc, lv, intra, s.last.viseme, s.last.expression);
+  }
+  s.last_bits = bw.bit_count();
+  bw.finish();
+  // The decoder reads zero bits past the end, so trailing zero bytes carry nothing.
+  while (!out.empty() && out.back() == 0) out.pop_back();
+  s.state = next;
+  for (int fap : s.faps) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    s.prev_levels[i] = intra ? 0 : lv[i];
+  }
+  return intra;
+}
+
+FapFrameDecoder::FapFrameDecoder(const CodecParams& params)
+    : impl_(std::make_unique<FapCodecImpl>(params)) {}
+FapFrameDecoder::~FapFrameDecoder() = default;
+FapFrameDecoder::FapFrameDecoder(FapFrameDecoder&&) noexcept = default;
+FapFrameDecoder& FapFrameDecoder::operator=(FapFrameDecoder&&) noexcept = default;
+bool FapFrameDecoder::has_state() const { return impl_->state.valid; }
+const CodecParams& FapFrameDecoder::params() const { return impl_->params; }
+
+Status FapFrameDecoder::decode(std::span<const std::uint8_t> payload, bool intra, FapFrame& out) {
+  FapCodecImpl& s = *impl_;
+  if (!intra && !s.state.valid) return Status::failure("inter frame before the first intra frame");
+  if (payload.size() > kMaxFapCodecPayload) return Status::failure("codec payload too large");
+  if (intra) s.reset_models();
+  Levels lv{};
+  Viseme vis = s.state.viseme;
+  Expression expr = s.state.expression;
+  BitReader br(payload);
+  Status st;
+  if (s.params.codec == CodecId::kMpeg4) {
+    st = s.read_mpeg4(br, intra, lv, vis, expr);
+  } else {
+    ArithDecoder dec(br);
+    st = s.read_fs(dec, intra, lv, vis, expr);
+  }
+  if (!st) {
+    // Contexts were partly updated: resynchronise at the next intra frame.
+    s.state.valid = false;
+    st.reason = std::string(codec_name(s.params.codec)) + " codec: " + st.reason;
+    return st;
+  }
+  out = apply_levels(s.params, lv, intra, vis, expr, s.state);
+  for (int fap : s.faps) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    s.prev_levels[i] = intra ? 0 : lv[i];
+  }
+  return st;
+}
+
+}  // namespace fapstream

@@ -1,0 +1,444 @@
+#include "fapstream/protocol/messages.hpp"
+
+#include <zlib.h>
+
+#include <cmath>
+#include <cstring>
+#include <string>
+
+#include "fapstream/common/error.hpp"
+#include "fapstream/common/fat_file.hpp"
+#include "fapstream/protocol/byte_io.hpp"
+
+namespace fapstream {
+namespace {
+
+[[noreturn]] void fail(std::string_view source, std::size_t offset, const std::string& why) {
+  fail_at_offset(source, offset, why);
+}
+
+bool finite3(const glm::vec3& v) {
+  return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z);
+}
+
+}  // namespace
+
+// ---------------- Hello ----------------
+
+Bytes encode_hello(const Hello& m) {
+  Bytes out;
+  ByteWriter w(out);
+  w.bytes(kProtocolMagic);
+  w.u16(m.version);
+  w.u8(static_cast<std::uint8_t>(m.mode));
+  w.str16(m.token, kMaxTokenBytes);
+  return out;
+}
+
+Hello decode_hello(std::span<const std::uint8_t> payload, std::string_view source) {
+  ByteReader r(payload, source);
+  auto magic = r.bytes(4);
+  if (std::memcmp(magic.data(), kProtocolMagic.data(), 4) != 0) {
+    fail(source, 0, "bad magic (not a fapstream Hello)");
+  }
+  Hello h;
+  h.version = r.u16();
+  if (h.version != kProtocolVersion) return h;  // rest of a foreign version is not ours to parse
+  const std::size_t at = r.offset();
+  const std::uint8_t mode = r.u8();
+  if (mode > 1) fail(source, at, "unknown mode " + std::to_string(mode));
+  h.mode = static_cast<ClientMode>(mode);
+  h.token = r.str16(kMaxTokenBytes, "token");
+  r.expect_end();
+  return h;
+}
+
+// ---------------- SessionInfo ----------------
+// f64 fps, u32 frame_count, u8 codec, u8 fap_quant, u16 intra_period, 9 bytes mask (FAP n at
+// bit (n-1)%8 of byte (n-1)/8), 5 x f64 FAPU, u8 flags (bit0 head translation), u32 vertices.
+
+bool SessionInfo::operator==(const SessionInfo& o) const {
+  return fps == o.fps && frame_count == o.frame_count && codec == o.codec &&
+         fapu.ES0 == o.fapu.ES0 && fapu.IRISD0 == o.fapu.IRISD0 && fapu.ENS0 == o.fapu.ENS0 &&
+         fapu.MNS0 == o.fapu.MNS0 && fapu.MW0 == o.fapu.MW0 &&
+         has_head_translation == o.has_head_translation && vertex_count == o.vertex_count;
+}
+
+Bytes encode_session_info(const SessionInfo& m) {
+  check_codec_params(m.codec);
+  Bytes out;
+  ByteWriter w(out);
+  w.f64(m.fps);
+  w.u32(m.frame_count);
+  w.u8(static_cast<std::uint8_t>(m.codec.codec));
+  w.u8(static_cast<std::uint8_t>(m.codec.fap_quant));
+  w.u16(static_cast<std::uint16_t>(m.codec.intra_period));
+  for (int b = 0; b < 9; ++b) {
+    std::uint8_t byte = 0;
+    for (int i = 0; i < 8; ++i) {
+      const int n = b * 8 + i;
+      if (n < kNumFaps && m.codec.mask.test(static_cast<std::size_t>(n))) byte |= 1u << i;
+    }
+    w.u8(byte);
+  }
+  w.f64(m.fapu.ES0);
+  w.f64(m.fapu.IRISD0);
+  w.f64(m.fapu.ENS0);
+  w.f64(m.fapu.MNS0);
+  w.f64(m.fapu.MW0);
+  w.u8(m.has_head_translation ? 1 : 0);
+  w.u32(m.vertex_count);
+  return out;
+}
+
+SessionInfo decode_session_info(std::span<const std::uint8_t> payload, std::string_view source) {
+  ByteReader r(payload, source);
+  SessionInfo m;
+  m.fps = r.f64();
+  if (!std::isfinite(m.fps) || m.fps <= 0 || m.fps > 1000) {
+    fail(source, 0, "fps " + std::to_string(m.fps) + " outside (0, 1000]");
+  }
+  m.frame_count = r.u32();
+  std::size_t at = r.offset();
+  const std::uint8_t codec = r.u8();
+  if (codec != static_cast<std::uint8_t>(CodecId::kMpeg4) &&
+      codec != static_cast<std::uint8_t>(CodecId::kFapstream)) {
+    fail(source, at, "unknown codec id " + std::to_string(codec));
+  }
+  m.codec.codec = static_cast<CodecId>(codec);
+  at = r.offset();
+  m.codec.fap_quant = r.u8();
+  if (m.codec.fap_quant < 1 || m.codec.fap_quant > kMaxFapQuant) {
+    fail(source, at, "fap_quant " + std::to_string(m.codec.fap_quant) + " outside 1..31");
+  }
+  at = r.offset();
+  m.codec.intra_period = r.u16();
+  if (m.codec.intra_period < 1) fail(source, at, "intra period 0");
+  at = r.offset();
+  for (int b = 0; b < 9; ++b) {
+    const std::uint8_t byte = r.u8();
+    for (int i = 0; i < 8; ++i) {
+      const int n = b * 8 + i;
+      if (!(byte & (1u << i))) continue;
+      if (n >= kNumFaps) fail(source, at + b, "FAP mask bit beyond FAP 68 set");
+      m.codec.mask.set(static_cast<std::size_t>(n));
+    }
+  }
+  if (m.codec.mask.none()) fail(source, at, "empty FAP mask");
+  at = r.offset();
+  double* f[] = {&m.fapu.ES0, &m.fapu.IRISD0, &m.fapu.ENS0, &m.fapu.MNS0, &m.fapu.MW0};
+  for (double* v : f) {
+    *v = r.f64();
+    if (!std::isfinite(*v) || *v < 0) fail(source, at, "FAPU value not finite and >= 0");
+  }
+  at = r.offset();
+  const std::uint8_t flags = r.u8();
+  if (flags > 1) fail(source, at, "unknown SessionInfo flags " + std::to_string(flags));
+  m.has_head_translation = flags & 1;
+  at = r.offset();
+  m.vertex_count = r.u32();
+  if (m.vertex_count > kMaxVertices) {
+    fail(source, at, "vertex count " + std::to_string(m.vertex_count) + " exceeds the limit");
+  }
+  r.expect_end();
+  return m;
+}
+
+// ---------------- Error ----------------
+
+Bytes encode_error(const ErrorMessage& m) {
+  Bytes out;
+  ByteWriter w(out);
+  w.u16(static_cast<std::uint16_t>(m.code));
+  // Long texts are cut (at a byte boundary) rather than making the error itself fail.
+  std::string_view text = m.text;
+  if (text.size() > kMaxErrorTextBytes) text = text.substr(0, kMaxErrorTextBytes);
+  w.str16(text, kMaxErrorTextBytes);
+  return out;
+}
+
+ErrorMessage decode_error(std::span<const std::uint8_t> payload, std::string_view source) {
+  ByteReader r(payload, source);
+  ErrorMessage m;
+  m.code = static_cast<ErrorCode>(r.u16());
+  m.text = r.str16(kMaxErrorTextBytes, "error text");
+  r.expect_end();
+  return m;
+}
+
+// ---------------- zlib ----------------
+
+Bytes compress_payload(std::span<const std::uint8_t> raw, int level) {
+  if (raw.size() > 0xFFFFFFFFu) throw Error("payload too large to compress");
+  if (level < 1 || level > 9) level = 6;
+  Bytes out;
+  ByteWriter w(out);
+  w.u32(static_cast<std::uint32_t>(raw.size()));
+  uLongf bound = compressBound(static_cast<uLong>(raw.size()));
+  out.resize(4 + bound);
+  const int rc = compress2(out.data() + 4, &bound, raw.data(), static_cast<uLong>(raw.size()), level);
+  if (rc != Z_OK) throw Error("zlib compress failed (" + std::to_string(rc) + ")");
+  out.resize(4 + bound);
+  return out;
+}
+
+Bytes inflate_payload(std::span<const std::uint8_t> payload, std::uint32_t max_inflated,
+                      std::string_view source) {
+  ByteReader r(payload, source);
+  const std::uint32_t size = r.u32();
+  if (size > max_inflated) {
+    fail(source, 0, "inflated size " + std::to_string(size) + " exceeds the limit of " +
+                        std::to_string(max_inflated));
+  }
+  auto z = r.bytes(r.remaining());
+  // One spare byte of output space: a stream that inflates to more than stated shows up as
+  // produced > size instead of being silently cut.
+  Bytes out(static_cast<std::size_t>(size) + 1);
+  z_stream s{};
+  if (inflateInit(&s) != Z_OK) throw Error(std::string(source) + ": zlib init failed");
+  s.next_in = const_cast<Bytef*>(z.data());
+  s.avail_in = static_cast<uInt>(z.size());
+  s.next_out = out.data();
+  s.avail_out = static_cast<uInt>(out.size());
+  const int rc = inflate(&s, Z_FINISH);
+  const std::size_t produced = out.size() - s.avail_out;
+  const std::size_t used = z.size() - s.avail_in;
+  inflateEnd(&s);
+  if (produced > size) {
+    fail(source, 4 + used, "zlib stream inflates to more than the stated " +
+                               std::to_string(size) + " bytes");
+  }
+  if (rc != Z_STREAM_END) {
+    fail(source, 4 + used, std::string("corrupt or truncated zlib stream (") +
+                               (rc == Z_DATA_ERROR ? "data error" : "incomplete") + ")");
+  }
+  if (produced != size) {
+    fail(source, 4 + used, "zlib stream inflates to " + std::to_string(produced) +
+                               " bytes, stated " + std::to_string(size));
+  }
+  if (used != z.size()) fail(source, 4 + used, "trailing bytes after the zlib stream");
+  out.resize(size);
+  return out;
+}
+
+// ---------------- Model ----------------
+
+Bytes encode_model(const Mesh& mesh, int level) {
+  validate_mesh(mesh, "Model");
+  if (mesh.positions.size() > kMaxVertices || mesh.triangles.size() > kMaxTriangles ||
+      mesh.submeshes.size() > kMaxSubMeshes) {
+    throw Error("Model: mesh exceeds the protocol limits (vertices, triangles or sub-meshes)");
+  }
+  Bytes raw;
+  ByteWriter w(raw);
+  w.u32(static_cast<std::uint32_t>(mesh.positions.size()));
+  w.u32(static_cast<std::uint32_t>(mesh.triangles.size()));
+  w.u32(static_cast<std::uint32_t>(mesh.submeshes.size()));
+  raw.reserve(12 + mesh.positions.size() * 12 + mesh.triangles.size() * 12);
+  for (const glm::vec3& p : mesh.positions) {
+    w.f32(p.x);
+    w.f32(p.y);
+    w.f32(p.z);
+  }
+  for (const Triangle& t : mesh.triangles) {
+    w.u32(t[0]);
+    w.u32(t[1]);
+    w.u32(t[2]);
+  }
+  for (const SubMesh& s : mesh.submeshes) {
+    w.str16(s.name, kMaxSubMeshNameBytes);
+    w.u32(s.first_vertex);
+    w.u32(s.vertex_count);
+    w.u32(s.first_triangle);
+    w.u32(s.triangle_count);
+  }
+  if (raw.size() > kMaxModelBytes) throw Error("Model: mesh data exceeds 256 MiB");
+  Bytes out = compress_payload(raw, level);
+  if (out.size() > kMaxModelBytes) throw Error("Model: compressed mesh exceeds 256 MiB");
+  return out;
+}
+
+Mesh decode_model(std::span<const std::uint8_t> payload, std::string_view source) {
+  const Bytes raw = inflate_payload(payload, kMaxModelBytes, source);
+  const std::string inner = std::string(source) + " (inflated)";
+  ByteReader r(raw, inner);
+  const std::uint32_t nv = r.count32(0, kMaxVertices, "vertex");
+  const std::uint32_t nt = r.count32(0, kMaxTriangles, "triangle");
+  const std::uint32_t ns = r.count32(0, kMaxSubMeshes, "sub-mesh");
+  Mesh mesh;
+  r.need(nv, 12, "vertex");
+  mesh.positions.resize(nv);
+  for (auto& p : mesh.positions) {
+    p.x = r.f32();
+    p.y = r.f32();
+    p.z = r.f32();
+    if (!finite3(p)) fail(inner, r.offset() - 12, "vertex position is not finite");
+  }
+  r.need(nt, 12, "triangle");
+  mesh.triangles.resize(nt);
+  for (auto& t : mesh.triangles) {
+    for (auto& c : t) {
+      c = r.u32();
+      if (c >= nv) fail(inner, r.offset() - 4, "triangle corner " + std::to_string(c) +
+                                                   " >= vertex count " + std::to_string(nv));
+    }
+  }
+  r.need(ns, 18, "sub-mesh");  // smallest sub-mesh record: empty name + 4 x u32
+  mesh.submeshes.resize(ns);
+  for (auto& s : mesh.submeshes) {
+    s.name = r.str16(kMaxSubMeshNameBytes, "sub-mesh name");
+    s.first_vertex = r.u32();
+    s.vertex_count = r.u32();
+    s.first_triangle = r.u32();
+    s.triangle_count = r.u32();
+  }
+  r.expect_end();
+  try {
+    validate_mesh(mesh, source);
+  } catch (const Error& e) {
+    throw Error(std::string(e.what()));
+  }
+  return mesh;
+}
+
+// ---------------- Fdps ----------------
+
+Bytes encode_fdps(const FdpMap& map) {
+  if (map.points.size() > static_cast<std::size_t>(kNumFdps)) {
+    throw Error("Fdps: more than 84 points");
+  }
+  Bytes out;
+  ByteWriter w(out);
+  w.u16(static_cast<std::uint16_t>(map.points.size()));
+  for (const auto& [id, v] : map.points) {
+    w.u8(id.group);
+    w.u8(id.index);
+    w.u32(v);
+  }
+  return out;
+}
+
+FdpMap decode_fdps(std::span<const std::uint8_t> payload, std::uint32_t vertex_count,
+                   std::string_view source) {
+  ByteReader r(payload, source);
+  const std::uint16_t n = r.u16();
+  if (n > kNumFdps) fail(source, 0, "FDP count " + std::to_string(n) + " exceeds 84");
+  r.need(n, 6, "FDP");
+  FdpMap map;
+  map.points.reserve(n);
+  std::array<bool, kNumFdps> seen{};
+  for (std::uint16_t i = 0; i < n; ++i) {
+    const std::size_t at = r.offset();
+    FdpId id;
+    id.group = r.u8();
+    id.index = r.u8();
+    const std::uint32_t v = r.u32();
+    const int slot = fdp_slot(id);
+    if (slot < 0) {
+      fail(source, at, "unknown FDP " + std::to_string(id.group) + "." + std::to_string(id.index));
+    }
+    if (seen[static_cast<std::size_t>(slot)]) fail(source, at, "duplicate FDP " + id.str());
+    seen[static_cast<std::size_t>(slot)] = true;
+    if (vertex_count > 0 && v >= vertex_count) {
+      fail(source, at + 2, "FDP " + id.str() + " vertex " + std::to_string(v) +
+                               " >= vertex count " + std::to_string(vertex_count));
+    }
+    map.points.emplace_back(id, v);
+  }
+  r.expect_end();
+  return map;
+}
+
+// ---------------- Fat ----------------
+
+Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count, int level) {
+  const std::vector<std::uint8_t> raw = encode_fat(fat, vertex_count);
+  if (raw.size() > kMaxFatBytes) throw Error("Fat: FAT data exceeds 256 MiB");
+  Bytes out = compress_payload(raw, level);
+  if (out.size() > kMaxFatBytes) throw Error("Fat: compressed FAT exceeds 256 MiB");
+  return out;
+}
+
+Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vertex_count,
+                       std::string_view source) {
+  const Bytes raw = inflate_payload(payload, kMaxFatBytes, source);
+  std::uint32_t stored = 0;
+  Fat fat = decode_fat(raw, std::string(source) + " (inflated)", &stored);
+  if (vertex_count > 0 && stored != vertex_count) {
+    fail(source, 0, "FAT is for " + std::to_string(stored) + " vertices, the model has " +
+                        std::to_string(vertex_count));
+  }
+  return fat;
+}
+
+// ---------------- FapFrame ----------------
+
+Bytes encode_fap_frame(const FapFrameMessage& m) {
+  if (m.payload.size() > kMaxFapCodecPayload) {
+    throw Error("FapFrame: codec payload of " + std::to_string(m.payload.size()) +
+                " bytes exceeds the limit of " + std::to_string(kMaxFapCodecPayload));
+  }
+  Bytes out;
+  out.reserve(19 + m.payload.size() + 12);
+  ByteWriter w(out);
+  w.u32(m.index);
+  w.u64(m.send_time_us);
+  std::uint8_t flags = m.intra ? kFrameFlagIntra : 0;
+  if (m.head_translation) flags |= kFrameFlagHeadTranslation;
+  w.u8(flags);
+  w.u16(static_cast<std::uint16_t>(m.payload.size()));
+  w.bytes(m.payload);
+  if (m.head_translation) {
+    w.f32(m.head_translation->x);
+    w.f32(m.head_translation->y);
+    w.f32(m.head_translation->z);
+  }
+  return out;
+}
+
+FapFrameMessage decode_fap_frame(std::span<const std::uint8_t> payload, std::string_view source) {
+  ByteReader r(payload, source);
+  FapFrameMessage m;
+  m.index = r.u32();
+  m.send_time_us = r.u64();
+  const std::size_t at = r.offset();
+  const std::uint8_t flags = r.u8();
+  if (flags & ~kFrameFlagsKnown) fail(source, at, "unknown frame flags " + std::to_string(flags));
+  m.intra = flags & kFrameFlagIntra;
+  const std::size_t len_at = r.offset();
+  const std::uint16_t len = r.u16();
+  if (len > kMaxFapCodecPayload) {
+    fail(source, len_at, "codec payload length " + std::to_string(len) + " exceeds the limit");
+  }
+  auto p = r.bytes(len);
+  m.payload.assign(p.begin(), p.end());
+  if (flags & kFrameFlagHeadTranslation) {
+    glm::vec3 t;
+    t.x = r.f32();
+    t.y = r.f32();
+    t.z = r.f32();
+    if (!finite3(t)) fail(source, r.offset() - 12, "head translation is not finite");
+    m.head_translation = t;
+  }
+  r.expect_end();
+  return m;
+}
+
+// ---------------- EndOfStream ----------------
+
+Bytes encode_end_of_stream(const EndOfStream& m) {
+  Bytes out;
+  ByteWriter w(out);
+  w.u32(m.frames_sent);
+  return out;
+}
+
+EndOfStream decode_end_of_stream(std::span<const std::uint8_t> payload, std::string_view source) {
+  ByteReader r(payload, source);
+  EndOfStream m;
+  m.frames_sent = r.u32();
+  r.expect_end();
+  return m;
+}
+
+}  // namespace fapstream

@@ -1,0 +1,79 @@
+// Helpers for the end-to-end tests: child processes (posix_spawn, always reaped), polling
+// files with deadlines, raw TCP sockets, and tiny JSON / OBJ readers. No Asio, no protocol
+// library: these tests see the executables from outside.
+#pragma once
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <sys/types.h>
+
+namespace fapstream::e2e {
+
+// A child process; the destructor kills (SIGKILL) and reaps it if it is still running.
+class Child {
+ public:
+  // Runs argv[0] with argv, stdout and stderr appended to `log_path`, and an environment
+  // without DISPLAY / WAYLAND_DISPLAY (no windows in tests). Throws std::runtime_error.
+  Child(const std::vector<std::string>& argv, const std::string& log_path);
+  ~Child();
+  Child(const Child&) = delete;
+  Child& operator=(const Child&) = delete;
+
+  // Waits up to timeout_s for the exit. Returns the exit code, 128 + signal when killed by a
+  // signal, or -1 on timeout (then the child is killed and reaped).
+  int wait(double timeout_s);
+  bool running();  // reaps when it has exited
+  void signal(int sig);
+  pid_t pid() const { return pid_; }
+  const std::string& log_path() const { return log_; }
+  std::string log() const;  // what it has printed so far
+
+ private:
+  pid_t pid_ = -1;
+  bool reaped_ = false;
+  int status_ = 0;
+  std::string log_;
+};
+
+std::string read_file(const std::string& path);  // "" when missing
+bool file_exists(const std::string& path);
+// Polls until `path` exists and is non-empty (or `alive` has exited): true when it appeared.
+bool wait_for_file(const std::string& path, double timeout_s, Child* alive = nullptr);
+
+// A fresh, empty folder under ::testing::TempDir() named after the running test.
+std::string fresh_dir();
+
+// Starts `encoder --listen 127.0.0.1:0 --port-file DIR/port <extra>` and returns its port
+// (0 when it did not start within 60 s; the log says why).
+struct Encoder {
+  std::unique_ptr<Child> child;
+  int port = 0;
+};
+Encoder start_encoder(const std::string& dir, const std::vector<std::string>& extra,
+                      const std::string& name = "encoder",
+                      const std::string& listen = "127.0.0.1:0");
+
+// `decoder --connect 127.0.0.1:PORT <extra>`, log in DIR/<name>.log.
+std::unique_ptr<Child> start_decoder(const std::string& dir, int port,
+                                     const std::vector<std::string>& extra,
+                                     const std::string& name);
+
+// Raw TCP client on 127.0.0.1:port (-1 on failure); send_all returns false on error;
+// read_until_closed collects bytes until EOF, error or timeout (sets *closed when EOF/reset
+// came before the timeout).
+int connect_tcp(int port);
+bool send_all(int fd, const void* data, std::size_t n);
+std::vector<std::uint8_t> read_until_closed(int fd, double timeout_s, bool* closed);
+
+// The number after "\"key\":" in a JSON text (NaN when absent).
+double json_number(const std::string& json, const std::string& key);
+
+// "v x y z" lines of an OBJ file.
+std::vector<float> obj_positions(const std::string& path);
+
+// Monotonic seconds.
+double now_s();
+
+}  // namespace fapstream::e2e

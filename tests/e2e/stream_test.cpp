@@ -1,0 +1,397 @@
+// encoder --listen and decoder --connect as processes over loopback TCP.
+#include <signal.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <cmath>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "e2e/e2e_util.hpp"
+#include "fapstream/common/builtin_face.hpp"
+#include "fapstream/common/fap_file.hpp"
+#include "fapstream/common/fap_table.hpp"
+
+namespace fapstream::e2e {
+namespace {
+
+// Small model and short animation: most of each test is process start-up.
+const std::vector<std::string> kSmall = {"--vertices", "2000", "--seconds", "2"};
+
+std::vector<std::string> join(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+void put_u16(std::vector<std::uint8_t>& b, unsigned v) {
+  b.push_back(static_cast<std::uint8_t>(v));
+  b.push_back(static_cast<std::uint8_t>(v >> 8));
+}
+void put_u32(std::vector<std::uint8_t>& b, std::uint32_t v) {
+  for (int i = 0; i < 4; ++i) b.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
+}
+std::uint32_t get_u32(const std::vector<std::uint8_t>& b, std::size_t at) {
+  return b[at] | (b[at + 1] << 8) | (b[at + 2] << 16) | (static_cast<std::uint32_t>(b[at + 3]) << 24);
+}
+
+// A framed Hello written by hand (docs/protocol.md): type 1, u32 length, u32 CRC-32, payload
+// "FAPS", u16 version, u8 mode, u16 token length, token.
+std::vector<std::uint8_t> raw_hello(unsigned version, const std::string& token) {
+  std::vector<std::uint8_t> payload = {'F', 'A', 'P', 'S'};
+  put_u16(payload, version);
+  payload.push_back(0);  // lower mode
+  put_u16(payload, static_cast<unsigned>(token.size()));
+  payload.insert(payload.end(), token.begin(), token.end());
+  std::vector<std::uint8_t> frame = {1};
+  put_u32(frame, static_cast<std::uint32_t>(payload.size()));
+  put_u32(frame, static_cast<std::uint32_t>(crc32(0, payload.data(), static_cast<uInt>(payload.size()))));
+  frame.insert(frame.end(), payload.begin(), payload.end());
+  return frame;
+}
+
+// Checks that `reply` is exactly one well-formed Error frame and returns its code (-1 if not).
+int error_code_of(const std::vector<std::uint8_t>& reply) {
+  if (reply.size() < 9 + 4 || reply[0] != 3) return -1;
+  const std::uint32_t len = get_u32(reply, 1);
+  if (reply.size() != 9 + len) return -1;
+  if (get_u32(reply, 5) != crc32(0, reply.data() + 9, len)) return -1;
+  const unsigned text_len = reply[11] | (reply[12] << 8);
+  if (4 + text_len != len) return -1;
+  return reply[9] | (reply[10] << 8);
+}
+
+TEST(Stream, ThreeDecodersReceiveIdenticalFapsWithinTheQuantiserStep) {
+  const std::string dir = fresh_dir();
+  Encoder enc = start_encoder(dir, join(kSmall, {"--clients", "3", "--fap-quant", "2"}));
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  std::vector<std::unique_ptr<Child>> decs;
+  for (int i = 0; i < 3; ++i) {
+    const std::string n = std::to_string(i);
+    decs.push_back(start_decoder(dir, enc.port,
+                                 {"--save-fap", dir + "/d" + n + ".fap", "--stats-json",
+                                  dir + "/s" + n + ".json"},
+                                 "dec" + n));
+  }
+  for (auto& d : decs) ASSERT_EQ(d->wait(60), 0) << d->log();
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+
+  const std::string fap0 = read_file(dir + "/d0.fap");
+  ASSERT_FALSE(fap0.empty());
+  EXPECT_EQ(read_file(dir + "/d1.fap"), fap0);
+  EXPECT_EQ(read_file(dir + "/d2.fap"), fap0);
+  const std::string stats = read_file(dir + "/s0.json");
+  EXPECT_EQ(json_number(stats, "frames"), 50);
+  EXPECT_EQ(json_number(stats, "fap_quant"), 2);
+  EXPECT_GT(json_number(stats, "preamble_bytes"), 1000);
+  EXPECT_GT(json_number(stats, "fap_bits_per_frame"), 8);
+  EXPECT_LT(json_number(stats, "fap_bits_per_frame"), 68 * 16);
+  EXPECT_GT(json_number(stats, "total_bytes"),
+            json_number(stats, "preamble_bytes") + json_number(stats, "fap_payload_bytes"));
+
+  // The received values are the truth quantised with step QP x fap_quant (closed loop).
+  const FapSequence got = read_fap_file(dir + "/d0.fap");
+  const BuiltinFace face = make_builtin_face(2000, 1);
+  EXPECT_EQ(json_number(stats, "vertex_count"), double(face.model.mesh.vertex_count()));
+  const FapSequence truth = make_builtin_performance(face, 2.0, 25.0, 1);
+  ASSERT_EQ(got.frames.size(), truth.frames.size());
+  EXPECT_EQ(got.fps, 25.0);
+  ASSERT_EQ(got.head_translation.size(), truth.head_translation.size());
+  int checked = 0;
+  for (std::size_t k = 0; k < truth.frames.size(); ++k) {
+    for (int fap = 3; fap <= kNumFaps; ++fap) {
+      if (!truth.frames[k].has(fap)) continue;
+      ASSERT_TRUE(got.frames[k].has(fap)) << "frame " << k << " FAP " << fap;
+      const double step = fap_info(fap).quant_step * 2.0;
+      EXPECT_LE(std::abs(got.frames[k].get(fap) - truth.frames[k].get(fap)), step / 2 + 1e-3)
+          << "frame " << k << " FAP " << fap;
+      ++checked;
+    }
+    if (!truth.head_translation.empty()) {
+      for (int c = 0; c < 3; ++c) {
+        EXPECT_NEAR(got.head_translation[k][c], truth.head_translation[k][c], 1e-5);
+      }
+    }
+  }
+  EXPECT_GT(checked, 50 * 20);
+  const std::string log = enc.child->log();
+  EXPECT_NE(log.find("listening on 127.0.0.1:" + std::to_string(enc.port)), std::string::npos);
+  EXPECT_NE(log.find("served 3 streams"), std::string::npos) << log;
+}
+
+TEST(Stream, LowerModeGetsNoPreambleAndTheSameFaps) {
+  const std::string dir = fresh_dir();
+  Encoder enc = start_encoder(dir, join(kSmall, {"--clients", "2", "--codec", "mpeg4"}));
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  auto hi = start_decoder(dir, enc.port, {"--save-fap", dir + "/hi.fap"}, "hi");
+  auto lo = start_decoder(dir, enc.port,
+                          {"--lower", "--save-fap", dir + "/lo.fap", "--stats-json", dir + "/lo.json"},
+                          "lo");
+  ASSERT_EQ(hi->wait(60), 0) << hi->log();
+  ASSERT_EQ(lo->wait(60), 0) << lo->log();
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+  const std::string stats = read_file(dir + "/lo.json");
+  EXPECT_EQ(json_number(stats, "preamble_bytes"), 0);
+  EXPECT_EQ(json_number(stats, "Model"), 0);
+  EXPECT_EQ(json_number(stats, "frames"), 50);
+  EXPECT_NE(stats.find("\"mode\": \"lower\""), std::string::npos);
+  EXPECT_NE(stats.find("\"codec\": \"mpeg4\""), std::string::npos);
+  // Lower mode animates the decoder's own built-in face.
+  EXPECT_GT(json_number(stats, "vertex_count"), 10000);
+  const std::string a = read_file(dir + "/hi.fap");
+  ASSERT_FALSE(a.empty());
+  EXPECT_EQ(read_file(dir + "/lo.fap"), a);
+}
+
+TEST(Stream, LiveLateJoinerStartsAtAnIntraFrameWithTheSameValues) {
+  const std::string dir = fresh_dir();
+  // 25 fps, intra every 0.4 s = 10 frames, 3 s = 75 frames on one shared timeline.
+  Encoder enc = start_encoder(dir, {"--vertices", "2000", "--seconds", "3", "--live",
+                                    "--intra-period", "0.4", "--clients", "2"});
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  auto first = start_decoder(dir, enc.port,
+                             {"--dump", dir + "/first", "--format", "obj", "--save-fap",
+                              dir + "/first.fap", "--stats-json", dir + "/first.json"},
+                             "first");
+  // Join once the first decoder has shown frame 12 (past the intra frames 0 and 10).
+  ASSERT_TRUE(wait_for_file(dir + "/first/frame_000012.obj", 30, first.get())) << first->log();
+  auto late = start_decoder(dir, enc.port,
+                            {"--save-fap", dir + "/late.fap", "--stats-json", dir + "/late.json"},
+                            "late");
+  ASSERT_EQ(first->wait(60), 0) << first->log();
+  ASSERT_EQ(late->wait(60), 0) << late->log();
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+
+  const std::string fs = read_file(dir + "/first.json"), ls = read_file(dir + "/late.json");
+  EXPECT_EQ(json_number(fs, "first_frame_index"), 0);
+  EXPECT_EQ(json_number(fs, "frames"), 75);
+  const double start = json_number(ls, "first_frame_index");
+  EXPECT_GE(start, 20);
+  EXPECT_EQ(std::fmod(start, 10.0), 0.0);
+  EXPECT_EQ(json_number(ls, "frames_skipped"), 0);
+  EXPECT_EQ(json_number(ls, "frames"), 75 - start);
+
+  const FapSequence a = read_fap_file(dir + "/first.fap");
+  const FapSequence b = read_fap_file(dir + "/late.fap");
+  ASSERT_EQ(a.frames.size(), 75u);
+  ASSERT_EQ(b.frames.size(), 75u - static_cast<std::size_t>(start));
+  for (std::size_t k = 0; k < b.frames.size(); ++k) {
+    const FapFrame& x = a.frames[k + static_cast<std::size_t>(start)];
+    const FapFrame& y = b.frames[k];
+    ASSERT_EQ(x.mask, y.mask) << k;
+    for (int fap = 3; fap <= kNumFaps; ++fap)
+      if (x.has(fap)) {
+        ASSERT_EQ(x.get(fap), y.get(fap)) << "late frame " << k << " FAP " << fap;
+      }
+  }
+}
+
+TEST(Stream, DecoderKilledMidStreamDoesNotDisturbTheOthers) {
+  const std::string dir = fresh_dir();
+  Encoder enc = start_encoder(dir, {"--vertices", "2000", "--seconds", "3", "--realtime",
+                                    "--clients", "3"});
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  auto victim = start_decoder(dir, enc.port, {"--dump", dir + "/victim", "--format", "obj"}, "victim");
+  auto a = start_decoder(dir, enc.port, {"--stats-json", dir + "/a.json"}, "a");
+  auto b = start_decoder(dir, enc.port, {"--stats-json", dir + "/b.json"}, "b");
+  ASSERT_TRUE(wait_for_file(dir + "/victim/frame_000005.obj", 30, victim.get())) << victim->log();
+  victim->signal(SIGKILL);
+  EXPECT_EQ(victim->wait(10), 128 + SIGKILL);
+  ASSERT_EQ(a->wait(60), 0) << a->log();
+  ASSERT_EQ(b->wait(60), 0) << b->log();
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+  EXPECT_EQ(json_number(read_file(dir + "/a.json"), "frames"), 75);
+  EXPECT_EQ(json_number(read_file(dir + "/b.json"), "frames"), 75);
+  const std::string log = enc.child->log();
+  // Two clean ends and one drop ("closed the connection" or a failed write).
+  std::size_t ends = 0;
+  for (auto p = log.find("disconnected: end of stream"); p != std::string::npos;
+       p = log.find("disconnected: end of stream", p + 1))
+    ++ends;
+  EXPECT_EQ(ends, 2u) << log;
+  EXPECT_TRUE(log.find("disconnected: client closed the connection") != std::string::npos ||
+              log.find("disconnected: write failed") != std::string::npos)
+      << log;
+}
+
+TEST(Stream, VersionMismatchIsAnsweredWithAnErrorMessage) {
+  const std::string dir = fresh_dir();
+  Encoder enc = start_encoder(dir, join(kSmall, {"--clients", "1"}));
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  const int fd = connect_tcp(enc.port);
+  ASSERT_GE(fd, 0);
+  const auto hello = raw_hello(99, "");
+  ASSERT_TRUE(send_all(fd, hello.data(), hello.size()));
+  bool closed = false;
+  const auto reply = read_until_closed(fd, 10, &closed);
+  ::close(fd);
+  EXPECT_TRUE(closed);
+  EXPECT_EQ(error_code_of(reply), 1) << reply.size() << " bytes";  // kVersionMismatch
+  // The right version on the same server still works.
+  auto d = start_decoder(dir, enc.port, {"--stats-json", dir + "/s.json"}, "dec");
+  ASSERT_EQ(d->wait(60), 0) << d->log();
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+  EXPECT_EQ(json_number(read_file(dir + "/s.json"), "frames"), 50);
+  EXPECT_NE(enc.child->log().find("version mismatch"), std::string::npos) << enc.child->log();
+}
+
+TEST(Stream, GarbageHttpAndSilentClientsAreRefusedWhileADecoderIsUnaffected) {
+  const std::string dir = fresh_dir();
+  Encoder enc = start_encoder(dir, {"--vertices", "2000", "--seconds", "3", "--realtime",
+                                    "--clients", "1", "--handshake-timeout", "1"});
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  auto good = start_decoder(dir, enc.port, {"--stats-json", dir + "/good.json"}, "good");
+  const int garbage = connect_tcp(enc.port), http = connect_tcp(enc.port),
+            silent = connect_tcp(enc.port);
+  ASSERT_GE(garbage, 0);
+  ASSERT_GE(http, 0);
+  ASSERT_GE(silent, 0);
+  std::vector<std::uint8_t> junk(64);
+  for (std::size_t i = 0; i < junk.size(); ++i) junk[i] = static_cast<std::uint8_t>(0xff - i * 37);
+  ASSERT_TRUE(send_all(garbage, junk.data(), junk.size()));
+  const std::string get = "GET / HTTP/1.1\r\nHost: localhost\r\n\r\n";
+  ASSERT_TRUE(send_all(http, get.data(), get.size()));
+  const double t0 = now_s();
+  for (int fd : {garbage, http}) {
+    bool closed = false;
+    const auto reply = read_until_closed(fd, 5, &closed);
+    EXPECT_TRUE(closed);
+    EXPECT_EQ(error_code_of(reply), 4) << reply.size();  // kBadMessage
+    ::close(fd);
+  }
+  EXPECT_LT(now_s() - t0, 4.0);
+  bool closed = false;
+  const auto reply = read_until_closed(silent, 8, &closed);
+  const double silent_s = now_s() - t0;
+  ::close(silent);
+  EXPECT_TRUE(closed);
+  EXPECT_EQ(error_code_of(reply), 4);
+  EXPECT_GT(silent_s, 0.8);  // the 1 s handshake timeout, not earlier
+  EXPECT_LT(silent_s, 4.0);
+  ASSERT_EQ(good->wait(60), 0) << good->log();
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+  EXPECT_EQ(json_number(read_file(dir + "/good.json"), "frames"), 75);
+  EXPECT_NE(enc.child->log().find("handshake timeout"), std::string::npos);
+}
+
+TEST(Stream, WrongOrMissingTokenIsRefused) {
+  const std::string dir = fresh_dir();
+  Encoder enc = start_encoder(dir, join(kSmall, {"--clients", "1", "--token", "s3cret"}));
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  auto wrong = start_decoder(dir, enc.port, {"--token", "s3creT"}, "wrong");
+  EXPECT_EQ(wrong->wait(60), 1);
+  EXPECT_NE(wrong->log().find("bad token"), std::string::npos) << wrong->log();
+  auto none = start_decoder(dir, enc.port, {}, "none");
+  EXPECT_EQ(none->wait(60), 1);
+  EXPECT_NE(none->log().find("bad token"), std::string::npos) << none->log();
+  auto right = start_decoder(dir, enc.port, {"--token", "s3cret", "--stats-json", dir + "/s.json"},
+                             "right");
+  ASSERT_EQ(right->wait(60), 0) << right->log();
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+  EXPECT_EQ(json_number(read_file(dir + "/s.json"), "frames"), 50);
+}
+
+TEST(Stream, TooManyClientsAreRefused) {
+  const std::string dir = fresh_dir();
+  Encoder enc = start_encoder(dir, {"--vertices", "2000", "--seconds", "3", "--realtime",
+                                    "--clients", "1", "--max-clients", "1"});
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  auto first = start_decoder(dir, enc.port, {"--dump", dir + "/first", "--format", "obj"}, "first");
+  ASSERT_TRUE(wait_for_file(dir + "/first/frame_000001.obj", 30, first.get())) << first->log();
+  auto second = start_decoder(dir, enc.port, {}, "second");
+  EXPECT_EQ(second->wait(60), 1);
+  EXPECT_NE(second->log().find("too many clients"), std::string::npos) << second->log();
+  ASSERT_EQ(first->wait(60), 0) << first->log();
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+}
+
+TEST(Stream, SigtermSendsShuttingDownAndTheDecoderFailsClearly) {
+  const std::string dir = fresh_dir();
+  Encoder enc = start_encoder(dir, {"--vertices", "2000", "--live", "--loop"});
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  auto d = start_decoder(dir, enc.port,
+                         {"--dump", dir + "/d", "--format", "obj", "--save-fap", dir + "/d.fap"},
+                         "dec");
+  ASSERT_TRUE(wait_for_file(dir + "/d/frame_000003.obj", 30, d.get())) << d->log();
+  enc.child->signal(SIGTERM);
+  EXPECT_EQ(enc.child->wait(10), 0) << enc.child->log();
+  EXPECT_EQ(d->wait(30), 1);
+  EXPECT_NE(d->log().find("server shutting down"), std::string::npos) << d->log();
+  // What was received is still saved, whole.
+  const FapSequence got = read_fap_file(dir + "/d.fap");
+  EXPECT_GE(got.frames.size(), 4u);
+}
+
+TEST(Stream, EncoderDyingMidStreamIsReportedAndDumpsStayWhole) {
+  const std::string dir = fresh_dir();
+  Encoder enc = start_encoder(dir, {"--vertices", "2000", "--live", "--loop"});
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  auto d = start_decoder(dir, enc.port, {"--dump", dir + "/d", "--format", "obj"}, "dec");
+  ASSERT_TRUE(wait_for_file(dir + "/d/frame_000003.obj", 30, d.get())) << d->log();
+  enc.child->signal(SIGKILL);
+  EXPECT_EQ(enc.child->wait(10), 128 + SIGKILL);
+  EXPECT_EQ(d->wait(30), 1);
+  EXPECT_NE(d->log().find("mid-stream"), std::string::npos) << d->log();
+  const auto v = obj_positions(dir + "/d/frame_000003.obj");
+  EXPECT_EQ(v.size(), obj_positions(dir + "/d/frame_000000.obj").size());
+  EXPECT_GT(v.size(), 3u * 2000u - 1);
+}
+
+TEST(Stream, ReconnectResumesALiveStreamOnARestartedEncoder) {
+  const std::string dir = fresh_dir();
+  Encoder one = start_encoder(dir, {"--vertices", "2000", "--live", "--loop"}, "one");
+  ASSERT_GT(one.port, 0) << one.child->log();
+  auto d = start_decoder(dir, one.port,
+                         {"--reconnect", "--dump", dir + "/d", "--format", "obj", "--stats-json",
+                          dir + "/d.json", "--save-fap", dir + "/d.fap"},
+                         "dec");
+  ASSERT_TRUE(wait_for_file(dir + "/d/frame_000003.obj", 30, d.get())) << d->log();
+  one.child->signal(SIGTERM);
+  ASSERT_EQ(one.child->wait(10), 0) << one.child->log();
+  // Same port, a finite live stream this time (intra every 0.4 s): the decoder comes back.
+  Encoder two = start_encoder(dir, {"--vertices", "2000", "--live", "--seconds", "1",
+                                    "--intra-period", "0.4", "--clients", "1"},
+                              "two", "127.0.0.1:" + std::to_string(one.port));
+  ASSERT_EQ(two.port, one.port) << two.child->log();
+  ASSERT_EQ(d->wait(60), 0) << d->log();
+  ASSERT_EQ(two.child->wait(30), 0) << two.child->log();
+  const std::string stats = read_file(dir + "/d.json");
+  EXPECT_GE(json_number(stats, "reconnects"), 1);
+  const double frames = json_number(stats, "frames");
+  EXPECT_GE(frames, 4 + 1);
+  EXPECT_EQ(read_fap_file(dir + "/d.fap").frames.size(), static_cast<std::size_t>(frames));
+  EXPECT_NE(d->log().find("reconnecting"), std::string::npos) << d->log();
+}
+
+TEST(Stream, ObjDumpFromConnectMatchesPlayOfTheSavedFap) {
+  const std::string dir = fresh_dir();
+  // The decoder's --play uses its built-in face (20000 vertices, seed 1): stream that face.
+  Encoder enc = start_encoder(dir, {"--vertices", "20000", "--seconds", "0.4", "--clients", "1"});
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  auto d = start_decoder(dir, enc.port,
+                         {"--dump", dir + "/net", "--format", "obj", "--save-fap", dir + "/r.fap"},
+                         "net");
+  ASSERT_EQ(d->wait(120), 0) << d->log();
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+  Child play({FAPSTREAM_DECODER_EXE, "--play", dir + "/r.fap", "--dump", dir + "/file", "--format",
+              "obj", "--quiet"},
+             dir + "/play.log");
+  ASSERT_EQ(play.wait(120), 0) << play.log();
+  for (int k = 0; k < 10; ++k) {
+    char name[32];
+    std::snprintf(name, sizeof name, "/frame_%06d.obj", k);
+    const auto a = obj_positions(dir + "/net" + name);
+    const auto b = obj_positions(dir + "/file" + name);
+    ASSERT_EQ(a.size(), b.size()) << name;
+    ASSERT_GT(a.size(), 3u * 10000u);
+    double worst = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) worst = std::max(worst, double(std::abs(a[i] - b[i])));
+    EXPECT_LE(worst, 1e-5) << name;
+  }
+  EXPECT_FALSE(file_exists(dir + "/net/frame_000010.obj"));
+}
+
+}  // namespace
+}  // namespace fapstream::e2e

@@ -1,0 +1,247 @@
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "fapstream/common/error.hpp"
+#include "fapstream/common/fap_file.hpp"
+#include "fapstream/protocol/fap_codec.hpp"
+#include "test_util.hpp"
+
+namespace fapstream {
+namespace {
+
+using testing_util::Lcg;
+
+CodecParams params_for(CodecId codec, int q, const std::bitset<kNumFaps>& mask, int period = 50) {
+  CodecParams p;
+  p.codec = codec;
+  p.fap_quant = q;
+  p.intra_period = period;
+  p.mask = mask;
+  return p;
+}
+
+std::bitset<kNumFaps> mask_of(const FapSequence& s) {
+  std::bitset<kNumFaps> m;
+  for (const auto& f : s.frames) m |= f.mask;
+  return m;
+}
+
+void expect_same(const FapFrame& a, const FapFrame& b, const std::string& where) {
+  ASSERT_EQ(a.mask, b.mask) << where;
+  for (int fap = 3; fap <= kNumFaps; ++fap) {
+    if (!a.has(fap)) continue;
+    ASSERT_EQ(a.get(fap), b.get(fap)) << where << " FAP " << fap;  // bit-exact
+  }
+  if (a.has(1)) {
+    ASSERT_TRUE(a.viseme == b.viseme) << where;
+  }
+  if (a.has(2)) {
+    ASSERT_TRUE(a.expression == b.expression) << where;
+  }
+}
+
+// Encodes and decodes `seq`, comparing every frame with the closed-loop reference; returns the
+// total payload bytes.
+std::size_t round_trip(const FapSequence& seq, const CodecParams& p, const std::string& name) {
+  const auto ref = reconstruct_sequence(p, seq.frames);
+  FapFrameEncoder enc(p);
+  FapFrameDecoder dec(p);
+  std::vector<std::uint8_t> buf;
+  std::size_t bytes = 0;
+  for (std::size_t k = 0; k < seq.frames.size(); ++k) {
+    const bool intra = enc.encode(seq.frames[k], is_intra_index(k, p.intra_period), buf);
+    EXPECT_EQ(intra, is_intra_index(k, p.intra_period));
+    bytes += buf.size();
+    expect_same(ref[k], enc.reconstructed(), name + " enc frame " + std::to_string(k));
+    FapFrame out;
+    const Status st = dec.decode(buf, intra, out);
+    EXPECT_TRUE(st.ok) << name << " frame " << k << ": " << st.reason;
+    expect_same(ref[k], out, name + " dec frame " + std::to_string(k));
+    if (::testing::Test::HasFatalFailure()) return bytes;
+  }
+  return bytes;
+}
+
+TEST(Quantiser, RoundsWithoutDeadZone) {
+  EXPECT_EQ(quantise(0.0, 4), 0);
+  EXPECT_EQ(quantise(1.99, 4), 0);
+  EXPECT_EQ(quantise(2.0, 4), 1);  // |x| = step/2 rounds away from zero
+  EXPECT_EQ(quantise(-2.0, 4), -1);
+  EXPECT_EQ(quantise(5.9, 4), 1);
+  EXPECT_EQ(quantise(6.0, 4), 2);
+  EXPECT_EQ(quantise(-10.0, 4), -3);
+  EXPECT_EQ(quantise(std::nan(""), 4), 0);
+  EXPECT_EQ(fap_step(3, 1), 4);      // open_jaw QP 4
+  EXPECT_EQ(fap_step(48, 2), 340);   // head pitch QP 170
+  EXPECT_EQ(intra_range(3, 1), 1080);
+  EXPECT_EQ(inter_range(3, 4), 90);  // 360 / 4
+  EXPECT_EQ(intra_range(61, 1), 540);  // 540 already a multiple of 60
+  EXPECT_EQ(intra_range(63, 1), 720);  // 680 rounded up to 720
+  EXPECT_EQ(inter_range(47, 8), 52);   // 420 / 8 (integer)
+}
+
+TEST(Quantiser, ClosedLoopReferenceValues) {
+  CodecParams p = params_for(CodecId::kFapstream, 2, {}, 3);
+  p.mask.set(2);  // FAP 3, step 8
+  ReconState st;
+  FapFrame f;
+  std::array<std::int32_t, kNumFaps> lv{};
+  f.set(3, 100);
+  EXPECT_EQ(reconstruct(p, f, true, st, &lv).get(3), 104.f);  // 100/8 = 12.5 -> 13 * 8
+  EXPECT_EQ(lv[2], 13);
+  f.set(3, 117);
+  EXPECT_EQ(reconstruct(p, f, false, st, &lv).get(3), 120.f);  // delta 13 -> 2 -> 104 + 16
+  EXPECT_EQ(lv[2], 2);
+  f.set(3, 100000);  // delta far beyond the inter range 180 levels -> clamped
+  EXPECT_EQ(reconstruct(p, f, false, st, &lv).get(3), 120.f + 180 * 8);
+  EXPECT_EQ(lv[2], 180);
+  f.clear(3);  // absent: holds the previous value
+  EXPECT_EQ(reconstruct(p, f, false, st, &lv).get(3), 1560.f);
+  EXPECT_EQ(lv[2], 0);
+  f.set(3, -1e7);  // intra clamps to -540 levels (1080 / 2)
+  EXPECT_EQ(reconstruct(p, f, true, st, &lv).get(3), -540.f * 8);
+}
+
+class CodecExact : public ::testing::TestWithParam<std::tuple<CodecId, int>> {};
+
+TEST_P(CodecExact, SyntheticSequence) {
+  const auto [codec, q] = GetParam();
+  const FapSequence seq = testing_util::synthetic_sequence();
+  const CodecParams p = params_for(codec, q, mask_of(seq));
+  const std::size_t bytes = round_trip(seq, p, "synthetic");
+  EXPECT_GT(bytes, seq.frames.size());  // something was coded
+}
+
+TEST_P(CodecExact, XfaceClips) {
+  if (!testing_util::have_xface()) GTEST_SKIP() << "no Xface clips under " << testing_util::shared_dir();
+  const auto [codec, q] = GetParam();
+  for (const std::string& path : testing_util::xface_clips()) {
+    const FapSequence seq = read_fap_file(path);
+    ASSERT_GT(seq.frames.size(), 100u) << path;
+    round_trip(seq, params_for(codec, q, mask_of(seq), intra_period_for(seq.fps)), path);
+    if (HasFatalFailure()) return;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(All, CodecExact,
+                         ::testing::Combine(::testing::Values(CodecId::kMpeg4, CodecId::kFapstream),
+                                            ::testing::Values(1, 2, 4, 8, 31)));
+
+TEST(Codec, BothCodecsReconstructTheSameValues) {
+  const FapSequence seq = testing_util::synthetic_sequence(120);
+  const auto a = reconstruct_sequence(params_for(CodecId::kMpeg4, 2, mask_of(seq)), seq.frames);
+  const auto b = reconstruct_sequence(params_for(CodecId::kFapstream, 2, mask_of(seq)), seq.frames);
+  for (std::size_t k = 0; k < a.size(); ++k) expect_same(a[k], b[k], "frame " + std::to_string(k));
+}
+
+// A decoder that joins at an intra frame (no earlier payloads) decodes exactly from there.
+TEST(Codec, FreshDecoderStartsAtAnyIntraFrame) {
+  const FapSequence seq = testing_util::synthetic_sequence(200);
+  for (CodecId codec : {CodecId::kMpeg4, CodecId::kFapstream}) {
+    const CodecParams p = params_for(codec, 1, mask_of(seq), 25);
+    const auto ref = reconstruct_sequence(p, seq.frames);
+    FapFrameEncoder enc(p);
+    std::vector<std::vector<std::uint8_t>> payloads;
+    std::vector<std::uint8_t> buf;
+    for (std::size_t k = 0; k < seq.frames.size(); ++k) {
+      enc.encode(seq.frames[k], is_intra_index(k, 25), buf);
+      payloads.push_back(buf);
+    }
+    for (std::size_t start = 25; start < seq.frames.size(); start += 50) {
+      FapFrameDecoder dec(p);
+      FapFrame out;
+      EXPECT_FALSE(dec.decode(payloads[start + 1], false, out).ok);  // inter before intra
+      for (std::size_t k = start; k < seq.frames.size(); ++k) {
+        ASSERT_TRUE(dec.decode(payloads[k], is_intra_index(k, 25), out).ok) << k;
+        expect_same(ref[k], out, "join " + std::to_string(start) + " frame " + std::to_string(k));
+      }
+    }
+  }
+}
+
+TEST(Codec, FapstreamBeatsMpeg4OnSynthetic) {
+  const FapSequence seq = testing_util::synthetic_sequence();
+  const std::size_t m4 = round_trip(seq, params_for(CodecId::kMpeg4, 1, mask_of(seq)), "m4");
+  const std::size_t fs = round_trip(seq, params_for(CodecId::kFapstream, 1, mask_of(seq)), "fs");
+  EXPECT_LT(fs, m4);
+}
+
+TEST(Codec, InvalidParamsThrow) {
+  std::bitset<kNumFaps> m;
+  m.set(2);
+  EXPECT_THROW(FapFrameEncoder(params_for(CodecId::kMpeg4, 0, m)), Error);
+  EXPECT_THROW(FapFrameEncoder(params_for(CodecId::kMpeg4, 32, m)), Error);
+  EXPECT_THROW(FapFrameEncoder(params_for(CodecId::kMpeg4, 1, {})), Error);
+  EXPECT_THROW(FapFrameDecoder(params_for(static_cast<CodecId>(9), 1, m)), Error);
+  EXPECT_THROW(FapFrameDecoder(params_for(CodecId::kFapstream, 1, m, 0)), Error);
+}
+
+TEST(Codec, Mpeg4HeaderMismatchIsRejected) {
+  const FapSequence seq = testing_util::synthetic_sequence(3);
+  const CodecParams p = params_for(CodecId::kMpeg4, 4, mask_of(seq));
+  FapFrameEncoder enc(p);
+  std::vector<std::uint8_t> buf;
+  enc.encode(seq.frames[0], true, buf);
+  ASSERT_FALSE(buf.empty());
+  EXPECT_EQ(buf[0] >> 5, 0b101);  // is_intra 1, fba_object_mask 01
+  CodecParams other = p;
+  other.fap_quant = 3;
+  FapFrame out;
+  const Status st = FapFrameDecoder(other).decode(buf, true, out);
+  EXPECT_FALSE(st.ok);
+  EXPECT_NE(st.reason.find("fap_quant 4"), std::string::npos) << st.reason;
+  // The frame flags say inter but the bitstream says intra.
+  FapFrameDecoder d(p);
+  ASSERT_TRUE(d.decode(buf, true, out).ok);
+  EXPECT_FALSE(d.decode(buf, false, out).ok);
+  EXPECT_FALSE(d.has_state());
+}
+
+// Random corruption never crashes (run under ASan/UBSan) and never yields values outside the
+// reconstructable range.
+TEST(Codec, RandomBitFlipsNeverCrash) {
+  const FapSequence seq = testing_util::synthetic_sequence(60);
+  Lcg rng(99);
+  for (CodecId codec : {CodecId::kMpeg4, CodecId::kFapstream}) {
+    const CodecParams p = params_for(codec, 1, mask_of(seq), 10);
+    FapFrameEncoder enc(p);
+    std::vector<std::vector<std::uint8_t>> payloads;
+    std::vector<std::uint8_t> buf;
+    for (std::size_t k = 0; k < seq.frames.size(); ++k) {
+      enc.encode(seq.frames[k], is_intra_index(k, 10), buf);
+      payloads.push_back(buf);
+    }
+    int failures = 0;
+    for (int trial = 0; trial < 300; ++trial) {
+      FapFrameDecoder dec(p);
+      for (std::size_t k = 0; k < payloads.size(); ++k) {
+        std::vector<std::uint8_t> b = payloads[k];
+        if (rng.next() % 4 == 0 && !b.empty()) {
+          b[rng.next() % b.size()] ^= static_cast<std::uint8_t>(1u << (rng.next() % 8));
+        }
+        if (rng.next() % 50 == 0) b.resize(rng.next() % (b.size() + 1));
+        if (rng.next() % 100 == 0) b.resize(b.size() + rng.next() % 64, 0xFF);
+        FapFrame out;
+        const bool intra = is_intra_index(k, 10);
+        if (!intra && !dec.has_state()) continue;
+        const Status st = dec.decode(b, intra, out);
+        if (!st.ok) {
+          ++failures;
+          EXPECT_FALSE(st.reason.empty());
+          continue;
+        }
+        for (int fap = 3; fap <= kNumFaps; ++fap) {
+          if (out.has(fap)) {
+            ASSERT_LE(std::fabs(out.get(fap)), float(kReconLimit));
+          }
+        }
+      }
+    }
+    EXPECT_GT(failures, 0) << codec_name(codec);  // corruption is detected at least sometimes
+  }
+}
+
+}  // namespace
+}  // namespace fapstream

@@ -1,0 +1,271 @@
+#include <gtest/gtest.h>
+
+#include <limits>
+
+#include "fapstream/common/error.hpp"
+#include "fapstream/protocol/byte_io.hpp"
+#include "fapstream/protocol/crc32.hpp"
+#include "fapstream/protocol/framing.hpp"
+#include "fapstream/protocol/messages.hpp"
+#include "fapstream/protocol/wire.hpp"
+#include "test_util.hpp"
+
+namespace fapstream {
+namespace {
+
+using B = std::vector<std::uint8_t>;
+
+TEST(ByteIo, LittleEndianGolden) {
+  B out;
+  ByteWriter w(out);
+  w.u8(0x01);
+  w.u16(0x0302);
+  w.u32(0x07060504);
+  w.u64(0x0F0E0D0C0B0A0908ull);
+  w.f32(1.0f);  // 0x3F800000
+  w.str16("hi", 8);
+  const B want = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 0, 0, 0x80, 0x3F, 2, 0, 'h', 'i'};
+  EXPECT_EQ(out, want);
+  ByteReader r(out, "golden");
+  EXPECT_EQ(r.u8(), 1);
+  EXPECT_EQ(r.u16(), 0x0302);
+  EXPECT_EQ(r.u32(), 0x07060504u);
+  EXPECT_EQ(r.u64(), 0x0F0E0D0C0B0A0908ull);
+  EXPECT_EQ(r.f32(), 1.0f);
+  EXPECT_EQ(r.str16(8, "text"), "hi");
+  r.expect_end();
+}
+
+TEST(ByteIo, TruncationAndLimitsNameTheOffset) {
+  const B data = {1, 2, 3};
+  ByteReader r(data, "buf", 100);
+  r.u8();
+  try {
+    r.u32();
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_STREQ(e.what(), "buf: offset 101: truncated: u32 needs 4 bytes, 2 left");
+  }
+  const B big = {0xFF, 0xFF, 0xFF, 0x7F};
+  ByteReader r2(big, "buf");
+  try {
+    r2.count32(4, 1000, "vertex");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_STREQ(e.what(), "buf: offset 0: vertex count 2147483647 exceeds the limit of 1000");
+  }
+  const B c = {10, 0, 0, 0, 1, 2};
+  ByteReader r3(c, "buf");
+  EXPECT_THROW(r3.count32(4, 1000, "vertex"), Error);  // 40 bytes needed, 2 left
+  ByteReader r4(c, "buf");
+  EXPECT_THROW(r4.expect_end(), Error);
+}
+
+TEST(Wire, FactsAreFixed) {
+  EXPECT_EQ(static_cast<int>(MsgType::kHello), 1);
+  EXPECT_EQ(static_cast<int>(MsgType::kEndOfStream), 8);
+  EXPECT_EQ(max_payload(MsgType::kFapFrame), 4096u);
+  EXPECT_EQ(max_payload(MsgType::kModel), 256u << 20);
+  EXPECT_EQ(max_payload(static_cast<MsgType>(0)), 0u);
+  EXPECT_TRUE(allowed_direction(MsgType::kHello, Direction::kToEncoder));
+  EXPECT_FALSE(allowed_direction(MsgType::kFapFrame, Direction::kToEncoder));
+  EXPECT_FALSE(allowed_direction(MsgType::kHello, Direction::kToDecoder));
+}
+
+TEST(Messages, HelloGoldenBytes) {
+  const B p = encode_hello(Hello{kProtocolVersion, ClientMode::kHigher, "ab"});
+  const B want = {'F', 'A', 'P', 'S', 1, 0, 1, 2, 0, 'a', 'b'};
+  EXPECT_EQ(p, want);
+  const B f = frame_message(MsgType::kHello, p);
+  ASSERT_EQ(f.size(), 9 + p.size());
+  EXPECT_EQ(f[0], 1);
+  EXPECT_EQ(f[1], 11);
+  EXPECT_EQ(f[2], 0);
+  const std::uint32_t crc = crc32_of(p);
+  EXPECT_EQ(f[5], crc & 0xFF);
+  EXPECT_EQ(f[8], crc >> 24);
+  const Hello h = decode_hello(p);
+  EXPECT_EQ(h.mode, ClientMode::kHigher);
+  EXPECT_EQ(h.token, "ab");
+}
+
+TEST(Messages, HelloVersionMismatchAndBadInput) {
+  B p = {'F', 'A', 'P', 'S', 9, 0, 0xEE, 0xEE};  // foreign version: the rest is not parsed
+  EXPECT_EQ(decode_hello(p).version, 9);
+  B bad = {'F', 'A', 'P', 'X', 1, 0, 0, 0, 0};
+  EXPECT_THROW(decode_hello(bad), Error);
+  B mode = {'F', 'A', 'P', 'S', 1, 0, 7, 0, 0};
+  EXPECT_THROW(decode_hello(mode), Error);
+  EXPECT_THROW(encode_hello(Hello{1, ClientMode::kLower, std::string(257, 'x')}), Error);
+  B longtok = {'F', 'A', 'P', 'S', 1, 0, 0, 0x01, 0x01};  // token length 257
+  longtok.resize(longtok.size() + 257, 'x');
+  EXPECT_THROW(decode_hello(longtok), Error);
+}
+
+TEST(Messages, SessionInfoRoundTrip) {
+  SessionInfo s;
+  s.fps = 29.97;
+  s.frame_count = 108;
+  s.codec.codec = CodecId::kMpeg4;
+  s.codec.fap_quant = 4;
+  s.codec.intra_period = 60;
+  s.codec.mask.set(2).set(47).set(67);
+  s.fapu = {1.5, 0.25, 2.0, 1.0, 3.0};
+  s.has_head_translation = true;
+  s.vertex_count = 1234;
+  const B p = encode_session_info(s);
+  EXPECT_EQ(p.size(), 8 + 4 + 1 + 1 + 2 + 9 + 40 + 1 + 4u);
+  EXPECT_EQ(p[16], 0x04);  // FAP 3 -> bit 2 of mask byte 0
+  EXPECT_EQ(p[16 + 5], 0x80);  // FAP 48 -> bit 7 of byte 5
+  EXPECT_EQ(p[16 + 8], 0x08);  // FAP 68 -> bit 3 of byte 8
+  EXPECT_TRUE(decode_session_info(p) == s);
+  B bad = p;
+  bad[16 + 8] |= 0x10;  // FAP 69 does not exist
+  EXPECT_THROW(decode_session_info(bad), Error);
+  bad = p;
+  bad[13] = 0;  // fap_quant 0
+  EXPECT_THROW(decode_session_info(bad), Error);
+  bad = p;
+  bad.push_back(0);
+  EXPECT_THROW(decode_session_info(bad), Error);
+}
+
+TEST(Messages, ModelFdpsFatRoundTrip) {
+  const FaceModel m = testing_util::small_model();
+  const Mesh mesh = decode_model(encode_model(m.mesh));
+  EXPECT_EQ(mesh.positions, m.mesh.positions);
+  EXPECT_EQ(mesh.triangles, m.mesh.triangles);
+  ASSERT_EQ(mesh.submeshes.size(), 2u);
+  EXPECT_EQ(mesh.submeshes[1].name, "left_eye");
+  EXPECT_EQ(mesh.submeshes[1].first_vertex, 36u);
+  const FdpMap fdps = decode_fdps(encode_fdps(m.fdps), 72);
+  EXPECT_EQ(fdps.points, m.fdps.points);
+  EXPECT_THROW(decode_fdps(encode_fdps(m.fdps), 30), Error);  // vertex 40 >= 30
+  const Fat fat = decode_fat_message(encode_fat_message(m.fat, 72), 72);
+  ASSERT_EQ(fat.tables.size(), 2u);
+  EXPECT_EQ(fat.tables[0].meshes[0].displacements, m.fat.tables[0].meshes[0].displacements);
+  EXPECT_THROW(decode_fat_message(encode_fat_message(m.fat, 72), 73), Error);
+}
+
+TEST(Messages, InflateChecksTheStatedSize) {
+  const B raw(1000, 7);
+  B p = compress_payload(raw, 6);
+  EXPECT_EQ(inflate_payload(p, 1000, "x"), raw);
+  EXPECT_THROW(inflate_payload(p, 999, "x"), Error);  // stated size above the cap
+  B lie = p;
+  lie[0] = 0xE7;  // states 999 (0x3E7): inflates to more
+  lie[1] = 0x03;
+  try {
+    inflate_payload(lie, 1000, "x");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("more than the stated 999"), std::string::npos) << e.what();
+  }
+  lie = p;
+  lie[0] = 0xE9;  // states 1001: inflates to less
+  EXPECT_THROW(inflate_payload(lie, 2000, "x"), Error);
+  B cut(p.begin(), p.end() - 3);
+  EXPECT_THROW(inflate_payload(cut, 1000, "x"), Error);
+  // A model whose inflated size claims 4 GiB is refused before anything is inflated.
+  B huge = {0xFF, 0xFF, 0xFF, 0xFF, 0x78, 0x9C};
+  EXPECT_THROW(decode_model(huge), Error);
+}
+
+TEST(Messages, FapFrameAndEndOfStream) {
+  FapFrameMessage m;
+  m.index = 7;
+  m.send_time_us = 123456789;
+  m.intra = true;
+  m.payload = {1, 2, 3};
+  m.head_translation = glm::vec3(0.5f, -1, 2);
+  const B p = encode_fap_frame(m);
+  EXPECT_EQ(p.size(), 4 + 8 + 1 + 2 + 3 + 12u);
+  EXPECT_EQ(p[12], kFrameFlagIntra | kFrameFlagHeadTranslation);
+  EXPECT_TRUE(decode_fap_frame(p) == m);
+  B bad = p;
+  bad[12] |= 0x80;
+  EXPECT_THROW(decode_fap_frame(bad), Error);
+  bad = p;
+  bad[13] = 4;  // payload length 4: the rest no longer adds up
+  EXPECT_THROW(decode_fap_frame(bad), Error);
+  EXPECT_EQ(decode_end_of_stream(encode_end_of_stream({42})).frames_sent, 42u);
+  const ErrorMessage e = decode_error(encode_error({ErrorCode::kBadToken, "nope"}));
+  EXPECT_EQ(e.code, ErrorCode::kBadToken);
+  EXPECT_EQ(e.text, "nope");
+}
+
+TEST(Framing, AnyChunkingGivesTheSameMessages) {
+  B stream;
+  append_frame(stream, MsgType::kSessionInfo, B(5, 1));
+  append_frame(stream, MsgType::kFapFrame, B{});
+  append_frame(stream, MsgType::kFapFrame, B(300, 9));
+  for (std::size_t chunk : {1u, 2u, 7u, 9u, 10u, 1000u}) {
+    FrameParser p(Direction::kToDecoder);
+    std::vector<Message> got;
+    for (std::size_t i = 0; i < stream.size(); i += chunk) {
+      p.feed(std::span(stream).subspan(i, std::min(chunk, stream.size() - i)));
+      Message m;
+      while (p.pop(m) == FrameParser::Result::kMessage) got.push_back(m);
+      ASSERT_FALSE(p.failed()) << p.error();
+    }
+    EXPECT_TRUE(p.finish());
+    ASSERT_EQ(got.size(), 3u);
+    EXPECT_EQ(got[0].type, MsgType::kSessionInfo);
+    EXPECT_EQ(got[1].payload.size(), 0u);
+    EXPECT_EQ(got[2].payload, B(300, 9));
+    EXPECT_EQ(p.bytes_consumed(), stream.size());
+  }
+}
+
+TEST(Framing, RejectsBadHeadersBeforeBuffering) {
+  {
+    FrameParser p(Direction::kToDecoder, "s");
+    const B b = {0x17};
+    p.feed(b);
+    Message m;
+    EXPECT_EQ(p.pop(m), FrameParser::Result::kError);
+    EXPECT_EQ(p.error(), "s: offset 0: unknown message type 23");
+  }
+  {
+    FrameParser p(Direction::kToDecoder, "s");
+    B b = frame_message(MsgType::kEndOfStream, B{1, 0, 0, 0});
+    b.push_back(static_cast<std::uint8_t>(MsgType::kFapFrame));
+    for (std::uint8_t x : {0x01, 0x10, 0x00, 0x00}) b.push_back(x);  // 4097 bytes > 4 KiB
+    p.feed(b);
+    Message m;
+    EXPECT_EQ(p.pop(m), FrameParser::Result::kMessage);
+    EXPECT_EQ(p.pop(m), FrameParser::Result::kError);
+    EXPECT_EQ(p.error(), "s: offset 14: FapFrame payload length 4097 exceeds the limit of 4096");
+    EXPECT_EQ(p.buffered(), 0u);
+  }
+  {
+    FrameParser p(Direction::kToEncoder, "s");
+    p.feed(frame_message(MsgType::kFapFrame, B{}));
+    Message m;
+    EXPECT_EQ(p.pop(m), FrameParser::Result::kError);
+    EXPECT_NE(p.error().find("not allowed"), std::string::npos);
+  }
+  {
+    FrameParser p(Direction::kToDecoder, "s");
+    B b = frame_message(MsgType::kFapFrame, B{1, 2, 3});
+    b.back() ^= 0x40;
+    p.feed(b);
+    Message m;
+    EXPECT_EQ(p.pop(m), FrameParser::Result::kError);
+    EXPECT_NE(p.error().find("CRC mismatch"), std::string::npos) << p.error();
+  }
+  {
+    FrameParser p(Direction::kToDecoder, "s");
+    B b = frame_message(MsgType::kFapFrame, B{1, 2, 3});
+    b.pop_back();
+    p.feed(b);
+    Message m;
+    EXPECT_EQ(p.pop(m), FrameParser::Result::kNeedMore);
+    EXPECT_FALSE(p.finish());
+    EXPECT_EQ(p.error(), "s: offset 0: stream ended inside a frame (11 bytes of an incomplete frame)");
+  }
+  EXPECT_THROW(frame_message(MsgType::kFapFrame, B(4097)), Error);
+}
+
+}  // namespace
+}  // namespace fapstream
