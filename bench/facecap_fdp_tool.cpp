@@ -165,50 +165,46 @@ std::vector<Pick> pick(const Rig& r) {
   put("3.5", best_in(r, el, [&](std::uint32_t v) { return r.p(v).z; }), "front-most vertex of the +x eyeball (node " + el.name + ")");
   put("3.6", best_in(r, er, [&](std::uint32_t v) { return r.p(v).z; }), "front-most vertex of the -x eyeball (node " + er.name + ")");
 
-  // Eyelids: upper = largest eyeBlink displacement; lower = the still vertex the closed upper
-  // lid comes nearest to.
-  for (const auto& [side, up, lo, blink, sign] :
-       {std::tuple{"L", "3.1", "3.3", "eyeBlink_L", 1.f}, std::tuple{"R", "3.2", "3.4", "eyeBlink_R", -1.f}}) {
-    (void)side;
-    const std::uint32_t u = best(r, [&](std::uint32_t v) { return r.p(v).x * sign > 0; }, [&](std::uint32_t v) { return len(blink, v); }, up);
-    put(up, u, std::string("largest ") + blink + " displacement");
+  // Eyelids and corners from the eye-opening boundary loops (the head mesh has a hole at
+  // each eye): the loop nearest each pupil. 3.1/3.2 = its vertex of largest eyeBlink
+  // displacement, 3.3/3.4 = the lower-lid loop vertex (eyeBlink moves it < 20% of 3.1) nearest
+  // the closed upper lid, corners = its extreme-x vertices.
+  const std::vector<std::vector<std::uint32_t>> loops = boundary_loops(r);
+  for (const auto& [pupil, up, lo, outer, inner, blink, sign] :
+       {std::tuple{"3.5", "3.1", "3.3", "3.7", "3.11", "eyeBlink_L", 1.f}, std::tuple{"3.6", "3.2", "3.4", "3.12", "3.8", "eyeBlink_R", -1.f}}) {
+    const std::vector<std::uint32_t>* eye = nullptr;
+    float bd = 1e30f;
+    for (const auto& l : loops) {
+      if (l.size() < 8) continue;
+      glm::vec3 c(0.f);
+      for (std::uint32_t v : l) c += r.p(v);
+      c /= static_cast<float>(l.size());
+      const float dist = glm::length(c - r.p(at[pupil]));
+      if (dist < bd) { bd = dist; eye = &l; }
+    }
+    auto on = [&](std::uint32_t v) { return std::find(eye->begin(), eye->end(), v) != eye->end(); };
+    const std::uint32_t u = best(r, on, [&](std::uint32_t v) { return len(blink, v); }, up);
+    put(up, u, std::string("eye-opening loop vertex of largest ") + blink + " displacement");
     const double umax = len(blink, u);
-    const glm::vec3 closed = r.p(u) + r.d(blink, u);
-    put(lo, best(r, [&](std::uint32_t v) { return len(blink, v) < 0.2 * umax && r.p(v).y < r.p(u).y; },
-                 [&](std::uint32_t v) { return -glm::length(r.p(v) - closed); }, lo),
-        std::string("still vertex nearest the closed upper lid (") + blink + " = 1)");
-  }
-  // Eye corners: lid-margin vertices (eyeBlink moves them at least 2%, the lids close on
-  // them) at the extreme x of each eye opening. 3.7 / 3.12 outer, 3.11 / 3.8 inner.
-  for (const auto& [outer, inner, blink, sign] :
-       {std::tuple{"3.7", "3.11", "eyeBlink_L", 1.f}, std::tuple{"3.12", "3.8", "eyeBlink_R", -1.f}}) {
-    const std::uint32_t u = at[sign > 0 ? "3.1" : "3.2"];
-    const double umax = len(blink, u);
-    const glm::vec3 c = r.p(u);
-    auto lid = [&](std::uint32_t v) {
-      return r.p(v).x * sign > 0 && len(blink, v) > 0.02 * umax && len(blink, v) < 0.5 * umax &&
-             std::abs(r.p(v).y - c.y) < 0.08f * s && r.p(v).z > c.z - 0.08f * s;
-    };
-    put(outer, best(r, lid, [&](std::uint32_t v) { return r.p(v).x * sign; }, outer), std::string("outermost vertex moved by ") + blink + " (2..50% of the lid)");
-    put(inner, best(r, lid, [&](std::uint32_t v) { return -r.p(v).x * sign; }, inner), std::string("innermost vertex moved by ") + blink + " (2..50% of the lid)");
+    float yc = 0;
+    for (std::uint32_t v : *eye) yc += r.p(v).y / static_cast<float>(eye->size());
+    (void)umax;
+    put(lo, best(r, [&](std::uint32_t v) { return on(v) && r.p(v).y < yc; }, [&](std::uint32_t v) { return -std::abs(r.p(v).x - r.p(u).x); }, lo),
+        "lower-lid loop vertex (below the loop's mean height) nearest the upper lid's x");
+    put(outer, best(r, on, [&, sign = sign](std::uint32_t v) { return r.p(v).x * sign; }, outer), "eye-opening loop: outermost x");
+    put(inner, best(r, on, [&, sign = sign](std::uint32_t v) { return -r.p(v).x * sign; }, inner), "eye-opening loop: innermost x");
   }
   // Brows.
   put("4.1", best(r, [&](std::uint32_t v) { return r.p(v).x > 0; }, [&](std::uint32_t v) { return len("browInnerUp", v); }, "4.1"), "largest browInnerUp displacement, x > 0");
   put("4.2", best(r, [&](std::uint32_t v) { return r.p(v).x < 0; }, [&](std::uint32_t v) { return len("browInnerUp", v); }, "4.2"), "largest browInnerUp displacement, x < 0");
   put("4.5", best(r, all, [&](std::uint32_t v) { return len("browOuterUp_L", v); }, "4.5"), "largest browOuterUp_L displacement");
   put("4.6", best(r, all, [&](std::uint32_t v) { return len("browOuterUp_R", v); }, "4.6"), "largest browOuterUp_R displacement");
-  for (const auto& [id, a, b, outer] : {std::tuple{"4.3", "4.1", "4.5", "browOuterUp_L"}, std::tuple{"4.4", "4.2", "4.6", "browOuterUp_R"}}) {
-    const glm::vec3 m = 0.5f * (r.p(at[a]) + r.p(at[b]));
-    const double xa = r.p(at[a]).x, xb = r.p(at[b]).x;
-    put(id, best(r, [&](std::uint32_t v) {
-                   return std::abs(r.p(v).x - m.x) < 0.15 * std::abs(xb - xa) &&
-                          len("browInnerUp", v) + len(outer, v) > 0.3 * (len("browInnerUp", at[a]) + len(outer, at[b])) / 2; },
-                 [&](std::uint32_t v) { return r.p(v).y; }, id),
-        std::string("highest brow vertex midway between ") + a + " and " + b + " (browInnerUp + " + outer + " moves it)");
+  for (const auto& [id, a, b, down] : {std::tuple{"4.3", "4.1", "4.5", "browDown_L"}, std::tuple{"4.4", "4.2", "4.6", "browDown_R"}}) {
+    const double mx = 0.5 * (r.p(at[a]).x + r.p(at[b]).x), half = 0.1 * std::abs(r.p(at[b]).x - r.p(at[a]).x);
+    put(id, best(r, [&](std::uint32_t v) { return std::abs(r.p(v).x - mx) < half; }, [&, down = down](std::uint32_t v) { return len(down, v); }, id),
+        std::string("largest ") + down + " displacement within 10% of the brow length of the midpoint of " + a + "-" + b);
   }
   // Cheeks.
-  put("5.1", best(r, [&](std::uint32_t v) { return r.p(v).x > 0; }, [&](std::uint32_t v) { return len("cheekPuff", v); }, "5.1"), "largest cheekPuff displacement, x > 0");
-  put("5.2", best(r, [&](std::uint32_t v) { return r.p(v).x < 0; }, [&](std::uint32_t v) { return len("cheekPuff", v); }, "5.2"), "largest cheekPuff displacement, x < 0");
   put("5.3", best(r, all, [&](std::uint32_t v) { return len("cheekSquint_L", v); }, "5.3"), "largest cheekSquint_L displacement");
   put("5.4", best(r, all, [&](std::uint32_t v) { return len("cheekSquint_R", v); }, "5.4"), "largest cheekSquint_R displacement");
   // Nose.
@@ -218,7 +214,6 @@ std::vector<Pick> pick(const Rig& r) {
 
   // Mouth: the inner lip contour is the boundary loop around the mouth opening (the loop
   // that jawOpen moves most, on average).
-  std::vector<std::vector<std::uint32_t>> loops = boundary_loops(r);
   const std::vector<std::uint32_t>* mouth = nullptr;
   double bm = -1;
   for (const auto& l : loops) {
@@ -265,11 +260,26 @@ std::vector<Pick> pick(const Rig& r) {
                  [&](std::uint32_t v) { return -std::abs(r.p(v).y - m.y) - 0.3 * std::abs(r.p(v).z - m.z); }, id),
         std::string("outer contour: vertex at x of the midpoint of ") + a + "-" + b + ", nearest its height, " + (upper ? "above" : "below") + " the inner contour");
   }
+  // Cheek centres: cheekPuff peaks at the lip corners on this rig, so search lateral to them
+  // (|x| > 1.4 |x(8.3)|), between the chin and the nostrils.
+  for (const auto& [id, corner, sign] : {std::tuple{"5.1", "8.3", 1.f}, std::tuple{"5.2", "8.4", -1.f}}) {
+    const float xc = std::abs(r.p(at[corner]).x), ytop = r.p(at["9.1"]).y, ybot = r.p(at["8.2"]).y;
+    put(id, best(r, [&, sign = sign](std::uint32_t v) { return r.p(v).x * sign > 1.4f * xc && r.p(v).y < ytop && r.p(v).y > ybot && r.p(v).z > 0; },
+                 [&](std::uint32_t v) { return len("cheekPuff", v); }, id),
+        std::string("largest cheekPuff displacement lateral to ") + corner + " (|x| > 1.4 |x(" + corner + ")|), between 8.2 and 9.1");
+  }
   // Nose-lip junction: the midline point deepest below the chord nose tip -> 8.1.
   {
     const glm::vec3 a = r.p(at["9.3"]), b = r.p(at["8.1"]);
     const glm::vec3 dir = glm::normalize(b - a);
-    put("9.15", best(r, [&](std::uint32_t v) { return mid(v) && r.p(v).y < a.y && r.p(v).y > b.y; },
+    // On the outer surface: no midline vertex at about the same height lies further forward
+    // (the mouth's inside is also on the midline).
+    auto front = [&](std::uint32_t v) {
+      for (std::uint32_t w = r.head->first_vertex; w < r.head->first_vertex + r.head->vertex_count; ++w)
+        if (mid(w) && std::abs(r.p(w).y - r.p(v).y) < 0.01f * s && r.p(w).z > r.p(v).z + 0.01f * s) return false;
+      return true;
+    };
+    put("9.15", best(r, [&](std::uint32_t v) { return mid(v) && r.p(v).y < a.y && r.p(v).y > b.y && front(v); },
                      [&](std::uint32_t v) { const glm::vec3 q = r.p(v) - a; return glm::length(q - glm::dot(q, dir) * dir) * (r.p(v).z < a.z + glm::dot(q, dir) * dir.z ? 1.0 : -1.0); }, "9.15"),
         "midline vertex deepest behind the chord 9.3 -> 8.1 (subnasale)");
   }
@@ -327,16 +337,21 @@ struct Image {
 };
 
 // Orthographic view: u = right on screen, v = up, depth toward the viewer.
-void draw(Image& img, const Mesh& mesh, std::span<const glm::vec3> pos, int x0, int w, glm::vec3 right, glm::vec3 up,
+struct Viewport {
+  int x0, y0, w, h;
+};
+
+void draw(Image& img, const Mesh& mesh, std::span<const glm::vec3> pos, Viewport vp, glm::vec3 right, glm::vec3 up,
           glm::vec3 toward, const FdpMap& fdps, glm::vec3 lo, glm::vec3 hi) {
   const glm::vec3 c = 0.5f * (lo + hi);
-  const float extent = glm::length(hi - lo) * 0.55f;
-  const float k = static_cast<float>(std::min(w, img.h)) / (2 * extent);
+  const float extent = std::max(std::abs(glm::dot(hi - lo, right)), std::abs(glm::dot(hi - lo, up))) * 0.55f;
+  const float k = static_cast<float>(std::min(vp.w, vp.h)) / (2 * extent);
   auto proj = [&](glm::vec3 p) {
     const glm::vec3 q = p - c;
-    return glm::vec3(static_cast<float>(x0) + static_cast<float>(w) / 2 + glm::dot(q, right) * k,
-                     static_cast<float>(img.h) / 2 - glm::dot(q, up) * k, glm::dot(q, toward));
+    return glm::vec3(static_cast<float>(vp.x0) + static_cast<float>(vp.w) / 2 + glm::dot(q, right) * k,
+                     static_cast<float>(vp.y0) + static_cast<float>(vp.h) / 2 - glm::dot(q, up) * k, glm::dot(q, toward));
   };
+  auto inside = [&](int x, int y) { return x >= vp.x0 && y >= vp.y0 && x < vp.x0 + vp.w && y < vp.y0 + vp.h; };
   std::vector<glm::vec3> normals(pos.size());
   compute_normals(mesh, pos, normals);
   const glm::vec3 light = glm::normalize(toward + 0.5f * up + 0.3f * right);
@@ -349,10 +364,10 @@ void draw(Image& img, const Mesh& mesh, std::span<const glm::vec3> pos, int x0, 
       const glm::vec3 nrm = glm::normalize(normals[tr[0]] + normals[tr[1]] + normals[tr[2]]);
       const float shade = 0.25f + 0.75f * std::max(0.f, glm::dot(nrm, light));
       const std::array<float, 3> base = eye ? std::array<float, 3>{200, 210, 235} : std::array<float, 3>{235, 200, 175};
-      const int minx = std::max(0, static_cast<int>(std::floor(std::min({a.x, b.x, d.x}))));
-      const int maxx = std::min(img.w - 1, static_cast<int>(std::ceil(std::max({a.x, b.x, d.x}))));
-      const int miny = std::max(0, static_cast<int>(std::floor(std::min({a.y, b.y, d.y}))));
-      const int maxy = std::min(img.h - 1, static_cast<int>(std::ceil(std::max({a.y, b.y, d.y}))));
+      const int minx = std::max(vp.x0, static_cast<int>(std::floor(std::min({a.x, b.x, d.x}))));
+      const int maxx = std::min(vp.x0 + vp.w - 1, static_cast<int>(std::ceil(std::max({a.x, b.x, d.x}))));
+      const int miny = std::max(vp.y0, static_cast<int>(std::floor(std::min({a.y, b.y, d.y}))));
+      const int maxy = std::min(vp.y0 + vp.h - 1, static_cast<int>(std::ceil(std::max({a.y, b.y, d.y}))));
       const float area = (b.x - a.x) * (d.y - a.y) - (b.y - a.y) * (d.x - a.x);
       if (std::abs(area) < 1e-8f) continue;
       for (int y = miny; y <= maxy; ++y)
@@ -377,12 +392,13 @@ void draw(Image& img, const Mesh& mesh, std::span<const glm::vec3> pos, int x0, 
   for (const auto& [id, v] : fdps.points) {
     const glm::vec3 p = proj(pos[v]);
     const int px = static_cast<int>(p.x), py = static_cast<int>(p.y);
-    const bool visible = px >= 0 && py >= 0 && px < img.w && py < img.h && p.z >= img.z[static_cast<std::size_t>(py * img.w + px)] - 0.01f * extent;
+    if (!inside(px, py)) continue;
+    const bool visible = p.z >= img.z[static_cast<std::size_t>(py * img.w + px)] - 0.02f * extent;
     const auto col = colours.count(id.group) ? colours.at(id.group) : std::array<std::uint8_t, 3>{0, 0, 0};
     for (int dy = -4; dy <= 4; ++dy)
       for (int dx = -4; dx <= 4; ++dx) {
         const int rr = dx * dx + dy * dy;
-        if (rr <= 16 && (visible || rr >= 9)) img.px(px + dx, py + dy, col);
+        if (rr <= 16 && (visible || rr >= 9) && inside(px + dx, py + dy)) img.px(px + dx, py + dy, col);
       }
     img.text(px + 6, py - 5, id.str(), 2, col);
   }
@@ -394,12 +410,23 @@ int render(const std::string& glb, const std::string& fdp_path, const std::strin
   const std::vector<glm::vec3> pos = r.n();
   glm::vec3 lo(1e30f), hi(-1e30f);
   for (const glm::vec3& p : pos) { lo = glm::min(lo, p); hi = glm::max(hi, p); }
-  Image img(1600, 900);
-  // Front: the face looks along +z, its left (+x) on the viewer's right.
-  draw(img, r.a.mesh, pos, 0, 800, glm::vec3(-1, 0, 0), glm::vec3(0, 1, 0), glm::vec3(0, 0, 1), fdps, lo, hi);
-  // Face's left profile: looking along -x, the face (+z) toward the viewer's right.
-  std::fill(img.z.begin(), img.z.end(), -1e30f);
-  draw(img, r.a.mesh, pos, 800, 800, glm::vec3(0, 0, 1), glm::vec3(0, 1, 0), glm::vec3(1, 0, 0), fdps, lo, hi);
+  Image img(1600, 1600);
+  // Top: front view (the face looks along +z, its left (+x) on the viewer's right) and the
+  // right profile (viewer at -x, the face toward the image's right). Bottom: front close-ups
+  // of the eyes and the mouth. Hidden points are drawn as rings.
+  const glm::vec3 X(1, 0, 0), Y(0, 1, 0), Z(0, 0, 1);
+  draw(img, r.a.mesh, pos, {0, 0, 800, 800}, X, Y, Z, fdps, lo, hi);
+  draw(img, r.a.mesh, pos, {800, 0, 800, 800}, Z, Y, -X, fdps, lo, hi);
+  auto box = [&](std::initializer_list<const char*> ids, float pad) {
+    glm::vec3 a(1e30f), b(-1e30f);
+    for (const char* id : ids) { const glm::vec3 p = pos[*fdps.vertex(id)]; a = glm::min(a, p); b = glm::max(b, p); }
+    const glm::vec3 m(pad);
+    return std::pair{a - m, b + m};
+  };
+  const auto [elo, ehi] = box({"3.7", "3.12", "4.3", "3.3"}, 0.05f);
+  draw(img, r.a.mesh, pos, {0, 800, 800, 800}, X, Y, Z, fdps, glm::vec3(elo.x, elo.y, elo.z), glm::vec3(ehi.x, ehi.y, elo.z));
+  const auto [mlo, mhi] = box({"2.4", "2.5", "8.1", "8.2", "9.1", "9.2"}, 0.04f);
+  draw(img, r.a.mesh, pos, {800, 800, 800, 800}, X, Y, Z, fdps, glm::vec3(mlo.x, mlo.y, mlo.z), glm::vec3(mhi.x, mhi.y, mlo.z));
   std::vector<std::uint8_t> bytes;
   stbi_write_png_to_func([](void* ctx, void* data, int size) {
         auto* b = static_cast<std::vector<std::uint8_t>*>(ctx);

@@ -78,23 +78,21 @@ std::vector<Event> schedule(SplitMix& rng, double length, double gap_lo, double 
 // so they pulse in different slots (alone in their region); clusters are far apart (mouth, left
 // and right eye + brow + lid-cheek, ears, eyeballs). Mirror FAPs never share a slot; signs and
 // amplitudes are random per pulse.
-constexpr int kMouthCentre[] = {3, 4, 5, 14, 15, 16, 17, 18, 51, 52, 63, 64};
-constexpr int kMouthLeft[] = {6, 8, 10, 12, 53, 55, 57, 59, 39, 61};
-constexpr int kMouthRight[] = {9, 11, 13, 54, 56, 58, 60, 40, 62, 7};
+// Mouth slots: one FAP, or a mirror pair whose fields are far enough apart not to overlap.
+constexpr std::array<int, 2> kMouthSlots[] = {
+    {3, 0},   {4, 0},   {5, 0},   {14, 0},  {15, 0},  {16, 0},  {17, 0},  {18, 0},  {51, 0},
+    {52, 0},  {63, 0},  {64, 0},  {8, 0},   {9, 0},   {10, 0},  {11, 0},  {55, 0},  {56, 0},
+    {57, 0},  {58, 0},  {6, 7},   {12, 13}, {53, 54}, {59, 60}, {39, 40}, {61, 62}};
 constexpr int kEyeLeft[] = {19, 21, 31, 33, 35, 37, 41};
 constexpr int kEyeRight[] = {22, 38, 20, 32, 42, 34, 36};
 constexpr int kEyeballs[] = {23, 26, 25, 24};  // one eyeball FAP per slot
 constexpr int kEars[][2] = {{65, 67}, {68, 66}};
-constexpr int kCalibrationSlots = int(std::size(kMouthCentre) + std::size(kMouthLeft));
+constexpr int kCalibrationSlots = int(std::size(kMouthSlots));
 
 std::vector<int> calibration_slot(int s) {
   std::vector<int> faps;
-  if (s < int(std::size(kMouthCentre))) {
-    faps.push_back(kMouthCentre[s]);
-  } else {
-    faps.push_back(kMouthLeft[s - int(std::size(kMouthCentre))]);
-    faps.push_back(kMouthRight[s - int(std::size(kMouthCentre))]);
-  }
+  for (int fap : kMouthSlots[s])
+    if (fap) faps.push_back(fap);
   faps.push_back(kEyeLeft[std::size_t(s) % std::size(kEyeLeft)]);
   faps.push_back(kEyeRight[std::size_t(s) % std::size(kEyeRight)]);
   faps.push_back(kEyeballs[s % 4]);
@@ -119,7 +117,7 @@ FapSequence make_builtin_performance(const BuiltinFace& face, double seconds, do
   const std::size_t n = std::max<std::size_t>(1, std::size_t(frames_d));
   SplitMix rng(seed * 0xD1B54A32D192ED03ull + 0xABCDEFull);
 
-  // Calibration section first when the clip is long enough (>= ~6.6 s at 25 fps).
+  // Calibration section first when the clip is long enough (>= 7.8 s at 25 fps).
   const std::size_t slot_frames = std::max<std::size_t>(3, std::size_t(std::lround(0.12 * fps)));
   std::size_t n_cal = std::size_t(kCalibrationSlots) * slot_frames;
   if (2 * n < 5 * n_cal) n_cal = 0;
@@ -127,7 +125,10 @@ FapSequence make_builtin_performance(const BuiltinFace& face, double seconds, do
   for (std::size_t s = 0; s < cal.size(); ++s)
     for (int fap : calibration_slot(int(s))) {
       const auto r = builtin_fap_range(face, fap);
-      const double end = (r[0] < 0 && rng.uniform() < 0.5) ? r[0] : r[1];
+      // A mirror pair pulses in opposite directions: they co-move in smiles and speech.
+      const bool pair_second = kMouthSlots[s][1] == fap;
+      const bool negative = pair_second ? cal[s][0].second > 0 : rng.uniform() < 0.5;
+      const double end = (r[0] < 0 && negative) ? r[0] : r[1];
       const bool eyeball = fap >= 23 && fap <= 26;  // fewer pulses: larger ones
       // Alone, the lip corners fold the skin between 2.4 and 8.3 beyond ~35% of their range,
       // the jaw (lower lip held by its own FAPs) beyond ~30%, the other lip FAPs beyond ~60%.
@@ -155,7 +156,8 @@ FapSequence make_builtin_performance(const BuiltinFace& face, double seconds, do
   }
   const auto blinks = schedule(rng, len, 2.0, 4.5, 0.18, 0.30, 1, 0.5);
   const auto brows = schedule(rng, len, 1.5, 4.5, 0.8, 1.5, 3, 0.6);
-  const auto smiles = schedule(rng, len, 2.0, 5.0, 1.2, 2.5, 1, 1.0);
+  auto smiles = schedule(rng, len, 2.0, 5.0, 1.2, 2.5, 1, 1.0);
+  for (Event& e : smiles) e.amp = 0.6 + 0.4 * e.amp;  // deliberate expressions, not hints
   const auto saccades = schedule(rng, len, 0.3, 1.2, 0.06, 0.06, 1, 0.3);
   const auto turns = schedule(rng, len, 1.0, 3.0, 1.5, 3.0, 2, 0.5);  // look left / right
   // Continuous channels: two sines each, head slow (0.08-0.45 Hz), the small ones faster.
@@ -268,9 +270,9 @@ FapSequence make_builtin_performance(const BuiltinFace& face, double seconds, do
       }
     }
     for (const Event& e : smiles) {
-      // Smiles stay roughly symmetric: gains 0.55..1 (0.7 x the spread of the others).
-      for (int k : {12, 13, 59, 60}) add_plateau(e, k, 220, 0.7);
-      for (int k : {6, 7, 53, 54}) add_plateau(e, k, 120, 0.7);
+      // Corners: gains 0.35..1 with the wobble (smirks too); cheeks and lids more symmetric.
+      for (int k : {12, 13, 59, 60}) add_plateau(e, k, 220, 1);
+      for (int k : {6, 7, 53, 54}) add_plateau(e, k, 120, 1);
       for (int k : {41, 42}) add_plateau(e, k, 220, 0.7);
       for (int k : {21, 22}) add_plateau(e, k, 150, 0.7);
       for (int k : {61, 62, 39, 40}) add_plateau(e, k, 40, 1);

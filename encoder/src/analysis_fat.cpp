@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <map>
 #include <atomic>
 #include <functional>
@@ -24,9 +25,9 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-constexpr double kDisplacedPctEs0 = 0.1;   // stage 1: "displaced" above this % of ES0
+constexpr double kDisplacedPctEs0 = 0.05;  // stage 1: "displaced" above this % of ES0
 constexpr double kActiveFraction = 0.3;    // a FAP is "active" above this share of its peak
-constexpr double kCoverage = 0.9;          // ... and the vertex displaced in this share of those frames
+constexpr double kCoverage = 0.8;          // ... and the vertex displaced in this share of those frames
 constexpr double kMovingPctEs0 = 0.1;      // a FAP moves when its FDP's peak motion exceeds this
 
 struct FapColumns {
@@ -133,6 +134,7 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
       for (std::size_t k = 0; k + 1 < c.borders.size(); ++k) col_list[slot_col[j] + k] = static_cast<std::uint16_t>(c.col + k);
     }
 
+  const auto t_fit0 = Clock::now();
   // The streaming pass: blocks of consecutive candidate vertices, all frames per block (the
   // block's right-hand sides stay in cache while its positions stream by).
   std::vector<double> rhs(3 * col_list.size(), 0.0);
@@ -141,22 +143,40 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
     const std::size_t n_blocks = (ncand + kBlock - 1) / kBlock;
     Progress progress("FAT fit", n_blocks);
     std::atomic<std::size_t> done{0};
+    // Per frame and FAP, the non-zero interval weights are one run (the intervals from 0 to
+    // the value); FAPs at rest contribute nothing. Skipping the zeros saves most of the work.
+    std::vector<std::uint8_t> nz_first(nf * nc, 0), nz_end(nf * nc, 0);
+    for (std::size_t f = 0; f < nf; ++f)
+      for (std::size_t c = 0; c < nc; ++c) {
+        const float* a = design.data() + f * total_cols + cols[c].col;
+        const std::size_t n = cols[c].borders.size() - 1;
+        std::size_t b = 0;
+        while (b < n && a[b] == 0.f) ++b;
+        std::size_t e = n;
+        while (e > b && a[e - 1] == 0.f) --e;
+        nz_first[f * nc + c] = static_cast<std::uint8_t>(b);
+        nz_end[f * nc + c] = static_cast<std::uint8_t>(e);
+      }
     parallel_blocks(n_blocks, threads, [&](std::size_t blk, int worker) {
       const std::size_t bb = blk * kBlock, be = std::min(ncand, bb + kBlock);
       for (std::size_t f = 0; f < nf; ++f) {
         const float* a = design.data() + f * total_cols;
+        const std::uint8_t* fb = nz_first.data() + f * nc;
+        const std::uint8_t* fe = nz_end.data() + f * nc;
         const glm::vec3* p = frames.frames.data() + f * nv;
         for (std::size_t i = bb; i < be; ++i) {
           const std::uint32_t v = cand_v[i];
-          const glm::vec3 d = p[v] - neutral[v];
-          const std::uint16_t* cl = col_list.data() + col_off[i];
-          const std::size_t n = col_off[i + 1] - col_off[i];
-          double* r = rhs.data() + 3 * col_off[i];
-          for (std::size_t j = 0; j < n; ++j) {
-            const double w = a[cl[j]];
-            r[3 * j] += w * d.x;
-            r[3 * j + 1] += w * d.y;
-            r[3 * j + 2] += w * d.z;
+          const glm::dvec3 d(p[v] - neutral[v]);
+          for (std::uint32_t j = fap_off[i]; j < fap_off[i + 1]; ++j) {
+            const std::uint16_t c = fap_list[j];
+            const float* ac = a + cols[c].col;
+            double* r = rhs.data() + 3 * static_cast<std::size_t>(slot_col[j]);
+            for (std::size_t k = fb[c]; k < fe[c]; ++k) {
+              const double w = ac[k];
+              r[3 * k] += w * d.x;
+              r[3 * k + 1] += w * d.y;
+              r[3 * k + 2] += w * d.z;
+            }
           }
         }
       }
@@ -164,6 +184,7 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
       if (worker == 0) progress.update(n_done);
     });
   }
+  std::fprintf(stderr, "TIMING pass %.3f cand %zu cols %zu\n", since(t_fit0), ncand, col_list.size());
   // Gram matrix of all columns (frames x columns is small).
   Eigen::MatrixXd gram = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(total_cols), static_cast<Eigen::Index>(total_cols));
   {
@@ -179,8 +200,8 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
 
   std::vector<char> in(fap_list.size(), 1);      // (vertex, FAP) still in the support
   std::vector<double> sol(3 * col_list.size(), 0.0);
-  const double keep = kFatKeepPctEs0 * 0.01 * es0;
-  constexpr int kMaxRounds = 6;
+  const double keep_full = kFatKeepPctEs0 * 0.01 * es0;
+  constexpr int kMaxRounds = 8;
   for (int round = 0;; ++round) {
     // Vertices with the same FAP set share one factorisation of their Gram sub-block.
     std::map<std::vector<std::uint16_t>, std::size_t> index;
@@ -204,9 +225,10 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
       Eigen::MatrixXd g(k, k);
       for (Eigen::Index x = 0; x < k; ++x)
         for (Eigen::Index y = 0; y < k; ++y) g(x, y) = gram(static_cast<Eigen::Index>(gc[static_cast<std::size_t>(x)]), static_cast<Eigen::Index>(gc[static_cast<std::size_t>(y)]));
-      // Ridge: 1e-4 of the mean diagonal keeps rarely-excited intervals and FAPs that always
+      // Ridge: 1e-4 of the diagonal keeps rarely-excited intervals and FAPs that always
       // move together in the performance well posed.
-      g.diagonal().array() += 1e-4 * std::max(g.diagonal().mean(), 1e-30);
+      // Scaled per column (FAP columns differ in scale by orders of magnitude).
+      for (Eigen::Index x = 0; x < k; ++x) g(x, x) += 1e-4 * std::max(g(x, x), 1e-30);
       solvers[s].compute(g);
     });
     constexpr std::size_t kSolveBlock = 512;
@@ -233,9 +255,14 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
         }
       }
     });
+    std::fprintf(stderr, "TIMING round %d %.3f sets %zu\n", round, since(t_fit0), set_faps.size());
     if (round + 1 >= kMaxRounds) break;
     // Prune by fitted motion at the FAP's extremes...
-    bool changed = false;
+    // The threshold ramps up (25%, 50%, then 100% of kFatKeepPctEs0): the first fits share
+    // motion among many co-active candidate FAPs and under-estimate each, so only the clearly
+    // spurious pairs go before the supports are clean enough to judge the rest.
+    const double keep = keep_full * std::min(1.0, 0.25 * static_cast<double>(1 << std::min(round, 2)));
+    bool changed = round < 2;
     std::vector<float> w;
     for (std::size_t i = 0; i < ncand; ++i)
       for (std::uint32_t j = fap_off[i]; j < fap_off[i + 1]; ++j) {
@@ -343,7 +370,7 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
     }
     const double peak = std::max<double>(c.peak_pos, -c.peak_neg);
     if (peak * c.unit < kMovingPctEs0 * 0.01 * es0) continue;
-    c.borders = make_borders(pos, neg, std::max(options.intervals_per_side, 1));
+    c.borders = make_borders(pos, neg, std::clamp(options.intervals_per_side, 1, 64));
     if (c.borders.size() < 2) continue;
     cols.push_back(std::move(c));
   }

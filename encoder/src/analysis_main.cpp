@@ -10,6 +10,7 @@
 #include <glm/mat3x3.hpp>
 
 #include "fapstream/common/error.hpp"
+#include "fapstream/common/fat.hpp"
 #include "fapstream/common/progress.hpp"
 #include "fapstream/encoder/analysis.hpp"
 
@@ -21,30 +22,67 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 
 std::pair<double, double> reconstruction_error(const FaceModel& model, const FapSequence& faps,
                                                const AnimatedMesh& frames, int threads) {
-  const std::size_t nv = model.mesh.vertex_count();
+  const std::size_t nv = std::min(model.mesh.vertex_count(), frames.vertex_count());
   const std::size_t nf = std::min(frames.frame_count(), faps.frames.size());
+  const auto& neutral = model.mesh.positions;
   double sum = 0, worst = 0;
   std::mutex mu;
   Progress progress("reconstruction check", nf);
+  // deform_reference's rules (rigid entries first, in FAP order; then the mesh entries add up;
+  // head rotation and translation left out), but the interval weights of each entry are
+  // computed once per frame instead of once per vertex: this check costs as much as a fit pass.
   parallel_for(nf, threads, [&](std::size_t b, std::size_t e) {
     std::vector<glm::vec3> out(nv);
-    double s = 0, w = 0;
+    std::vector<float> wf;
+    std::vector<double> w;
+    double s = 0, m = 0;
     for (std::size_t f = b; f < e; ++f) {
-      FapFrame fr = faps.frames[f];
-      for (int h : {48, 49, 50}) fr.clear(h);
-      deform_reference(model, fr, nullptr, out);
-      const auto src = frames.frame(f);
+      const FapFrame& fr = faps.frames[f];
+      std::copy(neutral.begin(), neutral.begin() + static_cast<std::ptrdiff_t>(nv), out.begin());
+      for (const FatTable& t : model.fat.tables) {
+        if (t.rigids.empty() || (t.fap >= 48 && t.fap <= 50) || !fr.has(t.fap) || fr.get(t.fap) == 0.f) continue;
+        const double unit = model.fapu.unit_of_fap(t.fap);
+        for (const FatRigidEntry& r : t.rigids) {
+          const glm::mat3 rot = axis_angle(r.axis, static_cast<float>(double(r.angle_per_unit) * fr.get(t.fap) * unit));
+          const std::size_t end = std::min<std::size_t>(nv, std::size_t{r.first_vertex} + r.vertex_count);
+          for (std::size_t v = r.first_vertex; v < end; ++v) out[v] = rot * (out[v] - r.pivot) + r.pivot;
+        }
+      }
+      for (const FatTable& t : model.fat.tables) {
+        if (t.meshes.empty() || (t.fap >= 48 && t.fap <= 50) || !fr.has(t.fap) || fr.get(t.fap) == 0.f) continue;
+        const double unit = model.fapu.unit_of_fap(t.fap);
+        for (const FatMeshEntry& me : t.meshes) {
+          const std::size_t n = me.intervals();
+          if (n == 0) continue;
+          wf.resize(n);
+          fat_interval_weights(me.borders, fr.get(t.fap), wf);
+          w.resize(n);
+          std::size_t k0 = n, k1 = 0;
+          for (std::size_t k = 0; k < n; ++k) {
+            w[k] = static_cast<double>(wf[k]) * unit;
+            if (wf[k] != 0.f) { k0 = std::min(k0, k); k1 = k + 1; }
+          }
+          for (std::size_t i = 0; i < me.vertices.size(); ++i) {
+            if (me.vertices[i] >= nv) continue;
+            const glm::vec3* d = me.displacements.data() + i * n;
+            glm::dvec3 acc(0.0);
+            for (std::size_t k = k0; k < k1; ++k) acc += w[k] * glm::dvec3(d[k]);
+            out[me.vertices[i]] += glm::vec3(acc);
+          }
+        }
+      }
+      const glm::vec3* src = frames.frames.data() + f * frames.vertex_count();
       for (std::size_t v = 0; v < nv; ++v) {
         const glm::vec3 d = out[v] - src[v];
-        const double m = glm::dot(d, d);
-        s += m;
-        w = std::max(w, m);
+        const double q = glm::dot(d, d);
+        s += q;
+        m = std::max(m, q);
       }
       if (b == 0) progress.update(f + 1);
     }
     const std::lock_guard<std::mutex> lock(mu);
     sum += s;
-    worst = std::max(worst, w);
+    worst = std::max(worst, m);
   });
   const double n = static_cast<double>(nv) * static_cast<double>(std::max<std::size_t>(nf, 1));
   return {std::sqrt(sum / n), std::sqrt(worst)};

@@ -561,4 +561,40 @@ AnimatedMesh import_gltf_model(const tinygltf::Model& m, const std::string& path
   return out;
 }
 
+// In-memory import (fuzzing, embedding): same checks as import_gltf. External URIs are refused
+// through file-system callbacks that read nothing, so untrusted bytes never name a local file.
+AnimatedMesh import_gltf_memory(std::span<const std::uint8_t> bytes, const std::string& name,
+                                double fps) {
+  if (bytes.size() > 0xffffffffu) fail(name, "larger than 4 GiB");
+  tinygltf::TinyGLTF loader;
+  loader.SetImageLoader([](tinygltf::Image*, const int, std::string*, std::string*, int, int,
+                           const unsigned char*, int, void*) { return true; }, nullptr);
+  tinygltf::FsCallbacks no_files{};
+  no_files.FileExists = [](const std::string&, void*) { return false; };
+  no_files.ExpandFilePath = [](const std::string& p, void*) { return p; };
+  no_files.ReadWholeFile = [](std::vector<unsigned char>*, std::string* err,
+                              const std::string& p, void*) {
+    if (err) *err += "external file " + p + " not allowed in memory import\n";
+    return false;
+  };
+  no_files.WriteWholeFile = [](std::string*, const std::string&,
+                               const std::vector<unsigned char>&, void*) { return false; };
+  no_files.user_data = nullptr;
+  loader.SetFsCallbacks(no_files);
+  tinygltf::Model m;
+  std::string err, warn;
+  const auto len = static_cast<unsigned int>(bytes.size());
+  const bool binary = bytes.size() >= 4 && std::memcmp(bytes.data(), "glTF", 4) == 0;
+  const bool ok =
+      binary ? loader.LoadBinaryFromMemory(&m, &err, &warn, bytes.data(), len, "")
+             : loader.LoadASCIIFromString(&m, &err, &warn,
+                                          reinterpret_cast<const char*>(bytes.data()), len, "");
+  if (!ok) fail(name, "cannot load glTF: " + (err.empty() ? std::string("unknown error") : err));
+  for (const std::string& ext : m.extensionsRequired) {
+    if (ext == "KHR_mesh_quantization") continue;
+    fail(name, "required extension " + ext + " is not supported");
+  }
+  return import_gltf_model(m, name, fps);
+}
+
 }  // namespace fapstream

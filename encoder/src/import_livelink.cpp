@@ -138,8 +138,13 @@ std::string arkit_to_facecap_name(std::string_view a) {
   auto ends = [&](std::string_view suf) {
     return out.size() > suf.size() && out.compare(out.size() - suf.size(), suf.size(), suf) == 0;
   };
-  if (ends("Left")) out = out.substr(0, out.size() - 4) + "_L";
-  else if (ends("Right")) out = out.substr(0, out.size() - 5) + "_R";
+  // A side suffix follows a two-word stem (EyeBlink|Left); after a one-word stem the word is a
+  // direction (JawLeft, MouthRight: "jawLeft", "mouthRight" in Face Cap).
+  auto two_words = [&](std::size_t stem) {
+    return std::any_of(out.begin() + 1, out.begin() + static_cast<std::ptrdiff_t>(stem), [](char c) { return c >= 'A' && c <= 'Z'; });
+  };
+  if (ends("Left") && two_words(out.size() - 4)) out = out.substr(0, out.size() - 4) + "_L";
+  else if (ends("Right") && two_words(out.size() - 5)) out = out.substr(0, out.size() - 5) + "_R";
   if (!out.empty() && out[0] >= 'A' && out[0] <= 'Z') out[0] = static_cast<char>(out[0] - 'A' + 'a');
   return out;
 }

@@ -2,6 +2,7 @@
 
 #include <zlib.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <string>
@@ -192,15 +193,27 @@ Bytes inflate_payload(std::span<const std::uint8_t> payload, std::uint32_t max_i
   }
   auto z = r.bytes(r.remaining());
   // One spare byte of output space: a stream that inflates to more than stated shows up as
-  // produced > size instead of being silently cut.
-  Bytes out(static_cast<std::size_t>(size) + 1);
+  // produced > size instead of being silently cut. The buffer grows with what the stream
+  // really produces (doubling from 64 KiB), not with the stated size: a 13-byte message
+  // claiming 256 MiB used to make the peer allocate and zero 256 MiB (found by fuzzing).
+  const std::size_t cap = static_cast<std::size_t>(size) + 1;
+  Bytes out(std::min<std::size_t>(cap, std::size_t{1} << 16));
   z_stream s{};
   if (inflateInit(&s) != Z_OK) throw Error(std::string(source) + ": zlib init failed");
   s.next_in = const_cast<Bytef*>(z.data());
   s.avail_in = static_cast<uInt>(z.size());
   s.next_out = out.data();
   s.avail_out = static_cast<uInt>(out.size());
-  const int rc = inflate(&s, Z_FINISH);
+  int rc = Z_OK;
+  for (;;) {
+    rc = inflate(&s, Z_NO_FLUSH);
+    // inflate stops at the stream end, an error, or when input or output space runs out.
+    if (rc != Z_OK || s.avail_out != 0 || out.size() >= cap) break;
+    const std::size_t have = out.size();
+    out.resize(std::min(cap, have * 2));
+    s.next_out = out.data() + have;
+    s.avail_out = static_cast<uInt>(out.size() - have);
+  }
   const std::size_t produced = out.size() - s.avail_out;
   const std::size_t used = z.size() - s.avail_in;
   inflateEnd(&s);

@@ -1,10 +1,28 @@
 #include "fapstream/protocol/session.hpp"
 
+#include <algorithm>
 #include <string>
 
 #include "fapstream/common/error.hpp"
 
 namespace fapstream {
+namespace {
+
+// Token compare in constant time: every byte of both tokens up to kMaxTokenBytes is looked at
+// whatever they hold, so the reply time does not tell an attacker how much of a guess was
+// right (nor the secret's length). Same rule as the server's tokens_match (encoder/src/serve).
+bool tokens_equal(std::string_view got, std::string_view secret) {
+  unsigned diff = got.size() == secret.size() ? 0u : 1u;
+  const std::size_t n = std::max({got.size(), secret.size(), kMaxTokenBytes});
+  for (std::size_t i = 0; i < n; ++i) {
+    const unsigned a = i < got.size() ? static_cast<unsigned char>(got[i]) : 0u;
+    const unsigned b = i < secret.size() ? static_cast<unsigned char>(secret[i]) : 0u;
+    diff |= a ^ b;
+  }
+  return diff == 0;
+}
+
+}  // namespace
 
 Bytes error_frame(ErrorCode code, std::string_view text) {
   return frame_message(MsgType::kError, encode_error(ErrorMessage{code, std::string(text)}));
@@ -84,7 +102,7 @@ void EncoderSession::on_received(std::span<const std::uint8_t> bytes, Bytes& out
              out);
       return;
     }
-    if (!config_.token.empty() && hello_.token != config_.token) {
+    if (!config_.token.empty() && !tokens_equal(hello_.token, config_.token)) {
       refuse(ErrorCode::kBadToken, "the token does not match", out);
       return;
     }

@@ -45,11 +45,11 @@ TEST(BuiltinFace, SameSeedSameFaceDifferentSeedDifferentFace) {
                            a.model.mesh.positions.size() * sizeof(glm::vec3)));
   EXPECT_EQ(a.model.mesh.triangles, b.model.mesh.triangles);
   EXPECT_EQ(a.model.fdps.points, b.model.fdps.points);
-  ASSERT_EQ(a.model.mesh.positions.size(), c.model.mesh.positions.size());
+  // The seed changes proportions by millimetres (and may move a slit end by a column).
   float max_diff = 0;
-  for (std::size_t v = 0; v < a.model.mesh.positions.size(); ++v)
+  for (std::size_t v = 0; v < std::min(a.model.mesh.positions.size(), c.model.mesh.positions.size()); ++v)
     max_diff = std::max(max_diff, glm::length(a.model.mesh.positions[v] - c.model.mesh.positions[v]));
-  EXPECT_GT(max_diff, 5e-4f);  // the seed changes proportions by millimetres
+  EXPECT_GT(max_diff, 5e-4f);
 
   const FapSequence p1 = make_builtin_performance(a, 3, 25, 9), p2 = make_builtin_performance(a, 3, 25, 9);
   const FapSequence p3 = make_builtin_performance(a, 3, 25, 10);
@@ -421,7 +421,7 @@ TEST(BuiltinFace, FdpsMoveOnlyByTheirOwnFaps) {
   const BuiltinFace& f = face4k();
   const std::size_t n = f.model.mesh.vertex_count();
   const auto guarded = guarded_points(f);
-  ASSERT_EQ(guarded.size(), 49u);  // 46 FDPs of supported FAPs + 3
+  ASSERT_EQ(guarded.size(), 42u);  // 39 FDPs of supported FAPs + 3
   const FapSequence perf = make_builtin_performance(f, 10, 25, 1);
   std::vector<FapFrame> frames;
   std::mt19937 gen(7);

@@ -161,6 +161,18 @@ std::vector<SupportScore> support_scores(const BuiltinRun& r) {
       for (std::uint32_t i = 0; i < nv; ++i)
         if (glm::length(disp[i]) > 0.005 * es0) truth.insert(i);
     }
+    if (std::getenv("FAPSTREAM_DEBUG_FAP") && std::atoi(std::getenv("FAPSTREAM_DEBUG_FAP")) == fap) {
+      for (std::uint32_t v : truth) {
+        if (mine.count(v)) continue;
+        double m = 0;
+        for (float val : {lo, hi}) {
+          if (val == 0) continue;
+          builtin_fap_displacement(r.face, fap, val, disp);
+          m = std::max<double>(m, glm::length(disp[v]));
+        }
+        std::printf("  missed %u: %.3f%% ES0\n", v, 100 * m / es0);
+      }
+    }
     s.chosen = mine.size();
     s.truth = truth.size();
     for (std::uint32_t v : mine) s.both += truth.count(v);
@@ -185,6 +197,37 @@ TEST(AnalysisBuiltin, FatSupportPrecisionRecall) {
     EXPECT_GE(s.recall(), 0.9) << "FAP " << s.fap << " recall (" << s.chosen << " chosen, " << s.truth << " true)";
   }
   std::printf("worst FAT support precision %.3f (FAP %d), recall %.3f (FAP %d)\n", worst_p, wp, worst_r, wr);
+}
+
+// reconstruction_error evaluates the FAT its own (faster) way: it must agree with
+// deform_reference. Frames = deform_reference of 40 extracted frames plus known offsets.
+TEST(AnalysisBuiltin, ReconstructionErrorMatchesDeformReference) {
+  const BuiltinRun& r = lsq_run();
+  const FaceModel& model = r.result.model;
+  const std::size_t nv = model.mesh.vertex_count();
+  FapSequence faps;
+  for (std::size_t f = 0; f < 40; ++f) faps.frames.push_back(r.result.faps.frames[f * 5]);
+  AnimatedMesh frames;
+  frames.mesh = model.mesh;
+  frames.frames.resize(faps.frames.size() * nv);
+  std::vector<glm::vec3> out(nv);
+  double sum = 0, worst = 0;
+  for (std::size_t f = 0; f < faps.frames.size(); ++f) {
+    FapFrame fr = faps.frames[f];
+    for (int h : {48, 49, 50}) fr.clear(h);
+    deform_reference(model, fr, nullptr, out);
+    for (std::size_t v = 0; v < nv; ++v) {
+      // A known error on every 97th vertex, growing with the frame.
+      const glm::vec3 off = v % 97 == 0 ? glm::vec3(1e-4f * static_cast<float>(f + 1), 0.f, -5e-5f) : glm::vec3(0.f);
+      frames.frames[f * nv + v] = out[v] + off;
+      sum += glm::dot(glm::dvec3(off), glm::dvec3(off));
+      worst = std::max(worst, glm::length(glm::dvec3(off)));
+    }
+  }
+  const auto [rms, max] = reconstruction_error(model, faps, frames, 2);
+  const double want = std::sqrt(sum / static_cast<double>(nv * faps.frames.size()));
+  EXPECT_NEAR(rms, want, 1e-3 * want);
+  EXPECT_NEAR(max, worst, 2e-3 * worst);
 }
 
 TEST(AnalysisBuiltin, ReconstructionLsqBeatsPaper) {

@@ -155,7 +155,9 @@ class Receiver {
  public:
   explicit Receiver(const DecoderOptions& o) : o_(o), address_(parse_connect_address(o.connect)) {
     stats_.higher = !o.lower;
-    const bool display = std::getenv("DISPLAY") || std::getenv("WAYLAND_DISPLAY");
+    // An empty DISPLAY (as in `DISPLAY= decoder ...`) means no display, like an unset one.
+    auto set = [](const char* v) { return v != nullptr && *v != '\0'; };
+    const bool display = set(std::getenv("DISPLAY")) || set(std::getenv("WAYLAND_DISPLAY"));
     want_sink_ = !o.dump.empty() || o.window || display;
     if (o.lower) own_model_ = load_decoder_model(o);
   }

@@ -27,7 +27,7 @@ struct AnalysisOptions {
   HeadMotionMethod head_motion = HeadMotionMethod::kLeastSquares;
   FatFitMethod fat_fit = FatFitMethod::kLeastSquares;
   int threads = 2;              // worker threads for the per-frame / per-vertex stages
-  int intervals_per_side = 2;   // FAT intervals on each side of 0 (quantile borders)
+  int intervals_per_side = 3;   // FAT intervals on each side of 0 (quantile borders)
   bool progress = true;         // progress line on a terminal (stderr)
 };
 
@@ -111,7 +111,7 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
 // extreme-frame method or the joint least-squares fit (then vertices whose fitted peak
 // motion is < kFatKeepPctEs0 % of ES0 are dropped and the rest refitted), and rigid entries
 // for the eyeballs. Stage times are added to `seconds`.
-inline constexpr double kFatKeepPctEs0 = 0.4;
+inline constexpr double kFatKeepPctEs0 = 0.5;
 Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, const Mesh& mesh,
               const FdpMap& fdps, const FapuValues& fapu, const FapSequence& faps,
               std::span<const EyeInfo> eyes, const AnalysisOptions& options,

@@ -1,5 +1,7 @@
 // Importers: every supported animated-face input becomes one AnimatedMesh (docs/extraction.md).
 #pragma once
+#include <cstdint>
+#include <span>
 #include <string>
 
 #include "fapstream/common/builtin_face.hpp"
@@ -30,6 +32,12 @@ AnimatedMesh import_gltf(const std::string& path, double fps = 0);
 // unsupported required extensions); import_gltf_model merges and samples a loaded model.
 void load_gltf_model(const std::string& path, tinygltf::Model& out);
 AnimatedMesh import_gltf_model(const tinygltf::Model& model, const std::string& path, double fps = 0);
+
+// import_gltf on bytes in memory (.glb when they start with "glTF", else .gltf JSON); `name`
+// stands for the path in errors. External buffer/image URIs are refused (data: URIs work), so
+// no file is read. Same errors as import_gltf. Used by the fuzz target tests/fuzz/gltf.cpp.
+AnimatedMesh import_gltf_memory(std::span<const std::uint8_t> bytes, const std::string& name,
+                                double fps = 0);
 
 // OBJ rest pose + point cache (.pc2 little-endian, .mdd big-endian; by extension). The cache
 // must have the OBJ's vertex count (Error naming both counts otherwise). fps <= 0: for MDD

@@ -45,8 +45,9 @@ LiveLinkCapture parse_livelink_csv(std::string_view text, std::string_view sourc
 LiveLinkCapture read_livelink_csv(const std::string& path, std::size_t max_rows = 0);
 
 // ARKit CamelCase name -> Face Cap glTF morph target name: "EyeBlinkLeft" -> "eyeBlink_L",
-// "JawOpen" -> "jawOpen" (first letter lowered, Left/Right suffix -> _L/_R; both sides are the
-// performer's). Empty for an empty name.
+// "JawOpen" -> "jawOpen" (first letter lowered; a Left/Right suffix after a two-word stem ->
+// _L/_R, both the performer's side; after a one-word stem it is a direction and stays:
+// "JawLeft" -> "jawLeft", "MouthRight" -> "mouthRight"). Empty for an empty name.
 std::string arkit_to_facecap_name(std::string_view arkit);
 
 // A per-frame drive of a glTF head: morph weights by target name plus head and eye angles.
