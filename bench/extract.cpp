@@ -1,6 +1,7 @@
 // bench_extract: extraction of the built-in face (default 50,000 vertices x 1,000 frames).
 // Prints a table of stage times, throughput, peak memory and a raw-read baseline; --json
-// prints the same as JSON. Options: --vertices N --frames N --threads N --fit lsq|paper.
+// prints the same as JSON. Options: --vertices N --frames N --threads N --fit lsq|paper
+// --keep PCT (AnalysisOptions::fat_keep_pct_es0).
 #include <sys/resource.h>
 
 #include <chrono>
@@ -30,14 +31,16 @@ int main(int argc, char** argv) {
   int threads = 2;
   bool json = false;
   FatFitMethod fit = FatFitMethod::kLeastSquares;
+  double keep = AnalysisOptions{}.fat_keep_pct_es0;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json") json = true;
     else if (a == "--vertices" && i + 1 < argc) vertices = static_cast<std::uint32_t>(std::atoi(argv[++i]));
     else if (a == "--frames" && i + 1 < argc) frames = static_cast<std::size_t>(std::atoi(argv[++i]));
     else if (a == "--threads" && i + 1 < argc) threads = std::atoi(argv[++i]);
+    else if (a == "--keep" && i + 1 < argc) keep = std::atof(argv[++i]);
     else if (a == "--fit" && i + 1 < argc) fit = std::strcmp(argv[++i], "paper") == 0 ? FatFitMethod::kPaper : FatFitMethod::kLeastSquares;
-    else { std::fprintf(stderr, "usage: bench_extract [--vertices N] [--frames N] [--threads N] [--fit lsq|paper] [--json]\n"); return 2; }
+    else { std::fprintf(stderr, "usage: bench_extract [--vertices N] [--frames N] [--threads N] [--fit lsq|paper] [--keep PCT] [--json]\n"); return 2; }
   }
   double t = now();
   const BuiltinFace face = make_builtin_face(vertices, 1);
@@ -54,6 +57,7 @@ int main(int argc, char** argv) {
   AnalysisOptions o;
   o.threads = threads;
   o.fat_fit = fit;
+  o.fat_keep_pct_es0 = keep;
   o.progress = false;
   t = now();
   const AnalysisResult r = analyse(anim, face.model.fdps, o);

@@ -25,7 +25,7 @@ int main(int argc, char** argv) {
   in->add_option("--weights", o.weights, "Live Link Face CSV driving a glTF's ARKit morph targets");
   in->add_option("--fdp", o.fdp, "FDP map: '<fdp-id> <vertex-index>' lines (docs/formats.md)");
   in->add_option("--fps", o.fps, "Sampling rate of the input (default: its own, or 30)");
-  in->add_option("--neutral-frame", o.neutral_frame, "Frame that shows the neutral face")->capture_default_str();
+  in->add_option("--neutral-frame", o.neutral_frame, "Neutral face: frame N, rest (the glTF rest pose) or auto (rest for glTF with morph targets, else 0)")->transform(CLI::Transformer(std::map<std::string, std::string>{{"rest", "-1"}, {"auto", "-2"}}))->default_str("auto");
 
   auto* syn = app.add_option_group("Built-in face");
   syn->add_option("--synth-out", o.synth_out,

@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
-#include <cstdio>
 #include <map>
 #include <atomic>
 #include <functional>
@@ -85,7 +84,7 @@ struct VertexSet {
 // FAPs whose stage-2 (candidate) support holds it, the right-hand side sum_f A[f][col] d_f(v);
 // the Gram matrix of all columns is built once. Supports are then refined in memory only:
 // solve, drop (vertex, FAP) pairs whose fitted motion at the FAP's extreme values is below
-// kFatKeepPctEs0 (the same test that defines the truth on the built-in face), keep only what
+// AnalysisOptions::fat_keep_pct_es0 (0.5 is the test that defines the truth on the built-in face), keep only what
 // stays connected to the FAP's FDP inside its sub-mesh, refit from the same sums, repeat.
 struct LsqOut {
   std::vector<std::vector<std::uint32_t>> vertices;   // per FapColumns entry, ascending
@@ -94,7 +93,8 @@ struct LsqOut {
 
 LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, const Mesh& mesh,
                const Adjacency& adj, const std::vector<FapColumns>& cols,
-               const std::vector<float>& design, std::size_t total_cols, double es0, int threads) {
+               const std::vector<float>& design, std::size_t total_cols, double es0, double keep_pct,
+               int threads) {
   const std::size_t nv = neutral.size();
   const std::size_t nf = frames.frame_count();
   const std::size_t nc = cols.size();
@@ -134,7 +134,6 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
       for (std::size_t k = 0; k + 1 < c.borders.size(); ++k) col_list[slot_col[j] + k] = static_cast<std::uint16_t>(c.col + k);
     }
 
-  const auto t_fit0 = Clock::now();
   // The streaming pass: blocks of consecutive candidate vertices, all frames per block (the
   // block's right-hand sides stay in cache while its positions stream by).
   std::vector<double> rhs(3 * col_list.size(), 0.0);
@@ -184,7 +183,6 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
       if (worker == 0) progress.update(n_done);
     });
   }
-  std::fprintf(stderr, "TIMING pass %.3f cand %zu cols %zu\n", since(t_fit0), ncand, col_list.size());
   // Gram matrix of all columns (frames x columns is small).
   Eigen::MatrixXd gram = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(total_cols), static_cast<Eigen::Index>(total_cols));
   {
@@ -199,8 +197,10 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
   }
 
   std::vector<char> in(fap_list.size(), 1);      // (vertex, FAP) still in the support
+  // A vertex's solution depends only on its own FAP set: re-solve only those that changed.
+  std::vector<char> dirty(ncand, 1);
   std::vector<double> sol(3 * col_list.size(), 0.0);
-  const double keep_full = kFatKeepPctEs0 * 0.01 * es0;
+  const double keep_full = keep_pct * 0.01 * es0;
   constexpr int kMaxRounds = 8;
   for (int round = 0;; ++round) {
     // Vertices with the same FAP set share one factorisation of their Gram sub-block.
@@ -209,6 +209,7 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
     std::vector<std::int32_t> set_of(ncand, -1);
     std::vector<std::uint16_t> key;
     for (std::size_t i = 0; i < ncand; ++i) {
+      if (!dirty[i]) continue;
       key.clear();
       for (std::uint32_t j = fap_off[i]; j < fap_off[i + 1]; ++j) if (in[j]) key.push_back(fap_list[j]);
       if (key.empty()) continue;
@@ -235,6 +236,7 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
     parallel_blocks((ncand + kSolveBlock - 1) / kSolveBlock, threads, [&](std::size_t blk, int) {
       Eigen::MatrixXd b, x;
       for (std::size_t i = blk * kSolveBlock; i < std::min(ncand, (blk + 1) * kSolveBlock); ++i) {
+        if (!dirty[i]) continue;
         for (std::uint32_t c = 3 * col_off[i]; c < 3 * col_off[i + 1]; ++c) sol[c] = 0.0;
         if (set_of[i] < 0) continue;
         Eigen::Index rows = 0;
@@ -255,10 +257,10 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
         }
       }
     });
-    std::fprintf(stderr, "TIMING round %d %.3f sets %zu\n", round, since(t_fit0), set_faps.size());
     if (round + 1 >= kMaxRounds) break;
+    std::fill(dirty.begin(), dirty.end(), 0);
     // Prune by fitted motion at the FAP's extremes...
-    // The threshold ramps up (25%, 50%, then 100% of kFatKeepPctEs0): the first fits share
+    // The threshold ramps up (25%, 50%, then 100% of the keep threshold): the first fits share
     // motion among many co-active candidate FAPs and under-estimate each, so only the clearly
     // spurious pairs go before the supports are clean enough to judge the rest.
     const double keep = keep_full * std::min(1.0, 0.25 * static_cast<double>(1 << std::min(round, 2)));
@@ -281,7 +283,7 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
           }
           peak = std::max(peak, glm::length(m) * c.unit);
         }
-        if (peak < keep) { in[j] = 0; changed = true; }
+        if (peak < keep) { in[j] = 0; dirty[i] = 1; changed = true; }
       }
     // ... then by connection to the FDP: within the FDP's sub-mesh a support is one patch
     // around it (what is cut off moved with the FAP only by co-activation).
@@ -308,7 +310,7 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
       for (std::uint32_t v : cols[c].support) {
         if (reached[v] || mesh.submesh_of_vertex(v) != home) continue;
         const auto j = static_cast<std::size_t>(slot_of(v, c));
-        if (in[j]) { in[j] = 0; changed = true; }
+        if (in[j]) { in[j] = 0; dirty[static_cast<std::size_t>(cand_of[v])] = 1; changed = true; }
       }
     }
     if (!changed) break;
@@ -526,7 +528,7 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
       }
     });
   } else {
-    lsq = fit_lsq(frames, neutral, mesh, adj, cols, design, total_cols, es0, threads);
+    lsq = fit_lsq(frames, neutral, mesh, adj, cols, design, total_cols, es0, options.fat_keep_pct_es0, threads);
   }
 
   for (std::size_t c = 0; c < cols.size(); ++c) {

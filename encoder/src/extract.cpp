@@ -1,4 +1,5 @@
 // --extract: import, analyse, write the model folder, the FAPs and report.json.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <sstream>
@@ -13,6 +14,8 @@
 #include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/livelink.hpp"
 
+#include <tiny_gltf.h>
+
 namespace fapstream {
 namespace {
 
@@ -23,6 +26,23 @@ AnalysisOptions analysis_options(const EncoderOptions& o) {
   a.fat_fit = o.fat_fit == "paper" ? FatFitMethod::kPaper : FatFitMethod::kLeastSquares;
   a.progress = !o.quiet;
   return a;
+}
+
+// --neutral-frame auto: a rigged glTF's rest pose (morph weights 0, node rest TRS) is the face
+// the rig was built from, while its animation's frame 0 may be an expression (Face Cap's is).
+// Skinned files are left out: the importer's rest pose does not apply skins.
+bool gltf_rest_is_neutral(const std::string& path) {
+  const auto ends_with = [&](const std::string& t) {
+    return path.size() >= t.size() && path.compare(path.size() - t.size(), t.size(), t) == 0;
+  };
+  if (!ends_with(".glb") && !ends_with(".gltf")) return false;
+  tinygltf::Model m;
+  load_gltf_model(path, m);
+  if (!m.skins.empty()) return false;
+  for (const tinygltf::Mesh& mesh : m.meshes)
+    for (const tinygltf::Primitive& p : mesh.primitives)
+      if (!p.targets.empty()) return true;
+  return false;
 }
 
 std::string num(double v) {
@@ -59,7 +79,31 @@ AnalysisResult extract(const EncoderOptions& o) {
     fdps = read_fdp_map(o.fdp, anim.vertex_count());
   }
   const double import_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  AnalysisResult r = analyse(anim, fdps, analysis_options(o));
+  // Rest-pose neutral: the rest pose (mesh.positions, same world space as the frames) goes in
+  // as an extra frame 0 and is the analysis' neutral frame; it is dropped again afterwards so
+  // anim.fap keeps the source's frame count, and the reconstruction check is redone without
+  // it (the model reproduces it exactly, which would dilute the error).
+  AnalysisOptions ao = analysis_options(o);
+  const bool rest = o.neutral_frame == EncoderOptions::kNeutralRest ||
+                    (o.neutral_frame == EncoderOptions::kNeutralAuto && gltf_rest_is_neutral(o.input));
+  if (o.neutral_frame == EncoderOptions::kNeutralAuto || rest) ao.neutral_frame = 0;
+  if (rest) anim.frames.insert(anim.frames.begin(), anim.mesh.positions.begin(), anim.mesh.positions.end());
+  AnalysisResult r = analyse(anim, fdps, ao);
+  if (rest) {
+    const auto nv = static_cast<std::ptrdiff_t>(anim.vertex_count());
+    anim.frames.erase(anim.frames.begin(), anim.frames.begin() + nv);
+    r.faps.frames.erase(r.faps.frames.begin());
+    if (!r.faps.head_translation.empty()) r.faps.head_translation.erase(r.faps.head_translation.begin());
+    r.head_motion.erase(r.head_motion.begin());
+    const auto t1 = std::chrono::steady_clock::now();
+    const auto [rms, worst] = reconstruction_error(r.model, r.faps, anim, ao.threads);
+    r.recon_rms_pct_es0 = 100.0 * rms / r.model.fapu.ES0;
+    r.recon_max_pct_es0 = 100.0 * worst / r.model.fapu.ES0;
+    const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+    r.seconds.reconstruction += dt;
+    r.seconds.total += dt;
+  }
+  r.neutral_rest = rest;
   r.seconds.import = import_s;
   r.seconds.total += import_s;
   r.faps.name = name;
@@ -103,7 +147,8 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
   j << "  \"fat_fit\": \"" << (o.fat_fit == "paper" ? "paper" : "lsq") << "\",\n";
   j << "  \"head_motion\": \"" << (o.head_motion == "three-point" ? "three-point" : "lsq") << "\",\n";
   if (!o.weights.empty()) j << "  \"face_lost_frames\": " << r.face_lost_frames << ",\n";
-  j << "  \"neutral_frame\": " << o.neutral_frame << "\n";
+  if (r.neutral_rest) j << "  \"neutral_frame\": \"rest\"\n";
+  else j << "  \"neutral_frame\": " << std::max(o.neutral_frame, 0) << "\n";
   j << "}\n";
   write_file_atomic(dir + "/report.json", j.str());
 }

@@ -17,6 +17,13 @@
 
 // Counts every allocation of the test executable, to prove the per-frame path allocates nothing.
 // The replacement pair is malloc/free on both sides; g++ cannot see that once it inlines them.
+// Under AddressSanitizer the replacement is left out: shared libraries then allocate through
+// ASan's operator new but would free through ours (alloc-dealloc-mismatch), so only the
+// pointer-stability half of the check runs there.
+#if defined(__SANITIZE_ADDRESS__)
+#define FAPSTREAM_COUNT_ALLOCATIONS 0
+#else
+#define FAPSTREAM_COUNT_ALLOCATIONS 1
 #pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 namespace {
 std::atomic<std::size_t> g_allocations{0};
@@ -31,6 +38,7 @@ void operator delete(void* p) noexcept { std::free(p); }
 void operator delete[](void* p) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+#endif
 
 namespace fapstream {
 namespace {
@@ -279,18 +287,22 @@ TEST(FaceAnimator, NoAllocationPerFrame) {
   anim.update(frames[0], &t);
   const glm::vec3* pos = anim.positions().data();
   const glm::vec3* nrm = anim.normals().data();
+#if FAPSTREAM_COUNT_ALLOCATIONS
   const std::size_t before = g_allocations.load();
+#endif
   for (const FapFrame& f : frames) anim.update(f, &t);
-  const std::size_t after = g_allocations.load();
-  EXPECT_EQ(after - before, 0u);
   EXPECT_EQ(anim.positions().data(), pos);
   EXPECT_EQ(anim.normals().data(), nrm);
+#if FAPSTREAM_COUNT_ALLOCATIONS
+  const std::size_t after = g_allocations.load();
+  EXPECT_EQ(after - before, 0u);
   // And the counter does count: a vector allocation is seen.
   {
     std::vector<int> probe(10);
     probe[0] = 1;
   }
   EXPECT_GT(g_allocations.load(), after);
+#endif
 }
 
 TEST(FapHold, KeepsLastValueAndFillsFromTwin) {

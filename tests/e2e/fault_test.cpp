@@ -19,6 +19,7 @@
 #include <set>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -82,6 +83,16 @@ std::size_t count(const std::string& text, const std::string& what) {
   std::size_t n = 0;
   for (auto p = text.find(what); p != std::string::npos; p = text.find(what, p + 1)) ++n;
   return n;
+}
+
+// A face whose higher-mode preamble (Model + Fdps + Fat, about 9 MB) is larger than the
+// kernel's largest TCP send buffer (net.ipv4.tcp_wmem max, 4 MiB here) plus the stuck
+// client's small receive window: a client that never reads then blocks the server's writes.
+const std::vector<std::string> kBigFace = {"--vertices", "300000"};
+
+std::vector<std::string> join(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
 }
 
 // A TCP client with a tiny receive buffer (set before connect, so the window stays small):
@@ -252,7 +263,7 @@ TEST(Fault, ClientsBreakingTheHelloAreRefusedAndADecoderIsUnaffected) {
   const std::vector<std::uint8_t> h = hello(false);
   const std::vector<std::uint8_t> three(h.begin(), h.begin() + 7);
   int n = 0;
-  for (const auto* bytes : {&one, &two, &three}) {
+  for (const std::vector<std::uint8_t>* bytes : {&std::as_const(one), &two, &three}) {
     ++n;
     const int fd = connect_tcp(enc.port);
     ASSERT_GE(fd, 0);
@@ -314,7 +325,8 @@ TEST(Fault, OversizedLengthIsRefusedBeforeAllocation) {
   EXPECT_EQ(error_code_of(reply), 4) << reply.size();  // kBadMessage
   const long after = rss_kib(enc.child->pid());
   EXPECT_LT(after - before, 16 * 1024) << before << " KiB -> " << after << " KiB";
-  EXPECT_NE(enc.child->log().find("exceeds the limit"), std::string::npos) << enc.child->log();
+  EXPECT_GT(wait_until([&] { return enc.child->log().find("exceeds the limit") != std::string::npos; }, 10), 0)
+      << enc.child->log();
   // The server still serves.
   auto d = start_decoder(dir, enc.port, {"--stats-json", dir + "/s.json"}, "dec");
   ASSERT_EQ(d->wait(60), 0) << d->log();
@@ -358,8 +370,9 @@ TEST(Fault, NeverReadingClientIsDroppedByTheWriteTimeoutWhileAnotherFinishes) {
   const std::string dir = fresh_dir();
   // As fast as each client reads, and long enough (600 s of frames) that only the write
   // timeout can end the stuck client's stream.
-  Encoder enc = start_encoder(dir, {"--vertices", "2000", "--seconds", "600", "--clients", "2"});
+  Encoder enc = start_encoder(dir, join(kBigFace, {"--seconds", "600", "--clients", "2"}));
   ASSERT_GT(enc.port, 0) << enc.child->log();
+  const long start_rss = rss_kib(enc.child->pid());
   const int stuck = connect_small_rcvbuf(enc.port, 4096);
   ASSERT_GE(stuck, 0);
   const auto h = hello(true);  // higher mode: the preamble alone fills the small window
@@ -380,39 +393,46 @@ TEST(Fault, NeverReadingClientIsDroppedByTheWriteTimeoutWhileAnotherFinishes) {
   EXPECT_GT(at, 9.0);   // kWriteTimeoutSeconds = 10 of no progress...
   EXPECT_LT(at, 20.0);  // ...and not much more
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
-  EXPECT_LT(peak, 256 * 1024) << "encoder VmRSS peak " << peak << " KiB";
+  // Nothing piles up for the stuck client: one queued preamble write, no frame backlog.
+  EXPECT_LT(peak - start_rss, 64 * 1024) << "encoder VmRSS " << start_rss << " -> peak " << peak << " KiB";
   ::close(stuck);
 }
 
-TEST(Fault, NeverReadingClientIsDroppedWhenItsRealtimeQueueFills) {
+TEST(Fault, NeverReadingClientInRealtimeIsDroppedWhileAnotherPlaysInRealTime) {
   const std::string dir = fresh_dir();
-  Encoder enc = start_encoder(dir, {"--vertices", "2000", "--seconds", "8", "--realtime",
-                                    "--clients", "2"});
+  Encoder enc = start_encoder(dir, join(kBigFace, {"--seconds", "8", "--realtime", "--clients", "2"}));
   ASSERT_GT(enc.port, 0) << enc.child->log();
   const int stuck = connect_small_rcvbuf(enc.port, 4096);
   ASSERT_GE(stuck, 0);
   const auto h = hello(true);
   ASSERT_TRUE(send_all(stuck, h.data(), h.size()));
   const double t0 = now_s();
-  auto good = start_decoder(dir, enc.port, {"--stats-json", dir + "/good.json"}, "good");
-  // The queue holds about 2 s of frames (50 at 25 fps): the drop comes long before the 8 s
-  // stream would end.
+  auto good = start_decoder(dir, enc.port, {"--lower", "--stats-json", dir + "/good.json"}, "good");
+  // The stuck client's preamble write cannot finish, so its timeline never starts: the write
+  // timeout (10 s without progress) drops it. A client that read the preamble and then fell
+  // behind would be dropped earlier, when its ~2 s queue fills ("too slow for --realtime").
   const double dropped = wait_until(
-      [&] { return enc.child->log().find("too slow for --realtime") != std::string::npos; }, 20);
+      [&] {
+        const std::string log = enc.child->log();
+        return log.find("dropped: write timeout") != std::string::npos ||
+               log.find("too slow for --realtime") != std::string::npos;
+      },
+      30);
   ASSERT_GT(dropped, 0) << enc.child->log();
-  EXPECT_LT(now_s() - t0, 6.0);
-  // The stuck client gets, at the end of what it can read, Error(kBadMessage) and EOF... but
-  // it never reads, so only the server side is checked: the good decoder is unaffected.
+  EXPECT_LT(now_s() - t0, 15.0);
   ASSERT_EQ(good->wait(60), 0) << good->log();
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
-  EXPECT_EQ(json_number(read_file(dir + "/good.json"), "frames"), 200);
+  const std::string j = read_file(dir + "/good.json");
+  EXPECT_EQ(json_number(j, "frames"), 200);
+  EXPECT_GT(json_number(j, "seconds"), 7.5);  // real time: 200 frames at 25 fps
+  EXPECT_NE(enc.child->log().find("(0 frames sent)"), std::string::npos) << enc.child->log();
   ::close(stuck);
 }
 
 TEST(Fault, NeverReadingClientInALiveStreamSkipsAndIsDropped) {
   const std::string dir = fresh_dir();
-  Encoder enc = start_encoder(dir, {"--vertices", "2000", "--live", "--seconds", "14",
-                                    "--fps", "50", "--clients", "2"});
+  Encoder enc = start_encoder(dir, join(kBigFace, {"--live", "--seconds", "14", "--fps", "50",
+                                                   "--clients", "2"}));
   ASSERT_GT(enc.port, 0) << enc.child->log();
   const int stuck = connect_small_rcvbuf(enc.port, 4096);
   ASSERT_GE(stuck, 0);

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "decoder/test_models.hpp"
+#include "fapstream/common/error.hpp"
 #include "fapstream/common/fap_file.hpp"
 #include "fapstream/common/fat_file.hpp"
 #include "fapstream/common/fdp_map.hpp"

@@ -28,6 +28,11 @@ struct AnalysisOptions {
   FatFitMethod fat_fit = FatFitMethod::kLeastSquares;
   int threads = 2;              // worker threads for the per-frame / per-vertex stages
   int intervals_per_side = 3;   // FAT intervals on each side of 0 (quantile borders)
+  // lsq fit: a (vertex, FAP) pair stays in the FAT when its fitted motion at the FAP's extreme
+  // values is at least this % of ES0. 0.35 keeps the reconstruction of real captures (Face Cap:
+  // 8.8% ES0 rms vs 10.3% at 0.5); 0.5 is the built-in face's support definition and gives
+  // precision/recall >= 0.93 there (docs/extraction.md).
+  double fat_keep_pct_es0 = 0.35;
   bool progress = true;         // progress line on a terminal (stderr)
 };
 
@@ -108,10 +113,10 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
 // is above 30% of its peak), stage 2 (grown over mesh edges from the FAP's FDP through
 // stage-1 vertices; disconnected sub-meshes that are >= 90% stage-1 join whole), interval
 // borders at 0 and quantiles of the values on each side, displacements by the paper's
-// extreme-frame method or the joint least-squares fit (then vertices whose fitted peak
-// motion is < kFatKeepPctEs0 % of ES0 are dropped and the rest refitted), and rigid entries
-// for the eyeballs. Stage times are added to `seconds`.
-inline constexpr double kFatKeepPctEs0 = 0.5;
+// extreme-frame method or the joint least-squares fit (then (vertex, FAP) pairs whose fitted
+// peak motion is < options.fat_keep_pct_es0 % of ES0, or that are cut off from the FAP's FDP,
+// are dropped and the rest refitted, in rounds), and rigid entries for the eyeballs. Stage
+// times are added to `seconds`.
 Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, const Mesh& mesh,
               const FdpMap& fdps, const FapuValues& fapu, const FapSequence& faps,
               std::span<const EyeInfo> eyes, const AnalysisOptions& options,
@@ -128,6 +133,7 @@ struct AnalysisResult {
   double recon_max_pct_es0 = 0;
   StageSeconds seconds;
   std::size_t face_lost_frames = 0;   // Live Link input (--weights): face-lost rows held (set by extract())
+  bool neutral_rest = false;          // the neutral was the input's rest pose (set by extract())
 };
 
 // Runs the whole analysis. `anim` is transformed IN PLACE into the neutral head frame with

@@ -13,7 +13,12 @@ struct EncoderOptions {
   std::string weights;        // Live Link Face CSV driving a glTF's morph targets
   std::string fdp;            // FDP map
   double fps = 0;             // 0: the input's own rate (glTF key rate, or 30)
-  int neutral_frame = 0;
+  // --neutral-frame: a frame index, or kNeutralRest ("rest": the input's rest pose, for glTF
+  // morph weights 0 and node rest TRS) or kNeutralAuto ("auto", the default: the rest pose for
+  // glTF inputs with morph targets and no skin, frame 0 otherwise). Resolved by extract().
+  static constexpr int kNeutralRest = -1;
+  static constexpr int kNeutralAuto = -2;
+  int neutral_frame = kNeutralAuto;
   std::string fat_fit = "lsq";         // lsq | paper
   std::string head_motion = "lsq";     // lsq | three-point
 

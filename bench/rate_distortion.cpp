@@ -1,0 +1,444 @@
+// bench_rate_distortion: reconstruction error against bitrate, end to end. For each input
+// (built-in face, Face Cap's own animation, a Live Link Face capture driving the Face Cap
+// head) the extraction runs once in-process (extract(), default options: lsq fits, neutral
+// "auto"); then for both codecs and fap_quant 1, 2, 4, 8 every FAP frame is encoded with the
+// protocol codec (intra period 2 s), decoded (checked bit-exact against the encoder's own
+// reconstruction), the model is deformed by the decoder's DeformPlan with the decoded FAPs
+// (head rotation and translation left out), and compared with the source frame with the
+// analysis' head motion removed. Error = RMS / max over all vertices and frames, % of ES0.
+// "floor" = the unquantised FAPs (the FAT model's own error). Baselines: raw float32 xyz of
+// every source vertex, ARKit weights (61 float32) and a minimal Live Link Face packet (264 B,
+// shared/mpeg4/fap-coding.md 2.4), all at the input's fps.
+//
+//   bench_rate_distortion [--json] [--shared DIR] [--source DIR] [--inputs a,b,c]
+//                         [--heatmap OUT.png]
+// inputs: builtin, facecap, s07 (default all three). --heatmap: per-vertex error of the worst
+// frame (largest frame RMS) of the Face Cap animation at the default setting (fapstream,
+// fap_quant 1), front view; left the source (head removed), right the decoded face coloured
+// blue (0) -> red (that frame's max error). Exits 1 when a decode is not bit-exact.
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <glm/geometric.hpp>
+#include <glm/mat3x3.hpp>
+#include <glm/vec3.hpp>
+#include <stb/stb_image_write.h>
+
+#include "fapstream/common/builtin_face.hpp"
+#include "fapstream/common/error.hpp"
+#include "fapstream/common/files.hpp"
+#include "fapstream/decoder/deform.hpp"
+#include "fapstream/encoder/extract.hpp"
+#include "fapstream/encoder/import.hpp"
+#include "fapstream/encoder/livelink.hpp"
+#include "fapstream/protocol/fap_codec.hpp"
+#include "fapstream/protocol/messages.hpp"
+
+using namespace fapstream;
+
+namespace {
+
+struct Input {
+  std::string name;
+  EncoderOptions opt;
+};
+
+struct Row {
+  std::string input, codec;  // codec "floor" = unquantised FAPs
+  int q = 0;
+  std::size_t frames = 0, vertices = 0;
+  double fps = 0;
+  int faps = 0;
+  double bits_per_frame = 0, kbps = 0;
+  double rms_pct = 0, max_pct = 0;
+  std::size_t worst_frame = 0;
+  double worst_frame_rms_pct = 0;
+};
+
+struct Baselines {
+  std::string input;
+  double raw_kbps = 0, arkit_kbps = 0, livelink_kbps = 0;
+  double extract_s = 0, extract_rms_pct = 0, extract_max_pct = 0;
+  bool neutral_rest = false;
+};
+
+// The source frames as the analysis saw them after head-motion removal: same import as
+// extract(), then head frame (pose) and the inverse of each frame's rigid head motion.
+AnimatedMesh head_removed_source(const EncoderOptions& o, const AnalysisResult& r) {
+  AnimatedMesh anim;
+  if (o.input.empty()) {
+    const BuiltinFace face = make_builtin_face(o.vertices, o.seed);
+    anim = builtin_animated(face, make_builtin_performance(face, o.seconds, o.synth_fps, o.seed));
+  } else if (!o.weights.empty()) {
+    anim = import_gltf_driven(o.input, drive_from_livelink(read_livelink_csv(o.weights)));
+  } else {
+    anim = import_animated(o.input, o.cache, o.fps);
+  }
+  if (anim.frame_count() != r.head_motion.size())
+    throw Error("re-import gave " + std::to_string(anim.frame_count()) + " frames, the extraction " +
+                std::to_string(r.head_motion.size()));
+  for (std::size_t f = 0; f < anim.frame_count(); ++f) {
+    const glm::mat3 rt = glm::transpose(r.head_motion[f].rotation);
+    const glm::vec3 t = r.head_motion[f].translation;
+    for (glm::vec3& p : anim.frame(f)) p = rt * (r.pose.apply(p) - t);
+  }
+  return anim;
+}
+
+// Deforms the model by every frame (head FAPs 48-50 cleared, no translation: the source has
+// the head motion removed) and measures the error. per_vertex_frame >= 0: also returns the
+// per-vertex error of that frame and its positions in `vert_err` / `frame_pos`.
+struct ErrorStats {
+  double rms = 0, max = 0;  // model units
+  std::size_t worst_frame = 0;
+  double worst_frame_rms = 0;
+};
+ErrorStats measure(const DeformPlan& plan, const std::vector<FapFrame>& faps, const AnimatedMesh& src,
+                   long per_vertex_frame = -1, std::vector<float>* vert_err = nullptr,
+                   std::vector<glm::vec3>* frame_pos = nullptr) {
+  const std::size_t nv = plan.vertex_count();
+  DeformContext ctx(plan);
+  std::vector<glm::vec3> pos(nv);
+  ErrorStats s;
+  double sum = 0;
+  for (std::size_t f = 0; f < faps.size(); ++f) {
+    FapFrame fr = faps[f];
+    for (int h = 48; h <= 50; ++h) fr.clear(h);
+    DeformJob job;
+    job.plan = &plan;
+    job.frame = &fr;
+    job.context = &ctx;
+    job.positions = pos;
+    if (!job.run()) throw Error("deform job rejected");
+    const glm::vec3* p = src.frames.data() + f * nv;
+    double fs = 0;
+    for (std::size_t v = 0; v < nv; ++v) {
+      const glm::vec3 d = pos[v] - p[v];
+      const double q = glm::dot(d, d);
+      fs += q;
+      s.max = std::max(s.max, q);
+    }
+    sum += fs;
+    if (fs / static_cast<double>(nv) > s.worst_frame_rms) {
+      s.worst_frame_rms = fs / static_cast<double>(nv);
+      s.worst_frame = f;
+    }
+    if (static_cast<long>(f) == per_vertex_frame && vert_err && frame_pos) {
+      vert_err->resize(nv);
+      for (std::size_t v = 0; v < nv; ++v) (*vert_err)[v] = glm::length(pos[v] - p[v]);
+      *frame_pos = pos;
+    }
+  }
+  s.rms = std::sqrt(sum / (static_cast<double>(nv) * static_cast<double>(std::max<std::size_t>(faps.size(), 1))));
+  s.max = std::sqrt(s.max);
+  s.worst_frame_rms = std::sqrt(s.worst_frame_rms);
+  return s;
+}
+
+// Encodes + decodes the whole sequence; returns payload bytes, fills `decoded`. Throws when a
+// decode fails or differs from the encoder's reconstruction.
+std::size_t code(const CodecParams& p, const std::vector<FapFrame>& frames, std::vector<FapFrame>& decoded) {
+  FapFrameEncoder enc(p);
+  FapFrameDecoder dec(p);
+  std::vector<std::uint8_t> payload;
+  std::size_t bytes = 0;
+  decoded.assign(frames.size(), FapFrame{});
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    const bool intra = enc.encode(frames[k], is_intra_index(k, p.intra_period), payload);
+    bytes += payload.size();
+    const Status st = dec.decode(payload, intra, decoded[k]);
+    if (!st) throw Error("decode failed at frame " + std::to_string(k) + ": " + st.reason);
+    const FapFrame& ref = enc.reconstructed();
+    if (decoded[k].mask != ref.mask || decoded[k].value != ref.value)
+      throw Error("decode differs from the encoder's reconstruction at frame " + std::to_string(k));
+  }
+  return bytes;
+}
+
+// ---- Heat map: a small z-buffered rasteriser with per-vertex colours (orthographic). ----
+
+const std::map<char, std::array<int, 5>> kFont = {
+    {'0', {7, 5, 5, 5, 7}}, {'1', {2, 6, 2, 2, 7}}, {'2', {7, 1, 7, 4, 7}}, {'3', {7, 1, 7, 1, 7}},
+    {'4', {5, 5, 7, 1, 1}}, {'5', {7, 4, 7, 1, 7}}, {'6', {7, 4, 7, 5, 7}}, {'7', {7, 1, 1, 1, 1}},
+    {'8', {7, 5, 7, 5, 7}}, {'9', {7, 5, 7, 1, 7}}, {'.', {0, 0, 0, 0, 2}}, {'%', {5, 1, 2, 4, 5}},
+    {'-', {0, 0, 7, 0, 0}}};
+
+struct Canvas {
+  int w, h;
+  std::vector<std::uint8_t> rgb;
+  std::vector<float> z;
+  Canvas(int w_, int h_)
+      : w(w_), h(h_), rgb(static_cast<std::size_t>(w_) * static_cast<std::size_t>(h_) * 3, 255),
+        z(static_cast<std::size_t>(w_) * static_cast<std::size_t>(h_), -1e30f) {}
+  void px(int x, int y, glm::vec3 c) {
+    if (x < 0 || y < 0 || x >= w || y >= h) return;
+    const std::size_t i = (static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x)) * 3;
+    for (int k = 0; k < 3; ++k) rgb[i + static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(std::clamp(c[k], 0.f, 255.f));
+  }
+  void text(int x, int y, const std::string& s, int scale) {
+    for (char ch : s) {
+      const auto it = kFont.find(ch);
+      if (it != kFont.end())
+        for (int row = 0; row < 5; ++row)
+          for (int col = 0; col < 3; ++col)
+            if (it->second[static_cast<std::size_t>(row)] & (4 >> col))
+              for (int a = 0; a < scale; ++a)
+                for (int b = 0; b < scale; ++b) px(x + col * scale + a, y + row * scale + b, glm::vec3(0));
+      x += 4 * scale;
+    }
+  }
+};
+
+// Blue (0) -> cyan -> green -> yellow -> red (1).
+glm::vec3 heat(float t) {
+  t = std::clamp(t, 0.f, 1.f);
+  const std::array<glm::vec3, 5> c = {glm::vec3(40, 60, 230), glm::vec3(0, 200, 230), glm::vec3(60, 210, 60),
+                                      glm::vec3(250, 220, 0), glm::vec3(230, 30, 20)};
+  const float s = t * 4.f;
+  const int i = std::min(3, static_cast<int>(s));
+  return c[static_cast<std::size_t>(i)] + (s - static_cast<float>(i)) * (c[static_cast<std::size_t>(i) + 1] - c[static_cast<std::size_t>(i)]);
+}
+
+// Front view (+x right, +y up, +z toward the viewer) of `pos` in the box [x0, x0+size)^2,
+// framed on lo/hi; colour per vertex (interpolated) times a Lambert shade.
+void draw(Canvas& img, const Mesh& mesh, const std::vector<glm::vec3>& pos, const std::vector<glm::vec3>& colour,
+          int x0, int y0, int size, glm::vec3 lo, glm::vec3 hi) {
+  const glm::vec3 c = 0.5f * (lo + hi);
+  const float extent = std::max(hi.x - lo.x, hi.y - lo.y) * 0.53f;
+  const float k = static_cast<float>(size) / (2 * extent);
+  std::vector<glm::vec3> nrm(pos.size());
+  compute_normals(mesh, pos, nrm);
+  const glm::vec3 light = glm::normalize(glm::vec3(0.3f, 0.5f, 1.f));
+  std::vector<glm::vec3> sp(pos.size()), col(pos.size());
+  for (std::size_t v = 0; v < pos.size(); ++v) {
+    const glm::vec3 q = pos[v] - c;
+    sp[v] = glm::vec3(static_cast<float>(x0) + static_cast<float>(size) / 2 + q.x * k,
+                      static_cast<float>(y0) + static_cast<float>(size) / 2 - q.y * k, q.z);
+    col[v] = colour[v] * (0.35f + 0.65f * std::max(0.f, glm::dot(nrm[v], light)));
+  }
+  for (const Triangle& tr : mesh.triangles) {
+    const glm::vec3 a = sp[tr[0]], b = sp[tr[1]], d = sp[tr[2]];
+    const float area = (b.x - a.x) * (d.y - a.y) - (b.y - a.y) * (d.x - a.x);
+    if (std::abs(area) < 1e-8f) continue;
+    const int minx = std::max(x0, static_cast<int>(std::floor(std::min({a.x, b.x, d.x}))));
+    const int maxx = std::min(x0 + size - 1, static_cast<int>(std::ceil(std::max({a.x, b.x, d.x}))));
+    const int miny = std::max(y0, static_cast<int>(std::floor(std::min({a.y, b.y, d.y}))));
+    const int maxy = std::min(y0 + size - 1, static_cast<int>(std::ceil(std::max({a.y, b.y, d.y}))));
+    for (int y = miny; y <= maxy; ++y)
+      for (int x = minx; x <= maxx; ++x) {
+        const float px = static_cast<float>(x) + 0.5f, py = static_cast<float>(y) + 0.5f;
+        const float w0 = ((b.x - px) * (d.y - py) - (b.y - py) * (d.x - px)) / area;
+        const float w1 = ((d.x - px) * (a.y - py) - (d.y - py) * (a.x - px)) / area;
+        const float w2 = 1 - w0 - w1;
+        if (w0 < 0 || w1 < 0 || w2 < 0) continue;
+        const float z = w0 * a.z + w1 * b.z + w2 * d.z;
+        float& zb = img.z[static_cast<std::size_t>(y) * static_cast<std::size_t>(img.w) + static_cast<std::size_t>(x)];
+        if (z <= zb) continue;
+        zb = z;
+        img.px(x, y, w0 * col[tr[0]] + w1 * col[tr[1]] + w2 * col[tr[2]]);
+      }
+  }
+}
+
+std::string fmt(const char* f, double v) {
+  char b[64];
+  std::snprintf(b, sizeof b, f, v);
+  return b;
+}
+
+void write_heatmap(const std::string& png, const Mesh& mesh, std::span<const glm::vec3> source,
+                   const std::vector<glm::vec3>& decoded, const std::vector<float>& err, double es0) {
+  glm::vec3 lo(1e30f), hi(-1e30f);
+  for (const glm::vec3& p : source) { lo = glm::min(lo, p); hi = glm::max(hi, p); }
+  const float emax = std::max(1e-12f, *std::max_element(err.begin(), err.end()));
+  const int size = 700;
+  Canvas img(2 * size, size + 90);
+  const std::vector<glm::vec3> src(source.begin(), source.end());
+  std::vector<glm::vec3> grey(src.size(), glm::vec3(225, 215, 205)), col(src.size());
+  for (std::size_t v = 0; v < src.size(); ++v) col[v] = heat(err[v] / emax);
+  draw(img, mesh, src, grey, 0, 0, size, lo, hi);
+  draw(img, mesh, decoded, col, size, 0, size, lo, hi);
+  // Colour bar: 0 .. frame max, labelled in % of ES0.
+  const int bx = size + 100, bw = size - 200, by = size + 20;
+  for (int x = 0; x < bw; ++x)
+    for (int y = 0; y < 24; ++y) img.px(bx + x, by + y, heat(static_cast<float>(x) / static_cast<float>(bw - 1)));
+  img.text(bx - 10, by + 34, "0", 4);
+  img.text(bx + bw / 2 - 40, by + 34, fmt("%.2f%%", 50.0 * emax / es0), 4);
+  img.text(bx + bw - 60, by + 34, fmt("%.2f%%", 100.0 * emax / es0), 4);
+  std::vector<std::uint8_t> bytes;
+  stbi_write_png_to_func(
+      [](void* ctx, void* data, int n) {
+        auto* b = static_cast<std::vector<std::uint8_t>*>(ctx);
+        b->insert(b->end(), static_cast<std::uint8_t*>(data), static_cast<std::uint8_t*>(data) + n);
+      },
+      &bytes, img.w, img.h, 3, img.rgb.data(), img.w * 3);
+  if (bytes.empty()) throw Error("PNG encoding failed");
+  write_file_atomic(png, bytes);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bool json = false;
+  // Same defaults as the CMake cache: <source>/../shared and the source tree of this file.
+  const std::filesystem::path here = std::filesystem::path(__FILE__).parent_path().parent_path();
+  std::string shared = (here.parent_path() / "shared").string();
+  std::string source = here.string();
+  std::string which = "builtin,facecap,s07", heatmap;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--json") json = true;
+    else if (a == "--shared" && i + 1 < argc) shared = argv[++i];
+    else if (a == "--source" && i + 1 < argc) source = argv[++i];
+    else if (a == "--inputs" && i + 1 < argc) which = argv[++i];
+    else if (a == "--heatmap" && i + 1 < argc) heatmap = argv[++i];
+    else {
+      std::fprintf(stderr,
+                   "usage: bench_rate_distortion [--json] [--shared DIR] [--source DIR] [--inputs builtin,facecap,s07] "
+                   "[--heatmap OUT.png]\n");
+      return 2;
+    }
+  }
+  const std::string glb = shared + "/data/threejs-facecap/facecap_decoded.glb";
+  const std::string fdp = source + "/examples/facecap/facecap.fdp";
+  std::vector<Input> inputs;
+  std::stringstream ws(which);
+  for (std::string n; std::getline(ws, n, ',');) {
+    Input in;
+    in.name = n;
+    in.opt.quiet = true;
+    if (n == "builtin") {
+      in.name = "built-in (20k v, 10 s)";
+    } else if (n == "facecap" || n == "s07") {
+      if (!std::filesystem::exists(glb)) {
+        std::fprintf(stderr, "note: %s missing, input %s skipped\n", glb.c_str(), n.c_str());
+        continue;
+      }
+      in.opt.input = glb;
+      in.opt.fdp = fdp;
+      in.name = "facecap";
+      if (n == "s07") {
+        in.opt.weights = shared + "/data/livelinkface-csv/S07-001.csv";
+        in.name = "livelink/S07-001";
+      }
+    } else {
+      std::fprintf(stderr, "unknown input '%s'\n", n.c_str());
+      return 2;
+    }
+    inputs.push_back(in);
+  }
+
+  std::vector<Row> rows;
+  std::vector<Baselines> base;
+  try {
+    for (const Input& in : inputs) {
+      const auto t0 = std::chrono::steady_clock::now();
+      const AnalysisResult r = extract(in.opt);
+      const double ex_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const AnimatedMesh src = head_removed_source(in.opt, r);
+      validate_face_model(r.model, in.name);
+      const DeformPlan plan(r.model);
+      const double es0 = r.model.fapu.ES0, fps = r.faps.fps;
+      const std::size_t nf = r.faps.frames.size(), nv = plan.vertex_count();
+      Baselines b;
+      b.input = in.name;
+      b.raw_kbps = 96.0 * static_cast<double>(nv) * fps / 1000.0;
+      b.arkit_kbps = 61.0 * 32.0 * fps / 1000.0;
+      b.livelink_kbps = 264.0 * 8.0 * fps / 1000.0;
+      b.extract_s = ex_s;
+      b.extract_rms_pct = r.recon_rms_pct_es0;
+      b.extract_max_pct = r.recon_max_pct_es0;
+      b.neutral_rest = r.neutral_rest;
+      base.push_back(b);
+
+      CodecParams p;
+      p.intra_period = intra_period_for(fps, 2.0);
+      for (const FapFrame& f : r.faps.frames) p.mask |= f.mask;
+      auto add = [&](const std::string& codec, int q, double bits, const ErrorStats& e) {
+        Row row;
+        row.input = in.name;
+        row.codec = codec;
+        row.q = q;
+        row.frames = nf;
+        row.vertices = nv;
+        row.fps = fps;
+        row.faps = static_cast<int>(p.mask.count());
+        row.bits_per_frame = bits;
+        row.kbps = bits * fps / 1000.0;
+        row.rms_pct = 100.0 * e.rms / es0;
+        row.max_pct = 100.0 * e.max / es0;
+        row.worst_frame = e.worst_frame;
+        row.worst_frame_rms_pct = 100.0 * e.worst_frame_rms / es0;
+        rows.push_back(row);
+      };
+      add("floor", 0, 0, measure(plan, r.faps.frames, src));
+      std::vector<FapFrame> decoded;
+      for (CodecId c : {CodecId::kMpeg4, CodecId::kFapstream})
+        for (int q : {1, 2, 4, 8}) {
+          p.codec = c;
+          p.fap_quant = q;
+          const std::size_t bytes = code(p, r.faps.frames, decoded);
+          const bool heat = !heatmap.empty() && in.name == "facecap" && c == CodecId::kFapstream && q == 1;
+          ErrorStats e = measure(plan, decoded, src);
+          if (heat) {
+            std::vector<float> err;
+            std::vector<glm::vec3> pos;
+            e = measure(plan, decoded, src, static_cast<long>(e.worst_frame), &err, &pos);
+            write_heatmap(heatmap, r.model.mesh, src.frame(e.worst_frame), pos, err, es0);
+            std::fprintf(stderr, "wrote %s (frame %zu, rms %.3f%%, max %.3f%% of ES0)\n", heatmap.c_str(),
+                         e.worst_frame, 100.0 * e.worst_frame_rms / es0,
+                         100.0 * *std::max_element(err.begin(), err.end()) / es0);
+          }
+          add(std::string(codec_name(c)), q, 8.0 * static_cast<double>(bytes) / static_cast<double>(nf), e);
+        }
+    }
+  } catch (const Error& e) {
+    std::fprintf(stderr, "bench_rate_distortion: %s\n", e.what());
+    return 1;
+  }
+
+  if (json) {
+    std::printf("{\n  \"inputs\": [\n");
+    for (std::size_t i = 0; i < base.size(); ++i) {
+      const Baselines& b = base[i];
+      std::printf("    {\"input\": \"%s\", \"raw_vertex_kbit_per_s\": %.1f, \"arkit_weights_kbit_per_s\": %.2f, "
+                  "\"livelink_packet_kbit_per_s\": %.2f, \"extract_seconds\": %.2f, \"extract_recon_rms_pct_es0\": %.4f, "
+                  "\"extract_recon_max_pct_es0\": %.4f, \"neutral\": \"%s\"}%s\n",
+                  b.input.c_str(), b.raw_kbps, b.arkit_kbps, b.livelink_kbps, b.extract_s, b.extract_rms_pct,
+                  b.extract_max_pct, b.neutral_rest ? "rest" : "frame 0", i + 1 < base.size() ? "," : "");
+    }
+    std::printf("  ],\n  \"rows\": [\n");
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      const Row& r = rows[i];
+      std::printf("    {\"input\": \"%s\", \"codec\": \"%s\", \"fap_quant\": %d, \"frames\": %zu, \"vertices\": %zu, "
+                  "\"fps\": %.4g, \"faps\": %d, \"bits_per_frame\": %.2f, \"kbit_per_s\": %.4f, \"rms_pct_es0\": %.4f, "
+                  "\"max_pct_es0\": %.4f, \"worst_frame\": %zu, \"worst_frame_rms_pct_es0\": %.4f}%s\n",
+                  r.input.c_str(), r.codec.c_str(), r.q, r.frames, r.vertices, r.fps, r.faps, r.bits_per_frame, r.kbps,
+                  r.rms_pct, r.max_pct, r.worst_frame, r.worst_frame_rms_pct, i + 1 < rows.size() ? "," : "");
+    }
+    std::printf("  ]\n}\n");
+    return 0;
+  }
+  std::printf("| input | frames | vertices | fps | FAPs | codec | q | bits/frame | kbit/s | rms %% ES0 | max %% ES0 | worst frame (rms %%) |\n");
+  std::printf("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|\n");
+  for (const Row& r : rows)
+    std::printf("| %s | %zu | %zu | %.4g | %d | %s | %s | %.1f | %.2f | %.3f | %.2f | %zu (%.3f) |\n", r.input.c_str(), r.frames,
+                r.vertices, r.fps, r.faps, r.codec == "floor" ? "unquantised (floor)" : r.codec.c_str(),
+                r.q ? std::to_string(r.q).c_str() : "-", r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct, r.worst_frame,
+                r.worst_frame_rms_pct);
+  std::printf("\n| input | neutral | extraction s | extraction rms / max %% ES0 | raw xyz kbit/s | ARKit 61 x f32 kbit/s | Live Link packet (264 B) kbit/s |\n");
+  std::printf("|---|---|---:|---:|---:|---:|---:|\n");
+  for (const Baselines& b : base)
+    std::printf("| %s | %s | %.1f | %.3f / %.2f | %.0f | %.1f | %.1f |\n", b.input.c_str(), b.neutral_rest ? "rest pose" : "frame 0",
+                b.extract_s, b.extract_rms_pct, b.extract_max_pct, b.raw_kbps, b.arkit_kbps, b.livelink_kbps);
+  return 0;
+}
