@@ -424,6 +424,13 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
   // not connected to the FDP (teeth under the jaw) joins whole when nearly all of it is stage 1.
   t_start = Clock::now();
   const Adjacency adj = build_adjacency(mesh);
+  // Parts are connected components, not sub-meshes: one "teeth" sub-mesh often holds both
+  // rows, and only the lower one rides on the jaw.
+  std::vector<std::uint32_t> component;
+  const std::uint32_t n_components = connected_components(mesh, component);
+  std::vector<std::uint32_t> component_size(n_components, 0);
+  for (std::uint32_t v = 0; v < nv; ++v) ++component_size[component[v]];
+  std::vector<std::uint32_t> component_hits(n_components);
   for (std::size_t c = 0; c < cols.size(); ++c) {
     std::vector<char> in(nv, 0);
     std::vector<std::uint32_t> queue{cols[c].fdp_vertex};
@@ -431,14 +438,15 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
     for (std::size_t q = 0; q < queue.size(); ++q)
       for (std::uint32_t n : adj.of(queue[q]))
         if (!in[n] && stage1[c][n]) { in[n] = 1; queue.push_back(n); }
-    const int home = mesh.submesh_of_vertex(cols[c].fdp_vertex);
-    for (std::size_t s = 0; s < mesh.submeshes.size(); ++s) {
-      const SubMesh& sm = mesh.submeshes[s];
-      if (static_cast<int>(s) == home || sm.vertex_count == 0 || eye_vertex[sm.first_vertex]) continue;
-      std::size_t n = 0;
-      for (std::uint32_t i = 0; i < sm.vertex_count; ++i) n += stage1[c][sm.first_vertex + i] ? 1 : 0;
-      if (static_cast<double>(n) >= kCoverage * sm.vertex_count)
-        for (std::uint32_t i = 0; i < sm.vertex_count; ++i) in[sm.first_vertex + i] = 1;
+    const std::uint32_t home = component[cols[c].fdp_vertex];
+    std::fill(component_hits.begin(), component_hits.end(), 0);
+    for (std::uint32_t v = 0; v < nv; ++v)
+      if (stage1[c][v] && !eye_vertex[v]) ++component_hits[component[v]];
+    for (std::uint32_t v = 0; v < nv; ++v) {
+      const std::uint32_t k = component[v];
+      if (k != home && !eye_vertex[v] &&
+          static_cast<double>(component_hits[k]) >= kCoverage * component_size[k])
+        in[v] = 1;
     }
     for (std::uint32_t v = 0; v < nv; ++v)
       if (in[v]) cols[c].support.push_back(v);
