@@ -90,6 +90,15 @@ std::size_t count(const std::string& text, const std::string& what) {
 // client's small receive window: a client that never reads then blocks the server's writes.
 const std::vector<std::string> kBigFace = {"--vertices", "300000"};
 
+// Under ASan/UBSan the executables run several times slower and ASan's quarantine holds freed
+// memory, so time bounds stretch and resident-memory bounds are checked only in plain builds.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kSanitized = true;
+#else
+constexpr bool kSanitized = false;
+#endif
+constexpr double kSlow = kSanitized ? 4.0 : 1.0;
+
 std::vector<std::string> join(std::vector<std::string> a, const std::vector<std::string>& b) {
   a.insert(a.end(), b.begin(), b.end());
   return a;
@@ -321,7 +330,7 @@ TEST(Fault, OversizedLengthIsRefusedBeforeAllocation) {
   const auto reply = read_until_closed(fd, 10, &closed);
   ::close(fd);
   EXPECT_TRUE(closed);
-  EXPECT_LT(now_s() - t0, 3.0);
+  EXPECT_LT(now_s() - t0, 3.0 * kSlow);
   EXPECT_EQ(error_code_of(reply), 4) << reply.size();  // kBadMessage
   const long after = rss_kib(enc.child->pid());
   EXPECT_LT(after - before, 16 * 1024) << before << " KiB -> " << after << " KiB";
@@ -346,7 +355,7 @@ TEST(Fault, DecoderRefusesAServerFrameClaiming2GiB) {
   const double t0 = now_s();
   auto d = start_decoder(dir, server.port(), {"--lower"}, "dec");
   EXPECT_EQ(d->wait(30), 1) << d->log();
-  EXPECT_LT(now_s() - t0, 10.0);
+  EXPECT_LT(now_s() - t0, 10.0 * kSlow);
   EXPECT_NE(d->log().find("exceeds the limit"), std::string::npos) << d->log();
   EXPECT_EQ(d->log().find("Sanitizer"), std::string::npos) << d->log();
 }
@@ -391,10 +400,13 @@ TEST(Fault, NeverReadingClientIsDroppedByTheWriteTimeoutWhileAnotherFinishes) {
   ASSERT_GT(dropped, 0) << enc.child->log();
   const double at = now_s() - t0;
   EXPECT_GT(at, 9.0);   // kWriteTimeoutSeconds = 10 of no progress...
-  EXPECT_LT(at, 20.0);  // ...and not much more
+  EXPECT_LT(at, 20.0 * kSlow);  // ...and not much more
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
   // Nothing piles up for the stuck client: one queued preamble write, no frame backlog.
-  EXPECT_LT(peak - start_rss, 64 * 1024) << "encoder VmRSS " << start_rss << " -> peak " << peak << " KiB";
+  if (!kSanitized) {
+    EXPECT_LT(peak - start_rss, 64 * 1024)
+        << "encoder VmRSS " << start_rss << " -> peak " << peak << " KiB";
+  }
   ::close(stuck);
 }
 
@@ -419,7 +431,7 @@ TEST(Fault, NeverReadingClientInRealtimeIsDroppedWhileAnotherPlaysInRealTime) {
       },
       30);
   ASSERT_GT(dropped, 0) << enc.child->log();
-  EXPECT_LT(now_s() - t0, 15.0);
+  EXPECT_LT(now_s() - t0, 15.0 * kSlow);
   ASSERT_EQ(good->wait(60), 0) << good->log();
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
   const std::string j = read_file(dir + "/good.json");
