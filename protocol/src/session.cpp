@@ -1,6 +1,7 @@
 #include "fapstream/protocol/session.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <string>
 
 #include "fapstream/common/error.hpp"
@@ -8,9 +9,11 @@
 namespace fapstream {
 namespace {
 
+}  // namespace
+
 // Token compare in constant time: every byte of both tokens up to kMaxTokenBytes is looked at
 // whatever they hold, so the reply time does not tell an attacker how much of a guess was
-// right (nor the secret's length). Same rule as the server's tokens_match (encoder/src/serve).
+// right (nor the secret's length).
 bool tokens_equal(std::string_view got, std::string_view secret) {
   unsigned diff = got.size() == secret.size() ? 0u : 1u;
   const std::size_t n = std::max({got.size(), secret.size(), kMaxTokenBytes});
@@ -22,7 +25,11 @@ bool tokens_equal(std::string_view got, std::string_view secret) {
   return diff == 0;
 }
 
-}  // namespace
+std::uint64_t steady_now_us() {
+  return static_cast<std::uint64_t>(std::chrono::duration_cast<std::chrono::microseconds>(
+                                        std::chrono::steady_clock::now().time_since_epoch())
+                                        .count());
+}
 
 Bytes error_frame(ErrorCode code, std::string_view text) {
   return frame_message(MsgType::kError, encode_error(ErrorMessage{code, std::string(text)}));

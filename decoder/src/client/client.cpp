@@ -128,12 +128,6 @@ namespace {
 using asio::ip::tcp;
 using Clock = std::chrono::steady_clock;
 
-std::uint64_t steady_us() {
-  return static_cast<std::uint64_t>(
-      std::chrono::duration_cast<std::chrono::microseconds>(Clock::now().time_since_epoch())
-          .count());
-}
-
 Clock::duration seconds_to_duration(double s) {
   return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
 }
@@ -341,7 +335,7 @@ class Receiver {
 
   // Returns false when the sink asks to stop (window closed).
   bool on_frame(const StreamClient& sc, const DecodedFrame& f) {
-    const std::uint64_t now = steady_us();
+    const std::uint64_t now = steady_now_us();
     const std::uint32_t latency = now > f.send_time_us
         ? static_cast<std::uint32_t>(std::min<std::uint64_t>(now - f.send_time_us, UINT32_MAX))
         : 0;

@@ -26,27 +26,8 @@ namespace {
 using asio::ip::tcp;
 using Clock = std::chrono::steady_clock;
 
-// Same clock as the decoder's latency measurement (CLOCK_MONOTONIC is shared by processes).
-std::uint64_t steady_us() {
-  return static_cast<std::uint64_t>(
-      std::chrono::duration_cast<std::chrono::microseconds>(Clock::now().time_since_epoch())
-          .count());
-}
-
 Clock::duration seconds_to_duration(double s) {
   return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
-}
-
-// Token compare whose time does not depend on where the tokens differ (nor on the secret's
-// length: both are compared over the full kMaxTokenBytes).
-bool tokens_match(const std::string& got, const std::string& secret) {
-  unsigned diff = got.size() == secret.size() ? 0u : 1u;
-  for (std::size_t i = 0; i < kMaxTokenBytes; ++i) {
-    const unsigned a = i < got.size() ? static_cast<unsigned char>(got[i]) : 0u;
-    const unsigned b = i < secret.size() ? static_cast<unsigned char>(secret[i]) : 0u;
-    diff |= a ^ b;
-  }
-  return diff == 0;
 }
 
 // One queued write. Frames and EndOfStream are coded by the writer just before they are
@@ -93,7 +74,7 @@ class Server {
       : o_(o), src_(std::move(src)), acceptor_(io_), signals_(io_, SIGINT, SIGTERM),
         sweep_timer_(io_), stop_timer_(io_) {
     const std::size_t n = src_.faps.frames.size();
-    // The token is checked here, in constant time (tokens_match), not by the session's string
+    // The token is checked here, in constant time (tokens_equal), not by the session's string
     // compare: the session sees an open server and the transport refuses a wrong token.
     config_.token.clear();
     config_.codec.codec = o.codec == "mpeg4" ? CodecId::kMpeg4 : CodecId::kFapstream;
@@ -235,7 +216,7 @@ class Server {
         flush_then_close(c, "refused: " + (why.empty() ? std::string("bad message") : why));
       } else if (before == EncoderSession::State::kAwaitHello &&
                  after == EncoderSession::State::kStreaming) {
-        if (!o_.token.empty() && !tokens_match(c->session->hello().token, o_.token)) {
+        if (!o_.token.empty() && !tokens_equal(c->session->hello().token, o_.token)) {
           c->queue.clear();  // SessionInfo and preamble must not leave
           enqueue(*c, error_frame(ErrorCode::kBadToken, "the token does not match"));
           flush_then_close(c, "refused: bad token");
@@ -275,7 +256,7 @@ class Server {
         if (next.kind == Out::kFrame) {
           c->session->append_frame(static_cast<std::uint32_t>(k),
                                    src_.faps.frames[k % src_.faps.frames.size()],
-                                   head_translation(k), steady_us(), buf);
+                                   head_translation(k), steady_now_us(), buf);
         } else {
           c->session->append_end_of_stream(buf);
         }

@@ -26,6 +26,14 @@
 
 namespace fapstream {
 
+// Constant-time token compare: every byte up to max(sizes, kMaxTokenBytes) is examined whatever
+// the tokens hold, so the reply time tells nothing about how much of a guess was right.
+bool tokens_equal(std::string_view got, std::string_view secret);
+
+// Microseconds of the steady (CLOCK_MONOTONIC) clock: the FapFrame send-time base, shared by
+// processes on one host, so the decoder can measure same-host latency.
+std::uint64_t steady_now_us();
+
 // A framed Error message, ready to write (e.g. kTooManyClients before any session exists).
 Bytes error_frame(ErrorCode code, std::string_view text);
 
