@@ -19,6 +19,9 @@ set(FAPSTREAM_SHARED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared" CACHE PATH
 add_compile_options(-Wall -Wextra -Werror)
 if(FAPSTREAM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  # GCC 12 reports -Wmaybe-uninitialized false positives inside libstdc++ (std::function in
+  # <regex>) when ASan instrumentation is on; the plain build keeps the warning as an error.
+  add_compile_options(-Wno-maybe-uninitialized)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
