@@ -460,7 +460,10 @@ AnimatedMesh import_gltf_model(const tinygltf::Model& m, const std::string& path
     }
     if (regular && step > 0 && 1.0 / step <= 1000) fps = 1.0 / step;
   }
-  const std::size_t frames = any ? static_cast<std::size_t>(std::floor((t1 - t0) * fps + 1e-3)) + 1 : 1;
+  // Bound the sample count in floating point first: key times come from the file.
+  const double span = any ? std::floor((t1 - t0) * fps + 1e-3) : 0.0;
+  if (!(span >= 0.0) || span > 1e7) fail(path, "animation too long to sample (key times span " + std::to_string(t1 - t0) + " s)");
+  const std::size_t frames = static_cast<std::size_t>(span) + 1;
   const std::size_t nv = out.mesh.positions.size();
   if (frames * nv > (std::size_t{1} << 33) / 12) fail(path, "animation too large to sample (" + std::to_string(frames) + " frames)");
   out.fps = fps;
