@@ -1,8 +1,12 @@
 # Each bench/<name>.cpp is one benchmark executable bench_<name>; it prints a table, or JSON
 # with --json. bench_extract links the encoder; bench_deform links only the decoder.
+# bench_loopback is the machine's own loopback fan-out baseline for scripts/measure-latency: it
+# must contain nothing of fapstream, so it links only the C++ standard library and POSIX.
 file(GLOB benches CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 foreach(src ${benches})
   get_filename_component(name ${src} NAME_WE)
   add_executable(bench_${name} ${src})
-  target_link_libraries(bench_${name} PRIVATE fapstream_encoder fapstream_decoder)
+  if(NOT name STREQUAL "loopback")
+    target_link_libraries(bench_${name} PRIVATE fapstream_encoder fapstream_decoder)
+  endif()
 endforeach()

@@ -3,7 +3,7 @@
 // Prints a table, or JSON with --json. Also checks that each decode matches the quantiser's
 // closed-loop reconstruction (exits 1 if not).
 //
-//   bench_codec [--json] [--shared DIR] [--intra-seconds S]
+//   bench_codec [--json] [--shared DIR] [--intra-seconds S] [--fap FILE]...
 #include <algorithm>
 #include <chrono>
 #include <cstdlib>
@@ -50,6 +50,7 @@ Result run(const Clip& clip, CodecId codec, int q, double intra_seconds) {
   p.fap_quant = q;
   p.intra_period = intra_period_for(clip.seq.fps, intra_seconds);
   for (const auto& f : clip.seq.frames) p.mask |= f.mask;
+  fit_ranges(p, clip.seq.frames);  // as the encoder does
   Result r;
   r.clip = clip.name;
   r.codec = std::string(codec_name(codec));
@@ -114,6 +115,7 @@ int main(int argc, char** argv) {
       (std::filesystem::path(__FILE__).parent_path().parent_path().parent_path() / "shared").string();
 #endif
   double intra_seconds = 2.0;
+  std::vector<std::string> extra;  // --fap FILE: more clips (e.g. an extraction's anim.fap)
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--json")) {
       json = true;
@@ -121,8 +123,11 @@ int main(int argc, char** argv) {
       shared = argv[++i];
     } else if (!std::strcmp(argv[i], "--intra-seconds") && i + 1 < argc) {
       intra_seconds = std::atof(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--fap") && i + 1 < argc) {
+      extra.emplace_back(argv[++i]);
     } else {
-      std::fprintf(stderr, "usage: bench_codec [--json] [--shared DIR] [--intra-seconds S]\n");
+      std::fprintf(stderr,
+                   "usage: bench_codec [--json] [--shared DIR] [--intra-seconds S] [--fap FILE]...\n");
       return 2;
     }
   }
@@ -142,6 +147,7 @@ int main(int argc, char** argv) {
     const BuiltinFace face = make_builtin_face(2000);
     clips.push_back({"builtin-synthetic", make_builtin_performance(face, 10.0, 25.0), false});
   }
+  for (const std::string& p : extra) clips.push_back({p, read_fap_file(p), false});
 
   std::vector<Result> results;
   bool all_exact = true;

@@ -386,6 +386,7 @@ int main(int argc, char** argv) {
         for (int q : {1, 2, 4, 8}) {
           p.codec = c;
           p.fap_quant = q;
+          fit_ranges(p, r.faps.frames);  // as the encoder does
           const std::size_t bytes = code(p, r.faps.frames, decoded);
           const bool heat = !heatmap.empty() && in.name == "facecap" && c == CodecId::kFapstream && q == 1;
           ErrorStats e = measure(plan, decoded, src);

@@ -85,14 +85,14 @@ struct VertexSet {
 // the Gram matrix of all columns is built once. Supports are then refined in memory only:
 // solve, drop (vertex, FAP) pairs whose fitted motion at the FAP's extreme values is below
 // AnalysisOptions::fat_keep_pct_es0 (0.5 is the test that defines the truth on the built-in face), keep only what
-// stays connected to the FAP's FDP inside its sub-mesh, refit from the same sums, repeat.
+// stays connected to the FAP's FDP inside its connected component, refit from the same sums, repeat.
 struct LsqOut {
   std::vector<std::vector<std::uint32_t>> vertices;   // per FapColumns entry, ascending
   std::vector<std::vector<glm::vec3>> displacements;  // vertex-major, intervals per vertex
 };
 
-LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, const Mesh& mesh,
-               const Adjacency& adj, const std::vector<FapColumns>& cols,
+LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
+               std::span<const std::uint32_t> component, const Adjacency& adj, const std::vector<FapColumns>& cols,
                const std::vector<float>& design, std::size_t total_cols, double es0, double keep_pct,
                int threads) {
   const std::size_t nv = neutral.size();
@@ -285,8 +285,9 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
         }
         if (peak < keep) { in[j] = 0; dirty[i] = 1; changed = true; }
       }
-    // ... then by connection to the FDP: within the FDP's sub-mesh a support is one patch
-    // around it (what is cut off moved with the FAP only by co-activation).
+    // ... then by connection to the FDP: within the FDP's connected component a support is one
+    // patch around it (what is cut off moved with the FAP only by co-activation). Other
+    // components (lower teeth inside the head mesh) were joined whole by stage 2 and stay.
     auto slot_of = [&](std::uint32_t v, std::size_t c) -> std::int64_t {
       const std::int32_t i = cand_of[v];
       if (i < 0) return -1;
@@ -306,9 +307,9 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, c
           const std::int64_t j = slot_of(n, c);
           if (j >= 0 && in[static_cast<std::size_t>(j)]) { reached[n] = 1; queue.push_back(n); }
         }
-      const int home = mesh.submesh_of_vertex(cols[c].fdp_vertex);
+      const std::uint32_t home = component[cols[c].fdp_vertex];
       for (std::uint32_t v : cols[c].support) {
-        if (reached[v] || mesh.submesh_of_vertex(v) != home) continue;
+        if (reached[v] || component[v] != home) continue;
         const auto j = static_cast<std::size_t>(slot_of(v, c));
         if (in[j]) { in[j] = 0; dirty[static_cast<std::size_t>(cand_of[v])] = 1; changed = true; }
       }
@@ -420,8 +421,10 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
   displaced = {};
   seconds.fat_stage1 += since(t_start);
 
-  // Stage 2: locality. Grow from the FDP over mesh edges through stage-1 vertices; a part
-  // not connected to the FDP (teeth under the jaw) joins whole when nearly all of it is stage 1.
+  // Stage 2: locality. Grow from the FDP over mesh edges through stage-1 vertices. A part not
+  // connected to the FDP (teeth under the jaw) joins whole when nearly all of it is stage 1,
+  // and its stage-1 vertices join anyway (a mouth floor that the jaw bends, not carries):
+  // connectivity says nothing there, and the fit's magnitude pruning drops what stays put.
   t_start = Clock::now();
   const Adjacency adj = build_adjacency(mesh);
   // Parts are connected components, not sub-meshes: one "teeth" sub-mesh often holds both
@@ -445,7 +448,7 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
     for (std::uint32_t v = 0; v < nv; ++v) {
       const std::uint32_t k = component[v];
       if (k != home && !eye_vertex[v] &&
-          static_cast<double>(component_hits[k]) >= kCoverage * component_size[k])
+          (stage1[c][v] || static_cast<double>(component_hits[k]) >= kCoverage * component_size[k]))
         in[v] = 1;
     }
     for (std::uint32_t v = 0; v < nv; ++v)
@@ -536,7 +539,7 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
       }
     });
   } else {
-    lsq = fit_lsq(frames, neutral, mesh, adj, cols, design, total_cols, es0, options.fat_keep_pct_es0, threads);
+    lsq = fit_lsq(frames, neutral, component, adj, cols, design, total_cols, es0, options.fat_keep_pct_es0, threads);
   }
 
   for (std::size_t c = 0; c < cols.size(); ++c) {

@@ -23,6 +23,11 @@ void check_codec_params(const CodecParams& p) {
     throw Error("codec: intra period " + std::to_string(p.intra_period) + " outside 1..65535");
   }
   if (p.mask.none()) throw Error("codec: empty FAP mask");
+  for (std::size_t i = 0; i < p.intra_max.size(); ++i)
+    for (const std::uint16_t r : {p.intra_max[i], p.inter_max[i]})
+      if (r % kRangeDelta != 0 || r > kMaxRange || (r != 0 && i < 2))
+        throw Error("codec: bad range " + std::to_string(r) + " for FAP " + std::to_string(i + 1) +
+                    " (a multiple of 60 up to " + std::to_string(kMaxRange) + ", FAPs 3..68)");
 }
 
 int intra_period_for(double fps, double seconds) {
@@ -51,6 +56,16 @@ int intra_range(int fap, int fap_quant) {
 int inter_range(int fap, int fap_quant) {
   const FapInfo& f = fap_info(fap);
   return round_up_range(f.p_min, f.p_max, fap_quant);
+}
+
+int intra_range(const CodecParams& p, int fap) {
+  const int o = p.intra_max[static_cast<std::size_t>(fap - 1)];
+  return o ? std::max(1, o / p.fap_quant) : intra_range(fap, p.fap_quant);
+}
+
+int inter_range(const CodecParams& p, int fap) {
+  const int o = p.inter_max[static_cast<std::size_t>(fap - 1)];
+  return o ? std::max(1, o / p.fap_quant) : inter_range(fap, p.fap_quant);
 }
 
 std::int32_t quantise(double x, int step) {
@@ -129,10 +144,10 @@ FapFrame reconstruct(const CodecParams& p, const FapFrame& frame, bool intra, Re
     // Absent FAPs hold their value: quantising the previous reconstruction gives exactly it.
     const double x = frame.mask.test(i) ? static_cast<double>(frame.value[i]) : prev;
     if (intra) {
-      const int r = intra_range(fap, p.fap_quant);
+      const int r = intra_range(p, fap);
       levels[i] = clampv(quantise(x, step), -r, r);
     } else {
-      const int r = inter_range(fap, p.fap_quant);
+      const int r = inter_range(p, fap);
       levels[i] = clampv(quantise(x - prev, step), -r, r);
     }
   }
@@ -152,6 +167,42 @@ std::vector<FapFrame> reconstruct_sequence(const CodecParams& params,
     out.push_back(reconstruct(params, frames[k], is_intra_index(k, params.intra_period), st));
   }
   return out;
+}
+
+void fit_ranges(CodecParams& p, std::span<const FapFrame> frames) {
+  p.intra_max.fill(0);
+  p.inter_max.fill(0);
+  check_codec_params(p);
+  // The closed loop without clamps: the levels the quantiser wants to send.
+  std::array<std::int64_t, kNumFaps> need_i{}, need_p{}, recon{};
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    const bool intra = is_intra_index(k, p.intra_period) || k == 0;
+    for (int fap = 3; fap <= kNumFaps; ++fap) {
+      const auto i = static_cast<std::size_t>(fap - 1);
+      if (!p.mask.test(i)) continue;
+      const int step = fap_step(fap, p.fap_quant);
+      const double prev = static_cast<double>(recon[i]);
+      const double x = frames[k].mask.test(i) ? static_cast<double>(frames[k].value[i]) : prev;
+      const std::int64_t level = quantise(intra ? x : x - prev, step);
+      auto& need = intra ? need_i[i] : need_p[i];
+      need = std::max<std::int64_t>(need, std::abs(level));
+      recon[i] = std::clamp<std::int64_t>((intra ? 0 : recon[i]) + level * step, -kReconLimit,
+                                          kReconLimit);
+    }
+  }
+  // Range r at fap_quant q codes levels up to r / q: an override R needs R >= q * level.
+  auto fit = [&](std::int64_t level, int deflt) -> std::uint16_t {
+    if (level <= deflt) return 0;
+    const std::int64_t want = level * p.fap_quant;
+    const std::int64_t r = (want + kRangeDelta - 1) / kRangeDelta * kRangeDelta;
+    return static_cast<std::uint16_t>(std::min<std::int64_t>(r, kMaxRange));
+  };
+  for (int fap = 3; fap <= kNumFaps; ++fap) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    if (!p.mask.test(i)) continue;
+    p.intra_max[i] = fit(need_i[i], intra_range(fap, p.fap_quant));
+    p.inter_max[i] = fit(need_p[i], inter_range(fap, p.fap_quant));
+  }
 }
 
 // ---------------- Entropy models ----------------
@@ -364,8 +415,8 @@ class FapCodecImpl {
     if (params.codec == CodecId::kMpeg4) {
       for (int fap : faps) {
         const auto i = static_cast<std::size_t>(fap - 1);
-        intra_model[i].reset(2 * intra_range(fap, params.fap_quant) + 1);
-        inter_model[i].reset(2 * inter_range(fap, params.fap_quant) + 1);
+        intra_model[i].reset(2 * intra_range(params, fap) + 1);
+        inter_model[i].reset(2 * inter_range(params, fap) + 1);
       }
     } else {
       if (!fs) fs = std::make_unique<FsContexts>();
@@ -438,7 +489,7 @@ void FapCodecImpl::write_mpeg4(BitWriter& bw, const Levels& lv, bool intra, cons
   ArithEncoder enc(bw);
   for (int fap : faps) {
     const auto i = static_cast<std::size_t>(fap - 1);
-    const int r = intra ? intra_range(fap, params.fap_quant) : inter_range(fap, params.fap_quant);
+    const int r = intra ? intra_range(params, fap) : inter_range(params, fap);
     (intra ? intra_model[i] : inter_model[i]).encode(enc, lv[i] + r);
   }
   enc.finish();
@@ -495,7 +546,7 @@ Status FapCodecImpl::read_mpeg4(BitReader& br, bool intra, Levels& lv, Viseme& v
   ArithDecoder dec(br);
   for (int fap : faps) {
     const auto i = static_cast<std::size_t>(fap - 1);
-    const int r = intra ? intra_range(fap, params.fap_quant) : inter_range(fap, params.fap_quant);
+    const int r = intra ? intra_range(params, fap) : inter_range(params, fap);
     lv[i] = (intra ? intra_model[i] : inter_model[i]).decode(dec) - r;
   }
   return Status::success();
@@ -607,7 +658,7 @@ Status FapCodecImpl::read_fs(ArithDecoder& dec, bool intra, Levels& lv, Viseme& 
       get_mag(dec, c, m, 0, cls, a);
       v = neg ? -static_cast<std::int64_t>(a) : a;
     }
-    const int r = intra ? intra_range(fap, params.fap_quant) : inter_range(fap, params.fap_quant);
+    const int r = intra ? intra_range(params, fap) : inter_range(params, fap);
     if (v < -r || v > r) {
       return Status::failure("FAP " + std::to_string(fap) + " level " + std::to_string(v) +
                              " outside its range +-" + std::to_string(r));

@@ -56,13 +56,15 @@ Hello decode_hello(std::span<const std::uint8_t> payload, std::string_view sourc
 
 // ---------------- SessionInfo ----------------
 // f64 fps, u32 frame_count, u8 codec, u8 fap_quant, u16 intra_period, 9 bytes mask (FAP n at
-// bit (n-1)%8 of byte (n-1)/8), 5 x f64 FAPU, u8 flags (bit0 head translation), u32 vertices.
+// bit (n-1)%8 of byte (n-1)/8), 5 x f64 FAPU, u8 flags (bit0 head translation), u32 vertices,
+// u8 N range overrides, N x (u8 FAP, u8 intra range / 60, u8 inter range / 60), FAPs ascending.
 
 bool SessionInfo::operator==(const SessionInfo& o) const {
   return fps == o.fps && frame_count == o.frame_count && codec == o.codec &&
          fapu.ES0 == o.fapu.ES0 && fapu.IRISD0 == o.fapu.IRISD0 && fapu.ENS0 == o.fapu.ENS0 &&
          fapu.MNS0 == o.fapu.MNS0 && fapu.MW0 == o.fapu.MW0 &&
-         has_head_translation == o.has_head_translation && vertex_count == o.vertex_count;
+         has_head_translation == o.has_head_translation && vertex_count == o.vertex_count &&
+         codec.intra_max == o.codec.intra_max && codec.inter_max == o.codec.inter_max;
 }
 
 Bytes encode_session_info(const SessionInfo& m) {
@@ -89,6 +91,19 @@ Bytes encode_session_info(const SessionInfo& m) {
   w.f64(m.fapu.MW0);
   w.u8(m.has_head_translation ? 1 : 0);
   w.u32(m.vertex_count);
+  std::uint8_t n = 0;
+  for (int fap = 3; fap <= kNumFaps; ++fap) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    if (m.codec.intra_max[i] || m.codec.inter_max[i]) ++n;
+  }
+  w.u8(n);
+  for (int fap = 3; fap <= kNumFaps; ++fap) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    if (!m.codec.intra_max[i] && !m.codec.inter_max[i]) continue;
+    w.u8(static_cast<std::uint8_t>(fap));
+    w.u8(static_cast<std::uint8_t>(m.codec.intra_max[i] / kRangeDelta));
+    w.u8(static_cast<std::uint8_t>(m.codec.inter_max[i] / kRangeDelta));
+  }
   return out;
 }
 
@@ -140,6 +155,28 @@ SessionInfo decode_session_info(std::span<const std::uint8_t> payload, std::stri
   m.vertex_count = r.u32();
   if (m.vertex_count > kMaxVertices) {
     fail(source, at, "vertex count " + std::to_string(m.vertex_count) + " exceeds the limit");
+  }
+  at = r.offset();
+  const std::uint8_t n = r.u8();
+  if (n > kNumFaps - 2) fail(source, at, std::to_string(n) + " range overrides (at most 66)");
+  int last = 2;
+  for (std::uint8_t k = 0; k < n; ++k) {
+    at = r.offset();
+    const int fap = r.u8();
+    if (fap <= last || fap > kNumFaps)
+      fail(source, at, "range override for FAP " + std::to_string(fap) +
+                           " (FAPs 3..68, ascending, once each)");
+    if (!m.codec.mask.test(static_cast<std::size_t>(fap - 1)))
+      fail(source, at, "range override for FAP " + std::to_string(fap) + ", not in the mask");
+    last = fap;
+    for (auto* range : {&m.codec.intra_max, &m.codec.inter_max}) {
+      const std::uint8_t units = r.u8();
+      if (units > kMaxRange / kRangeDelta)
+        fail(source, r.offset() - 1, "range " + std::to_string(units) + " x 60 for FAP " +
+                                         std::to_string(fap) + " exceeds " +
+                                         std::to_string(kMaxRange));
+      (*range)[static_cast<std::size_t>(fap - 1)] = static_cast<std::uint16_t>(units * kRangeDelta);
+    }
   }
   r.expect_end();
   return m;

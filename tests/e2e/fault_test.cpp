@@ -26,6 +26,7 @@
 
 #include "e2e/e2e_util.hpp"
 #include "fapstream/common/fap_file.hpp"
+#include "fapstream/protocol/wire.hpp"
 
 namespace fapstream::e2e {
 namespace {
@@ -55,7 +56,7 @@ std::vector<std::uint8_t> frame(std::uint8_t type, const std::vector<std::uint8_
 // Hello: "FAPS", u16 version 1, u8 mode (1 = higher), u16 token length 0.
 std::vector<std::uint8_t> hello(bool higher) {
   std::vector<std::uint8_t> p = {'F', 'A', 'P', 'S'};
-  put_u16(p, 1);
+  put_u16(p, fapstream::kProtocolVersion);
   p.push_back(higher ? 1 : 0);
   put_u16(p, 0);
   return frame(1, p);

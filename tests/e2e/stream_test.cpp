@@ -101,13 +101,14 @@ TEST(Stream, ThreeDecodersReceiveIdenticalFapsWithinTheQuantiserStep) {
   ASSERT_EQ(got.frames.size(), truth.frames.size());
   EXPECT_EQ(got.fps, 25.0);
   ASSERT_EQ(got.head_translation.size(), truth.head_translation.size());
-  // The quantiser's closed-loop reference (inter deltas beyond the P range are clamped, so a
-  // fast pulse may lag the truth for a frame: compare with the reference, bit for bit).
+  // The quantiser's closed-loop reference with the ranges the encoder fits to the clip (so
+  // nothing is clamped): compare with it bit for bit.
   CodecParams params;
   params.codec = CodecId::kFapstream;
   params.fap_quant = 2;
   params.intra_period = intra_period_for(25.0, 2.0);
   params.mask = sequence_mask(truth);
+  fit_ranges(params, truth.frames);
   const std::vector<FapFrame> expected = reconstruct_sequence(params, truth.frames);
   int checked = 0;
   for (std::size_t k = 0; k < truth.frames.size(); ++k) {
@@ -115,10 +116,9 @@ TEST(Stream, ThreeDecodersReceiveIdenticalFapsWithinTheQuantiserStep) {
       if (!truth.frames[k].has(fap)) continue;
       ASSERT_TRUE(got.frames[k].has(fap)) << "frame " << k << " FAP " << fap;
       EXPECT_EQ(got.frames[k].get(fap), expected[k].get(fap)) << "frame " << k << " FAP " << fap;
-      // And the reference itself tracks the truth within a few quantiser steps.
+      // And the reference itself is within half a quantiser step of the truth.
       const double step = fap_info(fap).quant_step * 2.0;
-      EXPECT_LE(std::abs(expected[k].get(fap) - truth.frames[k].get(fap)),
-                std::max(step / 2 + 1e-3, 0.05 * std::abs(truth.frames[k].get(fap)) + 6 * step))
+      EXPECT_LE(std::abs(expected[k].get(fap) - truth.frames[k].get(fap)), step / 2 + 1e-3)
           << "frame " << k << " FAP " << fap;
       ++checked;
     }

@@ -74,9 +74,10 @@ TEST(NeutralRest, FacecapAutoUsesTheRestPose) {
   EXPECT_LT(r.faps.frames[0].get(3), -100.f);
   EXPECT_GT(r.faps.frames[0].get(19), 150.f);
   EXPECT_GT(r.faps.frames[0].get(20), 150.f);
-  // Measured 10.28% ES0 (frame-0 neutral: 8.80%, docs/facecap.md).
-  EXPECT_GT(r.recon_rms_pct_es0, 5.0);
-  EXPECT_LT(r.recon_rms_pct_es0, 11.0);
+  // Measured 0.171% ES0 (docs/facecap.md): the FAT reaches the mouth interior and the lower
+  // teeth, which are separate parts of the head mesh.
+  EXPECT_GT(r.recon_rms_pct_es0, 0.05);
+  EXPECT_LT(r.recon_rms_pct_es0, 0.3);
   const std::string report = read_text_file(dir + "/report.json");
   EXPECT_NE(report.find("\"neutral_frame\": \"rest\""), std::string::npos) << report;
 }

@@ -64,6 +64,48 @@ std::size_t round_trip(const FapSequence& seq, const CodecParams& p, const std::
   return bytes;
 }
 
+// A real capture (Face Cap: depress_chin -1683, jumps of 1100 units in a frame) goes far
+// beyond the table's ranges (FAP 18: intra 420, inter 180). fit_ranges widens exactly the
+// ranges that need it, and then nothing is clamped: every value is within half a step.
+TEST(Ranges, FitRangesCodesOutOfRangeValuesWithoutClamping) {
+  FapSequence seq;
+  seq.fps = 30;
+  const float chin[] = {0, -400, -1683, -600, 500, 410, -1683, 0, 30, -1100};
+  for (int k = 0; k < 40; ++k) {
+    FapFrame f;
+    f.set(18, chin[k % 10]);
+    f.set(3, 50.f * static_cast<float>(k % 7));  // within the defaults
+    f.set(48, 170.f * 35 * ((k % 3) - 1));        // head pitch at +-35 levels: default range
+    seq.frames.push_back(f);
+  }
+  for (CodecId codec : {CodecId::kMpeg4, CodecId::kFapstream})
+    for (int q : {1, 3}) {
+      CodecParams p = params_for(codec, q, mask_of(seq), 10);
+      // Without fitted ranges deltas are clamped to 180 / q levels: frame 2 lags by > 1000.
+      const auto clamped = reconstruct_sequence(p, seq.frames);
+      EXPECT_GT(std::abs(clamped[2].get(18) - seq.frames[2].get(18)), 1000.f);
+      fit_ranges(p, seq.frames);
+      EXPECT_EQ(p.intra_max[2], 0);   // FAP 3 fits the defaults
+      EXPECT_EQ(p.inter_max[47], 0);  // FAP 48 too
+      // Intra frames (0, 10, ...) hold 0; the largest delta is 410 -> -1683 (2093, at q = 3
+      // 698 levels = 2094 units), rounded up to 2100.
+      EXPECT_EQ(p.intra_max[17], 0);
+      EXPECT_EQ(p.inter_max[17], 2100);
+      const auto ref = reconstruct_sequence(p, seq.frames);
+      for (std::size_t k = 0; k < seq.frames.size(); ++k)
+        EXPECT_LE(std::abs(ref[k].get(18) - seq.frames[k].get(18)), q * 0.5f) << "frame " << k;
+      round_trip(seq, p, std::string(codec_name(codec)) + " q" + std::to_string(q));
+    }
+  // Past kMaxRange values are clamped again (the cap), and the codec stays exact.
+  FapSequence big = seq;
+  for (auto& f : big.frames) f.set(18, f.get(18) * 3.f);
+  CodecParams p = params_for(CodecId::kFapstream, 1, mask_of(big), 10);
+  fit_ranges(p, big.frames);
+  EXPECT_EQ(p.inter_max[17], kMaxRange);
+  EXPECT_EQ(p.intra_max[17], 0);  // the intra frames still hold 0
+  round_trip(big, p, "capped");
+}
+
 TEST(Quantiser, RoundsWithoutDeadZone) {
   EXPECT_EQ(quantise(0.0, 4), 0);
   EXPECT_EQ(quantise(1.99, 4), 0);

@@ -124,7 +124,7 @@ TEST(Session, RefusalsAreErrorMessages) {
   };
   expect_refused(StreamClient(Hello{kProtocolVersion, ClientMode::kLower, "wrong"}).hello_bytes(),
                  ErrorCode::kBadToken, ClientMode::kLower);
-  expect_refused(frame_message(MsgType::kHello, encode_hello(Hello{2, ClientMode::kLower, "secret"})),
+  expect_refused(frame_message(MsgType::kHello, encode_hello(Hello{static_cast<std::uint16_t>(kProtocolVersion + 1), ClientMode::kLower, "secret"})),
                  ErrorCode::kVersionMismatch, ClientMode::kLower);
   expect_refused(StreamClient(Hello{kProtocolVersion, ClientMode::kHigher, "secret"}).hello_bytes(),
                  ErrorCode::kUnsupportedMode, ClientMode::kHigher);

@@ -74,7 +74,7 @@ TEST(Wire, FactsAreFixed) {
 
 TEST(Messages, HelloGoldenBytes) {
   const B p = encode_hello(Hello{kProtocolVersion, ClientMode::kHigher, "ab"});
-  const B want = {'F', 'A', 'P', 'S', 1, 0, 1, 2, 0, 'a', 'b'};
+  const B want = {'F', 'A', 'P', 'S', 2, 0, 1, 2, 0, 'a', 'b'};  // version 2
   EXPECT_EQ(p, want);
   const B f = frame_message(MsgType::kHello, p);
   ASSERT_EQ(f.size(), 9 + p.size());
@@ -94,10 +94,10 @@ TEST(Messages, HelloVersionMismatchAndBadInput) {
   EXPECT_EQ(decode_hello(p).version, 9);
   B bad = {'F', 'A', 'P', 'X', 1, 0, 0, 0, 0};
   EXPECT_THROW(decode_hello(bad), Error);
-  B mode = {'F', 'A', 'P', 'S', 1, 0, 7, 0, 0};
+  B mode = {'F', 'A', 'P', 'S', 2, 0, 7, 0, 0};
   EXPECT_THROW(decode_hello(mode), Error);
   EXPECT_THROW(encode_hello(Hello{1, ClientMode::kLower, std::string(257, 'x')}), Error);
-  B longtok = {'F', 'A', 'P', 'S', 1, 0, 0, 0x01, 0x01};  // token length 257
+  B longtok = {'F', 'A', 'P', 'S', 2, 0, 0, 0x01, 0x01};  // token length 257
   longtok.resize(longtok.size() + 257, 'x');
   EXPECT_THROW(decode_hello(longtok), Error);
 }
@@ -114,7 +114,8 @@ TEST(Messages, SessionInfoRoundTrip) {
   s.has_head_translation = true;
   s.vertex_count = 1234;
   const B p = encode_session_info(s);
-  EXPECT_EQ(p.size(), 8 + 4 + 1 + 1 + 2 + 9 + 40 + 1 + 4u);
+  EXPECT_EQ(p.size(), 8 + 4 + 1 + 1 + 2 + 9 + 40 + 1 + 4 + 1u);  // no range overrides
+  EXPECT_EQ(p.back(), 0);
   EXPECT_EQ(p[16], 0x04);  // FAP 3 -> bit 2 of mask byte 0
   EXPECT_EQ(p[16 + 5], 0x80);  // FAP 48 -> bit 7 of byte 5
   EXPECT_EQ(p[16 + 8], 0x08);  // FAP 68 -> bit 3 of byte 8
@@ -128,6 +129,43 @@ TEST(Messages, SessionInfoRoundTrip) {
   bad = p;
   bad.push_back(0);
   EXPECT_THROW(decode_session_info(bad), Error);
+}
+
+TEST(Messages, SessionInfoRangeOverrides) {
+  SessionInfo s;
+  s.codec.mask.set(2).set(17).set(47);  // FAPs 3, 18, 48
+  s.codec.intra_max[17] = 2280;          // FAP 18: 38 x 60
+  s.codec.inter_max[17] = 1140;          // 19 x 60
+  s.codec.inter_max[47] = 3600;          // FAP 48: inter only, the largest allowed
+  const B p = encode_session_info(s);
+  const B tail = {2, 18, 38, 19, 48, 0, 60};
+  ASSERT_EQ(p.size(), 70u + tail.size());
+  EXPECT_EQ(B(p.end() - static_cast<long>(tail.size()), p.end()), tail);
+  const SessionInfo d = decode_session_info(p);
+  EXPECT_TRUE(d == s);
+  EXPECT_EQ(intra_range(d.codec, 18), 2280);
+  EXPECT_EQ(inter_range(d.codec, 48), 3600);
+  EXPECT_EQ(intra_range(d.codec, 48), 1860);  // the table's default
+  auto bad = [&](std::size_t at, std::uint8_t v, const char* what) {
+    B b = p;
+    b[at] = v;
+    try {
+      decode_session_info(b);
+      ADD_FAILURE() << "accepted " << what;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  bad(74, 18, "ascending");     // FAP order not ascending
+  bad(71, 4, "not in the mask");
+  bad(72, 61, "exceeds 3600");  // 61 x 60
+  bad(70, 67, "range overrides");
+  B cut = p;
+  cut.pop_back();
+  EXPECT_THROW(decode_session_info(cut), Error);
+  CodecParams odd = s.codec;
+  odd.intra_max[2] = 100;  // not a multiple of 60
+  EXPECT_THROW(check_codec_params(odd), Error);
 }
 
 TEST(Messages, ModelFdpsFatRoundTrip) {

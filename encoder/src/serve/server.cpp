@@ -81,6 +81,13 @@ class Server {
     config_.codec.fap_quant = o.fap_quant;
     config_.codec.intra_period = intra_period_for(src_.faps.fps, o.intra_period_s);
     config_.codec.mask = sequence_mask(src_.faps);
+    {
+      // Ranges that fit the whole clip, so real captures beyond the table's ranges are not
+      // clamped; a loop also jumps from the last frame back to the first.
+      std::vector<FapFrame> fit(src_.faps.frames);
+      if (o.loop && !fit.empty()) fit.push_back(fit.front());
+      fit_ranges(config_.codec, fit);
+    }
     config_.fps = src_.faps.fps;
     config_.frame_count = (o.live || o.loop) ? 0u : static_cast<std::uint32_t>(n);
     config_.has_head_translation = src_.faps.head_translation.size() == n;

@@ -24,14 +24,20 @@ struct CodecParams {
   int fap_quant = 1;       // global quantiser 1..31 (kMaxFapQuant)
   int intra_period = 50;   // frames between intra frames, 1..65535 (the session decides intra)
   std::bitset<kNumFaps> mask;  // FAPs coded in every frame (bit n-1 = FAP n); FAPs 1/2 included
+  // Per-FAP symbol ranges in quantiser levels at fap_quant 1 (index fap-1): 0 = the FAP
+  // table's default (see intra_range below), else a multiple of kRangeDelta up to
+  // kMaxRange. fit_ranges() sets them so that a sequence is coded without clamping.
+  std::array<std::uint16_t, kNumFaps> intra_max{};
+  std::array<std::uint16_t, kNumFaps> inter_max{};
   auto operator==(const CodecParams& o) const {
     return codec == o.codec && fap_quant == o.fap_quant && intra_period == o.intra_period &&
-           mask == o.mask;
+           mask == o.mask && intra_max == o.intra_max && inter_max == o.inter_max;
   }
 };
 
 // Throws Error("codec: <reason>") for an unknown codec id, fap_quant outside 1..31, an intra
-// period outside 1..65535 or an empty mask.
+// period outside 1..65535, an empty mask or a range override that is not a multiple of
+// kRangeDelta in [0, kMaxRange] (or set for FAP 1/2).
 void check_codec_params(const CodecParams& params);
 
 // Intra refresh period in frames for `seconds` at `fps` (at least 1, at most kMaxIntraPeriod).
@@ -55,8 +61,20 @@ int fap_step(int fap, int fap_quant);
 // (60) and made symmetric (max(|min|, |max|)), divided by fap_quant (NOT by QP, as the
 // reference software does). Levels outside are clamped to [-r, r] by the encoder.
 inline constexpr int kRangeDelta = 60;
-int intra_range(int fap, int fap_quant);  // r: levels in [-r, r]
+// Largest range override (levels at fap_quant 1): keeps the mpeg4 codec's frequency models
+// (all counts 1 over 2r+1 symbols, total < 2^14) well inside the arithmetic coder's limit.
+inline constexpr int kMaxRange = 60 * kRangeDelta;
+int intra_range(int fap, int fap_quant);  // the table's default r: levels in [-r, r]
 int inter_range(int fap, int fap_quant);
+// The ranges in effect for a session: the override when set, else the default; / fap_quant.
+int intra_range(const CodecParams& params, int fap);
+int inter_range(const CodecParams& params, int fap);
+// Sets params.intra_max / inter_max (for FAPs in params.mask) so that coding `frames` with
+// these params clamps nothing: per FAP the largest intra level and the largest closed-loop
+// inter delta level at params.fap_quant, rounded up to kRangeDelta, where they exceed the
+// table's default; capped at kMaxRange (beyond that values are still clamped). Uses
+// params.fap_quant, intra_period and mask; call after setting them.
+void fit_ranges(CodecParams& params, std::span<const FapFrame> frames);
 
 // Reconstructed values are kept in [-kReconLimit, kReconLimit] FAP units (exact in float).
 inline constexpr std::int32_t kReconLimit = 1 << 23;

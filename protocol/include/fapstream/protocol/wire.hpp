@@ -15,7 +15,7 @@ namespace fapstream {
 inline constexpr std::array<std::uint8_t, 4> kProtocolMagic = {'F', 'A', 'P', 'S'};
 // Bumped on any incompatible change. Hello's magic + version stay at payload offsets 0..5 in
 // every version, so a peer can always answer a mismatch with Error(kVersionMismatch).
-inline constexpr std::uint16_t kProtocolVersion = 1;
+inline constexpr std::uint16_t kProtocolVersion = 2;
 
 // u8 type + u32 length + u32 CRC-32.
 inline constexpr std::size_t kFrameHeaderSize = 9;
@@ -83,7 +83,7 @@ inline constexpr std::uint32_t kMaxFapCodecPayload = kMaxFapFramePayload - 32;
 inline constexpr std::uint32_t kMaxFdpsPayload = 2 + 84 * 6;
 inline constexpr std::uint32_t kMaxHelloPayload = 4 + 2 + 1 + 2 + kMaxTokenBytes;
 inline constexpr std::uint32_t kMaxErrorPayload = 2 + 2 + kMaxErrorTextBytes;
-inline constexpr std::uint32_t kMaxSessionInfoPayload = 128;
+inline constexpr std::uint32_t kMaxSessionInfoPayload = 512;
 inline constexpr std::uint32_t kMaxEndOfStreamPayload = 4;
 // Intra period and quantiser bounds (SessionInfo).
 inline constexpr int kMaxFapQuant = 31;
