@@ -51,6 +51,7 @@ Result run(const Clip& clip, CodecId codec, int q, double intra_seconds) {
   p.intra_period = intra_period_for(clip.seq.fps, intra_seconds);
   for (const auto& f : clip.seq.frames) p.mask |= f.mask;
   fit_ranges(p, clip.seq.frames);  // as the encoder does
+  fit_predictors(p, clip.seq.frames);
   Result r;
   r.clip = clip.name;
   r.codec = std::string(codec_name(codec));

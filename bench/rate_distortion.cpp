@@ -387,6 +387,7 @@ int main(int argc, char** argv) {
           p.codec = c;
           p.fap_quant = q;
           fit_ranges(p, r.faps.frames);  // as the encoder does
+          fit_predictors(p, r.faps.frames);
           const std::size_t bytes = code(p, r.faps.frames, decoded);
           const bool heat = !heatmap.empty() && in.name == "facecap" && c == CodecId::kFapstream && q == 1;
           ErrorStats e = measure(plan, decoded, src);

@@ -28,6 +28,27 @@ void check_codec_params(const CodecParams& p) {
       if (r % kRangeDelta != 0 || r > kMaxRange || (r != 0 && i < 2))
         throw Error("codec: bad range " + std::to_string(r) + " for FAP " + std::to_string(i + 1) +
                     " (a multiple of 60 up to " + std::to_string(kMaxRange) + ", FAPs 3..68)");
+  for (int fap = 1; fap <= kNumFaps; ++fap) {
+    const FapPredictor& pr = p.predict[static_cast<std::size_t>(fap - 1)];
+    if (pr == FapPredictor{}) continue;
+    const std::string where = "codec: predictor of FAP " + std::to_string(fap) + ": ";
+    if (p.codec != CodecId::kFapstream) throw Error(where + "only the fapstream codec predicts");
+    if (fap < 3 || !p.mask.test(static_cast<std::size_t>(fap - 1)))
+      throw Error(where + "FAP not coded (3..68, in the mask)");
+    for (int k = 0; k < 2; ++k) {
+      const int r = pr.ref[static_cast<std::size_t>(k)];
+      const int g = pr.gain[static_cast<std::size_t>(k)];
+      if (r == 0 && (k == 0 || g != 0)) throw Error(where + "empty reference");
+      if (r == 0) continue;
+      if (r < 3 || r >= fap || !p.mask.test(static_cast<std::size_t>(r - 1)) ||
+          (k == 1 && r == pr.ref[0]))
+        throw Error(where + "reference FAP " + std::to_string(r) +
+                    " (an earlier FAP in the mask, once)");
+      if (g < -kMaxPredictGain || g > kMaxPredictGain)
+        throw Error(where + "gain " + std::to_string(g) + " beyond +-" +
+                    std::to_string(kMaxPredictGain));
+    }
+  }
 }
 
 int intra_period_for(double fps, double seconds) {
@@ -205,6 +226,126 @@ void fit_ranges(CodecParams& p, std::span<const FapFrame> frames) {
   }
 }
 
+namespace {
+
+// The one prediction rule (encoder, decoder, fit): integer maths, so every side agrees.
+std::int64_t predict_level(const FapPredictor& pr, const std::array<std::int32_t, kNumFaps>& lv) {
+  std::int64_t acc = 128;
+  for (int k = 0; k < 2; ++k) {
+    const int r = pr.ref[static_cast<std::size_t>(k)];
+    if (r) acc += static_cast<std::int64_t>(pr.gain[static_cast<std::size_t>(k)]) *
+                  lv[static_cast<std::size_t>(r - 1)];
+  }
+  return acc >> 8;  // arithmetic shift: floor((sum + 128) / 256)
+}
+
+// Rough bits of a coded level (zero flag, sign, Elias-gamma magnitude): only compared.
+double level_cost(std::int64_t x) {
+  if (x == 0) return 0.4;
+  const double a = static_cast<double>(x < 0 ? -x : x);
+  return 2.0 + 2.0 * std::floor(std::log2(a));
+}
+
+}  // namespace
+
+void fit_predictors(CodecParams& p, std::span<const FapFrame> frames) {
+  p.predict.fill(FapPredictor{});
+  check_codec_params(p);
+  if (p.codec != CodecId::kFapstream || frames.empty()) return;
+  // The levels the codec will code, frame by frame (inter deltas; intra frames too, they
+  // use the same predictors). At most 20,000 frames: enough to fit two gains.
+  const std::size_t n = std::min<std::size_t>(frames.size(), 20000);
+  std::vector<std::array<std::int32_t, kNumFaps>> levels(n);
+  ReconState st;
+  for (std::size_t k = 0; k < n; ++k)
+    reconstruct(p, frames[k], is_intra_index(k, p.intra_period), st, &levels[k]);
+  std::vector<int> faps;
+  for (int fap = 3; fap <= kNumFaps; ++fap)
+    if (p.mask.test(static_cast<std::size_t>(fap - 1))) faps.push_back(fap);
+  auto col = [&](int fap, std::size_t k) {
+    return static_cast<double>(levels[k][static_cast<std::size_t>(fap - 1)]);
+  };
+  auto cost_of = [&](int fap, const FapPredictor& pr) {
+    double c = 0;
+    for (std::size_t k = 0; k < n; ++k)
+      c += level_cost(levels[k][static_cast<std::size_t>(fap - 1)] - predict_level(pr, levels[k]));
+    return c;
+  };
+  auto q8 = [](double g) {
+    return static_cast<std::int16_t>(
+        std::clamp<long>(std::lround(g * 256.0), -kMaxPredictGain, kMaxPredictGain));
+  };
+  for (int fap : faps) {
+    // What the codec does without a predictor: plain levels, or the twin's residual.
+    const int twin = fap_info(fap).twin;
+    double best = 0;
+    for (std::size_t k = 0; k < n; ++k) {
+      const std::int64_t v = levels[k][static_cast<std::size_t>(fap - 1)];
+      const bool has_twin = twin > 0 && twin < fap && p.mask.test(static_cast<std::size_t>(twin - 1));
+      best += has_twin ? (v == levels[k][static_cast<std::size_t>(twin - 1)]
+                              ? 0.3
+                              : 0.5 + level_cost(v - levels[k][static_cast<std::size_t>(twin - 1)]))
+                       : level_cost(v);
+    }
+    const double base = best;
+    FapPredictor chosen;
+    // One reference: least-squares gain against every earlier FAP.
+    for (int r : faps) {
+      if (r >= fap) break;
+      double sxx = 0, sxy = 0;
+      for (std::size_t k = 0; k < n; ++k) {
+        sxx += col(r, k) * col(r, k);
+        sxy += col(r, k) * col(fap, k);
+      }
+      if (sxx <= 0) continue;
+      FapPredictor pr;
+      pr.ref[0] = static_cast<std::uint8_t>(r);
+      pr.gain[0] = q8(sxy / sxx);
+      if (pr.gain[0] == 0) continue;
+      const double c = cost_of(fap, pr);
+      if (c < best) {
+        best = c;
+        chosen = pr;
+      }
+    }
+    if (chosen.ref[0] != 0) {
+      // A second reference, gains refitted jointly (2 x 2 normal equations).
+      const int r0 = chosen.ref[0];
+      FapPredictor two = chosen;
+      double best2 = best;
+      for (int r : faps) {
+        if (r >= fap || r == r0) continue;
+        double a00 = 0, a01 = 0, a11 = 0, b0 = 0, b1 = 0;
+        for (std::size_t k = 0; k < n; ++k) {
+          const double x0 = col(r0, k), x1 = col(r, k), y = col(fap, k);
+          a00 += x0 * x0;
+          a01 += x0 * x1;
+          a11 += x1 * x1;
+          b0 += x0 * y;
+          b1 += x1 * y;
+        }
+        const double det = a00 * a11 - a01 * a01;
+        if (!(std::abs(det) > 1e-9 * a00 * a11)) continue;
+        FapPredictor pr;
+        pr.ref = {static_cast<std::uint8_t>(r0), static_cast<std::uint8_t>(r)};
+        pr.gain = {q8((b0 * a11 - b1 * a01) / det), q8((b1 * a00 - b0 * a01) / det)};
+        if (pr.gain[0] == 0 || pr.gain[1] == 0) continue;
+        const double c = cost_of(fap, pr);
+        if (c < best2) {
+          best2 = c;
+          two = pr;
+        }
+      }
+      if (best2 < 0.97 * best) {
+        chosen = two;
+        best = best2;
+      }
+    }
+    // Keep it only when it clearly pays (the estimate is rough).
+    if (chosen.ref[0] != 0 && best < 0.95 * base) p.predict[static_cast<std::size_t>(fap - 1)] = chosen;
+  }
+}
+
 // ---------------- Entropy models ----------------
 
 namespace {
@@ -326,6 +467,14 @@ constexpr int kClasses = 5;
 int mag_class(std::int32_t prev) {
   const auto a = static_cast<std::uint32_t>(prev < 0 ? -prev : prev);
   return std::min(static_cast<int>(std::bit_width(a)), kClasses - 1);
+}
+
+// Context class of a predicted FAP's residual: the larger of the FAP's previous delta class and
+// the prediction's (a large prediction means a moving region and a larger residual).
+int pred_class(int cls, std::int64_t pred) {
+  const auto a = static_cast<std::uint32_t>(std::min<std::int64_t>(pred < 0 ? -pred : pred, 1 << 20));
+  const int pcl = std::min(static_cast<int>(std::bit_width(a)), kClasses - 1);
+  return std::max(cls, pcl);
 }
 
 // Contexts of the fapstream coder. Index [m] is 0 for inter, 1 for intra frames.
@@ -584,7 +733,16 @@ void FapCodecImpl::write_fs(ArithEncoder& enc, const Levels& lv, bool intra, con
     const auto i = static_cast<std::size_t>(fap - 1);
     const std::int32_t v = lv[i];
     const int cls = intra ? 0 : mag_class(prev_levels[i]);
-    if (const int t = twin_of[i]) {
+    if (params.predict[i].ref[0]) {
+      const std::int64_t pred = predict_level(params.predict[i], lv);
+      const std::int64_t d = v - pred;
+      const int pc = pred_class(cls, pred);
+      put_bit(enc, c.zero[m][i][std::min(pc, 2)][prev_nonzero], d != 0 ? 1 : 0);
+      if (d != 0) {
+        put_bit(enc, c.sign[m][i][pred == 0 ? 0 : (pred > 0 ? 1 : 2)], d < 0 ? 1 : 0);
+        put_mag(enc, c, m, 1, pc, static_cast<std::uint32_t>(d < 0 ? -d : d));
+      }
+    } else if (const int t = twin_of[i]) {
       const std::int32_t tv = lv[static_cast<std::size_t>(t - 1)];
       const bool same = v == tv;
       put_bit(enc, c.twin_same[m][i][tv == 0 ? 1 : 0], same ? 1 : 0);
@@ -641,7 +799,17 @@ Status FapCodecImpl::read_fs(ArithDecoder& dec, bool intra, Levels& lv, Viseme& 
     const auto i = static_cast<std::size_t>(fap - 1);
     const int cls = intra ? 0 : mag_class(prev_levels[i]);
     std::int64_t v = 0;
-    if (const int t = twin_of[i]) {
+    if (params.predict[i].ref[0]) {
+      const std::int64_t pred = predict_level(params.predict[i], lv);
+      v = pred;
+      const int pc = pred_class(cls, pred);
+      if (get_bit(dec, c.zero[m][i][std::min(pc, 2)][prev_nonzero])) {
+        const int neg = get_bit(dec, c.sign[m][i][pred == 0 ? 0 : (pred > 0 ? 1 : 2)]);
+        std::uint32_t a = 0;
+        get_mag(dec, c, m, 1, pc, a);
+        v += neg ? -static_cast<std::int64_t>(a) : a;
+      }
+    } else if (const int t = twin_of[i]) {
       const std::int32_t tv = lv[static_cast<std::size_t>(t - 1)];
       if (get_bit(dec, c.twin_same[m][i][tv == 0 ? 1 : 0])) {
         v = tv;

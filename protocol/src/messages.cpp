@@ -57,7 +57,8 @@ Hello decode_hello(std::span<const std::uint8_t> payload, std::string_view sourc
 // ---------------- SessionInfo ----------------
 // f64 fps, u32 frame_count, u8 codec, u8 fap_quant, u16 intra_period, 9 bytes mask (FAP n at
 // bit (n-1)%8 of byte (n-1)/8), 5 x f64 FAPU, u8 flags (bit0 head translation), u32 vertices,
-// u8 N range overrides, N x (u8 FAP, u8 intra range / 60, u8 inter range / 60), FAPs ascending.
+// u8 N range overrides, N x (u8 FAP, u8 intra range / 60, u8 inter range / 60), FAPs ascending;
+// u8 P predictors, P x (u8 FAP, u8 ref0, i16 gain0, u8 ref1, i16 gain1), FAPs ascending.
 
 bool SessionInfo::operator==(const SessionInfo& o) const {
   return fps == o.fps && frame_count == o.frame_count && codec == o.codec &&
@@ -103,6 +104,18 @@ Bytes encode_session_info(const SessionInfo& m) {
     w.u8(static_cast<std::uint8_t>(fap));
     w.u8(static_cast<std::uint8_t>(m.codec.intra_max[i] / kRangeDelta));
     w.u8(static_cast<std::uint8_t>(m.codec.inter_max[i] / kRangeDelta));
+  }
+  std::uint8_t np = 0;
+  for (const FapPredictor& pr : m.codec.predict) np += pr.ref[0] != 0 ? 1 : 0;
+  w.u8(np);
+  for (int fap = 3; fap <= kNumFaps; ++fap) {
+    const FapPredictor& pr = m.codec.predict[static_cast<std::size_t>(fap - 1)];
+    if (pr.ref[0] == 0) continue;
+    w.u8(static_cast<std::uint8_t>(fap));
+    for (int k = 0; k < 2; ++k) {
+      w.u8(pr.ref[static_cast<std::size_t>(k)]);
+      w.u16(static_cast<std::uint16_t>(pr.gain[static_cast<std::size_t>(k)]));
+    }
   }
   return out;
 }
@@ -176,6 +189,32 @@ SessionInfo decode_session_info(std::span<const std::uint8_t> payload, std::stri
                                          std::to_string(fap) + " exceeds " +
                                          std::to_string(kMaxRange));
       (*range)[static_cast<std::size_t>(fap - 1)] = static_cast<std::uint16_t>(units * kRangeDelta);
+    }
+  }
+  at = r.offset();
+  const std::uint8_t np = r.u8();
+  if (np > kNumFaps - 2) fail(source, at, std::to_string(np) + " predictors (at most 66)");
+  last = 2;
+  for (std::uint8_t k = 0; k < np; ++k) {
+    at = r.offset();
+    const int fap = r.u8();
+    if (fap <= last || fap > kNumFaps)
+      fail(source, at, "predictor for FAP " + std::to_string(fap) +
+                           " (FAPs 3..68, ascending, once each)");
+    last = fap;
+    FapPredictor& pr = m.codec.predict[static_cast<std::size_t>(fap - 1)];
+    for (std::size_t j = 0; j < 2; ++j) {
+      pr.ref[j] = r.u8();
+      pr.gain[j] = static_cast<std::int16_t>(r.u16());
+    }
+    // The same rules as the encoder's (an earlier FAP in the mask, gains within +-4).
+    try {
+      CodecParams one = m.codec;
+      one.predict.fill(FapPredictor{});
+      one.predict[static_cast<std::size_t>(fap - 1)] = pr;
+      check_codec_params(one);
+    } catch (const Error& e) {
+      fail(source, at, e.what());
     }
   }
   r.expect_end();

@@ -193,10 +193,10 @@ TEST(FacecapExtract, OwnAnimationLsqBeatsPaper) {
   const double lsq = report_value(dir + "/lsq", "recon_rms_pct_es0");
   const double paper = report_value(dir + "/paper", "recon_rms_pct_es0");
   EXPECT_EQ(report_value(dir + "/lsq", "frames"), 335);
-  // Default neutral = the glTF rest pose: measured 10.28 (lsq) and 544 (paper); with
-  // --neutral-frame 0 (an expression) 8.80 / 559. The 1% goal is NOT met (docs/facecap.md).
-  EXPECT_LT(lsq, 11.0);
-  EXPECT_GT(lsq, 0.0);
+  // Default neutral = the glTF rest pose: measured 0.171 (lsq) and 964 (paper); with
+  // --neutral-frame 0 (an expression) 0.193 / 872. The 1% goal holds (docs/facecap.md).
+  EXPECT_LT(lsq, 0.3);
+  EXPECT_GT(lsq, 0.05);
   EXPECT_LT(lsq, 0.5 * paper);
 }
 
@@ -219,10 +219,10 @@ TEST(FacecapExtract, LiveLinkPrefixWithFaceLostRows) {
   ASSERT_EQ(run_extract(o), 0);
   const double paper = report_value(dir + "/paper", "recon_rms_pct_es0");
   EXPECT_GT(lsq, 0.0);
-  // Rest-pose neutral (default): measured 0.94, the 1% goal holds here (frame 0 as neutral:
-  // 0.36; whole S07 capture: 3.14 rest, 2.96 frame 0).
-  EXPECT_LT(lsq, 1.1);
-  EXPECT_LT(lsq, 0.5 * paper);  // paper: 109
+  // Rest-pose neutral (default): measured 0.236 (frame 0 as neutral: 0.159; whole S07
+  // capture: 0.177 rest, 0.201 frame 0).
+  EXPECT_LT(lsq, 0.4);
+  EXPECT_LT(lsq, 0.5 * paper);  // paper: 121
   EXPECT_EQ(cap.face_lost_frames, 98u);
 }
 

@@ -1,4 +1,6 @@
 // --synth-out: the five files round-trip through our readers and tinygltf.
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 
 #include <cstdlib>
@@ -20,8 +22,11 @@
 namespace fapstream {
 namespace {
 
+// One folder per process: ctest runs each test of this suite in its own process, in parallel,
+// and every process writes the suite's files in SetUpTestSuite.
 std::string fresh_dir(const std::string& name) {
-  const std::string d = ::testing::TempDir() + "/fapstream_synth_" + name;
+  const std::string d =
+      ::testing::TempDir() + "/fapstream_synth_" + name + "_" + std::to_string(::getpid());
   std::filesystem::remove_all(d);
   std::filesystem::create_directories(d);
   return d;
@@ -44,6 +49,8 @@ class SynthOut : public ::testing::Test {
     world_ = new std::vector<glm::vec3>(pose_builtin_sequence(*face_, *seq_, true));
   }
   static void TearDownTestSuite() {
+    std::error_code ec;
+    std::filesystem::remove_all(*dir_, ec);
     delete dir_;
     delete face_;
     delete seq_;

@@ -1,6 +1,9 @@
 // Fuzz target: FapFrameDecoder, both codecs. The first 13 bytes give the CodecParams:
-//   u8 codec (bit 0: 1 = mpeg4, 0 = fapstream), u8 fap_quant (1 + b % 31), u16 intra period
+//   u8 codec (bit 0: 1 = mpeg4, 0 = fapstream; bit 1: every range at kMaxRange; bit 2
+//   (fapstream): cross-FAP predictors, see below), u8 fap_quant (1 + b % 31), u16 intra period
 //   (1 + v % 65535), 9 bytes FAP mask (bit n-1 = FAP n; empty -> FAP 3 only);
+// with bit 2, one byte per masked FAP after the first: gain (int8 x 8, in 1/256) on the
+// previous masked FAP;
 // then frames: u8 flags (bit 0 intra), u16 length (% (kMaxFapCodecPayload + 1)), payload.
 // Checks: decode never crashes; a decoded frame has the session mask, finite values within
 // kReconLimit; after a failure the decoder waits for an intra frame.
@@ -15,7 +18,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   using namespace fapstream;
   fuzz::Input in(data, size);
   CodecParams params;
-  params.codec = (in.u8() & 1) ? CodecId::kMpeg4 : CodecId::kFapstream;
+  const std::uint8_t flags = in.u8();
+  params.codec = (flags & 1) ? CodecId::kMpeg4 : CodecId::kFapstream;
   params.fap_quant = 1 + in.u8() % kMaxFapQuant;
   params.intra_period = 1 + in.u16() % kMaxIntraPeriod;
   for (int b = 0; b < 9; ++b) {
@@ -24,6 +28,17 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       if (b * 8 + i < kNumFaps && (byte >> i & 1)) params.mask.set(static_cast<std::size_t>(b * 8 + i));
   }
   if (params.mask.none()) params.mask.set(2);
+  int prev = 0;
+  for (int fap = 3; fap <= kNumFaps; ++fap) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    if (!params.mask.test(i)) continue;
+    if (flags & 2) params.intra_max[i] = params.inter_max[i] = kMaxRange;
+    if ((flags & 4) && params.codec == CodecId::kFapstream && prev) {
+      const auto g = static_cast<std::int16_t>(static_cast<std::int8_t>(in.u8()) * 8);
+      if (g != 0) params.predict[i] = FapPredictor{{static_cast<std::uint8_t>(prev), 0}, {g, 0}};
+    }
+    prev = fap;
+  }
   FapFrameDecoder dec(params);
   FapFrame out;
   while (!in.empty()) {

@@ -76,9 +76,9 @@ CodecParams params_for(CodecId codec, int quant, int intra, const std::bitset<kN
   return p;
 }
 
-// The fap_codec harness header: codec, quant, intra period, 9 mask bytes.
-Bytes codec_header(const CodecParams& p) {
-  Bytes b = {static_cast<std::uint8_t>(p.codec == CodecId::kMpeg4 ? 1 : 0),
+// The fap_codec harness header: codec (+ flags), quant, intra period, 9 mask bytes.
+Bytes codec_header(const CodecParams& p, std::uint8_t flags = 0) {
+  Bytes b = {static_cast<std::uint8_t>((p.codec == CodecId::kMpeg4 ? 1 : 0) | flags),
              static_cast<std::uint8_t>(p.fap_quant - 1)};
   u16(b, static_cast<unsigned>(p.intra_period - 1));
   for (int i = 0; i < 9; ++i) {
@@ -235,6 +235,30 @@ void run(const std::string& shared) {
       }
       put("fap_codec", std::string(codec_name(codec)) + "_q" + std::to_string(quant) + "_joy", seed);
     }
+  {  // widest ranges and a predictor on every FAP (each from the one before, gain 1.0)
+    CodecParams p = params_for(CodecId::kFapstream, 1, 5, mask);
+    Bytes seed = codec_header(p, 2 | 4);
+    int prev = 0;
+    for (int fap = 3; fap <= kNumFaps; ++fap) {
+      const auto i = static_cast<std::size_t>(fap - 1);
+      if (!mask.test(i)) continue;
+      p.intra_max[i] = p.inter_max[i] = kMaxRange;
+      if (prev) {
+        p.predict[i] = FapPredictor{{static_cast<std::uint8_t>(prev), 0}, {256, 0}};
+        seed.push_back(32);  // 32 x 8 = 256
+      }
+      prev = fap;
+    }
+    FapFrameEncoder enc(p);
+    Bytes out;
+    for (std::size_t k = 0; k < frames.size(); ++k) {
+      const bool intra = enc.encode(frames[k], k % 5 == 0, out);
+      seed.push_back(intra ? 1 : 0);
+      u16(seed, static_cast<unsigned>(out.size()));
+      seed.insert(seed.end(), out.begin(), out.end());
+    }
+    put("fap_codec", "fapstream_q1_joy_predicted", seed);
+  }
   {  // FAPs 1 and 2 (viseme, expression) in the mask
     std::bitset<kNumFaps> m2 = mask;
     m2.set(0);
@@ -256,6 +280,8 @@ void run(const std::string& shared) {
   // ---- messages and sessions, recorded from EncoderSession ----
   ServerConfig cfg;
   cfg.codec = params_for(CodecId::kFapstream, 1, 4, mask);
+  fit_ranges(cfg.codec, frames);  // as the encoder: SessionInfo carries ranges and predictors
+  fit_predictors(cfg.codec, frames);
   cfg.fps = 25;
   cfg.frame_count = 6;
   cfg.has_head_translation = true;
@@ -264,6 +290,7 @@ void run(const std::string& shared) {
     for (CodecId codec : {CodecId::kFapstream, CodecId::kMpeg4}) {
       ServerConfig c = cfg;
       c.codec.codec = codec;
+      fit_predictors(c.codec, frames);  // none for mpeg4
       EncoderSession s(c, &full, preamble);
       Hello h;
       h.mode = mode;

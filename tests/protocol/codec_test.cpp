@@ -148,12 +148,20 @@ TEST(Quantiser, ClosedLoopReferenceValues) {
 
 class CodecExact : public ::testing::TestWithParam<std::tuple<CodecId, int>> {};
 
+// The params the encoder sends: ranges fitted to the clip and (fapstream) cross-FAP predictors.
+CodecParams fitted(CodecParams p, const FapSequence& seq) {
+  fit_ranges(p, seq.frames);
+  fit_predictors(p, seq.frames);
+  return p;
+}
+
 TEST_P(CodecExact, SyntheticSequence) {
   const auto [codec, q] = GetParam();
   const FapSequence seq = testing_util::synthetic_sequence();
   const CodecParams p = params_for(codec, q, mask_of(seq));
   const std::size_t bytes = round_trip(seq, p, "synthetic");
   EXPECT_GT(bytes, seq.frames.size());  // something was coded
+  round_trip(seq, fitted(p, seq), "synthetic, fitted");
 }
 
 TEST_P(CodecExact, XfaceClips) {
@@ -162,7 +170,10 @@ TEST_P(CodecExact, XfaceClips) {
   for (const std::string& path : testing_util::xface_clips()) {
     const FapSequence seq = read_fap_file(path);
     ASSERT_GT(seq.frames.size(), 100u) << path;
-    round_trip(seq, params_for(codec, q, mask_of(seq), intra_period_for(seq.fps)), path);
+    const CodecParams p = params_for(codec, q, mask_of(seq), intra_period_for(seq.fps));
+    round_trip(seq, p, path);
+    if (HasFatalFailure()) return;
+    round_trip(seq, fitted(p, seq), path + " (fitted)");
     if (HasFatalFailure()) return;
   }
 }
@@ -182,7 +193,7 @@ TEST(Codec, BothCodecsReconstructTheSameValues) {
 TEST(Codec, FreshDecoderStartsAtAnyIntraFrame) {
   const FapSequence seq = testing_util::synthetic_sequence(200);
   for (CodecId codec : {CodecId::kMpeg4, CodecId::kFapstream}) {
-    const CodecParams p = params_for(codec, 1, mask_of(seq), 25);
+    const CodecParams p = fitted(params_for(codec, 1, mask_of(seq), 25), seq);
     const auto ref = reconstruct_sequence(p, seq.frames);
     FapFrameEncoder enc(p);
     std::vector<std::vector<std::uint8_t>> payloads;
@@ -201,6 +212,34 @@ TEST(Codec, FreshDecoderStartsAtAnyIntraFrame) {
       }
     }
   }
+}
+
+// Cross-FAP prediction: on the Xface clips (inner and outer lip contours move together) the
+// fitted predictors cut fapstream's bits by a third (measured 90.4 -> 58.1 bits/frame at q1,
+// bench_codec); the reconstruction is the same, bit for bit.
+TEST(Predictors, CutXfaceBitsAndKeepTheReconstruction) {
+  if (!testing_util::have_xface()) GTEST_SKIP() << "no Xface clips under " << testing_util::shared_dir();
+  std::size_t plain = 0, predicted = 0;
+  int with_predictor = 0;
+  for (const std::string& path : testing_util::xface_clips()) {
+    const FapSequence seq = read_fap_file(path);
+    CodecParams p = params_for(CodecId::kFapstream, 1, mask_of(seq), intra_period_for(seq.fps));
+    fit_ranges(p, seq.frames);
+    plain += round_trip(seq, p, path);
+    const CodecParams q = fitted(p, seq);
+    for (const FapPredictor& pr : q.predict) with_predictor += pr.ref[0] != 0;
+    predicted += round_trip(seq, q, path + " predicted");
+    const auto a = reconstruct_sequence(p, seq.frames);
+    const auto b = reconstruct_sequence(q, seq.frames);
+    for (std::size_t k = 0; k < a.size(); ++k) expect_same(a[k], b[k], path + " " + std::to_string(k));
+    CodecParams m4 = p;
+    m4.codec = CodecId::kMpeg4;
+    fit_predictors(m4, seq.frames);
+    for (const FapPredictor& pr : m4.predict) EXPECT_EQ(pr.ref[0], 0);  // mpeg4: none
+  }
+  EXPECT_GT(with_predictor, 8 * 10);  // more than 10 predicted FAPs per clip
+  EXPECT_LT(static_cast<double>(predicted), 0.75 * static_cast<double>(plain));
+  EXPECT_GT(static_cast<double>(predicted), 0.5 * static_cast<double>(plain));
 }
 
 TEST(Codec, FapstreamBeatsMpeg4OnSynthetic) {

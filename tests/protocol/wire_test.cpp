@@ -114,8 +114,9 @@ TEST(Messages, SessionInfoRoundTrip) {
   s.has_head_translation = true;
   s.vertex_count = 1234;
   const B p = encode_session_info(s);
-  EXPECT_EQ(p.size(), 8 + 4 + 1 + 1 + 2 + 9 + 40 + 1 + 4 + 1u);  // no range overrides
-  EXPECT_EQ(p.back(), 0);
+  EXPECT_EQ(p.size(), 8 + 4 + 1 + 1 + 2 + 9 + 40 + 1 + 4 + 1 + 1u);  // no ranges, predictors
+  EXPECT_EQ(p[70], 0);
+  EXPECT_EQ(p[71], 0);
   EXPECT_EQ(p[16], 0x04);  // FAP 3 -> bit 2 of mask byte 0
   EXPECT_EQ(p[16 + 5], 0x80);  // FAP 48 -> bit 7 of byte 5
   EXPECT_EQ(p[16 + 8], 0x08);  // FAP 68 -> bit 3 of byte 8
@@ -138,7 +139,7 @@ TEST(Messages, SessionInfoRangeOverrides) {
   s.codec.inter_max[17] = 1140;          // 19 x 60
   s.codec.inter_max[47] = 3600;          // FAP 48: inter only, the largest allowed
   const B p = encode_session_info(s);
-  const B tail = {2, 18, 38, 19, 48, 0, 60};
+  const B tail = {2, 18, 38, 19, 48, 0, 60, 0};  // 2 overrides, 0 predictors
   ASSERT_EQ(p.size(), 70u + tail.size());
   EXPECT_EQ(B(p.end() - static_cast<long>(tail.size()), p.end()), tail);
   const SessionInfo d = decode_session_info(p);
@@ -163,9 +164,44 @@ TEST(Messages, SessionInfoRangeOverrides) {
   B cut = p;
   cut.pop_back();
   EXPECT_THROW(decode_session_info(cut), Error);
+  bad(77, 67, "67 predictors");
   CodecParams odd = s.codec;
   odd.intra_max[2] = 100;  // not a multiple of 60
   EXPECT_THROW(check_codec_params(odd), Error);
+}
+
+TEST(Messages, SessionInfoPredictors) {
+  SessionInfo s;
+  s.codec.codec = CodecId::kFapstream;
+  s.codec.mask.set(3).set(7).set(8);  // FAPs 4, 8, 9
+  s.codec.predict[7].ref = {4, 0};    // FAP 8 = 1.0 x FAP 4
+  s.codec.predict[7].gain = {256, 0};
+  s.codec.predict[8].ref = {8, 4};    // FAP 9 = 0.98 x FAP 8 - 0.5 x FAP 4
+  s.codec.predict[8].gain = {251, -128};
+  const B p = encode_session_info(s);
+  const B tail = {0, 2, 8, 4, 0x00, 0x01, 0, 0, 0, 9, 8, 251, 0, 4, 0x80, 0xFF};
+  ASSERT_EQ(p.size(), 70u + tail.size());
+  EXPECT_EQ(B(p.begin() + 70, p.end()), tail);
+  EXPECT_TRUE(decode_session_info(p) == s);
+  auto refused = [&](std::size_t at, std::uint8_t v, const char* what) {
+    B b = p;
+    b[at] = v;
+    try {
+      decode_session_info(b);
+      ADD_FAILURE() << "accepted " << what;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  refused(73, 9, "reference FAP 9");   // FAP 8 predicted from FAP 9: not earlier
+  refused(73, 5, "reference FAP 5");   // not in the mask
+  refused(73, 0, "empty reference");
+  refused(80, 4, "reference FAP 4");   // FAP 9 from FAP 4 twice
+  refused(75, 0x05, "gain 1280");      // 5 x 256 > 4.0
+  refused(79, 8, "ascending");         // FAP 8 twice
+  SessionInfo m4 = s;
+  m4.codec.codec = CodecId::kMpeg4;
+  EXPECT_THROW(encode_session_info(m4), Error);  // only fapstream predicts
 }
 
 TEST(Messages, ModelFdpsFatRoundTrip) {

@@ -83,10 +83,12 @@ class Server {
     config_.codec.mask = sequence_mask(src_.faps);
     {
       // Ranges that fit the whole clip, so real captures beyond the table's ranges are not
-      // clamped; a loop also jumps from the last frame back to the first.
+      // clamped (a loop also jumps from the last frame back to the first), and the cross-FAP
+      // predictors of the fapstream codec.
       std::vector<FapFrame> fit(src_.faps.frames);
       if (o.loop && !fit.empty()) fit.push_back(fit.front());
       fit_ranges(config_.codec, fit);
+      fit_predictors(config_.codec, fit);
     }
     config_.fps = src_.faps.fps;
     config_.frame_count = (o.live || o.loop) ? 0u : static_cast<std::uint32_t>(n);

@@ -19,6 +19,17 @@
 
 namespace fapstream {
 
+// Cross-FAP prediction (fapstream codec only): FAP i's level is predicted from the levels of
+// up to two FAPs coded before it in the same frame (ref < i), pred = (g0 l[r0] + g1 l[r1] +
+// 128) >> 8 with gains in 1/256 (|g| <= kMaxPredictGain), and only the residual is coded. The
+// lip contours' and the eyelids' FAPs move together in real captures. ref[0] == 0: none.
+struct FapPredictor {
+  std::array<std::uint8_t, 2> ref{};
+  std::array<std::int16_t, 2> gain{};
+  bool operator==(const FapPredictor&) const = default;
+};
+inline constexpr int kMaxPredictGain = 1024;  // 4.0
+
 struct CodecParams {
   CodecId codec = CodecId::kFapstream;
   int fap_quant = 1;       // global quantiser 1..31 (kMaxFapQuant)
@@ -29,15 +40,20 @@ struct CodecParams {
   // kMaxRange. fit_ranges() sets them so that a sequence is coded without clamping.
   std::array<std::uint16_t, kNumFaps> intra_max{};
   std::array<std::uint16_t, kNumFaps> inter_max{};
+  // Per-FAP predictors (index fap-1); fapstream codec only, all empty for mpeg4.
+  std::array<FapPredictor, kNumFaps> predict{};
   auto operator==(const CodecParams& o) const {
     return codec == o.codec && fap_quant == o.fap_quant && intra_period == o.intra_period &&
-           mask == o.mask && intra_max == o.intra_max && inter_max == o.inter_max;
+           mask == o.mask && intra_max == o.intra_max && inter_max == o.inter_max &&
+           predict == o.predict;
   }
 };
 
 // Throws Error("codec: <reason>") for an unknown codec id, fap_quant outside 1..31, an intra
-// period outside 1..65535, an empty mask or a range override that is not a multiple of
-// kRangeDelta in [0, kMaxRange] (or set for FAP 1/2).
+// period outside 1..65535, an empty mask, a range override that is not a multiple of
+// kRangeDelta in [0, kMaxRange] (or set for FAP 1/2), or a predictor that is set for the mpeg4
+// codec, for a FAP outside 3..68 or the mask, refers to a FAP not before it in the mask (or
+// twice), or has a gain beyond +-kMaxPredictGain.
 void check_codec_params(const CodecParams& params);
 
 // Intra refresh period in frames for `seconds` at `fps` (at least 1, at most kMaxIntraPeriod).
@@ -75,6 +91,12 @@ int inter_range(const CodecParams& params, int fap);
 // table's default; capped at kMaxRange (beyond that values are still clamped). Uses
 // params.fap_quant, intra_period and mask; call after setting them.
 void fit_ranges(CodecParams& params, std::span<const FapFrame> frames);
+// Chooses params.predict for the fapstream codec from the quantised levels of `frames` (call
+// after fit_ranges): per FAP the one or two earlier FAPs whose least-squares combination
+// shrinks the coded residuals the most, when that saves at least a few percent of a
+// bit-cost estimate. Clears the predictors for the mpeg4 codec. Reconstruction is unchanged
+// (prediction is in the level domain), only the bits are.
+void fit_predictors(CodecParams& params, std::span<const FapFrame> frames);
 
 // Reconstructed values are kept in [-kReconLimit, kReconLimit] FAP units (exact in float).
 inline constexpr std::int32_t kReconLimit = 1 << 23;

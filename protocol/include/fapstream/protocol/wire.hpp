@@ -83,7 +83,7 @@ inline constexpr std::uint32_t kMaxFapCodecPayload = kMaxFapFramePayload - 32;
 inline constexpr std::uint32_t kMaxFdpsPayload = 2 + 84 * 6;
 inline constexpr std::uint32_t kMaxHelloPayload = 4 + 2 + 1 + 2 + kMaxTokenBytes;
 inline constexpr std::uint32_t kMaxErrorPayload = 2 + 2 + kMaxErrorTextBytes;
-inline constexpr std::uint32_t kMaxSessionInfoPayload = 512;
+inline constexpr std::uint32_t kMaxSessionInfoPayload = 1024;
 inline constexpr std::uint32_t kMaxEndOfStreamPayload = 4;
 // Intra period and quantiser bounds (SessionInfo).
 inline constexpr int kMaxFapQuant = 31;
