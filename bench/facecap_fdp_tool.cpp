@@ -24,6 +24,8 @@
 #include "fapstream/common/mesh.hpp"
 #include "fapstream/encoder/livelink.hpp"
 
+#include "soft_raster.hpp"
+
 namespace fapstream {
 namespace {
 
@@ -364,25 +366,10 @@ void draw(Image& img, const Mesh& mesh, std::span<const glm::vec3> pos, Viewport
       const glm::vec3 nrm = glm::normalize(normals[tr[0]] + normals[tr[1]] + normals[tr[2]]);
       const float shade = 0.25f + 0.75f * std::max(0.f, glm::dot(nrm, light));
       const std::array<float, 3> base = eye ? std::array<float, 3>{200, 210, 235} : std::array<float, 3>{235, 200, 175};
-      const int minx = std::max(vp.x0, static_cast<int>(std::floor(std::min({a.x, b.x, d.x}))));
-      const int maxx = std::min(vp.x0 + vp.w - 1, static_cast<int>(std::ceil(std::max({a.x, b.x, d.x}))));
-      const int miny = std::max(vp.y0, static_cast<int>(std::floor(std::min({a.y, b.y, d.y}))));
-      const int maxy = std::min(vp.y0 + vp.h - 1, static_cast<int>(std::ceil(std::max({a.y, b.y, d.y}))));
-      const float area = (b.x - a.x) * (d.y - a.y) - (b.y - a.y) * (d.x - a.x);
-      if (std::abs(area) < 1e-8f) continue;
-      for (int y = miny; y <= maxy; ++y)
-        for (int x = minx; x <= maxx; ++x) {
-          const float px = static_cast<float>(x) + 0.5f, py = static_cast<float>(y) + 0.5f;
-          const float w0 = ((b.x - px) * (d.y - py) - (b.y - py) * (d.x - px)) / area;
-          const float w1 = ((d.x - px) * (a.y - py) - (d.y - py) * (a.x - px)) / area;
-          const float w2 = 1 - w0 - w1;
-          if (w0 < 0 || w1 < 0 || w2 < 0) continue;
-          const float z = w0 * a.z + w1 * b.z + w2 * d.z;
-          float& zb = img.z[static_cast<std::size_t>(y * img.w + x)];
-          if (z <= zb) continue;
-          zb = z;
-          img.px(x, y, {static_cast<std::uint8_t>(base[0] * shade), static_cast<std::uint8_t>(base[1] * shade), static_cast<std::uint8_t>(base[2] * shade)});
-        }
+      const std::array<std::uint8_t, 3> rgb = {static_cast<std::uint8_t>(base[0] * shade), static_cast<std::uint8_t>(base[1] * shade),
+                                               static_cast<std::uint8_t>(base[2] * shade)};
+      bench::raster_triangle(a, b, d, vp.x0, vp.y0, vp.x0 + vp.w, vp.y0 + vp.h, img.z.data(), static_cast<std::size_t>(img.w),
+                             [&](int x, int y, float, float, float) { img.px(x, y, rgb); });
     }
   }
   // Markers: colour by group; hidden points (behind the surface) drawn hollow.

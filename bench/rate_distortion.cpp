@@ -43,6 +43,8 @@
 #include "fapstream/protocol/fap_codec.hpp"
 #include "fapstream/protocol/messages.hpp"
 
+#include "soft_raster.hpp"
+
 using namespace fapstream;
 
 namespace {
@@ -226,26 +228,10 @@ void draw(Canvas& img, const Mesh& mesh, const std::vector<glm::vec3>& pos, cons
     col[v] = colour[v] * (0.35f + 0.65f * std::max(0.f, glm::dot(nrm[v], light)));
   }
   for (const Triangle& tr : mesh.triangles) {
-    const glm::vec3 a = sp[tr[0]], b = sp[tr[1]], d = sp[tr[2]];
-    const float area = (b.x - a.x) * (d.y - a.y) - (b.y - a.y) * (d.x - a.x);
-    if (std::abs(area) < 1e-8f) continue;
-    const int minx = std::max(x0, static_cast<int>(std::floor(std::min({a.x, b.x, d.x}))));
-    const int maxx = std::min(x0 + size - 1, static_cast<int>(std::ceil(std::max({a.x, b.x, d.x}))));
-    const int miny = std::max(y0, static_cast<int>(std::floor(std::min({a.y, b.y, d.y}))));
-    const int maxy = std::min(y0 + size - 1, static_cast<int>(std::ceil(std::max({a.y, b.y, d.y}))));
-    for (int y = miny; y <= maxy; ++y)
-      for (int x = minx; x <= maxx; ++x) {
-        const float px = static_cast<float>(x) + 0.5f, py = static_cast<float>(y) + 0.5f;
-        const float w0 = ((b.x - px) * (d.y - py) - (b.y - py) * (d.x - px)) / area;
-        const float w1 = ((d.x - px) * (a.y - py) - (d.y - py) * (a.x - px)) / area;
-        const float w2 = 1 - w0 - w1;
-        if (w0 < 0 || w1 < 0 || w2 < 0) continue;
-        const float z = w0 * a.z + w1 * b.z + w2 * d.z;
-        float& zb = img.z[static_cast<std::size_t>(y) * static_cast<std::size_t>(img.w) + static_cast<std::size_t>(x)];
-        if (z <= zb) continue;
-        zb = z;
-        img.px(x, y, w0 * col[tr[0]] + w1 * col[tr[1]] + w2 * col[tr[2]]);
-      }
+    bench::raster_triangle(sp[tr[0]], sp[tr[1]], sp[tr[2]], x0, y0, x0 + size, y0 + size, img.z.data(),
+                           static_cast<std::size_t>(img.w), [&](int x, int y, float w0, float w1, float w2) {
+                             img.px(x, y, w0 * col[tr[0]] + w1 * col[tr[1]] + w2 * col[tr[2]]);
+                           });
   }
 }
 

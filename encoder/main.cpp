@@ -51,6 +51,8 @@ int main(int argc, char** argv) {
   st->add_option("--fap-quant", o.fap_quant, "Global quantiser scale 1..31")->check(CLI::Range(1, 31))->capture_default_str();
   st->add_option("--intra-period", o.intra_period_s, "Seconds between intra frames")->capture_default_str();
   st->add_flag("--live", o.live, "One shared timeline; late joiners start at the next intra frame");
+  st->add_option("--live-wait", o.live_wait, "With --live: start the timeline once N decoders are streaming")
+      ->capture_default_str();
   st->add_flag("--realtime", o.realtime, "Pace frames at the stream's fps");
   st->add_flag("--loop", o.loop, "Repeat the animation forever");
   st->add_option("--max-clients", o.max_clients, "Refuse decoders beyond this many")->capture_default_str();

@@ -169,19 +169,29 @@ SessionInfo decode_session_info(std::span<const std::uint8_t> payload, std::stri
   if (m.vertex_count > kMaxVertices) {
     fail(source, at, "vertex count " + std::to_string(m.vertex_count) + " exceeds the limit");
   }
-  at = r.offset();
-  const std::uint8_t n = r.u8();
-  if (n > kNumFaps - 2) fail(source, at, std::to_string(n) + " range overrides (at most 66)");
+  // Both per-FAP lists: a count, then entries whose first byte is a FAP, ascending, once each.
   int last = 2;
-  for (std::uint8_t k = 0; k < n; ++k) {
+  auto count = [&](const char* what) {
+    at = r.offset();
+    const std::uint8_t n = r.u8();
+    if (n > kNumFaps - 2) fail(source, at, std::to_string(n) + " " + what + " (at most 66)");
+    last = 2;
+    return n;
+  };
+  auto next_fap = [&](const char* what) {
     at = r.offset();
     const int fap = r.u8();
     if (fap <= last || fap > kNumFaps)
-      fail(source, at, "range override for FAP " + std::to_string(fap) +
+      fail(source, at, std::string(what) + " for FAP " + std::to_string(fap) +
                            " (FAPs 3..68, ascending, once each)");
+    last = fap;
+    return fap;
+  };
+  const std::uint8_t n = count("range overrides");
+  for (std::uint8_t k = 0; k < n; ++k) {
+    const int fap = next_fap("range override");
     if (!m.codec.mask.test(static_cast<std::size_t>(fap - 1)))
       fail(source, at, "range override for FAP " + std::to_string(fap) + ", not in the mask");
-    last = fap;
     for (auto* range : {&m.codec.intra_max, &m.codec.inter_max}) {
       const std::uint8_t units = r.u8();
       if (units > kMaxRange / kRangeDelta)
@@ -191,17 +201,9 @@ SessionInfo decode_session_info(std::span<const std::uint8_t> payload, std::stri
       (*range)[static_cast<std::size_t>(fap - 1)] = static_cast<std::uint16_t>(units * kRangeDelta);
     }
   }
-  at = r.offset();
-  const std::uint8_t np = r.u8();
-  if (np > kNumFaps - 2) fail(source, at, std::to_string(np) + " predictors (at most 66)");
-  last = 2;
+  const std::uint8_t np = count("predictors");
   for (std::uint8_t k = 0; k < np; ++k) {
-    at = r.offset();
-    const int fap = r.u8();
-    if (fap <= last || fap > kNumFaps)
-      fail(source, at, "predictor for FAP " + std::to_string(fap) +
-                           " (FAPs 3..68, ascending, once each)");
-    last = fap;
+    const int fap = next_fap("predictor");
     FapPredictor& pr = m.codec.predict[static_cast<std::size_t>(fap - 1)];
     for (std::size_t j = 0; j < 2; ++j) {
       pr.ref[j] = r.u8();

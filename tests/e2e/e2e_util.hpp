@@ -2,6 +2,7 @@
 // files with deadlines, raw TCP sockets, and tiny JSON / OBJ readers. No Asio, no protocol
 // library: these tests see the executables from outside.
 #pragma once
+#include <poll.h>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -60,12 +61,21 @@ std::unique_ptr<Child> start_decoder(const std::string& dir, int port,
                                      const std::vector<std::string>& extra,
                                      const std::string& name);
 
-// Raw TCP client on 127.0.0.1:port (-1 on failure); send_all returns false on error;
-// read_until_closed collects bytes until EOF, error or timeout (sets *closed when EOF/reset
-// came before the timeout).
-int connect_tcp(int port);
+// Raw TCP client on 127.0.0.1:port (-1 on failure); rcvbuf > 0 sets SO_RCVBUF before the
+// connect, so the window stays that small (a client that never reads then stalls the server
+// after a few KiB). send_all returns false on error; read_until_closed collects bytes until
+// EOF, error or timeout (sets *closed when EOF/reset came before the timeout).
+int connect_tcp(int port, int rcvbuf = 0);
 bool send_all(int fd, const void* data, std::size_t n);
 std::vector<std::uint8_t> read_until_closed(int fd, double timeout_s, bool* closed);
+
+// Little-endian bytes for hand-written wire messages (docs/protocol.md).
+void put_u16(std::vector<std::uint8_t>& b, unsigned v);
+void put_u32(std::vector<std::uint8_t>& b, std::uint32_t v);
+std::uint32_t get_u32(const std::vector<std::uint8_t>& b, std::size_t at);
+
+// a followed by b (command-line argument lists).
+std::vector<std::string> join(std::vector<std::string> a, const std::vector<std::string>& b);
 
 // The number after "\"key\":" in a JSON text (NaN when absent).
 double json_number(const std::string& json, const std::string& key);
@@ -75,5 +85,18 @@ std::vector<float> obj_positions(const std::string& path);
 
 // Monotonic seconds.
 double now_s();
+
+// Polls `pred` every 20 ms until it holds or `timeout_s` passes; returns the seconds waited
+// (or a negative value on timeout). Polling a log is how these tests see the encoder's view.
+template <class P>
+double wait_until(P pred, double timeout_s) {
+  const double t0 = now_s();
+  while (now_s() - t0 < timeout_s) {
+    if (pred()) return now_s() - t0;
+    pollfd none{};
+    ::poll(&none, 0, 20);
+  }
+  return -1;
+}
 
 }  // namespace fapstream::e2e

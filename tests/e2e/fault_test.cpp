@@ -33,18 +33,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-void put_u16(std::vector<std::uint8_t>& b, unsigned v) {
-  b.push_back(static_cast<std::uint8_t>(v));
-  b.push_back(static_cast<std::uint8_t>(v >> 8));
-}
-void put_u32(std::vector<std::uint8_t>& b, std::uint32_t v) {
-  for (int i = 0; i < 4; ++i) b.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
-}
-std::uint32_t get_u32(const std::vector<std::uint8_t>& b, std::size_t at) {
-  return b[at] | (b[at + 1] << 8) | (b[at + 2] << 16) |
-         (static_cast<std::uint32_t>(b[at + 3]) << 24);
-}
-
 // A framed message written by hand (docs/protocol.md): u8 type, u32 length, u32 CRC-32.
 std::vector<std::uint8_t> frame(std::uint8_t type, const std::vector<std::uint8_t>& payload) {
   std::vector<std::uint8_t> f = {type};
@@ -53,7 +41,7 @@ std::vector<std::uint8_t> frame(std::uint8_t type, const std::vector<std::uint8_
   f.insert(f.end(), payload.begin(), payload.end());
   return f;
 }
-// Hello: "FAPS", u16 version 1, u8 mode (1 = higher), u16 token length 0.
+// Hello: "FAPS", u16 version, u8 mode (1 = higher), u16 token length 0.
 std::vector<std::uint8_t> hello(bool higher) {
   std::vector<std::uint8_t> p = {'F', 'A', 'P', 'S'};
   put_u16(p, fapstream::kProtocolVersion);
@@ -99,41 +87,6 @@ constexpr bool kSanitized = true;
 constexpr bool kSanitized = false;
 #endif
 constexpr double kSlow = kSanitized ? 4.0 : 1.0;
-
-std::vector<std::string> join(std::vector<std::string> a, const std::vector<std::string>& b) {
-  a.insert(a.end(), b.begin(), b.end());
-  return a;
-}
-
-// A TCP client with a tiny receive buffer (set before connect, so the window stays small):
-// a client that never reads then stalls the server after a few KiB.
-int connect_small_rcvbuf(int port, int rcvbuf) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
-  if (fd < 0) return -1;
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &rcvbuf, sizeof rcvbuf);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_port = htons(static_cast<std::uint16_t>(port));
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
-    ::close(fd);
-    return -1;
-  }
-  return fd;
-}
-
-// Polls `pred` every 20 ms until it holds or `timeout_s` passes; returns the seconds waited
-// (or a negative value on timeout). Polling a log is how these tests see the encoder's view.
-template <class P>
-double wait_until(P pred, double timeout_s) {
-  const double t0 = now_s();
-  while (now_s() - t0 < timeout_s) {
-    if (pred()) return now_s() - t0;
-    pollfd none{};
-    ::poll(&none, 0, 20);
-  }
-  return -1;
-}
 
 // A one-shot fake encoder on 127.0.0.1: accepts one connection, reads the Hello (up to 5 s),
 // sends `reply`, then closes (or keeps the socket open `hold_s` seconds). For decoder faults.
@@ -383,7 +336,7 @@ TEST(Fault, NeverReadingClientIsDroppedByTheWriteTimeoutWhileAnotherFinishes) {
   Encoder enc = start_encoder(dir, join(kBigFace, {"--seconds", "600", "--clients", "2"}));
   ASSERT_GT(enc.port, 0) << enc.child->log();
   const long start_rss = rss_kib(enc.child->pid());
-  const int stuck = connect_small_rcvbuf(enc.port, 4096);
+  const int stuck = connect_tcp(enc.port, 4096);
   ASSERT_GE(stuck, 0);
   const auto h = hello(true);  // higher mode: the preamble alone fills the small window
   ASSERT_TRUE(send_all(stuck, h.data(), h.size()));
@@ -415,7 +368,7 @@ TEST(Fault, NeverReadingClientInRealtimeIsDroppedWhileAnotherPlaysInRealTime) {
   const std::string dir = fresh_dir();
   Encoder enc = start_encoder(dir, join(kBigFace, {"--seconds", "8", "--realtime", "--clients", "2"}));
   ASSERT_GT(enc.port, 0) << enc.child->log();
-  const int stuck = connect_small_rcvbuf(enc.port, 4096);
+  const int stuck = connect_tcp(enc.port, 4096);
   ASSERT_GE(stuck, 0);
   const auto h = hello(true);
   ASSERT_TRUE(send_all(stuck, h.data(), h.size()));
@@ -447,7 +400,7 @@ TEST(Fault, NeverReadingClientInALiveStreamSkipsAndIsDropped) {
   Encoder enc = start_encoder(dir, join(kBigFace, {"--live", "--seconds", "14", "--fps", "50",
                                                    "--clients", "2"}));
   ASSERT_GT(enc.port, 0) << enc.child->log();
-  const int stuck = connect_small_rcvbuf(enc.port, 4096);
+  const int stuck = connect_tcp(enc.port, 4096);
   ASSERT_GE(stuck, 0);
   const auto h = hello(true);
   ASSERT_TRUE(send_all(stuck, h.data(), h.size()));

@@ -23,21 +23,6 @@ namespace {
 // Small model and short animation: most of each test is process start-up.
 const std::vector<std::string> kSmall = {"--vertices", "2000", "--seconds", "2"};
 
-std::vector<std::string> join(std::vector<std::string> a, const std::vector<std::string>& b) {
-  a.insert(a.end(), b.begin(), b.end());
-  return a;
-}
-
-void put_u16(std::vector<std::uint8_t>& b, unsigned v) {
-  b.push_back(static_cast<std::uint8_t>(v));
-  b.push_back(static_cast<std::uint8_t>(v >> 8));
-}
-void put_u32(std::vector<std::uint8_t>& b, std::uint32_t v) {
-  for (int i = 0; i < 4; ++i) b.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
-}
-std::uint32_t get_u32(const std::vector<std::uint8_t>& b, std::size_t at) {
-  return b[at] | (b[at + 1] << 8) | (b[at + 2] << 16) | (static_cast<std::uint32_t>(b[at + 3]) << 24);
-}
 
 // A framed Hello written by hand (docs/protocol.md): type 1, u32 length, u32 CRC-32, payload
 // "FAPS", u16 version, u8 mode, u16 token length, token.
@@ -198,6 +183,49 @@ TEST(Stream, LiveLateJoinerStartsAtAnIntraFrameWithTheSameValues) {
       if (x.has(fap)) {
         ASSERT_EQ(x.get(fap), y.get(fap)) << "late frame " << k << " FAP " << fap;
       }
+  }
+}
+
+// --live-wait 3: the shared timeline waits for the third decoder, so all three see every frame
+// from frame 0, although the second and third connect only after the first is streaming.
+TEST(Stream, LiveWaitStartsTheTimelineForTheFirstDecodersTogether) {
+  const std::string dir = fresh_dir();
+  Encoder enc = start_encoder(dir, {"--vertices", "2000", "--seconds", "2", "--live", "--realtime",
+                                    "--live-wait", "3", "--clients", "3"});
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  std::vector<std::unique_ptr<Child>> decs;
+  for (int i = 0; i < 3; ++i) {
+    const std::string n = std::to_string(i);
+    decs.push_back(start_decoder(dir, enc.port, {"--stats-json", dir + "/s" + n + ".json"}, "d" + n));
+    // The next one connects once this one is streaming (the encoder logs it).
+    const auto streaming = [&] {
+      const std::string log = enc.child->log();
+      std::size_t n = 0;
+      for (auto at = log.find("streaming ("); at != std::string::npos; at = log.find("streaming (", at + 1)) ++n;
+      return n >= static_cast<std::size_t>(i + 1);
+    };
+    ASSERT_GE(wait_until(streaming, 30), 0) << enc.child->log();
+  }
+  for (auto& d : decs) ASSERT_EQ(d->wait(60), 0) << d->log();
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+  for (int i = 0; i < 3; ++i) {
+    const std::string js = read_file(dir + "/s" + std::to_string(i) + ".json");
+    EXPECT_EQ(json_number(js, "first_frame_index"), 0) << i;
+    EXPECT_EQ(json_number(js, "frames"), 50) << i;  // 2 s at 25 fps, none skipped
+    EXPECT_EQ(json_number(js, "frames_skipped"), 0) << i;
+  }
+}
+
+TEST(Stream, LiveWaitIsCheckedAgainstLiveAndMaxClients) {
+  const std::string dir = fresh_dir();
+  for (const std::vector<std::string>& bad :
+       {std::vector<std::string>{"--live-wait", "2"},
+        std::vector<std::string>{"--live", "--live-wait", "0"},
+        std::vector<std::string>{"--live", "--live-wait", "5", "--max-clients", "4"}}) {
+    Encoder enc = start_encoder(dir, bad);
+    EXPECT_EQ(enc.port, 0);
+    EXPECT_EQ(enc.child->wait(30), 1) << enc.child->log();
+    EXPECT_NE(enc.child->log().find("--live-wait"), std::string::npos) << enc.child->log();
   }
 }
 

@@ -132,6 +132,18 @@ TEST(Messages, SessionInfoRoundTrip) {
   EXPECT_THROW(decode_session_info(bad), Error);
 }
 
+// SessionInfo payload `p` with byte `at` set to `v` is refused with an error naming `what`.
+void expect_refused(const B& p, std::size_t at, std::uint8_t v, const char* what) {
+  B b = p;
+  b[at] = v;
+  try {
+    decode_session_info(b);
+    ADD_FAILURE() << "accepted " << what;
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+  }
+}
+
 TEST(Messages, SessionInfoRangeOverrides) {
   SessionInfo s;
   s.codec.mask.set(2).set(17).set(47);  // FAPs 3, 18, 48
@@ -147,16 +159,7 @@ TEST(Messages, SessionInfoRangeOverrides) {
   EXPECT_EQ(intra_range(d.codec, 18), 2280);
   EXPECT_EQ(inter_range(d.codec, 48), 3600);
   EXPECT_EQ(intra_range(d.codec, 48), 1860);  // the table's default
-  auto bad = [&](std::size_t at, std::uint8_t v, const char* what) {
-    B b = p;
-    b[at] = v;
-    try {
-      decode_session_info(b);
-      ADD_FAILURE() << "accepted " << what;
-    } catch (const Error& e) {
-      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
-    }
-  };
+  auto bad = [&](std::size_t at, std::uint8_t v, const char* what) { expect_refused(p, at, v, what); };
   bad(74, 18, "ascending");     // FAP order not ascending
   bad(71, 4, "not in the mask");
   bad(72, 61, "exceeds 3600");  // 61 x 60
@@ -183,16 +186,7 @@ TEST(Messages, SessionInfoPredictors) {
   ASSERT_EQ(p.size(), 70u + tail.size());
   EXPECT_EQ(B(p.begin() + 70, p.end()), tail);
   EXPECT_TRUE(decode_session_info(p) == s);
-  auto refused = [&](std::size_t at, std::uint8_t v, const char* what) {
-    B b = p;
-    b[at] = v;
-    try {
-      decode_session_info(b);
-      ADD_FAILURE() << "accepted " << what;
-    } catch (const Error& e) {
-      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
-    }
-  };
+  auto refused = [&](std::size_t at, std::uint8_t v, const char* what) { expect_refused(p, at, v, what); };
   refused(73, 9, "reference FAP 9");   // FAP 8 predicted from FAP 9: not earlier
   refused(73, 5, "reference FAP 5");   // not in the mask
   refused(73, 0, "empty reference");

@@ -363,7 +363,10 @@ class Server {
     c->streaming = true;
     log(*c, std::string("streaming (") + (c->session->higher() ? "higher" : "lower") + " mode)");
     if (o_.live) {
-      if (!live_running_) {
+      // --live-wait N: the first N decoders all see the timeline from frame 0.
+      std::size_t streaming = 0;
+      for (const auto& [id, other] : conns_) streaming += other->streaming && !other->closed;
+      if (!live_running_ && streaming >= static_cast<std::size_t>(o_.live_wait)) {
         live_running_ = true;
         asio::co_spawn(io_, live_timeline(), asio::detached);
       }

@@ -40,6 +40,7 @@ struct EncoderOptions {
   int fap_quant = 1;
   double intra_period_s = 2.0;
   bool live = false;
+  int live_wait = 1;          // --live-wait N: the live timeline starts once N decoders stream
   bool realtime = false;
   bool loop = false;
   int max_clients = 64;
