@@ -1,0 +1,105 @@
+// The Face Cap head end to end over loopback: `encoder --input facecap_decoded.glb --fdp ...
+// --listen` (its own animation, and a Live Link capture through --weights) to `decoder
+// --connect`. Head, targets and animation by Face Cap (Bannaflak); Live Link capture S88 by
+// Alexandre Donciu-Julin (MIT).
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "e2e/e2e_util.hpp"
+#include "fapstream/common/fap_file.hpp"
+#include "fapstream/common/fap_table.hpp"
+
+namespace fapstream::e2e {
+namespace {
+
+const std::string kShared = FAPSTREAM_SHARED_DIR;
+const std::string kGlb = kShared + "/data/threejs-facecap/facecap_decoded.glb";
+const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
+
+#define REQUIRE_FACECAP()                                                    \
+  if (!std::filesystem::exists(kGlb)) GTEST_SKIP() << "no " << kGlb << " (../shared/data)"
+
+// The decoded stream of the own animation equals the extraction's FAPs to half a quantiser
+// step (fitted ranges: nothing clamped), with the whole model sent in higher mode.
+TEST(FacecapStream, OwnAnimationDecodesToTheExtractedFaps) {
+  REQUIRE_FACECAP();
+  const std::string dir = fresh_dir();
+  auto ex = std::make_unique<Child>(
+      std::vector<std::string>{FAPSTREAM_ENCODER_EXE, "--input", kGlb, "--fdp", kFdp, "--extract",
+                               dir + "/ex", "--quiet"},
+      dir + "/extract.log");
+  ASSERT_EQ(ex->wait(120), 0) << ex->log();
+  Encoder enc = start_encoder(dir, {"--input", kGlb, "--fdp", kFdp, "--clients", "1"});
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  auto dec = start_decoder(dir, enc.port,
+                           {"--save-fap", dir + "/got.fap", "--stats-json", dir + "/s.json"}, "dec");
+  ASSERT_EQ(dec->wait(120), 0) << dec->log();
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+
+  const std::string js = read_file(dir + "/s.json");
+  EXPECT_EQ(json_number(js, "frames"), 335);
+  EXPECT_EQ(json_number(js, "vertex_count"), 4368);
+  EXPECT_NEAR(json_number(js, "fps"), 30.0, 1e-3);
+  // Measured 159.2 bits/frame (docs/benchmarks.md §5): the codec must not regress.
+  EXPECT_GT(json_number(js, "fap_bits_per_frame"), 120);
+  EXPECT_LT(json_number(js, "fap_bits_per_frame"), 170);
+  const FapSequence want = read_fap_file(dir + "/ex/anim.fap");
+  const FapSequence got = read_fap_file(dir + "/got.fap");
+  ASSERT_EQ(got.frames.size(), want.frames.size());
+  // anim.fap holds the FAPs rounded to integers, the stream multiples of the quantiser step
+  // (QP x fap_quant 1): both within their half unit of the same value, so within
+  // step / 2 + 1 / 2 of each other.
+  int differ = 0;
+  for (std::size_t k = 0; k < want.frames.size(); ++k)
+    for (int fap = 3; fap <= kNumFaps; ++fap) {
+      if (!want.frames[k].has(fap)) continue;
+      ASSERT_TRUE(got.frames[k].has(fap)) << "frame " << k << " FAP " << fap;
+      const double step = fap_info(fap).quant_step;
+      const double d = std::abs(got.frames[k].get(fap) - want.frames[k].get(fap));
+      ASSERT_LE(d, step / 2 + 0.5 + 1e-3) << "frame " << k << " FAP " << fap;
+      differ += d > 0;
+    }
+  EXPECT_GT(differ, 0);  // the stream is quantised (steps 2, 4, 128, 170 show)
+}
+
+// A Live Link capture drives the head; the decoder dumps every frame of the received model.
+TEST(FacecapStream, LiveLinkCaptureDumpsEveryFrame) {
+  REQUIRE_FACECAP();
+  const std::string dir = fresh_dir();
+  {  // The header and first 40 rows of S88 (all with a face).
+    std::ifstream in(kShared + "/data/livelinkface-csv/S88-001.csv");
+    std::ofstream out(dir + "/cap.csv");
+    std::string line;
+    for (int i = 0; i < 41 && std::getline(in, line); ++i) out << line << "\n";
+  }
+  Encoder enc = start_encoder(dir, {"--input", kGlb, "--weights", dir + "/cap.csv", "--fdp", kFdp,
+                                    "--clients", "1"});
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  auto dec = start_decoder(dir, enc.port,
+                           {"--dump", dir + "/frames", "--format", "obj", "--stats-json",
+                            dir + "/s.json"},
+                           "dec");
+  ASSERT_EQ(dec->wait(120), 0) << dec->log();
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+  EXPECT_EQ(json_number(read_file(dir + "/s.json"), "frames"), 40);
+  std::size_t files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir + "/frames"))
+    files += e.path().extension() == ".obj";
+  EXPECT_EQ(files, 40u);
+  const std::vector<float> first = obj_positions(dir + "/frames/frame_000000.obj");
+  const std::vector<float> last = obj_positions(dir + "/frames/frame_000039.obj");
+  ASSERT_EQ(first.size(), 3u * 4368);
+  ASSERT_EQ(last.size(), first.size());
+  double moved = 0;  // the face moves between the first and the last frame
+  for (std::size_t i = 0; i < first.size(); ++i) moved = std::max(moved, double(std::abs(last[i] - first[i])));
+  EXPECT_GT(moved, 1e-3);
+  for (float x : last) ASSERT_TRUE(std::isfinite(x));
+}
+
+}  // namespace
+}  // namespace fapstream::e2e
