@@ -71,6 +71,8 @@ TEST(Stream, ThreeDecodersReceiveIdenticalFapsWithinTheQuantiserStep) {
   EXPECT_EQ(read_file(dir + "/d2.fap"), fap0);
   const std::string stats = read_file(dir + "/s0.json");
   EXPECT_EQ(json_number(stats, "frames"), 50);
+  // Not --realtime: sent as fast as read, so the decoder says its latency is queueing.
+  EXPECT_NE(stats.find("\"paced\": false"), std::string::npos) << stats;
   EXPECT_EQ(json_number(stats, "fap_quant"), 2);
   EXPECT_GT(json_number(stats, "preamble_bytes"), 1000);
   EXPECT_GT(json_number(stats, "fap_bits_per_frame"), 8);
@@ -213,6 +215,7 @@ TEST(Stream, LiveWaitStartsTheTimelineForTheFirstDecodersTogether) {
     EXPECT_EQ(json_number(js, "first_frame_index"), 0) << i;
     EXPECT_EQ(json_number(js, "frames"), 50) << i;  // 2 s at 25 fps, none skipped
     EXPECT_EQ(json_number(js, "frames_skipped"), 0) << i;
+    EXPECT_NE(js.find("\"paced\": true"), std::string::npos) << js;  // --realtime
   }
 }
 

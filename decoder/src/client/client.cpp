@@ -60,6 +60,10 @@ double ConnectStats::fap_kbit_per_s() const { return fap_bits_per_frame() * fps 
 double ConnectStats::raw_vertex_stream_kbit_per_s() const {
   return static_cast<double>(vertex_count) * 3.0 * 32.0 * fps / 1000.0;
 }
+bool ConnectStats::paced() const {
+  return intervals == 0 || static_cast<double>(paced_intervals) >= 0.9 * static_cast<double>(intervals);
+}
+
 double ConnectStats::latency_percentile(double p) const {
   if (latency_us.empty()) return 0;
   std::vector<std::uint32_t> v = latency_us;
@@ -107,6 +111,7 @@ std::string format_connect_stats_json(const ConnectStats& s) {
   field("latency_us_p50", json_number(s.latency_percentile(50)));
   field("latency_us_p99", json_number(s.latency_percentile(99)));
   field("latency_us_max", json_number(s.latency_percentile(100)));
+  field("paced", s.paced() ? "true" : "false");
   field("first_frame_index", std::to_string(s.first_frame_index));
   field("frames_skipped", u(s.frames_skipped));
   field("reconnects", std::to_string(s.reconnects));
@@ -344,6 +349,13 @@ class Receiver {
     else
       stats_.latency_us[stats_.frames % kMaxLatencySamples] = latency;
     if (stats_.first_frame_index < 0) stats_.first_frame_index = f.index;
+    if (stats_.frames > 0 && stats_.fps > 0) {
+      ++stats_.intervals;
+      const double half_period_us = 0.5e6 / stats_.fps;
+      if (static_cast<double>(f.send_time_us) >= static_cast<double>(stats_.last_send_us) + half_period_us)
+        ++stats_.paced_intervals;
+    }
+    stats_.last_send_us = f.send_time_us;
     conn_overhead_ += kFapFrameOverhead + (f.head_translation ? kHeadTranslationBytes : 0);
     ++stats_.frames;
 
@@ -399,13 +411,16 @@ class Receiver {
     std::fprintf(stderr,
                  "decoder: %llu frames at %g fps, %s fap_quant %d: %.1f bits/frame (%.2f kbit/s; "
                  "raw vertices %.0f kbit/s), preamble %llu B, total %llu B, latency p50 %.0f us "
-                 "p99 %.0f us\n",
+                 "p99 %.0f us%s\n",
                  static_cast<unsigned long long>(stats_.frames), stats_.fps, stats_.codec.c_str(),
                  stats_.fap_quant, stats_.fap_bits_per_frame(), stats_.fap_kbit_per_s(),
                  stats_.raw_vertex_stream_kbit_per_s(),
                  static_cast<unsigned long long>(stats_.preamble_bytes),
                  static_cast<unsigned long long>(stats_.total_bytes),
-                 stats_.latency_percentile(50), stats_.latency_percentile(99));
+                 stats_.latency_percentile(50), stats_.latency_percentile(99),
+                 stats_.paced() ? ""
+                                : " (stream not paced: frames waited in the socket while this decoder "
+                                  "worked; encoder --realtime measures transport latency)");
   }
 
   const DecoderOptions& o_;

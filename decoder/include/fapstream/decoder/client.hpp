@@ -57,6 +57,12 @@ struct ConnectStats {
   int reconnects = 0;
   bool higher = true;
   double seconds = 0;                     // wall clock from connect to end
+  // Send-time spacing: consecutive frames sent at least half a frame period apart, and all
+  // pairs seen. An unpaced stream (encoder without --realtime) is sent as fast as the decoder
+  // reads, so its latency is mostly the wait in the socket buffers, not the transport.
+  std::uint64_t paced_intervals = 0, intervals = 0;
+  std::uint64_t last_send_us = 0;
+  bool paced() const;  // >= 90% of the intervals paced (true with fewer than 2 frames)
 
   double fap_bits_per_frame() const;      // fap_payload_bytes * 8 / frames (0 without frames)
   double fap_kbit_per_s() const;          // bits per frame * fps / 1000
