@@ -97,11 +97,16 @@ class ArithEncoder {
       high_ = (high_ << 1) | 1u;
     }
   }
-  // Two bits (plus pending) that pin a value inside [low, high] whatever bits follow as zeros.
+  // Two bits (plus pending) that pin a value inside [low, high] whatever bits follow as zeros
+  // (the reference software's flush; the mpeg4 codec keeps it).
   void finish() {
     ++pending_;
     emit(low_ < kAcQ1 ? 0 : 1);
   }
+  // The shortest flush for a decoder that reads zeros past the end: the value 1000... (half)
+  // always lies in [low, high] here (else the loop above would have shifted), so one 1 and the
+  // pending 0s pin it, and those zeros (and the padding) are trimmed with the trailing zero bytes.
+  void finish_short() { emit(1); }
 
  private:
   void emit(std::uint32_t b) {

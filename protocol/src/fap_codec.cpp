@@ -761,7 +761,7 @@ void FapCodecImpl::write_fs(ArithEncoder& enc, const Levels& lv, bool intra, con
     }
     prev_nonzero = v != 0 ? 1 : 0;
   }
-  enc.finish();
+  enc.finish_short();  // our bitstream: the decoder reads zeros past the end
 }
 
 Status FapCodecImpl::read_fs(ArithDecoder& dec, bool intra, Levels& lv, Viseme& vis,

@@ -45,7 +45,7 @@ TEST(FacecapStream, OwnAnimationDecodesToTheExtractedFaps) {
   EXPECT_EQ(json_number(js, "frames"), 335);
   EXPECT_EQ(json_number(js, "vertex_count"), 4368);
   EXPECT_NEAR(json_number(js, "fps"), 30.0, 1e-3);
-  // Measured 159.2 bits/frame (docs/benchmarks.md §5): the codec must not regress.
+  // Measured 158.1 bits/frame (docs/benchmarks.md §5): the codec must not regress.
   EXPECT_GT(json_number(js, "fap_bits_per_frame"), 120);
   EXPECT_LT(json_number(js, "fap_bits_per_frame"), 170);
   const FapSequence want = read_fap_file(dir + "/ex/anim.fap");

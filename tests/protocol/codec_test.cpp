@@ -215,7 +215,7 @@ TEST(Codec, FreshDecoderStartsAtAnyIntraFrame) {
 }
 
 // Cross-FAP prediction: on the Xface clips (inner and outer lip contours move together) the
-// fitted predictors cut fapstream's bits by a third (measured 90.4 -> 58.1 bits/frame at q1,
+// fitted predictors cut fapstream's bits by a third (measured 90.4 -> 57.9 bits/frame at q1,
 // bench_codec); the reconstruction is the same, bit for bit.
 TEST(Predictors, CutXfaceBitsAndKeepTheReconstruction) {
   if (!testing_util::have_xface()) GTEST_SKIP() << "no Xface clips under " << testing_util::shared_dir();
