@@ -6,8 +6,8 @@
 //   bench_codec [--json] [--shared DIR] [--intra-seconds S] [--fap FILE]...
 #include <algorithm>
 #include <chrono>
-#include <cstdlib>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <string>
@@ -35,9 +35,9 @@ struct Result {
   std::size_t frames = 0;
   int faps = 0;
   double fps = 0;
-  double bits_per_frame = 0;      // codec payload, byte-aligned
-  double raw_bits_per_frame = 0;  // before byte padding
-  double wire_bytes_per_frame = 0;  // whole FapFrame message incl. 9-byte frame header
+  double bits_per_frame = 0;              // codec payload, byte-aligned
+  double raw_bits_per_frame = 0;          // before byte padding
+  double wire_bytes_per_frame = 0;        // whole FapFrame message incl. 9-byte frame header
   double intra_bits = 0, inter_bits = 0;  // mean per intra / inter frame
   double kbps = 0;
   double encode_us = 0, decode_us = 0;  // per frame
@@ -113,7 +113,8 @@ int main(int argc, char** argv) {
 #else
   // Same default as the CMake cache variable: <source>/../shared.
   std::string shared =
-      (std::filesystem::path(__FILE__).parent_path().parent_path().parent_path() / "shared").string();
+      (std::filesystem::path(__FILE__).parent_path().parent_path().parent_path() / "shared")
+          .string();
 #endif
   double intra_seconds = 2.0;
   std::vector<std::string> extra;  // --fap FILE: more clips (e.g. an extraction's anim.fap)
@@ -127,8 +128,9 @@ int main(int argc, char** argv) {
     } else if (!std::strcmp(argv[i], "--fap") && i + 1 < argc) {
       extra.emplace_back(argv[++i]);
     } else {
-      std::fprintf(stderr,
-                   "usage: bench_codec [--json] [--shared DIR] [--intra-seconds S] [--fap FILE]...\n");
+      std::fprintf(
+          stderr,
+          "usage: bench_codec [--json] [--shared DIR] [--intra-seconds S] [--fap FILE]...\n");
       return 2;
     }
   }
@@ -199,10 +201,11 @@ int main(int argc, char** argv) {
     }
     std::printf("  ],\n  \"xface_means\": [\n");
     for (std::size_t i = 0; i < means.size(); ++i)
-      std::printf("    {\"fap_quant\": %d, \"mpeg4_bits_per_frame\": %.2f, "
-                  "\"fapstream_bits_per_frame\": %.2f, \"ratio\": %.3f}%s\n",
-                  means[i].q, means[i].m4, means[i].fs, means[i].m4 ? means[i].fs / means[i].m4 : 0,
-                  i + 1 < means.size() ? "," : "");
+      std::printf(
+          "    {\"fap_quant\": %d, \"mpeg4_bits_per_frame\": %.2f, "
+          "\"fapstream_bits_per_frame\": %.2f, \"ratio\": %.3f}%s\n",
+          means[i].q, means[i].m4, means[i].fs, means[i].m4 ? means[i].fs / means[i].m4 : 0,
+          i + 1 < means.size() ? "," : "");
     std::printf("  ],\n  \"all_exact\": %s\n}\n", all_exact ? "true" : "false");
   } else {
     std::printf("FAP codecs, intra refresh %.1f s; bits/frame = codec payload (byte-aligned)\n\n",
@@ -213,10 +216,11 @@ int main(int argc, char** argv) {
     for (std::size_t i = 0; i + 1 < results.size(); i += 2) {
       const Result& a = results[i];
       const Result& b = results[i + 1];
-      std::printf("%-18s %2d %6zu %4d | %8.1f %8.2f %8.1f %8.1f | %8.1f %8.2f %8.1f %8.1f | %6.3f%s\n",
-                  a.clip.c_str(), a.q, a.frames, a.faps, a.bits_per_frame, a.kbps, a.intra_bits,
-                  a.inter_bits, b.bits_per_frame, b.kbps, b.intra_bits, b.inter_bits,
-                  b.bits_per_frame / a.bits_per_frame, a.exact && b.exact ? "" : "  NOT EXACT");
+      std::printf(
+          "%-18s %2d %6zu %4d | %8.1f %8.2f %8.1f %8.1f | %8.1f %8.2f %8.1f %8.1f | %6.3f%s\n",
+          a.clip.c_str(), a.q, a.frames, a.faps, a.bits_per_frame, a.kbps, a.intra_bits,
+          a.inter_bits, b.bits_per_frame, b.kbps, b.intra_bits, b.inter_bits,
+          b.bits_per_frame / a.bits_per_frame, a.exact && b.exact ? "" : "  NOT EXACT");
     }
     std::printf("\nXface means (%d clips):\n", means.empty() ? 0 : means[0].n);
     std::printf("%2s %12s %12s %8s\n", "Q", "mpeg4 b/f", "fapstream b/f", "ratio");
@@ -227,9 +231,18 @@ int main(int argc, char** argv) {
       std::printf("       Q=1: ratio %.3f (%s), %.1f bits/frame (%s)\n", means[0].fs / means[0].m4,
                   means[0].fs / means[0].m4 <= 0.5 ? "met" : "NOT met", means[0].fs,
                   means[0].fs <= 100 ? "met" : "NOT met");
-    std::printf("timing (mean over all runs): encode %.2f us/frame, decode %.2f us/frame\n",
-                [&] { double s = 0; for (auto& r : results) s += r.encode_us; return s / results.size(); }(),
-                [&] { double s = 0; for (auto& r : results) s += r.decode_us; return s / results.size(); }());
+    std::printf(
+        "timing (mean over all runs): encode %.2f us/frame, decode %.2f us/frame\n",
+        [&] {
+          double s = 0;
+          for (auto& r : results) s += r.encode_us;
+          return s / results.size();
+        }(),
+        [&] {
+          double s = 0;
+          for (auto& r : results) s += r.decode_us;
+          return s / results.size();
+        }());
     std::printf("all decodes exact: %s\n", all_exact ? "yes" : "NO");
   }
   return all_exact ? 0 : 1;

@@ -28,10 +28,10 @@
 #include <string>
 #include <vector>
 
+#include <stb/stb_image_write.h>
 #include <glm/geometric.hpp>
 #include <glm/mat3x3.hpp>
 #include <glm/vec3.hpp>
-#include <stb/stb_image_write.h>
 
 #include "fapstream/common/builtin_face.hpp"
 #include "fapstream/common/error.hpp"
@@ -86,8 +86,8 @@ AnimatedMesh head_removed_source(const EncoderOptions& o, const AnalysisResult& 
     anim = import_animated(o.input, o.cache, o.fps);
   }
   if (anim.frame_count() != r.head_motion.size())
-    throw Error("re-import gave " + std::to_string(anim.frame_count()) + " frames, the extraction " +
-                std::to_string(r.head_motion.size()));
+    throw Error("re-import gave " + std::to_string(anim.frame_count()) +
+                " frames, the extraction " + std::to_string(r.head_motion.size()));
   for (std::size_t f = 0; f < anim.frame_count(); ++f) {
     const glm::mat3 rt = glm::transpose(r.head_motion[f].rotation);
     const glm::vec3 t = r.head_motion[f].translation;
@@ -104,8 +104,9 @@ struct ErrorStats {
   std::size_t worst_frame = 0;
   double worst_frame_rms = 0;
 };
-ErrorStats measure(const DeformPlan& plan, const std::vector<FapFrame>& faps, const AnimatedMesh& src,
-                   long per_vertex_frame = -1, std::vector<float>* vert_err = nullptr,
+ErrorStats measure(const DeformPlan& plan, const std::vector<FapFrame>& faps,
+                   const AnimatedMesh& src, long per_vertex_frame = -1,
+                   std::vector<float>* vert_err = nullptr,
                    std::vector<glm::vec3>* frame_pos = nullptr) {
   const std::size_t nv = plan.vertex_count();
   DeformContext ctx(plan);
@@ -140,7 +141,8 @@ ErrorStats measure(const DeformPlan& plan, const std::vector<FapFrame>& faps, co
       *frame_pos = pos;
     }
   }
-  s.rms = std::sqrt(sum / (static_cast<double>(nv) * static_cast<double>(std::max<std::size_t>(faps.size(), 1))));
+  s.rms = std::sqrt(
+      sum / (static_cast<double>(nv) * static_cast<double>(std::max<std::size_t>(faps.size(), 1))));
   s.max = std::sqrt(s.max);
   s.worst_frame_rms = std::sqrt(s.worst_frame_rms);
   return s;
@@ -148,7 +150,8 @@ ErrorStats measure(const DeformPlan& plan, const std::vector<FapFrame>& faps, co
 
 // Encodes + decodes the whole sequence; returns payload bytes, fills `decoded`. Throws when a
 // decode fails or differs from the encoder's reconstruction.
-std::size_t code(const CodecParams& p, const std::vector<FapFrame>& frames, std::vector<FapFrame>& decoded) {
+std::size_t code(const CodecParams& p, const std::vector<FapFrame>& frames,
+                 std::vector<FapFrame>& decoded) {
   FapFrameEncoder enc(p);
   FapFrameDecoder dec(p);
   std::vector<std::uint8_t> payload;
@@ -179,12 +182,18 @@ struct Canvas {
   std::vector<std::uint8_t> rgb;
   std::vector<float> z;
   Canvas(int w_, int h_)
-      : w(w_), h(h_), rgb(static_cast<std::size_t>(w_) * static_cast<std::size_t>(h_) * 3, 255),
+      : w(w_),
+        h(h_),
+        rgb(static_cast<std::size_t>(w_) * static_cast<std::size_t>(h_) * 3, 255),
         z(static_cast<std::size_t>(w_) * static_cast<std::size_t>(h_), -1e30f) {}
   void px(int x, int y, glm::vec3 c) {
     if (x < 0 || y < 0 || x >= w || y >= h) return;
-    const std::size_t i = (static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x)) * 3;
-    for (int k = 0; k < 3; ++k) rgb[i + static_cast<std::size_t>(k)] = static_cast<std::uint8_t>(std::clamp(c[k], 0.f, 255.f));
+    const std::size_t i =
+        (static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x)) *
+        3;
+    for (int k = 0; k < 3; ++k)
+      rgb[i + static_cast<std::size_t>(k)] =
+          static_cast<std::uint8_t>(std::clamp(c[k], 0.f, 255.f));
   }
   void text(int x, int y, const std::string& s, int scale) {
     for (char ch : s) {
@@ -194,7 +203,8 @@ struct Canvas {
           for (int col = 0; col < 3; ++col)
             if (it->second[static_cast<std::size_t>(row)] & (4 >> col))
               for (int a = 0; a < scale; ++a)
-                for (int b = 0; b < scale; ++b) px(x + col * scale + a, y + row * scale + b, glm::vec3(0));
+                for (int b = 0; b < scale; ++b)
+                  px(x + col * scale + a, y + row * scale + b, glm::vec3(0));
       x += 4 * scale;
     }
   }
@@ -203,17 +213,21 @@ struct Canvas {
 // Blue (0) -> cyan -> green -> yellow -> red (1).
 glm::vec3 heat(float t) {
   t = std::clamp(t, 0.f, 1.f);
-  const std::array<glm::vec3, 5> c = {glm::vec3(40, 60, 230), glm::vec3(0, 200, 230), glm::vec3(60, 210, 60),
-                                      glm::vec3(250, 220, 0), glm::vec3(230, 30, 20)};
+  const std::array<glm::vec3, 5> c = {glm::vec3(40, 60, 230), glm::vec3(0, 200, 230),
+                                      glm::vec3(60, 210, 60), glm::vec3(250, 220, 0),
+                                      glm::vec3(230, 30, 20)};
   const float s = t * 4.f;
   const int i = std::min(3, static_cast<int>(s));
-  return c[static_cast<std::size_t>(i)] + (s - static_cast<float>(i)) * (c[static_cast<std::size_t>(i) + 1] - c[static_cast<std::size_t>(i)]);
+  return c[static_cast<std::size_t>(i)] +
+         (s - static_cast<float>(i)) *
+             (c[static_cast<std::size_t>(i) + 1] - c[static_cast<std::size_t>(i)]);
 }
 
 // Front view (+x right, +y up, +z toward the viewer) of `pos` in the box [x0, x0+size)^2,
 // framed on lo/hi; colour per vertex (interpolated) times a Lambert shade.
-void draw(Canvas& img, const Mesh& mesh, const std::vector<glm::vec3>& pos, const std::vector<glm::vec3>& colour,
-          int x0, int y0, int size, glm::vec3 lo, glm::vec3 hi) {
+void draw(Canvas& img, const Mesh& mesh, const std::vector<glm::vec3>& pos,
+          const std::vector<glm::vec3>& colour, int x0, int y0, int size, glm::vec3 lo,
+          glm::vec3 hi) {
   const glm::vec3 c = 0.5f * (lo + hi);
   const float extent = std::max(hi.x - lo.x, hi.y - lo.y) * 0.53f;
   const float k = static_cast<float>(size) / (2 * extent);
@@ -228,8 +242,9 @@ void draw(Canvas& img, const Mesh& mesh, const std::vector<glm::vec3>& pos, cons
     col[v] = colour[v] * (0.35f + 0.65f * std::max(0.f, glm::dot(nrm[v], light)));
   }
   for (const Triangle& tr : mesh.triangles) {
-    bench::raster_triangle(sp[tr[0]], sp[tr[1]], sp[tr[2]], x0, y0, x0 + size, y0 + size, img.z.data(),
-                           static_cast<std::size_t>(img.w), [&](int x, int y, float w0, float w1, float w2) {
+    bench::raster_triangle(sp[tr[0]], sp[tr[1]], sp[tr[2]], x0, y0, x0 + size, y0 + size,
+                           img.z.data(), static_cast<std::size_t>(img.w),
+                           [&](int x, int y, float w0, float w1, float w2) {
                              img.px(x, y, w0 * col[tr[0]] + w1 * col[tr[1]] + w2 * col[tr[2]]);
                            });
   }
@@ -242,9 +257,13 @@ std::string fmt(const char* f, double v) {
 }
 
 void write_heatmap(const std::string& png, const Mesh& mesh, std::span<const glm::vec3> source,
-                   const std::vector<glm::vec3>& decoded, const std::vector<float>& err, double es0) {
+                   const std::vector<glm::vec3>& decoded, const std::vector<float>& err,
+                   double es0) {
   glm::vec3 lo(1e30f), hi(-1e30f);
-  for (const glm::vec3& p : source) { lo = glm::min(lo, p); hi = glm::max(hi, p); }
+  for (const glm::vec3& p : source) {
+    lo = glm::min(lo, p);
+    hi = glm::max(hi, p);
+  }
   const float emax = std::max(1e-12f, *std::max_element(err.begin(), err.end()));
   const int size = 700;
   Canvas img(2 * size, size + 90);
@@ -256,7 +275,8 @@ void write_heatmap(const std::string& png, const Mesh& mesh, std::span<const glm
   // Colour bar: 0 .. frame max, labelled in % of ES0.
   const int bx = size + 100, bw = size - 200, by = size + 20;
   for (int x = 0; x < bw; ++x)
-    for (int y = 0; y < 24; ++y) img.px(bx + x, by + y, heat(static_cast<float>(x) / static_cast<float>(bw - 1)));
+    for (int y = 0; y < 24; ++y)
+      img.px(bx + x, by + y, heat(static_cast<float>(x) / static_cast<float>(bw - 1)));
   img.text(bx - 10, by + 34, "0", 4);
   img.text(bx + bw / 2 - 40, by + 34, fmt("%.2f%%", 50.0 * emax / es0), 4);
   img.text(bx + bw - 60, by + 34, fmt("%.2f%%", 100.0 * emax / es0), 4);
@@ -282,14 +302,20 @@ int main(int argc, char** argv) {
   std::string which = "builtin,facecap,s07", heatmap;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--json") json = true;
-    else if (a == "--shared" && i + 1 < argc) shared = argv[++i];
-    else if (a == "--source" && i + 1 < argc) source = argv[++i];
-    else if (a == "--inputs" && i + 1 < argc) which = argv[++i];
-    else if (a == "--heatmap" && i + 1 < argc) heatmap = argv[++i];
+    if (a == "--json")
+      json = true;
+    else if (a == "--shared" && i + 1 < argc)
+      shared = argv[++i];
+    else if (a == "--source" && i + 1 < argc)
+      source = argv[++i];
+    else if (a == "--inputs" && i + 1 < argc)
+      which = argv[++i];
+    else if (a == "--heatmap" && i + 1 < argc)
+      heatmap = argv[++i];
     else {
       std::fprintf(stderr,
-                   "usage: bench_rate_distortion [--json] [--shared DIR] [--source DIR] [--inputs builtin,facecap,s07] "
+                   "usage: bench_rate_distortion [--json] [--shared DIR] [--source DIR] [--inputs "
+                   "builtin,facecap,s07] "
                    "[--heatmap OUT.png]\n");
       return 2;
     }
@@ -329,7 +355,8 @@ int main(int argc, char** argv) {
     for (const Input& in : inputs) {
       const auto t0 = std::chrono::steady_clock::now();
       const AnalysisResult r = extract(in.opt);
-      const double ex_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const double ex_s =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       const AnimatedMesh src = head_removed_source(in.opt, r);
       validate_face_model(r.model, in.name);
       const DeformPlan plan(r.model);
@@ -375,18 +402,20 @@ int main(int argc, char** argv) {
           fit_ranges(p, r.faps.frames);  // as the encoder does
           fit_predictors(p, r.faps.frames);
           const std::size_t bytes = code(p, r.faps.frames, decoded);
-          const bool heat = !heatmap.empty() && in.name == "facecap" && c == CodecId::kFapstream && q == 1;
+          const bool heat =
+              !heatmap.empty() && in.name == "facecap" && c == CodecId::kFapstream && q == 1;
           ErrorStats e = measure(plan, decoded, src);
           if (heat) {
             std::vector<float> err;
             std::vector<glm::vec3> pos;
             e = measure(plan, decoded, src, static_cast<long>(e.worst_frame), &err, &pos);
             write_heatmap(heatmap, r.model.mesh, src.frame(e.worst_frame), pos, err, es0);
-            std::fprintf(stderr, "wrote %s (frame %zu, rms %.3f%%, max %.3f%% of ES0)\n", heatmap.c_str(),
-                         e.worst_frame, 100.0 * e.worst_frame_rms / es0,
+            std::fprintf(stderr, "wrote %s (frame %zu, rms %.3f%%, max %.3f%% of ES0)\n",
+                         heatmap.c_str(), e.worst_frame, 100.0 * e.worst_frame_rms / es0,
                          100.0 * *std::max_element(err.begin(), err.end()) / es0);
           }
-          add(std::string(codec_name(c)), q, 8.0 * static_cast<double>(bytes) / static_cast<double>(nf), e);
+          add(std::string(codec_name(c)), q,
+              8.0 * static_cast<double>(bytes) / static_cast<double>(nf), e);
         }
     }
   } catch (const Error& e) {
@@ -398,35 +427,50 @@ int main(int argc, char** argv) {
     std::printf("{\n  \"inputs\": [\n");
     for (std::size_t i = 0; i < base.size(); ++i) {
       const Baselines& b = base[i];
-      std::printf("    {\"input\": \"%s\", \"raw_vertex_kbit_per_s\": %.1f, \"arkit_weights_kbit_per_s\": %.2f, "
-                  "\"livelink_packet_kbit_per_s\": %.2f, \"extract_seconds\": %.2f, \"extract_recon_rms_pct_es0\": %.4f, "
-                  "\"extract_recon_max_pct_es0\": %.4f, \"neutral\": \"%s\"}%s\n",
-                  b.input.c_str(), b.raw_kbps, b.arkit_kbps, b.livelink_kbps, b.extract_s, b.extract_rms_pct,
-                  b.extract_max_pct, b.neutral_rest ? "rest" : "frame 0", i + 1 < base.size() ? "," : "");
+      std::printf(
+          "    {\"input\": \"%s\", \"raw_vertex_kbit_per_s\": %.1f, \"arkit_weights_kbit_per_s\": "
+          "%.2f, "
+          "\"livelink_packet_kbit_per_s\": %.2f, \"extract_seconds\": %.2f, "
+          "\"extract_recon_rms_pct_es0\": %.4f, "
+          "\"extract_recon_max_pct_es0\": %.4f, \"neutral\": \"%s\"}%s\n",
+          b.input.c_str(), b.raw_kbps, b.arkit_kbps, b.livelink_kbps, b.extract_s,
+          b.extract_rms_pct, b.extract_max_pct, b.neutral_rest ? "rest" : "frame 0",
+          i + 1 < base.size() ? "," : "");
     }
     std::printf("  ],\n  \"rows\": [\n");
     for (std::size_t i = 0; i < rows.size(); ++i) {
       const Row& r = rows[i];
-      std::printf("    {\"input\": \"%s\", \"codec\": \"%s\", \"fap_quant\": %d, \"frames\": %zu, \"vertices\": %zu, "
-                  "\"fps\": %.4g, \"faps\": %d, \"bits_per_frame\": %.2f, \"kbit_per_s\": %.4f, \"rms_pct_es0\": %.4f, "
-                  "\"max_pct_es0\": %.4f, \"worst_frame\": %zu, \"worst_frame_rms_pct_es0\": %.4f}%s\n",
-                  r.input.c_str(), r.codec.c_str(), r.q, r.frames, r.vertices, r.fps, r.faps, r.bits_per_frame, r.kbps,
-                  r.rms_pct, r.max_pct, r.worst_frame, r.worst_frame_rms_pct, i + 1 < rows.size() ? "," : "");
+      std::printf(
+          "    {\"input\": \"%s\", \"codec\": \"%s\", \"fap_quant\": %d, \"frames\": %zu, "
+          "\"vertices\": %zu, "
+          "\"fps\": %.4g, \"faps\": %d, \"bits_per_frame\": %.2f, \"kbit_per_s\": %.4f, "
+          "\"rms_pct_es0\": %.4f, "
+          "\"max_pct_es0\": %.4f, \"worst_frame\": %zu, \"worst_frame_rms_pct_es0\": %.4f}%s\n",
+          r.input.c_str(), r.codec.c_str(), r.q, r.frames, r.vertices, r.fps, r.faps,
+          r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct, r.worst_frame, r.worst_frame_rms_pct,
+          i + 1 < rows.size() ? "," : "");
     }
     std::printf("  ]\n}\n");
     return 0;
   }
-  std::printf("| input | frames | vertices | fps | FAPs | codec | q | bits/frame | kbit/s | rms %% ES0 | max %% ES0 | worst frame (rms %%) |\n");
+  std::printf(
+      "| input | frames | vertices | fps | FAPs | codec | q | bits/frame | kbit/s | rms %% ES0 | "
+      "max %% ES0 | worst frame (rms %%) |\n");
   std::printf("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|\n");
   for (const Row& r : rows)
-    std::printf("| %s | %zu | %zu | %.4g | %d | %s | %s | %.1f | %.2f | %.3f | %.2f | %zu (%.3f) |\n", r.input.c_str(), r.frames,
-                r.vertices, r.fps, r.faps, r.codec == "floor" ? "unquantised (floor)" : r.codec.c_str(),
-                r.q ? std::to_string(r.q).c_str() : "-", r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct, r.worst_frame,
-                r.worst_frame_rms_pct);
-  std::printf("\n| input | neutral | extraction s | extraction rms / max %% ES0 | raw xyz kbit/s | ARKit 61 x f32 kbit/s | Live Link packet (264 B) kbit/s |\n");
+    std::printf(
+        "| %s | %zu | %zu | %.4g | %d | %s | %s | %.1f | %.2f | %.3f | %.2f | %zu (%.3f) |\n",
+        r.input.c_str(), r.frames, r.vertices, r.fps, r.faps,
+        r.codec == "floor" ? "unquantised (floor)" : r.codec.c_str(),
+        r.q ? std::to_string(r.q).c_str() : "-", r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct,
+        r.worst_frame, r.worst_frame_rms_pct);
+  std::printf(
+      "\n| input | neutral | extraction s | extraction rms / max %% ES0 | raw xyz kbit/s | ARKit "
+      "61 x f32 kbit/s | Live Link packet (264 B) kbit/s |\n");
   std::printf("|---|---|---:|---:|---:|---:|---:|\n");
   for (const Baselines& b : base)
-    std::printf("| %s | %s | %.1f | %.3f / %.2f | %.0f | %.1f | %.1f |\n", b.input.c_str(), b.neutral_rest ? "rest pose" : "frame 0",
-                b.extract_s, b.extract_rms_pct, b.extract_max_pct, b.raw_kbps, b.arkit_kbps, b.livelink_kbps);
+    std::printf("| %s | %s | %.1f | %.3f / %.2f | %.0f | %.1f | %.1f |\n", b.input.c_str(),
+                b.neutral_rest ? "rest pose" : "frame 0", b.extract_s, b.extract_rms_pct,
+                b.extract_max_pct, b.raw_kbps, b.arkit_kbps, b.livelink_kbps);
   return 0;
 }

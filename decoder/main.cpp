@@ -12,7 +12,8 @@
 int main(int argc, char** argv) {
   fapstream::DecoderOptions o;
   CLI::App app{
-      "fapstream decoder: receives an MPEG-4 face stream (or plays a .fap file), applies the FAT to\n"
+      "fapstream decoder: receives an MPEG-4 face stream (or plays a .fap file), applies the FAT "
+      "to\n"
       "the model and shows it in a window or dumps frames.",
       "decoder"};
   app.set_version_flag("--version", "decoder (fapstream) " FAPSTREAM_VERSION);
@@ -21,11 +22,13 @@ int main(int argc, char** argv) {
   app.add_option("--connect", o.connect, "Receive from an encoder at HOST:PORT");
   app.add_flag("--lower", o.lower, "Lower mode: receive FAP frames only, animate our own model");
   app.add_option("--play", o.play, "Play a standard .fap file (no network)");
-  app.add_option("--model", o.model_dir, "Model folder from 'encoder --extract' (default: built-in face)");
+  app.add_option("--model", o.model_dir,
+                 "Model folder from 'encoder --extract' (default: built-in face)");
   app.add_flag("--window", o.window, "Show a window (default when a display exists and no --dump)");
   app.add_option("--dump", o.dump, "Write one file per frame to DIR (frame_000000.png ...)");
   app.add_option("--format", o.format, "Dump format: png, obj or ply")
-      ->check(CLI::IsMember({"png", "obj", "ply"}))->capture_default_str();
+      ->check(CLI::IsMember({"png", "obj", "ply"}))
+      ->capture_default_str();
   app.add_option("--save-fap", o.save_fap, "Write the received FAPs as a .fap file");
   app.add_option("--stats-json", o.stats_json, "Write stream statistics as JSON");
   app.add_option("--token", o.token, "Shared secret for the encoder");
@@ -45,7 +48,7 @@ int main(int argc, char** argv) {
     if (!o.connect.empty()) return fapstream::run_connect(o);
     if (!o.play.empty()) return fapstream::run_play(o);
     if (!o.dump.empty() || o.window) return fapstream::run_demo(o);  // built-in performance
-    std::fputs(app.help().c_str(), stdout);  // no mode given
+    std::fputs(app.help().c_str(), stdout);                          // no mode given
     return 0;
   } catch (const fapstream::Error& e) {
     std::fprintf(stderr, "decoder: %s\n", e.what());

@@ -12,7 +12,8 @@
 int main(int argc, char** argv) {
   fapstream::EncoderOptions o;
   CLI::App app{
-      "fapstream encoder: analyses an animated face into an MPEG-4 neutral model, FAPUs, FAPs and a\n"
+      "fapstream encoder: analyses an animated face into an MPEG-4 neutral model, FAPUs, FAPs and "
+      "a\n"
       "Facial Animation Table, and streams it to decoders.\n"
       "Without --input every mode uses the built-in procedural face.",
       "encoder"};
@@ -20,46 +21,70 @@ int main(int argc, char** argv) {
   app.get_formatter()->column_width(34);
 
   auto* in = app.add_option_group("Input");
-  in->add_option("--input", o.input, "Animated face: .gltf/.glb, .obj (+ --cache), or 'dir/frame_*.obj'");
+  in->add_option("--input", o.input,
+                 "Animated face: .gltf/.glb, .obj (+ --cache), or 'dir/frame_*.obj'");
   in->add_option("--cache", o.cache, "Point cache (.pc2 or .mdd) for an OBJ --input");
   in->add_option("--weights", o.weights, "Live Link Face CSV driving a glTF's ARKit morph targets");
   in->add_option("--fdp", o.fdp, "FDP map: '<fdp-id> <vertex-index>' lines (docs/formats.md)");
   in->add_option("--fps", o.fps, "Sampling rate of the input (default: its own, or 30)");
-  in->add_option("--neutral-frame", o.neutral_frame, "Neutral face: frame N, rest (the glTF rest pose) or auto (rest for glTF with morph targets, else 0)")->transform(CLI::Transformer(std::map<std::string, std::string>{{"rest", "-1"}, {"auto", "-2"}}))->default_str("auto");
+  in->add_option("--neutral-frame", o.neutral_frame,
+                 "Neutral face: frame N, rest (the glTF rest pose) or auto (rest for glTF with "
+                 "morph targets, else 0)")
+      ->transform(
+          CLI::Transformer(std::map<std::string, std::string>{{"rest", "-1"}, {"auto", "-2"}}))
+      ->default_str("auto");
 
   auto* syn = app.add_option_group("Built-in face");
-  syn->add_option("--synth-out", o.synth_out,
-                  "Write the built-in face to DIR: neutral.obj anim.pc2 face.fdp truth.fap face.glb");
-  syn->add_option("--vertices", o.vertices, "Approximate vertex count (2000..200000)")->capture_default_str();
-  syn->add_option("--seconds", o.seconds, "Length of the scripted performance")->capture_default_str();
-  syn->add_option("--seed", o.seed, "Random seed (same seed, same face and performance)")->capture_default_str();
+  syn->add_option(
+      "--synth-out", o.synth_out,
+      "Write the built-in face to DIR: neutral.obj anim.pc2 face.fdp truth.fap face.glb");
+  syn->add_option("--vertices", o.vertices, "Approximate vertex count (2000..200000)")
+      ->capture_default_str();
+  syn->add_option("--seconds", o.seconds, "Length of the scripted performance")
+      ->capture_default_str();
+  syn->add_option("--seed", o.seed, "Random seed (same seed, same face and performance)")
+      ->capture_default_str();
 
   auto* an = app.add_option_group("Analysis");
   an->add_option("--extract", o.extract,
                  "Write DIR/model.obj face.fdp face.fat face.wrl anim.fap report.json");
-  an->add_option("--fat-fit", o.fat_fit, "FAT displacement fit: lsq (joint least squares) or paper (min/max frames)")
-      ->check(CLI::IsMember({"lsq", "paper"}))->capture_default_str();
-  an->add_option("--head-motion", o.head_motion, "Head motion removal: lsq (rigid fit) or three-point (the paper)")
-      ->check(CLI::IsMember({"lsq", "three-point"}))->capture_default_str();
+  an->add_option("--fat-fit", o.fat_fit,
+                 "FAT displacement fit: lsq (joint least squares) or paper (min/max frames)")
+      ->check(CLI::IsMember({"lsq", "paper"}))
+      ->capture_default_str();
+  an->add_option("--head-motion", o.head_motion,
+                 "Head motion removal: lsq (rigid fit) or three-point (the paper)")
+      ->check(CLI::IsMember({"lsq", "three-point"}))
+      ->capture_default_str();
 
   auto* st = app.add_option_group("Streaming");
-  st->add_option("--listen", o.listen, "Serve decoders on [HOST:]PORT (HOST defaults to 127.0.0.1; PORT 0 = any)");
+  st->add_option("--listen", o.listen,
+                 "Serve decoders on [HOST:]PORT (HOST defaults to 127.0.0.1; PORT 0 = any)");
   st->add_option("--fap", o.fap_file, "Stream this .fap file instead of analysing an input");
   st->add_option("--model", o.model_dir, "Model folder from --extract to send with --fap");
   st->add_option("--codec", o.codec, "FAP codec: fapstream or mpeg4")
-      ->check(CLI::IsMember({"fapstream", "mpeg4"}))->capture_default_str();
-  st->add_option("--fap-quant", o.fap_quant, "Global quantiser scale 1..31")->check(CLI::Range(1, 31))->capture_default_str();
-  st->add_option("--intra-period", o.intra_period_s, "Seconds between intra frames")->capture_default_str();
+      ->check(CLI::IsMember({"fapstream", "mpeg4"}))
+      ->capture_default_str();
+  st->add_option("--fap-quant", o.fap_quant, "Global quantiser scale 1..31")
+      ->check(CLI::Range(1, 31))
+      ->capture_default_str();
+  st->add_option("--intra-period", o.intra_period_s, "Seconds between intra frames")
+      ->capture_default_str();
   st->add_flag("--live", o.live, "One shared timeline; late joiners start at the next intra frame");
-  st->add_option("--live-wait", o.live_wait, "With --live: start the timeline once N decoders are streaming")
+  st->add_option("--live-wait", o.live_wait,
+                 "With --live: start the timeline once N decoders are streaming")
       ->capture_default_str();
   st->add_flag("--realtime", o.realtime, "Pace frames at the stream's fps");
   st->add_flag("--loop", o.loop, "Repeat the animation forever");
-  st->add_option("--max-clients", o.max_clients, "Refuse decoders beyond this many")->capture_default_str();
+  st->add_option("--max-clients", o.max_clients, "Refuse decoders beyond this many")
+      ->capture_default_str();
   st->add_option("--token", o.token, "Shared secret a decoder must present");
   st->add_option("--port-file", o.port_file, "Write the bound port number to this file");
-  st->add_option("--clients", o.clients, "Exit after N client streams ended (default: serve until signalled)");
-  st->add_option("--handshake-timeout", o.handshake_timeout_s, "Seconds a decoder has to send its Hello")->capture_default_str();
+  st->add_option("--clients", o.clients,
+                 "Exit after N client streams ended (default: serve until signalled)");
+  st->add_option("--handshake-timeout", o.handshake_timeout_s,
+                 "Seconds a decoder has to send its Hello")
+      ->capture_default_str();
   app.add_flag("-q,--quiet", o.quiet, "Print only errors");
 
   try {

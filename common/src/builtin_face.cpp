@@ -10,8 +10,8 @@
 #include "builtin_face_internal.hpp"
 #include "fapstream/common/builtin_face.hpp"
 #include "fapstream/common/error.hpp"
-#include "fapstream/common/fat.hpp"
 #include "fapstream/common/fapu.hpp"
+#include "fapstream/common/fat.hpp"
 
 namespace fapstream {
 namespace {
@@ -21,7 +21,9 @@ using glm::dvec3;
 constexpr double kPi = 3.14159265358979323846;
 
 double sq(double x) { return x * x; }
-double gauss2(double x, double y, double sx, double sy) { return std::exp(-sq(x / sx) - sq(y / sy)); }
+double gauss2(double x, double y, double sx, double sy) {
+  return std::exp(-sq(x / sx) - sq(y / sy));
+}
 dvec3 dir_of(double th, double ph) {
   return {std::sin(th) * std::sin(ph), std::cos(th), std::sin(th) * std::cos(ph)};
 }
@@ -90,7 +92,8 @@ double skin_radius(const Params& P, dvec3 d) {
   } else {
     H = 0.2 * P.nose_len * (1 - smooth01((y - y_r) / 0.012));
   }
-  const double sx = y < y_t ? 0.0095 : 0.0085 - 0.002 * std::clamp((y - y_t) / (y_r - y_t), 0.0, 1.0);
+  const double sx =
+      y < y_t ? 0.0095 : 0.0085 - 0.002 * std::clamp((y - y_t) / (y_r - y_t), 0.0, 1.0);
   h += H * std::exp(-sq(x / sx));
   h += 0.0075 * gauss2(ax_ - 0.0125, y - (y_b + 0.0035), 0.0055, 0.0045);  // nostril wings
   // Lips, the muzzle under them, chin, brows, cheekbones.
@@ -107,7 +110,8 @@ double skin_radius(const Params& P, dvec3 d) {
   if (side > 0) {
     const double yc = P.eye_y - 0.028, zc = -0.010;
     const double e2 = sq((y - yc) / (0.029 * P.ear_size)) + sq((q.z - zc) / (0.014 * P.ear_size));
-    r += side * 0.017 * P.ear_size * (1 - smooth01((e2 - 0.55) / 0.45)) * (1 - 0.45 * std::exp(-e2 / 0.12));
+    r += side * 0.017 * P.ear_size * (1 - smooth01((e2 - 0.55) / 0.45)) *
+         (1 - 0.45 * std::exp(-e2 / 0.12));
   }
   for (const auto& bump : P.cranium)
     r += bump.amp * std::exp(-(1 - glm::dot(d, bump.dir)) / sq(bump.width));
@@ -220,7 +224,7 @@ class Builder {
   std::vector<std::uint32_t> mouth_dup_, eye_dup_;  // by column; ~0u where none
   int eye_rings_ = 0, eye_cols_ = 0;
   std::array<std::uint32_t, 2> pupil_{};
-  int eye_j_ = 0;        // row of the eye slits
+  int eye_j_ = 0;         // row of the eye slits
   double IRISD_ = 0.012;  // neutral lid opening, sets the iris size
 };
 
@@ -281,7 +285,8 @@ void Builder::make_grid() {
   auto nearest_row = [&](double th) {
     int best = 1;
     for (int j = 1; j < nt_; ++j)
-      if (std::abs(theta_[std::size_t(j)] - th) < std::abs(theta_[std::size_t(best)] - th)) best = j;
+      if (std::abs(theta_[std::size_t(j)] - th) < std::abs(theta_[std::size_t(best)] - th))
+        best = j;
     return best;
   };
   auto nearest_col = [&](double ph) {
@@ -420,7 +425,8 @@ void Builder::make_grid() {
   };
   for (int j = 0; j < nt_; ++j)
     for (int i = 0; i < np_; ++i) {
-      const std::uint32_t a = top(j, i), b = top(j, i + 1), c = vid(j + 1, i + 1), d = vid(j + 1, i);
+      const std::uint32_t a = top(j, i), b = top(j, i + 1), c = vid(j + 1, i + 1),
+                          d = vid(j + 1, i);
       if (j == 0) {
         m.triangles.push_back({a, d, c});
       } else if (j == nt_ - 1) {
@@ -430,8 +436,8 @@ void Builder::make_grid() {
         m.triangles.push_back({a, c, b});
       }
     }
-  m.submeshes.push_back({"skin", 0, std::uint32_t(m.positions.size()), 0,
-                         std::uint32_t(m.triangles.size())});
+  m.submeshes.push_back(
+      {"skin", 0, std::uint32_t(m.positions.size()), 0, std::uint32_t(m.triangles.size())});
   eye_j_ = j_e;
 }
 
@@ -444,17 +450,21 @@ void Builder::make_eyeball(int eye) {
   std::vector<double> alpha{std::asin(iris / 3 / R), std::asin(iris / R)};
   for (int k = 1; k < eye_rings_ - 1; ++k)
     alpha.push_back(alpha[1] + (kPi - alpha[1]) * k / (eye_rings_ - 1));
-  const std::uint32_t first = std::uint32_t(m.positions.size()), first_t = std::uint32_t(m.triangles.size());
+  const std::uint32_t first = std::uint32_t(m.positions.size()),
+                      first_t = std::uint32_t(m.triangles.size());
   m.positions.push_back(glm::vec3(c + dvec3(0, 0, R)));  // pupil centre (3.5 / 3.6)
   for (double a : alpha)
     for (int k = 0; k < eye_cols_; ++k) {
       const double b = 2 * kPi * k / eye_cols_;
-      m.positions.push_back(glm::vec3(c + R * dvec3(std::sin(a) * std::cos(b), std::sin(a) * std::sin(b), std::cos(a))));
+      m.positions.push_back(glm::vec3(
+          c + R * dvec3(std::sin(a) * std::cos(b), std::sin(a) * std::sin(b), std::cos(a))));
     }
   m.positions.push_back(glm::vec3(c - dvec3(0, 0, R)));
   const std::uint32_t back = std::uint32_t(m.positions.size()) - 1;
   const int rings = int(alpha.size());
-  auto at = [&](int ring, int k) { return first + 1 + std::uint32_t(ring * eye_cols_ + (k % eye_cols_)); };
+  auto at = [&](int ring, int k) {
+    return first + 1 + std::uint32_t(ring * eye_cols_ + (k % eye_cols_));
+  };
   auto add = [&](std::uint32_t a, std::uint32_t b, std::uint32_t d) {
     // Orientation from geometry: the normal must point away from the centre.
     const dvec3 pa(m.positions[a]), pb(m.positions[b]), pd(m.positions[d]);
@@ -470,8 +480,9 @@ void Builder::make_eyeball(int eye) {
     }
     add(back, at(rings - 1, k + 1), at(rings - 1, k));
   }
-  m.submeshes.push_back({eye == 0 ? "left_eye" : "right_eye", first, std::uint32_t(m.positions.size()) - first,
-                         first_t, std::uint32_t(m.triangles.size()) - first_t});
+  m.submeshes.push_back({eye == 0 ? "left_eye" : "right_eye", first,
+                         std::uint32_t(m.positions.size()) - first, first_t,
+                         std::uint32_t(m.triangles.size()) - first_t});
   pupil_[std::size_t(eye)] = first;
   face_.rig.eye_centre[std::size_t(eye)] = glm::vec3(c);
   face_.rig.eye_radius[std::size_t(eye)] = float(R);
@@ -532,7 +543,9 @@ void Builder::pick_fdps() {
   set2("9.13", "9.14", nearest(aim_(0.0085, 0.5 * (y_tip + P_.eye_y))));
   // Ears (on the +x side), head.
   const double yc = P_.eye_y - 0.028, zc = -0.010, s = P_.ear_size;
-  auto side = [&](double x, double y, double z) { return nearest(glm::normalize(dvec3(x, y, z) - P_.o)); };
+  auto side = [&](double x, double y, double z) {
+    return nearest(glm::normalize(dvec3(x, y, z) - P_.o));
+  };
   set2("10.1", "10.2", side(0.09, yc + 0.027 * s, zc));
   set2("10.3", "10.4", side(0.09, yc, zc - 0.013 * s));
   set2("10.5", "10.6", side(0.09, yc - 0.027 * s, zc));
@@ -562,7 +575,8 @@ BuiltinFace Builder::build() {
   pick_fdps();
   model().fapu = compute_fapus(fdp_positions(model().fdps, model().mesh.positions));
   // The artist's scene: head turned 15 deg to its left, tipped 10 deg down, at standing height.
-  face_.world_rotation = axis_angle({0, 1, 0}, float(15 * kPi / 180)) * axis_angle({1, 0, 0}, float(10 * kPi / 180));
+  face_.world_rotation =
+      axis_angle({0, 1, 0}, float(15 * kPi / 180)) * axis_angle({1, 0, 0}, float(10 * kPi / 180));
   face_.world_translation = {0.02f, 1.60f, 0.05f};
   build_rig(face_, geo_);
   build_fat(face_);

@@ -22,10 +22,10 @@ struct SkinInfo {
 };
 
 struct Geometry {
-  std::vector<SkinInfo> info;  // skin vertices only
-  float mouth_y = 0.f;         // height of the lip line (2.2)
-  float mouth_inner_x = 0.f;   // |x| of the inner lip corners
-  float mouth_outer_x = 0.f;   // |x| of the outer lip corners
+  std::vector<SkinInfo> info;             // skin vertices only
+  float mouth_y = 0.f;                    // height of the lip line (2.2)
+  float mouth_inner_x = 0.f;              // |x| of the inner lip corners
+  float mouth_outer_x = 0.f;              // |x| of the outer lip corners
   std::array<float, 2> eye_half_width{};  // |x| from eye centre to the corners
 };
 

@@ -66,7 +66,7 @@ double plateau(double t, const Event& e, double ramp) {
 std::vector<Event> schedule(SplitMix& rng, double length, double gap_lo, double gap_hi,
                             double dur_lo, double dur_hi, int types, double start) {
   std::vector<Event> out;
-  for (double t = start + rng.range(0, gap_hi - gap_lo); t < length; ) {
+  for (double t = start + rng.range(0, gap_hi - gap_lo); t < length;) {
     const double dur = rng.range(dur_lo, dur_hi);
     out.push_back(make_event(rng, t, dur, int(rng.uniform() * types)));
     t += dur + rng.range(gap_lo, gap_hi);
@@ -80,9 +80,9 @@ std::vector<Event> schedule(SplitMix& rng, double length, double gap_lo, double 
 // amplitudes are random per pulse.
 // Mouth slots: one FAP, or a mirror pair whose fields are far enough apart not to overlap.
 constexpr std::array<int, 2> kMouthSlots[] = {
-    {3, 0},   {4, 0},   {5, 0},   {14, 0},  {15, 0},  {16, 0},  {17, 0},  {18, 0},  {51, 0},
-    {52, 0},  {63, 0},  {64, 0},  {8, 0},   {9, 0},   {10, 0},  {11, 0},  {55, 0},  {56, 0},
-    {57, 0},  {58, 0},  {6, 7},   {12, 13}, {53, 54}, {59, 60}, {39, 40}, {61, 62}};
+    {3, 0},  {4, 0},  {5, 0},  {14, 0},  {15, 0},  {16, 0},  {17, 0},  {18, 0}, {51, 0},
+    {52, 0}, {63, 0}, {64, 0}, {8, 0},   {9, 0},   {10, 0},  {11, 0},  {55, 0}, {56, 0},
+    {57, 0}, {58, 0}, {6, 7},  {12, 13}, {53, 54}, {59, 60}, {39, 40}, {61, 62}};
 constexpr int kEyeLeft[] = {19, 21, 31, 33, 35, 37, 41};
 constexpr int kEyeRight[] = {22, 38, 20, 32, 42, 34, 36};
 constexpr int kEyeballs[] = {23, 26, 25, 24};  // one eyeball FAP per slot
@@ -133,11 +133,11 @@ FapSequence make_builtin_performance(const BuiltinFace& face, double seconds, do
       // Alone, the lip corners fold the skin between 2.4 and 8.3 beyond ~35% of their range,
       // the jaw (lower lip held by its own FAPs) beyond ~30%, the other lip FAPs beyond ~60%.
       const bool mouth = fap <= 18 || (fap >= 51 && fap <= 60);
-      const double a = eyeball                ? rng.range(0.6, 0.9)
-                       : is_corner_fap(fap)   ? rng.range(0.2, 0.3)
+      const double a = eyeball                 ? rng.range(0.6, 0.9)
+                       : is_corner_fap(fap)    ? rng.range(0.2, 0.3)
                        : fap == 3 || fap == 15 ? rng.range(0.2, 0.28)
-                       : mouth                ? rng.range(0.3, 0.5)
-                                              : rng.range(0.45, 0.8);
+                       : mouth                 ? rng.range(0.3, 0.5)
+                                               : rng.range(0.45, 0.8);
       cal[s].push_back({fap, end * a});
     }
   const double len = double(n - n_cal) / fps;  // the performance proper
@@ -201,7 +201,8 @@ FapSequence make_builtin_performance(const BuiltinFace& face, double seconds, do
     const double env = smooth01(t / 0.4);  // the performance starts from the neutral face
     auto sn = [&](int k, double scale) {
       const auto a = std::size_t(2 * k), b = a + 1;
-      return scale * (0.75 * std::sin(2 * kPi * fr[a] * t + ph[a]) + 0.45 * std::sin(2 * kPi * fr[b] * t + ph[b]));
+      return scale * (0.75 * std::sin(2 * kPi * fr[a] * t + ph[a]) +
+                      0.45 * std::sin(2 * kPi * fr[b] * t + ph[b]));
     };
     // FAP `fap`'s share of event e: base x amplitude x its own gain, at its own timing.
     auto add_bell = [&](const Event& e, int fap, double base) {
@@ -210,8 +211,10 @@ FapSequence make_builtin_performance(const BuiltinFace& face, double seconds, do
     };
     auto add_plateau = [&](const Event& e, int fap, double base, double gain_scale) {
       const auto k = std::size_t(fap);
-      const double wobble = 1 + 0.3 * std::sin(2 * kPi * e.wobble_hz[k] * (t - e.t0) + e.wobble_phase[k]);
-      v[k] += base * e.amp * (1 - gain_scale * (1 - e.gain[k])) * wobble * plateau(t - e.shift[k], e, 0.3);
+      const double wobble =
+          1 + 0.3 * std::sin(2 * kPi * e.wobble_hz[k] * (t - e.t0) + e.wobble_phase[k]);
+      v[k] += base * e.amp * (1 - gain_scale * (1 - e.gain[k])) * wobble *
+              plateau(t - e.shift[k], e, 0.3);
     };
     for (const Event& e : syl) {
       if (t < e.t0 - e.dur || t > e.t0 + 2 * e.dur) continue;
@@ -252,7 +255,8 @@ FapSequence make_builtin_performance(const BuiltinFace& face, double seconds, do
         if (s <= 0 || s >= 1) continue;
         const double p = s < 0.4 ? smooth01(s / 0.4) : 1 - smooth01((s - 0.4) / 0.6);  // fast close
         v[std::size_t(upper)] += 1000 * p * blink_eye[k][std::size_t(eye)];
-        v[std::size_t(lower)] += 150 * p * blink_eye[k][std::size_t(eye)] * e.gain[std::size_t(lower)];
+        v[std::size_t(lower)] +=
+            150 * p * blink_eye[k][std::size_t(eye)] * e.gain[std::size_t(lower)];
       }
     }
     for (const Event& e : brows) {
@@ -288,7 +292,8 @@ FapSequence make_builtin_performance(const BuiltinFace& face, double seconds, do
     v[19] += 0.004 * gaze[2], v[20] += 0.004 * gaze[3];
     // Head: slow turns, nods and tilts; small jaw, nose and ear motion.
     v[49] = sn(0, 9000) + sn(1, 5000);
-    for (const Event& e : turns) v[49] += (e.type ? 1 : -1) * (14000 + 8000 * e.amp) * plateau(t, e, 0.3);
+    for (const Event& e : turns)
+      v[49] += (e.type ? 1 : -1) * (14000 + 8000 * e.amp) * plateau(t, e, 0.3);
     v[48] = sn(2, 8000) + sn(3, 4000);
     v[50] = sn(4, 5000);
     v[14] += 40 + sn(5, 35);
@@ -302,12 +307,11 @@ FapSequence make_builtin_performance(const BuiltinFace& face, double seconds, do
       const auto range = builtin_fap_range(face, fap);
       double x = std::clamp(v[std::size_t(fap)] * env, double(range[0]), double(range[1]));
       if (fap >= 48 && fap <= 50) x = std::clamp(x, -30000.0, 30000.0);  // |head angle| <= 0.3 rad
-      fr_out.set(fap, float(std::round(x)) + 0.f);  // + 0.f: no negative zero
+      fr_out.set(fap, float(std::round(x)) + 0.f);                       // + 0.f: no negative zero
     }
-    seq.head_translation[f] =
-        glm::vec3(float(0.004 * env * std::sin(2 * kPi * 0.11 * t + ph[1])),
-                  float(0.003 * env * std::sin(2 * kPi * 0.17 * t + ph[2])),
-                  float(0.005 * env * std::sin(2 * kPi * 0.08 * t + ph[3])));
+    seq.head_translation[f] = glm::vec3(float(0.004 * env * std::sin(2 * kPi * 0.11 * t + ph[1])),
+                                        float(0.003 * env * std::sin(2 * kPi * 0.17 * t + ph[2])),
+                                        float(0.005 * env * std::sin(2 * kPi * 0.08 * t + ph[3])));
   }
   return seq;
 }

@@ -23,8 +23,8 @@ enum class Side : std::uint8_t { kAny, kUpperLip, kLowerLip, kBrow, kCheek };
 struct Spec {
   int fap;
   Kind kind;
-  float min, max;     // sane range, FAP units
-  float rx, ry, rz;   // falloff radii (m)
+  float min, max;    // sane range, FAP units
+  float rx, ry, rz;  // falloff radii (m)
   Side side;
   float growth;
 };
@@ -128,8 +128,7 @@ JawPose jaw_pose(const BuiltinFace& f, float value) {
   const double R = std::sqrt(q.y * q.y + q.z * q.z), phi0 = std::atan2(q.z, q.y);
   // acos makes the angle non-linear in the FAP; the glide T takes the rest of the drop and
   // cancels the backward swing, so the chin itself moves exactly d straight down.
-  const double a =
-      std::acos(std::clamp((q.y - rig.jaw_rotation_share * d) / R, -1.0, 1.0)) - phi0;
+  const double a = std::acos(std::clamp((q.y - rig.jaw_rotation_share * d) / R, -1.0, 1.0)) - phi0;
   JawPose p;
   p.R = axis_angle({1.f, 0.f, 0.f}, float(a));
   const glm::vec3 target = C + glm::vec3(0.f, float(-d), 0.f);
@@ -201,17 +200,21 @@ void apply_notches(BuiltinFace& face) {
     // Every field is (per-vertex weight) x (motion); the weight lives in `side` for falloffs.
     std::vector<float>* weight = nullptr;
     if (fr.kind == Kind::kFalloff) weight = &fr.side;
-    if (fr.kind == Kind::kJaw || fr.kind == Kind::kJawShift || fr.kind == Kind::kLid) weight = &fr.dist;
+    if (fr.kind == Kind::kJaw || fr.kind == Kind::kJawShift || fr.kind == Kind::kLid)
+      weight = &fr.dist;
     if (!weight) continue;
     for (std::size_t k = 0; k < fr.vertices.size(); ++k) slot[fr.vertices[k]] = std::int32_t(k);
     const glm::dvec3 own(P[fr.fdp_vertex]);
     std::vector<double> notch(fr.vertices.size(), 1.0);
     double own_notch = 1.0;
     for (const Guard& q : guards) {
-      if (q.own[std::size_t(fap)] || slot[q.vertex] < 0 || (*weight)[std::size_t(slot[q.vertex])] == 0.f)
+      if (q.own[std::size_t(fap)] || slot[q.vertex] < 0 ||
+          (*weight)[std::size_t(slot[q.vertex])] == 0.f)
         continue;
       const double d = glm::length(q.pos - own), r = std::min(r_max, 0.5 * d);
-      if (r < 1e-5) throw Error("built-in face: FAP " + std::to_string(fap) + " cannot spare an FDP at its own");
+      if (r < 1e-5)
+        throw Error("built-in face: FAP " + std::to_string(fap) +
+                    " cannot spare an FDP at its own");
       for (std::size_t k = 0; k < fr.vertices.size(); ++k) {
         const glm::dvec3 e = glm::dvec3(P[fr.vertices[k]]) - q.pos;
         notch[k] *= 1.0 - std::exp(-glm::dot(e, e) / (r * r));
@@ -221,7 +224,8 @@ void apply_notches(BuiltinFace& face) {
     }
     for (std::size_t k = 0; k < fr.vertices.size(); ++k) {
       slot[fr.vertices[k]] = -1;
-      if (fr.vertices[k] != fr.fdp_vertex) (*weight)[k] = float((*weight)[k] * notch[k] / own_notch);
+      if (fr.vertices[k] != fr.fdp_vertex)
+        (*weight)[k] = float((*weight)[k] * notch[k] / own_notch);
     }
   }
 }
@@ -377,7 +381,9 @@ const SubMesh& eye_submesh(const BuiltinFace& f, int eye) {
   return f.model.mesh.submeshes[std::size_t(s)];
 }
 
-glm::vec3 eyeball_axis(int fap) { return (fap == 23 || fap == 24) ? glm::vec3(0, 1, 0) : glm::vec3(1, 0, 0); }
+glm::vec3 eyeball_axis(int fap) {
+  return (fap == 23 || fap == 24) ? glm::vec3(0, 1, 0) : glm::vec3(1, 0, 0);
+}
 
 }  // namespace
 
@@ -403,9 +409,12 @@ void build_fat(BuiltinFace& face) {
       continue;
     }
     FatMeshEntry e;
-    const auto lo = std::int32_t(std::lround(fr.min_value)), hi = std::int32_t(std::lround(fr.max_value));
-    if (lo < 0) e.borders = {lo, lo / 2, 0, hi / 2, hi};
-    else e.borders = {0, hi / 2, hi};
+    const auto lo = std::int32_t(std::lround(fr.min_value)),
+               hi = std::int32_t(std::lround(fr.max_value));
+    if (lo < 0)
+      e.borders = {lo, lo / 2, 0, hi / 2, hi};
+    else
+      e.borders = {0, hi / 2, hi};
     const std::size_t nb = e.borders.size(), ni = nb - 1;
     // Displacement of each region vertex at each border.
     std::vector<glm::vec3> at(fr.vertices.size() * nb);
@@ -450,7 +459,8 @@ void builtin_fap_displacement(const BuiltinFace& face, int fap, float value,
   if (fr.kind == BuiltinRig::Kind::kEyeball) {
     const SubMesh& s = builtin_detail::eye_submesh(face, fr.eye);
     const glm::vec3 c = face.rig.eye_centre[std::size_t(fr.eye)];
-    const glm::mat3 R = axis_angle(builtin_detail::eyeball_axis(fap), float(double(value) * kAngleUnit));
+    const glm::mat3 R =
+        axis_angle(builtin_detail::eyeball_axis(fap), float(double(value) * kAngleUnit));
     for (std::uint32_t v = s.first_vertex; v < s.first_vertex + s.vertex_count; ++v) {
       const glm::vec3 p = face.model.mesh.positions[v];
       out[v] = R * (p - c) + c - p;

@@ -15,10 +15,13 @@ constexpr int kGroupFirst[kNumFapGroups + 1] = {1, 3, 19, 31, 39, 43, 48, 51, 61
 
 }  // namespace
 
-std::span<const FapInfo, kNumFaps> fap_table() { return std::span<const FapInfo, kNumFaps>(kTable); }
+std::span<const FapInfo, kNumFaps> fap_table() {
+  return std::span<const FapInfo, kNumFaps>(kTable);
+}
 
 const FapInfo& fap_info(int number) {
-  if (number < 1 || number > kNumFaps) throw std::out_of_range("FAP number " + std::to_string(number));
+  if (number < 1 || number > kNumFaps)
+    throw std::out_of_range("FAP number " + std::to_string(number));
   return kTable[number - 1];
 }
 
@@ -28,7 +31,8 @@ glm::vec3 fap_direction(int number) {
 }
 
 int fap_group_first(int group) {
-  if (group < 1 || group > kNumFapGroups) throw std::out_of_range("FAP group " + std::to_string(group));
+  if (group < 1 || group > kNumFapGroups)
+    throw std::out_of_range("FAP group " + std::to_string(group));
   return kGroupFirst[group - 1];
 }
 
@@ -39,13 +43,20 @@ int fap_group_size(int group) {
 
 std::string_view fapu_name(Fapu u) {
   switch (u) {
-    case Fapu::kIRISD: return "IRISD";
-    case Fapu::kES: return "ES";
-    case Fapu::kENS: return "ENS";
-    case Fapu::kMNS: return "MNS";
-    case Fapu::kMW: return "MW";
-    case Fapu::kAU: return "AU";
-    case Fapu::kNone: break;
+    case Fapu::kIRISD:
+      return "IRISD";
+    case Fapu::kES:
+      return "ES";
+    case Fapu::kENS:
+      return "ENS";
+    case Fapu::kMNS:
+      return "MNS";
+    case Fapu::kMW:
+      return "MW";
+    case Fapu::kAU:
+      return "AU";
+    case Fapu::kNone:
+      break;
   }
   return "none";
 }

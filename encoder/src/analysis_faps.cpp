@@ -19,7 +19,10 @@ std::vector<EyeInfo> find_eyes(const Mesh& mesh, const FdpMap& fdps) {
   std::vector<EyeInfo> eyes;
   const auto spine = fdps.vertex("7.1");
   const int skin = spine && *spine < mesh.vertex_count() ? mesh.submesh_of_vertex(*spine) : -1;
-  struct Def { const char* pupil; int yaw, pitch; };
+  struct Def {
+    const char* pupil;
+    int yaw, pitch;
+  };
   for (const Def& d : {Def{"3.5", 23, 25}, Def{"3.6", 24, 26}}) {
     const auto v = fdps.vertex(d.pupil);
     if (!v || *v >= mesh.vertex_count()) continue;
@@ -32,21 +35,28 @@ std::vector<EyeInfo> find_eyes(const Mesh& mesh, const FdpMap& fdps) {
     e.pitch_fap = d.pitch;
     const SubMesh& sm = mesh.submeshes[static_cast<std::size_t>(s)];
     glm::dvec3 c(0.0);
-    for (std::uint32_t i = 0; i < sm.vertex_count; ++i) c += glm::dvec3(mesh.positions[sm.first_vertex + i]);
+    for (std::uint32_t i = 0; i < sm.vertex_count; ++i)
+      c += glm::dvec3(mesh.positions[sm.first_vertex + i]);
     e.centre = glm::vec3(c / std::max<double>(sm.vertex_count, 1));
     eyes.push_back(e);
   }
   return eyes;
 }
 
-FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, const FdpMap& fdps,
-                         const FapuValues& fapu, std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes,
+FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
+                         const FdpMap& fdps, const FapuValues& fapu,
+                         std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes,
                          int threads) {
   const std::size_t nf = frames.frame_count();
   FapSequence seq;
   seq.fps = frames.fps;
   seq.frames.resize(nf);
-  struct Tr { int fap; std::uint32_t v; glm::vec3 dir; double unit; };
+  struct Tr {
+    int fap;
+    std::uint32_t v;
+    glm::vec3 dir;
+    double unit;
+  };
   std::vector<Tr> tr;
   for (const FapInfo& info : fap_table()) {
     if (info.motion != FapMotion::kTranslation || info.fdp.empty()) continue;
@@ -59,7 +69,12 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
     tr.push_back({info.number, *v, fap_direction(info.number), unit});
   }
   // Eyeballs: rigid fit of a sample of each eye sub-mesh per frame.
-  struct EyeFit { std::vector<std::uint32_t> idx; std::vector<glm::vec3> a; Eigen::Matrix3d m = Eigen::Matrix3d::Zero(); Eigen::Vector3d r = Eigen::Vector3d::Zero(); };
+  struct EyeFit {
+    std::vector<std::uint32_t> idx;
+    std::vector<glm::vec3> a;
+    Eigen::Matrix3d m = Eigen::Matrix3d::Zero();
+    Eigen::Vector3d r = Eigen::Vector3d::Zero();
+  };
   std::vector<EyeFit> fits(eyes.size());
   for (std::size_t e = 0; e < eyes.size(); ++e) {
     const SubMesh& sm = frames.mesh.submeshes[static_cast<std::size_t>(eyes[e].submesh)];
@@ -78,7 +93,8 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
       const auto p = frames.frame(f);
       FapFrame& out = seq.frames[f];
       for (const Tr& t : tr)
-        out.set(t.fap, static_cast<float>(std::nearbyint(glm::dot(p[t.v] - neutral[t.v], t.dir) / t.unit)));
+        out.set(t.fap, static_cast<float>(
+                           std::nearbyint(glm::dot(p[t.v] - neutral[t.v], t.dir) / t.unit)));
       for (std::size_t e = 0; e < eyes.size(); ++e) {
         pts.resize(fits[e].idx.size());
         for (std::size_t i = 0; i < pts.size(); ++i) pts[i] = p[fits[e].idx[i]];
@@ -106,7 +122,10 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
       }
     }
     const std::lock_guard<std::mutex> lock(mu);
-    for (std::size_t e = 0; e < eyes.size(); ++e) { fits[e].m += m[e]; fits[e].r += r[e]; }
+    for (std::size_t e = 0; e < eyes.size(); ++e) {
+      fits[e].m += m[e];
+      fits[e].r += r[e];
+    }
   });
   for (std::size_t e = 0; e < eyes.size(); ++e) {
     // Ridge toward the centroid: rotations about one axis leave the centre free along it.
@@ -114,11 +133,14 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
     const Eigen::Vector3d c0(eyes[e].centre.x, eyes[e].centre.y, eyes[e].centre.z);
     const Eigen::Matrix3d a = fits[e].m + mu_ridge * Eigen::Matrix3d::Identity();
     const Eigen::Vector3d c = a.ldlt().solve(fits[e].r + mu_ridge * c0);
-    if (c.allFinite()) eyes[e].centre = {static_cast<float>(c.x()), static_cast<float>(c.y()), static_cast<float>(c.z())};
+    if (c.allFinite())
+      eyes[e].centre = {static_cast<float>(c.x()), static_cast<float>(c.y()),
+                        static_cast<float>(c.z())};
   }
   if (!head.empty()) {
     seq.head_translation.resize(nf);
-    for (std::size_t f = 0; f < nf && f < head.size(); ++f) seq.head_translation[f] = head[f].translation;
+    for (std::size_t f = 0; f < nf && f < head.size(); ++f)
+      seq.head_translation[f] = head[f].translation;
   }
   return seq;
 }

@@ -1,12 +1,12 @@
 // FAT construction: stage 1 (co-activation), stage 2 (locality), borders, displacement fits.
 #include <algorithm>
+#include <atomic>
 #include <bit>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
-#include <map>
-#include <atomic>
 #include <functional>
+#include <map>
 #include <mutex>
 #include <thread>
 #include <vector>
@@ -22,12 +22,14 @@ namespace fapstream {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+double since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
 
 constexpr double kDisplacedPctEs0 = 0.05;  // stage 1: "displaced" above this % of ES0
 constexpr double kActiveFraction = 0.3;    // a FAP is "active" above this share of its peak
-constexpr double kCoverage = 0.8;          // ... and the vertex displaced in this share of those frames
-constexpr double kMovingPctEs0 = 0.1;      // a FAP moves when its FDP's peak motion exceeds this
+constexpr double kCoverage = 0.8;      // ... and the vertex displaced in this share of those frames
+constexpr double kMovingPctEs0 = 0.1;  // a FAP moves when its FDP's peak motion exceeds this
 
 struct FapColumns {
   int fap = 0;
@@ -35,17 +37,20 @@ struct FapColumns {
   double unit = 0;
   float peak_pos = 0, peak_neg = 0;  // largest positive value, most negative value (<= 0)
   std::vector<std::int32_t> borders;
-  std::size_t col = 0;               // first global column
+  std::size_t col = 0;                 // first global column
   std::vector<std::uint32_t> support;  // ascending vertices
 };
 
-std::vector<std::int32_t> make_borders(std::vector<float> pos, std::vector<float> neg, int per_side) {
+std::vector<std::int32_t> make_borders(std::vector<float> pos, std::vector<float> neg,
+                                       int per_side) {
   std::vector<std::int32_t> b{0};
   auto side = [&](std::vector<float>& v, int sign) {
     if (v.empty()) return;
     std::sort(v.begin(), v.end());
     for (int j = 1; j <= per_side; ++j) {
-      const std::size_t k = std::min(v.size() - 1, static_cast<std::size_t>(std::ceil(static_cast<double>(v.size()) * j / per_side)) - 1);
+      const std::size_t k = std::min(
+          v.size() - 1,
+          static_cast<std::size_t>(std::ceil(static_cast<double>(v.size()) * j / per_side)) - 1);
       const auto q = static_cast<std::int32_t>(std::lround(v[k]));
       if (q != 0) b.push_back(sign * q);
     }
@@ -60,8 +65,10 @@ std::vector<std::int32_t> make_borders(std::vector<float> pos, std::vector<float
 
 // Runs fn(block, worker) for blocks 0..n_blocks-1 handed out dynamically, so that the dense
 // face front (many FAPs per vertex) does not all land on one worker.
-void parallel_blocks(std::size_t n_blocks, int threads, const std::function<void(std::size_t, int)>& fn) {
-  const int t = static_cast<int>(std::clamp<std::size_t>(static_cast<std::size_t>(std::max(threads, 1)), 1, std::max<std::size_t>(n_blocks, 1)));
+void parallel_blocks(std::size_t n_blocks, int threads,
+                     const std::function<void(std::size_t, int)>& fn) {
+  const int t = static_cast<int>(std::clamp<std::size_t>(
+      static_cast<std::size_t>(std::max(threads, 1)), 1, std::max<std::size_t>(n_blocks, 1)));
   std::atomic<std::size_t> next{0};
   auto work = [&](int worker) {
     for (std::size_t b = next++; b < n_blocks; b = next++) fn(b, worker);
@@ -75,8 +82,8 @@ void parallel_blocks(std::size_t n_blocks, int threads, const std::function<void
 // Per-vertex design: the columns of every FAP whose support holds it.
 struct VertexSet {
   std::vector<std::uint32_t> vertices;
-  std::vector<int> faps;                 // indices into the FapColumns array
-  std::vector<std::size_t> cols;         // global columns, FAP by FAP
+  std::vector<int> faps;          // indices into the FapColumns array
+  std::vector<std::size_t> cols;  // global columns, FAP by FAP
 };
 
 // Joint least-squares fit with support selection (docs/extraction.md, FAT step 5).
@@ -84,17 +91,18 @@ struct VertexSet {
 // FAPs whose stage-2 (candidate) support holds it, the right-hand side sum_f A[f][col] d_f(v);
 // the Gram matrix of all columns is built once. Supports are then refined in memory only:
 // solve, drop (vertex, FAP) pairs whose fitted motion at the FAP's extreme values is below
-// AnalysisOptions::fat_keep_pct_es0 (0.5 is the test that defines the truth on the built-in face), keep only what
-// stays connected to the FAP's FDP inside its connected component, refit from the same sums, repeat.
+// AnalysisOptions::fat_keep_pct_es0 (0.5 is the test that defines the truth on the built-in face),
+// keep only what stays connected to the FAP's FDP inside its connected component, refit from the
+// same sums, repeat.
 struct LsqOut {
   std::vector<std::vector<std::uint32_t>> vertices;   // per FapColumns entry, ascending
   std::vector<std::vector<glm::vec3>> displacements;  // vertex-major, intervals per vertex
 };
 
 LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
-               std::span<const std::uint32_t> component, const Adjacency& adj, const std::vector<FapColumns>& cols,
-               const std::vector<float>& design, std::size_t total_cols, double es0, double keep_pct,
-               int threads) {
+               std::span<const std::uint32_t> component, const Adjacency& adj,
+               const std::vector<FapColumns>& cols, const std::vector<float>& design,
+               std::size_t total_cols, double es0, double keep_pct, int threads) {
   const std::size_t nv = neutral.size();
   const std::size_t nf = frames.frame_count();
   const std::size_t nc = cols.size();
@@ -105,12 +113,16 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
   std::vector<std::uint32_t> cand_v;
   std::vector<std::int32_t> cand_of(nv, -1);
   for (std::uint32_t v = 0; v < nv; ++v)
-    if (count[v]) { cand_of[v] = static_cast<std::int32_t>(cand_v.size()); cand_v.push_back(v); }
+    if (count[v]) {
+      cand_of[v] = static_cast<std::int32_t>(cand_v.size());
+      cand_v.push_back(v);
+    }
   const std::size_t ncand = cand_v.size();
   std::vector<std::uint32_t> fap_off(ncand + 1, 0), col_off(ncand + 1, 0);
   for (std::size_t i = 0; i < ncand; ++i) fap_off[i + 1] = fap_off[i] + count[cand_v[i]];
   std::vector<std::uint16_t> fap_list(fap_off.back());
-  std::vector<std::uint32_t> slot_col(fap_off.back());  // first rhs column slot of each (vertex, FAP)
+  std::vector<std::uint32_t> slot_col(
+      fap_off.back());  // first rhs column slot of each (vertex, FAP)
   {
     std::vector<std::uint32_t> fill(ncand, 0);
     for (std::size_t c = 0; c < nc; ++c)
@@ -131,7 +143,8 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
   for (std::size_t i = 0; i < ncand; ++i)
     for (std::uint32_t j = fap_off[i]; j < fap_off[i + 1]; ++j) {
       const FapColumns& c = cols[fap_list[j]];
-      for (std::size_t k = 0; k + 1 < c.borders.size(); ++k) col_list[slot_col[j] + k] = static_cast<std::uint16_t>(c.col + k);
+      for (std::size_t k = 0; k + 1 < c.borders.size(); ++k)
+        col_list[slot_col[j] + k] = static_cast<std::uint16_t>(c.col + k);
     }
 
   // The streaming pass: blocks of consecutive candidate vertices, all frames per block (the
@@ -184,19 +197,23 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
     });
   }
   // Gram matrix of all columns (frames x columns is small).
-  Eigen::MatrixXd gram = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(total_cols), static_cast<Eigen::Index>(total_cols));
+  Eigen::MatrixXd gram = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(total_cols),
+                                               static_cast<Eigen::Index>(total_cols));
   {
     std::vector<std::size_t> nz;
     for (std::size_t f = 0; f < nf; ++f) {
       const float* a = design.data() + f * total_cols;
       nz.clear();
-      for (std::size_t j = 0; j < total_cols; ++j) if (a[j] != 0.f) nz.push_back(j);
+      for (std::size_t j = 0; j < total_cols; ++j)
+        if (a[j] != 0.f) nz.push_back(j);
       for (std::size_t x : nz)
-        for (std::size_t y : nz) gram(static_cast<Eigen::Index>(x), static_cast<Eigen::Index>(y)) += static_cast<double>(a[x]) * a[y];
+        for (std::size_t y : nz)
+          gram(static_cast<Eigen::Index>(x), static_cast<Eigen::Index>(y)) +=
+              static_cast<double>(a[x]) * a[y];
     }
   }
 
-  std::vector<char> in(fap_list.size(), 1);      // (vertex, FAP) still in the support
+  std::vector<char> in(fap_list.size(), 1);  // (vertex, FAP) still in the support
   // A vertex's solution depends only on its own FAP set: re-solve only those that changed.
   std::vector<char> dirty(ncand, 1);
   std::vector<double> sol(3 * col_list.size(), 0.0);
@@ -211,7 +228,8 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
     for (std::size_t i = 0; i < ncand; ++i) {
       if (!dirty[i]) continue;
       key.clear();
-      for (std::uint32_t j = fap_off[i]; j < fap_off[i + 1]; ++j) if (in[j]) key.push_back(fap_list[j]);
+      for (std::uint32_t j = fap_off[i]; j < fap_off[i + 1]; ++j)
+        if (in[j]) key.push_back(fap_list[j]);
       if (key.empty()) continue;
       auto [it, fresh] = index.emplace(key, set_faps.size());
       if (fresh) set_faps.push_back(key);
@@ -225,7 +243,9 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
       const auto k = static_cast<Eigen::Index>(gc.size());
       Eigen::MatrixXd g(k, k);
       for (Eigen::Index x = 0; x < k; ++x)
-        for (Eigen::Index y = 0; y < k; ++y) g(x, y) = gram(static_cast<Eigen::Index>(gc[static_cast<std::size_t>(x)]), static_cast<Eigen::Index>(gc[static_cast<std::size_t>(y)]));
+        for (Eigen::Index y = 0; y < k; ++y)
+          g(x, y) = gram(static_cast<Eigen::Index>(gc[static_cast<std::size_t>(x)]),
+                         static_cast<Eigen::Index>(gc[static_cast<std::size_t>(y)]));
       // Ridge: 1e-4 of the diagonal keeps rarely-excited intervals and FAPs that always
       // move together in the performance well posed.
       // Scaled per column (FAP columns differ in scale by orders of magnitude).
@@ -240,20 +260,23 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
         for (std::uint32_t c = 3 * col_off[i]; c < 3 * col_off[i + 1]; ++c) sol[c] = 0.0;
         if (set_of[i] < 0) continue;
         Eigen::Index rows = 0;
-        for (std::uint32_t j = fap_off[i]; j < fap_off[i + 1]; ++j) if (in[j]) rows += static_cast<Eigen::Index>(cols[fap_list[j]].borders.size() - 1);
+        for (std::uint32_t j = fap_off[i]; j < fap_off[i + 1]; ++j)
+          if (in[j]) rows += static_cast<Eigen::Index>(cols[fap_list[j]].borders.size() - 1);
         b.resize(rows, 3);
         Eigen::Index r = 0;
         for (std::uint32_t j = fap_off[i]; j < fap_off[i + 1]; ++j) {
           if (!in[j]) continue;
           for (std::size_t k = 0; k + 1 < cols[fap_list[j]].borders.size(); ++k, ++r)
-            for (int xyz = 0; xyz < 3; ++xyz) b(r, xyz) = rhs[3 * (slot_col[j] + k) + static_cast<std::size_t>(xyz)];
+            for (int xyz = 0; xyz < 3; ++xyz)
+              b(r, xyz) = rhs[3 * (slot_col[j] + k) + static_cast<std::size_t>(xyz)];
         }
         x = solvers[static_cast<std::size_t>(set_of[i])].solve(b);
         r = 0;
         for (std::uint32_t j = fap_off[i]; j < fap_off[i + 1]; ++j) {
           if (!in[j]) continue;
           for (std::size_t k = 0; k + 1 < cols[fap_list[j]].borders.size(); ++k, ++r)
-            for (int xyz = 0; xyz < 3; ++xyz) sol[3 * (slot_col[j] + k) + static_cast<std::size_t>(xyz)] = x(r, xyz);
+            for (int xyz = 0; xyz < 3; ++xyz)
+              sol[3 * (slot_col[j] + k) + static_cast<std::size_t>(xyz)] = x(r, xyz);
         }
       }
     });
@@ -263,7 +286,8 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
     // The threshold ramps up (25%, 50%, then 100% of the keep threshold): the first fits share
     // motion among many co-active candidate FAPs and under-estimate each, so only the clearly
     // spurious pairs go before the supports are clean enough to judge the rest.
-    const double keep = keep_full * std::min(1.0, 0.25 * static_cast<double>(1 << std::min(round, 2)));
+    const double keep =
+        keep_full * std::min(1.0, 0.25 * static_cast<double>(1 << std::min(round, 2)));
     bool changed = round < 2;
     std::vector<float> w;
     for (std::size_t i = 0; i < ncand; ++i)
@@ -283,7 +307,11 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
           }
           peak = std::max(peak, glm::length(m) * c.unit);
         }
-        if (peak < keep) { in[j] = 0; dirty[i] = 1; changed = true; }
+        if (peak < keep) {
+          in[j] = 0;
+          dirty[i] = 1;
+          changed = true;
+        }
       }
     // ... then by connection to the FDP: within the FDP's connected component a support is one
     // patch around it (what is cut off moved with the FAP only by co-activation). Other
@@ -291,7 +319,8 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
     auto slot_of = [&](std::uint32_t v, std::size_t c) -> std::int64_t {
       const std::int32_t i = cand_of[v];
       if (i < 0) return -1;
-      for (std::uint32_t j = fap_off[static_cast<std::size_t>(i)]; j < fap_off[static_cast<std::size_t>(i) + 1]; ++j)
+      for (std::uint32_t j = fap_off[static_cast<std::size_t>(i)];
+           j < fap_off[static_cast<std::size_t>(i) + 1]; ++j)
         if (fap_list[j] == c) return j;
       return -1;
     };
@@ -305,13 +334,20 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
         for (std::uint32_t n : adj.of(queue[q])) {
           if (reached[n]) continue;
           const std::int64_t j = slot_of(n, c);
-          if (j >= 0 && in[static_cast<std::size_t>(j)]) { reached[n] = 1; queue.push_back(n); }
+          if (j >= 0 && in[static_cast<std::size_t>(j)]) {
+            reached[n] = 1;
+            queue.push_back(n);
+          }
         }
       const std::uint32_t home = component[cols[c].fdp_vertex];
       for (std::uint32_t v : cols[c].support) {
         if (reached[v] || component[v] != home) continue;
         const auto j = static_cast<std::size_t>(slot_of(v, c));
-        if (in[j]) { in[j] = 0; dirty[static_cast<std::size_t>(cand_of[v])] = 1; changed = true; }
+        if (in[j]) {
+          in[j] = 0;
+          dirty[static_cast<std::size_t>(cand_of[v])] = 1;
+          changed = true;
+        }
       }
     }
     if (!changed) break;
@@ -327,7 +363,8 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
       out.vertices[c].push_back(cand_v[i]);
       for (std::size_t k = 0; k + 1 < cols[c].borders.size(); ++k) {
         const double* s = sol.data() + 3 * (slot_col[j] + k);
-        out.displacements[c].emplace_back(static_cast<float>(s[0]), static_cast<float>(s[1]), static_cast<float>(s[2]));
+        out.displacements[c].emplace_back(static_cast<float>(s[0]), static_cast<float>(s[1]),
+                                          static_cast<float>(s[2]));
       }
     }
   return out;
@@ -335,9 +372,10 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
 
 }  // namespace
 
-Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, const Mesh& mesh, const FdpMap& fdps,
-              const FapuValues& fapu, const FapSequence& faps, std::span<const EyeInfo> eyes,
-              const AnalysisOptions& options, StageSeconds& seconds) {
+Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, const Mesh& mesh,
+              const FdpMap& fdps, const FapuValues& fapu, const FapSequence& faps,
+              std::span<const EyeInfo> eyes, const AnalysisOptions& options,
+              StageSeconds& seconds) {
   const std::size_t nv = neutral.size();
   const std::size_t nf = frames.frame_count();
   const int threads = std::max(options.threads, 1);
@@ -349,7 +387,8 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
   std::vector<char> eye_vertex(nv, 0);
   for (const EyeInfo& e : eyes) {
     const SubMesh& sm = mesh.submeshes[static_cast<std::size_t>(e.submesh)];
-    std::fill(eye_vertex.begin() + sm.first_vertex, eye_vertex.begin() + sm.first_vertex + sm.vertex_count, 1);
+    std::fill(eye_vertex.begin() + sm.first_vertex,
+              eye_vertex.begin() + sm.first_vertex + sm.vertex_count, 1);
   }
   // FAPs that move.
   std::vector<FapColumns> cols;
@@ -409,12 +448,14 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
         active[f / 64] |= std::uint64_t{1} << (f % 64);
         ++n_active;
       }
-    const auto need = static_cast<std::size_t>(std::ceil(kCoverage * static_cast<double>(n_active)));
+    const auto need =
+        static_cast<std::size_t>(std::ceil(kCoverage * static_cast<double>(n_active)));
     stage1[c].assign(nv, 0);
     for (std::size_t v = 0; v < nv; ++v) {
       if (eye_vertex[v]) continue;
       std::size_t n = 0;
-      for (std::size_t w = 0; w < words; ++w) n += static_cast<std::size_t>(std::popcount(active[w] & displaced[v * words + w]));
+      for (std::size_t w = 0; w < words; ++w)
+        n += static_cast<std::size_t>(std::popcount(active[w] & displaced[v * words + w]));
       stage1[c][v] = n_active > 0 && n >= need;
     }
   }
@@ -440,7 +481,10 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
     in[cols[c].fdp_vertex] = 1;
     for (std::size_t q = 0; q < queue.size(); ++q)
       for (std::uint32_t n : adj.of(queue[q]))
-        if (!in[n] && stage1[c][n]) { in[n] = 1; queue.push_back(n); }
+        if (!in[n] && stage1[c][n]) {
+          in[n] = 1;
+          queue.push_back(n);
+        }
     const std::uint32_t home = component[cols[c].fdp_vertex];
     std::fill(component_hits.begin(), component_hits.end(), 0);
     for (std::uint32_t v = 0; v < nv; ++v)
@@ -460,16 +504,21 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
   // Displacement fits.
   t_start = Clock::now();
   std::size_t total_cols = 0;
-  for (FapColumns& c : cols) { c.col = total_cols; total_cols += c.borders.size() - 1; }
+  for (FapColumns& c : cols) {
+    c.col = total_cols;
+    total_cols += c.borders.size() - 1;
+  }
   // Design rows: A[f][col] = unit * w_k(P_f) for every frame (frames x columns, small).
   std::vector<float> design(nf * total_cols, 0.f);
   for (std::size_t f = 0; f < nf; ++f)
     for (const FapColumns& c : cols)
-      fat_interval_weights(c.borders, faps.frames[f].get(c.fap),
-                           std::span<float>(design.data() + f * total_cols + c.col, c.borders.size() - 1));
+      fat_interval_weights(
+          c.borders, faps.frames[f].get(c.fap),
+          std::span<float>(design.data() + f * total_cols + c.col, c.borders.size() - 1));
   for (std::size_t f = 0; f < nf; ++f)
     for (const FapColumns& c : cols)
-      for (std::size_t k = 0; k + 1 < c.borders.size(); ++k) design[f * total_cols + c.col + k] *= static_cast<float>(c.unit);
+      for (std::size_t k = 0; k + 1 < c.borders.size(); ++k)
+        design[f * total_cols + c.col + k] *= static_cast<float>(c.unit);
 
   // D[v][fap index] per column block, filled by either fit.
   std::vector<std::vector<glm::vec3>> disp(cols.size());
@@ -489,7 +538,8 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
         VertexSet s;
         s.faps = of_vertex[v];
         for (int c : s.faps)
-          for (std::size_t k = 0; k + 1 < cols[static_cast<std::size_t>(c)].borders.size(); ++k) s.cols.push_back(cols[static_cast<std::size_t>(c)].col + k);
+          for (std::size_t k = 0; k + 1 < cols[static_cast<std::size_t>(c)].borders.size(); ++k)
+            s.cols.push_back(cols[static_cast<std::size_t>(c)].col + k);
         sets.push_back(std::move(s));
       }
       sets[it->second].vertices.push_back(v);
@@ -510,7 +560,10 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
     std::vector<std::uint32_t> flat_v;
     std::vector<std::size_t> flat_set;
     for (std::size_t s = 0; s < sets.size(); ++s)
-      for (std::uint32_t v : sets[s].vertices) { flat_v.push_back(v); flat_set.push_back(s); }
+      for (std::uint32_t v : sets[s].vertices) {
+        flat_v.push_back(v);
+        flat_set.push_back(s);
+      }
     parallel_for(flat_v.size(), threads, [&](std::size_t b, std::size_t e) {
       for (std::size_t i = b; i < e; ++i) {
         const std::uint32_t v = flat_v[i];
@@ -524,22 +577,33 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
           // dividing by a near-zero value would blow the vector up.
           for (std::size_t f = 0; f < nf; ++f) {
             const float p = faps.frames[f].get(c.fap);
-            if (p == 0 || (p > 0 ? p < kActiveFraction * c.peak_pos : p > kActiveFraction * c.peak_neg)) continue;
+            if (p == 0 ||
+                (p > 0 ? p < kActiveFraction * c.peak_pos : p > kActiveFraction * c.peak_neg))
+              continue;
             const glm::vec3 d = frames.frames[f * nv + v] - neutral[v];
             const float m = glm::dot(d, d);
-            if (p > 0 && m > best_pos) { best_pos = m; dpos = d / static_cast<float>(p * c.unit); }
-            if (p < 0 && m > best_neg) { best_neg = m; dneg = d / static_cast<float>(p * c.unit); }
+            if (p > 0 && m > best_pos) {
+              best_pos = m;
+              dpos = d / static_cast<float>(p * c.unit);
+            }
+            if (p < 0 && m > best_neg) {
+              best_neg = m;
+              dneg = d / static_cast<float>(p * c.unit);
+            }
           }
           std::vector<glm::vec3> dv(c.borders.size() - 1);
-          for (std::size_t k = 0; k + 1 < c.borders.size(); ++k) dv[k] = c.borders[k] >= 0 ? dpos : dneg;
+          for (std::size_t k = 0; k + 1 < c.borders.size(); ++k)
+            dv[k] = c.borders[k] >= 0 ? dpos : dneg;
           vecs.push_back(std::move(dv));
         }
         const std::lock_guard<std::mutex> lock(mu);
-        for (std::size_t j = 0; j < s.faps.size(); ++j) result[static_cast<std::size_t>(s.faps[j])][v] = std::move(vecs[j]);
+        for (std::size_t j = 0; j < s.faps.size(); ++j)
+          result[static_cast<std::size_t>(s.faps[j])][v] = std::move(vecs[j]);
       }
     });
   } else {
-    lsq = fit_lsq(frames, neutral, component, adj, cols, design, total_cols, es0, options.fat_keep_pct_es0, threads);
+    lsq = fit_lsq(frames, neutral, component, adj, cols, design, total_cols, es0,
+                  options.fat_keep_pct_es0, threads);
   }
 
   for (std::size_t c = 0; c < cols.size(); ++c) {
@@ -557,14 +621,16 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
       auto it = result[c].find(v);
       if (it == result[c].end()) continue;
       e.vertices.push_back(v);
-      e.displacements.insert(e.displacements.end(), it->second.begin(), it->second.begin() + static_cast<std::ptrdiff_t>(n));
+      e.displacements.insert(e.displacements.end(), it->second.begin(),
+                             it->second.begin() + static_cast<std::ptrdiff_t>(n));
     }
     if (!e.vertices.empty()) t.meshes.push_back(std::move(e));
   }
   // Eyeballs turn rigidly about their centres (FaceDefTransform).
   for (const EyeInfo& eye : eyes) {
     const SubMesh& sm = mesh.submeshes[static_cast<std::size_t>(eye.submesh)];
-    for (const auto& [fap, axis] : {std::pair{eye.yaw_fap, glm::vec3(0, 1, 0)}, std::pair{eye.pitch_fap, glm::vec3(1, 0, 0)}}) {
+    for (const auto& [fap, axis] : {std::pair{eye.yaw_fap, glm::vec3(0, 1, 0)},
+                                    std::pair{eye.pitch_fap, glm::vec3(1, 0, 0)}}) {
       bool moves = false;
       for (const FapFrame& fr : faps.frames) moves = moves || (fr.has(fap) && fr.get(fap) != 0);
       if (!moves) continue;
@@ -578,7 +644,10 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
     }
   }
   // Drop tables left empty.
-  fat.tables.erase(std::remove_if(fat.tables.begin(), fat.tables.end(), [](const FatTable& t) { return t.meshes.empty() && t.rigids.empty(); }), fat.tables.end());
+  fat.tables.erase(
+      std::remove_if(fat.tables.begin(), fat.tables.end(),
+                     [](const FatTable& t) { return t.meshes.empty() && t.rigids.empty(); }),
+      fat.tables.end());
   seconds.fat_fit += since(t_start);
   return fat;
 }

@@ -17,7 +17,9 @@
 namespace fapstream {
 namespace {
 using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+double since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
 }  // namespace
 
 std::pair<double, double> reconstruction_error(const FaceModel& model, const FapSequence& faps,
@@ -40,16 +42,23 @@ std::pair<double, double> reconstruction_error(const FaceModel& model, const Fap
       const FapFrame& fr = faps.frames[f];
       std::copy(neutral.begin(), neutral.begin() + static_cast<std::ptrdiff_t>(nv), out.begin());
       for (const FatTable& t : model.fat.tables) {
-        if (t.rigids.empty() || (t.fap >= 48 && t.fap <= 50) || !fr.has(t.fap) || fr.get(t.fap) == 0.f) continue;
+        if (t.rigids.empty() || (t.fap >= 48 && t.fap <= 50) || !fr.has(t.fap) ||
+            fr.get(t.fap) == 0.f)
+          continue;
         const double unit = model.fapu.unit_of_fap(t.fap);
         for (const FatRigidEntry& r : t.rigids) {
-          const glm::mat3 rot = axis_angle(r.axis, static_cast<float>(double(r.angle_per_unit) * fr.get(t.fap) * unit));
-          const std::size_t end = std::min<std::size_t>(nv, std::size_t{r.first_vertex} + r.vertex_count);
-          for (std::size_t v = r.first_vertex; v < end; ++v) out[v] = rot * (out[v] - r.pivot) + r.pivot;
+          const glm::mat3 rot = axis_angle(
+              r.axis, static_cast<float>(double(r.angle_per_unit) * fr.get(t.fap) * unit));
+          const std::size_t end =
+              std::min<std::size_t>(nv, std::size_t{r.first_vertex} + r.vertex_count);
+          for (std::size_t v = r.first_vertex; v < end; ++v)
+            out[v] = rot * (out[v] - r.pivot) + r.pivot;
         }
       }
       for (const FatTable& t : model.fat.tables) {
-        if (t.meshes.empty() || (t.fap >= 48 && t.fap <= 50) || !fr.has(t.fap) || fr.get(t.fap) == 0.f) continue;
+        if (t.meshes.empty() || (t.fap >= 48 && t.fap <= 50) || !fr.has(t.fap) ||
+            fr.get(t.fap) == 0.f)
+          continue;
         const double unit = model.fapu.unit_of_fap(t.fap);
         for (const FatMeshEntry& me : t.meshes) {
           const std::size_t n = me.intervals();
@@ -60,7 +69,10 @@ std::pair<double, double> reconstruction_error(const FaceModel& model, const Fap
           std::size_t k0 = n, k1 = 0;
           for (std::size_t k = 0; k < n; ++k) {
             w[k] = static_cast<double>(wf[k]) * unit;
-            if (wf[k] != 0.f) { k0 = std::min(k0, k); k1 = k + 1; }
+            if (wf[k] != 0.f) {
+              k0 = std::min(k0, k);
+              k1 = k + 1;
+            }
           }
           for (std::size_t i = 0; i < me.vertices.size(); ++i) {
             if (me.vertices[i] >= nv) continue;
@@ -114,8 +126,9 @@ AnalysisResult analyse(AnimatedMesh& anim, const FdpMap& fdps, const AnalysisOpt
     });
     for (glm::vec3& p : anim.mesh.positions) p = pose.apply(p);
   }
-  std::vector<glm::vec3> neutral(anim.frame(static_cast<std::size_t>(options.neutral_frame)).begin(),
-                                 anim.frame(static_cast<std::size_t>(options.neutral_frame)).end());
+  std::vector<glm::vec3> neutral(
+      anim.frame(static_cast<std::size_t>(options.neutral_frame)).begin(),
+      anim.frame(static_cast<std::size_t>(options.neutral_frame)).end());
   res.seconds.neutral = since(t);
 
   // 2. FAPUs.
@@ -130,7 +143,8 @@ AnalysisResult analyse(AnimatedMesh& anim, const FdpMap& fdps, const AnalysisOpt
   std::vector<EyeInfo> eyes = find_eyes(anim.mesh, fdps);
   std::vector<int> eye_sub;
   for (const EyeInfo& e : eyes) eye_sub.push_back(e.submesh);
-  res.head_motion = estimate_head_motion(anim, neutral, fdps, options.head_motion, eye_sub, threads);
+  res.head_motion =
+      estimate_head_motion(anim, neutral, fdps, options.head_motion, eye_sub, threads);
   parallel_for(nf, threads, [&](std::size_t b, std::size_t e) {
     for (std::size_t f = b; f < e; ++f) {
       const glm::mat3 rt = glm::transpose(res.head_motion[f].rotation);
@@ -149,15 +163,18 @@ AnalysisResult analyse(AnimatedMesh& anim, const FdpMap& fdps, const AnalysisOpt
   for (int fap = 3; fap <= kNumFaps; ++fap) {
     if (!res.faps.frames[0].has(fap)) continue;
     double peak = 0;
-    for (const FapFrame& fr : res.faps.frames) peak = std::max(peak, std::abs(static_cast<double>(fr.get(fap))));
+    for (const FapFrame& fr : res.faps.frames)
+      peak = std::max(peak, std::abs(static_cast<double>(fr.get(fap))));
     const double unit = res.model.fapu.unit_of_fap(fap);
     const bool angle = fap_info(fap).fapu == Fapu::kAU;
     // Moving: 0.1% of ES0 for translations, 0.1 degree for rotations.
-    if (angle ? peak * unit >= 0.1 * 3.14159265358979 / 180 : peak * unit >= 1e-3 * es0) res.active_faps.push_back(fap);
+    if (angle ? peak * unit >= 0.1 * 3.14159265358979 / 180 : peak * unit >= 1e-3 * es0)
+      res.active_faps.push_back(fap);
   }
 
   // 5. FAT.
-  res.model.fat = build_fat(anim, neutral, res.model.mesh, fdps, res.model.fapu, res.faps, eyes, options, res.seconds);
+  res.model.fat = build_fat(anim, neutral, res.model.mesh, fdps, res.model.fapu, res.faps, eyes,
+                            options, res.seconds);
 
   // 6. Reconstruction check against the head-removed source.
   t = Clock::now();

@@ -1,8 +1,8 @@
 // Neutral pose, rigid fits and head motion (docs/extraction.md, "Pose" and "Head motion").
 #include <algorithm>
 #include <cmath>
-#include <string>
 #include <mutex>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -36,7 +36,8 @@ void require(const FdpMap& fdps, std::initializer_list<const char*> ids, const c
   std::string missing;
   for (const char* id : ids) {
     const auto v = fdps.vertex(id);
-    if (!v) missing += (missing.empty() ? "" : ", ") + std::string(id);
+    if (!v)
+      missing += (missing.empty() ? "" : ", ") + std::string(id);
     else if (*v >= vertex_count)
       throw Error(std::string("FDP ") + id + " is vertex " + std::to_string(*v) +
                   " but the model has " + std::to_string(vertex_count) + " vertices");
@@ -46,9 +47,14 @@ void require(const FdpMap& fdps, std::initializer_list<const char*> ids, const c
 
 }  // namespace
 
-void parallel_for(std::size_t n, int threads, const std::function<void(std::size_t, std::size_t)>& fn) {
-  const std::size_t t = std::clamp<std::size_t>(static_cast<std::size_t>(std::max(threads, 1)), 1, std::max<std::size_t>(n, 1));
-  if (t <= 1) { if (n) fn(0, n); return; }
+void parallel_for(std::size_t n, int threads,
+                  const std::function<void(std::size_t, std::size_t)>& fn) {
+  const std::size_t t = std::clamp<std::size_t>(static_cast<std::size_t>(std::max(threads, 1)), 1,
+                                                std::max<std::size_t>(n, 1));
+  if (t <= 1) {
+    if (n) fn(0, n);
+    return;
+  }
   std::vector<std::thread> pool;
   for (std::size_t i = 1; i < t; ++i) pool.emplace_back([&, i] { fn(n * i / t, n * (i + 1) / t); });
   fn(0, n / t);
@@ -67,8 +73,10 @@ NeutralPose find_neutral_pose(std::span<const glm::vec3> world, const FdpMap& fd
   }
   if (pairs < 2) {
     // The paper: the plane through chin, skull top and top of spine is the y-z plane.
-    require(fdps, {"2.1", "11.4", "7.1"}, "neutral pose (fewer than two left/right FDP pairs)", world.size());
-    const glm::dvec3 a(at(world, fdps, "7.1")), b(at(world, fdps, "11.4")), c(at(world, fdps, "2.1"));
+    require(fdps, {"2.1", "11.4", "7.1"}, "neutral pose (fewer than two left/right FDP pairs)",
+            world.size());
+    const glm::dvec3 a(at(world, fdps, "7.1")), b(at(world, fdps, "11.4")),
+        c(at(world, fdps, "2.1"));
     // (11.4 - 7.1) x (2.1 - 7.1) points to the face's left when z is forward: the chin is in
     // front of the spine top and below the skull top.
     x = glm::cross(b - a, c - a);
@@ -103,7 +111,8 @@ NeutralPose find_neutral_pose(std::span<const glm::vec3> world, const FdpMap& fd
   return pose;
 }
 
-RigidMotion fit_rigid(std::span<const glm::vec3> a, std::span<const glm::vec3> b, std::span<const float> w) {
+RigidMotion fit_rigid(std::span<const glm::vec3> a, std::span<const glm::vec3> b,
+                      std::span<const float> w) {
   const std::size_t n = std::min(a.size(), b.size());
   double sw = 0;
   Eigen::Vector3d ca = Eigen::Vector3d::Zero(), cb = Eigen::Vector3d::Zero();
@@ -124,7 +133,8 @@ RigidMotion fit_rigid(std::span<const glm::vec3> a, std::span<const glm::vec3> b
   for (std::size_t i = 0; i < n; ++i) {
     const double wi = w.empty() ? 1.0 : w[i];
     if (!(wi > 0)) continue;
-    h += wi * (Eigen::Vector3d(a[i].x, a[i].y, a[i].z) - ca) * (Eigen::Vector3d(b[i].x, b[i].y, b[i].z) - cb).transpose();
+    h += wi * (Eigen::Vector3d(a[i].x, a[i].y, a[i].z) - ca) *
+         (Eigen::Vector3d(b[i].x, b[i].y, b[i].z) - cb).transpose();
   }
   Eigen::JacobiSVD<Eigen::Matrix3d> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
@@ -133,7 +143,8 @@ RigidMotion fit_rigid(std::span<const glm::vec3> a, std::span<const glm::vec3> b
   const Eigen::Vector3d t = cb - r * ca;
   for (int c = 0; c < 3; ++c)
     for (int rr = 0; rr < 3; ++rr) out.rotation[c][rr] = static_cast<float>(r(rr, c));
-  out.translation = {static_cast<float>(t.x()), static_cast<float>(t.y()), static_cast<float>(t.z())};
+  out.translation = {static_cast<float>(t.x()), static_cast<float>(t.y()),
+                     static_cast<float>(t.z())};
   return out;
 }
 
@@ -167,7 +178,8 @@ RigidMotion robust_fit(std::span<const glm::vec3> a, std::span<const glm::vec3> 
       if (prior.empty() || prior[i] > 0) sorted.push_back(resid[i]);
     }
     if (it + 1 == iterations || sorted.empty()) break;
-    std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
+    std::nth_element(sorted.begin(),
+                     sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
     const float s = std::max(sorted[sorted.size() / 2] * 1.5f, 1e-9f);
     for (std::size_t i = 0; i < n; ++i) {
       const float p = prior.empty() ? 1.f : prior[i];
@@ -180,14 +192,16 @@ RigidMotion robust_fit(std::span<const glm::vec3> a, std::span<const glm::vec3> 
 
 }  // namespace
 
-std::vector<RigidMotion> estimate_head_motion(const AnimatedMesh& anim, std::span<const glm::vec3> neutral,
+std::vector<RigidMotion> estimate_head_motion(const AnimatedMesh& anim,
+                                              std::span<const glm::vec3> neutral,
                                               const FdpMap& fdps, HeadMotionMethod method,
                                               std::span<const int> eye_submeshes, int threads) {
   const std::size_t frames = anim.frame_count();
   std::vector<RigidMotion> out(frames);
   if (method == HeadMotionMethod::kThreePoint) {
     require(fdps, {"7.1", "11.4", "9.15"}, "three-point head motion", neutral.size());
-    const std::uint32_t p0 = *fdps.vertex("7.1"), p1 = *fdps.vertex("11.4"), p2 = *fdps.vertex("9.15");
+    const std::uint32_t p0 = *fdps.vertex("7.1"), p1 = *fdps.vertex("11.4"),
+                        p2 = *fdps.vertex("9.15");
     // Orthonormal frame of the three points: e1 along 7.1->11.4, e2 the part of 7.1->9.15
     // orthogonal to it. Aligning the two frames is the paper's rotate-about-y-and-z then
     // about-x procedure in one step.
@@ -212,7 +226,8 @@ std::vector<RigidMotion> estimate_head_motion(const AnimatedMesh& anim, std::spa
   std::vector<char> excluded(neutral.size(), 0);
   for (int s : eye_submeshes) {
     const SubMesh& sm = anim.mesh.submeshes[static_cast<std::size_t>(s)];
-    std::fill(excluded.begin() + sm.first_vertex, excluded.begin() + sm.first_vertex + sm.vertex_count, 1);
+    std::fill(excluded.begin() + sm.first_vertex,
+              excluded.begin() + sm.first_vertex + sm.vertex_count, 1);
   }
   std::size_t eligible = 0;
   for (char e : excluded) eligible += e ? 0 : 1;
@@ -222,11 +237,17 @@ std::vector<RigidMotion> estimate_head_motion(const AnimatedMesh& anim, std::spa
   std::vector<float> prior;
   for (std::size_t v = 0, k = 0; v < neutral.size(); ++v) {
     if (excluded[v]) continue;
-    if (k++ % stride == 0) { idx.push_back(static_cast<std::uint32_t>(v)); prior.push_back(1.f); }
+    if (k++ % stride == 0) {
+      idx.push_back(static_cast<std::uint32_t>(v));
+      prior.push_back(1.f);
+    }
   }
   for (const char* id : {"7.1", "11.4", "11.5", "11.6", "11.1", "9.15", "10.9", "10.10"}) {
     const auto v = fdps.vertex(id);
-    if (v && *v < neutral.size() && !excluded[*v]) { idx.push_back(*v); prior.push_back(4.f); }
+    if (v && *v < neutral.size() && !excluded[*v]) {
+      idx.push_back(*v);
+      prior.push_back(4.f);
+    }
   }
   if (idx.size() < 3) throw Error("head motion: fewer than 3 usable vertices");
   std::vector<glm::vec3> a(idx.size());
@@ -252,7 +273,8 @@ std::vector<RigidMotion> estimate_head_motion(const AnimatedMesh& anim, std::spa
   // Pass 2: the most stable 30% (never fewer than 12 points), refitted robustly.
   std::vector<double> sorted = total;
   const std::size_t keep = std::min(idx.size(), std::max<std::size_t>(12, idx.size() * 3 / 10));
-  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(keep - 1), sorted.end());
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(keep - 1),
+                   sorted.end());
   const double cut = sorted[keep - 1];
   std::vector<float> prior2(idx.size(), 0.f);
   for (std::size_t i = 0; i < idx.size(); ++i) prior2[i] = total[i] <= cut ? prior[i] : 0.f;

@@ -22,7 +22,8 @@ namespace {
 AnalysisOptions analysis_options(const EncoderOptions& o) {
   AnalysisOptions a;
   a.neutral_frame = o.neutral_frame;
-  a.head_motion = o.head_motion == "three-point" ? HeadMotionMethod::kThreePoint : HeadMotionMethod::kLeastSquares;
+  a.head_motion = o.head_motion == "three-point" ? HeadMotionMethod::kThreePoint
+                                                 : HeadMotionMethod::kLeastSquares;
   a.fat_fit = o.fat_fit == "paper" ? FatFitMethod::kPaper : FatFitMethod::kLeastSquares;
   a.progress = !o.quiet;
   return a;
@@ -61,7 +62,8 @@ AnalysisResult extract(const EncoderOptions& o) {
   std::size_t face_lost = 0;
   if (o.input.empty()) {
     const BuiltinFace face = make_builtin_face(o.vertices, o.seed);
-    const FapSequence perf = make_builtin_performance(face, o.seconds, o.fps > 0 ? o.fps : o.synth_fps, o.seed);
+    const FapSequence perf =
+        make_builtin_performance(face, o.seconds, o.fps > 0 ? o.fps : o.synth_fps, o.seed);
     anim = builtin_animated(face, perf);
     fdps = o.fdp.empty() ? face.model.fdps : read_fdp_map(o.fdp, anim.vertex_count());
     name = "builtin";
@@ -78,22 +80,26 @@ AnalysisResult extract(const EncoderOptions& o) {
     }
     fdps = read_fdp_map(o.fdp, anim.vertex_count());
   }
-  const double import_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const double import_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   // Rest-pose neutral: the rest pose (mesh.positions, same world space as the frames) goes in
   // as an extra frame 0 and is the analysis' neutral frame; it is dropped again afterwards so
   // anim.fap keeps the source's frame count, and the reconstruction check is redone without
   // it (the model reproduces it exactly, which would dilute the error).
   AnalysisOptions ao = analysis_options(o);
-  const bool rest = o.neutral_frame == EncoderOptions::kNeutralRest ||
-                    (o.neutral_frame == EncoderOptions::kNeutralAuto && gltf_rest_is_neutral(o.input));
+  const bool rest =
+      o.neutral_frame == EncoderOptions::kNeutralRest ||
+      (o.neutral_frame == EncoderOptions::kNeutralAuto && gltf_rest_is_neutral(o.input));
   if (o.neutral_frame == EncoderOptions::kNeutralAuto || rest) ao.neutral_frame = 0;
-  if (rest) anim.frames.insert(anim.frames.begin(), anim.mesh.positions.begin(), anim.mesh.positions.end());
+  if (rest)
+    anim.frames.insert(anim.frames.begin(), anim.mesh.positions.begin(), anim.mesh.positions.end());
   AnalysisResult r = analyse(anim, fdps, ao);
   if (rest) {
     const auto nv = static_cast<std::ptrdiff_t>(anim.vertex_count());
     anim.frames.erase(anim.frames.begin(), anim.frames.begin() + nv);
     r.faps.frames.erase(r.faps.frames.begin());
-    if (!r.faps.head_translation.empty()) r.faps.head_translation.erase(r.faps.head_translation.begin());
+    if (!r.faps.head_translation.empty())
+      r.faps.head_translation.erase(r.faps.head_translation.begin());
     r.head_motion.erase(r.head_motion.begin());
     const auto t1 = std::chrono::steady_clock::now();
     const auto [rms, worst] = reconstruction_error(r.model, r.faps, anim, ao.threads);
@@ -122,8 +128,9 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
   j << "  \"vertices\": " << r.model.mesh.vertex_count() << ",\n";
   j << "  \"frames\": " << r.faps.frames.size() << ",\n";
   j << "  \"fps\": " << num(r.faps.fps) << ",\n";
-  j << "  \"fapu\": {\"ES0\": " << num(u.ES0) << ", \"IRISD0\": " << num(u.IRISD0) << ", \"ENS0\": " << num(u.ENS0)
-    << ", \"MNS0\": " << num(u.MNS0) << ", \"MW0\": " << num(u.MW0) << "},\n";
+  j << "  \"fapu\": {\"ES0\": " << num(u.ES0) << ", \"IRISD0\": " << num(u.IRISD0)
+    << ", \"ENS0\": " << num(u.ENS0) << ", \"MNS0\": " << num(u.MNS0) << ", \"MW0\": " << num(u.MW0)
+    << "},\n";
   j << "  \"active_faps\": [";
   for (std::size_t i = 0; i < r.active_faps.size(); ++i) j << (i ? ", " : "") << r.active_faps[i];
   j << "],\n  \"fat_vertices\": {";
@@ -145,10 +152,13 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
     << ", \"fat_fit\": " << num(s.fat_fit) << ", \"reconstruction\": " << num(s.reconstruction)
     << ", \"total\": " << num(s.total) << "},\n";
   j << "  \"fat_fit\": \"" << (o.fat_fit == "paper" ? "paper" : "lsq") << "\",\n";
-  j << "  \"head_motion\": \"" << (o.head_motion == "three-point" ? "three-point" : "lsq") << "\",\n";
+  j << "  \"head_motion\": \"" << (o.head_motion == "three-point" ? "three-point" : "lsq")
+    << "\",\n";
   if (!o.weights.empty()) j << "  \"face_lost_frames\": " << r.face_lost_frames << ",\n";
-  if (r.neutral_rest) j << "  \"neutral_frame\": \"rest\"\n";
-  else j << "  \"neutral_frame\": " << std::max(o.neutral_frame, 0) << "\n";
+  if (r.neutral_rest)
+    j << "  \"neutral_frame\": \"rest\"\n";
+  else
+    j << "  \"neutral_frame\": " << std::max(o.neutral_frame, 0) << "\n";
   j << "}\n";
   write_file_atomic(dir + "/report.json", j.str());
 }
@@ -157,11 +167,13 @@ int run_extract(const EncoderOptions& o) {
   const AnalysisResult r = extract(o);
   write_extraction(o.extract, r, o);
   if (!o.quiet)
-    std::fprintf(stderr,
-                 "extracted %zu vertices x %zu frames: %zu active FAPs, %zu FAT tables, reconstruction "
-                 "rms %.3f%% / max %.3f%% of ES0, %.2f s -> %s\n",
-                 r.model.mesh.vertex_count(), r.faps.frames.size(), r.active_faps.size(), r.model.fat.tables.size(),
-                 r.recon_rms_pct_es0, r.recon_max_pct_es0, r.seconds.total, o.extract.c_str());
+    std::fprintf(
+        stderr,
+        "extracted %zu vertices x %zu frames: %zu active FAPs, %zu FAT tables, reconstruction "
+        "rms %.3f%% / max %.3f%% of ES0, %.2f s -> %s\n",
+        r.model.mesh.vertex_count(), r.faps.frames.size(), r.active_faps.size(),
+        r.model.fat.tables.size(), r.recon_rms_pct_es0, r.recon_max_pct_es0, r.seconds.total,
+        o.extract.c_str());
   if (!o.quiet && !o.weights.empty())
     std::fprintf(stderr, "Live Link capture: %zu face-lost frames held\n", r.face_lost_frames);
   return 0;

@@ -8,11 +8,11 @@
 #include <string>
 #include <vector>
 
+#include <tiny_gltf.h>
 #include <glm/gtc/matrix_transform.hpp>
 #include <glm/gtc/quaternion.hpp>
 #include <glm/gtc/type_ptr.hpp>
 #include <glm/mat4x4.hpp>
-#include <tiny_gltf.h>
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/files.hpp"
@@ -23,20 +23,58 @@ namespace fapstream {
 namespace {
 
 // The 52 ARKit blendshapes in Live Link Face's column order.
-constexpr std::array<const char*, kArkitShapes> kArkit = {
-    "EyeBlinkLeft",      "EyeLookDownLeft",   "EyeLookInLeft",      "EyeLookOutLeft",
-    "EyeLookUpLeft",     "EyeSquintLeft",     "EyeWideLeft",        "EyeBlinkRight",
-    "EyeLookDownRight",  "EyeLookInRight",    "EyeLookOutRight",    "EyeLookUpRight",
-    "EyeSquintRight",    "EyeWideRight",      "JawForward",         "JawRight",
-    "JawLeft",           "JawOpen",           "MouthClose",         "MouthFunnel",
-    "MouthPucker",       "MouthRight",        "MouthLeft",          "MouthSmileLeft",
-    "MouthSmileRight",   "MouthFrownLeft",    "MouthFrownRight",    "MouthDimpleLeft",
-    "MouthDimpleRight",  "MouthStretchLeft",  "MouthStretchRight",  "MouthRollLower",
-    "MouthRollUpper",    "MouthShrugLower",   "MouthShrugUpper",    "MouthPressLeft",
-    "MouthPressRight",   "MouthLowerDownLeft", "MouthLowerDownRight", "MouthUpperUpLeft",
-    "MouthUpperUpRight", "BrowDownLeft",      "BrowDownRight",      "BrowInnerUp",
-    "BrowOuterUpLeft",   "BrowOuterUpRight",  "CheekPuff",          "CheekSquintLeft",
-    "CheekSquintRight",  "NoseSneerLeft",     "NoseSneerRight",     "TongueOut"};
+constexpr std::array<const char*, kArkitShapes> kArkit = {"EyeBlinkLeft",
+                                                          "EyeLookDownLeft",
+                                                          "EyeLookInLeft",
+                                                          "EyeLookOutLeft",
+                                                          "EyeLookUpLeft",
+                                                          "EyeSquintLeft",
+                                                          "EyeWideLeft",
+                                                          "EyeBlinkRight",
+                                                          "EyeLookDownRight",
+                                                          "EyeLookInRight",
+                                                          "EyeLookOutRight",
+                                                          "EyeLookUpRight",
+                                                          "EyeSquintRight",
+                                                          "EyeWideRight",
+                                                          "JawForward",
+                                                          "JawRight",
+                                                          "JawLeft",
+                                                          "JawOpen",
+                                                          "MouthClose",
+                                                          "MouthFunnel",
+                                                          "MouthPucker",
+                                                          "MouthRight",
+                                                          "MouthLeft",
+                                                          "MouthSmileLeft",
+                                                          "MouthSmileRight",
+                                                          "MouthFrownLeft",
+                                                          "MouthFrownRight",
+                                                          "MouthDimpleLeft",
+                                                          "MouthDimpleRight",
+                                                          "MouthStretchLeft",
+                                                          "MouthStretchRight",
+                                                          "MouthRollLower",
+                                                          "MouthRollUpper",
+                                                          "MouthShrugLower",
+                                                          "MouthShrugUpper",
+                                                          "MouthPressLeft",
+                                                          "MouthPressRight",
+                                                          "MouthLowerDownLeft",
+                                                          "MouthLowerDownRight",
+                                                          "MouthUpperUpLeft",
+                                                          "MouthUpperUpRight",
+                                                          "BrowDownLeft",
+                                                          "BrowDownRight",
+                                                          "BrowInnerUp",
+                                                          "BrowOuterUpLeft",
+                                                          "BrowOuterUpRight",
+                                                          "CheekPuff",
+                                                          "CheekSquintLeft",
+                                                          "CheekSquintRight",
+                                                          "NoseSneerLeft",
+                                                          "NoseSneerRight",
+                                                          "TongueOut"};
 constexpr std::array<const char*, 9> kAngles = {"HeadYaw",     "HeadPitch",     "HeadRoll",
                                                 "LeftEyeYaw",  "LeftEyePitch",  "LeftEyeRoll",
                                                 "RightEyeYaw", "RightEyePitch", "RightEyeRoll"};
@@ -45,8 +83,10 @@ constexpr double kMaxWeight = 2.0, kMinWeight = -1.0;  // generous: captures rea
 constexpr double kMaxAngle = 2 * 3.14159265358979323846;
 
 std::string_view trim(std::string_view s) {
-  while (!s.empty() && (s.front() == ' ' || s.front() == '\t' || s.front() == '\r')) s.remove_prefix(1);
-  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r')) s.remove_suffix(1);
+  while (!s.empty() && (s.front() == ' ' || s.front() == '\t' || s.front() == '\r'))
+    s.remove_prefix(1);
+  while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r'))
+    s.remove_suffix(1);
   return s;
 }
 
@@ -55,7 +95,8 @@ void split_commas(std::string_view line, std::vector<std::string_view>& out) {
   std::size_t i = 0;
   while (true) {
     const std::size_t c = line.find(',', i);
-    out.push_back(trim(line.substr(i, c == std::string_view::npos ? std::string_view::npos : c - i)));
+    out.push_back(
+        trim(line.substr(i, c == std::string_view::npos ? std::string_view::npos : c - i)));
     if (c == std::string_view::npos) break;
     i = c + 1;
   }
@@ -97,15 +138,17 @@ bool parse_timecode(std::string_view s, Timecode& tc) {
 glm::mat4 local_matrix(const tinygltf::Node& n) {
   if (n.matrix.size() == 16) {
     glm::mat4 m;
-    for (int k = 0; k < 16; ++k) glm::value_ptr(m)[k] = static_cast<float>(n.matrix[static_cast<std::size_t>(k)]);
+    for (int k = 0; k < 16; ++k)
+      glm::value_ptr(m)[k] = static_cast<float>(n.matrix[static_cast<std::size_t>(k)]);
     return m;
   }
   glm::mat4 m(1.f);
   if (n.translation.size() == 3)
     m = glm::translate(m, glm::vec3(n.translation[0], n.translation[1], n.translation[2]));
   if (n.rotation.size() == 4)
-    m *= glm::mat4_cast(glm::quat(static_cast<float>(n.rotation[3]), static_cast<float>(n.rotation[0]),
-                                  static_cast<float>(n.rotation[1]), static_cast<float>(n.rotation[2])));
+    m *= glm::mat4_cast(
+        glm::quat(static_cast<float>(n.rotation[3]), static_cast<float>(n.rotation[0]),
+                  static_cast<float>(n.rotation[1]), static_cast<float>(n.rotation[2])));
   if (n.scale.size() == 3) m = glm::scale(m, glm::vec3(n.scale[0], n.scale[1], n.scale[2]));
   return m;
 }
@@ -141,15 +184,20 @@ std::string arkit_to_facecap_name(std::string_view a) {
   // A side suffix follows a two-word stem (EyeBlink|Left); after a one-word stem the word is a
   // direction (JawLeft, MouthRight: "jawLeft", "mouthRight" in Face Cap).
   auto two_words = [&](std::size_t stem) {
-    return std::any_of(out.begin() + 1, out.begin() + static_cast<std::ptrdiff_t>(stem), [](char c) { return c >= 'A' && c <= 'Z'; });
+    return std::any_of(out.begin() + 1, out.begin() + static_cast<std::ptrdiff_t>(stem),
+                       [](char c) { return c >= 'A' && c <= 'Z'; });
   };
-  if (ends("Left") && two_words(out.size() - 4)) out = out.substr(0, out.size() - 4) + "_L";
-  else if (ends("Right") && two_words(out.size() - 5)) out = out.substr(0, out.size() - 5) + "_R";
-  if (!out.empty() && out[0] >= 'A' && out[0] <= 'Z') out[0] = static_cast<char>(out[0] - 'A' + 'a');
+  if (ends("Left") && two_words(out.size() - 4))
+    out = out.substr(0, out.size() - 4) + "_L";
+  else if (ends("Right") && two_words(out.size() - 5))
+    out = out.substr(0, out.size() - 5) + "_R";
+  if (!out.empty() && out[0] >= 'A' && out[0] <= 'Z')
+    out[0] = static_cast<char>(out[0] - 'A' + 'a');
   return out;
 }
 
-LiveLinkCapture parse_livelink_csv(std::string_view text, std::string_view source, std::size_t max_rows) {
+LiveLinkCapture parse_livelink_csv(std::string_view text, std::string_view source,
+                                   std::size_t max_rows) {
   LiveLinkCapture cap;
   std::vector<std::string_view> f;
   std::size_t line_no = 0, pos = 0;
@@ -166,7 +214,8 @@ LiveLinkCapture parse_livelink_csv(std::string_view text, std::string_view sourc
   if (line.size() >= 3 && std::memcmp(line.data(), "\xEF\xBB\xBF", 3) == 0) line.remove_prefix(3);
   split_commas(line, f);
   if (f.size() < 2 || f[0] != "Timecode" || f[1] != "BlendShapeCount")
-    fail_at(source, 1, "header must start with 'Timecode,BlendShapeCount' (not a Live Link Face CSV)");
+    fail_at(source, 1,
+            "header must start with 'Timecode,BlendShapeCount' (not a Live Link Face CSV)");
   // column_slot[c]: 0..51 = weight slot, 52..60 = angle, for CSV column c >= 2.
   std::vector<int> column_slot(f.size(), -1);
   std::vector<int> seen(kArkitShapes + kAngles.size(), 0);
@@ -176,13 +225,18 @@ LiveLinkCapture parse_livelink_csv(std::string_view text, std::string_view sourc
       if (f[c] == kArkit[k]) slot = static_cast<int>(k);
     for (std::size_t k = 0; k < kAngles.size() && slot < 0; ++k)
       if (f[c] == kAngles[k]) slot = static_cast<int>(kArkitShapes + k);
-    if (slot < 0) fail_at(source, 1, "unknown column '" + std::string(f[c]) + "' (column " + std::to_string(c + 1) + ")");
-    if (seen[static_cast<std::size_t>(slot)]++) fail_at(source, 1, "duplicate column '" + std::string(f[c]) + "'");
+    if (slot < 0)
+      fail_at(source, 1,
+              "unknown column '" + std::string(f[c]) + "' (column " + std::to_string(c + 1) + ")");
+    if (seen[static_cast<std::size_t>(slot)]++)
+      fail_at(source, 1, "duplicate column '" + std::string(f[c]) + "'");
     column_slot[c] = slot;
   }
   std::string missing;
   for (std::size_t k = 0; k < seen.size(); ++k)
-    if (!seen[k]) missing += (missing.empty() ? "" : ", ") + std::string(k < kArkitShapes ? kArkit[k] : kAngles[k - kArkitShapes]);
+    if (!seen[k])
+      missing += (missing.empty() ? "" : ", ") +
+                 std::string(k < kArkitShapes ? kArkit[k] : kAngles[k - kArkitShapes]);
   if (!missing.empty()) fail_at(source, 1, "missing columns: " + missing);
   const std::size_t ncols = f.size();  // == kColumns
   static_assert(kColumns == 63);
@@ -197,11 +251,15 @@ LiveLinkCapture parse_livelink_csv(std::string_view text, std::string_view sourc
     if (trim(line).empty()) continue;
     if (max_rows > 0 && tcs.size() >= max_rows) break;
     split_commas(line, f);
-    if (f.size() < 2) fail_at(source, line_no, "row has 1 field, expected " + std::to_string(ncols));
+    if (f.size() < 2)
+      fail_at(source, line_no, "row has 1 field, expected " + std::to_string(ncols));
     Timecode tc;
-    if (!parse_timecode(f[0], tc)) fail_at(source, line_no, "bad timecode '" + std::string(f[0]) + "' (expected HH:MM:SS:FF.mmm)");
+    if (!parse_timecode(f[0], tc))
+      fail_at(source, line_no,
+              "bad timecode '" + std::string(f[0]) + "' (expected HH:MM:SS:FF.mmm)");
     unsigned count = 0;
-    if (!parse_uint(f[1], count)) fail_at(source, line_no, "BlendShapeCount '" + std::string(f[1]) + "' is not a count");
+    if (!parse_uint(f[1], count))
+      fail_at(source, line_no, "BlendShapeCount '" + std::string(f[1]) + "' is not a count");
     if (count == 0 && (f.size() == 2 || f.size() == ncols)) {
       // Face lost: the row is held (filled in below, once the first good row is known).
       tcs.push_back(tc);
@@ -214,19 +272,26 @@ LiveLinkCapture parse_livelink_csv(std::string_view text, std::string_view sourc
       continue;
     }
     if (f.size() != ncols)
-      fail_at(source, line_no, "row has " + std::to_string(f.size()) + " fields, expected " + std::to_string(ncols));
+      fail_at(source, line_no,
+              "row has " + std::to_string(f.size()) + " fields, expected " + std::to_string(ncols));
     for (std::size_t c = 2; c < ncols; ++c) {
       double v = 0;
       if (!parse_double(f[c], v))
-        fail_at(source, line_no, "column " + std::to_string(c + 1) + ": '" + std::string(f[c]) + "' is not a number");
+        fail_at(
+            source, line_no,
+            "column " + std::to_string(c + 1) + ": '" + std::string(f[c]) + "' is not a number");
       const int slot = column_slot[c];
       if (slot < static_cast<int>(kArkitShapes)) {
         if (v < kMinWeight || v > kMaxWeight)
-          fail_at(source, line_no, "column " + std::to_string(c + 1) + ": weight " + std::string(f[c]) + " is outside [-1, 2]");
+          fail_at(source, line_no,
+                  "column " + std::to_string(c + 1) + ": weight " + std::string(f[c]) +
+                      " is outside [-1, 2]");
         w[static_cast<std::size_t>(slot)] = static_cast<float>(v);
       } else {
         if (std::abs(v) > kMaxAngle)
-          fail_at(source, line_no, "column " + std::to_string(c + 1) + ": angle " + std::string(f[c]) + " is beyond 2 pi radians");
+          fail_at(source, line_no,
+                  "column " + std::to_string(c + 1) + ": angle " + std::string(f[c]) +
+                      " is beyond 2 pi radians");
         ang[static_cast<std::size_t>(slot) - kArkitShapes] = static_cast<float>(v);
       }
     }
@@ -241,14 +306,18 @@ LiveLinkCapture parse_livelink_csv(std::string_view text, std::string_view sourc
   const std::size_t n = tcs.size();
   if (n == 0) fail_at(source, line_no, "no data rows");
   const auto first_good = std::find(lost.begin(), lost.end(), 0);
-  if (first_good == lost.end()) fail_at(source, line_no, "every row is face-lost (BlendShapeCount 0)");
+  if (first_good == lost.end())
+    fail_at(source, line_no, "every row is face-lost (BlendShapeCount 0)");
   // Hold: a face-lost row repeats the previous good row; leading ones take the first good row.
   std::size_t good = static_cast<std::size_t>(first_good - lost.begin());
   for (std::size_t r = 0; r < n; ++r) {
-    if (!lost[r]) { good = r; continue; }
+    if (!lost[r]) {
+      good = r;
+      continue;
+    }
     ++cap.face_lost_frames;
-    std::copy_n(cap.weights.begin() + static_cast<std::ptrdiff_t>(good * kArkitShapes), kArkitShapes,
-                cap.weights.begin() + static_cast<std::ptrdiff_t>(r * kArkitShapes));
+    std::copy_n(cap.weights.begin() + static_cast<std::ptrdiff_t>(good * kArkitShapes),
+                kArkitShapes, cap.weights.begin() + static_cast<std::ptrdiff_t>(r * kArkitShapes));
     cap.head[r] = cap.head[good];
     cap.left_eye[r] = cap.left_eye[good];
     cap.right_eye[r] = cap.right_eye[good];
@@ -259,12 +328,18 @@ LiveLinkCapture parse_livelink_csv(std::string_view text, std::string_view sourc
   for (const Timecode& tc : tcs) max_ff = std::max(max_ff, std::floor(tc.frame));
   cap.timecode_rate = 60;
   for (double r : {24.0, 25.0, 30.0, 48.0, 50.0, 60.0, 120.0})
-    if (max_ff < r) { cap.timecode_rate = r; break; }
+    if (max_ff < r) {
+      cap.timecode_rate = r;
+      break;
+    }
   cap.seconds.resize(n);
   double day = 0, prev = -1;
   for (std::size_t r = 0; r < n; ++r) {
     double t = tcs[r].seconds + tcs[r].frame / cap.timecode_rate + day;
-    if (r > 0 && t < prev - 43200) { day += 86400; t += 86400; }  // recording crossed midnight
+    if (r > 0 && t < prev - 43200) {
+      day += 86400;
+      t += 86400;
+    }  // recording crossed midnight
     if (r > 0 && !(t > prev)) fail_at(source, tc_lines[r], "timecode does not increase");
     prev = t;
     cap.seconds[r] = t;
@@ -293,10 +368,13 @@ MorphDrive drive_from_livelink(const LiveLinkCapture& c) {
 AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive) {
   const std::size_t frames = drive.frames();
   if (frames == 0) throw Error(path + ": the drive has no frames");
-  if (!(drive.fps > 0 && drive.fps <= 1000)) throw Error(path + ": drive rate " + std::to_string(drive.fps) + " fps out of range");
-  if (drive.weights.size() != frames * drive.targets.size()) throw Error(path + ": drive weights do not fill whole frames");
+  if (!(drive.fps > 0 && drive.fps <= 1000))
+    throw Error(path + ": drive rate " + std::to_string(drive.fps) + " fps out of range");
+  if (drive.weights.size() != frames * drive.targets.size())
+    throw Error(path + ": drive weights do not fill whole frames");
   for (const auto* v : {&drive.head, &drive.left_eye, &drive.right_eye})
-    if (!v->empty() && v->size() != frames) throw Error(path + ": drive angles do not have one entry per frame");
+    if (!v->empty() && v->size() != frames)
+      throw Error(path + ": drive angles do not have one entry per frame");
   tinygltf::Model m;
   load_gltf_model(path, m);
 
@@ -308,7 +386,9 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
     if (!tn.IsArray() || tn.ArrayLen() == 0) continue;
     names.clear();
     for (std::size_t k = 0; k < tn.ArrayLen(); ++k)
-      names.push_back(tn.Get(static_cast<int>(k)).IsString() ? tn.Get(static_cast<int>(k)).Get<std::string>() : "");
+      names.push_back(tn.Get(static_cast<int>(k)).IsString()
+                          ? tn.Get(static_cast<int>(k)).Get<std::string>()
+                          : "");
     mesh_index = static_cast<int>(i);
   }
   if (mesh_index < 0) throw Error(path + ": no mesh has extras.targetNames (morph target names)");
@@ -322,16 +402,19 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
   std::vector<int> parent(m.nodes.size(), -1);
   for (std::size_t i = 0; i < m.nodes.size(); ++i)
     for (int c : m.nodes[i].children)
-      if (c >= 0 && static_cast<std::size_t>(c) < m.nodes.size()) parent[static_cast<std::size_t>(c)] = static_cast<int>(i);
+      if (c >= 0 && static_cast<std::size_t>(c) < m.nodes.size())
+        parent[static_cast<std::size_t>(c)] = static_cast<int>(i);
   auto chain = [&](int n) {  // n, its parent, ..., root (bounded: a cycle is cut off)
     std::vector<int> out;
-    for (int a = n; a >= 0 && out.size() <= m.nodes.size(); a = parent[static_cast<std::size_t>(a)]) out.push_back(a);
+    for (int a = n; a >= 0 && out.size() <= m.nodes.size(); a = parent[static_cast<std::size_t>(a)])
+      out.push_back(a);
     return out;
   };
   auto world_of = [&](int n) {
     glm::mat4 w(1.f);
     const std::vector<int> c = chain(n);
-    for (auto it = c.rbegin(); it != c.rend(); ++it) w = w * local_matrix(m.nodes[static_cast<std::size_t>(*it)]);
+    for (auto it = c.rbegin(); it != c.rend(); ++it)
+      w = w * local_matrix(m.nodes[static_cast<std::size_t>(*it)]);
     return w;
   };
   int morph_node = -1;
@@ -346,12 +429,14 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
   struct Rotated {
     int node = -1;
     const std::vector<glm::vec3>* angles = nullptr;
-    glm::quat parent_rest{1.f, 0.f, 0.f, 0.f};  // rest world rotation of the frame the angles are in
+    glm::quat parent_rest{1.f, 0.f, 0.f,
+                          0.f};  // rest world rotation of the frame the angles are in
   };
   std::vector<Rotated> rotated;
   auto require_trs = [&](int n) {
     if (m.nodes[static_cast<std::size_t>(n)].matrix.size() == 16)
-      throw Error(path + ": node '" + m.nodes[static_cast<std::size_t>(n)].name + "' has a matrix; it cannot be driven");
+      throw Error(path + ": node '" + m.nodes[static_cast<std::size_t>(n)].name +
+                  "' has a matrix; it cannot be driven");
   };
   int head_node = -1;
   if (!drive.head.empty() || !drive.left_eye.empty() || !drive.right_eye.empty()) {
@@ -361,23 +446,29 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
       const std::vector<int> c = chain(mn);
       std::erase_if(common, [&](int a) { return std::find(c.begin(), c.end(), a) == c.end(); });
     }
-    if (common.empty()) throw Error(path + ": the meshes have no common ancestor node to rotate as the head");
+    if (common.empty())
+      throw Error(path + ": the meshes have no common ancestor node to rotate as the head");
     head_node = common.front();
     require_trs(head_node);
   }
   if (!drive.head.empty()) {
     const int p = parent[static_cast<std::size_t>(head_node)];
-    rotated.push_back({head_node, &drive.head, p >= 0 ? rotation_of(world_of(p)) : glm::quat(1.f, 0.f, 0.f, 0.f)});
+    rotated.push_back({head_node, &drive.head,
+                       p >= 0 ? rotation_of(world_of(p)) : glm::quat(1.f, 0.f, 0.f, 0.f)});
   }
   // Node names follow the viewer's side: the node "eyeLeft" is the performer's right eye.
-  for (const auto& [name, angles] : {std::pair{"eyeRight", &drive.left_eye}, std::pair{"eyeLeft", &drive.right_eye}}) {
+  for (const auto& [name, angles] :
+       {std::pair{"eyeRight", &drive.left_eye}, std::pair{"eyeLeft", &drive.right_eye}}) {
     if (angles->empty()) continue;
     int eye = -1;
     for (std::size_t i = 0; i < m.nodes.size() && eye < 0; ++i)
       if (m.nodes[i].name == name) eye = static_cast<int>(i);
-    if (eye < 0) throw Error(path + ": no node named '" + std::string(name) + "' for the eye angles");
-    const int group = parent[static_cast<std::size_t>(eye)] >= 0 ? parent[static_cast<std::size_t>(eye)] : eye;
-    if (group == head_node) throw Error(path + ": eye node '" + std::string(name) + "' has no own group node");
+    if (eye < 0)
+      throw Error(path + ": no node named '" + std::string(name) + "' for the eye angles");
+    const int group =
+        parent[static_cast<std::size_t>(eye)] >= 0 ? parent[static_cast<std::size_t>(eye)] : eye;
+    if (group == head_node)
+      throw Error(path + ": eye node '" + std::string(name) + "' has no own group node");
     require_trs(group);
     // Eye angles are relative to the head: rotate in the head group's rest frame.
     rotated.push_back({group, angles, rotation_of(world_of(head_node))});
@@ -385,13 +476,15 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
 
   // Replace the file's animations by one built from the drive: times f / fps, LINEAR.
   const std::size_t nt = names.size();
-  if (frames > (std::size_t{1} << 22) || frames * nt > (std::size_t{1} << 28)) throw Error(path + ": drive too long");
+  if (frames > (std::size_t{1} << 22) || frames * nt > (std::size_t{1} << 28))
+    throw Error(path + ": drive too long");
   std::vector<unsigned char> buf;
   std::vector<float> times(frames), wv(frames * nt, 0.f);
   for (std::size_t f = 0; f < frames; ++f) {
     times[f] = static_cast<float>(static_cast<double>(f) / drive.fps);
     for (std::size_t t = 0; t < drive.targets.size(); ++t)
-      wv[f * nt + static_cast<std::size_t>(target_of[t])] = drive.weights[f * drive.targets.size() + t];
+      wv[f * nt + static_cast<std::size_t>(target_of[t])] =
+          drive.weights[f * drive.targets.size() + t];
   }
   m.animations.clear();
   tinygltf::Animation anim;
@@ -427,15 +520,20 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
   add_channel(morph_node, "weights", add_accessor(wv, TINYGLTF_TYPE_SCALAR, frames * nt));
   for (const Rotated& r : rotated) {
     const tinygltf::Node& nd = m.nodes[static_cast<std::size_t>(r.node)];
-    const glm::quat rest = nd.rotation.size() == 4
-                               ? glm::quat(static_cast<float>(nd.rotation[3]), static_cast<float>(nd.rotation[0]),
-                                           static_cast<float>(nd.rotation[1]), static_cast<float>(nd.rotation[2]))
-                               : glm::quat(1.f, 0.f, 0.f, 0.f);
+    const glm::quat rest =
+        nd.rotation.size() == 4
+            ? glm::quat(static_cast<float>(nd.rotation[3]), static_cast<float>(nd.rotation[0]),
+                        static_cast<float>(nd.rotation[1]), static_cast<float>(nd.rotation[2]))
+            : glm::quat(1.f, 0.f, 0.f, 0.f);
     std::vector<float> q(frames * 4);
     for (std::size_t f = 0; f < frames; ++f) {
       // World-frame rotation R about the node's origin: local' = P^-1 R P local.
-      const glm::quat l = glm::normalize(glm::conjugate(r.parent_rest) * angles_quat((*r.angles)[f]) * r.parent_rest * rest);
-      q[4 * f] = l.x; q[4 * f + 1] = l.y; q[4 * f + 2] = l.z; q[4 * f + 3] = l.w;
+      const glm::quat l = glm::normalize(glm::conjugate(r.parent_rest) *
+                                         angles_quat((*r.angles)[f]) * r.parent_rest * rest);
+      q[4 * f] = l.x;
+      q[4 * f + 1] = l.y;
+      q[4 * f + 2] = l.z;
+      q[4 * f + 3] = l.w;
     }
     add_channel(r.node, "rotation", add_accessor(q, TINYGLTF_TYPE_VEC4, frames));
   }

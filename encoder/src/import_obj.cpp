@@ -21,17 +21,25 @@ namespace {
 bool ends_with_ci(std::string_view s, std::string_view suffix) {
   if (s.size() < suffix.size()) return false;
   for (std::size_t i = 0; i < suffix.size(); ++i)
-    if (std::tolower(static_cast<unsigned char>(s[s.size() - suffix.size() + i])) != suffix[i]) return false;
+    if (std::tolower(static_cast<unsigned char>(s[s.size() - suffix.size() + i])) != suffix[i])
+      return false;
   return true;
 }
 
 bool wildcard_match(std::string_view pat, std::string_view s) {
   std::size_t p = 0, i = 0, star = std::string_view::npos, mark = 0;
   while (i < s.size()) {
-    if (p < pat.size() && (pat[p] == '?' || pat[p] == s[i])) { ++p; ++i; }
-    else if (p < pat.size() && pat[p] == '*') { star = p++; mark = i; }
-    else if (star != std::string_view::npos) { p = star + 1; i = ++mark; }
-    else return false;
+    if (p < pat.size() && (pat[p] == '?' || pat[p] == s[i])) {
+      ++p;
+      ++i;
+    } else if (p < pat.size() && pat[p] == '*') {
+      star = p++;
+      mark = i;
+    } else if (star != std::string_view::npos) {
+      p = star + 1;
+      i = ++mark;
+    } else
+      return false;
   }
   while (p < pat.size() && pat[p] == '*') ++p;
   return p == pat.size();
@@ -41,7 +49,8 @@ bool wildcard_match(std::string_view pat, std::string_view s) {
 bool natural_less(const std::string& a, const std::string& b) {
   std::size_t i = 0, j = 0;
   while (i < a.size() && j < b.size()) {
-    if (std::isdigit(static_cast<unsigned char>(a[i])) && std::isdigit(static_cast<unsigned char>(b[j]))) {
+    if (std::isdigit(static_cast<unsigned char>(a[i])) &&
+        std::isdigit(static_cast<unsigned char>(b[j]))) {
       std::size_t i2 = i, j2 = j;
       while (i2 < a.size() && std::isdigit(static_cast<unsigned char>(a[i2]))) ++i2;
       while (j2 < b.size() && std::isdigit(static_cast<unsigned char>(b[j2]))) ++j2;
@@ -50,10 +59,12 @@ bool natural_less(const std::string& a, const std::string& b) {
       while (db.size() > 1 && db[0] == '0') db.remove_prefix(1);
       if (da.size() != db.size()) return da.size() < db.size();
       if (da != db) return da < db;
-      i = i2; j = j2;
+      i = i2;
+      j = j2;
     } else {
       if (a[i] != b[j]) return a[i] < b[j];
-      ++i; ++j;
+      ++i;
+      ++j;
     }
   }
   return a.size() - i < b.size() - j;
@@ -82,8 +93,15 @@ Structure obj_structure(std::string_view text) {
       std::string norm;  // f corners reduced to their vertex index, whitespace collapsed
       bool in_space = false, skip = false;
       for (char c : l) {
-        if (std::isspace(static_cast<unsigned char>(c))) { in_space = true; skip = false; continue; }
-        if (in_space) { norm += ' '; in_space = false; }
+        if (std::isspace(static_cast<unsigned char>(c))) {
+          in_space = true;
+          skip = false;
+          continue;
+        }
+        if (in_space) {
+          norm += ' ';
+          in_space = false;
+        }
         if (l[0] == 'f' && c == '/') skip = true;
         if (!skip) norm += c;
       }
@@ -96,7 +114,8 @@ Structure obj_structure(std::string_view text) {
 
 }  // namespace
 
-AnimatedMesh import_obj_cache(const std::string& obj_path, const std::string& cache_path, double fps) {
+AnimatedMesh import_obj_cache(const std::string& obj_path, const std::string& cache_path,
+                              double fps) {
   AnimatedMesh out;
   out.mesh = read_obj(obj_path);
   PointCache cache;
@@ -109,7 +128,8 @@ AnimatedMesh import_obj_cache(const std::string& obj_path, const std::string& ca
     if (n >= 2 && bytes.size() >= 8 + 4 * std::size_t{n}) {
       auto time = [&](std::size_t i) {
         const std::uint8_t* p = bytes.data() + 8 + 4 * i;
-        const std::uint32_t u = (std::uint32_t{p[0]} << 24) | (std::uint32_t{p[1]} << 16) | (std::uint32_t{p[2]} << 8) | p[3];
+        const std::uint32_t u = (std::uint32_t{p[0]} << 24) | (std::uint32_t{p[1]} << 16) |
+                                (std::uint32_t{p[2]} << 8) | p[3];
         float f;
         static_assert(sizeof f == 4);
         std::memcpy(&f, &u, 4);
@@ -123,8 +143,8 @@ AnimatedMesh import_obj_cache(const std::string& obj_path, const std::string& ca
     cache = read_pc2(cache_path);
   }
   if (cache.points != out.mesh.vertex_count())
-    throw Error(cache_path + ": the cache has " + std::to_string(cache.points) + " points but " + obj_path +
-                " has " + std::to_string(out.mesh.vertex_count()) + " vertices");
+    throw Error(cache_path + ": the cache has " + std::to_string(cache.points) + " points but " +
+                obj_path + " has " + std::to_string(out.mesh.vertex_count()) + " vertices");
   if (cache.samples() == 0) throw Error(cache_path + ": the cache has no samples");
   out.frames = std::move(cache.positions);
   out.fps = fps > 0 ? fps : (own_fps > 0 ? own_fps : 30.0);
@@ -169,13 +189,15 @@ AnimatedMesh import_obj_sequence(const std::string& pattern, double fps) {
       const std::size_t n = std::min(s.items.size(), ref.items.size());
       for (std::size_t i = 0; i < n; ++i)
         if (s.items[i].first != ref.items[i].first)
-          fail_at(file, s.items[i].second, "topology differs from " + first + " (line " +
-                                               std::to_string(ref.items[i].second) + ")");
+          fail_at(file, s.items[i].second,
+                  "topology differs from " + first + " (line " +
+                      std::to_string(ref.items[i].second) + ")");
       if (s.items.size() > n) fail_at(file, s.items[n].second, "extra statement, not in " + first);
       throw Error(file + ": ends early: topology differs from " + first + " (line " +
                   std::to_string(n < ref.items.size() ? ref.items[n].second : 0) + ")");
     }
-    std::copy(m.positions.begin(), m.positions.end(), out.frames.begin() + static_cast<std::ptrdiff_t>(f * nv));
+    std::copy(m.positions.begin(), m.positions.end(),
+              out.frames.begin() + static_cast<std::ptrdiff_t>(f * nv));
     progress.update(f + 1);
   }
   return out;
@@ -195,7 +217,8 @@ AnimatedMesh import_animated(const std::string& input, const std::string& cache,
     }
     return import_obj_cache(input, cache, fps);
   }
-  throw Error(input + ": unknown input type (expected .gltf, .glb, .obj or a 'frame_*.obj' pattern)");
+  throw Error(input +
+              ": unknown input type (expected .gltf, .glb, .obj or a 'frame_*.obj' pattern)");
 }
 
 AnimatedMesh builtin_animated(const BuiltinFace& face, const FapSequence& performance) {
@@ -207,7 +230,8 @@ AnimatedMesh builtin_animated(const BuiltinFace& face, const FapSequence& perfor
   out.frames.resize(performance.frames.size() * nv);
   for (std::size_t f = 0; f < performance.frames.size(); ++f) {
     std::span<glm::vec3> dst = out.frame(f);
-    const glm::vec3* tr = f < performance.head_translation.size() ? &performance.head_translation[f] : nullptr;
+    const glm::vec3* tr =
+        f < performance.head_translation.size() ? &performance.head_translation[f] : nullptr;
     pose_builtin_face(face, performance.frames[f], tr, dst);
     to_world(face, dst);
   }

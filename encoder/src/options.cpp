@@ -25,8 +25,8 @@ void check_encoder_options(const EncoderOptions& o) {
   if (o.intra_period_s <= 0) throw Error("--intra-period must be positive");
   if (o.max_clients < 1) throw Error("--max-clients must be at least 1");
   if (o.live_wait < 1 || o.live_wait > o.max_clients)
-    throw Error("--live-wait must be 1..--max-clients (" + std::to_string(o.max_clients) + "), got " +
-                std::to_string(o.live_wait));
+    throw Error("--live-wait must be 1..--max-clients (" + std::to_string(o.max_clients) +
+                "), got " + std::to_string(o.live_wait));
   if (o.live_wait > 1 && !o.live) throw Error("--live-wait needs --live");
 }
 

@@ -9,9 +9,9 @@
 #include <string>
 #include <vector>
 
+#include <tiny_gltf.h>
 #include <glm/geometric.hpp>
 #include <glm/gtc/quaternion.hpp>
-#include <tiny_gltf.h>
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/fap_file.hpp"
@@ -68,8 +68,10 @@ int add_vec3(tinygltf::Model& m, const std::vector<glm::vec3>& v, bool bounds, i
 
 std::string human_size(std::uintmax_t bytes) {
   char buf[32];
-  if (bytes >= 1 << 20) std::snprintf(buf, sizeof buf, "%.1f MB", double(bytes) / (1 << 20));
-  else std::snprintf(buf, sizeof buf, "%.1f kB", double(bytes) / 1024);
+  if (bytes >= 1 << 20)
+    std::snprintf(buf, sizeof buf, "%.1f MB", double(bytes) / (1 << 20));
+  else
+    std::snprintf(buf, sizeof buf, "%.1f kB", double(bytes) / 1024);
   return buf;
 }
 
@@ -104,19 +106,21 @@ void write_builtin_gltf(const std::string& path, const BuiltinFace& face, const 
   std::vector<glm::vec4> colors(n, glm::vec4(0.86f, 0.66f, 0.55f, 1.f));
   const float iris_r = 0.5f * float(face.model.fapu.IRISD0);
   for (int eye = 0; eye < 2; ++eye) {
-    const SubMesh& s = mesh.submeshes[std::size_t(mesh.find_submesh(eye ? "right_eye" : "left_eye"))];
+    const SubMesh& s =
+        mesh.submeshes[std::size_t(mesh.find_submesh(eye ? "right_eye" : "left_eye"))];
     const glm::vec3 c = face.rig.eye_centre[std::size_t(eye)];
     for (std::uint32_t v = s.first_vertex; v < s.first_vertex + s.vertex_count; ++v) {
       const glm::vec3 d = mesh.positions[v] - c;
       const float lateral = std::sqrt(d.x * d.x + d.y * d.y);
       colors[v] = d.z <= 0.f || lateral > iris_r * 1.02f ? glm::vec4(0.95f, 0.95f, 0.93f, 1.f)
-                  : lateral > iris_r / 3 * 1.02f        ? glm::vec4(0.25f, 0.42f, 0.55f, 1.f)
-                                                       : glm::vec4(0.02f, 0.02f, 0.02f, 1.f);
+                  : lateral > iris_r / 3 * 1.02f         ? glm::vec4(0.25f, 0.42f, 0.55f, 1.f)
+                                                         : glm::vec4(0.02f, 0.02f, 0.02f, 1.f);
     }
   }
-  const int a_col = add_accessor(m, add_view(m, colors.data(), colors.size() * sizeof(glm::vec4),
-                                             TINYGLTF_TARGET_ARRAY_BUFFER),
-                                 TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, n);
+  const int a_col = add_accessor(
+      m,
+      add_view(m, colors.data(), colors.size() * sizeof(glm::vec4), TINYGLTF_TARGET_ARRAY_BUFFER),
+      TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, n);
 
   // Morph targets: the rig's displacement at each FAP's unit value.
   const std::vector<int> faps = builtin_morph_faps(face);
@@ -147,7 +151,8 @@ void write_builtin_gltf(const std::string& path, const BuiltinFace& face, const 
     p.attributes["POSITION"] = a_pos;
     p.attributes["NORMAL"] = a_nrm;
     p.attributes["COLOR_0"] = a_col;
-    p.indices = add_accessor(m, view, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR, idx.size());
+    p.indices = add_accessor(m, view, TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT, TINYGLTF_TYPE_SCALAR,
+                             idx.size());
     p.material = int(m.materials.size()) - 1;
     p.mode = TINYGLTF_MODE_TRIANGLES;
     for (int a : a_targets) p.targets.push_back({{"POSITION", a}});
@@ -165,7 +170,8 @@ void write_builtin_gltf(const std::string& path, const BuiltinFace& face, const 
   tinygltf::Node world, head, node;
   world.name = "world";
   world.rotation = {wq.x, wq.y, wq.z, wq.w};
-  world.translation = {face.world_translation.x, face.world_translation.y, face.world_translation.z};
+  world.translation = {face.world_translation.x, face.world_translation.y,
+                       face.world_translation.z};
   world.children = {1};
   head.name = "head";
   head.translation = {pivot.x, pivot.y, pivot.z};
@@ -189,19 +195,21 @@ void write_builtin_gltf(const std::string& path, const BuiltinFace& face, const 
   for (std::size_t k = 0; k < frames; ++k) {
     const FapFrame& f = seq.frames[k];
     times[k] = float(double(k) / seq.fps);
-    for (int fap : faps) weights.push_back(f.has(fap) ? f.get(fap) / builtin_morph_unit(face, fap) : 0.f);
+    for (int fap : faps)
+      weights.push_back(f.has(fap) ? f.get(fap) / builtin_morph_unit(face, fap) : 0.f);
     auto v = [&](int fap) { return f.has(fap) ? f.get(fap) : 0.f; };
     const glm::quat q = glm::quat_cast(head_rotation(v(48), v(49), v(50)));
     rots[k] = {q.x, q.y, q.z, q.w};
     trans[k] = pivot + (k < seq.head_translation.size() ? seq.head_translation[k] : glm::vec3(0.f));
   }
-  const int a_time = add_accessor(m, add_view(m, times.data(), frames * 4, 0), TINYGLTF_COMPONENT_TYPE_FLOAT,
-                                  TINYGLTF_TYPE_SCALAR, frames, {times.front()}, {times.back()});
+  const int a_time =
+      add_accessor(m, add_view(m, times.data(), frames * 4, 0), TINYGLTF_COMPONENT_TYPE_FLOAT,
+                   TINYGLTF_TYPE_SCALAR, frames, {times.front()}, {times.back()});
   const int a_w = add_accessor(m, add_view(m, weights.data(), weights.size() * 4, 0),
                                TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_SCALAR, weights.size());
   const int a_t = add_vec3(m, trans, false, 0);
-  const int a_r = add_accessor(m, add_view(m, rots.data(), frames * 16, 0), TINYGLTF_COMPONENT_TYPE_FLOAT,
-                               TINYGLTF_TYPE_VEC4, frames);
+  const int a_r = add_accessor(m, add_view(m, rots.data(), frames * 16, 0),
+                               TINYGLTF_COMPONENT_TYPE_FLOAT, TINYGLTF_TYPE_VEC4, frames);
   tinygltf::Animation anim;
   anim.name = "performance";
   const int outs[3] = {a_w, a_t, a_r};
@@ -224,7 +232,8 @@ void write_builtin_gltf(const std::string& path, const BuiltinFace& face, const 
 
   tinygltf::TinyGLTF gltf;
   std::ostringstream out;
-  if (!gltf.WriteGltfSceneToStream(&m, out, false, true)) throw Error(path + ": glTF writer failed");
+  if (!gltf.WriteGltfSceneToStream(&m, out, false, true))
+    throw Error(path + ": glTF writer failed");
   write_file_atomic(path, out.str());
 }
 
@@ -247,11 +256,13 @@ int run_synth_out(const EncoderOptions& o) {
   write_fap_file(fap, seq);
   write_builtin_gltf(glb, face, seq);
   if (!o.quiet) {
-    std::printf("built-in face: %zu vertices, %zu triangles, %zu frames at %g fps, %zu FAPs (seed %llu)\n",
-                face.model.mesh.vertex_count(), face.model.mesh.triangles.size(), seq.frames.size(), fps,
-                face.supported_faps.size(), static_cast<unsigned long long>(o.seed));
+    std::printf(
+        "built-in face: %zu vertices, %zu triangles, %zu frames at %g fps, %zu FAPs (seed %llu)\n",
+        face.model.mesh.vertex_count(), face.model.mesh.triangles.size(), seq.frames.size(), fps,
+        face.supported_faps.size(), static_cast<unsigned long long>(o.seed));
     for (const std::string& f : {obj, pc2, fdp, fap, glb})
-      std::printf("  wrote %s (%s)\n", f.c_str(), human_size(std::filesystem::file_size(f)).c_str());
+      std::printf("  wrote %s (%s)\n", f.c_str(),
+                  human_size(std::filesystem::file_size(f)).c_str());
   }
   return 0;
 }

@@ -5,8 +5,8 @@
 #include <cmath>
 #include <string>
 
-#include "fapstream/common/error.hpp"
 #include "arith.hpp"
+#include "fapstream/common/error.hpp"
 
 namespace fapstream {
 
@@ -233,8 +233,9 @@ std::int64_t predict_level(const FapPredictor& pr, const std::array<std::int32_t
   std::int64_t acc = 128;
   for (int k = 0; k < 2; ++k) {
     const int r = pr.ref[static_cast<std::size_t>(k)];
-    if (r) acc += static_cast<std::int64_t>(pr.gain[static_cast<std::size_t>(k)]) *
-                  lv[static_cast<std::size_t>(r - 1)];
+    if (r)
+      acc += static_cast<std::int64_t>(pr.gain[static_cast<std::size_t>(k)]) *
+             lv[static_cast<std::size_t>(r - 1)];
   }
   return acc >> 8;  // arithmetic shift: floor((sum + 128) / 256)
 }
@@ -281,7 +282,8 @@ void fit_predictors(CodecParams& p, std::span<const FapFrame> frames) {
     double best = 0;
     for (std::size_t k = 0; k < n; ++k) {
       const std::int64_t v = levels[k][static_cast<std::size_t>(fap - 1)];
-      const bool has_twin = twin > 0 && twin < fap && p.mask.test(static_cast<std::size_t>(twin - 1));
+      const bool has_twin =
+          twin > 0 && twin < fap && p.mask.test(static_cast<std::size_t>(twin - 1));
       best += has_twin ? (v == levels[k][static_cast<std::size_t>(twin - 1)]
                               ? 0.3
                               : 0.5 + level_cost(v - levels[k][static_cast<std::size_t>(twin - 1)]))
@@ -342,7 +344,8 @@ void fit_predictors(CodecParams& p, std::span<const FapFrame> frames) {
       }
     }
     // Keep it only when it clearly pays (the estimate is rough).
-    if (chosen.ref[0] != 0 && best < 0.95 * base) p.predict[static_cast<std::size_t>(fap - 1)] = chosen;
+    if (chosen.ref[0] != 0 && best < 0.95 * base)
+      p.predict[static_cast<std::size_t>(fap - 1)] = chosen;
   }
 }
 
@@ -472,20 +475,21 @@ int mag_class(std::int32_t prev) {
 // Context class of a predicted FAP's residual: the larger of the FAP's previous delta class and
 // the prediction's (a large prediction means a moving region and a larger residual).
 int pred_class(int cls, std::int64_t pred) {
-  const auto a = static_cast<std::uint32_t>(std::min<std::int64_t>(pred < 0 ? -pred : pred, 1 << 20));
+  const auto a =
+      static_cast<std::uint32_t>(std::min<std::int64_t>(pred < 0 ? -pred : pred, 1 << 20));
   const int pcl = std::min(static_cast<int>(std::bit_width(a)), kClasses - 1);
   return std::max(cls, pcl);
 }
 
 // Contexts of the fapstream coder. Index [m] is 0 for inter, 1 for intra frames.
 struct FsContexts {
-  BitCtx zero[2][kNumFaps][3][2];  // [m][fap][prev-delta class 0..2][previous FAP nonzero]
-  BitCtx sign[2][kNumFaps][3];     // [m][fap][prev sign: none, +, -]
+  BitCtx zero[2][kNumFaps][3][2];    // [m][fap][prev-delta class 0..2][previous FAP nonzero]
+  BitCtx sign[2][kNumFaps][3];       // [m][fap][prev sign: none, +, -]
   BitCtx twin_same[2][kNumFaps][2];  // [m][fap][twin value zero]
-  BitCtx twin_sign[2][3];          // [m][sign of the twin's value]
+  BitCtx twin_sign[2][3];            // [m][sign of the twin's value]
   BitCtx prefix[2][2][kClasses][kMaxExp + 1];  // [m][twin residual][class][position]
   BitCtx suffix[2][kMaxExp + 1][2];            // [m][exponent][first bit / others]
-  BitCtx vis_same[2];                           // [0 viseme, 1 expression] inter only
+  BitCtx vis_same[2];                          // [0 viseme, 1 expression] inter only
 
   void reset() {
     for (int m = 0; m < 2; ++m) {
@@ -582,12 +586,12 @@ class FapCodecImpl {
   Status read_fs(ArithDecoder& dec, bool intra, Levels& lv, Viseme& vis, Expression& expr);
 
   CodecParams params;
-  std::vector<int> faps;        // masked low-level FAPs, ascending
-  Levels twin_of{};             // earlier masked twin per FAP (index fap-1), 0 if none
+  std::vector<int> faps;  // masked low-level FAPs, ascending
+  Levels twin_of{};       // earlier masked twin per FAP (index fap-1), 0 if none
   ReconState state;
   FapFrame last;
   std::size_t last_bits = 0;
-  Levels prev_levels{};         // last frame's coded delta levels (0 after an intra frame)
+  Levels prev_levels{};  // last frame's coded delta levels (0 after an intra frame)
   FreqModel intra_model[kNumFaps], inter_model[kNumFaps];
   std::unique_ptr<FsContexts> fs;
 };
@@ -608,12 +612,14 @@ void FapCodecImpl::write_mpeg4(BitWriter& bw, const Levels& lv, bool intra, cons
     for (int g = 1; g <= kNumFapGroups; ++g) {
       const int first = fap_group_first(g), n = fap_group_size(g);
       int count = 0;
-      for (int k = 0; k < n; ++k) count += params.mask.test(static_cast<std::size_t>(first - 1 + k));
+      for (int k = 0; k < n; ++k)
+        count += params.mask.test(static_cast<std::size_t>(first - 1 + k));
       bw.put(1, 1);  // marker
       const int type = count == 0 ? 0 : (count == n ? 3 : 1);
       bw.put(static_cast<std::uint32_t>(type), 2);
       if (type == 1) {
-        for (int k = 0; k < n; ++k) bw.put(params.mask.test(static_cast<std::size_t>(first - 1 + k)), 1);
+        for (int k = 0; k < n; ++k)
+          bw.put(params.mask.test(static_cast<std::size_t>(first - 1 + k)), 1);
       }
     }
     bw.put(0, 1);  // gender
@@ -663,7 +669,8 @@ Status FapCodecImpl::read_mpeg4(BitReader& br, bool intra, Levels& lv, Viseme& v
     std::bitset<kNumFaps> mask;
     for (int g = 1; g <= kNumFapGroups; ++g) {
       const int first = fap_group_first(g), n = fap_group_size(g);
-      if (br.get(1) != 1) return Status::failure("missing marker bit in group " + std::to_string(g));
+      if (br.get(1) != 1)
+        return Status::failure("missing marker bit in group " + std::to_string(g));
       const auto type = br.get(2);
       for (int k = 0; k < n; ++k) {
         const bool on = type == 3 || ((type == 1 || type == 2) && br.get(1));
@@ -689,7 +696,8 @@ Status FapCodecImpl::read_mpeg4(BitReader& br, bool intra, Levels& lv, Viseme& v
     expr.intensity2 = static_cast<std::uint8_t>(br.get(6));
     expr.init_face = static_cast<std::uint8_t>(br.get(1));
     expr.def = static_cast<std::uint8_t>(br.get(1));
-    if (expr.select1 > 6 || expr.select2 > 6) return Status::failure("expression_select out of 0..6");
+    if (expr.select1 > 6 || expr.select2 > 6)
+      return Status::failure("expression_select out of 0..6");
   }
   if (faps.empty()) return Status::success();
   ArithDecoder dec(br);
@@ -777,7 +785,8 @@ Status FapCodecImpl::read_fs(ArithDecoder& dec, bool intra, Levels& lv, Viseme& 
       vis.select2 = static_cast<std::uint8_t>(get_raw(dec, 4));
       vis.blend = static_cast<std::uint8_t>(get_raw(dec, 6));
       vis.def = static_cast<std::uint8_t>(get_raw(dec, 1));
-      if (vis.select1 > 14 || vis.select2 > 14) return Status::failure("viseme_select out of 0..14");
+      if (vis.select1 > 14 || vis.select2 > 14)
+        return Status::failure("viseme_select out of 0..14");
     }
   }
   if (params.mask.test(1)) {
@@ -791,7 +800,8 @@ Status FapCodecImpl::read_fs(ArithDecoder& dec, bool intra, Levels& lv, Viseme& 
       expr.intensity2 = static_cast<std::uint8_t>(get_raw(dec, 6));
       expr.init_face = static_cast<std::uint8_t>(get_raw(dec, 1));
       expr.def = static_cast<std::uint8_t>(get_raw(dec, 1));
-      if (expr.select1 > 6 || expr.select2 > 6) return Status::failure("expression_select out of 0..6");
+      if (expr.select1 > 6 || expr.select2 > 6)
+        return Status::failure("expression_select out of 0..6");
     }
   }
   int prev_nonzero = 0;

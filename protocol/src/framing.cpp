@@ -80,8 +80,7 @@ FrameParser::Result FrameParser::pop(Message& out) {
   const std::uint32_t actual = crc32_of(payload);
   if (crc != actual) {
     return fail(consumed_, std::string(msg_type_name(type)) + " CRC mismatch (stated " +
-                               std::to_string(crc) + ", computed " + std::to_string(actual) +
-                               ")");
+                               std::to_string(crc) + ", computed " + std::to_string(actual) + ")");
   }
   out.type = type;
   out.payload.assign(payload.begin(), payload.end());

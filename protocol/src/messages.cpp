@@ -182,8 +182,9 @@ SessionInfo decode_session_info(std::span<const std::uint8_t> payload, std::stri
     at = r.offset();
     const int fap = r.u8();
     if (fap <= last || fap > kNumFaps)
-      fail(source, at, std::string(what) + " for FAP " + std::to_string(fap) +
-                           " (FAPs 3..68, ascending, once each)");
+      fail(source, at,
+           std::string(what) + " for FAP " + std::to_string(fap) +
+               " (FAPs 3..68, ascending, once each)");
     last = fap;
     return fap;
   };
@@ -195,9 +196,9 @@ SessionInfo decode_session_info(std::span<const std::uint8_t> payload, std::stri
     for (auto* range : {&m.codec.intra_max, &m.codec.inter_max}) {
       const std::uint8_t units = r.u8();
       if (units > kMaxRange / kRangeDelta)
-        fail(source, r.offset() - 1, "range " + std::to_string(units) + " x 60 for FAP " +
-                                         std::to_string(fap) + " exceeds " +
-                                         std::to_string(kMaxRange));
+        fail(source, r.offset() - 1,
+             "range " + std::to_string(units) + " x 60 for FAP " + std::to_string(fap) +
+                 " exceeds " + std::to_string(kMaxRange));
       (*range)[static_cast<std::size_t>(fap - 1)] = static_cast<std::uint16_t>(units * kRangeDelta);
     }
   }
@@ -255,7 +256,8 @@ Bytes compress_payload(std::span<const std::uint8_t> raw, int level) {
   w.u32(static_cast<std::uint32_t>(raw.size()));
   uLongf bound = compressBound(static_cast<uLong>(raw.size()));
   out.resize(4 + bound);
-  const int rc = compress2(out.data() + 4, &bound, raw.data(), static_cast<uLong>(raw.size()), level);
+  const int rc =
+      compress2(out.data() + 4, &bound, raw.data(), static_cast<uLong>(raw.size()), level);
   if (rc != Z_OK) throw Error("zlib compress failed (" + std::to_string(rc) + ")");
   out.resize(4 + bound);
   return out;
@@ -266,8 +268,9 @@ Bytes inflate_payload(std::span<const std::uint8_t> payload, std::uint32_t max_i
   ByteReader r(payload, source);
   const std::uint32_t size = r.u32();
   if (size > max_inflated) {
-    fail(source, 0, "inflated size " + std::to_string(size) + " exceeds the limit of " +
-                        std::to_string(max_inflated));
+    fail(source, 0,
+         "inflated size " + std::to_string(size) + " exceeds the limit of " +
+             std::to_string(max_inflated));
   }
   auto z = r.bytes(r.remaining());
   // One spare byte of output space: a stream that inflates to more than stated shows up as
@@ -296,16 +299,18 @@ Bytes inflate_payload(std::span<const std::uint8_t> payload, std::uint32_t max_i
   const std::size_t used = z.size() - s.avail_in;
   inflateEnd(&s);
   if (produced > size) {
-    fail(source, 4 + used, "zlib stream inflates to more than the stated " +
-                               std::to_string(size) + " bytes");
+    fail(source, 4 + used,
+         "zlib stream inflates to more than the stated " + std::to_string(size) + " bytes");
   }
   if (rc != Z_STREAM_END) {
-    fail(source, 4 + used, std::string("corrupt or truncated zlib stream (") +
-                               (rc == Z_DATA_ERROR ? "data error" : "incomplete") + ")");
+    fail(source, 4 + used,
+         std::string("corrupt or truncated zlib stream (") +
+             (rc == Z_DATA_ERROR ? "data error" : "incomplete") + ")");
   }
   if (produced != size) {
-    fail(source, 4 + used, "zlib stream inflates to " + std::to_string(produced) +
-                               " bytes, stated " + std::to_string(size));
+    fail(source, 4 + used,
+         "zlib stream inflates to " + std::to_string(produced) + " bytes, stated " +
+             std::to_string(size));
   }
   if (used != z.size()) fail(source, 4 + used, "trailing bytes after the zlib stream");
   out.resize(size);
@@ -370,8 +375,9 @@ Mesh decode_model(std::span<const std::uint8_t> payload, std::string_view source
   for (auto& t : mesh.triangles) {
     for (auto& c : t) {
       c = r.u32();
-      if (c >= nv) fail(inner, r.offset() - 4, "triangle corner " + std::to_string(c) +
-                                                   " >= vertex count " + std::to_string(nv));
+      if (c >= nv)
+        fail(inner, r.offset() - 4,
+             "triangle corner " + std::to_string(c) + " >= vertex count " + std::to_string(nv));
     }
   }
   r.need(ns, 18, "sub-mesh");  // smallest sub-mesh record: empty name + 4 x u32
@@ -431,8 +437,9 @@ FdpMap decode_fdps(std::span<const std::uint8_t> payload, std::uint32_t vertex_c
     if (seen[static_cast<std::size_t>(slot)]) fail(source, at, "duplicate FDP " + id.str());
     seen[static_cast<std::size_t>(slot)] = true;
     if (vertex_count > 0 && v >= vertex_count) {
-      fail(source, at + 2, "FDP " + id.str() + " vertex " + std::to_string(v) +
-                               " >= vertex count " + std::to_string(vertex_count));
+      fail(source, at + 2,
+           "FDP " + id.str() + " vertex " + std::to_string(v) + " >= vertex count " +
+               std::to_string(vertex_count));
     }
     map.points.emplace_back(id, v);
   }
@@ -456,8 +463,9 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
   std::uint32_t stored = 0;
   Fat fat = decode_fat(raw, std::string(source) + " (inflated)", &stored);
   if (vertex_count > 0 && stored != vertex_count) {
-    fail(source, 0, "FAT is for " + std::to_string(stored) + " vertices, the model has " +
-                        std::to_string(vertex_count));
+    fail(source, 0,
+         "FAT is for " + std::to_string(stored) + " vertices, the model has " +
+             std::to_string(vertex_count));
   }
   return fat;
 }

@@ -7,9 +7,7 @@
 #include "fapstream/common/error.hpp"
 
 namespace fapstream {
-namespace {
-
-}  // namespace
+namespace {}  // namespace
 
 // Token compare in constant time: every byte of both tokens up to kMaxTokenBytes is looked at
 // whatever they hold, so the reply time does not tell an attacker how much of a guess was
@@ -134,8 +132,8 @@ bool EncoderSession::on_client_eof() {
 }
 
 void EncoderSession::append_frame(std::uint32_t index, const FapFrame& frame,
-                                  const glm::vec3* head_translation,
-                                  std::uint64_t send_time_us, Bytes& out) {
+                                  const glm::vec3* head_translation, std::uint64_t send_time_us,
+                                  Bytes& out) {
   if (state_ != State::kStreaming) throw Error("EncoderSession: not streaming");
   FapFrameMessage m;
   m.index = index;
@@ -253,8 +251,9 @@ void StreamClient::handle(const Message& msg) {
     }
     case MsgType::kFapFrame: {
       if (state_ != State::kStreaming) {
-        throw Error(where + (state_ == State::kPreamble ? ": FapFrame before the preamble is complete"
-                                                        : ": FapFrame before SessionInfo"));
+        throw Error(where + (state_ == State::kPreamble
+                                 ? ": FapFrame before the preamble is complete"
+                                 : ": FapFrame before SessionInfo"));
       }
       FapFrameMessage m = decode_fap_frame(msg.payload, where);
       if (last_index_ && m.index <= *last_index_) {

@@ -8,8 +8,8 @@
 #include <fstream>
 #include <map>
 #include <random>
-#include <sstream>
 #include <set>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -47,11 +47,14 @@ TEST(BuiltinFace, SameSeedSameFaceDifferentSeedDifferentFace) {
   EXPECT_EQ(a.model.fdps.points, b.model.fdps.points);
   // The seed changes proportions by millimetres (and may move a slit end by a column).
   float max_diff = 0;
-  for (std::size_t v = 0; v < std::min(a.model.mesh.positions.size(), c.model.mesh.positions.size()); ++v)
-    max_diff = std::max(max_diff, glm::length(a.model.mesh.positions[v] - c.model.mesh.positions[v]));
+  for (std::size_t v = 0;
+       v < std::min(a.model.mesh.positions.size(), c.model.mesh.positions.size()); ++v)
+    max_diff =
+        std::max(max_diff, glm::length(a.model.mesh.positions[v] - c.model.mesh.positions[v]));
   EXPECT_GT(max_diff, 5e-4f);
 
-  const FapSequence p1 = make_builtin_performance(a, 3, 25, 9), p2 = make_builtin_performance(a, 3, 25, 9);
+  const FapSequence p1 = make_builtin_performance(a, 3, 25, 9),
+                    p2 = make_builtin_performance(a, 3, 25, 9);
   const FapSequence p3 = make_builtin_performance(a, 3, 25, 10);
   ASSERT_EQ(p1.frames.size(), 75u);
   int differing = 0;
@@ -88,7 +91,8 @@ TEST(BuiltinFace, MeshIsValidWithThreePartsAndOutwardTriangles) {
     double volume = 0;
     for (std::uint32_t t = sm.first_triangle; t < sm.first_triangle + sm.triangle_count; ++t) {
       const auto& tri = m.triangles[t];
-      for (int k = 0; k < 3; ++k) EXPECT_TRUE(edges.insert({tri[std::size_t(k)], tri[std::size_t((k + 1) % 3)]}).second);
+      for (int k = 0; k < 3; ++k)
+        EXPECT_TRUE(edges.insert({tri[std::size_t(k)], tri[std::size_t((k + 1) % 3)]}).second);
       const glm::dvec3 a(m.positions[tri[0]]), b(m.positions[tri[1]]), d(m.positions[tri[2]]);
       volume += glm::dot(a, glm::cross(b, d)) / 6;
     }
@@ -118,8 +122,9 @@ TEST(BuiltinFace, FapusAreRealistic) {
 
 TEST(BuiltinFace, EveryNeededFdpIsOnTheRightPartAndSide) {
   const BuiltinFace& f = face4k();
-  std::set<std::string> needed = {"3.5", "3.6", "3.1", "3.3", "9.15", "2.2", "8.3", "8.4", "7.1", "11.4",
-                                  "9.15", "2.1", "2.13", "2.14", "10.5", "10.6", "11.6"};
+  std::set<std::string> needed = {"3.5",  "3.6",  "3.1",  "3.3",  "9.15", "2.2",
+                                  "8.3",  "8.4",  "7.1",  "11.4", "9.15", "2.1",
+                                  "2.13", "2.14", "10.5", "10.6", "11.6"};
   for (int fap : f.supported_faps) needed.insert(fap_point(fap));
   EXPECT_GE(f.model.fdps.points.size(), 75u);
   for (const std::string& id : needed) {
@@ -187,7 +192,8 @@ TEST(BuiltinFace, EyeballFapsTurnThePupilByValueTimesAu) {
       const glm::vec3 c = f.rig.eye_centre[std::size_t(eye)];
       const glm::vec3 a = glm::normalize(f.model.mesh.positions[pupil] - c);
       const glm::vec3 b = glm::normalize(f.model.mesh.positions[pupil] + d[pupil] - c);
-      const float angle = std::atan2(glm::dot(glm::cross(a, b), fap_direction(fap)), glm::dot(a, b));
+      const float angle =
+          std::atan2(glm::dot(glm::cross(a, b), fap_direction(fap)), glm::dot(a, b));
       EXPECT_NEAR(angle, value * 1e-5f, 0.02f * std::abs(value) * 1e-5f);
       // The eyeball moves rigidly: the skin does not.
       EXPECT_EQ(d[*f.model.fdps.vertex("3.1")], glm::vec3(0.f));
@@ -277,7 +283,8 @@ TEST(BuiltinFace, FatSampledFromTheRigEqualsTheRigAtTheBorders) {
       const int eye = (fap == 23 || fap == 25) ? 0 : 1;
       EXPECT_EQ(t->rigids[0].pivot, f.rig.eye_centre[std::size_t(eye)]);
       EXPECT_EQ(t->rigids[0].axis, glm::normalize(fap_direction(fap)));
-      EXPECT_EQ(t->rigids[0].vertex_count, f.model.mesh.submeshes[std::size_t(1 + eye)].vertex_count);
+      EXPECT_EQ(t->rigids[0].vertex_count,
+                f.model.mesh.submeshes[std::size_t(1 + eye)].vertex_count);
       continue;
     }
     ASSERT_EQ(t->meshes.size(), 1u);
@@ -307,8 +314,8 @@ TEST(BuiltinFace, ReferenceFatEvaluationMatchesTheRigAtBorderValues) {
   const BuiltinFace& f = face4k();
   const std::size_t n = f.model.mesh.vertex_count();
   FapFrame fr;
-  fr.set(3, 600);     // borders: 0, 600, 1200
-  fr.set(31, 125);    // borders: -250, -125, 0, 125, 250
+  fr.set(3, 600);   // borders: 0, 600, 1200
+  fr.set(31, 125);  // borders: -250, -125, 0, 125, 250
   fr.set(12, -150);
   fr.set(19, 540);
   fr.set(23, 17500);
@@ -397,9 +404,12 @@ TEST(BuiltinFace, MovedByIsTheCsvColumn) {
     std::string cur;
     bool quoted = false;
     for (char c : line) {
-      if (c == '"') quoted = !quoted;
-      else if (c == ',' && !quoted) cols.push_back(cur), cur.clear();
-      else cur += c;
+      if (c == '"')
+        quoted = !quoted;
+      else if (c == ',' && !quoted)
+        cols.push_back(cur), cur.clear();
+      else
+        cur += c;
     }
     cols.push_back(cur);
     ASSERT_GE(cols.size(), 5u) << line;
@@ -532,7 +542,8 @@ TEST(BuiltinFace, PerformanceMovesEveryFapAloneInItsRegion) {
 }
 
 TEST(BuiltinFace, NeutralEyelidFdpsAreVertical) {
-  for (auto [verts, seed] : {std::pair{4000u, 1ull}, std::pair{2000u, 3ull}, std::pair{30000u, 2ull}}) {
+  for (auto [verts, seed] :
+       {std::pair{4000u, 1ull}, std::pair{2000u, 3ull}, std::pair{30000u, 2ull}}) {
     SCOPED_TRACE(std::to_string(verts) + " vertices, seed " + std::to_string(seed));
     const BuiltinFace f = verts == 4000u && seed == 1 ? face4k() : make_builtin_face(verts, seed);
     for (auto [up, lo] : {std::pair{"3.1", "3.3"}, std::pair{"3.2", "3.4"}}) {
@@ -555,11 +566,13 @@ TEST(BuiltinFace, PerformanceKeepsSkinTrianglesOriented) {
   for (FapFrame fr : seq.frames) {
     for (int h : {48, 49, 50}) fr.set(h, 0.f);
     pose_builtin_face(f, fr, nullptr, out);
-    for (std::uint32_t t = skin.first_triangle; t < skin.first_triangle + skin.triangle_count; ++t) {
+    for (std::uint32_t t = skin.first_triangle; t < skin.first_triangle + skin.triangle_count;
+         ++t) {
       const auto& tri = m.triangles[t];
       const glm::dvec3 n0 = glm::cross(glm::dvec3(m.positions[tri[1]] - m.positions[tri[0]]),
                                        glm::dvec3(m.positions[tri[2]] - m.positions[tri[0]]));
-      const glm::dvec3 n1 = glm::cross(glm::dvec3(out[tri[1]] - out[tri[0]]), glm::dvec3(out[tri[2]] - out[tri[0]]));
+      const glm::dvec3 n1 =
+          glm::cross(glm::dvec3(out[tri[1]] - out[tri[0]]), glm::dvec3(out[tri[2]] - out[tri[0]]));
       worst = std::min(worst, glm::dot(glm::normalize(n0), glm::normalize(n1)));
     }
   }
@@ -573,8 +586,8 @@ TEST(BuiltinFace, BuildsAt2000And200000Vertices) {
     const auto t0 = std::chrono::steady_clock::now();
     const BuiltinFace f = make_builtin_face(n, 3);
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::printf("builtin face %u: %zu vertices, %zu FAT tables, %.2f s\n", n, f.model.mesh.vertex_count(),
-                f.model.fat.tables.size(), s);
+    std::printf("builtin face %u: %zu vertices, %zu FAT tables, %.2f s\n", n,
+                f.model.mesh.vertex_count(), f.model.fat.tables.size(), s);
     EXPECT_NEAR(double(f.model.mesh.vertex_count()), double(n), 0.05 * n);
     EXPECT_NO_THROW(validate_face_model(f.model, "builtin"));
     EXPECT_NEAR(f.model.fapu.ES0, 0.062, 0.006);
@@ -585,7 +598,8 @@ TEST(BuiltinFace, BuildsAt2000And200000Vertices) {
       const float v = builtin_fap_range(f, fap)[1] / 2;
       builtin_fap_displacement(f, fap, v, d);
       const glm::vec3 want = fap_direction(fap) * float(v * f.model.fapu.unit_of_fap(fap));
-      EXPECT_LE(glm::length(d[*f.model.fdps.vertex(fap_info(fap).fdp)] - want), 0.02f * glm::length(want));
+      EXPECT_LE(glm::length(d[*f.model.fdps.vertex(fap_info(fap).fdp)] - want),
+                0.02f * glm::length(want));
     }
   }
 }

@@ -140,8 +140,8 @@ Encoder start_encoder(const std::string& dir, const std::vector<std::string>& ex
                       const std::string& name, const std::string& listen) {
   Encoder e;
   const std::string port_file = dir + "/" + name + ".port";
-  std::vector<std::string> argv = {FAPSTREAM_ENCODER_EXE, "--listen", listen,
-                                   "--port-file", port_file};
+  std::vector<std::string> argv = {FAPSTREAM_ENCODER_EXE, "--listen", listen, "--port-file",
+                                   port_file};
   argv.insert(argv.end(), extra.begin(), extra.end());
   e.child = std::make_unique<Child>(argv, dir + "/" + name + ".log");
   if (!wait_for_file(port_file, 60, e.child.get())) return e;

@@ -21,7 +21,7 @@ const std::string kShared = FAPSTREAM_SHARED_DIR;
 const std::string kGlb = kShared + "/data/threejs-facecap/facecap_decoded.glb";
 const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
 
-#define REQUIRE_FACECAP()                                                    \
+#define REQUIRE_FACECAP() \
   if (!std::filesystem::exists(kGlb)) GTEST_SKIP() << "no " << kGlb << " (../shared/data)"
 
 // The decoded stream of the own animation equals the extraction's FAPs to half a quantiser
@@ -36,8 +36,8 @@ TEST(FacecapStream, OwnAnimationDecodesToTheExtractedFaps) {
   ASSERT_EQ(ex->wait(120), 0) << ex->log();
   Encoder enc = start_encoder(dir, {"--input", kGlb, "--fdp", kFdp, "--clients", "1"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
-  auto dec = start_decoder(dir, enc.port,
-                           {"--save-fap", dir + "/got.fap", "--stats-json", dir + "/s.json"}, "dec");
+  auto dec = start_decoder(
+      dir, enc.port, {"--save-fap", dir + "/got.fap", "--stats-json", dir + "/s.json"}, "dec");
   ASSERT_EQ(dec->wait(120), 0) << dec->log();
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
 
@@ -77,13 +77,12 @@ TEST(FacecapStream, LiveLinkCaptureDumpsEveryFrame) {
     std::string line;
     for (int i = 0; i < 41 && std::getline(in, line); ++i) out << line << "\n";
   }
-  Encoder enc = start_encoder(dir, {"--input", kGlb, "--weights", dir + "/cap.csv", "--fdp", kFdp,
-                                    "--clients", "1"});
+  Encoder enc = start_encoder(
+      dir, {"--input", kGlb, "--weights", dir + "/cap.csv", "--fdp", kFdp, "--clients", "1"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
-  auto dec = start_decoder(dir, enc.port,
-                           {"--dump", dir + "/frames", "--format", "obj", "--stats-json",
-                            dir + "/s.json"},
-                           "dec");
+  auto dec = start_decoder(
+      dir, enc.port,
+      {"--dump", dir + "/frames", "--format", "obj", "--stats-json", dir + "/s.json"}, "dec");
   ASSERT_EQ(dec->wait(120), 0) << dec->log();
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
   EXPECT_EQ(json_number(read_file(dir + "/s.json"), "frames"), 40);
@@ -96,7 +95,8 @@ TEST(FacecapStream, LiveLinkCaptureDumpsEveryFrame) {
   ASSERT_EQ(first.size(), 3u * 4368);
   ASSERT_EQ(last.size(), first.size());
   double moved = 0;  // the face moves between the first and the last frame
-  for (std::size_t i = 0; i < first.size(); ++i) moved = std::max(moved, double(std::abs(last[i] - first[i])));
+  for (std::size_t i = 0; i < first.size(); ++i)
+    moved = std::max(moved, double(std::abs(last[i] - first[i])));
   EXPECT_GT(moved, 1e-3);
   for (float x : last) ASSERT_TRUE(std::isfinite(x));
 }

@@ -37,7 +37,8 @@ namespace fs = std::filesystem;
 std::vector<std::uint8_t> frame(std::uint8_t type, const std::vector<std::uint8_t>& payload) {
   std::vector<std::uint8_t> f = {type};
   put_u32(f, static_cast<std::uint32_t>(payload.size()));
-  put_u32(f, static_cast<std::uint32_t>(crc32(0, payload.data(), static_cast<uInt>(payload.size()))));
+  put_u32(f,
+          static_cast<std::uint32_t>(crc32(0, payload.data(), static_cast<uInt>(payload.size()))));
   f.insert(f.end(), payload.begin(), payload.end());
   return f;
 }
@@ -181,8 +182,8 @@ TEST(Fault, EncoderKilledMidStreamLeavesOnlyWholeFramesAndAWholeFapFile) {
 
 TEST(Fault, DecoderKilledInALiveStreamIsLoggedAndTheOthersFinish) {
   const std::string dir = fresh_dir();
-  Encoder enc = start_encoder(dir, {"--vertices", "2000", "--live", "--seconds", "3",
-                                    "--clients", "3"});
+  Encoder enc =
+      start_encoder(dir, {"--vertices", "2000", "--live", "--seconds", "3", "--clients", "3"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
   auto victim = start_decoder(dir, enc.port, {"--dump", dir + "/v", "--format", "obj"}, "victim");
   auto a = start_decoder(dir, enc.port, {"--stats-json", dir + "/a.json"}, "a");
@@ -211,8 +212,8 @@ TEST(Fault, ClientsBreakingTheHelloAreRefusedAndADecoderIsUnaffected) {
   const std::string dir = fresh_dir();
   // No --clients: whether client 1's Hello counts as a stream depends on how TCP splits its
   // bytes, so the encoder is stopped with SIGTERM once the good decoder is done.
-  Encoder enc = start_encoder(dir, {"--vertices", "2000", "--seconds", "3", "--realtime",
-                                    "--handshake-timeout", "2"});
+  Encoder enc = start_encoder(
+      dir, {"--vertices", "2000", "--seconds", "3", "--realtime", "--handshake-timeout", "2"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
   auto good = start_decoder(dir, enc.port, {"--stats-json", dir + "/good.json"}, "good");
   // 1) a valid Hello followed by random bytes; 2) random bytes with a valid frame header
@@ -222,7 +223,8 @@ TEST(Fault, ClientsBreakingTheHelloAreRefusedAndADecoderIsUnaffected) {
   for (auto& c : junk) c = static_cast<std::uint8_t>((x = x * 1103515245u + 12345u) >> 24);
   std::vector<std::uint8_t> one = hello(false);
   one.insert(one.end(), junk.begin(), junk.end());
-  const std::vector<std::uint8_t> two = frame(1, std::vector<std::uint8_t>(junk.begin(), junk.begin() + 40));
+  const std::vector<std::uint8_t> two =
+      frame(1, std::vector<std::uint8_t>(junk.begin(), junk.begin() + 40));
   const std::vector<std::uint8_t> h = hello(false);
   const std::vector<std::uint8_t> three(h.begin(), h.begin() + 7);
   int n = 0;
@@ -244,10 +246,11 @@ TEST(Fault, ClientsBreakingTheHelloAreRefusedAndADecoderIsUnaffected) {
         const std::size_t end = at + 9 + get_u32(reply, at + 1);
         ASSERT_LE(end, reply.size()) << "client " << n << ": cut frame";
         ASSERT_TRUE(reply[at] == 2 || reply[at] == 3) << "type " << int(reply[at]);
-        last_code = reply[at] == 3 ? error_code_of(std::vector<std::uint8_t>(
-                                         reply.begin() + static_cast<long>(at),
-                                         reply.begin() + static_cast<long>(end)))
-                                   : -1;
+        last_code =
+            reply[at] == 3
+                ? error_code_of(std::vector<std::uint8_t>(reply.begin() + static_cast<long>(at),
+                                                          reply.begin() + static_cast<long>(end)))
+                : -1;
         at = end;
       }
       EXPECT_EQ(at, reply.size());
@@ -288,7 +291,10 @@ TEST(Fault, OversizedLengthIsRefusedBeforeAllocation) {
   EXPECT_EQ(error_code_of(reply), 4) << reply.size();  // kBadMessage
   const long after = rss_kib(enc.child->pid());
   EXPECT_LT(after - before, 16 * 1024) << before << " KiB -> " << after << " KiB";
-  EXPECT_GT(wait_until([&] { return enc.child->log().find("exceeds the limit") != std::string::npos; }, 10), 0)
+  EXPECT_GT(
+      wait_until([&] { return enc.child->log().find("exceeds the limit") != std::string::npos; },
+                 10),
+      0)
       << enc.child->log();
   // The server still serves.
   auto d = start_decoder(dir, enc.port, {"--stats-json", dir + "/s.json"}, "dec");
@@ -353,7 +359,7 @@ TEST(Fault, NeverReadingClientIsDroppedByTheWriteTimeoutWhileAnotherFinishes) {
       30);
   ASSERT_GT(dropped, 0) << enc.child->log();
   const double at = now_s() - t0;
-  EXPECT_GT(at, 9.0);   // kWriteTimeoutSeconds = 10 of no progress...
+  EXPECT_GT(at, 9.0);           // kWriteTimeoutSeconds = 10 of no progress...
   EXPECT_LT(at, 20.0 * kSlow);  // ...and not much more
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
   // Nothing piles up for the stuck client: one queued preamble write, no frame backlog.
@@ -366,7 +372,8 @@ TEST(Fault, NeverReadingClientIsDroppedByTheWriteTimeoutWhileAnotherFinishes) {
 
 TEST(Fault, NeverReadingClientInRealtimeIsDroppedWhileAnotherPlaysInRealTime) {
   const std::string dir = fresh_dir();
-  Encoder enc = start_encoder(dir, join(kBigFace, {"--seconds", "8", "--realtime", "--clients", "2"}));
+  Encoder enc =
+      start_encoder(dir, join(kBigFace, {"--seconds", "8", "--realtime", "--clients", "2"}));
   ASSERT_GT(enc.port, 0) << enc.child->log();
   const int stuck = connect_tcp(enc.port, 4096);
   ASSERT_GE(stuck, 0);
@@ -397,8 +404,8 @@ TEST(Fault, NeverReadingClientInRealtimeIsDroppedWhileAnotherPlaysInRealTime) {
 
 TEST(Fault, NeverReadingClientInALiveStreamSkipsAndIsDropped) {
   const std::string dir = fresh_dir();
-  Encoder enc = start_encoder(dir, join(kBigFace, {"--live", "--seconds", "14", "--fps", "50",
-                                                   "--clients", "2"}));
+  Encoder enc = start_encoder(
+      dir, join(kBigFace, {"--live", "--seconds", "14", "--fps", "50", "--clients", "2"}));
   ASSERT_GT(enc.port, 0) << enc.child->log();
   const int stuck = connect_tcp(enc.port, 4096);
   ASSERT_GE(stuck, 0);

@@ -12,17 +12,16 @@
 
 #include "e2e/e2e_util.hpp"
 #include "fapstream/common/builtin_face.hpp"
-#include "fapstream/protocol/fap_codec.hpp"
-#include "fapstream/protocol/session.hpp"
 #include "fapstream/common/fap_file.hpp"
 #include "fapstream/common/fap_table.hpp"
+#include "fapstream/protocol/fap_codec.hpp"
+#include "fapstream/protocol/session.hpp"
 
 namespace fapstream::e2e {
 namespace {
 
 // Small model and short animation: most of each test is process start-up.
 const std::vector<std::string> kSmall = {"--vertices", "2000", "--seconds", "2"};
-
 
 // A framed Hello written by hand (docs/protocol.md): type 1, u32 length, u32 CRC-32, payload
 // "FAPS", u16 version, u8 mode, u16 token length, token.
@@ -34,7 +33,8 @@ std::vector<std::uint8_t> raw_hello(unsigned version, const std::string& token) 
   payload.insert(payload.end(), token.begin(), token.end());
   std::vector<std::uint8_t> frame = {1};
   put_u32(frame, static_cast<std::uint32_t>(payload.size()));
-  put_u32(frame, static_cast<std::uint32_t>(crc32(0, payload.data(), static_cast<uInt>(payload.size()))));
+  put_u32(frame,
+          static_cast<std::uint32_t>(crc32(0, payload.data(), static_cast<uInt>(payload.size()))));
   frame.insert(frame.end(), payload.begin(), payload.end());
   return frame;
 }
@@ -57,10 +57,10 @@ TEST(Stream, ThreeDecodersReceiveIdenticalFapsWithinTheQuantiserStep) {
   std::vector<std::unique_ptr<Child>> decs;
   for (int i = 0; i < 3; ++i) {
     const std::string n = std::to_string(i);
-    decs.push_back(start_decoder(dir, enc.port,
-                                 {"--save-fap", dir + "/d" + n + ".fap", "--stats-json",
-                                  dir + "/s" + n + ".json"},
-                                 "dec" + n));
+    decs.push_back(start_decoder(
+        dir, enc.port,
+        {"--save-fap", dir + "/d" + n + ".fap", "--stats-json", dir + "/s" + n + ".json"},
+        "dec" + n));
   }
   for (auto& d : decs) ASSERT_EQ(d->wait(60), 0) << d->log();
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
@@ -126,9 +126,9 @@ TEST(Stream, LowerModeGetsNoPreambleAndTheSameFaps) {
   Encoder enc = start_encoder(dir, join(kSmall, {"--clients", "2", "--codec", "mpeg4"}));
   ASSERT_GT(enc.port, 0) << enc.child->log();
   auto hi = start_decoder(dir, enc.port, {"--save-fap", dir + "/hi.fap"}, "hi");
-  auto lo = start_decoder(dir, enc.port,
-                          {"--lower", "--save-fap", dir + "/lo.fap", "--stats-json", dir + "/lo.json"},
-                          "lo");
+  auto lo = start_decoder(
+      dir, enc.port, {"--lower", "--save-fap", dir + "/lo.fap", "--stats-json", dir + "/lo.json"},
+      "lo");
   ASSERT_EQ(hi->wait(60), 0) << hi->log();
   ASSERT_EQ(lo->wait(60), 0) << lo->log();
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
@@ -157,9 +157,8 @@ TEST(Stream, LiveLateJoinerStartsAtAnIntraFrameWithTheSameValues) {
                              "first");
   // Join once the first decoder has shown frame 12 (past the intra frames 0 and 10).
   ASSERT_TRUE(wait_for_file(dir + "/first/frame_000012.obj", 30, first.get())) << first->log();
-  auto late = start_decoder(dir, enc.port,
-                            {"--save-fap", dir + "/late.fap", "--stats-json", dir + "/late.json"},
-                            "late");
+  auto late = start_decoder(
+      dir, enc.port, {"--save-fap", dir + "/late.fap", "--stats-json", dir + "/late.json"}, "late");
   ASSERT_EQ(first->wait(60), 0) << first->log();
   ASSERT_EQ(late->wait(60), 0) << late->log();
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
@@ -198,12 +197,15 @@ TEST(Stream, LiveWaitStartsTheTimelineForTheFirstDecodersTogether) {
   std::vector<std::unique_ptr<Child>> decs;
   for (int i = 0; i < 3; ++i) {
     const std::string n = std::to_string(i);
-    decs.push_back(start_decoder(dir, enc.port, {"--stats-json", dir + "/s" + n + ".json"}, "d" + n));
+    decs.push_back(
+        start_decoder(dir, enc.port, {"--stats-json", dir + "/s" + n + ".json"}, "d" + n));
     // The next one connects once this one is streaming (the encoder logs it).
     const auto streaming = [&] {
       const std::string log = enc.child->log();
       std::size_t n = 0;
-      for (auto at = log.find("streaming ("); at != std::string::npos; at = log.find("streaming (", at + 1)) ++n;
+      for (auto at = log.find("streaming ("); at != std::string::npos;
+           at = log.find("streaming (", at + 1))
+        ++n;
       return n >= static_cast<std::size_t>(i + 1);
     };
     ASSERT_GE(wait_until(streaming, 30), 0) << enc.child->log();
@@ -234,10 +236,11 @@ TEST(Stream, LiveWaitIsCheckedAgainstLiveAndMaxClients) {
 
 TEST(Stream, DecoderKilledMidStreamDoesNotDisturbTheOthers) {
   const std::string dir = fresh_dir();
-  Encoder enc = start_encoder(dir, {"--vertices", "2000", "--seconds", "3", "--realtime",
-                                    "--clients", "3"});
+  Encoder enc =
+      start_encoder(dir, {"--vertices", "2000", "--seconds", "3", "--realtime", "--clients", "3"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
-  auto victim = start_decoder(dir, enc.port, {"--dump", dir + "/victim", "--format", "obj"}, "victim");
+  auto victim =
+      start_decoder(dir, enc.port, {"--dump", dir + "/victim", "--format", "obj"}, "victim");
   auto a = start_decoder(dir, enc.port, {"--stats-json", dir + "/a.json"}, "a");
   auto b = start_decoder(dir, enc.port, {"--stats-json", dir + "/b.json"}, "b");
   ASSERT_TRUE(wait_for_file(dir + "/victim/frame_000005.obj", 30, victim.get())) << victim->log();
@@ -330,8 +333,8 @@ TEST(Stream, WrongOrMissingTokenIsRefused) {
   auto none = start_decoder(dir, enc.port, {}, "none");
   EXPECT_EQ(none->wait(60), 1);
   EXPECT_NE(none->log().find("bad token"), std::string::npos) << none->log();
-  auto right = start_decoder(dir, enc.port, {"--token", "s3cret", "--stats-json", dir + "/s.json"},
-                             "right");
+  auto right =
+      start_decoder(dir, enc.port, {"--token", "s3cret", "--stats-json", dir + "/s.json"}, "right");
   ASSERT_EQ(right->wait(60), 0) << right->log();
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
   EXPECT_EQ(json_number(read_file(dir + "/s.json"), "frames"), 50);
@@ -355,9 +358,9 @@ TEST(Stream, SigtermSendsShuttingDownAndTheDecoderFailsClearly) {
   const std::string dir = fresh_dir();
   Encoder enc = start_encoder(dir, {"--vertices", "2000", "--live", "--loop"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
-  auto d = start_decoder(dir, enc.port,
-                         {"--dump", dir + "/d", "--format", "obj", "--save-fap", dir + "/d.fap"},
-                         "dec");
+  auto d =
+      start_decoder(dir, enc.port,
+                    {"--dump", dir + "/d", "--format", "obj", "--save-fap", dir + "/d.fap"}, "dec");
   ASSERT_TRUE(wait_for_file(dir + "/d/frame_000003.obj", 30, d.get())) << d->log();
   enc.child->signal(SIGTERM);
   EXPECT_EQ(enc.child->wait(10), 0) << enc.child->log();
@@ -395,9 +398,10 @@ TEST(Stream, ReconnectResumesALiveStreamOnARestartedEncoder) {
   one.child->signal(SIGTERM);
   ASSERT_EQ(one.child->wait(10), 0) << one.child->log();
   // Same port, a finite live stream this time (intra every 0.4 s): the decoder comes back.
-  Encoder two = start_encoder(dir, {"--vertices", "2000", "--live", "--seconds", "1",
-                                    "--intra-period", "0.4", "--clients", "1"},
-                              "two", "127.0.0.1:" + std::to_string(one.port));
+  Encoder two = start_encoder(
+      dir,
+      {"--vertices", "2000", "--live", "--seconds", "1", "--intra-period", "0.4", "--clients", "1"},
+      "two", "127.0.0.1:" + std::to_string(one.port));
   ASSERT_EQ(two.port, one.port) << two.child->log();
   ASSERT_EQ(d->wait(60), 0) << d->log();
   ASSERT_EQ(two.child->wait(30), 0) << two.child->log();
@@ -431,7 +435,8 @@ TEST(Stream, ObjDumpFromConnectMatchesPlayOfTheSavedFap) {
     ASSERT_EQ(a.size(), b.size()) << name;
     ASSERT_GT(a.size(), 3u * 10000u);
     double worst = 0;
-    for (std::size_t i = 0; i < a.size(); ++i) worst = std::max(worst, double(std::abs(a[i] - b[i])));
+    for (std::size_t i = 0; i < a.size(); ++i)
+      worst = std::max(worst, double(std::abs(a[i] - b[i])));
     EXPECT_LE(worst, 1e-5) << name;
   }
   EXPECT_FALSE(file_exists(dir + "/net/frame_000010.obj"));

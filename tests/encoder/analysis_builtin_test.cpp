@@ -38,7 +38,8 @@ BuiltinRun run_builtin(HeadMotionMethod head, FatFitMethod fit, std::uint32_t ve
 }
 
 const BuiltinRun& lsq_run() {
-  static const BuiltinRun r = run_builtin(HeadMotionMethod::kLeastSquares, FatFitMethod::kLeastSquares);
+  static const BuiltinRun r =
+      run_builtin(HeadMotionMethod::kLeastSquares, FatFitMethod::kLeastSquares);
   return r;
 }
 
@@ -57,8 +58,12 @@ double worst_fap_ratio(const BuiltinRun& r, int* worst_fap) {
     }
     if (peak == 0) continue;
     const double ratio = std::sqrt(se / static_cast<double>(r.truth.frames.size())) / peak;
-    if (std::getenv("FAPSTREAM_VERBOSE")) std::printf("  FAP %d: rms %.2f%% of peak %.0f\n", fap, 100 * ratio, peak);
-    if (ratio > worst) { worst = ratio; if (worst_fap) *worst_fap = fap; }
+    if (std::getenv("FAPSTREAM_VERBOSE"))
+      std::printf("  FAP %d: rms %.2f%% of peak %.0f\n", fap, 100 * ratio, peak);
+    if (ratio > worst) {
+      worst = ratio;
+      if (worst_fap) *worst_fap = fap;
+    }
   }
   return worst;
 }
@@ -72,7 +77,8 @@ double worst_head_degrees(const BuiltinRun& r) {
     const glm::mat3 rt = head_rotation(t.get(48), t.get(49), t.get(50));
     const glm::mat3 re = head_rotation(e.get(48), e.get(49), e.get(50));
     const glm::mat3 d = glm::transpose(rt) * re;
-    const double c = std::clamp((static_cast<double>(d[0][0]) + d[1][1] + d[2][2] - 1) / 2, -1.0, 1.0);
+    const double c =
+        std::clamp((static_cast<double>(d[0][0]) + d[1][1] + d[2][2] - 1) / 2, -1.0, 1.0);
     worst = std::max(worst, std::acos(c) * 180 / 3.14159265358979);
   }
   return worst;
@@ -84,15 +90,17 @@ TEST(AnalysisBuiltin, AllFapsWithinTwoPercentOfPeak) {
   const BuiltinRun& r = lsq_run();
   int fap = 0;
   const double worst = worst_fap_ratio(r, &fap);
-  std::printf("worst FAP RMS error: %.4f%% of peak (FAP %d) over all %zu supported FAPs but 48-50\n",
-              100 * worst, fap, r.face.supported_faps.size() - 3);
+  std::printf(
+      "worst FAP RMS error: %.4f%% of peak (FAP %d) over all %zu supported FAPs but 48-50\n",
+      100 * worst, fap, r.face.supported_faps.size() - 3);
   EXPECT_LE(worst, 0.02) << "FAP " << fap;
 }
 
 TEST(AnalysisBuiltin, HeadRotationWithinHalfDegree) {
   const BuiltinRun& r = lsq_run();
   const double lsq = worst_head_degrees(r);
-  const BuiltinRun three = run_builtin(HeadMotionMethod::kThreePoint, FatFitMethod::kLeastSquares, 4000);
+  const BuiltinRun three =
+      run_builtin(HeadMotionMethod::kThreePoint, FatFitMethod::kLeastSquares, 4000);
   const double tp = worst_head_degrees(three);
   std::printf("worst head rotation error: lsq %.4f deg, three-point %.4f deg\n", lsq, tp);
   EXPECT_LE(lsq, 0.5);
@@ -105,8 +113,12 @@ TEST(AnalysisBuiltin, HeadRotationWithinHalfDegree) {
 struct SupportScore {
   int fap = 0;
   std::size_t chosen = 0, truth = 0, both = 0;
-  double precision() const { return chosen ? static_cast<double>(both) / static_cast<double>(chosen) : 1.0; }
-  double recall() const { return truth ? static_cast<double>(both) / static_cast<double>(truth) : 1.0; }
+  double precision() const {
+    return chosen ? static_cast<double>(both) / static_cast<double>(chosen) : 1.0;
+  }
+  double recall() const {
+    return truth ? static_cast<double>(both) / static_cast<double>(truth) : 1.0;
+  }
 };
 
 std::vector<SupportScore> support_scores(const BuiltinRun& r) {
@@ -122,7 +134,10 @@ std::vector<SupportScore> support_scores(const BuiltinRun& r) {
     if (const FatTable* t = r.result.model.fat.find(fap))
       for (const FatMeshEntry& e : t->meshes) mine.insert(e.vertices.begin(), e.vertices.end());
     float lo = 0, hi = 0;
-    for (const FapFrame& f : r.truth.frames) { lo = std::min(lo, f.get(fap)); hi = std::max(hi, f.get(fap)); }
+    for (const FapFrame& f : r.truth.frames) {
+      lo = std::min(lo, f.get(fap));
+      hi = std::max(hi, f.get(fap));
+    }
     std::set<std::uint32_t> truth;
     for (float v : {lo, hi}) {
       if (v == 0) continue;
@@ -130,7 +145,8 @@ std::vector<SupportScore> support_scores(const BuiltinRun& r) {
       for (std::uint32_t i = 0; i < nv; ++i)
         if (glm::length(disp[i]) > 0.005 * es0) truth.insert(i);
     }
-    if (std::getenv("FAPSTREAM_DEBUG_FAP") && std::atoi(std::getenv("FAPSTREAM_DEBUG_FAP")) == fap) {
+    if (std::getenv("FAPSTREAM_DEBUG_FAP") &&
+        std::atoi(std::getenv("FAPSTREAM_DEBUG_FAP")) == fap) {
       for (std::uint32_t v : truth) {
         if (mine.count(v)) continue;
         double m = 0;
@@ -153,21 +169,33 @@ std::vector<SupportScore> support_scores(const BuiltinRun& r) {
 // The support threshold set to the truth's definition (0.5% ES0; the default 0.35 keeps more
 // of the small motions for the reconstruction and scores precision 0.78 on FAP 61).
 TEST(AnalysisBuiltin, FatSupportPrecisionRecall) {
-  static const BuiltinRun r = run_builtin(HeadMotionMethod::kLeastSquares, FatFitMethod::kLeastSquares, 12000, 0.5);
+  static const BuiltinRun r =
+      run_builtin(HeadMotionMethod::kLeastSquares, FatFitMethod::kLeastSquares, 12000, 0.5);
   double worst_p = 1, worst_r = 1;
   int wp = 0, wr = 0;
   const bool verbose = std::getenv("FAPSTREAM_VERBOSE") != nullptr;
-  if (verbose) std::printf("  | FAP | chosen | true | precision | recall |\n  |---|---|---|---|---|\n");
+  if (verbose)
+    std::printf("  | FAP | chosen | true | precision | recall |\n  |---|---|---|---|---|\n");
   for (const SupportScore& s : support_scores(r)) {
     if (verbose)
-      std::printf("  | %d | %zu | %zu | %.3f | %.3f |\n", s.fap, s.chosen, s.truth, s.precision(), s.recall());
+      std::printf("  | %d | %zu | %zu | %.3f | %.3f |\n", s.fap, s.chosen, s.truth, s.precision(),
+                  s.recall());
     if (s.truth == 0 && s.chosen == 0) continue;
-    if (s.precision() < worst_p) { worst_p = s.precision(); wp = s.fap; }
-    if (s.recall() < worst_r) { worst_r = s.recall(); wr = s.fap; }
-    EXPECT_GE(s.precision(), 0.9) << "FAP " << s.fap << " precision (" << s.chosen << " chosen, " << s.truth << " true)";
-    EXPECT_GE(s.recall(), 0.9) << "FAP " << s.fap << " recall (" << s.chosen << " chosen, " << s.truth << " true)";
+    if (s.precision() < worst_p) {
+      worst_p = s.precision();
+      wp = s.fap;
+    }
+    if (s.recall() < worst_r) {
+      worst_r = s.recall();
+      wr = s.fap;
+    }
+    EXPECT_GE(s.precision(), 0.9) << "FAP " << s.fap << " precision (" << s.chosen << " chosen, "
+                                  << s.truth << " true)";
+    EXPECT_GE(s.recall(), 0.9) << "FAP " << s.fap << " recall (" << s.chosen << " chosen, "
+                               << s.truth << " true)";
   }
-  std::printf("worst FAT support precision %.3f (FAP %d), recall %.3f (FAP %d)\n", worst_p, wp, worst_r, wr);
+  std::printf("worst FAT support precision %.3f (FAP %d), recall %.3f (FAP %d)\n", worst_p, wp,
+              worst_r, wr);
 }
 
 // reconstruction_error evaluates the FAT its own (faster) way: it must agree with
@@ -189,7 +217,8 @@ TEST(AnalysisBuiltin, ReconstructionErrorMatchesDeformReference) {
     deform_reference(model, fr, nullptr, out);
     for (std::size_t v = 0; v < nv; ++v) {
       // A known error on every 97th vertex, growing with the frame.
-      const glm::vec3 off = v % 97 == 0 ? glm::vec3(1e-4f * static_cast<float>(f + 1), 0.f, -5e-5f) : glm::vec3(0.f);
+      const glm::vec3 off =
+          v % 97 == 0 ? glm::vec3(1e-4f * static_cast<float>(f + 1), 0.f, -5e-5f) : glm::vec3(0.f);
       frames.frames[f * nv + v] = out[v] + off;
       sum += glm::dot(glm::dvec3(off), glm::dvec3(off));
       worst = std::max(worst, glm::length(glm::dvec3(off)));
@@ -205,8 +234,9 @@ TEST(AnalysisBuiltin, ReconstructionLsqBeatsPaper) {
   const BuiltinRun& r = lsq_run();
   const BuiltinRun paper = run_builtin(HeadMotionMethod::kLeastSquares, FatFitMethod::kPaper);
   std::printf("reconstruction rms/max %% ES0: lsq %.4f / %.4f, paper %.4f / %.4f (ratio %.1f)\n",
-              r.result.recon_rms_pct_es0, r.result.recon_max_pct_es0, paper.result.recon_rms_pct_es0,
-              paper.result.recon_max_pct_es0, paper.result.recon_rms_pct_es0 / r.result.recon_rms_pct_es0);
+              r.result.recon_rms_pct_es0, r.result.recon_max_pct_es0,
+              paper.result.recon_rms_pct_es0, paper.result.recon_max_pct_es0,
+              paper.result.recon_rms_pct_es0 / r.result.recon_rms_pct_es0);
   EXPECT_LE(r.result.recon_rms_pct_es0, 0.5);
   EXPECT_LT(r.result.recon_rms_pct_es0, paper.result.recon_rms_pct_es0);
 }

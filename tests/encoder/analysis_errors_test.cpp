@@ -24,7 +24,8 @@ TEST(AnalysisHelpers, HeadAnglesInvertHeadRotation) {
 TEST(AnalysisHelpers, FitRigidRecoversMotion) {
   const glm::mat3 r = head_rotation(5000, 20000, -3000);
   const glm::vec3 t(0.01f, -0.02f, 0.03f);
-  std::vector<glm::vec3> a{{0, 0, 0}, {0.1f, 0, 0}, {0, 0.1f, 0}, {0, 0, 0.1f}, {0.05f, 0.07f, -0.02f}};
+  std::vector<glm::vec3> a{
+      {0, 0, 0}, {0.1f, 0, 0}, {0, 0.1f, 0}, {0, 0, 0.1f}, {0.05f, 0.07f, -0.02f}};
   std::vector<glm::vec3> b;
   for (glm::vec3 p : a) b.push_back(r * p + t);
   const RigidMotion m = fit_rigid(a, b);

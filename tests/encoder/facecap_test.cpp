@@ -24,8 +24,8 @@ const std::string kGlb = kShared + "/data/threejs-facecap/facecap_decoded.glb";
 const std::string kCsvDir = kShared + "/data/livelinkface-csv/";
 const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
 
-#define REQUIRE_FACECAP()                                                        \
-  if (!std::filesystem::exists(kGlb) || !std::filesystem::exists(kCsvDir))       \
+#define REQUIRE_FACECAP()                                                  \
+  if (!std::filesystem::exists(kGlb) || !std::filesystem::exists(kCsvDir)) \
   GTEST_SKIP() << "shared Face Cap / Live Link data not found under " << kShared
 
 std::string temp_dir(const std::string& name) {
@@ -59,18 +59,24 @@ TEST(FacecapFdp, MapLoadsAndGivesPlausibleFapus) {
   const FdpMap map = read_fdp_map(kFdp, a.vertex_count());
   EXPECT_EQ(map.points.size(), 44u);
   // The pupils sit on the eye meshes: 3.5 (face's left, +x) on node eyeRight.
-  EXPECT_EQ(a.mesh.submeshes[static_cast<std::size_t>(a.mesh.submesh_of_vertex(*map.vertex("3.5")))].name, "eyeRight");
-  EXPECT_EQ(a.mesh.submeshes[static_cast<std::size_t>(a.mesh.submesh_of_vertex(*map.vertex("3.6")))].name, "eyeLeft");
-  EXPECT_EQ(a.mesh.submeshes[static_cast<std::size_t>(a.mesh.submesh_of_vertex(*map.vertex("2.1")))].name, "head");
+  EXPECT_EQ(
+      a.mesh.submeshes[static_cast<std::size_t>(a.mesh.submesh_of_vertex(*map.vertex("3.5")))].name,
+      "eyeRight");
+  EXPECT_EQ(
+      a.mesh.submeshes[static_cast<std::size_t>(a.mesh.submesh_of_vertex(*map.vertex("3.6")))].name,
+      "eyeLeft");
+  EXPECT_EQ(
+      a.mesh.submeshes[static_cast<std::size_t>(a.mesh.submesh_of_vertex(*map.vertex("2.1")))].name,
+      "head");
   // Rest pose (world space, the head is upright: x left, y up): FAPUs from it directly.
   const FapuValues u = compute_fapus(fdp_positions(map, a.mesh.positions));
-  EXPECT_NEAR(u.ES0, 0.6545, 0.002);     // pupils 0.65 units apart (head 1.90 wide)
-  EXPECT_NEAR(u.MW0, 0.445, 0.01);       // mouth width ~ 0.68 ES0
-  EXPECT_GT(u.IRISD0, 0.05 * u.ES0);     // open eyelids
+  EXPECT_NEAR(u.ES0, 0.6545, 0.002);  // pupils 0.65 units apart (head 1.90 wide)
+  EXPECT_NEAR(u.MW0, 0.445, 0.01);    // mouth width ~ 0.68 ES0
+  EXPECT_GT(u.IRISD0, 0.05 * u.ES0);  // open eyelids
   EXPECT_LT(u.IRISD0, 0.3 * u.ES0);
-  EXPECT_GT(u.ENS0, 0.5 * u.ES0);        // eyes to nose base
+  EXPECT_GT(u.ENS0, 0.5 * u.ES0);  // eyes to nose base
   EXPECT_LT(u.ENS0, 1.0 * u.ES0);
-  EXPECT_GT(u.MNS0, 0.15 * u.ES0);       // nose base to mouth
+  EXPECT_GT(u.MNS0, 0.15 * u.ES0);  // nose base to mouth
   EXPECT_LT(u.MNS0, 0.6 * u.ES0);
 }
 
@@ -109,7 +115,8 @@ TEST(LiveLink, ParsesCaptureHoldsAndCountsFaceLostRows) {
   std::size_t held = 0;
   for (std::size_t r = 1; r < c.rows(); ++r) {
     bool same = c.head[r] == c.head[r - 1];
-    for (std::size_t k = 0; k < kArkitShapes && same; ++k) same = c.weights[r * kArkitShapes + k] == c.weights[(r - 1) * kArkitShapes + k];
+    for (std::size_t k = 0; k < kArkitShapes && same; ++k)
+      same = c.weights[r * kArkitShapes + k] == c.weights[(r - 1) * kArkitShapes + k];
     held += same;
   }
   EXPECT_GE(held, 277u);
@@ -120,7 +127,8 @@ TEST(LiveLink, ErrorsNameFileAndLine) {
   const std::string good = csv_prefix("S07-001.csv", 5);
   ASSERT_EQ(error_of(good), "");
   const std::string header = good.substr(0, good.find('\n') + 1);
-  const std::string row1 = good.substr(header.size(), good.find('\n', header.size()) - header.size() + 1);
+  const std::string row1 =
+      good.substr(header.size(), good.find('\n', header.size()) - header.size() + 1);
   EXPECT_NE(error_of("Time,Count\n").find("bad.csv:1: header must start"), std::string::npos);
   std::string unknown = header;
   unknown.replace(unknown.find("JawOpen"), 7, "JawOpn");
@@ -129,13 +137,17 @@ TEST(LiveLink, ErrorsNameFileAndLine) {
   dup.replace(dup.find("JawOpen"), 7, "JawLeft");
   EXPECT_NE(error_of(dup).find("bad.csv:1: duplicate column 'JawLeft'"), std::string::npos);
   const std::string short_row = row1.substr(0, row1.rfind(',')) + "\n";
-  EXPECT_NE(error_of(header + row1 + short_row).find("bad.csv:3: row has 62 fields, expected 63"), std::string::npos);
+  EXPECT_NE(error_of(header + row1 + short_row).find("bad.csv:3: row has 62 fields, expected 63"),
+            std::string::npos);
   std::string nan_row = row1;
   nan_row.replace(nan_row.find(",61,") + 4, 1, "x");
   EXPECT_NE(error_of(header + nan_row).find("bad.csv:2: column 3: "), std::string::npos);
-  EXPECT_NE(error_of(header + "12:27:47:4x.169,0\n").find("bad.csv:2: bad timecode"), std::string::npos);
-  EXPECT_NE(error_of(header + row1 + row1).find("bad.csv:3: timecode does not increase"), std::string::npos);
-  EXPECT_NE(error_of(header + "12:27:47:47.169,0\n").find("every row is face-lost"), std::string::npos);
+  EXPECT_NE(error_of(header + "12:27:47:4x.169,0\n").find("bad.csv:2: bad timecode"),
+            std::string::npos);
+  EXPECT_NE(error_of(header + row1 + row1).find("bad.csv:3: timecode does not increase"),
+            std::string::npos);
+  EXPECT_NE(error_of(header + "12:27:47:47.169,0\n").find("every row is face-lost"),
+            std::string::npos);
   // A malformed copy written to disk: the reader names the file and the line.
   const std::string dir = temp_dir("errors");
   write_file_atomic(dir + "/short.csv", header + row1 + short_row);
@@ -143,7 +155,9 @@ TEST(LiveLink, ErrorsNameFileAndLine) {
     read_livelink_csv(dir + "/short.csv");
     FAIL() << "no error";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find(dir + "/short.csv:3: row has 62 fields"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(dir + "/short.csv:3: row has 62 fields"),
+              std::string::npos)
+        << e.what();
   }
 }
 
@@ -158,7 +172,8 @@ TEST(LiveLink, DriveMovesTheNamedTargetsAndTheHead) {
   ASSERT_EQ(a.frame_count(), 3u);
   const FdpMap map = read_fdp_map(kFdp, a.vertex_count());
   const std::uint32_t chin = *map.vertex("2.1"), top = *map.vertex("11.4");
-  for (std::uint32_t v = 0; v < a.vertex_count(); v += 97) EXPECT_LT(glm::length(a.frame(0)[v] - a.mesh.positions[v]), 1e-5f);
+  for (std::uint32_t v = 0; v < a.vertex_count(); v += 97)
+    EXPECT_LT(glm::length(a.frame(0)[v] - a.mesh.positions[v]), 1e-5f);
   EXPECT_LT(a.frame(1)[chin].y, a.frame(0)[chin].y - 0.1f);  // jaw opens downward
   EXPECT_LT(glm::length(a.frame(1)[top] - a.frame(0)[top]), 1e-5f);
   // Yaw +0.2 rad about +y turns the nose tip (+z) toward +x (the face's left).
@@ -211,7 +226,8 @@ TEST(FacecapExtract, LiveLinkPrefixWithFaceLostRows) {
   o.weights = dir + "/cap.csv";
   ASSERT_EQ(run_extract(o), 0);
   EXPECT_EQ(report_value(dir + "/lsq", "frames"), 480);
-  EXPECT_EQ(report_value(dir + "/lsq", "face_lost_frames"), static_cast<double>(cap.face_lost_frames));
+  EXPECT_EQ(report_value(dir + "/lsq", "face_lost_frames"),
+            static_cast<double>(cap.face_lost_frames));
   EXPECT_NEAR(report_value(dir + "/lsq", "fps"), cap.fps, 1e-3);
   const double lsq = report_value(dir + "/lsq", "recon_rms_pct_es0");
   o.fat_fit = "paper";

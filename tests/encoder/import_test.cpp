@@ -27,7 +27,8 @@ std::string base64(const std::vector<std::uint8_t>& b) {
   static const char* k = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
   std::string out;
   for (std::size_t i = 0; i < b.size(); i += 3) {
-    const std::uint32_t n = (std::uint32_t{b[i]} << 16) | (i + 1 < b.size() ? std::uint32_t{b[i + 1]} << 8 : 0) |
+    const std::uint32_t n = (std::uint32_t{b[i]} << 16) |
+                            (i + 1 < b.size() ? std::uint32_t{b[i + 1]} << 8 : 0) |
                             (i + 2 < b.size() ? b[i + 2] : 0);
     out += k[(n >> 18) & 63];
     out += k[(n >> 12) & 63];
@@ -51,16 +52,20 @@ std::string tiny_gltf_text(const std::string& extra_top_level = "") {
   std::vector<std::uint8_t> buf;
   put_floats(buf, {0, 0, 0, 1, 0, 0, 0, 1, 0});  // 0: positions
   put_floats(buf, {0, 0, 1, 0, 0, 1, 0, 0, 1});  // 36: morph deltas
-  for (std::uint16_t i : {0, 1, 2, 0}) { buf.push_back(static_cast<std::uint8_t>(i)); buf.push_back(0); }  // 72: indices + pad
-  put_floats(buf, {0, 1});                       // 80: times
-  put_floats(buf, {0, 1});                       // 88: weights
-  put_floats(buf, {0, 0, 0, 1, 0, 0});           // 96: translations
+  for (std::uint16_t i : {0, 1, 2, 0}) {
+    buf.push_back(static_cast<std::uint8_t>(i));
+    buf.push_back(0);
+  }                                     // 72: indices + pad
+  put_floats(buf, {0, 1});              // 80: times
+  put_floats(buf, {0, 1});              // 88: weights
+  put_floats(buf, {0, 0, 0, 1, 0, 0});  // 96: translations
   const float s = std::sqrt(0.5f);
-  put_floats(buf, {0, 0, 0, 1, 0, 0, s, s});     // 120: rotations (identity, 90 deg about z)
+  put_floats(buf, {0, 0, 0, 1, 0, 0, s, s});  // 120: rotations (identity, 90 deg about z)
   std::string j = R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],
    "nodes":[{"name":"root","scale":[2,2,2],"children":[1]},{"name":"face","mesh":0}],
    "meshes":[{"name":"tri","primitives":[{"attributes":{"POSITION":0},"indices":2,"targets":[{"POSITION":1}]}],"weights":[0]}],
-   "buffers":[{"byteLength":152,"uri":"data:application/octet-stream;base64,)" + base64(buf) + R"("}],
+   "buffers":[{"byteLength":152,"uri":"data:application/octet-stream;base64,)" +
+                  base64(buf) + R"("}],
    "bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":72},{"buffer":0,"byteOffset":72,"byteLength":6},
                   {"buffer":0,"byteOffset":80,"byteLength":72}],
    "accessors":[{"bufferView":0,"byteOffset":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]},
@@ -109,17 +114,22 @@ TEST(ImportGltf, MorphTrsAndHierarchySampled) {
 
 TEST(ImportGltf, NamesUnsupportedRequiredExtension) {
   const std::string d = temp_dir("draco");
-  write_file_atomic(d + "/tri.gltf", tiny_gltf_text(R"(,"extensionsUsed":["KHR_draco_mesh_compression"],"extensionsRequired":["KHR_draco_mesh_compression"])"));
+  write_file_atomic(
+      d + "/tri.gltf",
+      tiny_gltf_text(
+          R"(,"extensionsUsed":["KHR_draco_mesh_compression"],"extensionsRequired":["KHR_draco_mesh_compression"])"));
   try {
     import_gltf(d + "/tri.gltf");
     FAIL() << "expected an error";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("KHR_draco_mesh_compression"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("KHR_draco_mesh_compression"), std::string::npos)
+        << e.what();
   }
 }
 
 TEST(ImportGltf, FaceCapCapture) {
-  const std::string path = std::string(FAPSTREAM_SHARED_DIR) + "/data/threejs-facecap/facecap_decoded.glb";
+  const std::string path =
+      std::string(FAPSTREAM_SHARED_DIR) + "/data/threejs-facecap/facecap_decoded.glb";
   if (!std::filesystem::exists(path)) GTEST_SKIP() << "shared data absent: " << path;
   const AnimatedMesh a = import_gltf(path);
   ASSERT_EQ(a.mesh.submeshes.size(), 4u);
@@ -133,7 +143,10 @@ TEST(ImportGltf, FaceCapCapture) {
   // World space: the integer-valued positions (up to thousands) are scaled by 0.00194938,
   // so the head is a couple of units tall, not thousands.
   glm::vec3 lo(1e9f), hi(-1e9f);
-  for (glm::vec3 p : a.frame(0)) { lo = glm::min(lo, p); hi = glm::max(hi, p); }
+  for (glm::vec3 p : a.frame(0)) {
+    lo = glm::min(lo, p);
+    hi = glm::max(hi, p);
+  }
   const glm::vec3 size = hi - lo;
   EXPECT_GT(size.y, 1.0f);
   EXPECT_LT(size.y, 10.0f);

@@ -11,7 +11,8 @@
 namespace fapstream {
 namespace {
 
-const std::string kGlb = std::string(FAPSTREAM_SHARED_DIR) + "/data/threejs-facecap/facecap_decoded.glb";
+const std::string kGlb =
+    std::string(FAPSTREAM_SHARED_DIR) + "/data/threejs-facecap/facecap_decoded.glb";
 const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
 
 EncoderOptions builtin_options() {

@@ -8,9 +8,9 @@
 #include <string>
 #include <vector>
 
+#include <tiny_gltf.h>
 #include <glm/geometric.hpp>
 #include <glm/gtc/quaternion.hpp>
-#include <tiny_gltf.h>
 
 #include "fapstream/common/builtin_face.hpp"
 #include "fapstream/common/fap_file.hpp"
@@ -78,7 +78,8 @@ TEST_F(SynthOut, NeutralObjIsFrameZeroInTheWorldPlacement) {
   const glm::mat3 Rt = glm::transpose(face_->world_rotation);
   float back = 0;
   for (std::size_t v = 0; v < n; ++v)
-    back = std::max(back, glm::length(Rt * (m.positions[v] - face_->world_translation) - face_->model.mesh.positions[v]));
+    back = std::max(back, glm::length(Rt * (m.positions[v] - face_->world_translation) -
+                                      face_->model.mesh.positions[v]));
   EXPECT_LT(back, 1e-6f);
   EXPECT_GT(glm::length(m.positions[0] - face_->model.mesh.positions[0]), 1.f);
 }
@@ -130,13 +131,16 @@ TEST_F(SynthOut, GltfLoadsWithOneMorphTargetPerFapAndOneKeyPerFrame) {
   ASSERT_EQ(out.count, frames * faps.size());
   // The weight of open_jaw on the last frame is value / unit value.
   const auto& view = m.bufferViews[std::size_t(out.bufferView)];
-  const float* w = reinterpret_cast<const float*>(m.buffers[0].data.data() + view.byteOffset + out.byteOffset);
+  const float* w =
+      reinterpret_cast<const float*>(m.buffers[0].data.data() + view.byteOffset + out.byteOffset);
   const std::size_t jaw = std::size_t(std::find(faps.begin(), faps.end(), 3) - faps.begin());
-  EXPECT_FLOAT_EQ(w[(frames - 1) * faps.size() + jaw], seq_->frames.back().get(3) / builtin_morph_unit(*face_, 3));
+  EXPECT_FLOAT_EQ(w[(frames - 1) * faps.size() + jaw],
+                  seq_->frames.back().get(3) / builtin_morph_unit(*face_, 3));
   // open_jaw's target moves the chin by its unit value straight down.
   const auto& ta = m.accessors[std::size_t(m.meshes[0].primitives[0].targets[jaw].at("POSITION"))];
   const auto& tv = m.bufferViews[std::size_t(ta.bufferView)];
-  const glm::vec3* t = reinterpret_cast<const glm::vec3*>(m.buffers[0].data.data() + tv.byteOffset + ta.byteOffset);
+  const glm::vec3* t =
+      reinterpret_cast<const glm::vec3*>(m.buffers[0].data.data() + tv.byteOffset + ta.byteOffset);
   const glm::vec3 chin = t[*face_->model.fdps.vertex("2.1")];
   EXPECT_NEAR(chin.y, -builtin_morph_unit(*face_, 3) * face_->model.fapu.unit_of_fap(3), 1e-7);
   EXPECT_NEAR(chin.z, 0.f, 1e-7f);

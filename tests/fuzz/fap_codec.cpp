@@ -25,7 +25,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   for (int b = 0; b < 9; ++b) {
     const std::uint8_t byte = in.u8();
     for (int i = 0; i < 8; ++i)
-      if (b * 8 + i < kNumFaps && (byte >> i & 1)) params.mask.set(static_cast<std::size_t>(b * 8 + i));
+      if (b * 8 + i < kNumFaps && (byte >> i & 1))
+        params.mask.set(static_cast<std::size_t>(b * 8 + i));
   }
   if (params.mask.none()) params.mask.set(2);
   int prev = 0;

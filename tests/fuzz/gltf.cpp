@@ -1,5 +1,5 @@
-// Fuzz target: the glTF import (import_gltf_memory: .glb when the bytes start with "glTF", else JSON).
-// Checks: only fapstream::Error escapes (std::bad_alloc or a sanitizer report is a finding);
+// Fuzz target: the glTF import (import_gltf_memory: .glb when the bytes start with "glTF", else
+// JSON). Checks: only fapstream::Error escapes (std::bad_alloc or a sanitizer report is a finding);
 // the mesh returned is valid.
 #include <cstdint>
 #include <cstdlib>

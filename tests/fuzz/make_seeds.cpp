@@ -5,8 +5,8 @@
 // One command rebuilds the committed corpus:
 //   fuzz_make_seeds [OUT]        (reads the Xface clips from FAPSTREAM_SHARED_DIR)
 #include <cmath>
-#include <cstring>
 #include <cstdio>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -116,7 +116,10 @@ Bytes gltf_buffer() {
   Bytes buf;
   put_floats(buf, {0, 0, 0, 1, 0, 0, 0, 1, 0});
   put_floats(buf, {0, 0, 1, 0, 0, 1, 0, 0, 1});
-  for (std::uint8_t i : {0, 1, 2, 0}) { buf.push_back(i); buf.push_back(0); }
+  for (std::uint8_t i : {0, 1, 2, 0}) {
+    buf.push_back(i);
+    buf.push_back(0);
+  }
   put_floats(buf, {0, 1});
   put_floats(buf, {0, 1});
   put_floats(buf, {0, 0, 0, 1, 0, 0});
@@ -128,7 +131,8 @@ std::string gltf_json(const std::string& buffer) {
   return R"({"asset":{"version":"2.0"},"scene":0,"scenes":[{"nodes":[0]}],
 "nodes":[{"name":"root","scale":[2,2,2],"children":[1]},{"name":"face","mesh":0}],
 "meshes":[{"name":"tri","primitives":[{"attributes":{"POSITION":0},"indices":2,"targets":[{"POSITION":1}]}],"weights":[0]}],
-"buffers":[)" + buffer + R"(],
+"buffers":[)" +
+         buffer + R"(],
 "bufferViews":[{"buffer":0,"byteOffset":0,"byteLength":72},{"buffer":0,"byteOffset":72,"byteLength":6},{"buffer":0,"byteOffset":80,"byteLength":72}],
 "accessors":[{"bufferView":0,"byteOffset":0,"componentType":5126,"count":3,"type":"VEC3","min":[0,0,0],"max":[1,1,0]},
 {"bufferView":0,"byteOffset":36,"componentType":5126,"count":3,"type":"VEC3"},
@@ -189,14 +193,16 @@ void run(const std::string& shared) {
       read_text_file(shared + "/data/mediapipe-canonical-face/canonical_face_model.obj"));
   put("obj", "groups.obj",
       "# two groups, a quad, negative and slashed indices\nmtllib x.mtl\ng skin\nv 0 0 0\n"
-      "v 1 0 0\nv 1 1 0\nv 0 1 0 1.0\nvt 0 0\nvn 0 0 1\nusemtl m\ns off\nf 1/1/1 2/1/1 3/1/1 4/1/1\n"
+      "v 1 0 0\nv 1 1 0\nv 0 1 0 1.0\nvt 0 0\nvn 0 0 1\nusemtl m\ns off\nf 1/1/1 2/1/1 3/1/1 "
+      "4/1/1\n"
       "o eye\nv 0 0 1\nv 1 0 1\nv 0 1 1\nf -3//1 -2//1 -1//1\nl 1 2\n");
   PointCache pc;
   pc.points = nv;
   pc.start_frame = 1;
   pc.sample_rate = 1;
   for (int s = 0; s < 3; ++s)
-    for (const glm::vec3& p : model.mesh.positions) pc.positions.push_back(p + glm::vec3(0, 0, 0.01f * s));
+    for (const glm::vec3& p : model.mesh.positions)
+      pc.positions.push_back(p + glm::vec3(0, 0, 0.01f * s));
   put("pc2", "grid.pc2", encode_pc2(pc));
   PointCache tiny = pc;
   tiny.points = 2;
@@ -214,9 +220,13 @@ void run(const std::string& shared) {
     }
   put("mdd", "tiny.mdd", mdd);
   put("fat", "grid.fat", encode_fat(full.fat, nv));
-  put("fat", "small.fat", read_binary_file(std::string(FAPSTREAM_SOURCE_DIR_FOR_SEEDS) + "/tests/common/golden/small.fat"));
+  put("fat", "small.fat",
+      read_binary_file(std::string(FAPSTREAM_SOURCE_DIR_FOR_SEEDS) +
+                       "/tests/common/golden/small.fat"));
   const Bytes buf = gltf_buffer();
-  put("gltf", "tri.gltf", gltf_json(R"({"byteLength":152,"uri":"data:application/octet-stream;base64,)" + base64(buf) + "\"}"));
+  put("gltf", "tri.gltf",
+      gltf_json(R"({"byteLength":152,"uri":"data:application/octet-stream;base64,)" + base64(buf) +
+                "\"}"));
   put("gltf", "tri.glb", glb(gltf_json(R"({"byteLength":152})"), buf));
 
   // ---- codec ----
@@ -233,7 +243,8 @@ void run(const std::string& shared) {
         u16(seed, static_cast<unsigned>(out.size()));
         seed.insert(seed.end(), out.begin(), out.end());
       }
-      put("fap_codec", std::string(codec_name(codec)) + "_q" + std::to_string(quant) + "_joy", seed);
+      put("fap_codec", std::string(codec_name(codec)) + "_q" + std::to_string(quant) + "_joy",
+          seed);
     }
   {  // widest ranges and a predictor on every FAP (each from the one before, gain 1.0)
     CodecParams p = params_for(CodecId::kFapstream, 1, 5, mask);
@@ -305,9 +316,11 @@ void run(const std::string& shared) {
                                std::string(codec_name(codec));
       // stream_client: records, chunk 8 (byte0 = 7 << 2 | higher bit); raw, chunk 64.
       const std::uint8_t hb = mode == ClientMode::kHigher ? 1 : 0;
-      put("stream_client", name + "_records", cat({Bytes{static_cast<std::uint8_t>(7 << 2 | hb)}, to_records(out)}));
+      put("stream_client", name + "_records",
+          cat({Bytes{static_cast<std::uint8_t>(7 << 2 | hb)}, to_records(out)}));
       if (codec == CodecId::kFapstream)
-        put("stream_client", name + "_raw", cat({Bytes{static_cast<std::uint8_t>(63 << 2 | 2 | hb)}, out}));
+        put("stream_client", name + "_raw",
+            cat({Bytes{static_cast<std::uint8_t>(63 << 2 | 2 | hb)}, out}));
       if (mode == ClientMode::kHigher && codec == CodecId::kFapstream)
         put("messages", "stream_to_decoder", cat({Bytes{0x80 | 31}, out}));
     }
@@ -327,7 +340,8 @@ void run(const std::string& shared) {
   Hello hello;
   hello.mode = ClientMode::kHigher;
   hello.token = "s3cret";
-  put("messages", "stream_to_encoder", cat({Bytes{0xC0 | 3}, frame_message(MsgType::kHello, encode_hello(hello))}));
+  put("messages", "stream_to_encoder",
+      cat({Bytes{0xC0 | 3}, frame_message(MsgType::kHello, encode_hello(hello))}));
   const SessionInfo info = make_session_info(cfg, &full);
   FapFrameEncoder enc(cfg.codec);
   FapFrameMessage fm;
@@ -354,7 +368,8 @@ void run(const std::string& shared) {
 }  // namespace fapstream
 
 int main(int argc, char** argv) {
-  fapstream::g_out = argc > 1 ? argv[1] : std::string(FAPSTREAM_SOURCE_DIR_FOR_SEEDS) + "/tests/fuzz/corpus";
+  fapstream::g_out =
+      argc > 1 ? argv[1] : std::string(FAPSTREAM_SOURCE_DIR_FOR_SEEDS) + "/tests/fuzz/corpus";
   try {
     fapstream::run(FAPSTREAM_SHARED_DIR);
   } catch (const std::exception& e) {

@@ -33,7 +33,9 @@ void decode_one(MsgType type, std::span<const std::uint8_t> p) {
         check(decode_session_info(encode_session_info(m)) == m);
         break;
       }
-      case MsgType::kError: decode_error(p); break;
+      case MsgType::kError:
+        decode_error(p);
+        break;
       case MsgType::kModel: {
         const Mesh mesh = decode_model(p);
         check(decode_model(encode_model(mesh, 1)).positions.size() == mesh.positions.size());
@@ -44,14 +46,18 @@ void decode_one(MsgType type, std::span<const std::uint8_t> p) {
         check(encode_fdps(map) == Bytes(p.begin(), p.end()));
         break;
       }
-      case MsgType::kFat: decode_fat_message(p, 0); break;
+      case MsgType::kFat:
+        decode_fat_message(p, 0);
+        break;
       case MsgType::kFapFrame: {
         const FapFrameMessage m = decode_fap_frame(p);
         check(m.payload.size() <= kMaxFapCodecPayload);
         check(encode_fap_frame(m) == Bytes(p.begin(), p.end()));
         break;
       }
-      case MsgType::kEndOfStream: decode_end_of_stream(p); break;
+      case MsgType::kEndOfStream:
+        decode_end_of_stream(p);
+        break;
     }
   });
 }

@@ -14,8 +14,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const Mesh mesh = parse_obj(fuzz::as_text(bytes), "fuzz.obj");
     validate_mesh(mesh, "fuzz.obj");  // what the reader returns is a valid mesh
     const Mesh again = parse_obj(format_obj(mesh), "again.obj");
-    if (again.positions.size() != mesh.positions.size() ||
-        again.triangles != mesh.triangles)
+    if (again.positions.size() != mesh.positions.size() || again.triangles != mesh.triangles)
       std::abort();
   });
   return 0;

@@ -75,7 +75,7 @@ TEST(Ranges, FitRangesCodesOutOfRangeValuesWithoutClamping) {
     FapFrame f;
     f.set(18, chin[k % 10]);
     f.set(3, 50.f * static_cast<float>(k % 7));  // within the defaults
-    f.set(48, 170.f * 35 * ((k % 3) - 1));        // head pitch at +-35 levels: default range
+    f.set(48, 170.f * 35 * ((k % 3) - 1));       // head pitch at +-35 levels: default range
     seq.frames.push_back(f);
   }
   for (CodecId codec : {CodecId::kMpeg4, CodecId::kFapstream})
@@ -115,10 +115,10 @@ TEST(Quantiser, RoundsWithoutDeadZone) {
   EXPECT_EQ(quantise(6.0, 4), 2);
   EXPECT_EQ(quantise(-10.0, 4), -3);
   EXPECT_EQ(quantise(std::nan(""), 4), 0);
-  EXPECT_EQ(fap_step(3, 1), 4);      // open_jaw QP 4
-  EXPECT_EQ(fap_step(48, 2), 340);   // head pitch QP 170
+  EXPECT_EQ(fap_step(3, 1), 4);     // open_jaw QP 4
+  EXPECT_EQ(fap_step(48, 2), 340);  // head pitch QP 170
   EXPECT_EQ(intra_range(3, 1), 1080);
-  EXPECT_EQ(inter_range(3, 4), 90);  // 360 / 4
+  EXPECT_EQ(inter_range(3, 4), 90);    // 360 / 4
   EXPECT_EQ(intra_range(61, 1), 540);  // 540 already a multiple of 60
   EXPECT_EQ(intra_range(63, 1), 720);  // 680 rounded up to 720
   EXPECT_EQ(inter_range(47, 8), 52);   // 420 / 8 (integer)
@@ -165,7 +165,8 @@ TEST_P(CodecExact, SyntheticSequence) {
 }
 
 TEST_P(CodecExact, XfaceClips) {
-  if (!testing_util::have_xface()) GTEST_SKIP() << "no Xface clips under " << testing_util::shared_dir();
+  if (!testing_util::have_xface())
+    GTEST_SKIP() << "no Xface clips under " << testing_util::shared_dir();
   const auto [codec, q] = GetParam();
   for (const std::string& path : testing_util::xface_clips()) {
     const FapSequence seq = read_fap_file(path);
@@ -218,7 +219,8 @@ TEST(Codec, FreshDecoderStartsAtAnyIntraFrame) {
 // fitted predictors cut fapstream's bits by a third (measured 90.4 -> 57.9 bits/frame at q1,
 // bench_codec); the reconstruction is the same, bit for bit.
 TEST(Predictors, CutXfaceBitsAndKeepTheReconstruction) {
-  if (!testing_util::have_xface()) GTEST_SKIP() << "no Xface clips under " << testing_util::shared_dir();
+  if (!testing_util::have_xface())
+    GTEST_SKIP() << "no Xface clips under " << testing_util::shared_dir();
   std::size_t plain = 0, predicted = 0;
   int with_predictor = 0;
   for (const std::string& path : testing_util::xface_clips()) {
@@ -231,7 +233,8 @@ TEST(Predictors, CutXfaceBitsAndKeepTheReconstruction) {
     predicted += round_trip(seq, q, path + " predicted");
     const auto a = reconstruct_sequence(p, seq.frames);
     const auto b = reconstruct_sequence(q, seq.frames);
-    for (std::size_t k = 0; k < a.size(); ++k) expect_same(a[k], b[k], path + " " + std::to_string(k));
+    for (std::size_t k = 0; k < a.size(); ++k)
+      expect_same(a[k], b[k], path + " " + std::to_string(k));
     CodecParams m4 = p;
     m4.codec = CodecId::kMpeg4;
     fit_predictors(m4, seq.frames);

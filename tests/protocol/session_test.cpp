@@ -53,7 +53,8 @@ TEST(Session, LowerModeStreamDecodesExactly) {
     StreamClient c(Hello{kProtocolVersion, ClientMode::kLower, "secret"});
     // Feed in odd-sized chunks, as a socket would deliver them.
     for (std::size_t i = 0; i < st.bytes.size(); i += 13) {
-      ASSERT_TRUE(c.feed(std::span(st.bytes).subspan(i, std::min<std::size_t>(13, st.bytes.size() - i))))
+      ASSERT_TRUE(
+          c.feed(std::span(st.bytes).subspan(i, std::min<std::size_t>(13, st.bytes.size() - i))))
           << c.error();
     }
     ASSERT_TRUE(c.finish()) << c.error();
@@ -124,12 +125,14 @@ TEST(Session, RefusalsAreErrorMessages) {
   };
   expect_refused(StreamClient(Hello{kProtocolVersion, ClientMode::kLower, "wrong"}).hello_bytes(),
                  ErrorCode::kBadToken, ClientMode::kLower);
-  expect_refused(frame_message(MsgType::kHello, encode_hello(Hello{static_cast<std::uint16_t>(kProtocolVersion + 1), ClientMode::kLower, "secret"})),
+  expect_refused(frame_message(MsgType::kHello,
+                               encode_hello(Hello{static_cast<std::uint16_t>(kProtocolVersion + 1),
+                                                  ClientMode::kLower, "secret"})),
                  ErrorCode::kVersionMismatch, ClientMode::kLower);
   expect_refused(StreamClient(Hello{kProtocolVersion, ClientMode::kHigher, "secret"}).hello_bytes(),
                  ErrorCode::kUnsupportedMode, ClientMode::kHigher);
-  expect_refused(frame_message(MsgType::kHello, B{'N', 'O', 'P', 'E', 1, 0}), ErrorCode::kBadMessage,
-                 ClientMode::kLower);
+  expect_refused(frame_message(MsgType::kHello, B{'N', 'O', 'P', 'E', 1, 0}),
+                 ErrorCode::kBadMessage, ClientMode::kLower);
   expect_refused(B{0x07, 0, 0, 0, 0, 0, 0, 0, 0}, ErrorCode::kBadMessage, ClientMode::kLower);
   const B tmc = error_frame(ErrorCode::kTooManyClients, "limit 4");
   StreamClient c(Hello{});
@@ -162,7 +165,8 @@ TEST(Session, RandomBitFlipsGiveErrorsNotCrashes) {
   for (int trial = 0; trial < 400; ++trial) {
     B b = st.bytes;
     const int flips = 1 + static_cast<int>(rng.next() % 3);
-    for (int i = 0; i < flips; ++i) b[rng.next() % b.size()] ^= static_cast<std::uint8_t>(1u << (rng.next() % 8));
+    for (int i = 0; i < flips; ++i)
+      b[rng.next() % b.size()] ^= static_cast<std::uint8_t>(1u << (rng.next() % 8));
     StreamClient c(Hello{kProtocolVersion, ClientMode::kHigher, "secret"});
     const bool ok = c.feed(b) && c.finish();
     if (!ok) {
@@ -201,7 +205,8 @@ TEST(Session, ValidFramesWithBadContentAreRejected) {
             std::string::npos);
   EXPECT_NE(run(frame_message(MsgType::kEndOfStream, encode_end_of_stream({3}))).find("3 frames"),
             std::string::npos);
-  EXPECT_NE(run(frame_message(MsgType::kFdps, encode_fdps({}))).find("preamble"), std::string::npos);
+  EXPECT_NE(run(frame_message(MsgType::kFdps, encode_fdps({}))).find("preamble"),
+            std::string::npos);
   EXPECT_NE(run(frame_message(MsgType::kSessionInfo, encode_session_info(info))).find("second"),
             std::string::npos);
 }

@@ -1,7 +1,7 @@
 // Shared helpers of the protocol tests: a small face model and synthetic FAP sequences.
 #pragma once
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <string>
@@ -31,7 +31,8 @@ inline FaceModel small_model() {
     const auto first_v = static_cast<std::uint32_t>(m.mesh.positions.size());
     const auto first_t = static_cast<std::uint32_t>(m.mesh.triangles.size());
     for (int y = 0; y < n; ++y)
-      for (int x = 0; x < n; ++x) m.mesh.positions.push_back({x * 0.1f + part, y * 0.1f, 0.25f * part});
+      for (int x = 0; x < n; ++x)
+        m.mesh.positions.push_back({x * 0.1f + part, y * 0.1f, 0.25f * part});
     for (int y = 0; y + 1 < n; ++y)
       for (int x = 0; x + 1 < n; ++x) {
         const std::uint32_t a = first_v + y * n + x;
@@ -66,11 +67,11 @@ inline FapSequence synthetic_sequence(int frames = 250, std::uint64_t seed = 7) 
     FapFrame f;
     const double t = k / 25.0;
     for (int fap = 3; fap <= 68; ++fap) {
-      if (fap % 11 == 0) continue;              // never present
+      if (fap % 11 == 0) continue;               // never present
       if (fap % 7 == 0 && k % 9 == 4) continue;  // drops out now and then
       const double amp = fap >= 48 && fap <= 50 ? 20000 : (fap == 23 || fap == 24 ? 30000 : 300);
       double v = amp * std::sin(t * (0.7 + 0.13 * fap) + fap) + (rng.uniform() - 0.5) * 6;
-      if (k == 77 && fap == 5) v = 1e6;   // far outside the intra/inter ranges: clamped
+      if (k == 77 && fap == 5) v = 1e6;  // far outside the intra/inter ranges: clamped
       if (k == 78 && fap == 5) v = -1e6;
       f.set(fap, static_cast<float>(v));
     }
@@ -79,8 +80,8 @@ inline FapSequence synthetic_sequence(int frames = 250, std::uint64_t seed = 7) 
                 static_cast<std::uint8_t>((k * 5) % 64), static_cast<std::uint8_t>(k % 2)};
     if (k % 5 != 0) {
       f.mask.set(1);
-      f.expression = {static_cast<std::uint8_t>((k / 10) % 7), static_cast<std::uint8_t>(k % 64), 3,
-                      40, 0, 1};
+      f.expression = {
+          static_cast<std::uint8_t>((k / 10) % 7), static_cast<std::uint8_t>(k % 64), 3, 40, 0, 1};
     }
     seq.frames.push_back(f);
   }

@@ -24,7 +24,8 @@ TEST(ByteIo, LittleEndianGolden) {
   w.u64(0x0F0E0D0C0B0A0908ull);
   w.f32(1.0f);  // 0x3F800000
   w.str16("hi", 8);
-  const B want = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 0, 0, 0x80, 0x3F, 2, 0, 'h', 'i'};
+  const B want = {1,  2,  3,  4, 5, 6,    7,    8, 9, 10,  11, 12,
+                  13, 14, 15, 0, 0, 0x80, 0x3F, 2, 0, 'h', 'i'};
   EXPECT_EQ(out, want);
   ByteReader r(out, "golden");
   EXPECT_EQ(r.u8(), 1);
@@ -117,7 +118,7 @@ TEST(Messages, SessionInfoRoundTrip) {
   EXPECT_EQ(p.size(), 8 + 4 + 1 + 1 + 2 + 9 + 40 + 1 + 4 + 1 + 1u);  // no ranges, predictors
   EXPECT_EQ(p[70], 0);
   EXPECT_EQ(p[71], 0);
-  EXPECT_EQ(p[16], 0x04);  // FAP 3 -> bit 2 of mask byte 0
+  EXPECT_EQ(p[16], 0x04);      // FAP 3 -> bit 2 of mask byte 0
   EXPECT_EQ(p[16 + 5], 0x80);  // FAP 48 -> bit 7 of byte 5
   EXPECT_EQ(p[16 + 8], 0x08);  // FAP 68 -> bit 3 of byte 8
   EXPECT_TRUE(decode_session_info(p) == s);
@@ -147,9 +148,9 @@ void expect_refused(const B& p, std::size_t at, std::uint8_t v, const char* what
 TEST(Messages, SessionInfoRangeOverrides) {
   SessionInfo s;
   s.codec.mask.set(2).set(17).set(47);  // FAPs 3, 18, 48
-  s.codec.intra_max[17] = 2280;          // FAP 18: 38 x 60
-  s.codec.inter_max[17] = 1140;          // 19 x 60
-  s.codec.inter_max[47] = 3600;          // FAP 48: inter only, the largest allowed
+  s.codec.intra_max[17] = 2280;         // FAP 18: 38 x 60
+  s.codec.inter_max[17] = 1140;         // 19 x 60
+  s.codec.inter_max[47] = 3600;         // FAP 48: inter only, the largest allowed
   const B p = encode_session_info(s);
   const B tail = {2, 18, 38, 19, 48, 0, 60, 0};  // 2 overrides, 0 predictors
   ASSERT_EQ(p.size(), 70u + tail.size());
@@ -159,8 +160,10 @@ TEST(Messages, SessionInfoRangeOverrides) {
   EXPECT_EQ(intra_range(d.codec, 18), 2280);
   EXPECT_EQ(inter_range(d.codec, 48), 3600);
   EXPECT_EQ(intra_range(d.codec, 48), 1860);  // the table's default
-  auto bad = [&](std::size_t at, std::uint8_t v, const char* what) { expect_refused(p, at, v, what); };
-  bad(74, 18, "ascending");     // FAP order not ascending
+  auto bad = [&](std::size_t at, std::uint8_t v, const char* what) {
+    expect_refused(p, at, v, what);
+  };
+  bad(74, 18, "ascending");  // FAP order not ascending
   bad(71, 4, "not in the mask");
   bad(72, 61, "exceeds 3600");  // 61 x 60
   bad(70, 67, "range overrides");
@@ -179,20 +182,22 @@ TEST(Messages, SessionInfoPredictors) {
   s.codec.mask.set(3).set(7).set(8);  // FAPs 4, 8, 9
   s.codec.predict[7].ref = {4, 0};    // FAP 8 = 1.0 x FAP 4
   s.codec.predict[7].gain = {256, 0};
-  s.codec.predict[8].ref = {8, 4};    // FAP 9 = 0.98 x FAP 8 - 0.5 x FAP 4
+  s.codec.predict[8].ref = {8, 4};  // FAP 9 = 0.98 x FAP 8 - 0.5 x FAP 4
   s.codec.predict[8].gain = {251, -128};
   const B p = encode_session_info(s);
   const B tail = {0, 2, 8, 4, 0x00, 0x01, 0, 0, 0, 9, 8, 251, 0, 4, 0x80, 0xFF};
   ASSERT_EQ(p.size(), 70u + tail.size());
   EXPECT_EQ(B(p.begin() + 70, p.end()), tail);
   EXPECT_TRUE(decode_session_info(p) == s);
-  auto refused = [&](std::size_t at, std::uint8_t v, const char* what) { expect_refused(p, at, v, what); };
-  refused(73, 9, "reference FAP 9");   // FAP 8 predicted from FAP 9: not earlier
-  refused(73, 5, "reference FAP 5");   // not in the mask
+  auto refused = [&](std::size_t at, std::uint8_t v, const char* what) {
+    expect_refused(p, at, v, what);
+  };
+  refused(73, 9, "reference FAP 9");  // FAP 8 predicted from FAP 9: not earlier
+  refused(73, 5, "reference FAP 5");  // not in the mask
   refused(73, 0, "empty reference");
-  refused(80, 4, "reference FAP 4");   // FAP 9 from FAP 4 twice
-  refused(75, 0x05, "gain 1280");      // 5 x 256 > 4.0
-  refused(79, 8, "ascending");         // FAP 8 twice
+  refused(80, 4, "reference FAP 4");  // FAP 9 from FAP 4 twice
+  refused(75, 0x05, "gain 1280");     // 5 x 256 > 4.0
+  refused(79, 8, "ascending");        // FAP 8 twice
   SessionInfo m4 = s;
   m4.codec.codec = CodecId::kMpeg4;
   EXPECT_THROW(encode_session_info(m4), Error);  // only fapstream predicts
@@ -227,7 +232,8 @@ TEST(Messages, InflateChecksTheStatedSize) {
     inflate_payload(lie, 1000, "x");
     FAIL();
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("more than the stated 999"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("more than the stated 999"), std::string::npos)
+        << e.what();
   }
   lie = p;
   lie[0] = 0xE9;  // states 1001: inflates to less
@@ -330,7 +336,8 @@ TEST(Framing, RejectsBadHeadersBeforeBuffering) {
     Message m;
     EXPECT_EQ(p.pop(m), FrameParser::Result::kNeedMore);
     EXPECT_FALSE(p.finish());
-    EXPECT_EQ(p.error(), "s: offset 0: stream ended inside a frame (11 bytes of an incomplete frame)");
+    EXPECT_EQ(p.error(),
+              "s: offset 0: stream ended inside a frame (11 bytes of an incomplete frame)");
   }
   EXPECT_THROW(frame_message(MsgType::kFapFrame, B(4097)), Error);
 }

@@ -61,7 +61,8 @@ double ConnectStats::raw_vertex_stream_kbit_per_s() const {
   return static_cast<double>(vertex_count) * 3.0 * 32.0 * fps / 1000.0;
 }
 bool ConnectStats::paced() const {
-  return intervals == 0 || static_cast<double>(paced_intervals) >= 0.9 * static_cast<double>(intervals);
+  return intervals == 0 ||
+         static_cast<double>(paced_intervals) >= 0.9 * static_cast<double>(intervals);
 }
 
 double ConnectStats::latency_percentile(double p) const {
@@ -121,8 +122,8 @@ std::string format_connect_stats_json(const ConnectStats& s) {
   for (std::uint8_t t = kMinMsgType; t <= kMaxMsgType; ++t) {
     if (!first) j += ", ";
     first = false;
-    j += "\"" + std::string(msg_type_name(static_cast<MsgType>(t))) + "\": " +
-         u(s.bytes_by_message[t]);
+    j += "\"" + std::string(msg_type_name(static_cast<MsgType>(t))) +
+         "\": " + u(s.bytes_by_message[t]);
   }
   j += "}\n}\n";
   return j;
@@ -189,16 +190,15 @@ class Receiver {
  private:
   Outcome connect_once(std::string& error) {
     io_.restart();
-    StreamClient sc(Hello{kProtocolVersion, o_.lower ? ClientMode::kLower : ClientMode::kHigher,
-                          o_.token},
-                    o_.connect);
+    StreamClient sc(
+        Hello{kProtocolVersion, o_.lower ? ClientMode::kLower : ClientMode::kHigher, o_.token},
+        o_.connect);
     std::optional<Outcome> result;
     std::exception_ptr failure;
-    asio::co_spawn(io_, session(sc, error),
-                   [&](std::exception_ptr e, Outcome r) {
-                     failure = e;
-                     result = r;
-                   });
+    asio::co_spawn(io_, session(sc, error), [&](std::exception_ptr e, Outcome r) {
+      failure = e;
+      result = r;
+    });
     io_.run();
     account(sc);
     if (failure) std::rethrow_exception(failure);
@@ -292,9 +292,8 @@ class Receiver {
           asio::buffer(buf), asio::redirect_error(asio::use_awaitable, ec));
       if (ec) {
         if (timed_out) {
-          error = where + ": no data from the encoder for " +
-                  json_number(kIdleTimeoutSeconds) + " s after " +
-                  std::to_string(stats_.frames) + " frames";
+          error = where + ": no data from the encoder for " + json_number(kIdleTimeoutSeconds) +
+                  " s after " + std::to_string(stats_.frames) + " frames";
           co_return Outcome::kDropped;
         }
         if (sc.finish()) co_return Outcome::kEnded;
@@ -312,8 +311,8 @@ class Receiver {
       if (!ok) {
         const auto& se = sc.server_error();
         if (se) {
-          error = where + ": encoder sent Error: " + std::string(error_code_name(se->code)) +
-                  ": " + se->text;
+          error = where + ": encoder sent Error: " + std::string(error_code_name(se->code)) + ": " +
+                  se->text;
           co_return se->code == ErrorCode::kShuttingDown ? Outcome::kDropped : Outcome::kFailed;
         }
         error = where + ": bad data from the encoder: " + sc.error();
@@ -341,9 +340,10 @@ class Receiver {
   // Returns false when the sink asks to stop (window closed).
   bool on_frame(const StreamClient& sc, const DecodedFrame& f) {
     const std::uint64_t now = steady_now_us();
-    const std::uint32_t latency = now > f.send_time_us
-        ? static_cast<std::uint32_t>(std::min<std::uint64_t>(now - f.send_time_us, UINT32_MAX))
-        : 0;
+    const std::uint32_t latency =
+        now > f.send_time_us
+            ? static_cast<std::uint32_t>(std::min<std::uint64_t>(now - f.send_time_us, UINT32_MAX))
+            : 0;
     if (stats_.latency_us.size() < kMaxLatencySamples)
       stats_.latency_us.push_back(latency);
     else
@@ -352,7 +352,8 @@ class Receiver {
     if (stats_.frames > 0 && stats_.fps > 0) {
       ++stats_.intervals;
       const double half_period_us = 0.5e6 / stats_.fps;
-      if (static_cast<double>(f.send_time_us) >= static_cast<double>(stats_.last_send_us) + half_period_us)
+      if (static_cast<double>(f.send_time_us) >=
+          static_cast<double>(stats_.last_send_us) + half_period_us)
         ++stats_.paced_intervals;
     }
     stats_.last_send_us = f.send_time_us;
@@ -416,11 +417,12 @@ class Receiver {
                  stats_.fap_quant, stats_.fap_bits_per_frame(), stats_.fap_kbit_per_s(),
                  stats_.raw_vertex_stream_kbit_per_s(),
                  static_cast<unsigned long long>(stats_.preamble_bytes),
-                 static_cast<unsigned long long>(stats_.total_bytes),
-                 stats_.latency_percentile(50), stats_.latency_percentile(99),
-                 stats_.paced() ? ""
-                                : " (stream not paced: frames waited in the socket while this decoder "
-                                  "worked; encoder --realtime measures transport latency)");
+                 static_cast<unsigned long long>(stats_.total_bytes), stats_.latency_percentile(50),
+                 stats_.latency_percentile(99),
+                 stats_.paced()
+                     ? ""
+                     : " (stream not paced: frames waited in the socket while this decoder "
+                       "worked; encoder --realtime measures transport latency)");
   }
 
   const DecoderOptions& o_;

@@ -35,13 +35,13 @@ Clock::duration seconds_to_duration(double s) {
 // frame count always matches what was coded.
 struct Out {
   enum Kind { kBytes, kFrame, kEnd } kind = kBytes;
-  Bytes bytes;             // kBytes
+  Bytes bytes;              // kBytes
   std::uint64_t frame = 0;  // kFrame: timeline index
 };
 
 struct Conn {
-  Conn(tcp::socket s, std::uint64_t n) : id(n), socket(std::move(s)),
-        wake(socket.get_executor()), drained(socket.get_executor()) {}
+  Conn(tcp::socket s, std::uint64_t n)
+      : id(n), socket(std::move(s)), wake(socket.get_executor()), drained(socket.get_executor()) {}
 
   std::uint64_t id;
   std::string peer;
@@ -53,9 +53,9 @@ struct Conn {
   Clock::time_point connected_at = Clock::now();
   Clock::time_point write_started;
   bool write_pending = false;
-  bool streaming = false;         // completed the handshake (counts as a stream)
-  bool flushing = false;          // write what is queued, then close
-  bool shut_send = false;         // our side is shut down, waiting for the peer's EOF
+  bool streaming = false;  // completed the handshake (counts as a stream)
+  bool flushing = false;   // write what is queued, then close
+  bool shut_send = false;  // our side is shut down, waiting for the peer's EOF
   bool reader_done = false;
   bool closed = false;
   Clock::time_point linger_deadline;
@@ -71,8 +71,12 @@ using ConnPtr = std::shared_ptr<Conn>;
 class Server {
  public:
   Server(const EncoderOptions& o, ServeSource src)
-      : o_(o), src_(std::move(src)), acceptor_(io_), signals_(io_, SIGINT, SIGTERM),
-        sweep_timer_(io_), stop_timer_(io_) {
+      : o_(o),
+        src_(std::move(src)),
+        acceptor_(io_),
+        signals_(io_, SIGINT, SIGTERM),
+        sweep_timer_(io_),
+        stop_timer_(io_) {
     const std::size_t n = src_.faps.frames.size();
     // The token is checked here, in constant time (tokens_equal), not by the session's string
     // compare: the session sees an open server and the transport refuses a wrong token.
@@ -120,8 +124,7 @@ class Server {
     if (!ec) acceptor_.listen(asio::socket_base::max_listen_connections, ec);
     if (ec) throw Error("--listen " + o_.listen + ": " + ec.message());
     const tcp::endpoint bound = acceptor_.local_endpoint();
-    if (!o_.port_file.empty())
-      write_file_atomic(o_.port_file, std::to_string(bound.port()) + "\n");
+    if (!o_.port_file.empty()) write_file_atomic(o_.port_file, std::to_string(bound.port()) + "\n");
     if (!o_.quiet)
       std::fprintf(stderr, "listening on %s:%u (%zu frames at %g fps, %s, fap_quant %d%s%s%s)\n",
                    bound.address().to_string().c_str(), static_cast<unsigned>(bound.port()),
@@ -144,8 +147,8 @@ class Server {
  private:
   void log(const Conn& c, const std::string& what) {
     if (!o_.quiet)
-      std::fprintf(stderr, "encoder: client %llu %s %s\n",
-                   static_cast<unsigned long long>(c.id), c.peer.c_str(), what.c_str());
+      std::fprintf(stderr, "encoder: client %llu %s %s\n", static_cast<unsigned long long>(c.id),
+                   c.peer.c_str(), what.c_str());
   }
 
   std::size_t accepted_open() const {
@@ -157,7 +160,8 @@ class Server {
   asio::awaitable<void> accept_loop() {
     for (;;) {
       std::error_code ec;
-      tcp::socket s = co_await acceptor_.async_accept(asio::redirect_error(asio::use_awaitable, ec));
+      tcp::socket s =
+          co_await acceptor_.async_accept(asio::redirect_error(asio::use_awaitable, ec));
       if (stopping_) co_return;
       if (ec) {
         if (ec == asio::error::operation_aborted) co_return;
@@ -174,7 +178,8 @@ class Server {
       auto c = std::make_shared<Conn>(std::move(s), next_id_++);
       c->socket.set_option(tcp::no_delay(true), ec);
       const auto remote = c->socket.remote_endpoint(ec);
-      c->peer = ec ? std::string("?") : remote.address().to_string() + ":" + std::to_string(remote.port());
+      c->peer = ec ? std::string("?")
+                   : remote.address().to_string() + ":" + std::to_string(remote.port());
       const bool full = accepted_open() >= static_cast<std::size_t>(o_.max_clients);
       conns_[c->id] = c;
       if (full) {
@@ -206,9 +211,9 @@ class Server {
           co_return;
         }
         // Decoders never half-close: EOF while streaming means the decoder went away.
-        std::string why = ec == asio::error::eof
-                              ? (c->streaming ? "client closed the connection" : "closed before Hello")
-                              : "read failed: " + ec.message();
+        std::string why = ec == asio::error::eof ? (c->streaming ? "client closed the connection"
+                                                                 : "closed before Hello")
+                                                 : "read failed: " + ec.message();
         close_conn(c, why);
         co_return;
       }
@@ -484,10 +489,9 @@ class Server {
       c->queue.clear();
       if (c->session && c->session->state() != EncoderSession::State::kClosed) {
         Bytes out;
-        c->session->append_error(ErrorCode::kShuttingDown,
-                                 signalled ? "server shutting down (" + why + ")"
-                                           : "server shutting down",
-                                 out);
+        c->session->append_error(
+            ErrorCode::kShuttingDown,
+            signalled ? "server shutting down (" + why + ")" : "server shutting down", out);
         enqueue(*c, std::move(out));
       }
       flush_then_close(c, "server shutting down");

@@ -23,20 +23,20 @@ struct BuiltinRig {
   struct FapRig {
     Kind kind = Kind::kNone;
     float min_value = 0.f, max_value = 0.f;  // sane range of the rig (FAP units)
-    float growth = 0.f;            // falloff radius grows by this factor at |v| = max_value
-    int eye = 0;                   // 0 left, 1 right (lids, eyeballs)
-    bool upper = true;             // lids: upper or lower
-    std::uint32_t fdp_vertex = 0;  // vertex of the FAP's FDP (pupil for eyeballs)
+    float growth = 0.f;                   // falloff radius grows by this factor at |v| = max_value
+    int eye = 0;                          // 0 left, 1 right (lids, eyeballs)
+    bool upper = true;                    // lids: upper or lower
+    std::uint32_t fdp_vertex = 0;         // vertex of the FAP's FDP (pupil for eyeballs)
     std::vector<std::uint32_t> vertices;  // region
-    std::vector<float> dist;       // normalised falloff distance (falloff), or weight (jaw, lid)
-    std::vector<float> side;       // multiplier 0..1 (falloff: side of the lip/eye slit)
-    std::vector<float> corr;       // lids: correction falloff (1 at the FDP)
+    std::vector<float> dist;  // normalised falloff distance (falloff), or weight (jaw, lid)
+    std::vector<float> side;  // multiplier 0..1 (falloff: side of the lip/eye slit)
+    std::vector<float> corr;  // lids: correction falloff (1 at the FDP)
   };
   std::array<FapRig, kNumFaps> faps;
   glm::vec3 jaw_hinge{0.f};
-  float jaw_rotation_share = 0.75f;  // part of the chin's drop made by the jaw rotation
-  std::array<glm::vec3, 2> eye_centre{};   // eyeball centres (left, right)
-  std::array<float, 2> eye_radius{};       // eyeball radius
+  float jaw_rotation_share = 0.75f;       // part of the chin's drop made by the jaw rotation
+  std::array<glm::vec3, 2> eye_centre{};  // eyeball centres (left, right)
+  std::array<float, 2> eye_radius{};      // eyeball radius
 };
 
 struct BuiltinFace {

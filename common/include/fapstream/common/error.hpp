@@ -18,6 +18,7 @@ class Error : public std::runtime_error {
 [[noreturn]] void fail_at(std::string_view source, std::size_t line, std::string_view reason);
 
 // Throws Error("<source>: offset <offset>: <reason>") for binary formats.
-[[noreturn]] void fail_at_offset(std::string_view source, std::size_t offset, std::string_view reason);
+[[noreturn]] void fail_at_offset(std::string_view source, std::size_t offset,
+                                 std::string_view reason);
 
 }  // namespace fapstream

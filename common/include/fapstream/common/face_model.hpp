@@ -14,7 +14,7 @@
 namespace fapstream {
 
 struct FaceModel {
-  Mesh mesh;          // neutral pose, MPEG-4 head frame
+  Mesh mesh;  // neutral pose, MPEG-4 head frame
   FdpMap fdps;
   FapuValues fapu;
   Fat fat;

@@ -12,17 +12,17 @@
 
 namespace fapstream {
 
-struct Viseme {  // FAP 1
+struct Viseme {                           // FAP 1
   std::uint8_t select1 = 0, select2 = 0;  // 0..14
   std::uint8_t blend = 0;                 // 0..63
   std::uint8_t def = 0;                   // flag
   auto operator<=>(const Viseme&) const = default;
 };
 
-struct Expression {  // FAP 2
+struct Expression {                          // FAP 2
   std::uint8_t select1 = 0, intensity1 = 0;  // 0..6, 0..63
   std::uint8_t select2 = 0, intensity2 = 0;
-  std::uint8_t init_face = 0, def = 0;       // flags
+  std::uint8_t init_face = 0, def = 0;  // flags
   auto operator<=>(const Expression&) const = default;
 };
 

@@ -30,20 +30,20 @@ enum class FapMotion : std::uint8_t {
 };
 
 struct FapInfo {
-  int number;                   // 1..68
-  std::string_view name;        // ISO name, e.g. "open_jaw"
-  int group;                    // 1..10
+  int number;             // 1..68
+  std::string_view name;  // ISO name, e.g. "open_jaw"
+  int group;              // 1..10
   Fapu fapu;
   FapMotion motion;
-  std::array<float, 3> direction;  // unit vector (translation) or rotation axis; 0 otherwise
-  bool unidirectional;          // U in the table (3, 14, 41, 42, 47)
+  std::array<float, 3> direction;   // unit vector (translation) or rotation axis; 0 otherwise
+  bool unidirectional;              // U in the table (3, 14, 41, 42, 47)
   std::string_view direction_word;  // "down", "left", ... as in the ISO table
-  std::string_view fdp;         // FDP the FAP moves ("2.1"); "6.3;6.4" for 47; empty if none
-  std::string_view related_fdp; // pupil / 7.1 for the rotation FAPs with no moved FDP
-  int quant_step;               // QP[i] of the predictive coder
-  int i_min, i_max;             // default intra range (quantised table units)
-  int p_min, p_max;             // default inter range
-  int twin;                     // left/right counterpart FAP number, 0 if none
+  std::string_view fdp;             // FDP the FAP moves ("2.1"); "6.3;6.4" for 47; empty if none
+  std::string_view related_fdp;     // pupil / 7.1 for the rotation FAPs with no moved FDP
+  int quant_step;                   // QP[i] of the predictive coder
+  int i_min, i_max;                 // default intra range (quantised table units)
+  int p_min, p_max;                 // default inter range
+  int twin;                         // left/right counterpart FAP number, 0 if none
 };
 
 // All 68 rows, index = number - 1.

@@ -29,9 +29,9 @@ struct FatMeshEntry {
 struct FatRigidEntry {
   std::uint32_t first_vertex = 0;
   std::uint32_t vertex_count = 0;
-  glm::vec3 pivot{0.f};          // model units, neutral head frame
-  glm::vec3 axis{0.f, 1.f, 0.f}; // unit
-  float angle_per_unit = 1.f;    // multiplies P * FAPU (for AU FAPs: 1 => P x 1e-5 rad)
+  glm::vec3 pivot{0.f};           // model units, neutral head frame
+  glm::vec3 axis{0.f, 1.f, 0.f};  // unit
+  float angle_per_unit = 1.f;     // multiplies P * FAPU (for AU FAPs: 1 => P x 1e-5 rad)
 };
 
 struct FatTable {

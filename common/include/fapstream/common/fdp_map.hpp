@@ -20,7 +20,7 @@ struct FdpMap {
 
   std::optional<std::uint32_t> vertex(FdpId id) const;
   std::optional<std::uint32_t> vertex(std::string_view id) const;  // "2.1"
-  void set(FdpId id, std::uint32_t vertex);                          // insert or replace
+  void set(FdpId id, std::uint32_t vertex);                        // insert or replace
 };
 
 // Text format: UTF-8, '#' starts a comment, blank lines ignored, one "<fdp-id> <vertex-index>"

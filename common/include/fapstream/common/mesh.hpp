@@ -42,7 +42,7 @@ void validate_mesh(const Mesh& mesh, std::string_view source);
 // Vertex adjacency in CSR form: neighbours of v are neighbours[offsets[v] .. offsets[v+1]),
 // sorted ascending, without duplicates or v itself.
 struct Adjacency {
-  std::vector<std::uint32_t> offsets;     // vertex_count + 1
+  std::vector<std::uint32_t> offsets;  // vertex_count + 1
   std::vector<std::uint32_t> neighbours;
   std::span<const std::uint32_t> of(std::uint32_t v) const {
     return {neighbours.data() + offsets[v], neighbours.data() + offsets[v + 1]};

@@ -22,6 +22,7 @@ Mesh read_obj(const std::string& path);
 // Writes one `o` per sub-mesh with its vertices and triangles. `positions` overrides the
 // mesh's positions when not empty (same size). `%.9g` precision, so floats round-trip.
 std::string format_obj(const Mesh& mesh, std::span<const glm::vec3> positions = {});
-void write_obj(const std::string& path, const Mesh& mesh, std::span<const glm::vec3> positions = {});
+void write_obj(const std::string& path, const Mesh& mesh,
+               std::span<const glm::vec3> positions = {});
 
 }  // namespace fapstream

@@ -15,7 +15,9 @@ struct PointCache {
   float start_frame = 0.f;
   float sample_rate = 1.f;           // frames per sample, not per second
   std::vector<glm::vec3> positions;  // samples x points, sample-major
-  std::uint32_t samples() const { return points ? static_cast<std::uint32_t>(positions.size() / points) : 0; }
+  std::uint32_t samples() const {
+    return points ? static_cast<std::uint32_t>(positions.size() / points) : 0;
+  }
   std::span<const glm::vec3> sample(std::uint32_t s) const {
     return {positions.data() + std::size_t{s} * points, points};
   }

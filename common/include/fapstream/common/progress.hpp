@@ -9,7 +9,8 @@ namespace fapstream {
 
 // The text one redraw prints: "\r<label> 45% (450/1000) 1.2 s" (percent rounded down,
 // 100% when done >= total or total == 0; seconds with one decimal).
-std::string format_progress(std::string_view label, std::size_t done, std::size_t total, double seconds);
+std::string format_progress(std::string_view label, std::size_t done, std::size_t total,
+                            double seconds);
 
 class Progress {
  public:

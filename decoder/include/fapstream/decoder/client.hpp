@@ -39,24 +39,24 @@ ConnectAddress parse_connect_address(std::string_view text);
 
 // What one --connect run measured (all connections of a --reconnect run summed).
 struct ConnectStats {
-  std::uint64_t frames = 0;         // frames decoded
-  double fps = 0;                   // stream frame rate (SessionInfo)
-  std::string codec;                // "fapstream" | "mpeg4"
+  std::uint64_t frames = 0;  // frames decoded
+  double fps = 0;            // stream frame rate (SessionInfo)
+  std::string codec;         // "fapstream" | "mpeg4"
   int fap_quant = 0;
-  int intra_period = 0;             // frames
-  int fap_mask_count = 0;           // FAPs in the session mask
-  std::uint32_t vertex_count = 0;   // of the animated model
-  std::uint64_t preamble_bytes = 0;     // Model + Fdps + Fat messages, framing included
-  std::uint64_t fap_message_bytes = 0;  // FapFrame messages, framing included
-  std::uint64_t fap_payload_bytes = 0;  // FAP codec payloads only (the bitstream)
-  std::uint64_t total_bytes = 0;        // every byte received
+  int intra_period = 0;                             // frames
+  int fap_mask_count = 0;                           // FAPs in the session mask
+  std::uint32_t vertex_count = 0;                   // of the animated model
+  std::uint64_t preamble_bytes = 0;                 // Model + Fdps + Fat messages, framing included
+  std::uint64_t fap_message_bytes = 0;              // FapFrame messages, framing included
+  std::uint64_t fap_payload_bytes = 0;              // FAP codec payloads only (the bitstream)
+  std::uint64_t total_bytes = 0;                    // every byte received
   std::array<std::uint64_t, 9> bytes_by_message{};  // index = MsgType number
   std::vector<std::uint32_t> latency_us;  // per frame: decoded time - send time (same host)
   std::int64_t first_frame_index = -1;    // stream index of the first frame decoded
   std::uint64_t frames_skipped = 0;       // inter frames dropped before an intra (late join)
   int reconnects = 0;
   bool higher = true;
-  double seconds = 0;                     // wall clock from connect to end
+  double seconds = 0;  // wall clock from connect to end
   // Send-time spacing: consecutive frames sent at least half a frame period apart, and all
   // pairs seen. An unpaced stream (encoder without --realtime) is sent as fast as the decoder
   // reads, so its latency is mostly the wait in the socket buffers, not the transport.
@@ -64,8 +64,8 @@ struct ConnectStats {
   std::uint64_t last_send_us = 0;
   bool paced() const;  // >= 90% of the intervals paced (true with fewer than 2 frames)
 
-  double fap_bits_per_frame() const;      // fap_payload_bytes * 8 / frames (0 without frames)
-  double fap_kbit_per_s() const;          // bits per frame * fps / 1000
+  double fap_bits_per_frame() const;            // fap_payload_bytes * 8 / frames (0 without frames)
+  double fap_kbit_per_s() const;                // bits per frame * fps / 1000
   double raw_vertex_stream_kbit_per_s() const;  // vertex_count * 3 * 32 bits * fps / 1000
   // Nearest-rank percentile of latency_us (p in [0, 100]); 0 without samples.
   double latency_percentile(double p) const;

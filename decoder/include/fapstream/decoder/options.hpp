@@ -5,12 +5,12 @@
 namespace fapstream {
 
 struct DecoderOptions {
-  std::string connect;     // HOST:PORT
-  bool lower = false;      // lower mode: FAP frames only, own model
-  std::string play;        // --play FILE.fap
-  std::string model_dir;   // --model DIR (from encoder --extract)
-  bool window = false;     // --window (default when a display exists and no --dump)
-  std::string dump;        // --dump DIR
+  std::string connect;         // HOST:PORT
+  bool lower = false;          // lower mode: FAP frames only, own model
+  std::string play;            // --play FILE.fap
+  std::string model_dir;       // --model DIR (from encoder --extract)
+  bool window = false;         // --window (default when a display exists and no --dump)
+  std::string dump;            // --dump DIR
   std::string format = "png";  // png | obj | ply
   int width = 640, height = 480;
   std::string save_fap;    // --save-fap FILE.fap

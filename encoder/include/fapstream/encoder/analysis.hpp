@@ -4,9 +4,9 @@
 #pragma once
 #include <cstdint>
 #include <functional>
-#include <utility>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <glm/mat3x3.hpp>
@@ -26,14 +26,14 @@ struct AnalysisOptions {
   int neutral_frame = 0;
   HeadMotionMethod head_motion = HeadMotionMethod::kLeastSquares;
   FatFitMethod fat_fit = FatFitMethod::kLeastSquares;
-  int threads = 2;              // worker threads for the per-frame / per-vertex stages
-  int intervals_per_side = 3;   // FAT intervals on each side of 0 (quantile borders)
+  int threads = 2;             // worker threads for the per-frame / per-vertex stages
+  int intervals_per_side = 3;  // FAT intervals on each side of 0 (quantile borders)
   // lsq fit: a (vertex, FAP) pair stays in the FAT when its fitted motion at the FAP's extreme
   // values is at least this % of ES0. 0.35 keeps the reconstruction of real captures (Face Cap:
   // 8.8% ES0 rms vs 10.3% at 0.5); 0.5 is the built-in face's support definition and gives
   // precision/recall >= 0.93 there (docs/extraction.md).
   double fat_keep_pct_es0 = 0.35;
-  bool progress = true;         // progress line on a terminal (stderr)
+  bool progress = true;  // progress line on a terminal (stderr)
 };
 
 // World -> head frame: head = rotation * (world - origin). origin = FDP 7.1 of the neutral
@@ -91,7 +91,7 @@ void parallel_for(std::size_t n, int threads,
 // squares fixed point of its per-frame rigid motions, pulled toward the sub-mesh centroid).
 struct EyeInfo {
   int submesh = -1;
-  std::uint32_t pupil = 0;   // vertex
+  std::uint32_t pupil = 0;         // vertex
   int yaw_fap = 0, pitch_fap = 0;  // 23/25 (left) or 24/26 (right)
   glm::vec3 centre{0.f};
 };
@@ -119,21 +119,20 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
 // times are added to `seconds`.
 Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, const Mesh& mesh,
               const FdpMap& fdps, const FapuValues& fapu, const FapSequence& faps,
-              std::span<const EyeInfo> eyes, const AnalysisOptions& options,
-              StageSeconds& seconds);
-
+              std::span<const EyeInfo> eyes, const AnalysisOptions& options, StageSeconds& seconds);
 
 struct AnalysisResult {
-  FaceModel model;           // neutral mesh (head frame, vertex order kept), FDPs, FAPUs, FAT
-  FapSequence faps;          // per frame; 48-50 and head_translation carry the head motion
+  FaceModel model;   // neutral mesh (head frame, vertex order kept), FDPs, FAPUs, FAT
+  FapSequence faps;  // per frame; 48-50 and head_translation carry the head motion
   NeutralPose pose;
   std::vector<RigidMotion> head_motion;
-  std::vector<int> active_faps;       // FAPs that move (peak FDP motion >= 0.1% ES0 / >= 0.1 deg)
-  double recon_rms_pct_es0 = 0;       // neutral + FAT(FAPs) vs head-removed source, % of ES0
+  std::vector<int> active_faps;  // FAPs that move (peak FDP motion >= 0.1% ES0 / >= 0.1 deg)
+  double recon_rms_pct_es0 = 0;  // neutral + FAT(FAPs) vs head-removed source, % of ES0
   double recon_max_pct_es0 = 0;
   StageSeconds seconds;
-  std::size_t face_lost_frames = 0;   // Live Link input (--weights): face-lost rows held (set by extract())
-  bool neutral_rest = false;          // the neutral was the input's rest pose (set by extract())
+  std::size_t face_lost_frames =
+      0;                      // Live Link input (--weights): face-lost rows held (set by extract())
+  bool neutral_rest = false;  // the neutral was the input's rest pose (set by extract())
 };
 
 // Runs the whole analysis. `anim` is transformed IN PLACE into the neutral head frame with

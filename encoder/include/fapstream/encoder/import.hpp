@@ -31,7 +31,8 @@ AnimatedMesh import_gltf(const std::string& path, double fps = 0);
 // livelink.hpp): load_gltf_model reads the file (images not decoded; same errors, and refuses
 // unsupported required extensions); import_gltf_model merges and samples a loaded model.
 void load_gltf_model(const std::string& path, tinygltf::Model& out);
-AnimatedMesh import_gltf_model(const tinygltf::Model& model, const std::string& path, double fps = 0);
+AnimatedMesh import_gltf_model(const tinygltf::Model& model, const std::string& path,
+                               double fps = 0);
 
 // import_gltf on bytes in memory (.glb when they start with "glTF", else .gltf JSON); `name`
 // stands for the path in errors. External buffer/image URIs are refused (data: URIs work), so

@@ -23,7 +23,7 @@ struct LiveLinkCapture {
   std::vector<float> weights;       // rows x shapes.size(), 0..1
   // Per row, radians: (yaw, pitch, roll) as the CSV gives them.
   std::vector<glm::vec3> head, left_eye, right_eye;
-  std::vector<double> seconds;      // timecode of each row, seconds since the first row
+  std::vector<double> seconds;       // timecode of each row, seconds since the first row
   std::size_t face_lost_frames = 0;  // rows with BlendShapeCount 0 (held)
   std::size_t rows() const { return head.size(); }
 };

@@ -8,19 +8,19 @@ namespace fapstream {
 
 struct EncoderOptions {
   // Input (no --input: the built-in face).
-  std::string input;          // .gltf/.glb, .obj (with --cache), or 'dir/frame_*.obj'
-  std::string cache;          // .pc2 / .mdd point cache for an OBJ input
-  std::string weights;        // Live Link Face CSV driving a glTF's morph targets
-  std::string fdp;            // FDP map
-  double fps = 0;             // 0: the input's own rate (glTF key rate, or 30)
+  std::string input;    // .gltf/.glb, .obj (with --cache), or 'dir/frame_*.obj'
+  std::string cache;    // .pc2 / .mdd point cache for an OBJ input
+  std::string weights;  // Live Link Face CSV driving a glTF's morph targets
+  std::string fdp;      // FDP map
+  double fps = 0;       // 0: the input's own rate (glTF key rate, or 30)
   // --neutral-frame: a frame index, or kNeutralRest ("rest": the input's rest pose, for glTF
   // morph weights 0 and node rest TRS) or kNeutralAuto ("auto", the default: the rest pose for
   // glTF inputs with morph targets and no skin, frame 0 otherwise). Resolved by extract().
   static constexpr int kNeutralRest = -1;
   static constexpr int kNeutralAuto = -2;
   int neutral_frame = kNeutralAuto;
-  std::string fat_fit = "lsq";         // lsq | paper
-  std::string head_motion = "lsq";     // lsq | three-point
+  std::string fat_fit = "lsq";      // lsq | paper
+  std::string head_motion = "lsq";  // lsq | three-point
 
   // Built-in face.
   std::uint32_t vertices = 20000;
@@ -29,24 +29,24 @@ struct EncoderOptions {
   double synth_fps = 25.0;
 
   // Modes.
-  std::string synth_out;      // --synth-out DIR
-  std::string extract;        // --extract DIR
-  std::string listen;         // --listen [HOST:]PORT
+  std::string synth_out;  // --synth-out DIR
+  std::string extract;    // --extract DIR
+  std::string listen;     // --listen [HOST:]PORT
 
   // Streaming.
-  std::string fap_file;       // --fap FILE.fap
-  std::string model_dir;      // --model DIR (from --extract)
+  std::string fap_file;             // --fap FILE.fap
+  std::string model_dir;            // --model DIR (from --extract)
   std::string codec = "fapstream";  // fapstream | mpeg4
   int fap_quant = 1;
   double intra_period_s = 2.0;
   bool live = false;
-  int live_wait = 1;          // --live-wait N: the live timeline starts once N decoders stream
+  int live_wait = 1;  // --live-wait N: the live timeline starts once N decoders stream
   bool realtime = false;
   bool loop = false;
   int max_clients = 64;
   std::string token;
-  std::string port_file;      // write the bound port here (for --listen ...:0)
-  int clients = 0;            // --clients N: exit after N client streams ended (0 = serve until signalled)
+  std::string port_file;  // write the bound port here (for --listen ...:0)
+  int clients = 0;  // --clients N: exit after N client streams ended (0 = serve until signalled)
   double handshake_timeout_s = 5.0;  // --handshake-timeout: seconds a client has to send its Hello
   bool quiet = false;
 };

@@ -19,7 +19,7 @@ class ByteWriter {
   void u32(std::uint32_t v);
   void u64(std::uint64_t v);
   void i32(std::int32_t v) { u32(static_cast<std::uint32_t>(v)); }
-  void f32(float v);   // IEEE-754 bits, little-endian
+  void f32(float v);  // IEEE-754 bits, little-endian
   void f64(double v);
   void bytes(std::span<const std::uint8_t> b);
   // u16 length + bytes; throws Error when text.size() > max_len (max_len <= 65535).
@@ -45,7 +45,7 @@ class ByteReader {
   std::uint32_t u32();
   std::uint64_t u64();
   std::int32_t i32() { return static_cast<std::int32_t>(u32()); }
-  float f32();   // any bit pattern (callers check finiteness where it matters)
+  float f32();  // any bit pattern (callers check finiteness where it matters)
   double f64();
   // Next n bytes as a view into the input.
   std::span<const std::uint8_t> bytes(std::size_t n);

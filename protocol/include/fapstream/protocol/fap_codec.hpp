@@ -32,8 +32,8 @@ inline constexpr int kMaxPredictGain = 1024;  // 4.0
 
 struct CodecParams {
   CodecId codec = CodecId::kFapstream;
-  int fap_quant = 1;       // global quantiser 1..31 (kMaxFapQuant)
-  int intra_period = 50;   // frames between intra frames, 1..65535 (the session decides intra)
+  int fap_quant = 1;           // global quantiser 1..31 (kMaxFapQuant)
+  int intra_period = 50;       // frames between intra frames, 1..65535 (the session decides intra)
   std::bitset<kNumFaps> mask;  // FAPs coded in every frame (bit n-1 = FAP n); FAPs 1/2 included
   // Per-FAP symbol ranges in quantiser levels at fap_quant 1 (index fap-1): 0 = the FAP
   // table's default (see intra_range below), else a multiple of kRangeDelta up to

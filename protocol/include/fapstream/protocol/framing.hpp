@@ -53,7 +53,7 @@ class FrameParser {
   Direction dir_;
   std::string source_;
   std::vector<std::uint8_t> buf_;
-  std::size_t pos_ = 0;        // start of the unparsed part of buf_
+  std::size_t pos_ = 0;  // start of the unparsed part of buf_
   std::uint64_t fed_ = 0;
   std::uint64_t consumed_ = 0;  // stream offset of buf_[pos_]
   bool failed_ = false;

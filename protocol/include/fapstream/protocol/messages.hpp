@@ -41,12 +41,12 @@ Hello decode_hello(std::span<const std::uint8_t> payload, std::string_view sourc
 
 // Encoder -> decoder, answer to Hello.
 struct SessionInfo {
-  double fps = 25.0;               // > 0, finite
-  std::uint32_t frame_count = 0;   // 0 = live (unknown length)
-  CodecParams codec;               // codec id, fap_quant, intra period, FAP mask (68 bits)
-  FapuValues fapu;                 // ES0 IRISD0 ENS0 MNS0 MW0 in model units
+  double fps = 25.0;                  // > 0, finite
+  std::uint32_t frame_count = 0;      // 0 = live (unknown length)
+  CodecParams codec;                  // codec id, fap_quant, intra period, FAP mask (68 bits)
+  FapuValues fapu;                    // ES0 IRISD0 ENS0 MNS0 MW0 in model units
   bool has_head_translation = false;  // frames may carry a head translation
-  std::uint32_t vertex_count = 0;  // of the face model (0 in lower mode / no model)
+  std::uint32_t vertex_count = 0;     // of the face model (0 in lower mode / no model)
   bool operator==(const SessionInfo& o) const;
 };
 Bytes encode_session_info(const SessionInfo& m);
@@ -62,8 +62,7 @@ struct ErrorMessage {
 };
 Bytes encode_error(const ErrorMessage& m);
 // Unknown codes are accepted (newer peers may add codes); text is cut at 4096 bytes.
-ErrorMessage decode_error(std::span<const std::uint8_t> payload,
-                          std::string_view source = "Error");
+ErrorMessage decode_error(std::span<const std::uint8_t> payload, std::string_view source = "Error");
 
 // Higher-mode preamble: the neutral mesh. Payload: u32 inflated size, zlib stream of
 // [u32 V, u32 T, u32 S, V x 3 f32, T x 3 u32, S x (str16 name, u32 first_vertex,
@@ -91,10 +90,10 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
 // One coded frame. Payload: u32 index, u64 send_time_us, u8 flags, u16 codec payload length,
 // codec payload, [3 x f32 head translation when flags has kFrameFlagHeadTranslation].
 struct FapFrameMessage {
-  std::uint32_t index = 0;          // 0-based frame number in the stream
-  std::uint64_t send_time_us = 0;   // encoder steady clock, microseconds
+  std::uint32_t index = 0;         // 0-based frame number in the stream
+  std::uint64_t send_time_us = 0;  // encoder steady clock, microseconds
   bool intra = false;
-  std::vector<std::uint8_t> payload;  // codec payload (<= kMaxFapCodecPayload)
+  std::vector<std::uint8_t> payload;          // codec payload (<= kMaxFapCodecPayload)
   std::optional<glm::vec3> head_translation;  // model units
   bool operator==(const FapFrameMessage&) const = default;
 };

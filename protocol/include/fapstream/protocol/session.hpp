@@ -39,8 +39,8 @@ Bytes error_frame(ErrorCode code, std::string_view text);
 
 // What the server streams; shared by all its sessions.
 struct ServerConfig {
-  std::string token;           // required Hello token; empty = any token accepted
-  CodecParams codec;           // codec, fap_quant, intra period, mask of FAPs sent
+  std::string token;  // required Hello token; empty = any token accepted
+  CodecParams codec;  // codec, fap_quant, intra period, mask of FAPs sent
   double fps = 25.0;
   std::uint32_t frame_count = 0;      // 0 = live
   bool has_head_translation = false;  // frames carry FapSequence::head_translation
@@ -64,8 +64,8 @@ class EncoderSession {
 
   // `model` and `preamble` may be null: then higher-mode clients get Error(kUnsupportedMode).
   // The model must outlive the session. Throws Error on invalid config.codec.
-  EncoderSession(ServerConfig config, const FaceModel* model,
-                 std::shared_ptr<const Bytes> preamble, std::string source = "client");
+  EncoderSession(ServerConfig config, const FaceModel* model, std::shared_ptr<const Bytes> preamble,
+                 std::string source = "client");
 
   // Bytes received from the client. Appends what to send to `out`: after a valid Hello the
   // SessionInfo frame (+ preamble in higher mode) and the session is kStreaming; on a bad
@@ -78,8 +78,8 @@ class EncoderSession {
   // Appends the framed FapFrame for timeline frame `index` (must be kStreaming). Intra when
   // it is this session's first frame or index % intra_period == 0, so a late joiner starts at
   // an intra frame. `head_translation` is sent when non-null and the config has the channel.
-  void append_frame(std::uint32_t index, const FapFrame& frame,
-                    const glm::vec3* head_translation, std::uint64_t send_time_us, Bytes& out);
+  void append_frame(std::uint32_t index, const FapFrame& frame, const glm::vec3* head_translation,
+                    std::uint64_t send_time_us, Bytes& out);
   // Appends EndOfStream{frames_sent()} and closes the session.
   void append_end_of_stream(Bytes& out);
   // Appends an Error frame and closes the session (e.g. kShuttingDown).

@@ -73,8 +73,8 @@ inline constexpr std::size_t kMaxTokenBytes = 256;
 inline constexpr std::size_t kMaxErrorTextBytes = 4096;
 inline constexpr std::size_t kMaxSubMeshNameBytes = 256;
 inline constexpr std::uint32_t kMaxSubMeshes = 4096;
-inline constexpr std::uint32_t kMaxVertices = 16u << 20;   // 16 Mi vertices
-inline constexpr std::uint32_t kMaxTriangles = 32u << 20;  // 32 Mi triangles
+inline constexpr std::uint32_t kMaxVertices = 16u << 20;     // 16 Mi vertices
+inline constexpr std::uint32_t kMaxTriangles = 32u << 20;    // 32 Mi triangles
 inline constexpr std::uint32_t kMaxModelBytes = 256u << 20;  // Model: compressed and inflated
 inline constexpr std::uint32_t kMaxFatBytes = 256u << 20;    // Fat: compressed and inflated
 inline constexpr std::uint32_t kMaxFapFramePayload = 4096;   // whole FapFrame message payload
@@ -92,14 +92,22 @@ inline constexpr int kMaxIntraPeriod = 65535;
 // Largest payload allowed for `type` (0 for an unknown type).
 constexpr std::uint32_t max_payload(MsgType type) {
   switch (type) {
-    case MsgType::kHello: return kMaxHelloPayload;
-    case MsgType::kSessionInfo: return kMaxSessionInfoPayload;
-    case MsgType::kError: return kMaxErrorPayload;
-    case MsgType::kModel: return kMaxModelBytes;
-    case MsgType::kFdps: return kMaxFdpsPayload;
-    case MsgType::kFat: return kMaxFatBytes;
-    case MsgType::kFapFrame: return kMaxFapFramePayload;
-    case MsgType::kEndOfStream: return kMaxEndOfStreamPayload;
+    case MsgType::kHello:
+      return kMaxHelloPayload;
+    case MsgType::kSessionInfo:
+      return kMaxSessionInfoPayload;
+    case MsgType::kError:
+      return kMaxErrorPayload;
+    case MsgType::kModel:
+      return kMaxModelBytes;
+    case MsgType::kFdps:
+      return kMaxFdpsPayload;
+    case MsgType::kFat:
+      return kMaxFatBytes;
+    case MsgType::kFapFrame:
+      return kMaxFapFramePayload;
+    case MsgType::kEndOfStream:
+      return kMaxEndOfStreamPayload;
   }
   return 0;
 }
