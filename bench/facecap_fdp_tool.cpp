@@ -14,7 +14,6 @@
 #include <string>
 #include <vector>
 
-#include <stb/stb_image_write.h>
 #include <glm/geometric.hpp>
 #include <glm/vec3.hpp>
 
@@ -481,39 +480,7 @@ std::vector<Pick> pick(const Rig& r) {
 
 // --- Picture ------------------------------------------------------------------------------
 
-// 3x5 glyphs for "0123456789." (rows top to bottom, 3 bits each).
-const std::map<char, std::array<int, 5>> kFont = {
-    {'0', {7, 5, 5, 5, 7}}, {'1', {2, 6, 2, 2, 7}}, {'2', {7, 1, 7, 4, 7}}, {'3', {7, 1, 7, 1, 7}},
-    {'4', {5, 5, 7, 1, 1}}, {'5', {7, 4, 7, 1, 7}}, {'6', {7, 4, 7, 5, 7}}, {'7', {7, 1, 1, 1, 1}},
-    {'8', {7, 5, 7, 5, 7}}, {'9', {7, 5, 7, 1, 7}}, {'.', {0, 0, 0, 0, 2}}};
-
-struct Image {
-  int w, h;
-  std::vector<std::uint8_t> rgb;
-  std::vector<float> z;
-  Image(int w_, int h_)
-      : w(w_),
-        h(h_),
-        rgb(static_cast<std::size_t>(w_ * h_ * 3), 255),
-        z(static_cast<std::size_t>(w_ * h_), -1e30f) {}
-  void px(int x, int y, std::array<std::uint8_t, 3> c) {
-    if (x < 0 || y < 0 || x >= w || y >= h) return;
-    for (int k = 0; k < 3; ++k)
-      rgb[static_cast<std::size_t>((y * w + x) * 3 + k)] = c[static_cast<std::size_t>(k)];
-  }
-  void text(int x, int y, const std::string& s, int scale, std::array<std::uint8_t, 3> c) {
-    for (char ch : s) {
-      const auto it = kFont.find(ch);
-      if (it != kFont.end())
-        for (int row = 0; row < 5; ++row)
-          for (int col = 0; col < 3; ++col)
-            if (it->second[static_cast<std::size_t>(row)] & (4 >> col))
-              for (int a = 0; a < scale; ++a)
-                for (int b = 0; b < scale; ++b) px(x + col * scale + a, y + row * scale + b, c);
-      x += 4 * scale;
-    }
-  }
-};
+using Image = bench::Canvas;
 
 // Orthographic view: u = right on screen, v = up, depth toward the viewer.
 struct Viewport {
@@ -550,26 +517,25 @@ void draw(Image& img, const Mesh& mesh, std::span<const glm::vec3> pos, Viewport
       const float shade = 0.25f + 0.75f * std::max(0.f, glm::dot(nrm, light));
       const std::array<float, 3> base =
           eye ? std::array<float, 3>{200, 210, 235} : std::array<float, 3>{235, 200, 175};
-      const std::array<std::uint8_t, 3> rgb = {static_cast<std::uint8_t>(base[0] * shade),
-                                               static_cast<std::uint8_t>(base[1] * shade),
-                                               static_cast<std::uint8_t>(base[2] * shade)};
+      // Truncated to whole levels first, as the picture has always been made.
+      const glm::vec3 rgb(std::floor(base[0] * shade), std::floor(base[1] * shade),
+                          std::floor(base[2] * shade));
       bench::raster_triangle(a, b, d, vp.x0, vp.y0, vp.x0 + vp.w, vp.y0 + vp.h, img.z.data(),
                              static_cast<std::size_t>(img.w),
                              [&](int x, int y, float, float, float) { img.px(x, y, rgb); });
     }
   }
   // Markers: colour by group; hidden points (behind the surface) drawn hollow.
-  const std::map<int, std::array<std::uint8_t, 3>> colours = {
+  const std::map<int, glm::vec3> colours = {
       {2, {220, 0, 0}},   {3, {0, 90, 255}},  {4, {150, 0, 200}},
       {5, {0, 160, 0}},   {6, {255, 120, 0}}, {7, {0, 0, 0}},
-      {8, {255, 0, 150}}, {9, {0, 170, 170}}, {11, {90, 60, 0}}};
+      {8, {255, 0, 150}}, {9, {0, 170, 170}}, {11, {90, 60, 0}}};  // RGB 0..255
   for (const auto& [id, v] : fdps.points) {
     const glm::vec3 p = proj(pos[v]);
     const int px = static_cast<int>(p.x), py = static_cast<int>(p.y);
     if (!inside(px, py)) continue;
     const bool visible = p.z >= img.z[static_cast<std::size_t>(py * img.w + px)] - 0.02f * extent;
-    const auto col =
-        colours.count(id.group) ? colours.at(id.group) : std::array<std::uint8_t, 3>{0, 0, 0};
+    const glm::vec3 col = colours.count(id.group) ? colours.at(id.group) : glm::vec3(0.f);
     for (int dy = -4; dy <= 4; ++dy)
       for (int dx = -4; dx <= 4; ++dx) {
         const int rr = dx * dx + dy * dy;
@@ -612,14 +578,7 @@ int render(const std::string& glb, const std::string& fdp_path, const std::strin
   const auto [mlo, mhi] = box({"2.4", "2.5", "8.1", "8.2", "9.1", "9.2"}, 0.04f);
   draw(img, r.a.mesh, pos, {800, 800, 800, 800}, X, Y, Z, fdps, glm::vec3(mlo.x, mlo.y, mlo.z),
        glm::vec3(mhi.x, mhi.y, mlo.z));
-  std::vector<std::uint8_t> bytes;
-  stbi_write_png_to_func(
-      [](void* ctx, void* data, int size) {
-        auto* b = static_cast<std::vector<std::uint8_t>*>(ctx);
-        b->insert(b->end(), static_cast<std::uint8_t*>(data),
-                  static_cast<std::uint8_t*>(data) + size);
-      },
-      &bytes, img.w, img.h, 3, img.rgb.data(), img.w * 3);
+  const std::vector<std::uint8_t> bytes = img.png();
   if (bytes.empty()) throw Error("PNG encoding failed");
   write_file_atomic(png, bytes);
   std::printf("wrote %s (%zu FDPs)\n", png.c_str(), fdps.points.size());

@@ -28,7 +28,6 @@
 #include <string>
 #include <vector>
 
-#include <stb/stb_image_write.h>
 #include <glm/geometric.hpp>
 #include <glm/mat3x3.hpp>
 #include <glm/vec3.hpp>
@@ -171,44 +170,7 @@ std::size_t code(const CodecParams& p, const std::vector<FapFrame>& frames,
 
 // ---- Heat map: a small z-buffered rasteriser with per-vertex colours (orthographic). ----
 
-const std::map<char, std::array<int, 5>> kFont = {
-    {'0', {7, 5, 5, 5, 7}}, {'1', {2, 6, 2, 2, 7}}, {'2', {7, 1, 7, 4, 7}}, {'3', {7, 1, 7, 1, 7}},
-    {'4', {5, 5, 7, 1, 1}}, {'5', {7, 4, 7, 1, 7}}, {'6', {7, 4, 7, 5, 7}}, {'7', {7, 1, 1, 1, 1}},
-    {'8', {7, 5, 7, 5, 7}}, {'9', {7, 5, 7, 1, 7}}, {'.', {0, 0, 0, 0, 2}}, {'%', {5, 1, 2, 4, 5}},
-    {'-', {0, 0, 7, 0, 0}}};
-
-struct Canvas {
-  int w, h;
-  std::vector<std::uint8_t> rgb;
-  std::vector<float> z;
-  Canvas(int w_, int h_)
-      : w(w_),
-        h(h_),
-        rgb(static_cast<std::size_t>(w_) * static_cast<std::size_t>(h_) * 3, 255),
-        z(static_cast<std::size_t>(w_) * static_cast<std::size_t>(h_), -1e30f) {}
-  void px(int x, int y, glm::vec3 c) {
-    if (x < 0 || y < 0 || x >= w || y >= h) return;
-    const std::size_t i =
-        (static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x)) *
-        3;
-    for (int k = 0; k < 3; ++k)
-      rgb[i + static_cast<std::size_t>(k)] =
-          static_cast<std::uint8_t>(std::clamp(c[k], 0.f, 255.f));
-  }
-  void text(int x, int y, const std::string& s, int scale) {
-    for (char ch : s) {
-      const auto it = kFont.find(ch);
-      if (it != kFont.end())
-        for (int row = 0; row < 5; ++row)
-          for (int col = 0; col < 3; ++col)
-            if (it->second[static_cast<std::size_t>(row)] & (4 >> col))
-              for (int a = 0; a < scale; ++a)
-                for (int b = 0; b < scale; ++b)
-                  px(x + col * scale + a, y + row * scale + b, glm::vec3(0));
-      x += 4 * scale;
-    }
-  }
-};
+using bench::Canvas;
 
 // Blue (0) -> cyan -> green -> yellow -> red (1).
 glm::vec3 heat(float t) {
@@ -280,13 +242,7 @@ void write_heatmap(const std::string& png, const Mesh& mesh, std::span<const glm
   img.text(bx - 10, by + 34, "0", 4);
   img.text(bx + bw / 2 - 40, by + 34, fmt("%.2f%%", 50.0 * emax / es0), 4);
   img.text(bx + bw - 60, by + 34, fmt("%.2f%%", 100.0 * emax / es0), 4);
-  std::vector<std::uint8_t> bytes;
-  stbi_write_png_to_func(
-      [](void* ctx, void* data, int n) {
-        auto* b = static_cast<std::vector<std::uint8_t>*>(ctx);
-        b->insert(b->end(), static_cast<std::uint8_t*>(data), static_cast<std::uint8_t*>(data) + n);
-      },
-      &bytes, img.w, img.h, 3, img.rgb.data(), img.w * 3);
+  const std::vector<std::uint8_t> bytes = img.png();
   if (bytes.empty()) throw Error("PNG encoding failed");
   write_file_atomic(png, bytes);
 }

@@ -1,13 +1,75 @@
-// The one triangle rasteriser of the benches' software renderers (bench_facecap_fdp_tool's FDP
-// pictures, bench_rate_distortion's heat maps): pictures without a GPU or a display.
+// The benches' software renderer (bench_facecap_fdp_tool's FDP pictures, bench_rate_distortion's
+// heat maps): an RGB + z canvas, a 3x5 digit font, PNG encoding and one triangle rasteriser, so
+// pictures need no GPU and no display.
 #pragma once
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
 
+#include <stb/stb_image_write.h>
 #include <glm/vec3.hpp>
 
 namespace fapstream::bench {
+
+// 3x5 glyphs for "0123456789.%-" (rows top to bottom, 3 bits each).
+inline const std::map<char, std::array<int, 5>> kFont = {
+    {'0', {7, 5, 5, 5, 7}}, {'1', {2, 6, 2, 2, 7}}, {'2', {7, 1, 7, 4, 7}}, {'3', {7, 1, 7, 1, 7}},
+    {'4', {5, 5, 7, 1, 1}}, {'5', {7, 4, 7, 1, 7}}, {'6', {7, 4, 7, 5, 7}}, {'7', {7, 1, 1, 1, 1}},
+    {'8', {7, 5, 7, 5, 7}}, {'9', {7, 5, 7, 1, 7}}, {'.', {0, 0, 0, 0, 2}}, {'%', {5, 1, 2, 4, 5}},
+    {'-', {0, 0, 7, 0, 0}}};
+
+// W x H RGB pixels (white) and a depth buffer (-inf: nothing drawn; larger = nearer).
+struct Canvas {
+  int w, h;
+  std::vector<std::uint8_t> rgb;
+  std::vector<float> z;
+  Canvas(int w_, int h_)
+      : w(w_),
+        h(h_),
+        rgb(static_cast<std::size_t>(w_) * static_cast<std::size_t>(h_) * 3, 255),
+        z(static_cast<std::size_t>(w_) * static_cast<std::size_t>(h_), -1e30f) {}
+  // Sets pixel (x, y) to c (0..255 per channel, clamped); outside the canvas does nothing.
+  void px(int x, int y, glm::vec3 c) {
+    if (x < 0 || y < 0 || x >= w || y >= h) return;
+    const std::size_t i =
+        (static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x)) *
+        3;
+    for (int k = 0; k < 3; ++k)
+      rgb[i + static_cast<std::size_t>(k)] =
+          static_cast<std::uint8_t>(std::clamp(c[k], 0.f, 255.f));
+  }
+  // Draws s (characters of kFont; others leave a gap) with its top-left at (x, y), each font
+  // pixel scale x scale canvas pixels.
+  void text(int x, int y, const std::string& s, int scale, glm::vec3 c = glm::vec3(0.f)) {
+    for (char ch : s) {
+      const auto it = kFont.find(ch);
+      if (it != kFont.end())
+        for (int row = 0; row < 5; ++row)
+          for (int col = 0; col < 3; ++col)
+            if (it->second[static_cast<std::size_t>(row)] & (4 >> col))
+              for (int a = 0; a < scale; ++a)
+                for (int b = 0; b < scale; ++b) px(x + col * scale + a, y + row * scale + b, c);
+      x += 4 * scale;
+    }
+  }
+  // The canvas as PNG file bytes (empty when encoding failed).
+  std::vector<std::uint8_t> png() const {
+    std::vector<std::uint8_t> bytes;
+    stbi_write_png_to_func(
+        [](void* ctx, void* data, int n) {
+          auto* b = static_cast<std::vector<std::uint8_t>*>(ctx);
+          b->insert(b->end(), static_cast<std::uint8_t*>(data),
+                    static_cast<std::uint8_t*>(data) + n);
+        },
+        &bytes, w, h, 3, rgb.data(), w * 3);
+    return bytes;
+  }
+};
 
 // Fills screen triangle (a, b, d) — x, y in pixels, z = depth, larger is nearer — clipped to
 // pixels [x0, x1) x [y0, y1). For each pixel whose centre it covers and that is nearer than

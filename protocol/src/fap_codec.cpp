@@ -28,26 +28,28 @@ void check_codec_params(const CodecParams& p) {
       if (r % kRangeDelta != 0 || r > kMaxRange || (r != 0 && i < 2))
         throw Error("codec: bad range " + std::to_string(r) + " for FAP " + std::to_string(i + 1) +
                     " (a multiple of 60 up to " + std::to_string(kMaxRange) + ", FAPs 3..68)");
-  for (int fap = 1; fap <= kNumFaps; ++fap) {
-    const FapPredictor& pr = p.predict[static_cast<std::size_t>(fap - 1)];
-    if (pr == FapPredictor{}) continue;
-    const std::string where = "codec: predictor of FAP " + std::to_string(fap) + ": ";
-    if (p.codec != CodecId::kFapstream) throw Error(where + "only the fapstream codec predicts");
-    if (fap < 3 || !p.mask.test(static_cast<std::size_t>(fap - 1)))
-      throw Error(where + "FAP not coded (3..68, in the mask)");
-    for (int k = 0; k < 2; ++k) {
-      const int r = pr.ref[static_cast<std::size_t>(k)];
-      const int g = pr.gain[static_cast<std::size_t>(k)];
-      if (r == 0 && (k == 0 || g != 0)) throw Error(where + "empty reference");
-      if (r == 0) continue;
-      if (r < 3 || r >= fap || !p.mask.test(static_cast<std::size_t>(r - 1)) ||
-          (k == 1 && r == pr.ref[0]))
-        throw Error(where + "reference FAP " + std::to_string(r) +
-                    " (an earlier FAP in the mask, once)");
-      if (g < -kMaxPredictGain || g > kMaxPredictGain)
-        throw Error(where + "gain " + std::to_string(g) + " beyond +-" +
-                    std::to_string(kMaxPredictGain));
-    }
+  for (int fap = 1; fap <= kNumFaps; ++fap) check_predictor(p, fap);
+}
+
+void check_predictor(const CodecParams& p, int fap) {
+  const FapPredictor& pr = p.predict[static_cast<std::size_t>(fap - 1)];
+  if (pr == FapPredictor{}) return;
+  const std::string where = "codec: predictor of FAP " + std::to_string(fap) + ": ";
+  if (p.codec != CodecId::kFapstream) throw Error(where + "only the fapstream codec predicts");
+  if (fap < 3 || !p.mask.test(static_cast<std::size_t>(fap - 1)))
+    throw Error(where + "FAP not coded (3..68, in the mask)");
+  for (int k = 0; k < 2; ++k) {
+    const int r = pr.ref[static_cast<std::size_t>(k)];
+    const int g = pr.gain[static_cast<std::size_t>(k)];
+    if (r == 0 && (k == 0 || g != 0)) throw Error(where + "empty reference");
+    if (r == 0) continue;
+    if (r < 3 || r >= fap || !p.mask.test(static_cast<std::size_t>(r - 1)) ||
+        (k == 1 && r == pr.ref[0]))
+      throw Error(where + "reference FAP " + std::to_string(r) +
+                  " (an earlier FAP in the mask, once)");
+    if (g < -kMaxPredictGain || g > kMaxPredictGain)
+      throw Error(where + "gain " + std::to_string(g) + " beyond +-" +
+                  std::to_string(kMaxPredictGain));
   }
 }
 

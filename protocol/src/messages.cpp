@@ -210,12 +210,9 @@ SessionInfo decode_session_info(std::span<const std::uint8_t> payload, std::stri
       pr.ref[j] = r.u8();
       pr.gain[j] = static_cast<std::int16_t>(r.u16());
     }
-    // The same rules as the encoder's (an earlier FAP in the mask, gains within +-4).
+    // The encoder's rules (an earlier FAP in the mask, gains within +-4), named at this entry.
     try {
-      CodecParams one = m.codec;
-      one.predict.fill(FapPredictor{});
-      one.predict[static_cast<std::size_t>(fap - 1)] = pr;
-      check_codec_params(one);
+      check_predictor(m.codec, fap);
     } catch (const Error& e) {
       fail(source, at, e.what());
     }

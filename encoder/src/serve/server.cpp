@@ -10,6 +10,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -89,8 +90,13 @@ class Server {
       // Ranges that fit the whole clip, so real captures beyond the table's ranges are not
       // clamped (a loop also jumps from the last frame back to the first), and the cross-FAP
       // predictors of the fapstream codec.
-      std::vector<FapFrame> fit(src_.faps.frames);
-      if (o.loop && !fit.empty()) fit.push_back(fit.front());
+      const std::vector<FapFrame>& frames = src_.faps.frames;
+      std::vector<FapFrame> looped;  // copied only when looping
+      if (o.loop && !frames.empty()) {
+        looped = frames;
+        looped.push_back(frames.front());
+      }
+      const std::span<const FapFrame> fit = looped.empty() ? std::span(frames) : std::span(looped);
       fit_ranges(config_.codec, fit);
       fit_predictors(config_.codec, fit);
     }

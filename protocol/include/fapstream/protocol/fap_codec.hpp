@@ -55,6 +55,8 @@ struct CodecParams {
 // codec, for a FAP outside 3..68 or the mask, refers to a FAP not before it in the mask (or
 // twice), or has a gain beyond +-kMaxPredictGain.
 void check_codec_params(const CodecParams& params);
+// The predictor rules of check_codec_params for FAP `fap` (1..68) alone, same Error.
+void check_predictor(const CodecParams& params, int fap);
 
 // Intra refresh period in frames for `seconds` at `fps` (at least 1, at most kMaxIntraPeriod).
 int intra_period_for(double fps, double seconds = 2.0);
