@@ -1,11 +1,14 @@
 // bench_codec: bits per frame of the two FAP codecs (mpeg4 anchor vs fapstream) on every Xface
 // clip and the built-in synthetic performance, at fap_quant 1, 2, 4, 8, intra refresh 2 s.
 // Prints a table, or JSON with --json. Also checks that each decode matches the quantiser's
-// closed-loop reconstruction (exits 1 if not).
+// closed-loop reconstruction (exits 1 if not). --hold H: the encoder's QuantTuning::hold
+// (default kDefaultHold, as `encoder --fap-hold`); rms_error_qp = RMS of reconstruction minus
+// input over the coded FAP values, in units of each FAP's table step QP.
 //
-//   bench_codec [--json] [--shared DIR] [--intra-seconds S] [--fap FILE]...
+//   bench_codec [--json] [--shared DIR] [--intra-seconds S] [--hold H] [--fap FILE]...
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -41,17 +44,18 @@ struct Result {
   double intra_bits = 0, inter_bits = 0;  // mean per intra / inter frame
   double kbps = 0;
   double encode_us = 0, decode_us = 0;  // per frame
+  double rms_error_qp = 0;
   bool exact = true;
 };
 
-Result run(const Clip& clip, CodecId codec, int q, double intra_seconds) {
+Result run(const Clip& clip, CodecId codec, int q, double intra_seconds,
+           const QuantTuning& tuning) {
   CodecParams p;
   p.codec = codec;
   p.fap_quant = q;
   p.intra_period = intra_period_for(clip.seq.fps, intra_seconds);
   for (const auto& f : clip.seq.frames) p.mask |= f.mask;
-  fit_ranges(p, clip.seq.frames);  // as the encoder does
-  fit_predictors(p, clip.seq.frames);
+  fit_codec(p, clip.seq.frames, tuning);  // as the encoder does
   Result r;
   r.clip = clip.name;
   r.codec = std::string(codec_name(codec));
@@ -59,8 +63,8 @@ Result run(const Clip& clip, CodecId codec, int q, double intra_seconds) {
   r.frames = clip.seq.frames.size();
   r.faps = static_cast<int>(p.mask.count());
   r.fps = clip.seq.fps;
-  const auto ref = reconstruct_sequence(p, clip.seq.frames);
-  FapFrameEncoder enc(p);
+  const auto ref = reconstruct_sequence(p, clip.seq.frames, tuning);
+  FapFrameEncoder enc(p, tuning);
   std::vector<std::vector<std::uint8_t>> payloads;
   std::vector<bool> intra;
   std::vector<std::uint8_t> buf;
@@ -81,6 +85,16 @@ Result run(const Clip& clip, CodecId codec, int q, double intra_seconds) {
       if (out.has(fap) && out.get(fap) != ref[k].get(fap)) r.exact = false;
   }
   auto t2 = std::chrono::steady_clock::now();
+  double se = 0;
+  std::size_t ne = 0;
+  for (std::size_t k = 0; k < r.frames; ++k)
+    for (int fap = 3; fap <= kNumFaps; ++fap)
+      if (clip.seq.frames[k].has(fap)) {
+        const double e = (ref[k].get(fap) - clip.seq.frames[k].get(fap)) / fap_step(fap, 1);
+        se += e * e;
+        ++ne;
+      }
+  r.rms_error_qp = ne ? std::sqrt(se / static_cast<double>(ne)) : 0;
   for (std::size_t k = 0; k < r.frames; ++k) {
     bytes += payloads[k].size();
     FapFrameMessage m;
@@ -117,6 +131,8 @@ int main(int argc, char** argv) {
           .string();
 #endif
   double intra_seconds = 2.0;
+  QuantTuning tuning;
+  tuning.hold = kDefaultHold;
   std::vector<std::string> extra;  // --fap FILE: more clips (e.g. an extraction's anim.fap)
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--json")) {
@@ -125,12 +141,19 @@ int main(int argc, char** argv) {
       shared = argv[++i];
     } else if (!std::strcmp(argv[i], "--intra-seconds") && i + 1 < argc) {
       intra_seconds = std::atof(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--hold") && i + 1 < argc) {
+      tuning.hold = std::atof(argv[++i]);
+      if (!(tuning.hold >= 0 && tuning.hold <= kMaxHold)) {
+        std::fprintf(stderr, "bench_codec: --hold %s is outside 0..%g\n", argv[i], kMaxHold);
+        return 2;
+      }
     } else if (!std::strcmp(argv[i], "--fap") && i + 1 < argc) {
       extra.emplace_back(argv[++i]);
     } else {
       std::fprintf(
           stderr,
-          "usage: bench_codec [--json] [--shared DIR] [--intra-seconds S] [--fap FILE]...\n");
+          "usage: bench_codec [--json] [--shared DIR] [--intra-seconds S] [--hold H] "
+          "[--fap FILE]...\n");
       return 2;
     }
   }
@@ -157,7 +180,7 @@ int main(int argc, char** argv) {
   for (const Clip& c : clips)
     for (int q : {1, 2, 4, 8})
       for (CodecId id : {CodecId::kMpeg4, CodecId::kFapstream}) {
-        results.push_back(run(c, id, q, intra_seconds));
+        results.push_back(run(c, id, q, intra_seconds, tuning));
         all_exact = all_exact && results.back().exact;
       }
 
@@ -185,7 +208,8 @@ int main(int argc, char** argv) {
   }
 
   if (json) {
-    std::printf("{\n  \"intra_seconds\": %g,\n  \"results\": [\n", intra_seconds);
+    std::printf("{\n  \"intra_seconds\": %g,\n  \"hold\": %g,\n  \"results\": [\n",
+                intra_seconds, tuning.hold);
     for (std::size_t i = 0; i < results.size(); ++i) {
       const Result& r = results[i];
       const double ratio = (i % 2 == 1) ? r.bits_per_frame / results[i - 1].bits_per_frame : 1.0;
@@ -194,10 +218,11 @@ int main(int argc, char** argv) {
           "\"faps\": %d, \"fps\": %g, \"bits_per_frame\": %.2f, \"raw_bits_per_frame\": %.2f, "
           "\"intra_frame_bits\": %.1f, \"inter_frame_bits\": %.2f, \"kbit_per_s\": %.3f, "
           "\"wire_bytes_per_frame\": %.2f, \"ratio_vs_mpeg4\": %.3f, \"encode_us\": %.2f, "
-          "\"decode_us\": %.2f, \"exact\": %s}%s\n",
+          "\"decode_us\": %.2f, \"rms_error_qp\": %.3f, \"exact\": %s}%s\n",
           r.clip.c_str(), r.codec.c_str(), r.q, r.frames, r.faps, r.fps, r.bits_per_frame,
           r.raw_bits_per_frame, r.intra_bits, r.inter_bits, r.kbps, r.wire_bytes_per_frame, ratio,
-          r.encode_us, r.decode_us, r.exact ? "true" : "false", i + 1 < results.size() ? "," : "");
+          r.encode_us, r.decode_us, r.rms_error_qp, r.exact ? "true" : "false",
+          i + 1 < results.size() ? "," : "");
     }
     std::printf("  ],\n  \"xface_means\": [\n");
     for (std::size_t i = 0; i < means.size(); ++i)
@@ -208,19 +233,23 @@ int main(int argc, char** argv) {
           i + 1 < means.size() ? "," : "");
     std::printf("  ],\n  \"all_exact\": %s\n}\n", all_exact ? "true" : "false");
   } else {
-    std::printf("FAP codecs, intra refresh %.1f s; bits/frame = codec payload (byte-aligned)\n\n",
-                intra_seconds);
-    std::printf("%-18s %2s %6s %4s | %8s %8s %8s %8s | %8s %8s %8s %8s | %6s\n", "clip", "Q",
-                "frames", "faps", "m4 b/f", "m4 kb/s", "m4 intra", "m4 inter", "fs b/f", "fs kb/s",
-                "fs intra", "fs inter", "fs/m4");
+    std::printf(
+        "FAP codecs, intra refresh %.1f s, hold %g steps; bits/frame = codec payload "
+        "(byte-aligned); err = RMS reconstruction error in table steps (QP)\n\n",
+        intra_seconds, tuning.hold);
+    std::printf("%-18s %2s %6s %4s | %8s %8s %8s %8s | %8s %8s %8s %8s | %6s %6s %6s\n", "clip",
+                "Q", "frames", "faps", "m4 b/f", "m4 kb/s", "m4 intra", "m4 inter", "fs b/f",
+                "fs kb/s", "fs intra", "fs inter", "fs/m4", "m4 err", "fs err");
     for (std::size_t i = 0; i + 1 < results.size(); i += 2) {
       const Result& a = results[i];
       const Result& b = results[i + 1];
       std::printf(
-          "%-18s %2d %6zu %4d | %8.1f %8.2f %8.1f %8.1f | %8.1f %8.2f %8.1f %8.1f | %6.3f%s\n",
+          "%-18s %2d %6zu %4d | %8.1f %8.2f %8.1f %8.1f | %8.1f %8.2f %8.1f %8.1f | %6.3f %6.3f "
+          "%6.3f%s\n",
           a.clip.c_str(), a.q, a.frames, a.faps, a.bits_per_frame, a.kbps, a.intra_bits,
           a.inter_bits, b.bits_per_frame, b.kbps, b.intra_bits, b.inter_bits,
-          b.bits_per_frame / a.bits_per_frame, a.exact && b.exact ? "" : "  NOT EXACT");
+          b.bits_per_frame / a.bits_per_frame, a.rms_error_qp, b.rms_error_qp,
+          a.exact && b.exact ? "" : "  NOT EXACT");
     }
     std::printf("\nXface means (%d clips):\n", means.empty() ? 0 : means[0].n);
     std::printf("%2s %12s %12s %8s\n", "Q", "mpeg4 b/f", "fapstream b/f", "ratio");

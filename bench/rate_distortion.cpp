@@ -11,10 +11,11 @@
 // shared/mpeg4/fap-coding.md 2.4), all at the input's fps.
 //
 //   bench_rate_distortion [--json] [--shared DIR] [--source DIR] [--inputs a,b,c]
-//                         [--heatmap OUT.png]
-// inputs: builtin, facecap, s07 (default all three). --heatmap: per-vertex error of the worst
-// frame (largest frame RMS) of the Face Cap animation at the default setting (fapstream,
-// fap_quant 1), front view; left the source (head removed), right the decoded face coloured
+//                         [--heatmap OUT.png] [--holds H1,H2,...]
+// inputs: builtin, facecap, s07 (default all three). --holds: the encoder's QuantTuning::hold
+// values to measure (default 0 = plain rounding and kDefaultHold). --heatmap: per-vertex error
+// of the worst frame (largest frame RMS) of the Face Cap animation at the default setting
+// (fapstream, fap_quant 1, kDefaultHold), front view; left the source (head removed), right the decoded face coloured
 // blue (0) -> red (that frame's max error). Exits 1 when a decode is not bit-exact.
 #include <algorithm>
 #include <array>
@@ -56,6 +57,7 @@ struct Input {
 struct Row {
   std::string input, codec;  // codec "floor" = unquantised FAPs
   int q = 0;
+  double hold = 0;  // QuantTuning::hold, steps
   std::size_t frames = 0, vertices = 0;
   double fps = 0;
   int faps = 0;
@@ -149,9 +151,9 @@ ErrorStats measure(const DeformPlan& plan, const std::vector<FapFrame>& faps,
 
 // Encodes + decodes the whole sequence; returns payload bytes, fills `decoded`. Throws when a
 // decode fails or differs from the encoder's reconstruction.
-std::size_t code(const CodecParams& p, const std::vector<FapFrame>& frames,
-                 std::vector<FapFrame>& decoded) {
-  FapFrameEncoder enc(p);
+std::size_t code(const CodecParams& p, const QuantTuning& tuning,
+                 const std::vector<FapFrame>& frames, std::vector<FapFrame>& decoded) {
+  FapFrameEncoder enc(p, tuning);
   FapFrameDecoder dec(p);
   std::vector<std::uint8_t> payload;
   std::size_t bytes = 0;
@@ -247,6 +249,12 @@ void write_heatmap(const std::string& png, const Mesh& mesh, std::span<const glm
   write_file_atomic(png, bytes);
 }
 
+std::string hold_text(double h) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%g", h);
+  return b;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -256,6 +264,7 @@ int main(int argc, char** argv) {
   std::string shared = (here.parent_path() / "shared").string();
   std::string source = here.string();
   std::string which = "builtin,facecap,s07", heatmap;
+  std::vector<double> holds{0.0, kDefaultHold};
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json")
@@ -268,11 +277,24 @@ int main(int argc, char** argv) {
       which = argv[++i];
     else if (a == "--heatmap" && i + 1 < argc)
       heatmap = argv[++i];
-    else {
+    else if (a == "--holds" && i + 1 < argc) {
+      holds.clear();
+      std::stringstream hs(argv[++i]);
+      for (std::string h; std::getline(hs, h, ',');) {
+        char* end = nullptr;
+        const double v = std::strtod(h.c_str(), &end);
+        if (h.empty() || *end || !(v >= 0 && v <= kMaxHold)) {
+          std::fprintf(stderr, "bench_rate_distortion: --holds: '%s' is not in 0..%g\n",
+                       h.c_str(), kMaxHold);
+          return 2;
+        }
+        holds.push_back(v);
+      }
+    } else {
       std::fprintf(stderr,
                    "usage: bench_rate_distortion [--json] [--shared DIR] [--source DIR] [--inputs "
                    "builtin,facecap,s07] "
-                   "[--heatmap OUT.png]\n");
+                   "[--heatmap OUT.png] [--holds H1,H2,...]\n");
       return 2;
     }
   }
@@ -305,6 +327,10 @@ int main(int argc, char** argv) {
     inputs.push_back(in);
   }
 
+  // The heat map shows the default setting when it is measured.
+  const double heat_hold = std::find(holds.begin(), holds.end(), kDefaultHold) != holds.end()
+                               ? kDefaultHold
+                               : holds.front();
   std::vector<Row> rows;
   std::vector<Baselines> base;
   try {
@@ -332,11 +358,13 @@ int main(int argc, char** argv) {
       CodecParams p;
       p.intra_period = intra_period_for(fps, 2.0);
       for (const FapFrame& f : r.faps.frames) p.mask |= f.mask;
-      auto add = [&](const std::string& codec, int q, double bits, const ErrorStats& e) {
+      auto add = [&](const std::string& codec, int q, double hold, double bits,
+                     const ErrorStats& e) {
         Row row;
         row.input = in.name;
         row.codec = codec;
         row.q = q;
+        row.hold = hold;
         row.frames = nf;
         row.vertices = nv;
         row.fps = fps;
@@ -349,17 +377,19 @@ int main(int argc, char** argv) {
         row.worst_frame_rms_pct = 100.0 * e.worst_frame_rms / es0;
         rows.push_back(row);
       };
-      add("floor", 0, 0, measure(plan, r.faps.frames, src));
+      add("floor", 0, 0, 0, measure(plan, r.faps.frames, src));
       std::vector<FapFrame> decoded;
       for (CodecId c : {CodecId::kMpeg4, CodecId::kFapstream})
-        for (int q : {1, 2, 4, 8}) {
+        for (int q : {1, 2, 4, 8})
+          for (double hold : holds) {
           p.codec = c;
           p.fap_quant = q;
-          fit_ranges(p, r.faps.frames);  // as the encoder does
-          fit_predictors(p, r.faps.frames);
-          const std::size_t bytes = code(p, r.faps.frames, decoded);
-          const bool heat =
-              !heatmap.empty() && in.name == "facecap" && c == CodecId::kFapstream && q == 1;
+          QuantTuning tuning;
+          tuning.hold = hold;
+          fit_codec(p, r.faps.frames, tuning);  // as the encoder does
+          const std::size_t bytes = code(p, tuning, r.faps.frames, decoded);
+          const bool heat = !heatmap.empty() && in.name == "facecap" &&
+                            c == CodecId::kFapstream && q == 1 && hold == heat_hold;
           ErrorStats e = measure(plan, decoded, src);
           if (heat) {
             std::vector<float> err;
@@ -370,7 +400,7 @@ int main(int argc, char** argv) {
                          heatmap.c_str(), e.worst_frame, 100.0 * e.worst_frame_rms / es0,
                          100.0 * *std::max_element(err.begin(), err.end()) / es0);
           }
-          add(std::string(codec_name(c)), q,
+          add(std::string(codec_name(c)), q, hold,
               8.0 * static_cast<double>(bytes) / static_cast<double>(nf), e);
         }
     }
@@ -397,12 +427,12 @@ int main(int argc, char** argv) {
     for (std::size_t i = 0; i < rows.size(); ++i) {
       const Row& r = rows[i];
       std::printf(
-          "    {\"input\": \"%s\", \"codec\": \"%s\", \"fap_quant\": %d, \"frames\": %zu, "
+          "    {\"input\": \"%s\", \"codec\": \"%s\", \"fap_quant\": %d, \"hold\": %.3g, \"frames\": %zu, "
           "\"vertices\": %zu, "
           "\"fps\": %.4g, \"faps\": %d, \"bits_per_frame\": %.2f, \"kbit_per_s\": %.4f, "
           "\"rms_pct_es0\": %.4f, "
           "\"max_pct_es0\": %.4f, \"worst_frame\": %zu, \"worst_frame_rms_pct_es0\": %.4f}%s\n",
-          r.input.c_str(), r.codec.c_str(), r.q, r.frames, r.vertices, r.fps, r.faps,
+          r.input.c_str(), r.codec.c_str(), r.q, r.hold, r.frames, r.vertices, r.fps, r.faps,
           r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct, r.worst_frame, r.worst_frame_rms_pct,
           i + 1 < rows.size() ? "," : "");
     }
@@ -410,15 +440,16 @@ int main(int argc, char** argv) {
     return 0;
   }
   std::printf(
-      "| input | frames | vertices | fps | FAPs | codec | q | bits/frame | kbit/s | rms %% ES0 | "
+      "| input | frames | vertices | fps | FAPs | codec | q | hold | bits/frame | kbit/s | rms %% ES0 | "
       "max %% ES0 | worst frame (rms %%) |\n");
-  std::printf("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|\n");
+  std::printf("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|\n");
   for (const Row& r : rows)
     std::printf(
-        "| %s | %zu | %zu | %.4g | %d | %s | %s | %.1f | %.2f | %.3f | %.2f | %zu (%.3f) |\n",
+        "| %s | %zu | %zu | %.4g | %d | %s | %s | %s | %.1f | %.2f | %.3f | %.2f | %zu (%.3f) |\n",
         r.input.c_str(), r.frames, r.vertices, r.fps, r.faps,
         r.codec == "floor" ? "unquantised (floor)" : r.codec.c_str(),
-        r.q ? std::to_string(r.q).c_str() : "-", r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct,
+        r.q ? std::to_string(r.q).c_str() : "-", r.q ? hold_text(r.hold).c_str() : "-",
+        r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct,
         r.worst_frame, r.worst_frame_rms_pct);
   std::printf(
       "\n| input | neutral | extraction s | extraction rms / max %% ES0 | raw xyz kbit/s | ARKit "

@@ -68,6 +68,11 @@ int main(int argc, char** argv) {
   st->add_option("--fap-quant", o.fap_quant, "Global quantiser scale 1..31")
       ->check(CLI::Range(1, 31))
       ->capture_default_str();
+  st->add_option("--fap-hold", o.fap_hold,
+                 "Quantiser steps within which a FAP keeps the level that codes cheapest (no "
+                 "change, or its prediction); 0..2, 0 or 0.5 = plain rounding")
+      ->check(CLI::Range(0.0, fapstream::kMaxHold))
+      ->capture_default_str();
   st->add_option("--intra-period", o.intra_period_s, "Seconds between intra frames")
       ->capture_default_str();
   st->add_flag("--live", o.live, "One shared timeline; late joiners start at the next intra frame");

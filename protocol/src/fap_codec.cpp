@@ -126,6 +126,18 @@ Expression clamp_expression(Expression e) {
 
 using Levels = std::array<std::int32_t, kNumFaps>;
 
+// The one prediction rule (encoder, decoder, fit): integer maths, so every side agrees.
+std::int64_t predict_level(const FapPredictor& pr, const std::array<std::int32_t, kNumFaps>& lv) {
+  std::int64_t acc = 128;
+  for (int k = 0; k < 2; ++k) {
+    const int r = pr.ref[static_cast<std::size_t>(k)];
+    if (r)
+      acc += static_cast<std::int64_t>(pr.gain[static_cast<std::size_t>(k)]) *
+             lv[static_cast<std::size_t>(r - 1)];
+  }
+  return acc >> 8;  // arithmetic shift: floor((sum + 128) / 256)
+}
+
 // The one rule that turns coded levels into reconstructed values; the encoder's reference and
 // every decoder go through it, which is what makes both codecs exact.
 FapFrame apply_levels(const CodecParams& p, const Levels& levels, bool intra, const Viseme& vis,
@@ -156,9 +168,12 @@ FapFrame apply_levels(const CodecParams& p, const Levels& levels, bool intra, co
 }  // namespace
 
 FapFrame reconstruct(const CodecParams& p, const FapFrame& frame, bool intra, ReconState& st,
-                     std::array<std::int32_t, kNumFaps>* levels_out) {
+                     std::array<std::int32_t, kNumFaps>* levels_out, const QuantTuning& tuning) {
   if (!st.valid) intra = true;
+  const bool hold = tuning.hold > 0.5;
+  const bool fs = p.codec == CodecId::kFapstream;
   Levels levels{};
+  // Ascending FAP order, as the coders go: a prediction or twin reads only final levels.
   for (int fap = 3; fap <= kNumFaps; ++fap) {
     const auto i = static_cast<std::size_t>(fap - 1);
     if (!p.mask.test(i)) continue;
@@ -166,12 +181,21 @@ FapFrame reconstruct(const CodecParams& p, const FapFrame& frame, bool intra, Re
     const double prev = st.valid ? st.value[i] : 0.0;
     // Absent FAPs hold their value: quantising the previous reconstruction gives exactly it.
     const double x = frame.mask.test(i) ? static_cast<double>(frame.value[i]) : prev;
-    if (intra) {
-      const int r = intra_range(p, fap);
-      levels[i] = clampv(quantise(x, step), -r, r);
-    } else {
-      const int r = inter_range(p, fap);
-      levels[i] = clampv(quantise(x - prev, step), -r, r);
+    const double target = intra ? x : x - prev;
+    const int r = intra ? intra_range(p, fap) : inter_range(p, fap);
+    levels[i] = clampv(quantise(target, step), -r, r);
+    if (hold && frame.mask.test(i)) {
+      // The level whose residual the coder sends as a single "zero" decision.
+      std::int64_t z = 0;
+      const int t = fap_info(fap).twin;
+      if (fs && p.predict[i].ref[0]) {
+        z = predict_level(p.predict[i], levels);
+      } else if (fs && t > 0 && t < fap && p.mask.test(static_cast<std::size_t>(t - 1))) {
+        z = levels[static_cast<std::size_t>(t - 1)];
+      }
+      if (z != levels[i] && z >= -r && z <= r &&
+          std::fabs(target / step - static_cast<double>(z)) <= tuning.hold)
+        levels[i] = static_cast<std::int32_t>(z);
     }
   }
   const Viseme vis = clamp_viseme(frame.mask.test(0) ? frame.viseme : st.viseme);
@@ -181,36 +205,49 @@ FapFrame reconstruct(const CodecParams& p, const FapFrame& frame, bool intra, Re
 }
 
 std::vector<FapFrame> reconstruct_sequence(const CodecParams& params,
-                                           std::span<const FapFrame> frames) {
+                                           std::span<const FapFrame> frames,
+                                           const QuantTuning& tuning) {
   check_codec_params(params);
+  check_tuning(tuning);
   ReconState st;
   std::vector<FapFrame> out;
   out.reserve(frames.size());
   for (std::size_t k = 0; k < frames.size(); ++k) {
-    out.push_back(reconstruct(params, frames[k], is_intra_index(k, params.intra_period), st));
+    out.push_back(
+        reconstruct(params, frames[k], is_intra_index(k, params.intra_period), st, nullptr, tuning));
   }
   return out;
 }
 
-void fit_ranges(CodecParams& p, std::span<const FapFrame> frames) {
-  p.intra_max.fill(0);
-  p.inter_max.fill(0);
+void check_tuning(const QuantTuning& t) {
+  if (!(t.hold >= 0.0 && t.hold <= kMaxHold)) {
+    throw Error("codec: hold " + std::to_string(t.hold) + " steps is outside 0.." +
+                std::to_string(kMaxHold).substr(0, 3));
+  }
+}
+
+void fit_ranges(CodecParams& p, std::span<const FapFrame> frames, const QuantTuning& tuning) {
   check_codec_params(p);
-  // The closed loop without clamps: the levels the quantiser wants to send.
-  std::array<std::int64_t, kNumFaps> need_i{}, need_p{}, recon{};
+  check_tuning(tuning);
+  // The closed loop with the widest ranges: the levels the quantiser wants to send. Every
+  // level it picks then fits the fitted ranges, so coding takes the same path.
+  for (int fap = 3; fap <= kNumFaps; ++fap) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    const bool on = p.mask.test(i);
+    p.intra_max[i] = on ? kMaxRange : 0;
+    p.inter_max[i] = on ? kMaxRange : 0;
+  }
+  std::array<std::int64_t, kNumFaps> need_i{}, need_p{};
+  ReconState st;
+  Levels lv{};
   for (std::size_t k = 0; k < frames.size(); ++k) {
     const bool intra = is_intra_index(k, p.intra_period) || k == 0;
+    reconstruct(p, frames[k], intra, st, &lv, tuning);
     for (int fap = 3; fap <= kNumFaps; ++fap) {
       const auto i = static_cast<std::size_t>(fap - 1);
       if (!p.mask.test(i)) continue;
-      const int step = fap_step(fap, p.fap_quant);
-      const double prev = static_cast<double>(recon[i]);
-      const double x = frames[k].mask.test(i) ? static_cast<double>(frames[k].value[i]) : prev;
-      const std::int64_t level = quantise(intra ? x : x - prev, step);
       auto& need = intra ? need_i[i] : need_p[i];
-      need = std::max<std::int64_t>(need, std::abs(level));
-      recon[i] = std::clamp<std::int64_t>((intra ? 0 : recon[i]) + level * step, -kReconLimit,
-                                          kReconLimit);
+      need = std::max<std::int64_t>(need, std::abs(static_cast<std::int64_t>(lv[i])));
     }
   }
   // Range r at fap_quant q codes levels up to r / q: an override R needs R >= q * level.
@@ -229,18 +266,6 @@ void fit_ranges(CodecParams& p, std::span<const FapFrame> frames) {
 }
 
 namespace {
-
-// The one prediction rule (encoder, decoder, fit): integer maths, so every side agrees.
-std::int64_t predict_level(const FapPredictor& pr, const std::array<std::int32_t, kNumFaps>& lv) {
-  std::int64_t acc = 128;
-  for (int k = 0; k < 2; ++k) {
-    const int r = pr.ref[static_cast<std::size_t>(k)];
-    if (r)
-      acc += static_cast<std::int64_t>(pr.gain[static_cast<std::size_t>(k)]) *
-             lv[static_cast<std::size_t>(r - 1)];
-  }
-  return acc >> 8;  // arithmetic shift: floor((sum + 128) / 256)
-}
 
 // Rough bits of a coded level (zero flag, sign, Elias-gamma magnitude): only compared.
 double level_cost(std::int64_t x) {
@@ -349,6 +374,13 @@ void fit_predictors(CodecParams& p, std::span<const FapFrame> frames) {
     if (chosen.ref[0] != 0 && best < 0.95 * base)
       p.predict[static_cast<std::size_t>(fap - 1)] = chosen;
   }
+}
+
+void fit_codec(CodecParams& p, std::span<const FapFrame> frames, const QuantTuning& tuning) {
+  check_tuning(tuning);
+  fit_ranges(p, frames);
+  fit_predictors(p, frames);
+  if (tuning.hold > 0.5) fit_ranges(p, frames, tuning);
 }
 
 // ---------------- Entropy models ----------------
@@ -588,6 +620,7 @@ class FapCodecImpl {
   Status read_fs(ArithDecoder& dec, bool intra, Levels& lv, Viseme& vis, Expression& expr);
 
   CodecParams params;
+  QuantTuning tuning;     // encoder only
   std::vector<int> faps;  // masked low-level FAPs, ascending
   Levels twin_of{};       // earlier masked twin per FAP (index fap-1), 0 if none
   ReconState state;
@@ -851,8 +884,11 @@ Status FapCodecImpl::read_fs(ArithDecoder& dec, bool intra, Levels& lv, Viseme& 
 
 // ---------------- Public classes ----------------
 
-FapFrameEncoder::FapFrameEncoder(const CodecParams& params)
-    : impl_(std::make_unique<FapCodecImpl>(params)) {}
+FapFrameEncoder::FapFrameEncoder(const CodecParams& params, const QuantTuning& tuning)
+    : impl_(std::make_unique<FapCodecImpl>(params)) {
+  check_tuning(tuning);
+  impl_->tuning = tuning;
+}
 FapFrameEncoder::~FapFrameEncoder() = default;
 FapFrameEncoder::FapFrameEncoder(FapFrameEncoder&&) noexcept = default;
 FapFrameEncoder& FapFrameEncoder::operator=(FapFrameEncoder&&) noexcept = default;
@@ -867,7 +903,7 @@ bool FapFrameEncoder::encode(const FapFrame& frame, bool intra, std::vector<std:
   Levels lv{};
   // The coder needs the previous viseme/expression, so code before updating the state.
   ReconState next = s.state;
-  s.last = reconstruct(s.params, frame, intra, next, &lv);
+  s.last = reconstruct(s.params, frame, intra, next, &lv, s.tuning);
   out.clear();
   BitWriter bw(out);
   if (s.params.codec == CodecId::kMpeg4) {

@@ -71,7 +71,7 @@ EncoderSession::EncoderSession(ServerConfig config, const FaceModel* model,
       preamble_(std::move(preamble)),
       info_(make_session_info(config_, model)),
       parser_(Direction::kToEncoder, std::move(source)),
-      encoder_(config_.codec) {}
+      encoder_(config_.codec, config_.tuning) {}
 
 void EncoderSession::refuse(ErrorCode code, std::string text, Bytes& out) {
   fapstream::append_frame(out, MsgType::kError, encode_error(ErrorMessage{code, text}));

@@ -12,6 +12,7 @@
 
 #include "e2e/e2e_util.hpp"
 #include "fapstream/common/fap_file.hpp"
+#include "fapstream/protocol/fap_codec.hpp"
 #include "fapstream/common/fap_table.hpp"
 
 namespace fapstream::e2e {
@@ -24,8 +25,9 @@ const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/
 #define REQUIRE_FACECAP() \
   if (!std::filesystem::exists(kGlb)) GTEST_SKIP() << "no " << kGlb << " (../shared/data)"
 
-// The decoded stream of the own animation equals the extraction's FAPs to half a quantiser
-// step (fitted ranges: nothing clamped), with the whole model sent in higher mode.
+// The decoded stream of the own animation equals the extraction's FAPs to the default hold
+// (one quantiser step; fitted ranges: nothing clamped), with the whole model sent in higher
+// mode, within the 4 kbit/s goal at 30 fps.
 TEST(FacecapStream, OwnAnimationDecodesToTheExtractedFaps) {
   REQUIRE_FACECAP();
   const std::string dir = fresh_dir();
@@ -45,15 +47,14 @@ TEST(FacecapStream, OwnAnimationDecodesToTheExtractedFaps) {
   EXPECT_EQ(json_number(js, "frames"), 335);
   EXPECT_EQ(json_number(js, "vertex_count"), 4368);
   EXPECT_NEAR(json_number(js, "fps"), 30.0, 1e-3);
-  // Measured 158.1 bits/frame (docs/benchmarks.md §5): the codec must not regress.
-  EXPECT_GT(json_number(js, "fap_bits_per_frame"), 120);
-  EXPECT_LT(json_number(js, "fap_bits_per_frame"), 170);
+  // Measured 124.9 bits/frame (docs/benchmarks.md §5); 4 kbit/s at 30 fps is 133.3.
+  EXPECT_GT(json_number(js, "fap_bits_per_frame"), 100);
+  EXPECT_LT(json_number(js, "fap_bits_per_frame"), 4000.0 / 30.0);
   const FapSequence want = read_fap_file(dir + "/ex/anim.fap");
   const FapSequence got = read_fap_file(dir + "/got.fap");
   ASSERT_EQ(got.frames.size(), want.frames.size());
-  // anim.fap holds the FAPs rounded to integers, the stream multiples of the quantiser step
-  // (QP x fap_quant 1): both within their half unit of the same value, so within
-  // step / 2 + 1 / 2 of each other.
+  // anim.fap holds the FAPs rounded to integers (within 1/2 of the extracted value), the
+  // stream multiples of the quantiser step (QP x fap_quant 1) within kDefaultHold steps of it.
   int differ = 0;
   for (std::size_t k = 0; k < want.frames.size(); ++k)
     for (int fap = 3; fap <= kNumFaps; ++fap) {
@@ -61,7 +62,7 @@ TEST(FacecapStream, OwnAnimationDecodesToTheExtractedFaps) {
       ASSERT_TRUE(got.frames[k].has(fap)) << "frame " << k << " FAP " << fap;
       const double step = fap_info(fap).quant_step;
       const double d = std::abs(got.frames[k].get(fap) - want.frames[k].get(fap));
-      ASSERT_LE(d, step / 2 + 0.5 + 1e-3) << "frame " << k << " FAP " << fap;
+      ASSERT_LE(d, kDefaultHold * step + 0.5 + 1e-3) << "frame " << k << " FAP " << fap;
       differ += d > 0;
     }
   EXPECT_GT(differ, 0);  // the stream is quantised (steps 2, 4, 128, 170 show)

@@ -88,25 +88,29 @@ TEST(Stream, ThreeDecodersReceiveIdenticalFapsWithinTheQuantiserStep) {
   ASSERT_EQ(got.frames.size(), truth.frames.size());
   EXPECT_EQ(got.fps, 25.0);
   ASSERT_EQ(got.head_translation.size(), truth.head_translation.size());
-  // The quantiser's closed-loop reference with the ranges the encoder fits to the clip (so
-  // nothing is clamped): compare with it bit for bit.
+  // The quantiser's closed-loop reference with the encoder's default hold and the ranges and
+  // predictors it fits to the clip (so nothing is clamped): compare with it bit for bit.
   CodecParams params;
   params.codec = CodecId::kFapstream;
   params.fap_quant = 2;
   params.intra_period = intra_period_for(25.0, 2.0);
   params.mask = sequence_mask(truth);
-  fit_ranges(params, truth.frames);
-  const std::vector<FapFrame> expected = reconstruct_sequence(params, truth.frames);
+  QuantTuning tuning;
+  tuning.hold = kDefaultHold;
+  fit_codec(params, truth.frames, tuning);
+  const std::vector<FapFrame> expected = reconstruct_sequence(params, truth.frames, tuning);
+  int held = 0;
   int checked = 0;
   for (std::size_t k = 0; k < truth.frames.size(); ++k) {
     for (int fap = 3; fap <= kNumFaps; ++fap) {
       if (!truth.frames[k].has(fap)) continue;
       ASSERT_TRUE(got.frames[k].has(fap)) << "frame " << k << " FAP " << fap;
       EXPECT_EQ(got.frames[k].get(fap), expected[k].get(fap)) << "frame " << k << " FAP " << fap;
-      // And the reference itself is within half a quantiser step of the truth.
+      // And the reference itself is within the hold (one quantiser step) of the truth.
       const double step = fap_info(fap).quant_step * 2.0;
-      EXPECT_LE(std::abs(expected[k].get(fap) - truth.frames[k].get(fap)), step / 2 + 1e-3)
-          << "frame " << k << " FAP " << fap;
+      const double e = std::abs(expected[k].get(fap) - truth.frames[k].get(fap));
+      EXPECT_LE(e, kDefaultHold * step + 1e-3) << "frame " << k << " FAP " << fap;
+      held += e > step / 2 + 1e-3;
       ++checked;
     }
     if (!truth.head_translation.empty()) {
@@ -116,6 +120,7 @@ TEST(Stream, ThreeDecodersReceiveIdenticalFapsWithinTheQuantiserStep) {
     }
   }
   EXPECT_GT(checked, 50 * 20);
+  EXPECT_GT(held, 0);  // the default hold is in effect: some values are off by more than step/2
   const std::string log = enc.child->log();
   EXPECT_NE(log.find("listening on 127.0.0.1:" + std::to_string(enc.port)), std::string::npos);
   EXPECT_NE(log.find("served 3 streams"), std::string::npos) << log;

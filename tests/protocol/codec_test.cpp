@@ -44,9 +44,10 @@ void expect_same(const FapFrame& a, const FapFrame& b, const std::string& where)
 
 // Encodes and decodes `seq`, comparing every frame with the closed-loop reference; returns the
 // total payload bytes.
-std::size_t round_trip(const FapSequence& seq, const CodecParams& p, const std::string& name) {
-  const auto ref = reconstruct_sequence(p, seq.frames);
-  FapFrameEncoder enc(p);
+std::size_t round_trip(const FapSequence& seq, const CodecParams& p, const std::string& name,
+                       const QuantTuning& tuning = {}) {
+  const auto ref = reconstruct_sequence(p, seq.frames, tuning);
+  FapFrameEncoder enc(p, tuning);
   FapFrameDecoder dec(p);
   std::vector<std::uint8_t> buf;
   std::size_t bytes = 0;
@@ -149,10 +150,27 @@ TEST(Quantiser, ClosedLoopReferenceValues) {
 class CodecExact : public ::testing::TestWithParam<std::tuple<CodecId, int>> {};
 
 // The params the encoder sends: ranges fitted to the clip and (fapstream) cross-FAP predictors.
-CodecParams fitted(CodecParams p, const FapSequence& seq) {
-  fit_ranges(p, seq.frames);
-  fit_predictors(p, seq.frames);
+CodecParams fitted(CodecParams p, const FapSequence& seq, const QuantTuning& tuning = {}) {
+  fit_codec(p, seq.frames, tuning);
   return p;
+}
+
+QuantTuning hold_of(double h) {
+  QuantTuning t;
+  t.hold = h;
+  return t;
+}
+
+// Largest |reconstruction - input| over the coded values, in steps of each FAP.
+double max_error_steps(const CodecParams& p, const FapSequence& seq, const QuantTuning& t) {
+  const auto ref = reconstruct_sequence(p, seq.frames, t);
+  double worst = 0;
+  for (std::size_t k = 0; k < seq.frames.size(); ++k)
+    for (int fap = 3; fap <= kNumFaps; ++fap)
+      if (seq.frames[k].has(fap))
+        worst = std::max<double>(worst, std::abs(ref[k].get(fap) - seq.frames[k].get(fap)) /
+                                            fap_step(fap, p.fap_quant));
+  return worst;
 }
 
 TEST_P(CodecExact, SyntheticSequence) {
@@ -162,6 +180,9 @@ TEST_P(CodecExact, SyntheticSequence) {
   const std::size_t bytes = round_trip(seq, p, "synthetic");
   EXPECT_GT(bytes, seq.frames.size());  // something was coded
   round_trip(seq, fitted(p, seq), "synthetic, fitted");
+  // The encoder's default hold: still exact between encoder, reference and decoder.
+  round_trip(seq, fitted(p, seq, hold_of(kDefaultHold)), "synthetic, hold",
+             hold_of(kDefaultHold));
 }
 
 TEST_P(CodecExact, XfaceClips) {
@@ -176,7 +197,119 @@ TEST_P(CodecExact, XfaceClips) {
     if (HasFatalFailure()) return;
     round_trip(seq, fitted(p, seq), path + " (fitted)");
     if (HasFatalFailure()) return;
+    round_trip(seq, fitted(p, seq, hold_of(kDefaultHold)), path + " (hold)",
+               hold_of(kDefaultHold));
+    if (HasFatalFailure()) return;
   }
+}
+
+// ---- Hold (encoder-side level choice) ----
+
+TEST(Hold, BoundsTheErrorAndSavesBitsOnXface) {
+  if (!testing_util::have_xface())
+    GTEST_SKIP() << "no Xface clips under " << testing_util::shared_dir();
+  for (CodecId codec : {CodecId::kMpeg4, CodecId::kFapstream}) {
+    std::size_t plain = 0, held = 0;
+    for (const std::string& path : testing_util::xface_clips()) {
+      const FapSequence seq = read_fap_file(path);
+      const CodecParams base = params_for(codec, 2, mask_of(seq), intra_period_for(seq.fps));
+      const CodecParams p0 = fitted(base, seq), p1 = fitted(base, seq, hold_of(1.0));
+      // Plain rounding: half a step (fitted ranges clamp nothing); hold 1: one step.
+      EXPECT_LE(max_error_steps(p0, seq, {}), 0.5 + 1e-9) << path;
+      EXPECT_LE(max_error_steps(p1, seq, hold_of(1.0)), 1.0 + 1e-9) << path;
+      plain += round_trip(seq, p0, path);
+      held += round_trip(seq, p1, path + " (hold 1)", hold_of(1.0));
+      if (HasFatalFailure()) return;
+    }
+    // Measured at q2 over all clips: fapstream 5,344 -> 4,531 bytes, mpeg4 30,010 -> 28,663
+    // (its adaptive tables gain less from more zeros).
+    const double want = codec == CodecId::kFapstream ? 0.9 : 0.98;
+    EXPECT_LT(static_cast<double>(held), want * static_cast<double>(plain))
+        << codec_name(codec) << ": " << plain << " -> " << held;
+  }
+}
+
+TEST(Hold, AtMostHalfAStepIsPlainRounding) {
+  const FapSequence seq = testing_util::synthetic_sequence();
+  const CodecParams p = fitted(params_for(CodecId::kFapstream, 1, mask_of(seq)), seq);
+  const auto plain = reconstruct_sequence(p, seq.frames);
+  for (double h : {0.0, 0.25, 0.5}) {
+    const auto got = reconstruct_sequence(p, seq.frames, hold_of(h));
+    for (std::size_t k = 0; k < seq.frames.size(); ++k)
+      expect_same(plain[k], got[k], "hold " + std::to_string(h) + " frame " + std::to_string(k));
+  }
+}
+
+TEST(Hold, KeepsTheLevelThatCodesCheapest) {
+  std::bitset<kNumFaps> m;
+  m.set(3 - 1);   // open_jaw, QP 4
+  m.set(51 - 1);  // lower_t_midlip_o, QP 2: its prediction below
+  m.set(52 - 1);  // raise_b_midlip_o, QP 2
+  CodecParams p = params_for(CodecId::kFapstream, 1, m);
+  p.predict[51] = FapPredictor{{51, 0}, {512, 0}};  // FAP 52 ~ 2 x FAP 51's level
+  ReconState st;
+  std::array<std::int32_t, kNumFaps> lv{};
+  FapFrame f;
+  f.set(3, 400.f);
+  f.set(51, 20.f);
+  f.set(52, 40.f);
+  reconstruct(p, f, true, st, &lv, hold_of(1.0));  // intra: 100, 10, 20 (20 = prediction)
+  EXPECT_EQ(lv[2], 100);
+  EXPECT_EQ(lv[51], 20);
+  // Inter: open_jaw moves 3.5 (0.875 steps): held at 0; 6 steps is sent. FAP 51 moves 3 levels,
+  // FAP 52 wants 7.8 levels where the prediction says 6: 1.8 steps away, so it is not held
+  // at hold 1 but is at hold 2.
+  f.set(3, 403.5f);
+  f.set(51, 26.f);
+  f.set(52, 55.6f);
+  ReconState s1 = st, s2 = st;
+  FapFrame r1 = reconstruct(p, f, false, s1, &lv, hold_of(1.0));
+  EXPECT_EQ(lv[2], 0);
+  EXPECT_EQ(r1.get(3), 400.f);
+  EXPECT_EQ(lv[50], 3);
+  EXPECT_EQ(lv[51], 8);  // nearest: round(15.6 / 2)
+  reconstruct(p, f, false, s2, &lv, hold_of(2.0));
+  EXPECT_EQ(lv[51], 6);  // the prediction 2 x 3
+  // Without a predictor the cheapest level is the twin's, then 0: a held change is 0.
+  p.predict[51] = {};
+  ReconState s3 = st;
+  f.set(52, 41.f);  // 0.5 steps from 40
+  reconstruct(p, f, false, s3, &lv, hold_of(1.0));
+  EXPECT_EQ(lv[51], 0);
+}
+
+TEST(Hold, OutOfRangeTuningIsRefused) {
+  std::bitset<kNumFaps> m;
+  m.set(3 - 1);
+  const CodecParams p = params_for(CodecId::kFapstream, 1, m);
+  for (double h : {-0.1, 2.01, std::nan("")}) {
+    EXPECT_THROW(check_tuning(hold_of(h)), Error) << h;
+    EXPECT_THROW(FapFrameEncoder(p, hold_of(h)), Error) << h;
+    EXPECT_THROW(reconstruct_sequence(p, {}, hold_of(h)), Error) << h;
+  }
+  EXPECT_NO_THROW(check_tuning(hold_of(kMaxHold)));
+}
+
+// Ranges are fitted along the hold's own closed loop: nothing is clamped, so the error bound
+// holds on a sequence far beyond the table's ranges.
+TEST(Hold, FittedRangesFollowTheHold) {
+  std::bitset<kNumFaps> m;
+  m.set(18 - 1);  // depress_chin, QP 1: table ranges intra 420, inter 180
+  FapSequence seq;
+  seq.fps = 30;
+  Lcg rng(7);
+  double x = 0;
+  for (int k = 0; k < 300; ++k) {
+    x += (k % 20 < 10 ? 230.0 : -230.0) + (rng.uniform() - 0.5) * 6;
+    FapFrame f;
+    f.set(18, static_cast<float>(x));
+    seq.frames.push_back(f);
+  }
+  const CodecParams p = fitted(params_for(CodecId::kFapstream, 1, m, 25), seq, hold_of(1.5));
+  EXPECT_GT(intra_range(p, 18), 420);
+  EXPECT_GT(inter_range(p, 18), 180);
+  EXPECT_LE(max_error_steps(p, seq, hold_of(1.5)), 1.5 + 1e-9);
+  round_trip(seq, p, "far", hold_of(1.5));
 }
 
 INSTANTIATE_TEST_SUITE_P(All, CodecExact,

@@ -89,7 +89,7 @@ class Server {
     {
       // Ranges that fit the whole clip, so real captures beyond the table's ranges are not
       // clamped (a loop also jumps from the last frame back to the first), and the cross-FAP
-      // predictors of the fapstream codec.
+      // predictors of the fapstream codec; the hold follows both.
       const std::vector<FapFrame>& frames = src_.faps.frames;
       std::vector<FapFrame> looped;  // copied only when looping
       if (o.loop && !frames.empty()) {
@@ -97,8 +97,8 @@ class Server {
         looped.push_back(frames.front());
       }
       const std::span<const FapFrame> fit = looped.empty() ? std::span(frames) : std::span(looped);
-      fit_ranges(config_.codec, fit);
-      fit_predictors(config_.codec, fit);
+      config_.tuning.hold = o.fap_hold;
+      fit_codec(config_.codec, fit, config_.tuning);
     }
     config_.fps = src_.faps.fps;
     config_.frame_count = (o.live || o.loop) ? 0u : static_cast<std::uint32_t>(n);
@@ -132,9 +132,11 @@ class Server {
     const tcp::endpoint bound = acceptor_.local_endpoint();
     if (!o_.port_file.empty()) write_file_atomic(o_.port_file, std::to_string(bound.port()) + "\n");
     if (!o_.quiet)
-      std::fprintf(stderr, "listening on %s:%u (%zu frames at %g fps, %s, fap_quant %d%s%s%s)\n",
+      std::fprintf(stderr,
+                   "listening on %s:%u (%zu frames at %g fps, %s, fap_quant %d, hold %g%s%s%s)\n",
                    bound.address().to_string().c_str(), static_cast<unsigned>(bound.port()),
                    src_.faps.frames.size(), config_.fps, o_.codec.c_str(), o_.fap_quant,
+                   o_.fap_hold,
                    o_.live ? ", live" : "", o_.realtime ? ", realtime" : "",
                    o_.loop ? ", loop" : "");
 

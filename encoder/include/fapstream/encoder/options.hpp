@@ -4,6 +4,8 @@
 #include <cstdint>
 #include <string>
 
+#include "fapstream/protocol/fap_codec.hpp"
+
 namespace fapstream {
 
 struct EncoderOptions {
@@ -38,6 +40,7 @@ struct EncoderOptions {
   std::string model_dir;            // --model DIR (from --extract)
   std::string codec = "fapstream";  // fapstream | mpeg4
   int fap_quant = 1;
+  double fap_hold = kDefaultHold;  // --fap-hold: QuantTuning::hold, quantiser steps 0..2
   double intra_period_s = 2.0;
   bool live = false;
   int live_wait = 1;  // --live-wait N: the live timeline starts once N decoders stream

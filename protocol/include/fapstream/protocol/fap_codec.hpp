@@ -72,6 +72,24 @@ struct Status {
 
 // ---- Quantiser (shared by both codecs, and the reference) ----
 
+// Encoder-side choice of levels. Never sent: any decoder decodes what it produces. `hold` is in
+// quantiser steps: a FAP whose exact level (value minus the previous reconstruction for inter
+// frames, over the step) lies within `hold` of the level that codes cheapest takes that level
+// instead of the nearest one. The cheapest level is the one whose coded residual is 0: the
+// cross-FAP prediction (fapstream predictors), else the twin's level (fapstream, twin coded
+// before), else 0 (no change in inter frames). hold <= 0.5 is plain rounding; the per-FAP
+// error bound grows from step/2 to hold x step, the closed loop keeps it from accumulating.
+inline constexpr double kMaxHold = 2.0;
+// What the encoder (`--fap-hold`) and the benches use unless told otherwise: no bits are spent
+// on a change of one step or less (docs/codec.md, "Hold"). The library default stays 0.
+inline constexpr double kDefaultHold = 1.0;
+struct QuantTuning {
+  double hold = 0.0;  // 0..kMaxHold
+  bool operator==(const QuantTuning&) const = default;
+};
+// Throws Error("codec: hold ...") when tuning.hold is outside [0, kMaxHold] or not a number.
+void check_tuning(const QuantTuning& tuning);
+
 // Step of FAP `fap` (3..68) in FAP units: QP[fap] * fap_quant.
 int fap_step(int fap, int fap_quant);
 
@@ -91,14 +109,21 @@ int inter_range(const CodecParams& params, int fap);
 // these params clamps nothing: per FAP the largest intra level and the largest closed-loop
 // inter delta level at params.fap_quant, rounded up to kRangeDelta, where they exceed the
 // table's default; capped at kMaxRange (beyond that values are still clamped). Uses
-// params.fap_quant, intra_period and mask; call after setting them.
-void fit_ranges(CodecParams& params, std::span<const FapFrame> frames);
+// params.fap_quant, intra_period, mask and predict (which the hold of `tuning` follows); call
+// after setting them, and again after fit_predictors when tuning.hold > 0.5.
+void fit_ranges(CodecParams& params, std::span<const FapFrame> frames,
+                const QuantTuning& tuning = {});
 // Chooses params.predict for the fapstream codec from the quantised levels of `frames` (call
 // after fit_ranges): per FAP the one or two earlier FAPs whose least-squares combination
 // shrinks the coded residuals the most, when that saves at least a few percent of a
 // bit-cost estimate. Clears the predictors for the mpeg4 codec. Reconstruction is unchanged
 // (prediction is in the level domain), only the bits are.
 void fit_predictors(CodecParams& params, std::span<const FapFrame> frames);
+// What an encoder does before a session: fit_ranges, fit_predictors, then fit_ranges again
+// with `tuning` (the hold follows the predictors and may need wider ranges). Throws Error on
+// invalid params or tuning.
+void fit_codec(CodecParams& params, std::span<const FapFrame> frames,
+               const QuantTuning& tuning = {});
 
 // Reconstructed values are kept in [-kReconLimit, kReconLimit] FAP units (exact in float).
 inline constexpr std::int32_t kReconLimit = 1 << 23;
@@ -121,12 +146,15 @@ struct ReconState {
 // (0 before any); FAPs outside params.mask are dropped. Viseme/expression fields are copied
 // exactly (clamped to their field ranges). `state` is updated. Output mask = params.mask.
 // Precondition: params checked; an inter frame needs state.valid (else it is coded as intra).
+// `tuning` (checked by the caller) chooses levels as described at QuantTuning.
 FapFrame reconstruct(const CodecParams& params, const FapFrame& frame, bool intra,
-                     ReconState& state, std::array<std::int32_t, kNumFaps>* levels_out = nullptr);
+                     ReconState& state, std::array<std::int32_t, kNumFaps>* levels_out = nullptr,
+                     const QuantTuning& tuning = {});
 
 // Closed-loop reference over a sequence: frame k is intra when k % params.intra_period == 0.
 std::vector<FapFrame> reconstruct_sequence(const CodecParams& params,
-                                           std::span<const FapFrame> frames);
+                                           std::span<const FapFrame> frames,
+                                           const QuantTuning& tuning = {});
 
 // True when frame k of a stream is an intra frame for this intra period.
 inline bool is_intra_index(std::uint64_t k, int intra_period) {
@@ -140,8 +168,8 @@ class FapCodecImpl;  // private (fap_codec.cpp)
 // Encodes frames of one stream. Not thread-safe; one per client stream.
 class FapFrameEncoder {
  public:
-  // Throws Error when params are invalid (check_codec_params).
-  explicit FapFrameEncoder(const CodecParams& params);
+  // Throws Error when params or tuning are invalid (check_codec_params, check_tuning).
+  explicit FapFrameEncoder(const CodecParams& params, const QuantTuning& tuning = {});
   ~FapFrameEncoder();
   FapFrameEncoder(FapFrameEncoder&&) noexcept;
   FapFrameEncoder& operator=(FapFrameEncoder&&) noexcept;
