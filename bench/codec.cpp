@@ -150,10 +150,9 @@ int main(int argc, char** argv) {
     } else if (!std::strcmp(argv[i], "--fap") && i + 1 < argc) {
       extra.emplace_back(argv[++i]);
     } else {
-      std::fprintf(
-          stderr,
-          "usage: bench_codec [--json] [--shared DIR] [--intra-seconds S] [--hold H] "
-          "[--fap FILE]...\n");
+      std::fprintf(stderr,
+                   "usage: bench_codec [--json] [--shared DIR] [--intra-seconds S] [--hold H] "
+                   "[--fap FILE]...\n");
       return 2;
     }
   }
@@ -208,8 +207,8 @@ int main(int argc, char** argv) {
   }
 
   if (json) {
-    std::printf("{\n  \"intra_seconds\": %g,\n  \"hold\": %g,\n  \"results\": [\n",
-                intra_seconds, tuning.hold);
+    std::printf("{\n  \"intra_seconds\": %g,\n  \"hold\": %g,\n  \"results\": [\n", intra_seconds,
+                tuning.hold);
     for (std::size_t i = 0; i < results.size(); ++i) {
       const Result& r = results[i];
       const double ratio = (i % 2 == 1) ? r.bits_per_frame / results[i - 1].bits_per_frame : 1.0;

@@ -15,8 +15,9 @@
 // inputs: builtin, facecap, s07 (default all three). --holds: the encoder's QuantTuning::hold
 // values to measure (default 0 = plain rounding and kDefaultHold). --heatmap: per-vertex error
 // of the worst frame (largest frame RMS) of the Face Cap animation at the default setting
-// (fapstream, fap_quant 1, kDefaultHold), front view; left the source (head removed), right the decoded face coloured
-// blue (0) -> red (that frame's max error). Exits 1 when a decode is not bit-exact.
+// (fapstream, fap_quant 1, kDefaultHold), front view; left the source (head removed), right
+// the decoded face coloured blue (0) -> red (that frame's max error). Exits 1 when a decode is
+// not bit-exact.
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -284,8 +285,8 @@ int main(int argc, char** argv) {
         char* end = nullptr;
         const double v = std::strtod(h.c_str(), &end);
         if (h.empty() || *end || !(v >= 0 && v <= kMaxHold)) {
-          std::fprintf(stderr, "bench_rate_distortion: --holds: '%s' is not in 0..%g\n",
-                       h.c_str(), kMaxHold);
+          std::fprintf(stderr, "bench_rate_distortion: --holds: '%s' is not in 0..%g\n", h.c_str(),
+                       kMaxHold);
           return 2;
         }
         holds.push_back(v);
@@ -327,6 +328,10 @@ int main(int argc, char** argv) {
     inputs.push_back(in);
   }
 
+  if (holds.empty()) {
+    std::fprintf(stderr, "bench_rate_distortion: --holds needs at least one value\n");
+    return 2;
+  }
   // The heat map shows the default setting when it is measured.
   const double heat_hold = std::find(holds.begin(), holds.end(), kDefaultHold) != holds.end()
                                ? kDefaultHold
@@ -382,27 +387,27 @@ int main(int argc, char** argv) {
       for (CodecId c : {CodecId::kMpeg4, CodecId::kFapstream})
         for (int q : {1, 2, 4, 8})
           for (double hold : holds) {
-          p.codec = c;
-          p.fap_quant = q;
-          QuantTuning tuning;
-          tuning.hold = hold;
-          fit_codec(p, r.faps.frames, tuning);  // as the encoder does
-          const std::size_t bytes = code(p, tuning, r.faps.frames, decoded);
-          const bool heat = !heatmap.empty() && in.name == "facecap" &&
-                            c == CodecId::kFapstream && q == 1 && hold == heat_hold;
-          ErrorStats e = measure(plan, decoded, src);
-          if (heat) {
-            std::vector<float> err;
-            std::vector<glm::vec3> pos;
-            e = measure(plan, decoded, src, static_cast<long>(e.worst_frame), &err, &pos);
-            write_heatmap(heatmap, r.model.mesh, src.frame(e.worst_frame), pos, err, es0);
-            std::fprintf(stderr, "wrote %s (frame %zu, rms %.3f%%, max %.3f%% of ES0)\n",
-                         heatmap.c_str(), e.worst_frame, 100.0 * e.worst_frame_rms / es0,
-                         100.0 * *std::max_element(err.begin(), err.end()) / es0);
+            p.codec = c;
+            p.fap_quant = q;
+            QuantTuning tuning;
+            tuning.hold = hold;
+            fit_codec(p, r.faps.frames, tuning);  // as the encoder does
+            const std::size_t bytes = code(p, tuning, r.faps.frames, decoded);
+            const bool heat = !heatmap.empty() && in.name == "facecap" &&
+                              c == CodecId::kFapstream && q == 1 && hold == heat_hold;
+            ErrorStats e = measure(plan, decoded, src);
+            if (heat) {
+              std::vector<float> err;
+              std::vector<glm::vec3> pos;
+              e = measure(plan, decoded, src, static_cast<long>(e.worst_frame), &err, &pos);
+              write_heatmap(heatmap, r.model.mesh, src.frame(e.worst_frame), pos, err, es0);
+              std::fprintf(stderr, "wrote %s (frame %zu, rms %.3f%%, max %.3f%% of ES0)\n",
+                           heatmap.c_str(), e.worst_frame, 100.0 * e.worst_frame_rms / es0,
+                           100.0 * *std::max_element(err.begin(), err.end()) / es0);
+            }
+            add(std::string(codec_name(c)), q, hold,
+                8.0 * static_cast<double>(bytes) / static_cast<double>(nf), e);
           }
-          add(std::string(codec_name(c)), q, hold,
-              8.0 * static_cast<double>(bytes) / static_cast<double>(nf), e);
-        }
     }
   } catch (const Error& e) {
     std::fprintf(stderr, "bench_rate_distortion: %s\n", e.what());
@@ -427,7 +432,8 @@ int main(int argc, char** argv) {
     for (std::size_t i = 0; i < rows.size(); ++i) {
       const Row& r = rows[i];
       std::printf(
-          "    {\"input\": \"%s\", \"codec\": \"%s\", \"fap_quant\": %d, \"hold\": %.3g, \"frames\": %zu, "
+          "    {\"input\": \"%s\", \"codec\": \"%s\", \"fap_quant\": %d, \"hold\": %.3g, "
+          "\"frames\": %zu, "
           "\"vertices\": %zu, "
           "\"fps\": %.4g, \"faps\": %d, \"bits_per_frame\": %.2f, \"kbit_per_s\": %.4f, "
           "\"rms_pct_es0\": %.4f, "
@@ -440,7 +446,8 @@ int main(int argc, char** argv) {
     return 0;
   }
   std::printf(
-      "| input | frames | vertices | fps | FAPs | codec | q | hold | bits/frame | kbit/s | rms %% ES0 | "
+      "| input | frames | vertices | fps | FAPs | codec | q | hold | bits/frame | kbit/s | rms %% "
+      "ES0 | "
       "max %% ES0 | worst frame (rms %%) |\n");
   std::printf("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|\n");
   for (const Row& r : rows)
@@ -449,8 +456,7 @@ int main(int argc, char** argv) {
         r.input.c_str(), r.frames, r.vertices, r.fps, r.faps,
         r.codec == "floor" ? "unquantised (floor)" : r.codec.c_str(),
         r.q ? std::to_string(r.q).c_str() : "-", r.q ? hold_text(r.hold).c_str() : "-",
-        r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct,
-        r.worst_frame, r.worst_frame_rms_pct);
+        r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct, r.worst_frame, r.worst_frame_rms_pct);
   std::printf(
       "\n| input | neutral | extraction s | extraction rms / max %% ES0 | raw xyz kbit/s | ARKit "
       "61 x f32 kbit/s | Live Link packet (264 B) kbit/s |\n");

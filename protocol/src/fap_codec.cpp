@@ -213,8 +213,8 @@ std::vector<FapFrame> reconstruct_sequence(const CodecParams& params,
   std::vector<FapFrame> out;
   out.reserve(frames.size());
   for (std::size_t k = 0; k < frames.size(); ++k) {
-    out.push_back(
-        reconstruct(params, frames[k], is_intra_index(k, params.intra_period), st, nullptr, tuning));
+    out.push_back(reconstruct(params, frames[k], is_intra_index(k, params.intra_period), st,
+                              nullptr, tuning));
   }
   return out;
 }

@@ -12,8 +12,8 @@
 
 #include "e2e/e2e_util.hpp"
 #include "fapstream/common/fap_file.hpp"
-#include "fapstream/protocol/fap_codec.hpp"
 #include "fapstream/common/fap_table.hpp"
+#include "fapstream/protocol/fap_codec.hpp"
 
 namespace fapstream::e2e {
 namespace {

@@ -168,8 +168,8 @@ double max_error_steps(const CodecParams& p, const FapSequence& seq, const Quant
   for (std::size_t k = 0; k < seq.frames.size(); ++k)
     for (int fap = 3; fap <= kNumFaps; ++fap)
       if (seq.frames[k].has(fap))
-        worst = std::max<double>(worst, std::abs(ref[k].get(fap) - seq.frames[k].get(fap)) /
-                                            fap_step(fap, p.fap_quant));
+        worst = std::max<double>(
+            worst, std::abs(ref[k].get(fap) - seq.frames[k].get(fap)) / fap_step(fap, p.fap_quant));
   return worst;
 }
 
@@ -181,8 +181,7 @@ TEST_P(CodecExact, SyntheticSequence) {
   EXPECT_GT(bytes, seq.frames.size());  // something was coded
   round_trip(seq, fitted(p, seq), "synthetic, fitted");
   // The encoder's default hold: still exact between encoder, reference and decoder.
-  round_trip(seq, fitted(p, seq, hold_of(kDefaultHold)), "synthetic, hold",
-             hold_of(kDefaultHold));
+  round_trip(seq, fitted(p, seq, hold_of(kDefaultHold)), "synthetic, hold", hold_of(kDefaultHold));
 }
 
 TEST_P(CodecExact, XfaceClips) {
@@ -197,8 +196,7 @@ TEST_P(CodecExact, XfaceClips) {
     if (HasFatalFailure()) return;
     round_trip(seq, fitted(p, seq), path + " (fitted)");
     if (HasFatalFailure()) return;
-    round_trip(seq, fitted(p, seq, hold_of(kDefaultHold)), path + " (hold)",
-               hold_of(kDefaultHold));
+    round_trip(seq, fitted(p, seq, hold_of(kDefaultHold)), path + " (hold)", hold_of(kDefaultHold));
     if (HasFatalFailure()) return;
   }
 }

@@ -132,13 +132,11 @@ class Server {
     const tcp::endpoint bound = acceptor_.local_endpoint();
     if (!o_.port_file.empty()) write_file_atomic(o_.port_file, std::to_string(bound.port()) + "\n");
     if (!o_.quiet)
-      std::fprintf(stderr,
-                   "listening on %s:%u (%zu frames at %g fps, %s, fap_quant %d, hold %g%s%s%s)\n",
-                   bound.address().to_string().c_str(), static_cast<unsigned>(bound.port()),
-                   src_.faps.frames.size(), config_.fps, o_.codec.c_str(), o_.fap_quant,
-                   o_.fap_hold,
-                   o_.live ? ", live" : "", o_.realtime ? ", realtime" : "",
-                   o_.loop ? ", loop" : "");
+      std::fprintf(
+          stderr, "listening on %s:%u (%zu frames at %g fps, %s, fap_quant %d, hold %g%s%s%s)\n",
+          bound.address().to_string().c_str(), static_cast<unsigned>(bound.port()),
+          src_.faps.frames.size(), config_.fps, o_.codec.c_str(), o_.fap_quant, o_.fap_hold,
+          o_.live ? ", live" : "", o_.realtime ? ", realtime" : "", o_.loop ? ", loop" : "");
 
     signals_.async_wait([this](const std::error_code& e, int sig) {
       if (!e) shutdown(sig == SIGINT ? "SIGINT" : "SIGTERM", true);

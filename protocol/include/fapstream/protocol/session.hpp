@@ -39,8 +39,8 @@ Bytes error_frame(ErrorCode code, std::string_view text);
 
 // What the server streams; shared by all its sessions.
 struct ServerConfig {
-  std::string token;  // required Hello token; empty = any token accepted
-  CodecParams codec;  // codec, fap_quant, intra period, mask of FAPs sent
+  std::string token;   // required Hello token; empty = any token accepted
+  CodecParams codec;   // codec, fap_quant, intra period, mask of FAPs sent
   QuantTuning tuning;  // encoder-side level choice (not sent)
   double fps = 25.0;
   std::uint32_t frame_count = 0;      // 0 = live
