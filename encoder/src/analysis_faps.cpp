@@ -8,9 +8,11 @@
 
 #include <Eigen/Dense>
 #include <glm/geometric.hpp>
+#include <glm/mat3x3.hpp>
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/fap_table.hpp"
+#include "fapstream/common/fat.hpp"
 #include "fapstream/encoder/analysis.hpp"
 
 namespace fapstream {
@@ -41,6 +43,73 @@ std::vector<EyeInfo> find_eyes(const Mesh& mesh, const FdpMap& fdps) {
     eyes.push_back(e);
   }
   return eyes;
+}
+
+glm::vec2 eye_yaw_pitch(const glm::mat3& q) {
+  // R = Rx(pitch) Ry(yaw) (the FAT applies 23/24 before 25/26): row 0 = (cos y, 0, sin y),
+  // R(1,2) = -sin p cos y, R(2,2) = cos p cos y; glm is r[col][row].
+  return {static_cast<float>(std::atan2(q[2][0], q[0][0])),
+          static_cast<float>(std::atan2(-q[2][1], q[2][2]))};
+}
+
+namespace {
+
+// Squared angle (small-angle measure 3 - trace) of what R = T Rx(p) Ry(y) T^T leaves over,
+// summed over the frames, with (y, p) from eye_yaw_pitch in T's frame.
+double eye_axes_cost(std::span<const glm::dmat3> r, const glm::dmat3& t) {
+  const glm::dmat3 tt = glm::transpose(t);
+  double sum = 0;
+  for (const glm::dmat3& q : r) {
+    const glm::dmat3 m = tt * q * t;
+    const double y = std::atan2(m[2][0], m[0][0]), p = std::atan2(-m[2][1], m[2][2]);
+    const double cy = std::cos(y), sy = std::sin(y), cp = std::cos(p), sp = std::sin(p);
+    // Rx(p) Ry(y) in glm's column-major form; trace(model^T m) = sum of elementwise products.
+    const glm::dmat3 model(glm::dvec3(cy, sp * sy, -cp * sy), glm::dvec3(0, cp, sp),
+                           glm::dvec3(sy, -sp * cy, cp * cy));
+    double tr = 0;
+    for (int c = 0; c < 3; ++c) tr += glm::dot(model[c], m[c]);
+    sum += 3.0 - tr;
+  }
+  return sum;
+}
+
+glm::dmat3 rotation_about(int axis, double angle) {
+  glm::dvec3 a(0.0);
+  a[axis] = 1.0;
+  return glm::dmat3(axis_angle(glm::vec3(a), static_cast<float>(angle)));
+}
+
+}  // namespace
+
+glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) {
+  if (r.empty()) return glm::mat3(1.f);
+  const std::size_t n = std::min<std::size_t>(r.size(), 4000);
+  std::vector<glm::dmat3> q(n);
+  for (std::size_t k = 0; k < n; ++k) q[k] = glm::dmat3(r[k * r.size() / n]);
+  const double base = eye_axes_cost(q, glm::dmat3(1.0));
+  if (!(base > static_cast<double>(n) * 1e-6)) return glm::mat3(1.f);  // rms residual < 1 mrad
+  // Coordinate descent over small rotations about the current frame's own axes, the step
+  // halving when no move helps: the cost is smooth in the tilt, and starting at the head
+  // frame finds the nearest minimum.
+  glm::dmat3 t(1.0);
+  double best = base, step = 4.0 * 3.14159265358979 / 180.0;
+  double travelled = 0;
+  while (step > 0.02 * 3.14159265358979 / 180.0 && travelled < 0.6) {
+    bool moved = false;
+    for (int axis = 0; axis < 3; ++axis)
+      for (double s : {step, -step}) {
+        const glm::dmat3 c = t * rotation_about(axis, s);
+        const double cost = eye_axes_cost(q, c);
+        if (cost < best) {
+          best = cost;
+          t = c;
+          moved = true;
+          travelled += step;
+        }
+      }
+    if (!moved) step /= 2;
+  }
+  return best < 0.8 * base ? glm::mat3(t) : glm::mat3(1.f);
 }
 
 FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
@@ -76,6 +145,7 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
     Eigen::Vector3d r = Eigen::Vector3d::Zero();
   };
   std::vector<EyeFit> fits(eyes.size());
+  std::vector<std::vector<glm::mat3>> rot(eyes.size(), std::vector<glm::mat3>(nf));
   for (std::size_t e = 0; e < eyes.size(); ++e) {
     const SubMesh& sm = frames.mesh.submeshes[static_cast<std::size_t>(eyes[e].submesh)];
     const std::uint32_t stride = std::max<std::uint32_t>(1, sm.vertex_count / 400);
@@ -100,12 +170,7 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
         for (std::size_t i = 0; i < pts.size(); ++i) pts[i] = p[fits[e].idx[i]];
         const RigidMotion rm = fit_rigid(fits[e].a, pts);
         const glm::mat3& q = rm.rotation;
-        // R = Rx(pitch) Ry(yaw) (the FAT applies 23/24 before 25/26): row 0 = (cos y, 0,
-        // sin y), R(1,2) = -sin p cos y, R(2,2) = cos p cos y; glm is r[col][row].
-        const double yaw = std::atan2(q[2][0], q[0][0]);
-        const double pitch = std::atan2(-q[2][1], q[2][2]);
-        out.set(eyes[e].yaw_fap, static_cast<float>(std::nearbyint(yaw / kAngleUnit)));
-        out.set(eyes[e].pitch_fap, static_cast<float>(std::nearbyint(pitch / kAngleUnit)));
+        rot[e][f] = q;  // angles once the eye's axes are known
         // Fixed point c of x = R a + t: (I - R) c = t, accumulated as normal equations.
         Eigen::Matrix3d ir = Eigen::Matrix3d::Identity();
         for (int c = 0; c < 3; ++c)
@@ -128,6 +193,17 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
     }
   });
   for (std::size_t e = 0; e < eyes.size(); ++e) {
+    // The eye's own rotation frame: a capture rig may turn the eye about axes tilted against
+    // the head frame the pose finder chose (Face Cap: ~10 degrees); fixed head axes would turn
+    // part of every yaw into a roll the FAPs cannot carry.
+    const glm::mat3 t = fit_eye_axes(rot[e]);
+    eyes[e].axes = t;
+    const glm::mat3 tt = glm::transpose(t);
+    for (std::size_t f = 0; f < nf; ++f) {
+      const glm::vec2 yp = eye_yaw_pitch(tt * rot[e][f] * t);
+      seq.frames[f].set(eyes[e].yaw_fap, static_cast<float>(std::nearbyint(yp.x / kAngleUnit)));
+      seq.frames[f].set(eyes[e].pitch_fap, static_cast<float>(std::nearbyint(yp.y / kAngleUnit)));
+    }
     // Ridge toward the centroid: rotations about one axis leave the centre free along it.
     const double mu_ridge = 1e-4 * static_cast<double>(std::max<std::size_t>(nf, 1));
     const Eigen::Vector3d c0(eyes[e].centre.x, eyes[e].centre.y, eyes[e].centre.z);

@@ -626,11 +626,12 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
     }
     if (!e.vertices.empty()) t.meshes.push_back(std::move(e));
   }
-  // Eyeballs turn rigidly about their centres (FaceDefTransform).
+  // Eyeballs turn rigidly about their centres (FaceDefTransform), yaw about the eye's own
+  // y' axis and pitch about its x' (EyeInfo::axes: the head's y and x unless fitted).
   for (const EyeInfo& eye : eyes) {
     const SubMesh& sm = mesh.submeshes[static_cast<std::size_t>(eye.submesh)];
-    for (const auto& [fap, axis] : {std::pair{eye.yaw_fap, glm::vec3(0, 1, 0)},
-                                    std::pair{eye.pitch_fap, glm::vec3(1, 0, 0)}}) {
+    for (const auto& [fap, axis] : {std::pair{eye.yaw_fap, glm::normalize(eye.axes[1])},
+                                    std::pair{eye.pitch_fap, glm::normalize(eye.axes[0])}}) {
       bool moves = false;
       for (const FapFrame& fr : faps.frames) moves = moves || (fr.has(fap) && fr.get(fap) != 0);
       if (!moves) continue;

@@ -159,6 +159,7 @@ AnalysisResult analyse(AnimatedMesh& anim, const FdpMap& fdps, const AnalysisOpt
   res.faps = extract_faps(anim, neutral, fdps, res.model.fapu, res.head_motion, eyes, threads);
   res.faps.fps = anim.fps;
   res.seconds.faps = since(t);
+  res.eyes = eyes;
   const double es0 = res.model.fapu.ES0;
   for (int fap = 3; fap <= kNumFaps; ++fap) {
     if (!res.faps.frames[0].has(fap)) continue;

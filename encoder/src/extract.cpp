@@ -1,6 +1,7 @@
 // --extract: import, analyse, write the model folder, the FAPs and report.json.
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <sstream>
 #include <string>
@@ -143,6 +144,22 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
     first = false;
   }
   j << "},\n";
+  j << "  \"eyes\": [";
+  for (std::size_t i = 0; i < r.eyes.size(); ++i) {
+    const EyeInfo& e = r.eyes[i];
+    auto vec = [&](glm::vec3 v) {
+      std::ostringstream s;
+      s << "[" << num(v.x) << ", " << num(v.y) << ", " << num(v.z) << "]";
+      return s.str();
+    };
+    // Angle of the fitted eye frame against the head frame (0 = the head's axes).
+    const float c = std::clamp((e.axes[0][0] + e.axes[1][1] + e.axes[2][2] - 1.f) / 2.f, -1.f, 1.f);
+    j << (i ? ", " : "") << "{\"yaw_fap\": " << e.yaw_fap << ", \"pitch_fap\": " << e.pitch_fap
+      << ", \"centre\": " << vec(e.centre) << ", \"yaw_axis\": " << vec(e.axes[1])
+      << ", \"pitch_axis\": " << vec(e.axes[0])
+      << ", \"axes_tilt_deg\": " << num(std::acos(c) * 180.0 / 3.14159265358979) << "}";
+  }
+  j << "],\n";
   j << "  \"recon_rms_pct_es0\": " << num(r.recon_rms_pct_es0) << ",\n";
   j << "  \"recon_max_pct_es0\": " << num(r.recon_max_pct_es0) << ",\n";
   const StageSeconds& s = r.seconds;

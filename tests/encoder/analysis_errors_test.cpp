@@ -35,6 +35,42 @@ TEST(AnalysisHelpers, FitRigidRecoversMotion) {
   EXPECT_NEAR(m.translation.z, t.z, 1e-6);
 }
 
+// Eye rotations R = T Rx(p) Ry(y) T^T over a capture-like gaze path (yaw up to 0.4 rad, pitch
+// up to 0.2), in a frame T tilted like Face Cap's eye groups.
+std::vector<glm::mat3> eye_path(const glm::mat3& t, int frames) {
+  std::vector<glm::mat3> r;
+  for (int f = 0; f < frames; ++f) {
+    const float y = 0.4f * std::sin(0.05f * f), p = 0.2f * std::sin(0.031f * f + 1.f);
+    r.push_back(t * axis_angle({1, 0, 0}, p) * axis_angle({0, 1, 0}, y) * glm::transpose(t));
+  }
+  return r;
+}
+
+TEST(AnalysisHelpers, EyeAxesRecoverATiltedEyeFrame) {
+  const glm::mat3 t = axis_angle(glm::normalize(glm::vec3(1.f, 0.f, 0.6f)), 0.17f);  // ~9.7 deg
+  const std::vector<glm::mat3> r = eye_path(t, 600);
+  const glm::mat3 got = fit_eye_axes(r);
+  for (int c = 0; c < 2; ++c)  // pitch and yaw axes within 0.1 degree
+    EXPECT_GT(glm::dot(got[c], t[c]), std::cos(0.1 * 3.14159265 / 180)) << "axis " << c;
+  // The angles in the fitted frame are the path's, to 0.1 mrad.
+  const glm::vec2 yp = eye_yaw_pitch(glm::transpose(got) * r[40] * got);
+  EXPECT_NEAR(yp.x, 0.4f * std::sin(0.05f * 40), 1e-4);
+  EXPECT_NEAR(yp.y, 0.2f * std::sin(0.031f * 40 + 1.f), 1e-4);
+  // In the head frame the same path leaves a roll the FAPs cannot carry: the fit removes it.
+  const glm::vec2 head = eye_yaw_pitch(r[40]);
+  EXPECT_GT(std::abs(head.x - yp.x) + std::abs(head.y - yp.y), 0.01f);
+}
+
+TEST(AnalysisHelpers, EyeAxesStayTheHeadsWhenTheyFit) {
+  // Rotations that the head axes explain exactly, and a still eye: the identity, exactly.
+  for (const auto& r : {eye_path(glm::mat3(1.f), 300), std::vector<glm::mat3>(50, glm::mat3(1.f)),
+                        std::vector<glm::mat3>{}}) {
+    const glm::mat3 got = fit_eye_axes(r);
+    for (int c = 0; c < 3; ++c)
+      for (int k = 0; k < 3; ++k) EXPECT_EQ(got[c][k], c == k ? 1.f : 0.f);
+  }
+}
+
 TEST(AnalysisErrors, MissingFdpsAndBadNeutralFrame) {
   const BuiltinFace face = make_builtin_face(2000, 1);
   const FapSequence perf = make_builtin_performance(face, 0.4, 25.0, 1);

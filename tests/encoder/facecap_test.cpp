@@ -208,10 +208,11 @@ TEST(FacecapExtract, OwnAnimationLsqBeatsPaper) {
   const double lsq = report_value(dir + "/lsq", "recon_rms_pct_es0");
   const double paper = report_value(dir + "/paper", "recon_rms_pct_es0");
   EXPECT_EQ(report_value(dir + "/lsq", "frames"), 335);
-  // Default neutral = the glTF rest pose: measured 0.171 (lsq) and 964 (paper); with
-  // --neutral-frame 0 (an expression) 0.193 / 872. The 1% goal holds (docs/facecap.md).
-  EXPECT_LT(lsq, 0.3);
-  EXPECT_GT(lsq, 0.05);
+  // Default neutral = the glTF rest pose: measured 0.046 (lsq) and 964 (paper); with
+  // --neutral-frame 0 (an expression) 0.055 / 872. The 1% goal holds (docs/facecap.md).
+  // Before the eyes got their own fitted axes lsq was 0.171.
+  EXPECT_LT(lsq, 0.08);
+  EXPECT_GT(lsq, 0.02);
   EXPECT_LT(lsq, 0.5 * paper);
 }
 

@@ -75,11 +75,15 @@ TEST(NeutralRest, FacecapAutoUsesTheRestPose) {
   EXPECT_LT(r.faps.frames[0].get(3), -100.f);
   EXPECT_GT(r.faps.frames[0].get(19), 150.f);
   EXPECT_GT(r.faps.frames[0].get(20), 150.f);
-  // Measured 0.171% ES0 (docs/facecap.md): the FAT reaches the mouth interior and the lower
-  // teeth, which are separate parts of the head mesh.
-  EXPECT_GT(r.recon_rms_pct_es0, 0.05);
-  EXPECT_LT(r.recon_rms_pct_es0, 0.3);
+  // Measured 0.046% ES0 (docs/facecap.md): the FAT reaches the mouth interior and the lower
+  // teeth, which are separate parts of the head mesh, and turns each eye about its own axes.
+  EXPECT_GT(r.recon_rms_pct_es0, 0.02);
+  EXPECT_LT(r.recon_rms_pct_es0, 0.08);
+  // Face Cap's eye groups are tilted against the head frame: both eyes get fitted axes.
+  ASSERT_EQ(r.eyes.size(), 2u);
+  for (const EyeInfo& e : r.eyes) EXPECT_LT(e.axes[1][1], std::cos(5.0 * 3.14159265 / 180));
   const std::string report = read_text_file(dir + "/report.json");
+  EXPECT_NE(report.find("\"axes_tilt_deg\""), std::string::npos) << report;
   EXPECT_NE(report.find("\"neutral_frame\": \"rest\""), std::string::npos) << report;
 }
 

@@ -89,18 +89,34 @@ void parallel_for(std::size_t n, int threads,
 // A rigid eyeball: the sub-mesh holding a pupil FDP (3.5 left, 3.6 right) when it is not the
 // sub-mesh holding FDP 7.1. centre = its rotation centre in the neutral head frame (least-
 // squares fixed point of its per-frame rigid motions, pulled toward the sub-mesh centroid).
+// axes = the eye's rotation frame in the head frame (columns: pitch axis, yaw axis, gaze): the
+// head's x, y, z unless the eye's motion is clearly better explained by a tilted frame
+// (fit_eye_axes); the FAT turns the eye about these axes.
 struct EyeInfo {
   int submesh = -1;
   std::uint32_t pupil = 0;         // vertex
   int yaw_fap = 0, pitch_fap = 0;  // 23/25 (left) or 24/26 (right)
   glm::vec3 centre{0.f};
+  glm::mat3 axes{1.f};
 };
+
+// The rotation frame T (orthonormal, columns x', y', z') that best explains the eye rotations
+// `r` (one per frame, head frame) as R = T Rx(pitch) Ry(yaw) T^T, the FAT's order (yaw about
+// y' first): T minimises the summed squared angle of what that model leaves over (roll about
+// the gaze, and tilted axes show up there). Starts at the identity and searches tilts up to
+// about 30 degrees; returns the identity when the motion is tiny (rms residual below 1 mrad)
+// or the best frame removes less than 20% of the squared residual. At most 4,000 frames are
+// used (evenly spaced).
+glm::mat3 fit_eye_axes(std::span<const glm::mat3> r);
+// Yaw and pitch (radians) of R = Rx(pitch) Ry(yaw), the rest (roll) dropped.
+glm::vec2 eye_yaw_pitch(const glm::mat3& r);
 std::vector<EyeInfo> find_eyes(const Mesh& mesh, const FdpMap& fdps);
 
 // Per-frame FAP values from `frames` (head frame, head motion removed) against `neutral`:
 // translation FAPs by the paper's eq. 1, FAP = dot(FDP displacement, direction) / FAPU, for
 // every FAP whose FDP is mapped; eyeball yaw/pitch (23-26, AU) from the rigid fit of each
-// eye sub-mesh (R = Rx(pitch) Ry(yaw), the FAT's order), which also sets EyeInfo::centre;
+// eye sub-mesh (R = T Rx(pitch) Ry(yaw) T^T, the FAT's order, T = EyeInfo::axes from
+// fit_eye_axes), which also sets EyeInfo::centre;
 // head FAPs 48-50 (AU) from `head` and head_translation from its translations. Values are
 // rounded to integers (FAP units), as the standard's .fap streams carry them.
 FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
@@ -127,6 +143,7 @@ struct AnalysisResult {
   NeutralPose pose;
   std::vector<RigidMotion> head_motion;
   std::vector<int> active_faps;  // FAPs that move (peak FDP motion >= 0.1% ES0 / >= 0.1 deg)
+  std::vector<EyeInfo> eyes;     // rigid eyeballs: centre and rotation axes (head frame)
   double recon_rms_pct_es0 = 0;  // neutral + FAT(FAPs) vs head-removed source, % of ES0
   double recon_max_pct_es0 = 0;
   StageSeconds seconds;
