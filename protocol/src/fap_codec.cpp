@@ -276,7 +276,12 @@ double level_cost(std::int64_t x) {
 
 }  // namespace
 
-void fit_predictors(CodecParams& p, std::span<const FapFrame> frames) {
+void fit_predictors(CodecParams& p, std::span<const FapFrame> frames, const QuantTuning& tuning) {
+  check_tuning(tuning);
+  const bool hold = tuning.hold > 0.5;
+  if (hold) check_codec_params(p);
+  const CodecParams loop =
+      p;  // the closed loop the levels come from: a hold follows its predictors
   p.predict.fill(FapPredictor{});
   check_codec_params(p);
   if (p.codec != CodecId::kFapstream || frames.empty()) return;
@@ -286,7 +291,7 @@ void fit_predictors(CodecParams& p, std::span<const FapFrame> frames) {
   std::vector<std::array<std::int32_t, kNumFaps>> levels(n);
   ReconState st;
   for (std::size_t k = 0; k < n; ++k)
-    reconstruct(p, frames[k], is_intra_index(k, p.intra_period), st, &levels[k]);
+    reconstruct(loop, frames[k], is_intra_index(k, p.intra_period), st, &levels[k], tuning);
   std::vector<int> faps;
   for (int fap = 3; fap <= kNumFaps; ++fap)
     if (p.mask.test(static_cast<std::size_t>(fap - 1))) faps.push_back(fap);
@@ -380,7 +385,13 @@ void fit_codec(CodecParams& p, std::span<const FapFrame> frames, const QuantTuni
   check_tuning(tuning);
   fit_ranges(p, frames);
   fit_predictors(p, frames);
-  if (tuning.hold > 0.5) fit_ranges(p, frames, tuning);
+  if (tuning.hold > 0.5) {
+    // Once more along the held closed loop, whose levels differ from plain rounding's: the
+    // predictors fitted to them code it a few percent cheaper (S07: 63.5 -> 60.7 bits/frame).
+    fit_ranges(p, frames, tuning);
+    fit_predictors(p, frames, tuning);
+    fit_ranges(p, frames, tuning);
+  }
 }
 
 // ---------------- Entropy models ----------------

@@ -117,11 +117,14 @@ void fit_ranges(CodecParams& params, std::span<const FapFrame> frames,
 // after fit_ranges): per FAP the one or two earlier FAPs whose least-squares combination
 // shrinks the coded residuals the most, when that saves at least a few percent of a
 // bit-cost estimate. Clears the predictors for the mpeg4 codec. Reconstruction is unchanged
-// (prediction is in the level domain), only the bits are.
-void fit_predictors(CodecParams& params, std::span<const FapFrame> frames);
-// What an encoder does before a session: fit_ranges, fit_predictors, then fit_ranges again
-// with `tuning` (the hold follows the predictors and may need wider ranges). Throws Error on
-// invalid params or tuning.
+// (prediction is in the level domain), only the bits are. With tuning.hold > 0.5 the levels
+// are those of the held closed loop, which follows the predictors params holds on entry.
+void fit_predictors(CodecParams& params, std::span<const FapFrame> frames,
+                    const QuantTuning& tuning = {});
+// What an encoder does before a session: fit_ranges, fit_predictors, and with a hold
+// (tuning.hold > 0.5) fit_ranges, fit_predictors and fit_ranges again along the held closed
+// loop (the hold follows the predictors and may need wider ranges). Throws Error on invalid
+// params or tuning.
 void fit_codec(CodecParams& params, std::span<const FapFrame> frames,
                const QuantTuning& tuning = {});
 
