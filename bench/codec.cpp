@@ -18,6 +18,7 @@
 
 #include "fapstream/common/builtin_face.hpp"
 #include "fapstream/common/fap_file.hpp"
+#include "fapstream/encoder/tuning.hpp"
 #include "fapstream/protocol/fap_codec.hpp"
 #include "fapstream/protocol/messages.hpp"
 
@@ -48,8 +49,11 @@ struct Result {
   bool exact = true;
 };
 
-Result run(const Clip& clip, CodecId codec, int q, double intra_seconds,
-           const QuantTuning& tuning) {
+Result run(const Clip& clip, CodecId codec, int q, double intra_seconds, double hold,
+           const FaceModel& model) {
+  // As `encoder --fap CLIP --vertices 2000` (scripts/measure-bitrate): the hold's exemptions
+  // come from the model the encoder streams, the built-in face.
+  const QuantTuning tuning = hold_tuning(model, q, hold);
   CodecParams p;
   p.codec = codec;
   p.fap_quant = q;
@@ -133,6 +137,7 @@ int main(int argc, char** argv) {
   double intra_seconds = 2.0;
   QuantTuning tuning;
   tuning.hold = kDefaultHold;
+  const FaceModel builtin = make_builtin_face(2000).model;
   std::vector<std::string> extra;  // --fap FILE: more clips (e.g. an extraction's anim.fap)
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--json")) {
@@ -179,7 +184,7 @@ int main(int argc, char** argv) {
   for (const Clip& c : clips)
     for (int q : {1, 2, 4, 8})
       for (CodecId id : {CodecId::kMpeg4, CodecId::kFapstream}) {
-        results.push_back(run(c, id, q, intra_seconds, tuning));
+        results.push_back(run(c, id, q, intra_seconds, tuning.hold, builtin));
         all_exact = all_exact && results.back().exact;
       }
 

@@ -41,6 +41,7 @@
 #include "fapstream/encoder/extract.hpp"
 #include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/livelink.hpp"
+#include "fapstream/encoder/tuning.hpp"
 #include "fapstream/protocol/fap_codec.hpp"
 #include "fapstream/protocol/messages.hpp"
 
@@ -389,9 +390,8 @@ int main(int argc, char** argv) {
           for (double hold : holds) {
             p.codec = c;
             p.fap_quant = q;
-            QuantTuning tuning;
-            tuning.hold = hold;
-            fit_codec(p, r.faps.frames, tuning);  // as the encoder does
+            const QuantTuning tuning = hold_tuning(r.model, q, hold);  // as the encoder does
+            fit_codec(p, r.faps.frames, tuning);
             const std::size_t bytes = code(p, tuning, r.faps.frames, decoded);
             const bool heat = !heatmap.empty() && in.name == "facecap" &&
                               c == CodecId::kFapstream && q == 1 && hold == heat_hold;

@@ -184,7 +184,7 @@ FapFrame reconstruct(const CodecParams& p, const FapFrame& frame, bool intra, Re
     const double target = intra ? x : x - prev;
     const int r = intra ? intra_range(p, fap) : inter_range(p, fap);
     levels[i] = clampv(quantise(target, step), -r, r);
-    if (hold && frame.mask.test(i)) {
+    if (hold && frame.mask.test(i) && !tuning.exempt.test(i)) {
       // The level whose residual the coder sends as a single "zero" decision.
       std::int64_t z = 0;
       const int t = fap_info(fap).twin;

@@ -9,6 +9,7 @@
 #include "fapstream/common/fat.hpp"
 #include "fapstream/encoder/analysis.hpp"
 #include "fapstream/encoder/import.hpp"
+#include "fapstream/encoder/tuning.hpp"
 
 namespace fapstream {
 namespace {
@@ -69,6 +70,59 @@ TEST(AnalysisHelpers, EyeAxesStayTheHeadsWhenTheyFit) {
     for (int c = 0; c < 3; ++c)
       for (int k = 0; k < 3; ++k) EXPECT_EQ(got[c][k], c == k ? 1.f : 0.f);
   }
+}
+
+// The hold's exemptions: a FAP whose one step moves a vertex further than the bound is rounded
+// plainly.
+TEST(HoldTuning, ExemptsFapsWhoseStepMovesTheMeshFar) {
+  FaceModel m;
+  m.fapu.ES0 = 1.0;
+  m.fapu.MNS0 = 1.024;  // FAPU = 1e-3 model units
+  m.mesh.positions = {{0, 0, 0}, {0.5f, 0, 0}, {0, 0.2f, 0}};
+  FatTable jaw;  // open_jaw, QP 4: one step = 4 FAPU = 4e-3 x |D|
+  jaw.fap = 3;
+  FatMeshEntry e;
+  e.borders = {0, 1000};
+  e.vertices = {0, 1};
+  e.displacements = {{0.f, 0.3f, 0.f}, {0.f, -1.f, 0.f}};  // the longest: 1 -> 0.4% ES0
+  jaw.meshes.push_back(e);
+  FatTable eye;  // yaw_l_eyeball, QP 128 AU: one step = 1.28e-3 rad about the pivot
+  eye.fap = 23;
+  FatRigidEntry r;
+  r.first_vertex = 1;
+  r.vertex_count = 2;
+  r.pivot = {0.5f, 0.1f, 0.f};  // farthest vertex: (0, 0.2) at 0.51
+  eye.rigids.push_back(r);
+  m.fat.tables = {jaw, eye};
+  EXPECT_NEAR(fap_step_motion(m, 3, 1), 4e-3, 1e-7);
+  EXPECT_NEAR(fap_step_motion(m, 3, 2), 8e-3, 1e-7);
+  EXPECT_NEAR(fap_step_motion(m, 23, 1), std::sqrt(0.26) * 1.28e-3, 1e-7);
+  EXPECT_EQ(fap_step_motion(m, 4, 1), 0.0);  // no table
+  // Bound 0.5% of ES0 = 5e-3: at q1 nothing is exempt, at q2 and q4 the jaw (8e-3, 16e-3),
+  // at q8 the eye too (5.2e-3).
+  EXPECT_TRUE(hold_tuning(m, 1, 1.0).exempt.none());
+  const QuantTuning q2 = hold_tuning(m, 2, 1.0);
+  EXPECT_EQ(q2.hold, 1.0);
+  EXPECT_EQ(q2.exempt.count(), 1u);
+  EXPECT_TRUE(q2.exempt.test(3 - 1));
+  EXPECT_EQ(hold_tuning(m, 4, 1.0).exempt.count(), 1u);
+  EXPECT_EQ(hold_tuning(m, 8, 1.0).exempt.count(), 2u);
+  EXPECT_EQ(hold_tuning(m, 1, 1.0, 0.3).exempt.count(), 1u);  // tighter bound
+  EXPECT_THROW(hold_tuning(m, 1, 2.5), Error);
+  // And the codec honours it (q2's mask on q1 params): an exempt FAP is rounded plainly
+  // although the hold would keep it.
+  CodecParams p;
+  p.mask.set(3 - 1);
+  ReconState st;
+  FapFrame f;
+  f.set(3, 400.f);
+  reconstruct(p, f, true, st, nullptr, q2);
+  f.set(3, 403.5f);  // 0.875 steps: held without the exemption
+  ReconState held = st;
+  EXPECT_EQ(reconstruct(p, f, false, st, nullptr, q2).get(3), 404.f);
+  QuantTuning plain_hold;
+  plain_hold.hold = 1.0;
+  EXPECT_EQ(reconstruct(p, f, false, held, nullptr, plain_hold).get(3), 400.f);
 }
 
 TEST(AnalysisErrors, MissingFdpsAndBadNeutralFrame) {

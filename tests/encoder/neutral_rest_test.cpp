@@ -7,6 +7,7 @@
 
 #include "fapstream/common/files.hpp"
 #include "fapstream/encoder/extract.hpp"
+#include "fapstream/encoder/tuning.hpp"
 
 namespace fapstream {
 namespace {
@@ -79,6 +80,12 @@ TEST(NeutralRest, FacecapAutoUsesTheRestPose) {
   // teeth, which are separate parts of the head mesh, and turns each eye about its own axes.
   EXPECT_GT(r.recon_rms_pct_es0, 0.02);
   EXPECT_LT(r.recon_rms_pct_es0, 0.08);
+  // The hold is off for bend_nose only: one step of it moves the mesh 1.7% of ES0 (its
+  // least-squares FAT vectors are long; every other FAP is below 0.2%).
+  const QuantTuning tuning = hold_tuning(r.model, 1, kDefaultHold);
+  EXPECT_EQ(tuning.exempt.count(), 1u);
+  EXPECT_TRUE(tuning.exempt.test(64 - 1));
+  EXPECT_GT(fap_step_motion(r.model, 64, 1), 0.01 * r.model.fapu.ES0);
   // Face Cap's eye groups are tilted against the head frame: both eyes get fitted axes.
   ASSERT_EQ(r.eyes.size(), 2u);
   for (const EyeInfo& e : r.eyes) EXPECT_LT(e.axes[1][1], std::cos(5.0 * 3.14159265 / 180));

@@ -19,6 +19,7 @@
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/files.hpp"
 #include "fapstream/encoder/serve.hpp"
+#include "fapstream/encoder/tuning.hpp"
 #include "fapstream/protocol/session.hpp"
 
 namespace fapstream {
@@ -97,7 +98,7 @@ class Server {
         looped.push_back(frames.front());
       }
       const std::span<const FapFrame> fit = looped.empty() ? std::span(frames) : std::span(looped);
-      config_.tuning.hold = o.fap_hold;
+      config_.tuning = hold_tuning(src_.model, o.fap_quant, o.fap_hold);
       fit_codec(config_.codec, fit, config_.tuning);
     }
     config_.fps = src_.faps.fps;
@@ -132,11 +133,13 @@ class Server {
     const tcp::endpoint bound = acceptor_.local_endpoint();
     if (!o_.port_file.empty()) write_file_atomic(o_.port_file, std::to_string(bound.port()) + "\n");
     if (!o_.quiet)
-      std::fprintf(
-          stderr, "listening on %s:%u (%zu frames at %g fps, %s, fap_quant %d, hold %g%s%s%s)\n",
-          bound.address().to_string().c_str(), static_cast<unsigned>(bound.port()),
-          src_.faps.frames.size(), config_.fps, o_.codec.c_str(), o_.fap_quant, o_.fap_hold,
-          o_.live ? ", live" : "", o_.realtime ? ", realtime" : "", o_.loop ? ", loop" : "");
+      std::fprintf(stderr,
+                   "listening on %s:%u (%zu frames at %g fps, %s, fap_quant %d, hold %g, %zu FAPs "
+                   "exempt%s%s%s)\n",
+                   bound.address().to_string().c_str(), static_cast<unsigned>(bound.port()),
+                   src_.faps.frames.size(), config_.fps, o_.codec.c_str(), o_.fap_quant,
+                   o_.fap_hold, config_.tuning.exempt.count(), o_.live ? ", live" : "",
+                   o_.realtime ? ", realtime" : "", o_.loop ? ", loop" : "");
 
     signals_.async_wait([this](const std::error_code& e, int sig) {
       if (!e) shutdown(sig == SIGINT ? "SIGINT" : "SIGTERM", true);

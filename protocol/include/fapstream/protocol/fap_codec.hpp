@@ -79,12 +79,15 @@ struct Status {
 // cross-FAP prediction (fapstream predictors), else the twin's level (fapstream, twin coded
 // before), else 0 (no change in inter frames). hold <= 0.5 is plain rounding; the per-FAP
 // error bound grows from step/2 to hold x step, the closed loop keeps it from accumulating.
+// FAPs in `exempt` are always rounded plainly (the encoder exempts those whose single step
+// moves the model a lot: hold_tuning() in encoder/tuning.hpp).
 inline constexpr double kMaxHold = 2.0;
 // What the encoder (`--fap-hold`) and the benches use unless told otherwise: no bits are spent
 // on a change of one step or less (docs/codec.md, "Hold"). The library default stays 0.
 inline constexpr double kDefaultHold = 1.0;
 struct QuantTuning {
-  double hold = 0.0;  // 0..kMaxHold
+  double hold = 0.0;               // 0..kMaxHold
+  std::bitset<kNumFaps> exempt{};  // bit fap-1: no hold for this FAP
   bool operator==(const QuantTuning&) const = default;
 };
 // Throws Error("codec: hold ...") when tuning.hold is outside [0, kMaxHold] or not a number.
