@@ -20,7 +20,8 @@ double fap_step_motion(const FaceModel& model, int fap, int fap_quant) {
   for (const FatRigidEntry& r : t->rigids) {
     // A small angle moves a point by about its distance from the pivot times the angle.
     double radius = 0;
-    const std::size_t end = std::min<std::size_t>(pos.size(), std::size_t{r.first_vertex} + r.vertex_count);
+    const std::size_t end =
+        std::min<std::size_t>(pos.size(), std::size_t{r.first_vertex} + r.vertex_count);
     for (std::size_t v = r.first_vertex; v < end; ++v)
       radius = std::max(radius, static_cast<double>(glm::length(pos[v] - r.pivot)));
     worst = std::max(worst, radius * std::abs(static_cast<double>(r.angle_per_unit)) * step);

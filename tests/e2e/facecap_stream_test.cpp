@@ -47,7 +47,7 @@ TEST(FacecapStream, OwnAnimationDecodesToTheExtractedFaps) {
   EXPECT_EQ(json_number(js, "frames"), 335);
   EXPECT_EQ(json_number(js, "vertex_count"), 4368);
   EXPECT_NEAR(json_number(js, "fps"), 30.0, 1e-3);
-  // Measured 124.5 bits/frame (docs/benchmarks.md §5); 4 kbit/s at 30 fps is 133.3.
+  // Measured 124.8 bits/frame (docs/benchmarks.md §5); 4 kbit/s at 30 fps is 133.3.
   EXPECT_GT(json_number(js, "fap_bits_per_frame"), 100);
   EXPECT_LT(json_number(js, "fap_bits_per_frame"), 4000.0 / 30.0);
   const FapSequence want = read_fap_file(dir + "/ex/anim.fap");
