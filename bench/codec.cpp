@@ -135,8 +135,7 @@ int main(int argc, char** argv) {
           .string();
 #endif
   double intra_seconds = 2.0;
-  QuantTuning tuning;
-  tuning.hold = kDefaultHold;
+  double hold = kDefaultHold;  // --hold: QuantTuning::hold, steps
   const FaceModel builtin = make_builtin_face(2000).model;
   std::vector<std::string> extra;  // --fap FILE: more clips (e.g. an extraction's anim.fap)
   for (int i = 1; i < argc; ++i) {
@@ -147,8 +146,8 @@ int main(int argc, char** argv) {
     } else if (!std::strcmp(argv[i], "--intra-seconds") && i + 1 < argc) {
       intra_seconds = std::atof(argv[++i]);
     } else if (!std::strcmp(argv[i], "--hold") && i + 1 < argc) {
-      tuning.hold = std::atof(argv[++i]);
-      if (!(tuning.hold >= 0 && tuning.hold <= kMaxHold)) {
+      hold = std::atof(argv[++i]);
+      if (!(hold >= 0 && hold <= kMaxHold)) {
         std::fprintf(stderr, "bench_codec: --hold %s is outside 0..%g\n", argv[i], kMaxHold);
         return 2;
       }
@@ -184,7 +183,7 @@ int main(int argc, char** argv) {
   for (const Clip& c : clips)
     for (int q : {1, 2, 4, 8})
       for (CodecId id : {CodecId::kMpeg4, CodecId::kFapstream}) {
-        results.push_back(run(c, id, q, intra_seconds, tuning.hold, builtin));
+        results.push_back(run(c, id, q, intra_seconds, hold, builtin));
         all_exact = all_exact && results.back().exact;
       }
 
@@ -213,7 +212,7 @@ int main(int argc, char** argv) {
 
   if (json) {
     std::printf("{\n  \"intra_seconds\": %g,\n  \"hold\": %g,\n  \"results\": [\n", intra_seconds,
-                tuning.hold);
+                hold);
     for (std::size_t i = 0; i < results.size(); ++i) {
       const Result& r = results[i];
       const double ratio = (i % 2 == 1) ? r.bits_per_frame / results[i - 1].bits_per_frame : 1.0;
@@ -240,7 +239,7 @@ int main(int argc, char** argv) {
     std::printf(
         "FAP codecs, intra refresh %.1f s, hold %g steps; bits/frame = codec payload "
         "(byte-aligned); err = RMS reconstruction error in table steps (QP)\n\n",
-        intra_seconds, tuning.hold);
+        intra_seconds, hold);
     std::printf("%-18s %2s %6s %4s | %8s %8s %8s %8s | %8s %8s %8s %8s | %6s %6s %6s\n", "clip",
                 "Q", "frames", "faps", "m4 b/f", "m4 kb/s", "m4 intra", "m4 inter", "fs b/f",
                 "fs kb/s", "fs intra", "fs inter", "fs/m4", "m4 err", "fs err");

@@ -211,10 +211,8 @@ std::vector<Pick> pick(const Rig& r) {
     const std::uint32_t u = best(
         r, on, [&](std::uint32_t v) { return len(blink, v); }, up);
     put(up, u, std::string("eye-opening loop vertex of largest ") + blink + " displacement");
-    const double umax = len(blink, u);
     float yc = 0;
     for (std::uint32_t v : *eye) yc += r.p(v).y / static_cast<float>(eye->size());
-    (void)umax;
     put(lo,
         best(
             r, [&](std::uint32_t v) { return on(v) && r.p(v).y < yc; },
@@ -229,6 +227,13 @@ std::vector<Pick> pick(const Rig& r) {
             r, on, [&, sign = sign](std::uint32_t v) { return -r.p(v).x * sign; }, inner),
         "eye-opening loop: innermost x");
   }
+  // The vertex a morph target moves most, anywhere on the head.
+  auto put_largest = [&](const char* id, const char* shape) {
+    put(id,
+        best(
+            r, all, [&](std::uint32_t v) { return len(shape, v); }, id),
+        std::string("largest ") + shape + " displacement");
+  };
   // Brows.
   put("4.1",
       best(
@@ -240,14 +245,8 @@ std::vector<Pick> pick(const Rig& r) {
           r, [&](std::uint32_t v) { return r.p(v).x < 0; },
           [&](std::uint32_t v) { return len("browInnerUp", v); }, "4.2"),
       "largest browInnerUp displacement, x < 0");
-  put("4.5",
-      best(
-          r, all, [&](std::uint32_t v) { return len("browOuterUp_L", v); }, "4.5"),
-      "largest browOuterUp_L displacement");
-  put("4.6",
-      best(
-          r, all, [&](std::uint32_t v) { return len("browOuterUp_R", v); }, "4.6"),
-      "largest browOuterUp_R displacement");
+  put_largest("4.5", "browOuterUp_L");
+  put_largest("4.6", "browOuterUp_R");
   for (const auto& [id, a, b, down] : {std::tuple{"4.3", "4.1", "4.5", "browDown_L"},
                                        std::tuple{"4.4", "4.2", "4.6", "browDown_R"}}) {
     const double mx = 0.5 * (r.p(at[a]).x + r.p(at[b]).x),
@@ -260,27 +259,15 @@ std::vector<Pick> pick(const Rig& r) {
             " displacement within 10% of the brow length of the midpoint of " + a + "-" + b);
   }
   // Cheeks.
-  put("5.3",
-      best(
-          r, all, [&](std::uint32_t v) { return len("cheekSquint_L", v); }, "5.3"),
-      "largest cheekSquint_L displacement");
-  put("5.4",
-      best(
-          r, all, [&](std::uint32_t v) { return len("cheekSquint_R", v); }, "5.4"),
-      "largest cheekSquint_R displacement");
+  put_largest("5.3", "cheekSquint_L");
+  put_largest("5.4", "cheekSquint_R");
   // Nose.
   put("9.3",
       best(
           r, mid, [&](std::uint32_t v) { return r.p(v).z; }, "9.3"),
       "front-most midline vertex");
-  put("9.1",
-      best(
-          r, all, [&](std::uint32_t v) { return len("noseSneer_L", v); }, "9.1"),
-      "largest noseSneer_L displacement");
-  put("9.2",
-      best(
-          r, all, [&](std::uint32_t v) { return len("noseSneer_R", v); }, "9.2"),
-      "largest noseSneer_R displacement");
+  put_largest("9.1", "noseSneer_L");
+  put_largest("9.2", "noseSneer_R");
 
   // Mouth: the inner lip contour is the boundary loop around the mouth opening (the loop
   // that jawOpen moves most, on average).

@@ -45,14 +45,15 @@ std::vector<EyeInfo> find_eyes(const Mesh& mesh, const FdpMap& fdps) {
   return eyes;
 }
 
-glm::vec2 eye_yaw_pitch(const glm::mat3& q) {
-  // R = Rx(pitch) Ry(yaw) (the FAT applies 23/24 before 25/26): row 0 = (cos y, 0, sin y),
-  // R(1,2) = -sin p cos y, R(2,2) = cos p cos y; glm is r[col][row].
-  return {static_cast<float>(std::atan2(q[2][0], q[0][0])),
-          static_cast<float>(std::atan2(-q[2][1], q[2][2]))};
-}
-
 namespace {
+
+// (yaw, pitch) of R = Rx(pitch) Ry(yaw) (the FAT applies 23/24 before 25/26): row 0 = (cos y,
+// 0, sin y), R(1,2) = -sin p cos y, R(2,2) = cos p cos y; glm is r[col][row].
+template <typename M>
+glm::dvec2 yaw_pitch_of(const M& q) {
+  return {std::atan2(static_cast<double>(q[2][0]), static_cast<double>(q[0][0])),
+          std::atan2(-static_cast<double>(q[2][1]), static_cast<double>(q[2][2]))};
+}
 
 // Squared angle (small-angle measure 3 - trace) of what R = T Rx(p) Ry(y) T^T leaves over,
 // summed over the frames, with (y, p) from eye_yaw_pitch in T's frame.
@@ -61,7 +62,8 @@ double eye_axes_cost(std::span<const glm::dmat3> r, const glm::dmat3& t) {
   double sum = 0;
   for (const glm::dmat3& q : r) {
     const glm::dmat3 m = tt * q * t;
-    const double y = std::atan2(m[2][0], m[0][0]), p = std::atan2(-m[2][1], m[2][2]);
+    const glm::dvec2 yp = yaw_pitch_of(m);
+    const double y = yp.x, p = yp.y;
     const double cy = std::cos(y), sy = std::sin(y), cp = std::cos(p), sp = std::sin(p);
     // Rx(p) Ry(y) in glm's column-major form; trace(model^T m) = sum of elementwise products.
     const glm::dmat3 model(glm::dvec3(cy, sp * sy, -cp * sy), glm::dvec3(0, cp, sp),
@@ -80,6 +82,8 @@ glm::dmat3 rotation_about(int axis, double angle) {
 }
 
 }  // namespace
+
+glm::vec2 eye_yaw_pitch(const glm::mat3& q) { return glm::vec2(yaw_pitch_of(q)); }
 
 glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) {
   if (r.empty()) return glm::mat3(1.f);

@@ -126,6 +126,14 @@ Expression clamp_expression(Expression e) {
 
 using Levels = std::array<std::int32_t, kNumFaps>;
 
+// The twin the fapstream coder codes FAP `fap` against: its left/right twin when that is in
+// the mask and coded before it (lower number), else 0. The coder, the hold and the predictor
+// fit all follow this one rule.
+int coded_twin(const CodecParams& p, int fap) {
+  const int t = fap_info(fap).twin;
+  return t > 0 && t < fap && p.mask.test(static_cast<std::size_t>(t - 1)) ? t : 0;
+}
+
 // The one prediction rule (encoder, decoder, fit): integer maths, so every side agrees.
 std::int64_t predict_level(const FapPredictor& pr, const std::array<std::int32_t, kNumFaps>& lv) {
   std::int64_t acc = 128;
@@ -187,10 +195,9 @@ FapFrame reconstruct(const CodecParams& p, const FapFrame& frame, bool intra, Re
     if (hold && frame.mask.test(i) && !tuning.exempt.test(i)) {
       // The level whose residual the coder sends as a single "zero" decision.
       std::int64_t z = 0;
-      const int t = fap_info(fap).twin;
       if (fs && p.predict[i].ref[0]) {
         z = predict_level(p.predict[i], levels);
-      } else if (fs && t > 0 && t < fap && p.mask.test(static_cast<std::size_t>(t - 1))) {
+      } else if (const int t = fs ? coded_twin(p, fap) : 0) {
         z = levels[static_cast<std::size_t>(t - 1)];
       }
       if (z != levels[i] && z >= -r && z <= r &&
@@ -310,16 +317,14 @@ void fit_predictors(CodecParams& p, std::span<const FapFrame> frames, const Quan
   };
   for (int fap : faps) {
     // What the codec does without a predictor: plain levels, or the twin's residual.
-    const int twin = fap_info(fap).twin;
+    const int twin = coded_twin(p, fap);
     double best = 0;
     for (std::size_t k = 0; k < n; ++k) {
       const std::int64_t v = levels[k][static_cast<std::size_t>(fap - 1)];
-      const bool has_twin =
-          twin > 0 && twin < fap && p.mask.test(static_cast<std::size_t>(twin - 1));
-      best += has_twin ? (v == levels[k][static_cast<std::size_t>(twin - 1)]
-                              ? 0.3
-                              : 0.5 + level_cost(v - levels[k][static_cast<std::size_t>(twin - 1)]))
-                       : level_cost(v);
+      best += twin ? (v == levels[k][static_cast<std::size_t>(twin - 1)]
+                          ? 0.3
+                          : 0.5 + level_cost(v - levels[k][static_cast<std::size_t>(twin - 1)]))
+                   : level_cost(v);
     }
     const double base = best;
     FapPredictor chosen;
@@ -604,8 +609,7 @@ class FapCodecImpl {
       const auto i = static_cast<std::size_t>(fap - 1);
       if (!p.mask.test(i)) continue;
       faps.push_back(fap);
-      const int t = fap_info(fap).twin;
-      twin_of[i] = (t > 0 && t < fap && p.mask.test(static_cast<std::size_t>(t - 1))) ? t : 0;
+      twin_of[i] = coded_twin(p, fap);
     }
   }
 
