@@ -1,5 +1,7 @@
-# fapstream_encoder: import, synth (built-in face), analysis. fapstream_serve: the Asio server.
-file(GLOB FAPSTREAM_ENCODER_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+# fapstream_encoder: import/ (files to AnimatedMesh), analysis/ (neutral, FAPUs, head motion, FAPs,
+# FAT), synth writers and tuning. fapstream_serve: the Asio server (serve/).
+file(GLOB FAPSTREAM_ENCODER_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/import/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/analysis/*.cpp)
 add_library(fapstream_encoder STATIC ${FAPSTREAM_ENCODER_SRC})
 target_include_directories(fapstream_encoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(fapstream_encoder PUBLIC fapstream_protocol PRIVATE TinyGLTF::TinyGLTF Threads::Threads)
