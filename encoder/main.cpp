@@ -52,6 +52,13 @@ int main(int argc, char** argv) {
                  "FAT displacement fit: lsq (joint least squares) or paper (min/max frames)")
       ->check(CLI::IsMember({"lsq", "paper"}))
       ->capture_default_str();
+  an->add_option("--fat-source", o.fat_source,
+                 "What the FAT is fitted on: shapes (the glTF's own morph targets alone, in "
+                 "pairs and mixtures: holds for any capture), both (those and the --weights "
+                 "capture), animation (the clip itself); auto = both with --weights, shapes "
+                 "for other glTF with named morph targets, else animation")
+      ->check(CLI::IsMember({"auto", "shapes", "both", "animation"}))
+      ->capture_default_str();
   an->add_option("--head-motion", o.head_motion,
                  "Head motion removal: lsq (rigid fit) or three-point (the paper)")
       ->check(CLI::IsMember({"lsq", "three-point"}))

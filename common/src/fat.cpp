@@ -48,6 +48,42 @@ FatTable& Fat::get_or_add(int fap) {
   return *tables.insert(it, std::move(t));
 }
 
+FatRange fat_range(const FatTable& table) {
+  FatRange r;
+  r.fap = table.fap;
+  for (const FatMeshEntry& m : table.meshes) {
+    if (m.borders.size() < 2) continue;
+    r.lo = r.covered ? std::min(r.lo, m.borders.front()) : m.borders.front();
+    r.hi = r.covered ? std::max(r.hi, m.borders.back()) : m.borders.back();
+    r.covered = true;
+  }
+  return r;
+}
+
+FatRangeCounter::FatRangeCounter(const Fat& fat) {
+  for (const FatTable& t : fat.tables)
+    if (const FatRange r = fat_range(t); r.covered) ranges_.push_back(r);
+  count_.assign(ranges_.size(), 0);
+}
+
+bool FatRangeCounter::add(const FapFrame& frame) {
+  bool outside = false;
+  for (std::size_t i = 0; i < ranges_.size(); ++i)
+    if (frame.has(ranges_[i].fap) && !ranges_[i].contains(frame.get(ranges_[i].fap))) {
+      ++count_[i];
+      outside = true;
+    }
+  frames_outside_ += outside;
+  return outside;
+}
+
+std::pair<int, std::uint64_t> FatRangeCounter::most_often() const {
+  std::pair<int, std::uint64_t> best{0, 0};
+  for (std::size_t i = 0; i < ranges_.size(); ++i)
+    if (count_[i] > best.second) best = {ranges_[i].fap, count_[i]};
+  return best;
+}
+
 void validate_fat(const Fat& fat, std::size_t vertex_count, std::string_view source) {
   int prev = 0;
   // Uniqueness by sorting a copy: costs O(M log M) per entry and never allocates by

@@ -19,11 +19,13 @@ PlayResult play_sequence(const FaceModel& model, const FapSequence& seq, FrameSi
   r.fps = seq.fps > 0 ? seq.fps : 25.0;
   const auto start = std::chrono::steady_clock::now();
   FaceAnimator animator(model);
+  FatRangeCounter range(model.fat);
   sink.begin(model, r.fps);
   // The translation channel is used only when it is complete; a partial one is ignored
   // rather than guessed.
   const bool has_translation = seq.head_translation.size() == seq.frames.size();
   for (std::size_t i = 0; i < seq.frames.size(); ++i) {
+    range.add(seq.frames[i]);
     animator.update(seq.frames[i], has_translation ? &seq.head_translation[i] : nullptr);
     const FrameStats stats{i, r.fps, 0.0};
     if (!sink.frame(stats, animator.positions(), animator.normals())) {
@@ -33,6 +35,8 @@ PlayResult play_sequence(const FaceModel& model, const FapSequence& seq, FrameSi
     ++r.frames;
   }
   sink.end();
+  r.frames_outside_fat_range = range.frames_outside();
+  r.fap_most_outside = range.most_often().first;
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return r;
 }
@@ -44,6 +48,12 @@ int finish(const DecoderOptions& o, const PlayResult& r) {
     std::fprintf(stderr, "decoder: played %llu frames at %.2f fps in %.2f s%s\n",
                  static_cast<unsigned long long>(r.frames), r.fps, r.seconds,
                  r.closed ? " (window closed)" : "");
+  if (!o.quiet && r.frames_outside_fat_range > 0)
+    std::fprintf(stderr,
+                 "decoder: %llu of %llu frames have a FAP outside the range the FAT was fitted on "
+                 "(most often FAP %d): the model extrapolates there\n",
+                 static_cast<unsigned long long>(r.frames_outside_fat_range),
+                 static_cast<unsigned long long>(r.frames), r.fap_most_outside);
   return 0;
 }
 

@@ -14,6 +14,7 @@
 #include "fapstream/encoder/extract.hpp"
 #include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/livelink.hpp"
+#include "fapstream/encoder/training.hpp"
 
 #include <tiny_gltf.h>
 
@@ -33,11 +34,15 @@ AnalysisOptions analysis_options(const EncoderOptions& o) {
 // --neutral-frame auto: a rigged glTF's rest pose (morph weights 0, node rest TRS) is the face
 // the rig was built from, while its animation's frame 0 may be an expression (Face Cap's is).
 // Skinned files are left out: the importer's rest pose does not apply skins.
-bool gltf_rest_is_neutral(const std::string& path) {
+bool is_gltf(const std::string& path) {
   const auto ends_with = [&](const std::string& t) {
     return path.size() >= t.size() && path.compare(path.size() - t.size(), t.size(), t) == 0;
   };
-  if (!ends_with(".glb") && !ends_with(".gltf")) return false;
+  return ends_with(".glb") || ends_with(".gltf");
+}
+
+bool gltf_rest_is_neutral(const std::string& path) {
+  if (!is_gltf(path)) return false;
   tinygltf::Model m;
   load_gltf_model(path, m);
   if (!m.skins.empty()) return false;
@@ -45,6 +50,24 @@ bool gltf_rest_is_neutral(const std::string& path) {
     for (const tinygltf::Primitive& p : mesh.primitives)
       if (!p.targets.empty()) return true;
   return false;
+}
+
+// A glTF target name as a JSON string body: quotes, backslashes and control bytes escaped.
+std::string json_escape(const std::string& in) {
+  std::string out;
+  for (const char c : in) {
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\u%04x", static_cast<unsigned>(c));
+      out += buf;
+    } else {
+      out += c;
+    }
+  }
+  return out;
 }
 
 std::string num(double v) {
@@ -55,12 +78,125 @@ std::string num(double v) {
 
 }  // namespace
 
+AnalysisResult analyse_animation(AnimatedMesh& anim, const FdpMap& fdps, AnalysisOptions ao,
+                                 bool rest) {
+  // Rest-pose neutral: the rest pose (mesh.positions, same world space as the frames) goes in
+  // as an extra frame 0 and is the analysis' neutral frame; it is dropped again afterwards so
+  // anim.fap keeps the source's frame count, and the reconstruction check is redone without
+  // it (the model reproduces it exactly, which would dilute the error).
+  if (rest) {
+    ao.neutral_frame = 0;
+    anim.frames.insert(anim.frames.begin(), anim.mesh.positions.begin(), anim.mesh.positions.end());
+  }
+  AnalysisResult r = analyse(anim, fdps, ao);
+  r.training_frames = anim.frame_count();
+  r.neutral_rest = rest;
+  if (!rest) return r;
+  const auto nv = static_cast<std::ptrdiff_t>(anim.vertex_count());
+  anim.frames.erase(anim.frames.begin(), anim.frames.begin() + nv);
+  r.faps.frames.erase(r.faps.frames.begin());
+  if (!r.faps.head_translation.empty())
+    r.faps.head_translation.erase(r.faps.head_translation.begin());
+  r.head_motion.erase(r.head_motion.begin());
+  const auto t1 = std::chrono::steady_clock::now();
+  const auto [rms, worst] = reconstruction_error(r.model, r.faps, anim, ao.threads);
+  r.recon_rms_pct_es0 = 100.0 * rms / r.model.fapu.ES0;
+  r.recon_max_pct_es0 = 100.0 * worst / r.model.fapu.ES0;
+  const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  r.seconds.reconstruction += dt;
+  r.seconds.total += dt;
+  return r;
+}
+
+namespace {
+
+// The clip's FAPs and head motion become the result's, with its reconstruction error.
+void take_clip(AnalysisResult& r, FapSequence faps, std::vector<RigidMotion> head,
+               const AnimatedMesh& clip, int threads) {
+  r.faps = std::move(faps);
+  r.head_motion = std::move(head);
+  r.active_faps = moving_faps(r.faps, r.model.fapu);
+  const auto [rms, worst] = reconstruction_error(r.model, r.faps, clip, threads);
+  r.recon_rms_pct_es0 = 100.0 * rms / r.model.fapu.ES0;
+  r.recon_max_pct_es0 = 100.0 * worst / r.model.fapu.ES0;
+}
+
+}  // namespace
+
+AnalysisResult analyse_shapes(const std::string& gltf_path, const FdpMap& fdps,
+                              const AnalysisOptions& ao,
+                              const ShapeTrainingOptions& training_options, AnimatedMesh* clip) {
+  const ShapeTraining training = make_shape_training(gltf_path, fdps, training_options);
+  AnimatedMesh train = import_gltf_driven(gltf_path, training.drive);
+  AnalysisOptions sao = ao;
+  sao.neutral_frame = 0;  // the drive's frame 0 is the rest pose
+  sao.head_motion = HeadMotionMethod::kNone;
+  sao.intervals_per_side = training_options.intervals_per_side;
+  sao.fat_ridge = training_options.ridge;
+  sao.fat_coverage = training_options.coverage;
+  AnalysisResult r = analyse(train, fdps, sao);
+  r.fat_source = "shapes";
+  r.training_frames = train.frame_count();
+  r.empty_targets = training.empty;
+  r.neutral_rest = true;
+  if (!clip) {
+    // Until a clip is played: the training motion without its rest frame is the stream.
+    r.faps.frames.erase(r.faps.frames.begin());
+    r.head_motion.erase(r.head_motion.begin());
+    return r;
+  }
+  // The clip in the model's head frame, then the FAT refitted on the drive and the clip
+  // together: the clip's own detail without losing what the rest of the rig does.
+  const auto t1 = std::chrono::steady_clock::now();
+  std::vector<RigidMotion> head;
+  FapSequence faps = analyse_clip(*clip, r.model, r.pose, r.eyes, ao, &head);
+  AnimatedMesh both;
+  both.mesh = train.mesh;
+  both.fps = train.fps;
+  both.frames = std::move(train.frames);
+  both.frames.insert(both.frames.end(), clip->frames.begin(), clip->frames.end());
+  FapSequence both_faps = r.faps;
+  both_faps.frames.insert(both_faps.frames.end(), faps.frames.begin(), faps.frames.end());
+  r.model.fat = build_fat(both, r.model.mesh.positions, r.model.mesh, fdps, r.model.fapu, both_faps,
+                          r.eyes, sao, r.seconds);
+  r.fat_source = "both";
+  r.training_frames = both.frame_count();
+  take_clip(r, std::move(faps), std::move(head), *clip, ao.threads);
+  r.seconds.fat_fit += std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  return r;
+}
+
+void play_clip(AnalysisResult& r, AnimatedMesh& clip, const AnalysisOptions& ao) {
+  const auto t1 = std::chrono::steady_clock::now();
+  std::vector<RigidMotion> head;
+  FapSequence faps = analyse_clip(clip, r.model, r.pose, r.eyes, ao, &head);
+  take_clip(r, std::move(faps), std::move(head), clip, ao.threads);
+  const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  r.seconds.reconstruction += dt;
+  r.seconds.total += dt;
+}
+
+std::string resolve_fat_source(const EncoderOptions& o) {
+  if (o.input.empty()) return "animation";  // the built-in face: its performance
+  const bool gltf = is_gltf(o.input);
+  if (o.fat_source == "shapes" || o.fat_source == "both") {
+    if (!gltf)
+      throw Error("--fat-source " + o.fat_source + ": " + o.input +
+                  " is not a glTF with morph targets");
+    return o.fat_source;
+  }
+  if (o.fat_source == "animation") return "animation";
+  if (!gltf || inspect_gltf_rig(o.input).targets.empty()) return "animation";  // auto
+  return o.weights.empty() ? "shapes" : "both";
+}
+
 AnalysisResult extract(const EncoderOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   AnimatedMesh anim;
   FdpMap fdps;
   std::string name = "fapstream";
   std::size_t face_lost = 0;
+  const std::string source = resolve_fat_source(o);
   if (o.input.empty()) {
     const BuiltinFace face = make_builtin_face(o.vertices, o.seed);
     const FapSequence perf =
@@ -83,34 +219,30 @@ AnalysisResult extract(const EncoderOptions& o) {
   }
   const double import_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  // Rest-pose neutral: the rest pose (mesh.positions, same world space as the frames) goes in
-  // as an extra frame 0 and is the analysis' neutral frame; it is dropped again afterwards so
-  // anim.fap keeps the source's frame count, and the reconstruction check is redone without
-  // it (the model reproduces it exactly, which would dilute the error).
-  AnalysisOptions ao = analysis_options(o);
-  const bool rest =
-      o.neutral_frame == EncoderOptions::kNeutralRest ||
-      (o.neutral_frame == EncoderOptions::kNeutralAuto && gltf_rest_is_neutral(o.input));
-  if (o.neutral_frame == EncoderOptions::kNeutralAuto || rest) ao.neutral_frame = 0;
-  if (rest)
-    anim.frames.insert(anim.frames.begin(), anim.mesh.positions.begin(), anim.mesh.positions.end());
-  AnalysisResult r = analyse(anim, fdps, ao);
-  if (rest) {
-    const auto nv = static_cast<std::ptrdiff_t>(anim.vertex_count());
-    anim.frames.erase(anim.frames.begin(), anim.frames.begin() + nv);
-    r.faps.frames.erase(r.faps.frames.begin());
-    if (!r.faps.head_translation.empty())
-      r.faps.head_translation.erase(r.faps.head_translation.begin());
-    r.head_motion.erase(r.head_motion.begin());
-    const auto t1 = std::chrono::steady_clock::now();
-    const auto [rms, worst] = reconstruction_error(r.model, r.faps, anim, ao.threads);
-    r.recon_rms_pct_es0 = 100.0 * rms / r.model.fapu.ES0;
-    r.recon_max_pct_es0 = 100.0 * worst / r.model.fapu.ES0;
-    const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
-    r.seconds.reconstruction += dt;
-    r.seconds.total += dt;
+  const AnalysisOptions ao = analysis_options(o);
+  AnalysisResult r;
+  const bool clip = anim.frame_count() > 1 || !o.weights.empty();
+  if (source == "both" && clip) {
+    // The drive and the capture together: the rig's whole space, and a real performance's
+    // mix of shapes (bench_generalisation: better than either alone on every held-out clip).
+    r = analyse_shapes(o.input, fdps, ao, {}, &anim);
+  } else if (source != "animation") {
+    // The FAT from the head's own shapes; the clip (capture or own animation) only makes the
+    // FAP stream, measured on that FAT. A file without animation streams the training motion.
+    r = analyse_shapes(o.input, fdps, ao);
+    if (clip) play_clip(r, anim, ao);
+  } else {
+    const bool rest =
+        o.neutral_frame == EncoderOptions::kNeutralRest ||
+        (o.neutral_frame == EncoderOptions::kNeutralAuto && gltf_rest_is_neutral(o.input));
+    AnalysisOptions a = ao;
+    a.neutral_frame = rest ? 0 : std::max(o.neutral_frame, 0);
+    r = analyse_animation(anim, fdps, a, rest);
   }
-  r.neutral_rest = rest;
+  // The clip's frames outside the FAT's fitted ranges: there the FAT extrapolates.
+  FatRangeCounter outside(r.model.fat);
+  for (const FapFrame& fr : r.faps.frames) outside.add(fr);
+  r.frames_outside_fat_range = outside.frames_outside();
   r.seconds.import = import_s;
   r.seconds.total += import_s;
   r.faps.name = name;
@@ -160,6 +292,25 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
       << ", \"axes_tilt_deg\": " << num(std::acos(c) * 180.0 / 3.14159265358979) << "}";
   }
   j << "],\n";
+  j << "  \"fat_source\": \"" << r.fat_source << "\",\n";
+  j << "  \"training_frames\": " << r.training_frames << ",\n";
+  if (r.fat_source != "animation") {
+    j << "  \"empty_targets\": [";
+    for (std::size_t i = 0; i < r.empty_targets.size(); ++i)
+      j << (i ? ", " : "") << "\"" << json_escape(r.empty_targets[i]) << "\"";
+    j << "],\n";
+  }
+  // Per FAP the value range the FAT was fitted on: outside it the FAT extrapolates.
+  j << "  \"fat_fitted_range\": {";
+  first = true;
+  for (const FatTable& t : r.model.fat.tables) {
+    const FatRange fr = fat_range(t);
+    if (!fr.covered) continue;
+    j << (first ? "" : ", ") << "\"" << t.fap << "\": [" << fr.lo << ", " << fr.hi << "]";
+    first = false;
+  }
+  j << "},\n";
+  j << "  \"frames_outside_fat_range\": " << r.frames_outside_fat_range << ",\n";
   j << "  \"recon_rms_pct_es0\": " << num(r.recon_rms_pct_es0) << ",\n";
   j << "  \"recon_max_pct_es0\": " << num(r.recon_max_pct_es0) << ",\n";
   const StageSeconds& s = r.seconds;

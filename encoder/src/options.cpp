@@ -14,6 +14,10 @@ void check_encoder_options(const EncoderOptions& o) {
     throw Error("--cache needs an OBJ --input (got '" + o.input + "')");
   if (!o.weights.empty() && !(ends_with(o.input, ".glb") || ends_with(o.input, ".gltf")))
     throw Error("--weights needs a glTF --input (got '" + o.input + "')");
+  if ((o.fat_source == "shapes" || o.fat_source == "both") &&
+      !(ends_with(o.input, ".glb") || ends_with(o.input, ".gltf")))
+    throw Error("--fat-source " + o.fat_source + " needs a glTF --input with morph targets (got '" +
+                o.input + "')");
   if (!o.input.empty() && !o.fap_file.empty())
     throw Error("--input and --fap are alternatives: give one");
   if (!o.input.empty() && o.fdp.empty())

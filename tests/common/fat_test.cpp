@@ -28,6 +28,41 @@ TEST(FatWeights, WorkedExample) {
   EXPECT_EQ(weights(-400), (std::vector<float>{0, -400, 0, 0}));
 }
 
+// The fitted range of a table is its outermost borders over all mesh entries; a rigid-only
+// table has none; the counter counts frames, and the FAP most often outside.
+TEST(FatRange, OutermostBordersAndFramesOutside) {
+  Fat fat;
+  FatMeshEntry a, b;
+  a.borders = {0, 100, 300};  // a FAP only ever seen positive
+  b.borders = {-50, 0, 200};
+  fat.get_or_add(3).meshes = {a, b};
+  fat.get_or_add(23).rigids.push_back(FatRigidEntry{});
+  const FatRange r3 = fat_range(*fat.find(3));
+  EXPECT_TRUE(r3.covered);
+  EXPECT_EQ(r3.lo, -50);
+  EXPECT_EQ(r3.hi, 300);
+  EXPECT_TRUE(r3.contains(-50.f));
+  EXPECT_TRUE(r3.contains(300.f));
+  EXPECT_FALSE(r3.contains(300.5f));
+  EXPECT_FALSE(r3.contains(-51.f));
+  EXPECT_FALSE(fat_range(*fat.find(23)).covered);
+  EXPECT_TRUE(fat_range(*fat.find(23)).contains(1e6f));
+
+  FatRangeCounter counter(fat);
+  FapFrame in, out, absent;
+  in.set(3, 250.f);
+  out.set(3, 400.f);
+  out.set(23, 99999.f);     // rigid only: never outside
+  absent.set(23, 99999.f);  // FAP 3 absent: not outside
+  EXPECT_FALSE(counter.add(in));
+  EXPECT_TRUE(counter.add(out));
+  EXPECT_FALSE(counter.add(absent));
+  EXPECT_TRUE(counter.add(out));
+  EXPECT_EQ(counter.frames_outside(), 2u);
+  EXPECT_EQ(counter.most_often(), (std::pair<int, std::uint64_t>{3, 2}));
+  EXPECT_EQ(FatRangeCounter(Fat{}).most_often(), (std::pair<int, std::uint64_t>{0, 0}));
+}
+
 TEST(FatWeights, ExtrapolatesBeyondBothEnds) {
   EXPECT_EQ(weights(1600), (std::vector<float>{0, 0, 500, 1100}));
   EXPECT_EQ(weights(-1500), (std::vector<float>{-1100, -400, 0, 0}));

@@ -32,11 +32,14 @@ TEST(FacecapStream, OwnAnimationDecodesToTheExtractedFaps) {
   REQUIRE_FACECAP();
   const std::string dir = fresh_dir();
   auto ex = std::make_unique<Child>(
-      std::vector<std::string>{FAPSTREAM_ENCODER_EXE, "--input", kGlb, "--fdp", kFdp, "--extract",
-                               dir + "/ex", "--quiet"},
+      std::vector<std::string>{FAPSTREAM_ENCODER_EXE, "--input", kGlb, "--fdp", kFdp,
+                               "--fat-source", "animation", "--extract", dir + "/ex", "--quiet"},
       dir + "/extract.log");
   ASSERT_EQ(ex->wait(120), 0) << ex->log();
-  Encoder enc = start_encoder(dir, {"--input", kGlb, "--fdp", kFdp, "--clients", "1"});
+  // The FAT fitted on the clip itself (the stream's figure of docs/benchmarks.md §5); the FAP
+  // stream does not depend on the FAT but the hold's exemptions do.
+  Encoder enc = start_encoder(
+      dir, {"--input", kGlb, "--fdp", kFdp, "--fat-source", "animation", "--clients", "1"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
   auto dec = start_decoder(
       dir, enc.port, {"--save-fap", dir + "/got.fap", "--stats-json", dir + "/s.json"}, "dec");

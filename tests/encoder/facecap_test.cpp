@@ -195,6 +195,7 @@ EncoderOptions facecap_options(const std::string& dir, const std::string& fit) {
   o.input = kGlb;
   o.fdp = kFdp;
   o.fat_fit = fit;
+  o.fat_source = "animation";  // these measure the fit on the clip itself (shapes: shapes_fat_test)
   o.quiet = true;
   o.extract = dir;
   return o;

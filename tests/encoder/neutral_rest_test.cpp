@@ -60,6 +60,7 @@ TEST(NeutralRest, FacecapAutoUsesTheRestPose) {
   EncoderOptions o;
   o.input = kGlb;
   o.fdp = kFdp;
+  o.fat_source = "animation";  // the rest pose as neutral of a clip fit (shapes: always rest)
   o.quiet = true;
   const std::string dir = ::testing::TempDir() + "/fapstream_neutral_rest";
   std::filesystem::remove_all(dir);

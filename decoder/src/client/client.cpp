@@ -115,6 +115,8 @@ std::string format_connect_stats_json(const ConnectStats& s) {
   field("paced", s.paced() ? "true" : "false");
   field("first_frame_index", std::to_string(s.first_frame_index));
   field("frames_skipped", u(s.frames_skipped));
+  field("frames_outside_fat_range", u(s.frames_outside_fat_range));
+  field("fap_most_outside_fat_range", std::to_string(s.fap_most_outside));
   field("reconnects", std::to_string(s.reconnects));
   field("seconds", json_number(s.seconds));
   j += "  \"bytes_by_message\": {";
@@ -378,7 +380,11 @@ class Receiver {
         std::fprintf(stderr, "decoder: no display and no --dump: decoding only\n");
       }
       first_frame_time_ = Clock::now();
+      range_ = std::make_unique<FatRangeCounter>(model_->fat);
     }
+    range_->add(f.frame);
+    stats_.frames_outside_fat_range = range_->frames_outside();
+    stats_.fap_most_outside = range_->most_often().first;
     if (!o_.save_fap.empty()) {
       saved_.frames.push_back(f.frame);
       if (f.head_translation) {
@@ -423,6 +429,12 @@ class Receiver {
                      ? ""
                      : " (stream not paced: frames waited in the socket while this decoder "
                        "worked; encoder --realtime measures transport latency)");
+    if (stats_.frames_outside_fat_range > 0)
+      std::fprintf(stderr,
+                   "decoder: %llu of %llu frames have a FAP outside the range the FAT was fitted "
+                   "on (most often FAP %d): the model extrapolates there\n",
+                   static_cast<unsigned long long>(stats_.frames_outside_fat_range),
+                   static_cast<unsigned long long>(stats_.frames), stats_.fap_most_outside);
   }
 
   const DecoderOptions& o_;
@@ -435,6 +447,7 @@ class Receiver {
   const FaceModel* model_ = nullptr;
   std::unique_ptr<FrameSink> sink_;
   std::unique_ptr<FaceAnimator> animator_;
+  std::unique_ptr<FatRangeCounter> range_;
   FapSequence saved_;
   std::uint64_t conn_overhead_ = 0;
   Clock::time_point first_frame_time_;

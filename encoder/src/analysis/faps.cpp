@@ -118,8 +118,8 @@ glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) {
 
 FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
                          const FdpMap& fdps, const FapuValues& fapu,
-                         std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes,
-                         int threads) {
+                         std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes, int threads,
+                         bool fit_eyes) {
   const std::size_t nf = frames.frame_count();
   FapSequence seq;
   seq.fps = frames.fps;
@@ -200,7 +200,7 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
     // The eye's own rotation frame: a capture rig may turn the eye about axes tilted against
     // the head frame the pose finder chose (Face Cap: ~10 degrees); fixed head axes would turn
     // part of every yaw into a roll the FAPs cannot carry.
-    const glm::mat3 t = fit_eye_axes(rot[e]);
+    const glm::mat3 t = fit_eyes ? fit_eye_axes(rot[e]) : eyes[e].axes;
     eyes[e].axes = t;
     const glm::mat3 tt = glm::transpose(t);
     for (std::size_t f = 0; f < nf; ++f) {
@@ -208,6 +208,7 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
       seq.frames[f].set(eyes[e].yaw_fap, static_cast<float>(std::nearbyint(yp.x / kAngleUnit)));
       seq.frames[f].set(eyes[e].pitch_fap, static_cast<float>(std::nearbyint(yp.y / kAngleUnit)));
     }
+    if (!fit_eyes) continue;  // the model's centre stays: its FAT turns the eye about it
     // Ridge toward the centroid: rotations about one axis leave the centre free along it.
     const double mu_ridge = 1e-4 * static_cast<double>(std::max<std::size_t>(nf, 1));
     const Eigen::Vector3d c0(eyes[e].centre.x, eyes[e].centre.y, eyes[e].centre.z);

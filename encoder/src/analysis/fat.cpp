@@ -102,7 +102,8 @@ struct LsqOut {
 LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
                std::span<const std::uint32_t> component, const Adjacency& adj,
                const std::vector<FapColumns>& cols, const std::vector<float>& design,
-               std::size_t total_cols, double es0, double keep_pct, int threads) {
+               std::size_t total_cols, double es0, double keep_pct, bool locality, double ridge,
+               int threads) {
   const std::size_t nv = neutral.size();
   const std::size_t nf = frames.frame_count();
   const std::size_t nc = cols.size();
@@ -249,7 +250,7 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
       // Ridge: 1e-4 of the diagonal keeps rarely-excited intervals and FAPs that always
       // move together in the performance well posed.
       // Scaled per column (FAP columns differ in scale by orders of magnitude).
-      for (Eigen::Index x = 0; x < k; ++x) g(x, x) += 1e-4 * std::max(g(x, x), 1e-30);
+      for (Eigen::Index x = 0; x < k; ++x) g(x, x) += ridge * std::max(g(x, x), 1e-30);
       solvers[s].compute(g);
     });
     constexpr std::size_t kSolveBlock = 512;
@@ -326,7 +327,7 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
     };
     std::vector<char> reached(nv);
     std::vector<std::uint32_t> queue;
-    for (std::size_t c = 0; c < nc; ++c) {
+    for (std::size_t c = 0; c < nc && locality; ++c) {
       std::fill(reached.begin(), reached.end(), 0);
       queue.assign(1, cols[c].fdp_vertex);
       reached[cols[c].fdp_vertex] = 1;
@@ -390,31 +391,42 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
     std::fill(eye_vertex.begin() + sm.first_vertex,
               eye_vertex.begin() + sm.first_vertex + sm.vertex_count, 1);
   }
-  // FAPs that move.
+  // FAPs that move: one column block per FAP, seeded at `fdp_vertex`, kept when its peak
+  // (value x unit: model units, or radians for the eyeballs) reaches `moving`.
   std::vector<FapColumns> cols;
-  for (const FapInfo& info : fap_table()) {
-    if (info.motion != FapMotion::kTranslation || info.fdp.empty()) continue;
-    if (nf == 0 || !faps.frames[0].has(info.number)) continue;
-    const auto id = FdpId::parse(info.fdp);
-    const auto v = id ? fdps.vertex(*id) : std::nullopt;
-    if (!v || *v >= nv || eye_vertex[*v]) continue;
+  auto add_column = [&](int fap, std::uint32_t fdp_vertex, double moving) {
+    if (!faps.frames[0].has(fap)) return;
     FapColumns c;
-    c.fap = info.number;
-    c.fdp_vertex = *v;
-    c.unit = fapu.unit_of_fap(info.number);
+    c.fap = fap;
+    c.fdp_vertex = fdp_vertex;
+    c.unit = fapu.unit_of_fap(fap);
     std::vector<float> pos, neg;
     for (const FapFrame& fr : faps.frames) {
-      const float p = fr.get(info.number);
+      const float p = fr.get(fap);
       if (p > 0) pos.push_back(p);
       if (p < 0) neg.push_back(p);
       c.peak_pos = std::max(c.peak_pos, p);
       c.peak_neg = std::min(c.peak_neg, p);
     }
-    const double peak = std::max<double>(c.peak_pos, -c.peak_neg);
-    if (peak * c.unit < kMovingPctEs0 * 0.01 * es0) continue;
+    if (std::max<double>(c.peak_pos, -c.peak_neg) * c.unit < moving) return;
     c.borders = make_borders(pos, neg, std::clamp(options.intervals_per_side, 1, 64));
-    if (c.borders.size() < 2) continue;
-    cols.push_back(std::move(c));
+    if (c.borders.size() >= 2) cols.push_back(std::move(c));
+  };
+  for (const FapInfo& info : fap_table()) {
+    if (info.motion != FapMotion::kTranslation || info.fdp.empty()) continue;
+    const auto id = FdpId::parse(info.fdp);
+    const auto v = id ? fdps.vertex(*id) : std::nullopt;
+    if (!v || *v >= nv || eye_vertex[*v]) continue;
+    add_column(info.number, *v, kMovingPctEs0 * 0.01 * es0);
+  }
+  // Eyeball FAPs also move skin: the lids and the skin around the eye follow the gaze (ARKit's
+  // eyeLook shapes, which a capture sets with the eye angles). Their columns grow from the
+  // eye's upper-lid FDP; the eyeball itself stays a rigid entry (below). Moving: 1 degree.
+  for (const EyeInfo& eye : eyes) {
+    const auto lid = fdps.vertex(eye.yaw_fap == 23 ? "3.1" : "3.2");
+    if (!lid || *lid >= nv || eye_vertex[*lid]) continue;
+    for (const int fap : {eye.yaw_fap, eye.pitch_fap})
+      add_column(fap, *lid, 3.14159265358979 / 180);
   }
 
   // Stage 1: per vertex, a bit per frame for "displaced"; per FAP, a bit per frame for
@@ -449,7 +461,7 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
         ++n_active;
       }
     const auto need =
-        static_cast<std::size_t>(std::ceil(kCoverage * static_cast<double>(n_active)));
+        static_cast<std::size_t>(std::ceil(options.fat_coverage * static_cast<double>(n_active)));
     stage1[c].assign(nv, 0);
     for (std::size_t v = 0; v < nv; ++v) {
       if (eye_vertex[v]) continue;
@@ -496,7 +508,8 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
         in[v] = 1;
     }
     for (std::uint32_t v = 0; v < nv; ++v)
-      if (in[v]) cols[c].support.push_back(v);
+      if (in[v] || (!options.fat_locality && stage1[c][v] && !eye_vertex[v]))
+        cols[c].support.push_back(v);
   }
   stage1 = {};
   seconds.fat_stage2 += since(t_start);
@@ -603,7 +616,7 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
     });
   } else {
     lsq = fit_lsq(frames, neutral, component, adj, cols, design, total_cols, es0,
-                  options.fat_keep_pct_es0, threads);
+                  options.fat_keep_pct_es0, options.fat_locality, options.fat_ridge, threads);
   }
 
   for (std::size_t c = 0; c < cols.size(); ++c) {

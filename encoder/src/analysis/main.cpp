@@ -10,6 +10,7 @@
 #include <glm/mat3x3.hpp>
 
 #include "fapstream/common/error.hpp"
+#include "fapstream/common/fap_table.hpp"
 #include "fapstream/common/fat.hpp"
 #include "fapstream/common/progress.hpp"
 #include "fapstream/encoder/analysis.hpp"
@@ -19,6 +20,26 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+// Every frame (and the rest positions) into the head frame, in place.
+void to_head_frame(AnimatedMesh& anim, const NeutralPose& pose, int threads) {
+  parallel_for(anim.frame_count(), threads, [&](std::size_t b, std::size_t e) {
+    for (std::size_t f = b; f < e; ++f)
+      for (glm::vec3& p : anim.frame(f)) p = pose.apply(p);
+  });
+  for (glm::vec3& p : anim.mesh.positions) p = pose.apply(p);
+}
+
+// posed = R neutral + T undone per frame, in place.
+void remove_head_motion(AnimatedMesh& anim, std::span<const RigidMotion> head, int threads) {
+  parallel_for(anim.frame_count(), threads, [&](std::size_t b, std::size_t e) {
+    for (std::size_t f = b; f < e; ++f) {
+      const glm::mat3 rt = glm::transpose(head[f].rotation);
+      const glm::vec3 tr = head[f].translation;
+      for (glm::vec3& p : anim.frame(f)) p = rt * (p - tr);
+    }
+  });
 }
 }  // namespace
 
@@ -100,6 +121,64 @@ std::pair<double, double> reconstruction_error(const FaceModel& model, const Fap
   return {std::sqrt(sum / n), std::sqrt(worst)};
 }
 
+std::vector<int> moving_faps(const FapSequence& faps, const FapuValues& fapu) {
+  std::vector<int> out;
+  if (faps.frames.empty()) return out;
+  for (int fap = 3; fap <= kNumFaps; ++fap) {
+    if (!faps.frames[0].has(fap)) continue;
+    double peak = 0;
+    for (const FapFrame& fr : faps.frames)
+      peak = std::max(peak, std::abs(static_cast<double>(fr.get(fap))));
+    const double unit = fapu.unit_of_fap(fap);
+    const bool angle = fap_info(fap).fapu == Fapu::kAU;
+    // Moving: 0.1% of ES0 for translations, 0.1 degree for rotations.
+    if (angle ? peak * unit >= 0.1 * 3.14159265358979 / 180 : peak * unit >= 1e-3 * fapu.ES0)
+      out.push_back(fap);
+  }
+  return out;
+}
+
+double motion_rms(std::span<const glm::vec3> neutral, const AnimatedMesh& frames) {
+  const std::size_t nv = std::min(neutral.size(), frames.vertex_count());
+  double sum = 0;
+  for (std::size_t f = 0; f < frames.frame_count(); ++f) {
+    const auto p = frames.frame(f);
+    for (std::size_t v = 0; v < nv; ++v) {
+      const glm::vec3 d = p[v] - neutral[v];
+      sum += static_cast<double>(glm::dot(d, d));
+    }
+  }
+  const double n = static_cast<double>(nv) * static_cast<double>(frames.frame_count());
+  return n > 0 ? std::sqrt(sum / n) : 0.0;
+}
+
+FapSequence analyse_clip(AnimatedMesh& anim, const FaceModel& model, const NeutralPose& pose,
+                         std::span<const EyeInfo> eyes, const AnalysisOptions& options,
+                         std::vector<RigidMotion>* head_motion) {
+  const std::size_t nv = anim.vertex_count();
+  const std::size_t nf = anim.frame_count();
+  if (nv == 0 || nf == 0) throw Error("analysis: the clip has no vertices or no frames");
+  if (nv != model.mesh.vertex_count())
+    throw Error("analysis: the clip has " + std::to_string(nv) + " vertices but the model " +
+                std::to_string(model.mesh.vertex_count()));
+  const int threads = std::max(options.threads, 1);
+  // Same head frame as the model: the pose was found on the model's neutral, and the clip
+  // shares its world space (the same file driven another way).
+  to_head_frame(anim, pose, threads);
+  const std::span<const glm::vec3> neutral = model.mesh.positions;
+  std::vector<int> eye_sub;
+  for (const EyeInfo& e : eyes) eye_sub.push_back(e.submesh);
+  std::vector<RigidMotion> head =
+      estimate_head_motion(anim, neutral, model.fdps, options.head_motion, eye_sub, threads);
+  remove_head_motion(anim, head, threads);
+  std::vector<EyeInfo> fixed(eyes.begin(), eyes.end());
+  FapSequence faps =
+      extract_faps(anim, neutral, model.fdps, model.fapu, head, fixed, threads, false);
+  faps.fps = anim.fps;
+  if (head_motion) *head_motion = std::move(head);
+  return faps;
+}
+
 AnalysisResult analyse(AnimatedMesh& anim, const FdpMap& fdps, const AnalysisOptions& options) {
   const auto t_total = Clock::now();
   AnalysisResult res;
@@ -118,14 +197,7 @@ AnalysisResult analyse(AnimatedMesh& anim, const FdpMap& fdps, const AnalysisOpt
   // 1. Neutral pose; every frame into the head frame, in place.
   auto t = Clock::now();
   res.pose = find_neutral_pose(anim.frame(static_cast<std::size_t>(options.neutral_frame)), fdps);
-  {
-    const NeutralPose pose = res.pose;
-    parallel_for(nf, threads, [&](std::size_t b, std::size_t e) {
-      for (std::size_t f = b; f < e; ++f)
-        for (glm::vec3& p : anim.frame(f)) p = pose.apply(p);
-    });
-    for (glm::vec3& p : anim.mesh.positions) p = pose.apply(p);
-  }
+  to_head_frame(anim, res.pose, threads);
   std::vector<glm::vec3> neutral(
       anim.frame(static_cast<std::size_t>(options.neutral_frame)).begin(),
       anim.frame(static_cast<std::size_t>(options.neutral_frame)).end());
@@ -145,13 +217,7 @@ AnalysisResult analyse(AnimatedMesh& anim, const FdpMap& fdps, const AnalysisOpt
   for (const EyeInfo& e : eyes) eye_sub.push_back(e.submesh);
   res.head_motion =
       estimate_head_motion(anim, neutral, fdps, options.head_motion, eye_sub, threads);
-  parallel_for(nf, threads, [&](std::size_t b, std::size_t e) {
-    for (std::size_t f = b; f < e; ++f) {
-      const glm::mat3 rt = glm::transpose(res.head_motion[f].rotation);
-      const glm::vec3 tr = res.head_motion[f].translation;
-      for (glm::vec3& p : anim.frame(f)) p = rt * (p - tr);
-    }
-  });
+  remove_head_motion(anim, res.head_motion, threads);
   res.seconds.head_motion = since(t);
 
   // 4. FAPs.
@@ -161,17 +227,7 @@ AnalysisResult analyse(AnimatedMesh& anim, const FdpMap& fdps, const AnalysisOpt
   res.seconds.faps = since(t);
   res.eyes = eyes;
   const double es0 = res.model.fapu.ES0;
-  for (int fap = 3; fap <= kNumFaps; ++fap) {
-    if (!res.faps.frames[0].has(fap)) continue;
-    double peak = 0;
-    for (const FapFrame& fr : res.faps.frames)
-      peak = std::max(peak, std::abs(static_cast<double>(fr.get(fap))));
-    const double unit = res.model.fapu.unit_of_fap(fap);
-    const bool angle = fap_info(fap).fapu == Fapu::kAU;
-    // Moving: 0.1% of ES0 for translations, 0.1 degree for rotations.
-    if (angle ? peak * unit >= 0.1 * 3.14159265358979 / 180 : peak * unit >= 1e-3 * es0)
-      res.active_faps.push_back(fap);
-  }
+  res.active_faps = moving_faps(res.faps, res.model.fapu);
 
   // 5. FAT.
   res.model.fat = build_fat(anim, neutral, res.model.mesh, fdps, res.model.fapu, res.faps, eyes,

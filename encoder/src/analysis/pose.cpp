@@ -198,6 +198,7 @@ std::vector<RigidMotion> estimate_head_motion(const AnimatedMesh& anim,
                                               std::span<const int> eye_submeshes, int threads) {
   const std::size_t frames = anim.frame_count();
   std::vector<RigidMotion> out(frames);
+  if (method == HeadMotionMethod::kNone) return out;
   if (method == HeadMotionMethod::kThreePoint) {
     require(fdps, {"7.1", "11.4", "9.15"}, "three-point head motion", neutral.size());
     const std::uint32_t p0 = *fdps.vertex("7.1"), p1 = *fdps.vertex("11.4"),

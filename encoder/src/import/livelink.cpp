@@ -365,6 +365,39 @@ MorphDrive drive_from_livelink(const LiveLinkCapture& c) {
   return d;
 }
 
+namespace {
+// The first mesh with extras.targetNames (Face Cap, three.js exports): its index, names in
+// target order; -1 when none has them.
+int target_mesh(const tinygltf::Model& m, std::vector<std::string>& names) {
+  for (std::size_t i = 0; i < m.meshes.size(); ++i) {
+    const tinygltf::Value& tn = m.meshes[i].extras.Get("targetNames");
+    if (!tn.IsArray() || tn.ArrayLen() == 0) continue;
+    names.clear();
+    for (std::size_t k = 0; k < tn.ArrayLen(); ++k)
+      names.push_back(tn.Get(static_cast<int>(k)).IsString()
+                          ? tn.Get(static_cast<int>(k)).Get<std::string>()
+                          : "");
+    return static_cast<int>(i);
+  }
+  return -1;
+}
+
+}  // namespace
+
+GltfRig inspect_gltf_rig(const std::string& path) {
+  tinygltf::Model m;
+  load_gltf_model(path, m);
+  GltfRig rig;
+  target_mesh(m, rig.targets);
+  bool left = false, right = false;
+  for (const tinygltf::Node& n : m.nodes) {
+    left = left || n.name == "eyeLeft";
+    right = right || n.name == "eyeRight";
+  }
+  rig.eye_nodes = left && right;
+  return rig;
+}
+
 AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive) {
   const std::size_t frames = drive.frames();
   if (frames == 0) throw Error(path + ": the drive has no frames");
@@ -379,18 +412,8 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
   load_gltf_model(path, m);
 
   // The morph-target mesh: the one whose extras.targetNames holds the names.
-  int mesh_index = -1;
   std::vector<std::string> names;
-  for (std::size_t i = 0; i < m.meshes.size() && mesh_index < 0; ++i) {
-    const tinygltf::Value& tn = m.meshes[i].extras.Get("targetNames");
-    if (!tn.IsArray() || tn.ArrayLen() == 0) continue;
-    names.clear();
-    for (std::size_t k = 0; k < tn.ArrayLen(); ++k)
-      names.push_back(tn.Get(static_cast<int>(k)).IsString()
-                          ? tn.Get(static_cast<int>(k)).Get<std::string>()
-                          : "");
-    mesh_index = static_cast<int>(i);
-  }
+  const int mesh_index = target_mesh(m, names);
   if (mesh_index < 0) throw Error(path + ": no mesh has extras.targetNames (morph target names)");
   std::vector<int> target_of(drive.targets.size(), -1);
   for (std::size_t t = 0; t < drive.targets.size(); ++t) {

@@ -2,6 +2,7 @@
 #pragma once
 #include <cstdint>
 #include <span>
+#include <utility>
 #include <vector>
 
 #include <glm/mat3x3.hpp>
@@ -58,6 +59,34 @@ void fat_interval_weights(std::span<const std::int32_t> borders, float value, st
 
 // Displacement (model units) of slot m of `entry` at FAP value P with unit `fapu_unit`.
 glm::vec3 fat_eval(const FatMeshEntry& entry, std::size_t m, float value, double fapu_unit);
+
+// The FAP range a table covers without extrapolation: [lowest, highest] interval border over
+// its mesh entries (the encoder's outermost borders are the extreme values of the motion the
+// FAT was fitted on, so a side never seen ends at 0). A table without mesh entries (rigid
+// only) has no range: `covered` false. Values outside the range are extrapolated linearly.
+struct FatRange {
+  int fap = 0;
+  bool covered = false;
+  std::int32_t lo = 0, hi = 0;
+  bool contains(float value) const { return !covered || (value >= lo && value <= hi); }
+};
+FatRange fat_range(const FatTable& table);
+
+// Counts FAP frames in which a FAP (present in the frame) leaves its table's fat_range(): what
+// the FAT extrapolates. The decoder reports it as frames_outside_fat_range.
+class FatRangeCounter {
+ public:
+  explicit FatRangeCounter(const Fat& fat);
+  bool add(const FapFrame& frame);  // true when `frame` is outside; counts it
+  std::uint64_t frames_outside() const { return frames_outside_; }
+  // The FAP outside its range in the most frames, and in how many (0, 0 when none).
+  std::pair<int, std::uint64_t> most_often() const;
+
+ private:
+  std::vector<FatRange> ranges_;
+  std::vector<std::uint64_t> count_;  // per ranges_ entry
+  std::uint64_t frames_outside_ = 0;
+};
 
 // Head rotation from FAPs 48 (pitch, about +x), 49 (yaw, +y), 50 (roll, +z), all in AU:
 // R = Ry(yaw) * Rx(pitch) * Rz(roll). Missing FAPs count as 0.

@@ -54,6 +54,10 @@ struct ConnectStats {
   std::vector<std::uint32_t> latency_us;  // per frame: decoded time - send time (same host)
   std::int64_t first_frame_index = -1;    // stream index of the first frame decoded
   std::uint64_t frames_skipped = 0;       // inter frames dropped before an intra (late join)
+  // Frames with a FAP outside the range its FAT table covers (fat_range: the motion the FAT
+  // was fitted on); the model extrapolates there. Counted on the model played (own or sent).
+  std::uint64_t frames_outside_fat_range = 0;
+  int fap_most_outside = 0;  // the FAP outside its range most often (0 = none)
   int reconnects = 0;
   bool higher = true;
   double seconds = 0;  // wall clock from connect to end

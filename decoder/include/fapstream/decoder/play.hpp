@@ -21,6 +21,10 @@ struct PlayResult {
   double fps = 0;
   double seconds = 0;   // wall-clock time of the playback
   bool closed = false;  // the user closed the window before the end
+  // Frames with a FAP outside its FAT table's fitted range (FatRangeCounter), and the FAP
+  // outside most often (0 = none).
+  std::uint64_t frames_outside_fat_range = 0;
+  int fap_most_outside = 0;
 };
 
 // Plays `seq` on `model` through `sink` (begin, one frame() per FAP frame with the

@@ -19,7 +19,9 @@
 
 namespace fapstream {
 
-enum class HeadMotionMethod : std::uint8_t { kThreePoint, kLeastSquares };
+// kNone: the input has no head motion by construction (a training drive of the rig's own
+// shapes): every frame gets the identity, so no rigid part of an expression is taken for it.
+enum class HeadMotionMethod : std::uint8_t { kThreePoint, kLeastSquares, kNone };
 enum class FatFitMethod : std::uint8_t { kPaper, kLeastSquares };
 
 struct AnalysisOptions {
@@ -33,6 +35,14 @@ struct AnalysisOptions {
   // 8.8% ES0 rms vs 10.3% at 0.5); 0.5 is the built-in face's support definition and gives
   // precision/recall >= 0.93 there (docs/extraction.md).
   double fat_keep_pct_es0 = 0.35;
+  // FAT stage 1: a vertex is a candidate of a FAP when it is displaced in at least this share
+  // of the frames where the FAP is active.
+  double fat_coverage = 0.8;
+  // FAT supports are patches around the FAP's FDP (stage 2 and the fit's pruning); false lets
+  // any stage-1 vertex of the mesh depend on the FAP.
+  bool fat_locality = true;
+  // lsq fit: ridge added to each column's own Gram diagonal, relative.
+  double fat_ridge = 1e-4;
   bool progress = true;  // progress line on a terminal (stderr)
 };
 
@@ -119,10 +129,12 @@ std::vector<EyeInfo> find_eyes(const Mesh& mesh, const FdpMap& fdps);
 // fit_eye_axes), which also sets EyeInfo::centre;
 // head FAPs 48-50 (AU) from `head` and head_translation from its translations. Values are
 // rounded to integers (FAP units), as the standard's .fap streams carry them.
+// fit_eyes false: `eyes` are kept as given (centre and axes of a model built before) and the
+// eye angles are read in those axes.
 FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
                          const FdpMap& fdps, const FapuValues& fapu,
-                         std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes,
-                         int threads);
+                         std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes, int threads,
+                         bool fit_eyes = true);
 
 // FAT from the head-removed frames and the FAPs (docs/extraction.md): stage 1 (a vertex
 // depends on a FAP when it is displaced by > 0.1% ES0 in >= 90% of the frames where the FAP
@@ -150,12 +162,38 @@ struct AnalysisResult {
   std::size_t face_lost_frames =
       0;                      // Live Link input (--weights): face-lost rows held (set by extract())
   bool neutral_rest = false;  // the neutral was the input's rest pose (set by extract())
+  // Where the FAT was fitted (set by extract()): "animation" = on the clip itself; "shapes" =
+  // on a training drive of the head's own morph targets (training.hpp), and faps, head_motion,
+  // active_faps and the reconstruction error are the clip's, played on that FAT.
+  std::string fat_source = "animation";
+  std::size_t training_frames = 0;           // frames of the motion the FAT was fitted on
+  std::vector<std::string> empty_targets;    // shapes source: morph targets that move nothing
+  std::size_t frames_outside_fat_range = 0;  // clip frames with a FAP outside fat_range()
 };
 
 // Runs the whole analysis. `anim` is transformed IN PLACE into the neutral head frame with
 // the head motion removed (the memory budget allows no second copy of the frames).
 // Throws Error for a bad neutral frame, missing FDPs (named), FDP indices out of range.
 AnalysisResult analyse(AnimatedMesh& anim, const FdpMap& fdps, const AnalysisOptions& options);
+
+// FAPs of a new clip on a model analysed before (the model's FAT was fitted on other motion:
+// a shapes training drive, another capture). `anim` (world space, same vertex order as the
+// model) is transformed IN PLACE with `pose` into the head frame and its head motion against
+// model.mesh.positions (the neutral) is removed; FAPs by eq. 1 with the model's FDPs and
+// FAPUs, eye angles in the model's eye axes (`eyes`, not refitted). `head_motion`, when not
+// null, receives the per-frame head motion. Throws Error like analyse() for FDPs out of range
+// or a vertex count that differs from the model's.
+FapSequence analyse_clip(AnimatedMesh& anim, const FaceModel& model, const NeutralPose& pose,
+                         std::span<const EyeInfo> eyes, const AnalysisOptions& options,
+                         std::vector<RigidMotion>* head_motion = nullptr);
+
+// FAPs of `faps` that move: peak |value| x FAPU >= 0.1% of ES0 (translations) or >= 0.1
+// degree (rotations), ascending.
+std::vector<int> moving_faps(const FapSequence& faps, const FapuValues& fapu);
+
+// RMS over all vertices and frames of |frames - neutral| (model units): the motion a clip has
+// once head motion is removed, the denominator of the generalisation ratio R.
+double motion_rms(std::span<const glm::vec3> neutral, const AnimatedMesh& frames);
 
 // Reconstruction error of `model` driven by `faps` (head rotation and translation zeroed)
 // against `frames` (head frame, head motion removed): {rms, max} in model units.

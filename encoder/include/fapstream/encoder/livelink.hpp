@@ -74,4 +74,13 @@ MorphDrive drive_from_livelink(const LiveLinkCapture& capture);
 // import error, a target name the file does not have, or a missing node when angles are given.
 AnimatedMesh import_gltf_driven(const std::string& gltf_path, const MorphDrive& drive);
 
+// What import_gltf_driven can drive in a glTF: the morph target names (extras.targetNames of
+// the first mesh that has them; empty when none) and whether the eye nodes eyeLeft/eyeRight
+// exist (so eye angles can be given). Throws Error like import_gltf for unreadable files.
+struct GltfRig {
+  std::vector<std::string> targets;
+  bool eye_nodes = false;
+};
+GltfRig inspect_gltf_rig(const std::string& gltf_path);
+
 }  // namespace fapstream

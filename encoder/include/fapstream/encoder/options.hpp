@@ -23,6 +23,9 @@ struct EncoderOptions {
   int neutral_frame = kNeutralAuto;
   std::string fat_fit = "lsq";      // lsq | paper
   std::string head_motion = "lsq";  // lsq | three-point
+  // --fat-source: shapes (the FAT from a training drive of the glTF's own morph targets),
+  // animation (fitted on the clip), both (drive and clip), auto (resolve_fat_source).
+  std::string fat_source = "auto";
 
   // Built-in face.
   std::uint32_t vertices = 20000;

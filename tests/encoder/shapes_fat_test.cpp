@@ -1,0 +1,173 @@
+// The FAT built from a head's own shapes (--fat-source shapes) on the Face Cap head: the
+// training drive, and a model that plays captures it was not fitted on (docs/extraction.md).
+// Head: Face Cap (Bannaflak, Niels Jansson); captures: Alexandre Donciu-Julin (MIT).
+#include <algorithm>
+#include <filesystem>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "fapstream/common/error.hpp"
+#include "fapstream/common/fat.hpp"
+#include "fapstream/common/files.hpp"
+#include "fapstream/encoder/extract.hpp"
+#include "fapstream/encoder/import.hpp"
+#include "fapstream/encoder/livelink.hpp"
+#include "fapstream/encoder/training.hpp"
+
+namespace fapstream {
+namespace {
+
+const std::string kShared = FAPSTREAM_SHARED_DIR;
+const std::string kGlb = kShared + "/data/threejs-facecap/facecap_decoded.glb";
+const std::string kCsvDir = kShared + "/data/livelinkface-csv/";
+const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
+
+#define REQUIRE_FACECAP()                                                  \
+  if (!std::filesystem::exists(kGlb) || !std::filesystem::exists(kCsvDir)) \
+  GTEST_SKIP() << "shared Face Cap / Live Link data not found under " << kShared
+
+FdpMap facecap_fdps() { return read_fdp_map(kFdp, import_gltf(kGlb).vertex_count()); }
+
+std::size_t target(const MorphDrive& d, const std::string& name) {
+  const auto it = std::find(d.targets.begin(), d.targets.end(), name);
+  return static_cast<std::size_t>(it - d.targets.begin());
+}
+
+TEST(ShapeTraining, FacecapDriveCoversEveryTargetAndCouplesTheGaze) {
+  REQUIRE_FACECAP();
+  const ShapeTraining t = make_shape_training(kGlb, facecap_fdps());
+  const MorphDrive& d = t.drive;
+  const std::size_t nt = d.targets.size(), nf = d.frames();
+  ASSERT_EQ(nt, 52u);
+  // tongueOut moves nothing on this head.
+  ASSERT_EQ(t.empty, std::vector<std::string>{"tongueOut"});
+  // 51 live targets less the 8 gaze shapes, alone at 1/4 .. 1; 24 mixtures each; a 5 x 5
+  // gaze grid without its centre; frame 0 the rest pose.
+  EXPECT_EQ(t.singles, 43u * 4);
+  EXPECT_EQ(t.random, 43u * 24);
+  EXPECT_EQ(t.eye_frames, 24u);
+  EXPECT_GT(t.pairs, 0u);
+  EXPECT_EQ(nf, 1 + t.singles + t.pairs + t.random + t.eye_frames);
+  ASSERT_EQ(d.left_eye.size(), nf);
+  ASSERT_EQ(d.right_eye.size(), nf);
+  for (std::size_t k = 0; k < nt; ++k) EXPECT_EQ(d.weights[k], 0.f);
+  for (float w : d.weights) {
+    EXPECT_GE(w, 0.f);
+    EXPECT_LE(w, 1.f);
+  }
+  // The last frame of the grid looks right and down (yaw 0.5, pitch 0.4 rad): the left eye
+  // looks in, the right one out, both down; the gaze shapes follow with ARKit's gains.
+  const std::size_t last = nf - 1;
+  EXPECT_FLOAT_EQ(d.left_eye[last].x, 0.5f);
+  EXPECT_FLOAT_EQ(d.left_eye[last].y, 0.4f);
+  const float* w = d.weights.data() + last * nt;
+  EXPECT_FLOAT_EQ(w[target(d, "eyeLookIn_L")], 1.f);  // 2.2 x 0.5, capped
+  EXPECT_FLOAT_EQ(w[target(d, "eyeLookOut_R")], 0.55f);
+  EXPECT_FLOAT_EQ(w[target(d, "eyeLookOut_L")], 0.f);
+  EXPECT_NEAR(w[target(d, "eyeLookDown_L")], 0.652f, 1e-6);
+  EXPECT_FLOAT_EQ(w[target(d, "eyeLookUp_R")], 0.f);
+  // Same options, same drive.
+  EXPECT_EQ(make_shape_training(kGlb, facecap_fdps()).drive.weights, d.weights);
+}
+
+TEST(ShapeTraining, RefusesAHeadWithoutNamedTargets) {
+  REQUIRE_FACECAP();
+  const std::string dir = ::testing::TempDir() + "/fapstream_shapes_none";
+  std::filesystem::create_directories(dir);
+  // A glTF triangle without morph targets.
+  const std::string tri =
+      R"({"asset":{"version":"2.0"},"scenes":[{"nodes":[0]}],"nodes":[{"mesh":0}],)"
+      R"("meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],)"
+      R"("accessors":[{"bufferView":0,"componentType":5126,"count":3,"type":"VEC3",)"
+      R"("min":[0,0,0],"max":[1,1,0]}],"bufferViews":[{"buffer":0,"byteLength":36}],)"
+      R"("buffers":[{"byteLength":36,"uri":"data:application/octet-stream;base64,)"
+      R"(AAAAAAAAAAAAAAAAAACAPwAAAAAAAAAAAAAAAAAAgD8AAAAA"}]})";
+  write_file_atomic(dir + "/tri.gltf", tri);
+  FdpMap none;
+  try {
+    make_shape_training(dir + "/tri.gltf", none);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("no named morph targets"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(dir);
+}
+
+// R = RMS(played - direct) / RMS(neutral - direct) of `clip` played on `model`.
+double ratio(AnalysisResult model, AnimatedMesh clip) {
+  AnalysisOptions ao;
+  ao.progress = false;
+  play_clip(model, clip, ao);
+  return 0.01 * model.recon_rms_pct_es0 * model.model.fapu.ES0 /
+         motion_rms(model.model.mesh.positions, clip);
+}
+
+// The promise of the higher mode: a model made once plays a capture it has never seen. S88's
+// first 600 frames (eye angles kept, head still) on the shapes FAT and on the FAT fitted to
+// the head's own animation (measured R 0.080 and 0.49; the whole matrix: bench_generalisation).
+TEST(ShapesFat, PlaysACaptureItWasNotFittedOn) {
+  REQUIRE_FACECAP();
+  const FdpMap fdps = facecap_fdps();
+  AnalysisOptions ao;
+  ao.progress = false;
+  MorphDrive d = drive_from_livelink(read_livelink_csv(kCsvDir + "S88-001.csv", 600));
+  d.head.clear();
+  const AnimatedMesh s88 = import_gltf_driven(kGlb, d);
+  const AnalysisResult shapes = analyse_shapes(kGlb, fdps, ao);
+  EXPECT_EQ(shapes.fat_source, "shapes");
+  AnimatedMesh own = import_gltf(kGlb);
+  const AnalysisResult own_fat = analyse_animation(own, fdps, ao, true);
+  const double r_shapes = ratio(shapes, s88);
+  const double r_own = ratio(own_fat, s88);
+  EXPECT_LT(r_shapes, 0.12);
+  EXPECT_LT(r_shapes, 0.3 * r_own) << "own-animation FAT: R " << r_own;
+  // Every FAP of the capture stays inside the range the shapes FAT was fitted on.
+  AnalysisResult played = shapes;
+  AnimatedMesh clip = s88;
+  play_clip(played, clip, ao);
+  FatRangeCounter range(played.model.fat);
+  for (const FapFrame& f : played.faps.frames) range.add(f);
+  EXPECT_EQ(range.frames_outside(), 0u);
+}
+
+// --weights with the default FAT source ("both"): the FAT is fitted on the shapes drive and
+// the capture together; with "shapes" the capture makes only the FAP stream. The report says
+// which and lists the fitted ranges.
+TEST(ShapesFat, ExtractReportsSourceAndRanges) {
+  REQUIRE_FACECAP();
+  const std::string dir = ::testing::TempDir() + "/fapstream_shapes_extract";
+  std::filesystem::remove_all(dir);
+  EncoderOptions o;
+  o.input = kGlb;
+  o.fdp = kFdp;
+  o.weights = kCsvDir + "S07-001.csv";
+  o.quiet = true;
+  o.extract = dir;
+  ASSERT_EQ(resolve_fat_source(o), "both");  // auto: named morph targets and a capture
+  const AnalysisResult r = extract(o);
+  write_extraction(dir, r, o);
+  EXPECT_EQ(r.fat_source, "both");
+  EXPECT_EQ(r.faps.frames.size(), 2028u);
+  EXPECT_GT(r.training_frames, 2028u + 1000u);
+  // Measured 0.123% ES0 (fitted on S07 alone: 0.042%; on the drive alone: 0.31%).
+  EXPECT_LT(r.recon_rms_pct_es0, 0.2);
+  const std::string report = read_text_file(dir + "/report.json");
+  EXPECT_NE(report.find("\"fat_source\": \"both\""), std::string::npos);
+  EXPECT_NE(report.find("\"empty_targets\": [\"tongueOut\"]"), std::string::npos);
+  EXPECT_NE(report.find("\"fat_fitted_range\": {\"3\": ["), std::string::npos);
+  EXPECT_NE(report.find("\"frames_outside_fat_range\": " +
+                        std::to_string(r.frames_outside_fat_range)),
+            std::string::npos);
+  o.weights.clear();
+  EXPECT_EQ(resolve_fat_source(o), "shapes");
+  o.fat_source = "animation";
+  EXPECT_EQ(resolve_fat_source(o), "animation");
+  o.input = "head.obj";
+  o.fat_source = "shapes";
+  EXPECT_THROW(resolve_fat_source(o), Error);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace fapstream
