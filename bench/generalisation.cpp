@@ -81,28 +81,50 @@ int main(int argc, char** argv) {
       if (i + 1 >= argc) throw Error(a + " needs a value");
       return argv[++i];
     };
-    if (a == "--json") json = true;
-    else if (a == "--data") shared = next();
-    else if (a == "--fdp") fdp_path = next();
-    else if (a == "--rows") rows = split(next());
-    else if (a == "--cols") cols = split(next());
-    else if (a == "--max-frames") max_frames = std::stoul(next());
-    else if (a == "--train-random") training.random_per_target = std::stoi(next());
-    else if (a == "--train-active") training.random_active = std::stod(next());
-    else if (a == "--train-pairs") training.pairs = next() != "0";
-    else if (a == "--train-steps") training.single_steps = std::stoi(next());
-    else if (a == "--intervals") intervals = std::stoi(next());
-    else if (a == "--shape-intervals") training.intervals_per_side = std::stoi(next());
-    else if (a == "--shape-ridge") training.ridge = std::stod(next());
-    else if (a == "--shape-coverage") training.coverage = std::stod(next());
-    else if (a == "--keep") keep = std::stod(next());
-    else if (a == "--coverage") coverage = std::stod(next());
-    else if (a == "--eyes") keep_eyes = next() == "keep";
-    else if (a == "--locality") locality = next() != "0";
-    else if (a == "--diag") diag = true;
-    else if (a == "--no-gaze") no_gaze = true;
-    else if (a == "--no-head") no_head = true;
-    else if (a == "--ridge") ridge = std::stod(next());
+    if (a == "--json")
+      json = true;
+    else if (a == "--data")
+      shared = next();
+    else if (a == "--fdp")
+      fdp_path = next();
+    else if (a == "--rows")
+      rows = split(next());
+    else if (a == "--cols")
+      cols = split(next());
+    else if (a == "--max-frames")
+      max_frames = std::stoul(next());
+    else if (a == "--train-random")
+      training.random_per_target = std::stoi(next());
+    else if (a == "--train-active")
+      training.random_active = std::stod(next());
+    else if (a == "--train-pairs")
+      training.pairs = next() != "0";
+    else if (a == "--train-steps")
+      training.single_steps = std::stoi(next());
+    else if (a == "--intervals")
+      intervals = std::stoi(next());
+    else if (a == "--shape-intervals")
+      training.intervals_per_side = std::stoi(next());
+    else if (a == "--shape-ridge")
+      training.ridge = std::stod(next());
+    else if (a == "--shape-coverage")
+      training.coverage = std::stod(next());
+    else if (a == "--keep")
+      keep = std::stod(next());
+    else if (a == "--coverage")
+      coverage = std::stod(next());
+    else if (a == "--eyes")
+      keep_eyes = next() == "keep";
+    else if (a == "--locality")
+      locality = next() != "0";
+    else if (a == "--diag")
+      diag = true;
+    else if (a == "--no-gaze")
+      no_gaze = true;
+    else if (a == "--no-head")
+      no_head = true;
+    else if (a == "--ridge")
+      ridge = std::stod(next());
     else {
       std::fprintf(stderr, "bench_generalisation: unknown option %s\n", a.c_str());
       return 2;
@@ -110,9 +132,10 @@ int main(int argc, char** argv) {
   }
   try {
     const std::string glb = shared + "/threejs-facecap/facecap_decoded.glb";
-    const std::map<std::string, std::string> csv{
-        {"s07", "S07-001.csv"}, {"s88", "S88-001.csv"}, {"apfel", "apfel.csv"},
-        {"alex", "alex_rom_3.csv"}};
+    const std::map<std::string, std::string> csv{{"s07", "S07-001.csv"},
+                                                 {"s88", "S88-001.csv"},
+                                                 {"apfel", "apfel.csv"},
+                                                 {"alex", "alex_rom_3.csv"}};
     auto load = [&](const std::string& n) {
       Clip c;
       c.name = n;
@@ -124,10 +147,11 @@ int main(int argc, char** argv) {
         MorphDrive d = drive_from_livelink(
             read_livelink_csv(shared + "/livelinkface-csv/" + it->second, max_frames));
         d.head.clear();  // the blendshape FAT alone: no head or eye rotation
-        if (no_gaze)  // diagnosis: the skin motion of the gaze shapes out of the capture
+        if (no_gaze)     // diagnosis: the skin motion of the gaze shapes out of the capture
           for (std::size_t t = 0; t < d.targets.size(); ++t)
             if (d.targets[t].rfind("eyeLook", 0) == 0)
-              for (std::size_t f = 0; f < d.frames(); ++f) d.weights[f * d.targets.size() + t] = 0.f;
+              for (std::size_t f = 0; f < d.frames(); ++f)
+                d.weights[f * d.targets.size() + t] = 0.f;
         if (!keep_eyes) {
           d.left_eye.clear();
           d.right_eye.clear();
@@ -205,8 +229,9 @@ int main(int argc, char** argv) {
           std::fprintf(stderr, "%s on %s:", rows[i].c_str(), cols[j].c_str());
           for (std::size_t k = 0; k < sum.size(); ++k)
             std::fprintf(stderr, " %s %.3f%%", clip.mesh.submeshes[k].name.c_str(),
-                         100.0 * std::sqrt(sum[k] / static_cast<double>(clip.vertex_count() *
-                                                                        clip.frame_count())) /
+                         100.0 *
+                             std::sqrt(sum[k] / static_cast<double>(clip.vertex_count() *
+                                                                    clip.frame_count())) /
                              r.model.fapu.ES0);
           std::fprintf(stderr, "\n");
         }
@@ -214,9 +239,11 @@ int main(int argc, char** argv) {
       }
     if (json) {
       std::printf("{\"rows\": [");
-      for (std::size_t i = 0; i < rows.size(); ++i) std::printf("%s\"%s\"", i ? ", " : "", rows[i].c_str());
+      for (std::size_t i = 0; i < rows.size(); ++i)
+        std::printf("%s\"%s\"", i ? ", " : "", rows[i].c_str());
       std::printf("], \"cols\": [");
-      for (std::size_t j = 0; j < cols.size(); ++j) std::printf("%s\"%s\"", j ? ", " : "", cols[j].c_str());
+      for (std::size_t j = 0; j < cols.size(); ++j)
+        std::printf("%s\"%s\"", j ? ", " : "", cols[j].c_str());
       std::printf("], \"cells\": [");
       for (std::size_t i = 0; i < rows.size(); ++i) {
         std::printf("%s[", i ? ", " : "");
@@ -229,8 +256,9 @@ int main(int argc, char** argv) {
       std::printf("]}\n");
       return 0;
     }
-    std::printf("R = RMS(played - direct) / RMS(neutral - direct); %% ES0 RMS; frames outside "
-                "the FAT's fitted range\n\n| FAT source \\ FAPs of |");
+    std::printf(
+        "R = RMS(played - direct) / RMS(neutral - direct); %% ES0 RMS; frames outside "
+        "the FAT's fitted range\n\n| FAT source \\ FAPs of |");
     for (const std::string& c : cols) std::printf(" %s |", c.c_str());
     std::printf("\n|---|");
     for (std::size_t j = 0; j < cols.size(); ++j) std::printf("---|");

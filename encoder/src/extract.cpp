@@ -119,6 +119,9 @@ void take_clip(AnalysisResult& r, FapSequence faps, std::vector<RigidMotion> hea
   const auto [rms, worst] = reconstruction_error(r.model, r.faps, clip, threads);
   r.recon_rms_pct_es0 = 100.0 * rms / r.model.fapu.ES0;
   r.recon_max_pct_es0 = 100.0 * worst / r.model.fapu.ES0;
+  FatRangeCounter outside(r.model.fat);
+  for (const FapFrame& fr : r.faps.frames) outside.add(fr);
+  r.frames_outside_fat_range = outside.frames_outside();
 }
 
 }  // namespace

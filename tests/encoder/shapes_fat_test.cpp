@@ -42,10 +42,10 @@ TEST(ShapeTraining, FacecapDriveCoversEveryTargetAndCouplesTheGaze) {
   ASSERT_EQ(nt, 52u);
   // tongueOut moves nothing on this head.
   ASSERT_EQ(t.empty, std::vector<std::string>{"tongueOut"});
-  // 51 live targets less the 8 gaze shapes, alone at 1/4 .. 1; 24 mixtures each; a 5 x 5
+  // 51 live targets less the 8 gaze shapes, alone at 1/4 .. 1; 48 mixtures each; a 5 x 5
   // gaze grid without its centre; frame 0 the rest pose.
   EXPECT_EQ(t.singles, 43u * 4);
-  EXPECT_EQ(t.random, 43u * 24);
+  EXPECT_EQ(t.random, 43u * 48);
   EXPECT_EQ(t.eye_frames, 24u);
   EXPECT_GT(t.pairs, 0u);
   EXPECT_EQ(nf, 1 + t.singles + t.pairs + t.random + t.eye_frames);
@@ -156,9 +156,9 @@ TEST(ShapesFat, ExtractReportsSourceAndRanges) {
   EXPECT_NE(report.find("\"fat_source\": \"both\""), std::string::npos);
   EXPECT_NE(report.find("\"empty_targets\": [\"tongueOut\"]"), std::string::npos);
   EXPECT_NE(report.find("\"fat_fitted_range\": {\"3\": ["), std::string::npos);
-  EXPECT_NE(report.find("\"frames_outside_fat_range\": " +
-                        std::to_string(r.frames_outside_fat_range)),
-            std::string::npos);
+  EXPECT_NE(
+      report.find("\"frames_outside_fat_range\": " + std::to_string(r.frames_outside_fat_range)),
+      std::string::npos);
   o.weights.clear();
   EXPECT_EQ(resolve_fat_source(o), "shapes");
   o.fat_source = "animation";

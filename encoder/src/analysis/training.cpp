@@ -44,14 +44,14 @@ std::string canonical(std::string n) {
 // eyes to the performer's right, positive pitch looks down.
 struct Gaze {
   const char* name;
-  bool left;        // the performer's left eye
-  int angle;        // 0 yaw, 1 pitch
-  float gain;       // weight per radian on the side where it acts
-  bool positive;    // acts for positive angles
+  bool left;      // the performer's left eye
+  int angle;      // 0 yaw, 1 pitch
+  float gain;     // weight per radian on the side where it acts
+  bool positive;  // acts for positive angles
 };
 constexpr Gaze kGaze[] = {
-    {"eyelookoutleft", true, 0, 1.1f, false}, {"eyelookinleft", true, 0, 2.2f, true},
-    {"eyelookupleft", true, 1, 2.2f, false},  {"eyelookdownleft", true, 1, 1.63f, true},
+    {"eyelookoutleft", true, 0, 1.1f, false},  {"eyelookinleft", true, 0, 2.2f, true},
+    {"eyelookupleft", true, 1, 2.2f, false},   {"eyelookdownleft", true, 1, 1.63f, true},
     {"eyelookoutright", false, 0, 1.1f, true}, {"eyelookinright", false, 0, 2.2f, false},
     {"eyelookupright", false, 1, 2.2f, false}, {"eyelookdownright", false, 1, 1.63f, true}};
 
@@ -178,7 +178,8 @@ ShapeTraining make_shape_training(const std::string& path, const FdpMap& fdps,
       }
   }
   Rng rng{o.seed};
-  const std::size_t n_random = static_cast<std::size_t>(std::max(o.random_per_target, 0)) * live.size();
+  const std::size_t n_random =
+      static_cast<std::size_t>(std::max(o.random_per_target, 0)) * live.size();
   const double p_on = std::min(1.0, o.random_active / static_cast<double>(live.size()));
   for (std::size_t r = 0; r < n_random; ++r) {
     // Half of the mixtures look somewhere (yaw +-0.5, pitch +-0.4 rad), as a face does.

@@ -13,12 +13,12 @@
 namespace fapstream {
 
 struct ShapeTrainingOptions {
-  int single_steps = 4;             // each target alone at 1/n, 2/n, ..., 1
-  bool pairs = true;                // pairs that share a moved FDP or moved vertices
-  int random_per_target = 24;       // sparse random mixtures: this many per live target
-  double random_active = 4.0;       // expected number of targets on in a random frame
-  bool eyes = true;                 // eye yaw/pitch grid when the glTF has eye nodes
-  std::uint64_t seed = 1;           // same seed, same drive
+  int single_steps = 4;        // each target alone at 1/n, 2/n, ..., 1
+  bool pairs = true;           // pairs that share a moved FDP or moved vertices
+  int random_per_target = 48;  // sparse random mixtures: this many per live target
+  double random_active = 8.0;  // expected number of targets on in a random frame
+  bool eyes = true;            // eye yaw/pitch grid when the glTF has eye nodes
+  std::uint64_t seed = 1;      // same seed, same drive
   // The FAT fit on the drive (AnalysisOptions; docs/extraction.md "Shapes FAT"): one interval
   // per side (the rig is linear in its weights, and finer intervals learn the drive's quirks),
   // a ridge of 1e-8 (shapes told apart by small FAP differences stay apart) and stage-1
@@ -29,8 +29,8 @@ struct ShapeTrainingOptions {
 };
 
 struct ShapeTraining {
-  MorphDrive drive;                 // frame 0 is the rest pose (every weight 0)
-  std::vector<std::string> empty;   // targets that move no vertex (left out)
+  MorphDrive drive;                // frame 0 is the rest pose (every weight 0)
+  std::vector<std::string> empty;  // targets that move no vertex (left out)
   std::size_t singles = 0, pairs = 0, random = 0, eye_frames = 0;  // frame counts by kind
 };
 
