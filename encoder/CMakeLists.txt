@@ -1,7 +1,11 @@
 # fapstream_encoder: import/ (files to AnimatedMesh), analysis/ (neutral, FAPUs, head motion, FAPs,
-# FAT), synth writers and tuning. fapstream_serve: the Asio server (serve/).
+# FAT), synth writers and tuning, and the socket-free half of live/ (the Live Link packet parser
+# and the per-packet analysis). fapstream_serve: the Asio server (serve/). fapstream_live: the
+# Live Link UDP input (live/udp.cpp, Asio), feeding the server's live timeline.
 file(GLOB FAPSTREAM_ENCODER_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/src/import/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/analysis/*.cpp)
+list(APPEND FAPSTREAM_ENCODER_SRC ${CMAKE_CURRENT_SOURCE_DIR}/src/live/livelink_packet.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/live/livelink_frame.cpp)
 add_library(fapstream_encoder STATIC ${FAPSTREAM_ENCODER_SRC})
 target_include_directories(fapstream_encoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(fapstream_encoder PUBLIC fapstream_protocol PRIVATE TinyGLTF::TinyGLTF Threads::Threads)
