@@ -6,6 +6,7 @@
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/encoder/app.hpp"
+#include "fapstream/encoder/live.hpp"
 #include "fapstream/encoder/serve.hpp"
 #include "fapstream/encoder/synth_out.hpp"
 
@@ -90,6 +91,17 @@ int main(int argc, char** argv) {
   st->add_option("--handshake-timeout", o.handshake_timeout_s,
                  "Seconds a decoder has to send its Hello")
       ->capture_default_str();
+  st->add_option("--record", o.record,
+                 "With --live / --livelink: write the broadcast timeline to this .fap at the end");
+
+  auto* lv = app.add_option_group("Live input");
+  lv->add_option("--livelink", o.livelink,
+                 "Receive Live Link Face UDP packets on [HOST:]PORT (with --listen; the app's "
+                 "default is 127.0.0.1:11111) and broadcast each as a FAP frame");
+  lv->add_option("--subject", o.subject,
+                 "With --livelink: only this subject's packets (default: the first heard)");
+  lv->add_option("--livelink-port-file", o.livelink_port_file,
+                 "Write the bound UDP port number to this file");
   app.add_flag("-q,--quiet", o.quiet, "Print only errors");
 
   try {
@@ -102,6 +114,7 @@ int main(int argc, char** argv) {
     // Mode dispatch: one line per mode, in order of precedence.
     if (!o.synth_out.empty()) return fapstream::run_synth_out(o);
     if (!o.extract.empty()) return fapstream::run_extract(o);
+    if (!o.livelink.empty()) return fapstream::run_livelink(o);
     if (!o.listen.empty()) return fapstream::run_listen(o);
     std::fputs(app.help().c_str(), stdout);  // no mode given
     return 0;

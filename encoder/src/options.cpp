@@ -16,7 +16,8 @@ void check_encoder_options(const EncoderOptions& o) {
     throw Error("--weights needs a glTF --input (got '" + o.input + "')");
   if (!o.input.empty() && !o.fap_file.empty())
     throw Error("--input and --fap are alternatives: give one");
-  if (!o.input.empty() && o.fdp.empty())
+  // --livelink --model DIR: the FDPs come with the model (DIR/face.fdp).
+  if (!o.input.empty() && o.fdp.empty() && (o.livelink.empty() || o.model_dir.empty()))
     throw Error("--input needs --fdp: the FDP map of that model");
   if (o.vertices < 2000 || o.vertices > 400000)
     throw Error("--vertices " + std::to_string(o.vertices) + " is outside 2000..400000");
@@ -28,6 +29,10 @@ void check_encoder_options(const EncoderOptions& o) {
     throw Error("--live-wait must be 1..--max-clients (" + std::to_string(o.max_clients) +
                 "), got " + std::to_string(o.live_wait));
   if (o.live_wait > 1 && !o.live) throw Error("--live-wait needs --live");
+  if (!o.record.empty() && !o.live && o.livelink.empty())
+    throw Error("--record needs --live or --livelink (it writes the broadcast timeline)");
+  if (o.livelink.empty() && (!o.subject.empty() || !o.livelink_port_file.empty()))
+    throw Error("--subject and --livelink-port-file need --livelink");
 }
 
 }  // namespace fapstream

@@ -133,12 +133,13 @@ bool EncoderSession::on_client_eof() {
 
 void EncoderSession::append_frame(std::uint32_t index, const FapFrame& frame,
                                   const glm::vec3* head_translation, std::uint64_t send_time_us,
-                                  Bytes& out) {
+                                  Bytes& out, bool force_intra) {
   if (state_ != State::kStreaming) throw Error("EncoderSession: not streaming");
   FapFrameMessage m;
   m.index = index;
   m.send_time_us = send_time_us;
-  const bool want_intra = frames_sent_ == 0 || is_intra_index(index, config_.codec.intra_period);
+  const bool want_intra =
+      frames_sent_ == 0 || force_intra || is_intra_index(index, config_.codec.intra_period);
   m.intra = encoder_.encode(frame, want_intra, scratch_);
   m.payload = scratch_;
   if (head_translation && config_.has_head_translation) m.head_translation = *head_translation;

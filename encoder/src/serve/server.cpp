@@ -2,6 +2,8 @@
 // connection a reader (feeds EncoderSession) and a writer (drains a bounded queue); per
 // connection a producer coroutine (own timeline) or one shared live timeline; one sweeper for
 // every timeout. Single-threaded on purpose: no locks, and the machine has few cores.
+// The live timeline is one core with two sources: the clip, paced by a timer (live_timeline),
+// and frames a LiveInput pushes as they arrive (push); both end in broadcast().
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -17,6 +19,7 @@
 #include <asio.hpp>
 
 #include "fapstream/common/error.hpp"
+#include "fapstream/common/fap_file.hpp"
 #include "fapstream/common/files.hpp"
 #include "fapstream/encoder/serve.hpp"
 #include "fapstream/encoder/tuning.hpp"
@@ -39,6 +42,8 @@ struct Out {
   enum Kind { kBytes, kFrame, kEnd } kind = kBytes;
   Bytes bytes;              // kBytes
   std::uint64_t frame = 0;  // kFrame: timeline index
+  bool intra = false;       // kFrame: the timeline's refresh frame
+  std::shared_ptr<const LiveFrame> pushed;  // kFrame of a pushed timeline: the frame itself
 };
 
 struct Conn {
@@ -70,45 +75,83 @@ struct Conn {
 };
 using ConnPtr = std::shared_ptr<Conn>;
 
-class Server {
+class Server final : public LiveSink {
  public:
-  Server(const EncoderOptions& o, ServeSource src)
+  Server(const EncoderOptions& o, ServeSource src, LiveInput* input)
       : o_(o),
         src_(std::move(src)),
+        input_(input),
         acceptor_(io_),
         signals_(io_, SIGINT, SIGTERM),
         sweep_timer_(io_),
         stop_timer_(io_) {
+    live_ = o.live || input_ != nullptr;
+    // A pushed timeline's rate is that of its input, known at its first packet unless --fps
+    // says it; decoders that connect before wait in the listen backlog.
+    if (!src_.pushed)
+      configure(src_.faps.fps);
+    else if (o.fps > 0)
+      configure(o.fps);
+  }
+
+  // The codec, the session config and the queue bound for a stream at `fps`.
+  void configure(double fps) {
     const std::size_t n = src_.faps.frames.size();
     // The token is checked here, in constant time (tokens_equal), not by the session's string
     // compare: the session sees an open server and the transport refuses a wrong token.
     config_.token.clear();
-    config_.codec.codec = o.codec == "mpeg4" ? CodecId::kMpeg4 : CodecId::kFapstream;
-    config_.codec.fap_quant = o.fap_quant;
-    config_.codec.intra_period = intra_period_for(src_.faps.fps, o.intra_period_s);
-    config_.codec.mask = sequence_mask(src_.faps);
+    config_.codec.codec = o_.codec == "mpeg4" ? CodecId::kMpeg4 : CodecId::kFapstream;
+    config_.codec.fap_quant = o_.fap_quant;
+    config_.codec.intra_period = intra_period_for(fps, o_.intra_period_s);
+    config_.codec.mask = src_.pushed ? src_.mask : sequence_mask(src_.faps);
     {
       // Ranges that fit the whole clip, so real captures beyond the table's ranges are not
       // clamped (a loop also jumps from the last frame back to the first), and the cross-FAP
       // predictors of the fapstream codec; the hold follows both.
       const std::vector<FapFrame>& frames = src_.faps.frames;
       std::vector<FapFrame> looped;  // copied only when looping
-      if (o.loop && !frames.empty()) {
+      if (o_.loop && !frames.empty()) {
         looped = frames;
         looped.push_back(frames.front());
       }
       const std::span<const FapFrame> fit = looped.empty() ? std::span(frames) : std::span(looped);
-      config_.tuning = hold_tuning(src_.model, o.fap_quant, o.fap_hold);
-      fit_codec(config_.codec, fit, config_.tuning);
+      config_.tuning = hold_tuning(src_.model, o_.fap_quant, o_.fap_hold);
+      if (!fit.empty()) fit_codec(config_.codec, fit, config_.tuning);
+      if (src_.widen) src_.widen(config_.codec);
     }
-    config_.fps = src_.faps.fps;
-    config_.frame_count = (o.live || o.loop) ? 0u : static_cast<std::uint32_t>(n);
-    config_.has_head_translation = src_.faps.head_translation.size() == n;
+    config_.fps = fps;
+    config_.frame_count = (live_ || o_.loop) ? 0u : static_cast<std::uint32_t>(n);
+    config_.has_head_translation = src_.pushed || src_.faps.head_translation.size() == n;
     check_codec_params(config_.codec);
     preamble_ = build_preamble(src_.model);
     period_ = seconds_to_duration(1.0 / config_.fps);
     // Bounded queue: about two seconds of frames (never fewer than 16).
     queue_frames_ = std::max<std::size_t>(16, static_cast<std::size_t>(2 * config_.fps));
+    configured_ = true;
+  }
+
+  double offer_rate(double fps) override {
+    if (!configured_) {
+      configure(fps);
+      if (!o_.quiet)
+        std::fprintf(stderr, "encoder: live input at %g fps; accepting decoders\n", fps);
+      asio::co_spawn(io_, accept_loop(), asio::detached);
+    }
+    return config_.fps;
+  }
+
+  // A pushed frame: refresh when its index reaches or passes the next multiple of the intra
+  // period (a timeline with gaps may skip the multiple itself), then the common fan-out.
+  void push(std::shared_ptr<const LiveFrame> f) override {
+    if (stopping_ || !configured_) return;
+    if (pushed_any_ && f->index <= last_pushed_) return;
+    const auto period = static_cast<std::uint64_t>(std::max(config_.codec.intra_period, 1));
+    const bool intra = !pushed_any_ || f->index / period != last_pushed_ / period ||
+                       is_intra_index(f->index, config_.codec.intra_period);
+    last_pushed_ = f->index;
+    pushed_any_ = true;
+    record(f->index, f->frame, &f->head_translation);
+    broadcast(f->index, intra, f);
   }
 
   int run() {
@@ -132,7 +175,12 @@ class Server {
     if (ec) throw Error("--listen " + o_.listen + ": " + ec.message());
     const tcp::endpoint bound = acceptor_.local_endpoint();
     if (!o_.port_file.empty()) write_file_atomic(o_.port_file, std::to_string(bound.port()) + "\n");
-    if (!o_.quiet)
+    if (!o_.quiet && src_.pushed)
+      std::fprintf(stderr, "listening on %s:%u (live input%s, %s, fap_quant %d, hold %g)\n",
+                   bound.address().to_string().c_str(), static_cast<unsigned>(bound.port()),
+                   configured_ ? "" : "; decoders accepted from its first packet", o_.codec.c_str(),
+                   o_.fap_quant, o_.fap_hold);
+    else if (!o_.quiet)
       std::fprintf(stderr,
                    "listening on %s:%u (%zu frames at %g fps, %s, fap_quant %d, hold %g, %zu FAPs "
                    "exempt%s%s%s)\n",
@@ -144,9 +192,12 @@ class Server {
     signals_.async_wait([this](const std::error_code& e, int sig) {
       if (!e) shutdown(sig == SIGINT ? "SIGINT" : "SIGTERM", true);
     });
-    asio::co_spawn(io_, accept_loop(), asio::detached);
+    if (configured_) asio::co_spawn(io_, accept_loop(), asio::detached);
     asio::co_spawn(io_, sweeper(), asio::detached);
+    if (input_) input_->start(io_, *this);
     io_.run();
+    write_record();
+    if (!o_.quiet && input_) std::fprintf(stderr, "encoder: %s\n", input_->summary().c_str());
     if (!o_.quiet)
       std::fprintf(stderr, "encoder: served %d stream%s\n", streams_ended_,
                    streams_ended_ == 1 ? "" : "s");
@@ -276,7 +327,13 @@ class Server {
       if (next.kind != Out::kBytes) {
         if (!c->session || c->session->state() != EncoderSession::State::kStreaming) continue;
         const std::uint64_t k = next.frame;
-        if (next.kind == Out::kFrame) {
+        if (next.kind == Out::kFrame && next.pushed) {
+          // Stamped with its packet's arrival: a decoder's latency then runs from the packet
+          // received to the frame decoded.
+          c->session->append_frame(static_cast<std::uint32_t>(k), next.pushed->frame,
+                                   &next.pushed->head_translation, next.pushed->arrival_us, buf,
+                                   next.intra);
+        } else if (next.kind == Out::kFrame) {
           c->session->append_frame(static_cast<std::uint32_t>(k),
                                    src_.faps.frames[k % src_.faps.frames.size()],
                                    head_translation(k), steady_now_us(), buf);
@@ -330,15 +387,16 @@ class Server {
   }
 
   void enqueue(Conn& c, Bytes bytes) {
-    c.queue.push_back(Out{Out::kBytes, std::move(bytes), 0});
+    c.queue.push_back(Out{Out::kBytes, std::move(bytes), 0, false, nullptr});
     c.wake.cancel();
   }
-  void enqueue_frame(Conn& c, std::uint64_t k) {
-    c.queue.push_back(Out{Out::kFrame, {}, k});
+  void enqueue_frame(Conn& c, std::uint64_t k, bool intra = false,
+                     std::shared_ptr<const LiveFrame> pushed = nullptr) {
+    c.queue.push_back(Out{Out::kFrame, {}, k, intra, std::move(pushed)});
     c.wake.cancel();
   }
   void enqueue_end(Conn& c) {
-    c.queue.push_back(Out{Out::kEnd, {}, 0});
+    c.queue.push_back(Out{Out::kEnd, {}, 0, false, nullptr});
     c.wake.cancel();
   }
 
@@ -361,7 +419,7 @@ class Server {
     std::string what = "disconnected: " + reason;
     if (c->session && c->streaming)
       what += " (" + std::to_string(c->session->frames_sent()) + " frames sent";
-    if (c->streaming && o_.live) what += ", " + std::to_string(c->skipped) + " skipped";
+    if (c->streaming && live_) what += ", " + std::to_string(c->skipped) + " skipped";
     if (c->session && c->streaming) what += ")";
     log(*c, what);
     conns_.erase(c->id);
@@ -376,7 +434,9 @@ class Server {
   void start_stream(const ConnPtr& c) {
     c->streaming = true;
     log(*c, std::string("streaming (") + (c->session->higher() ? "higher" : "lower") + " mode)");
-    if (o_.live) {
+    if (src_.pushed) {
+      // The input drives the timeline; this decoder joins at its next refresh frame.
+    } else if (o_.live) {
       // --live-wait N: the first N decoders all see the timeline from frame 0.
       std::size_t streaming = 0;
       for (const auto& [id, other] : conns_) streaming += other->streaming && !other->closed;
@@ -445,32 +505,8 @@ class Server {
       timer.expires_at(start + period_ * static_cast<long long>(k));
       co_await timer.async_wait(asio::redirect_error(asio::use_awaitable, ec));
       if (stopping_) break;
-      const bool intra = is_intra_index(k, intra_period);
-      std::vector<ConnPtr> all;
-      for (const auto& [id, c] : conns_)
-        if (can_stream(*c) && c->streaming) all.push_back(c);
-      for (const auto& c : all) {
-        if (!c->joined) {
-          if (!intra) continue;  // a late joiner waits for the next intra frame
-          c->joined = true;
-        }
-        if (c->skipping) {
-          if (intra && c->pending() <= queue_frames_ / 4) {
-            c->skipping = false;
-          } else {
-            ++c->skipped;
-            continue;
-          }
-        }
-        if (c->pending() >= queue_frames_) {
-          c->skipping = true;
-          ++c->skipped;
-          ++c->skip_events;
-          log(*c, "too slow: skipping to the next intra frame");
-          continue;
-        }
-        enqueue_frame(*c, k);
-      }
+      if (!o_.record.empty()) record(k, src_.faps.frames[k % n], head_translation(k));
+      broadcast(k, is_intra_index(k, intra_period), nullptr);
     }
     live_running_ = false;
     if (stopping_) co_return;
@@ -483,11 +519,84 @@ class Server {
     }
   }
 
+  // The fan-out of one timeline frame to every streaming decoder: late joiners and decoders
+  // that fell behind enter at a refresh frame; a full queue starts skipping (never blocks).
+  void broadcast(std::uint64_t k, bool intra, const std::shared_ptr<const LiveFrame>& pushed) {
+    std::vector<ConnPtr> all;
+    for (const auto& [id, c] : conns_)
+      if (can_stream(*c) && c->streaming) all.push_back(c);
+    for (const auto& c : all) {
+      if (!c->joined) {
+        if (!intra) continue;  // a late joiner waits for the next intra frame
+        c->joined = true;
+      }
+      if (c->skipping) {
+        if (intra && c->pending() <= queue_frames_ / 4) {
+          c->skipping = false;
+        } else {
+          ++c->skipped;
+          continue;
+        }
+      }
+      if (c->pending() >= queue_frames_) {
+        c->skipping = true;
+        ++c->skipped;
+        ++c->skip_events;
+        log(*c, "too slow: skipping to the next intra frame");
+        continue;
+      }
+      enqueue_frame(*c, k, intra, pushed);
+    }
+  }
+
+  // --record: the timeline as broadcast; a gap repeats the last frame (what a decoder shows),
+  // at most kMaxRecordGapSeconds of it, and the file stops growing at kMaxRecordSeconds.
+  static constexpr double kMaxRecordGapSeconds = 60.0;
+  static constexpr double kMaxRecordSeconds = 4 * 3600.0;
+  void record(std::uint64_t k, const FapFrame& f, const glm::vec3* ht) {
+    if (o_.record.empty()) return;
+    auto& rec = record_.frames;
+    const auto cap = static_cast<std::size_t>(kMaxRecordSeconds * config_.fps);
+    if (rec.empty()) {
+      record_base_ = k;
+      record_.fps = config_.fps;
+      record_.name = "livelink";
+    } else {
+      const std::uint64_t want = k - record_base_;  // this frame's slot
+      const auto gap_cap = static_cast<std::uint64_t>(kMaxRecordGapSeconds * config_.fps);
+      const std::uint64_t fill = std::min<std::uint64_t>(want - rec.size(), gap_cap);
+      for (std::uint64_t i = 0; i < fill && rec.size() < cap; ++i) {
+        rec.push_back(rec.back());
+        record_.head_translation.push_back(record_.head_translation.back());
+      }
+      record_base_ = k - rec.size();  // a capped gap shifts the slots, never reorders them
+    }
+    if (rec.size() >= cap) return;
+    rec.push_back(f);
+    record_.head_translation.push_back(ht ? *ht : glm::vec3(0.f));
+  }
+  void write_record() {
+    if (o_.record.empty()) return;
+    try {
+      if (record_.frames.empty()) {
+        if (!o_.quiet) std::fprintf(stderr, "encoder: --record: nothing was broadcast, no file\n");
+        return;
+      }
+      write_fap_file(o_.record, record_);  // temp file + rename: whole or absent
+      if (!o_.quiet)
+        std::fprintf(stderr, "encoder: recorded %zu frames to %s\n", record_.frames.size(),
+                     o_.record.c_str());
+    } catch (const Error& e) {
+      std::fprintf(stderr, "encoder: --record: %s\n", e.what());
+    }
+  }
+
   // Stops accepting; open sessions get Error(kShuttingDown) after the frame being written.
   void shutdown(const std::string& why, bool signalled) {
     if (stopping_) return;
     stopping_ = true;
     if (!o_.quiet) std::fprintf(stderr, "encoder: shutting down (%s)\n", why.c_str());
+    if (input_) input_->stop();
     std::error_code ec;
     acceptor_.close(ec);
     signals_.cancel();
@@ -518,6 +627,12 @@ class Server {
 
   const EncoderOptions& o_;
   ServeSource src_;
+  LiveInput* input_ = nullptr;
+  bool live_ = false, configured_ = false;
+  bool pushed_any_ = false;
+  std::uint64_t last_pushed_ = 0;
+  FapSequence record_;
+  std::uint64_t record_base_ = 0;
   asio::io_context io_;
   tcp::acceptor acceptor_;
   asio::signal_set signals_;
@@ -542,7 +657,12 @@ int run_listen(const EncoderOptions& o) {
   if (o.token.size() > kMaxTokenBytes)
     throw Error("--token is longer than " + std::to_string(kMaxTokenBytes) + " bytes");
   parse_listen_address(o.listen);  // bad flags fail before the (slow) model build
-  Server server(o, load_serve_source(o));
+  return run_listen(o, load_serve_source(o), nullptr);
+}
+
+int run_listen(const EncoderOptions& o, ServeSource src, LiveInput* input) {
+  if (src.pushed && !input) throw Error("--listen: a pushed source needs its live input");
+  Server server(o, std::move(src), input);
   return server.run();
 }
 

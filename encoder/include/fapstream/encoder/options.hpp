@@ -51,6 +51,12 @@ struct EncoderOptions {
   std::string port_file;  // write the bound port here (for --listen ...:0)
   int clients = 0;  // --clients N: exit after N client streams ended (0 = serve until signalled)
   double handshake_timeout_s = 5.0;  // --handshake-timeout: seconds a client has to send its Hello
+  std::string record;  // --record FILE.fap: the --live timeline as broadcast, written at the end
+
+  // Live input (encoder --livelink, docs/livelink.md).
+  std::string livelink;            // --livelink [HOST:]PORT: Live Link Face UDP packets
+  std::string subject;             // --subject NAME: only this phone's packets
+  std::string livelink_port_file;  // write the bound UDP port here (for --livelink ...:0)
   bool quiet = false;
 };
 

@@ -77,10 +77,11 @@ class EncoderSession {
   bool on_client_eof();
 
   // Appends the framed FapFrame for timeline frame `index` (must be kStreaming). Intra when
-  // it is this session's first frame or index % intra_period == 0, so a late joiner starts at
+  // it is this session's first frame, index % intra_period == 0 or `force_intra` (a timeline
+  // with gaps: its refresh frame need not fall on a multiple), so a late joiner starts at
   // an intra frame. `head_translation` is sent when non-null and the config has the channel.
   void append_frame(std::uint32_t index, const FapFrame& frame, const glm::vec3* head_translation,
-                    std::uint64_t send_time_us, Bytes& out);
+                    std::uint64_t send_time_us, Bytes& out, bool force_intra = false);
   // Appends EndOfStream{frames_sent()} and closes the session.
   void append_end_of_stream(Bytes& out);
   // Appends an Error frame and closes the session (e.g. kShuttingDown).
