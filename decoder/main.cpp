@@ -33,6 +33,8 @@ int main(int argc, char** argv) {
   app.add_option("--stats-json", o.stats_json, "Write stream statistics as JSON");
   app.add_option("--token", o.token, "Shared secret for the encoder");
   app.add_flag("--reconnect", o.reconnect, "Reconnect to a live stream when it drops");
+  app.add_option("--frames", o.max_frames,
+                 "With --connect: stop after N decoded frames (a live stream has no end)");
   app.add_flag("-q,--quiet", o.quiet, "Print only errors");
   std::string size;
   app.add_option("--size", size, "Image size WxH for PNG dumps and the window (default 640x480)");

@@ -115,6 +115,9 @@ std::string format_connect_stats_json(const ConnectStats& s) {
   field("paced", s.paced() ? "true" : "false");
   field("first_frame_index", std::to_string(s.first_frame_index));
   field("frames_skipped", u(s.frames_skipped));
+  field("index_gaps", u(s.index_gaps));
+  field("indices_missing", u(s.indices_missing));
+  field("longest_hold_s", json_number(s.longest_hold_s));
   field("reconnects", std::to_string(s.reconnects));
   field("seconds", json_number(s.seconds));
   j += "  \"bytes_by_message\": {";
@@ -349,6 +352,16 @@ class Receiver {
     else
       stats_.latency_us[stats_.frames % kMaxLatencySamples] = latency;
     if (stats_.first_frame_index < 0) stats_.first_frame_index = f.index;
+    if (stats_.last_index >= 0 && f.index > stats_.last_index) {
+      const auto step = static_cast<std::uint64_t>(f.index - stats_.last_index);
+      if (step > 1) {
+        ++stats_.index_gaps;
+        stats_.indices_missing += step - 1;
+      }
+      if (stats_.fps > 0)
+        stats_.longest_hold_s = std::max(stats_.longest_hold_s, static_cast<double>(step) / stats_.fps);
+    }
+    stats_.last_index = f.index;
     if (stats_.frames > 0 && stats_.fps > 0) {
       ++stats_.intervals;
       const double half_period_us = 0.5e6 / stats_.fps;
@@ -396,7 +409,8 @@ class Receiver {
       fs.kbit_per_s = secs > 0 ? static_cast<double>(sc.bytes_received()) * 8.0 / secs / 1000.0 : 0;
       if (!sink_->frame(fs, animator_->positions(), animator_->normals())) return false;
     }
-    return true;
+    // --frames N: a live stream has no end of its own; stop as a closed window does.
+    return o_.max_frames == 0 || stats_.frames < o_.max_frames;
   }
 
   void write_outputs() {

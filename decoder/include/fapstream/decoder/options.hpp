@@ -1,5 +1,6 @@
 // Everything `decoder` can be told on its command line; filled by decoder/main.cpp.
 #pragma once
+#include <cstdint>
 #include <string>
 
 namespace fapstream {
@@ -17,6 +18,7 @@ struct DecoderOptions {
   std::string stats_json;  // --stats-json FILE
   std::string token;
   bool reconnect = false;
+  std::uint64_t max_frames = 0;  // --frames N: stop after N decoded frames (0 = to the end)
   bool quiet = false;
 };
 
