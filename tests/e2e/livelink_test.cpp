@@ -33,24 +33,72 @@ const std::string kCsv = kShared + "/data/livelinkface-csv/S07-001.csv";
 const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
 constexpr int kRows = 240;
 
-#define REQUIRE_FACECAP()                                                    \
-  if (!std::filesystem::exists(kGlb) || !std::filesystem::exists(kCsv))      \
+#define REQUIRE_FACECAP()                                               \
+  if (!std::filesystem::exists(kGlb) || !std::filesystem::exists(kCsv)) \
   GTEST_SKIP() << "no Face Cap head / Live Link capture under " << kShared
 
 // The packet value order (ARKit's enumeration); the CSV's column order differs.
-const char* const kNames[61] = {
-    "EyeBlinkLeft", "EyeLookDownLeft", "EyeLookInLeft", "EyeLookOutLeft", "EyeLookUpLeft",
-    "EyeSquintLeft", "EyeWideLeft", "EyeBlinkRight", "EyeLookDownRight", "EyeLookInRight",
-    "EyeLookOutRight", "EyeLookUpRight", "EyeSquintRight", "EyeWideRight", "JawForward",
-    "JawLeft", "JawRight", "JawOpen", "MouthClose", "MouthFunnel", "MouthPucker", "MouthLeft",
-    "MouthRight", "MouthSmileLeft", "MouthSmileRight", "MouthFrownLeft", "MouthFrownRight",
-    "MouthDimpleLeft", "MouthDimpleRight", "MouthStretchLeft", "MouthStretchRight",
-    "MouthRollLower", "MouthRollUpper", "MouthShrugLower", "MouthShrugUpper", "MouthPressLeft",
-    "MouthPressRight", "MouthLowerDownLeft", "MouthLowerDownRight", "MouthUpperUpLeft",
-    "MouthUpperUpRight", "BrowDownLeft", "BrowDownRight", "BrowInnerUp", "BrowOuterUpLeft",
-    "BrowOuterUpRight", "CheekPuff", "CheekSquintLeft", "CheekSquintRight", "NoseSneerLeft",
-    "NoseSneerRight", "TongueOut", "HeadYaw", "HeadPitch", "HeadRoll", "LeftEyeYaw",
-    "LeftEyePitch", "LeftEyeRoll", "RightEyeYaw", "RightEyePitch", "RightEyeRoll"};
+const char* const kNames[61] = {"EyeBlinkLeft",
+                                "EyeLookDownLeft",
+                                "EyeLookInLeft",
+                                "EyeLookOutLeft",
+                                "EyeLookUpLeft",
+                                "EyeSquintLeft",
+                                "EyeWideLeft",
+                                "EyeBlinkRight",
+                                "EyeLookDownRight",
+                                "EyeLookInRight",
+                                "EyeLookOutRight",
+                                "EyeLookUpRight",
+                                "EyeSquintRight",
+                                "EyeWideRight",
+                                "JawForward",
+                                "JawLeft",
+                                "JawRight",
+                                "JawOpen",
+                                "MouthClose",
+                                "MouthFunnel",
+                                "MouthPucker",
+                                "MouthLeft",
+                                "MouthRight",
+                                "MouthSmileLeft",
+                                "MouthSmileRight",
+                                "MouthFrownLeft",
+                                "MouthFrownRight",
+                                "MouthDimpleLeft",
+                                "MouthDimpleRight",
+                                "MouthStretchLeft",
+                                "MouthStretchRight",
+                                "MouthRollLower",
+                                "MouthRollUpper",
+                                "MouthShrugLower",
+                                "MouthShrugUpper",
+                                "MouthPressLeft",
+                                "MouthPressRight",
+                                "MouthLowerDownLeft",
+                                "MouthLowerDownRight",
+                                "MouthUpperUpLeft",
+                                "MouthUpperUpRight",
+                                "BrowDownLeft",
+                                "BrowDownRight",
+                                "BrowInnerUp",
+                                "BrowOuterUpLeft",
+                                "BrowOuterUpRight",
+                                "CheekPuff",
+                                "CheekSquintLeft",
+                                "CheekSquintRight",
+                                "NoseSneerLeft",
+                                "NoseSneerRight",
+                                "TongueOut",
+                                "HeadYaw",
+                                "HeadPitch",
+                                "HeadRoll",
+                                "LeftEyeYaw",
+                                "LeftEyePitch",
+                                "LeftEyeRoll",
+                                "RightEyeYaw",
+                                "RightEyePitch",
+                                "RightEyeRoll"};
 
 // The first `rows` rows of the capture: 61 values each, in packet order.
 std::vector<std::vector<float>> capture_rows(int rows) {
@@ -124,8 +172,7 @@ void pace_ms(int ms) { ::poll(nullptr, 0, ms); }
 
 int count_of(const std::string& text, const std::string& what) {
   int n = 0;
-  for (std::size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1))
-    ++n;
+  for (std::size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
   return n;
 }
 
@@ -160,17 +207,17 @@ class LiveLink : public ::testing::Test {
     std::string line;
     for (int i = 0; i <= kRows && std::getline(in, line); ++i) out << line << "\n";
     out.close();
-    Child ex({FAPSTREAM_ENCODER_EXE, "--input", kGlb, "--weights", dir + "/cap.csv", "--fdp",
-              kFdp, "--extract", dir + "/ex", "--quiet"},
+    Child ex({FAPSTREAM_ENCODER_EXE, "--input", kGlb, "--weights", dir + "/cap.csv", "--fdp", kFdp,
+              "--extract", dir + "/ex", "--quiet"},
              dir + "/extract.log");
     ASSERT_EQ(ex.wait(120), 0) << ex.log();
     rows = capture_rows(kRows);
   }
   Encoder start(const std::vector<std::string>& extra) {
-    Encoder e = start_encoder(
-        dir, join({"--livelink", "127.0.0.1:0", "--livelink-port-file", dir + "/udp.port",
-                   "--input", kGlb, "--model", dir + "/ex"},
-                  extra));
+    Encoder e =
+        start_encoder(dir, join({"--livelink", "127.0.0.1:0", "--livelink-port-file",
+                                 dir + "/udp.port", "--input", kGlb, "--model", dir + "/ex"},
+                                extra));
     if (e.port > 0 && wait_for_file(dir + "/udp.port", 30, e.child.get()))
       udp_port = std::atoi(read_file(dir + "/udp.port").c_str());
     return e;
@@ -190,13 +237,12 @@ TEST_F(LiveLink, ReplayToThreeDecodersEqualsTheCsvPath) {
   ASSERT_GT(udp_port, 0) << enc.child->log();
   std::vector<std::unique_ptr<Child>> decs;
   for (int i = 0; i < 3; ++i)
-    decs.push_back(start_decoder(dir, enc.port,
-                                 {"--frames", std::to_string(kRows), "--save-fap",
-                                  dir + "/d" + std::to_string(i) + ".fap",
-                                  "--stats-json", dir + "/d" + std::to_string(i) + ".json"},
-                                 "dec" + std::to_string(i)));
-  ASSERT_GE(wait_until([&] { return count_of(enc.child->log(), "streaming (higher") == 3; }, 60),
-            0)
+    decs.push_back(start_decoder(
+        dir, enc.port,
+        {"--frames", std::to_string(kRows), "--save-fap", dir + "/d" + std::to_string(i) + ".fap",
+         "--stats-json", dir + "/d" + std::to_string(i) + ".json"},
+        "dec" + std::to_string(i)));
+  ASSERT_GE(wait_until([&] { return count_of(enc.child->log(), "streaming (higher") == 3; }, 60), 0)
       << enc.child->log();
   const Udp udp(udp_port);
   for (int r = 0; r < kRows; ++r) {
@@ -267,10 +313,21 @@ TEST_F(LiveLink, SurvivesGarbageASecondSubjectALateJoinerAndAPause) {
       if (r % 4 == 1) {
         std::vector<std::uint8_t> b;
         switch ((r / 4) % 5) {
-          case 0: b = junk(); b.insert(b.begin(), 6); break;                 // garbage
-          case 1: b.assign(good.begin(), good.begin() + 100); break;         // truncated
-          case 2: b = good; b.resize(2000, 0); break;                        // oversized
-          case 3: b = good; b[0] = 5; break;                                 // unknown version
+          case 0:
+            b = junk();
+            b.insert(b.begin(), 6);
+            break;  // garbage
+          case 1:
+            b.assign(good.begin(), good.begin() + 100);
+            break;  // truncated
+          case 2:
+            b = good;
+            b.resize(2000, 0);
+            break;  // oversized
+          case 3:
+            b = good;
+            b[0] = 5;
+            break;  // unknown version
           default:  // a NaN weight
             b = good;
             b[b.size() - 244] = 0x7f;
@@ -357,10 +414,10 @@ TEST_F(LiveLink, ReplayScriptDrivesTheEncoder) {
                 "--to", "127.0.0.1:" + std::to_string(udp_port), "--rows", "45"},
                dir + "/replay.log");
   ASSERT_EQ(replay.wait(30), 0) << replay.log();
-  ASSERT_GE(wait_until([&] { return enc.child->log().find("live input at 60 fps") !=
-                                    std::string::npos; },
-                       10),
-            0)
+  ASSERT_GE(
+      wait_until([&] { return enc.child->log().find("live input at 60 fps") != std::string::npos; },
+                 10),
+      0)
       << enc.child->log();
   enc.child->signal(SIGINT);
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
@@ -368,7 +425,8 @@ TEST_F(LiveLink, ReplayScriptDrivesTheEncoder) {
   EXPECT_NEAR(rec.fps, 60.0, 1e-9);
   EXPECT_EQ(rec.frames.size(), 89u);  // 45 rows, every second timecode frame held
   const FapSequence want = read_fap_file(dir + "/ex/anim.fap");
-  for (std::size_t r = 0; r < 45; ++r) EXPECT_LE(worst_steps(rec.frames[2 * r], want.frames[r]), 1.0 + 1e-6);
+  for (std::size_t r = 0; r < 45; ++r)
+    EXPECT_LE(worst_steps(rec.frames[2 * r], want.frames[r]), 1.0 + 1e-6);
 }
 
 }  // namespace

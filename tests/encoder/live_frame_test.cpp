@@ -175,8 +175,7 @@ TEST(LiveFrame, EqualsTheCsvPathWithinOneStep) {
   const FapFrame big = live.frame(all);
   for (int fap = 3; fap <= kNumFaps; ++fap)
     if (big.has(fap) && fap < 48) {
-      EXPECT_LE(std::abs(big.get(fap)) / fap_info(fap).quant_step, intra_range(params, fap))
-          << fap;
+      EXPECT_LE(std::abs(big.get(fap)) / fap_info(fap).quant_step, intra_range(params, fap)) << fap;
     }
 
   // Head angles: a pure yaw shows up as head_yaw (49), the face FAPs unchanged.

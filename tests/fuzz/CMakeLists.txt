@@ -23,8 +23,9 @@ foreach(src ${FAPSTREAM_FUZZ_SRC})
   target_compile_options(fuzz_${name} PRIVATE -fsanitize=fuzzer,address,undefined
                          -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   target_link_options(fuzz_${name} PRIVATE -fsanitize=fuzzer,address,undefined)
-  # Only the glTF import lives in the encoder library; the rest needs protocol + common.
-  if(name STREQUAL "gltf")
+  # The glTF import and the Live Link packet parser live in the encoder library; the rest
+  # needs protocol + common.
+  if(name STREQUAL "gltf" OR name STREQUAL "livelink_packet")
     target_link_libraries(fuzz_${name} PRIVATE fapstream_encoder)
   else()
     target_link_libraries(fuzz_${name} PRIVATE fapstream_protocol)
@@ -39,5 +40,5 @@ target_link_options(fuzz_make_seeds PRIVATE -fsanitize=fuzzer-no-link,address,un
 target_include_directories(fuzz_make_seeds PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(fuzz_make_seeds PRIVATE FAPSTREAM_SHARED_DIR="${FAPSTREAM_SHARED_DIR}"
                            FAPSTREAM_SOURCE_DIR_FOR_SEEDS="${PROJECT_SOURCE_DIR}")
-target_link_libraries(fuzz_make_seeds PRIVATE fapstream_protocol)
+target_link_libraries(fuzz_make_seeds PRIVATE fapstream_encoder)
 add_dependencies(fuzz_all fuzz_make_seeds)

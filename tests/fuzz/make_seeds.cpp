@@ -4,6 +4,7 @@
 // tiny glTF) plus two Xface .fap clips and tests/common/golden/small.fat copied as they are.
 // One command rebuilds the committed corpus:
 //   fuzz_make_seeds [OUT]        (reads the Xface clips from FAPSTREAM_SHARED_DIR)
+#include <bit>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -18,6 +19,7 @@
 #include "fapstream/common/files.hpp"
 #include "fapstream/common/obj.hpp"
 #include "fapstream/common/pc2.hpp"
+#include "fapstream/encoder/livelink_packet.hpp"
 #include "fapstream/protocol/framing.hpp"
 #include "fapstream/protocol/messages.hpp"
 #include "fapstream/protocol/session.hpp"
@@ -228,6 +230,23 @@ void run(const std::string& shared) {
       gltf_json(R"({"byteLength":152,"uri":"data:application/octet-stream;base64,)" + base64(buf) +
                 "\"}"));
   put("gltf", "tri.glb", glb(gltf_json(R"({"byteLength":152})"), buf));
+
+  // ---- Live Link Face UDP packets: the phone's test vector (docs/livelink.md) with 60 more
+  // values, and the same header alone (no face tracked) ----
+  {
+    LiveLinkPacket p;
+    p.device_id = "1EACAA6D-D06B-4A50-9463-283791062EB9";
+    p.subject = "Ahmeds_iPhone";
+    p.frame = 1095835;
+    p.subframe = std::bit_cast<float>(0x3eb0cb80u);
+    p.has_face = true;
+    p.values.fill(0.1f);
+    p.values[0] = std::bit_cast<float>(0x3e7a4b77u);
+    p.values[52] = 0.25f;  // HeadYaw
+    put("livelink_packet", "phone_full", encode_livelink_packet(p));
+    p.has_face = false;
+    put("livelink_packet", "phone_no_face", encode_livelink_packet(p));
+  }
 
   // ---- codec ----
   std::bitset<kNumFaps> mask;

@@ -359,7 +359,8 @@ class Receiver {
         stats_.indices_missing += step - 1;
       }
       if (stats_.fps > 0)
-        stats_.longest_hold_s = std::max(stats_.longest_hold_s, static_cast<double>(step) / stats_.fps);
+        stats_.longest_hold_s =
+            std::max(stats_.longest_hold_s, static_cast<double>(step) / stats_.fps);
     }
     stats_.last_index = f.index;
     if (stats_.frames > 0 && stats_.fps > 0) {

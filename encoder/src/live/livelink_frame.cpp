@@ -43,7 +43,8 @@ LiveFrameAnalyser::LiveFrameAnalyser(const std::string& gltf_path, const FaceMod
   const std::size_t nf = 1 + kArkitShapes + kPivotFrames;
   MorphDrive drive;
   drive.fps = 30.0;
-  for (std::size_t s = 0; s < kArkitShapes; ++s) drive.targets.push_back(arkit_to_facecap_name(names[s]));
+  for (std::size_t s = 0; s < kArkitShapes; ++s)
+    drive.targets.push_back(arkit_to_facecap_name(names[s]));
   drive.weights.assign(nf * kArkitShapes, 0.f);
   for (std::size_t s = 0; s < kArkitShapes; ++s) drive.weights[(1 + s) * kArkitShapes + s] = 1.f;
   drive.head.assign(nf, glm::vec3(0.f));
@@ -80,7 +81,8 @@ LiveFrameAnalyser::LiveFrameAnalyser(const std::string& gltf_path, const FaceMod
     t.fap = info.number;
     const glm::dvec3 dir(fap_direction(info.number));
     for (std::size_t s = 0; s < kArkitShapes; ++s) {
-      const glm::dvec3 d = glm::dmat3(q_) * (glm::dvec3(anim.frame(1 + s)[*v]) - glm::dvec3(rest[*v]));
+      const glm::dvec3 d =
+          glm::dmat3(q_) * (glm::dvec3(anim.frame(1 + s)[*v]) - glm::dvec3(rest[*v]));
       t.coeff[s] = static_cast<float>(glm::dot(d, dir) / unit);
     }
     tr_.push_back(t);
@@ -98,7 +100,8 @@ LiveFrameAnalyser::LiveFrameAnalyser(const std::string& gltf_path, const FaceMod
     glm::vec3 x(1, 0, 0), y(0, 1, 0);
     for (const FatTable& t : model.fat.tables)
       for (const FatRigidEntry& r : t.rigids)
-        if (r.first_vertex == model.mesh.submeshes[static_cast<std::size_t>(e.submesh)].first_vertex) {
+        if (r.first_vertex ==
+            model.mesh.submeshes[static_cast<std::size_t>(e.submesh)].first_vertex) {
           if (t.fap == e.yaw_fap) y = glm::normalize(r.axis);
           if (t.fap == e.pitch_fap) x = glm::normalize(r.axis);
         }
@@ -120,7 +123,8 @@ LiveFrameAnalyser::LiveFrameAnalyser(const std::string& gltf_path, const FaceMod
     glm::dmat3 m(0.0);
     glm::dvec3 r(0.0);
     const std::uint32_t stride = std::max<std::uint32_t>(1, sm.vertex_count / 400);
-    for (std::uint32_t i = 0; i < sm.vertex_count; i += stride) a.push_back(rest[sm.first_vertex + i]);
+    for (std::uint32_t i = 0; i < sm.vertex_count; i += stride)
+      a.push_back(rest[sm.first_vertex + i]);
     for (std::size_t k = nf - kPivotFrames; k < nf; ++k) {
       b.clear();
       for (std::uint32_t i = 0; i < sm.vertex_count; i += stride)

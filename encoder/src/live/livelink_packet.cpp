@@ -14,23 +14,67 @@
 namespace fapstream {
 namespace {
 
-constexpr std::array<std::string_view, kLiveLinkValues> kNames = {
-    "EyeBlinkLeft",      "EyeLookDownLeft",    "EyeLookInLeft",      "EyeLookOutLeft",
-    "EyeLookUpLeft",     "EyeSquintLeft",      "EyeWideLeft",        "EyeBlinkRight",
-    "EyeLookDownRight",  "EyeLookInRight",     "EyeLookOutRight",    "EyeLookUpRight",
-    "EyeSquintRight",    "EyeWideRight",       "JawForward",         "JawLeft",
-    "JawRight",          "JawOpen",            "MouthClose",         "MouthFunnel",
-    "MouthPucker",       "MouthLeft",          "MouthRight",         "MouthSmileLeft",
-    "MouthSmileRight",   "MouthFrownLeft",     "MouthFrownRight",    "MouthDimpleLeft",
-    "MouthDimpleRight",  "MouthStretchLeft",   "MouthStretchRight",  "MouthRollLower",
-    "MouthRollUpper",    "MouthShrugLower",    "MouthShrugUpper",    "MouthPressLeft",
-    "MouthPressRight",   "MouthLowerDownLeft", "MouthLowerDownRight", "MouthUpperUpLeft",
-    "MouthUpperUpRight", "BrowDownLeft",       "BrowDownRight",      "BrowInnerUp",
-    "BrowOuterUpLeft",   "BrowOuterUpRight",   "CheekPuff",          "CheekSquintLeft",
-    "CheekSquintRight",  "NoseSneerLeft",      "NoseSneerRight",     "TongueOut",
-    "HeadYaw",           "HeadPitch",          "HeadRoll",           "LeftEyeYaw",
-    "LeftEyePitch",      "LeftEyeRoll",        "RightEyeYaw",        "RightEyePitch",
-    "RightEyeRoll"};
+constexpr std::array<std::string_view, kLiveLinkValues> kNames = {"EyeBlinkLeft",
+                                                                  "EyeLookDownLeft",
+                                                                  "EyeLookInLeft",
+                                                                  "EyeLookOutLeft",
+                                                                  "EyeLookUpLeft",
+                                                                  "EyeSquintLeft",
+                                                                  "EyeWideLeft",
+                                                                  "EyeBlinkRight",
+                                                                  "EyeLookDownRight",
+                                                                  "EyeLookInRight",
+                                                                  "EyeLookOutRight",
+                                                                  "EyeLookUpRight",
+                                                                  "EyeSquintRight",
+                                                                  "EyeWideRight",
+                                                                  "JawForward",
+                                                                  "JawLeft",
+                                                                  "JawRight",
+                                                                  "JawOpen",
+                                                                  "MouthClose",
+                                                                  "MouthFunnel",
+                                                                  "MouthPucker",
+                                                                  "MouthLeft",
+                                                                  "MouthRight",
+                                                                  "MouthSmileLeft",
+                                                                  "MouthSmileRight",
+                                                                  "MouthFrownLeft",
+                                                                  "MouthFrownRight",
+                                                                  "MouthDimpleLeft",
+                                                                  "MouthDimpleRight",
+                                                                  "MouthStretchLeft",
+                                                                  "MouthStretchRight",
+                                                                  "MouthRollLower",
+                                                                  "MouthRollUpper",
+                                                                  "MouthShrugLower",
+                                                                  "MouthShrugUpper",
+                                                                  "MouthPressLeft",
+                                                                  "MouthPressRight",
+                                                                  "MouthLowerDownLeft",
+                                                                  "MouthLowerDownRight",
+                                                                  "MouthUpperUpLeft",
+                                                                  "MouthUpperUpRight",
+                                                                  "BrowDownLeft",
+                                                                  "BrowDownRight",
+                                                                  "BrowInnerUp",
+                                                                  "BrowOuterUpLeft",
+                                                                  "BrowOuterUpRight",
+                                                                  "CheekPuff",
+                                                                  "CheekSquintLeft",
+                                                                  "CheekSquintRight",
+                                                                  "NoseSneerLeft",
+                                                                  "NoseSneerRight",
+                                                                  "TongueOut",
+                                                                  "HeadYaw",
+                                                                  "HeadPitch",
+                                                                  "HeadRoll",
+                                                                  "LeftEyeYaw",
+                                                                  "LeftEyePitch",
+                                                                  "LeftEyeRoll",
+                                                                  "RightEyeYaw",
+                                                                  "RightEyePitch",
+                                                                  "RightEyeRoll"};
 
 std::uint32_t be32(const std::uint8_t* p) {
   return (std::uint32_t{p[0]} << 24) | (std::uint32_t{p[1]} << 16) | (std::uint32_t{p[2]} << 8) |
@@ -50,16 +94,26 @@ double LiveLinkPacket::seconds() const {
 
 const char* livelink_parse_name(LiveLinkParse r) {
   switch (r) {
-    case LiveLinkParse::kOk: return "ok";
-    case LiveLinkParse::kNoFace: return "no_face";
-    case LiveLinkParse::kTruncated: return "truncated";
-    case LiveLinkParse::kOversized: return "oversized";
-    case LiveLinkParse::kBadVersion: return "bad_version";
-    case LiveLinkParse::kBadLength: return "bad_length";
-    case LiveLinkParse::kBadCount: return "bad_count";
-    case LiveLinkParse::kBadRate: return "bad_rate";
-    case LiveLinkParse::kNonFinite: return "non_finite";
-    case LiveLinkParse::kOutOfRange: return "out_of_range";
+    case LiveLinkParse::kOk:
+      return "ok";
+    case LiveLinkParse::kNoFace:
+      return "no_face";
+    case LiveLinkParse::kTruncated:
+      return "truncated";
+    case LiveLinkParse::kOversized:
+      return "oversized";
+    case LiveLinkParse::kBadVersion:
+      return "bad_version";
+    case LiveLinkParse::kBadLength:
+      return "bad_length";
+    case LiveLinkParse::kBadCount:
+      return "bad_count";
+    case LiveLinkParse::kBadRate:
+      return "bad_rate";
+    case LiveLinkParse::kNonFinite:
+      return "non_finite";
+    case LiveLinkParse::kOutOfRange:
+      return "out_of_range";
   }
   return "?";
 }
@@ -75,7 +129,8 @@ LiveLinkParse parse_livelink_packet(std::span<const std::uint8_t> b, LiveLinkPac
     if (n < at + 4) return LiveLinkParse::kTruncated;
     const auto len = static_cast<std::int32_t>(be32(&b[at]));
     at += 4;
-    if (len < 0 || static_cast<std::size_t>(len) > kLiveLinkMaxName) return LiveLinkParse::kBadLength;
+    if (len < 0 || static_cast<std::size_t>(len) > kLiveLinkMaxName)
+      return LiveLinkParse::kBadLength;
     if (n < at + static_cast<std::size_t>(len)) return LiveLinkParse::kTruncated;
     *s = std::string_view(reinterpret_cast<const char*>(&b[at]), static_cast<std::size_t>(len));
     at += static_cast<std::size_t>(len);
@@ -103,8 +158,7 @@ LiveLinkParse parse_livelink_packet(std::span<const std::uint8_t> b, LiveLinkPac
     const float v = std::bit_cast<float>(be32(&b[at + 4 * i]));
     if (!std::isfinite(v)) return LiveLinkParse::kNonFinite;
     // The CSV reader's limits: captures reach weights of ~1.08, angles stay within a turn.
-    range_ok = range_ok && (i < kArkitShapes ? (v >= -1.f && v <= 2.f)
-                                             : std::abs(v) <= 6.2831853f);
+    range_ok = range_ok && (i < kArkitShapes ? (v >= -1.f && v <= 2.f) : std::abs(v) <= 6.2831853f);
     out.values[i] = v;
   }
   if (!range_ok) return LiveLinkParse::kOutOfRange;
@@ -150,8 +204,8 @@ LiveLinkSample sample_from_capture(const LiveLinkCapture& cap, std::size_t row) 
     const auto it = std::find(cap.shapes.begin(), cap.shapes.end(), kNames[i]);
     if (it == cap.shapes.end())
       throw Error("Live Link capture: no column " + std::string(kNames[i]));
-    s.weights[i] = cap.weights[row * kArkitShapes +
-                               static_cast<std::size_t>(it - cap.shapes.begin())];
+    s.weights[i] =
+        cap.weights[row * kArkitShapes + static_cast<std::size_t>(it - cap.shapes.begin())];
   }
   s.head = cap.head[row];
   s.left_eye = cap.left_eye[row];

@@ -66,8 +66,7 @@ class UdpInput final : public LiveInput {
     if (!o_.quiet)
       std::fprintf(stderr, "encoder: receiving Live Link Face on udp %s:%u%s%s\n",
                    bound.address().to_string().c_str(), static_cast<unsigned>(bound.port()),
-                   subject_.empty() ? " (first subject heard)" : ", subject ",
-                   subject_.c_str());
+                   subject_.empty() ? " (first subject heard)" : ", subject ", subject_.c_str());
     last_report_ = std::chrono::steady_clock::now();
     asio::co_spawn(io, receive_loop(), asio::detached);
   }
@@ -202,12 +201,14 @@ class UdpInput final : public LiveInput {
 
 int run_livelink(const EncoderOptions& o) {
   if (o.listen.empty()) throw Error("--livelink needs --listen [HOST:]PORT for the decoders");
-  if (o.realtime) throw Error("--realtime has no meaning with --livelink (the phone sets the pace)");
+  if (o.realtime)
+    throw Error("--realtime has no meaning with --livelink (the phone sets the pace)");
   if (o.loop) throw Error("--loop has no meaning with --livelink");
   if (!o.fap_file.empty()) throw Error("--fap cannot be combined with --livelink");
   if (o.input.empty())
-    throw Error("--livelink needs the head it animates: --input HEAD.glb with --fdp MAP or "
-                "--model DIR");
+    throw Error(
+        "--livelink needs the head it animates: --input HEAD.glb with --fdp MAP or "
+        "--model DIR");
   if (o.subject.size() > kLiveLinkMaxName)
     throw Error("--subject is longer than " + std::to_string(kLiveLinkMaxName) + " bytes");
   parse_listen_address(o.listen);

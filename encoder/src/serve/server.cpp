@@ -40,9 +40,9 @@ Clock::duration seconds_to_duration(double s) {
 // frame count always matches what was coded.
 struct Out {
   enum Kind { kBytes, kFrame, kEnd } kind = kBytes;
-  Bytes bytes;              // kBytes
-  std::uint64_t frame = 0;  // kFrame: timeline index
-  bool intra = false;       // kFrame: the timeline's refresh frame
+  Bytes bytes;                              // kBytes
+  std::uint64_t frame = 0;                  // kFrame: timeline index
+  bool intra = false;                       // kFrame: the timeline's refresh frame
   std::shared_ptr<const LiveFrame> pushed;  // kFrame of a pushed timeline: the frame itself
 };
 

@@ -56,9 +56,9 @@ struct ConnectStats {
   std::uint64_t frames_skipped = 0;       // inter frames dropped before an intra (late join)
   // Jumps in the stream's frame index between consecutive decoded frames: a live input's
   // pause or lost face (the decoder holds the last frame), or a server-side skip.
-  std::uint64_t index_gaps = 0;        // consecutive frames whose indices differ by more than 1
-  std::uint64_t indices_missing = 0;   // timeline frames not received between them
-  double longest_hold_s = 0;           // largest index step / fps: the longest frame held
+  std::uint64_t index_gaps = 0;       // consecutive frames whose indices differ by more than 1
+  std::uint64_t indices_missing = 0;  // timeline frames not received between them
+  double longest_hold_s = 0;          // largest index step / fps: the longest frame held
   std::int64_t last_index = -1;
   int reconnects = 0;
   bool higher = true;

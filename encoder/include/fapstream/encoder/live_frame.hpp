@@ -64,8 +64,8 @@ class LiveFrameAnalyser {
   };
   std::vector<Translation> tr_;
   std::vector<Eye> eyes_;
-  glm::mat3 q_{1.f};        // world -> head frame
-  glm::vec3 pivot_{0.f};    // head group origin, head frame
+  glm::mat3 q_{1.f};      // world -> head frame
+  glm::vec3 pivot_{0.f};  // head group origin, head frame
   std::bitset<kNumFaps> mask_;
 };
 

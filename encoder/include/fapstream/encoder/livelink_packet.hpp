@@ -41,11 +41,11 @@ std::span<const std::string_view> livelink_packet_value_names();
 struct LiveLinkPacket {
   std::string_view device_id;
   std::string_view subject;
-  std::int32_t frame = 0;      // timecode in frames at fps_num / fps_den since 00:00:00:00
-  float subframe = 0;          // 0 <= x < 1
-  std::int32_t fps_num = 60;   // > 0
-  std::int32_t fps_den = 1;    // > 0
-  bool has_face = false;       // false: header-only packet (face lost), values unset
+  std::int32_t frame = 0;     // timecode in frames at fps_num / fps_den since 00:00:00:00
+  float subframe = 0;         // 0 <= x < 1
+  std::int32_t fps_num = 60;  // > 0
+  std::int32_t fps_den = 1;   // > 0
+  bool has_face = false;      // false: header-only packet (face lost), values unset
   std::array<float, kLiveLinkValues> values{};  // packet order (livelink_packet_value_names)
   // Seconds of the timecode: (frame + subframe) * fps_den / fps_num.
   double seconds() const;

@@ -85,8 +85,8 @@ class LiveInput {
   // Opens the input on `io` (the server's) and starts delivering to `sink`. Throws Error when
   // it cannot be opened (address in use, ...).
   virtual void start(asio::io_context& io, LiveSink& sink) = 0;
-  virtual void stop() = 0;                    // closes it (server shutting down)
-  virtual std::string summary() const = 0;    // one line of counters for the final log
+  virtual void stop() = 0;                  // closes it (server shutting down)
+  virtual std::string summary() const = 0;  // one line of counters for the final log
 };
 
 // --fap FILE: that file on --model DIR (or the built-in face); --input: extract(); otherwise

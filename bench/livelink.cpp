@@ -1,0 +1,123 @@
+// Encoder CPU per Live Link packet, in process: the per-packet analysis (LiveFrameAnalyser)
+// plus, for each of N decoders, what the server's writer does with the frame (EncoderSession
+// coding + framing), exactly as `encoder --livelink` does it, without the socket system calls
+// (those are in the process CPU that scripts/measure-latency --livelink reports).
+// Usage: bench_livelink [--decoders N] [--packets P] [--json]
+// Data: the Face Cap head and S07 (FAPSTREAM_SHARED_DIR or ../shared). Head: Face Cap
+// (Bannaflak); capture: Alexandre Donciu-Julin (MIT).
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "fapstream/encoder/extract.hpp"
+#include "fapstream/encoder/live_frame.hpp"
+#include "fapstream/encoder/livelink.hpp"
+#include "fapstream/encoder/livelink_packet.hpp"
+#include "fapstream/encoder/tuning.hpp"
+#include "fapstream/protocol/framing.hpp"
+#include "fapstream/protocol/session.hpp"
+
+using namespace fapstream;
+using Clock = std::chrono::steady_clock;
+
+int main(int argc, char** argv) {
+  int decoders = 10, packets = 6000;
+  bool json = false;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--decoders" && i + 1 < argc) {
+      decoders = std::clamp(std::atoi(argv[++i]), 1, 256);
+    } else if (a == "--packets" && i + 1 < argc) {
+      packets = std::clamp(std::atoi(argv[++i]), 1, 1000000);
+    } else if (a == "--json") {
+      json = true;
+    } else {
+      std::fprintf(stderr, "usage: bench_livelink [--decoders N] [--packets P] [--json]\n");
+      return 2;
+    }
+  }
+  // Same defaults as the other benches: <source>/../shared, or FAPSTREAM_SHARED_DIR.
+  const std::filesystem::path here = std::filesystem::path(__FILE__).parent_path().parent_path();
+  const char* env = std::getenv("FAPSTREAM_SHARED_DIR");
+  const std::string shared = env ? env : (here.parent_path() / "shared").string();
+  EncoderOptions o;
+  o.input = shared + "/data/threejs-facecap/facecap_decoded.glb";
+  o.weights = shared + "/data/livelinkface-csv/S07-001.csv";
+  o.fdp = (here / "examples/facecap/facecap.fdp").string();
+  o.quiet = true;
+  try {
+    const AnalysisResult r = extract(o);
+    const LiveFrameAnalyser live(o.input, r.model);
+    const LiveLinkCapture cap = read_livelink_csv(o.weights);
+    std::vector<LiveLinkSample> samples;
+    for (std::size_t k = 0; k < cap.rows(); ++k) samples.push_back(sample_from_capture(cap, k));
+
+    // The server's configuration for this source (serve/server.cpp configure()).
+    ServerConfig cfg;
+    cfg.codec.intra_period = intra_period_for(60.0, 2.0);
+    cfg.codec.mask = live.mask();
+    cfg.tuning = hold_tuning(r.model, 1, kDefaultHold);
+    fit_codec(cfg.codec, r.faps.frames, cfg.tuning);
+    live.widen_ranges(cfg.codec);
+    cfg.fps = 60;
+    cfg.has_head_translation = true;
+    std::vector<EncoderSession> sessions;
+    Hello hello;  // lower mode: the frames are coded the same as in higher mode
+    Bytes hb;
+    append_frame(hb, MsgType::kHello, encode_hello(hello));
+    for (int d = 0; d < decoders; ++d) {
+      sessions.emplace_back(cfg, &r.model, nullptr);
+      Bytes out;
+      sessions.back().on_received(hb, out);
+    }
+    std::vector<double> analysis_us, total_us;
+    Bytes out;
+    out.reserve(4096);
+    for (int k = 0; k < packets; ++k) {
+      const auto t0 = Clock::now();
+      glm::vec3 ht;
+      const FapFrame f = live.frame(samples[static_cast<std::size_t>(k) % samples.size()], &ht);
+      const auto t1 = Clock::now();
+      const bool intra = is_intra_index(static_cast<std::uint64_t>(k), cfg.codec.intra_period);
+      for (EncoderSession& s : sessions) {
+        out.clear();
+        s.append_frame(static_cast<std::uint32_t>(k), f, &ht, steady_now_us(), out, intra);
+      }
+      const auto t2 = Clock::now();
+      analysis_us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
+      total_us.push_back(std::chrono::duration<double, std::micro>(t2 - t0).count());
+    }
+    auto pct = [](std::vector<double> v, double p) {
+      std::sort(v.begin(), v.end());
+      return v[std::min(v.size() - 1, static_cast<std::size_t>(p / 100.0 * v.size()))];
+    };
+    auto mean = [](const std::vector<double>& v) {
+      double s = 0;
+      for (double x : v) s += x;
+      return s / v.size();
+    };
+    if (json) {
+      std::printf(
+          "{\n  \"decoders\": %d,\n  \"packets\": %d,\n  \"analysis_us_mean\": %.2f,\n"
+          "  \"analysis_us_p50\": %.2f,\n  \"total_us_mean\": %.2f,\n  \"total_us_p50\": %.2f,\n"
+          "  \"total_us_p99\": %.2f\n}\n",
+          decoders, packets, mean(analysis_us), pct(analysis_us, 50), mean(total_us),
+          pct(total_us, 50), pct(total_us, 99));
+    } else {
+      std::printf(
+          "| decoders | packets | analysis us (mean / p50) | analysis + coding + framing "
+          "us (mean / p50 / p99) |\n|---:|---:|---:|---:|\n");
+      std::printf("| %d | %d | %.2f / %.2f | %.2f / %.2f / %.2f |\n", decoders, packets,
+                  mean(analysis_us), pct(analysis_us, 50), mean(total_us), pct(total_us, 50),
+                  pct(total_us, 99));
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_livelink: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
