@@ -96,8 +96,10 @@ int main(int argc, char** argv) {
 
   auto* lv = app.add_option_group("Live input");
   lv->add_option("--livelink", o.livelink,
-                 "Receive Live Link Face UDP packets on [HOST:]PORT (with --listen; the app's "
-                 "default is 127.0.0.1:11111) and broadcast each as a FAP frame");
+                 "Receive Live Link Face UDP packets on [HOST:]PORT (with --listen; alone: "
+                 "127.0.0.1:11111, the app's default) and broadcast each as a FAP frame")
+      ->expected(0, 1)
+      ->default_str("127.0.0.1:11111");
   lv->add_option("--subject", o.subject,
                  "With --livelink: only this subject's packets (default: the first heard)");
   lv->add_option("--livelink-port-file", o.livelink_port_file,
