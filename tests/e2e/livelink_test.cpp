@@ -195,7 +195,7 @@ double worst_steps(const FapFrame& a, const FapFrame& b) {
   return w;
 }
 
-class LiveLink : public ::testing::Test {
+class LiveInput : public ::testing::Test {
  protected:
   // The CSV path's model and FAPs of the first kRows rows (encoder --weights --extract): the
   // reference, and the model the live encoder starts from (--model), so it starts quickly.
@@ -230,7 +230,7 @@ class LiveLink : public ::testing::Test {
 // The capture sent live through the encoder to 3 decoders: every decoder gets every frame, the
 // broadcast (--record) equals the CSV path within one quantiser step frame for frame, and the
 // decoded FAPs are the broadcast ones to the coder's hold (one step), the same in all three.
-TEST_F(LiveLink, ReplayToThreeDecodersEqualsTheCsvPath) {
+TEST_F(LiveInput, ReplayToThreeDecodersEqualsTheCsvPath) {
   REQUIRE_FACECAP();
   Encoder enc = start({"--fps", "30", "--record", dir + "/rec.fap", "--clients", "3"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
@@ -283,7 +283,7 @@ TEST_F(LiveLink, ReplayToThreeDecodersEqualsTheCsvPath) {
 // One run with everything a network brings: garbage, truncated, oversized and wrong-version
 // datagrams and a second phone on the same port, a decoder joining mid-capture, a 2 s pause
 // and a resume; the first decoder's stream is the clean capture, the pause is in its stats.
-TEST_F(LiveLink, SurvivesGarbageASecondSubjectALateJoinerAndAPause) {
+TEST_F(LiveInput, SurvivesGarbageASecondSubjectALateJoinerAndAPause) {
   REQUIRE_FACECAP();
   Encoder enc = start({"--fps", "30", "--subject", "phone", "--intra-period", "1"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
@@ -382,7 +382,7 @@ TEST_F(LiveLink, SurvivesGarbageASecondSubjectALateJoinerAndAPause) {
 }
 
 // SIGINT while packets flow: the encoder exits 0 and the recording is a whole .fap file.
-TEST_F(LiveLink, SigintWhilePacketsFlowLeavesAWholeRecording) {
+TEST_F(LiveInput, SigintWhilePacketsFlowLeavesAWholeRecording) {
   REQUIRE_FACECAP();
   Encoder enc = start({"--fps", "30", "--record", dir + "/rec.fap"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
@@ -404,7 +404,7 @@ TEST_F(LiveLink, SigintWhilePacketsFlowLeavesAWholeRecording) {
 
 // The project's own sender: scripts/livelink-replay plays the CSV at its timecodes' pace (60
 // fps timecode, a row every 2 frames); the encoder takes the stream's rate from the packets.
-TEST_F(LiveLink, ReplayScriptDrivesTheEncoder) {
+TEST_F(LiveInput, ReplayScriptDrivesTheEncoder) {
   REQUIRE_FACECAP();
   if (std::system("python3 -c pass >/dev/null 2>&1") != 0) GTEST_SKIP() << "no python3";
   Encoder enc = start({"--record", dir + "/rec.fap"});
