@@ -257,14 +257,16 @@ TEST(Stream, DecoderKilledMidStreamDoesNotDisturbTheOthers) {
   EXPECT_EQ(json_number(read_file(dir + "/a.json"), "frames"), 75);
   EXPECT_EQ(json_number(read_file(dir + "/b.json"), "frames"), 75);
   const std::string log = enc.child->log();
-  // Two clean ends and one drop ("closed the connection" or a failed write).
+  // Two clean ends and one drop ("closed the connection", a failed write, or a reset: a process
+  // killed with unread data in its socket makes the kernel answer with RST).
   std::size_t ends = 0;
   for (auto p = log.find("disconnected: end of stream"); p != std::string::npos;
        p = log.find("disconnected: end of stream", p + 1))
     ++ends;
   EXPECT_EQ(ends, 2u) << log;
   EXPECT_TRUE(log.find("disconnected: client closed the connection") != std::string::npos ||
-              log.find("disconnected: write failed") != std::string::npos)
+              log.find("disconnected: write failed") != std::string::npos ||
+              log.find("disconnected: read failed: Connection reset by peer") != std::string::npos)
       << log;
 }
 
