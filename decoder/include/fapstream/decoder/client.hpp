@@ -58,6 +58,12 @@ struct ConnectStats {
   // was fitted on); the model extrapolates there. Counted on the model played (own or sent).
   std::uint64_t frames_outside_fat_range = 0;
   int fap_most_outside = 0;  // the FAP outside its range most often (0 = none)
+  // Jumps in the stream's frame index between consecutive decoded frames: a live input's
+  // pause or lost face (the decoder holds the last frame), or a server-side skip.
+  std::uint64_t index_gaps = 0;       // consecutive frames whose indices differ by more than 1
+  std::uint64_t indices_missing = 0;  // timeline frames not received between them
+  double longest_hold_s = 0;          // largest index step / fps: the longest frame held
+  std::int64_t last_index = -1;
   int reconnects = 0;
   bool higher = true;
   double seconds = 0;  // wall clock from connect to end
