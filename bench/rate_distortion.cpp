@@ -11,7 +11,7 @@
 // shared/mpeg4/fap-coding.md 2.4), all at the input's fps.
 //
 //   bench_rate_distortion [--json] [--shared DIR] [--source DIR] [--inputs a,b,c]
-//                         [--heatmap OUT.png] [--holds H1,H2,...]
+//                         [--heatmap OUT.png] [--holds H1,H2,...] [--fat-source S]
 // inputs: builtin, facecap, s07 (default all three). --holds: the encoder's QuantTuning::hold
 // values to measure (default 0 = plain rounding and kDefaultHold). --heatmap: per-vertex error
 // of the worst frame (largest frame RMS) of the Face Cap animation at the default setting
@@ -266,6 +266,9 @@ int main(int argc, char** argv) {
   std::string shared = (here.parent_path() / "shared").string();
   std::string source = here.string();
   std::string which = "builtin,facecap,s07", heatmap;
+  // The Face Cap rows' FAT: the clip fit by default, so these rows stay the codec's figures on
+  // the model fitted to them (the encoder's own default is --fat-source auto).
+  std::string fat_source = "animation";
   std::vector<double> holds{0.0, kDefaultHold};
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -277,6 +280,8 @@ int main(int argc, char** argv) {
       source = argv[++i];
     else if (a == "--inputs" && i + 1 < argc)
       which = argv[++i];
+    else if (a == "--fat-source" && i + 1 < argc)
+      fat_source = argv[++i];
     else if (a == "--heatmap" && i + 1 < argc)
       heatmap = argv[++i];
     else if (a == "--holds" && i + 1 < argc) {
@@ -317,6 +322,7 @@ int main(int argc, char** argv) {
       }
       in.opt.input = glb;
       in.opt.fdp = fdp;
+      in.opt.fat_source = fat_source;
       in.name = "facecap";
       if (n == "s07") {
         in.opt.weights = shared + "/data/livelinkface-csv/S07-001.csv";
