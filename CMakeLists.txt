@@ -13,10 +13,15 @@ option(FAPSTREAM_TESTS "Build the GoogleTest suites" ON)
 option(FAPSTREAM_BENCH "Build the benchmarks in bench/" ON)
 option(FAPSTREAM_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(FAPSTREAM_FUZZ "Build libFuzzer targets (clang only)" OFF)
-set(FAPSTREAM_SHARED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared" CACHE PATH
-    "Folder with the shared test data (mpeg4/, data/); tests that need it skip when it is absent")
+option(FAPSTREAM_WERROR "Warnings are errors (scripts/test turns it on; off for users' builds)" OFF)
+set(FAPSTREAM_DATA_DIR "${PROJECT_SOURCE_DIR}/data" CACHE PATH
+    "Folder with the test and benchmark data (xface/, threejs-facecap/, livelinkface-csv/, mpeg4/...)")
 
-add_compile_options(-Wall -Wextra -Werror)
+include(GNUInstallDirs)
+add_compile_options(-Wall -Wextra)
+if(FAPSTREAM_WERROR)
+  add_compile_options(-Werror)
+endif()
 if(FAPSTREAM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   # GCC 12 reports -Wmaybe-uninitialized false positives inside libstdc++ (std::function in
@@ -38,7 +43,8 @@ find_path(ASIO_INCLUDE_DIR asio.hpp REQUIRED)
 
 # Standalone Asio, header-only: linked only by the transport code (encoder serve, decoder client).
 add_library(fapstream_asio INTERFACE)
-target_include_directories(fapstream_asio SYSTEM INTERFACE ${ASIO_INCLUDE_DIR})
+set_target_properties(fapstream_asio PROPERTIES EXPORT_NAME asio)
+target_include_directories(fapstream_asio SYSTEM INTERFACE $<BUILD_INTERFACE:${ASIO_INCLUDE_DIR}>)
 target_compile_definitions(fapstream_asio INTERFACE ASIO_STANDALONE ASIO_NO_DEPRECATED)
 target_link_libraries(fapstream_asio INTERFACE Threads::Threads)
 
@@ -46,6 +52,7 @@ add_subdirectory(common)
 add_subdirectory(protocol)
 add_subdirectory(encoder)
 add_subdirectory(decoder)
+include(cmake/install.cmake)
 if(FAPSTREAM_TESTS)
   enable_testing()
   add_subdirectory(tests)

@@ -187,6 +187,13 @@ FapSequence parse_fap(std::string_view text, std::string_view source) {
 
 FapSequence read_fap_file(const std::string& path) { return parse_fap(read_text_file(path), path); }
 
+// Appends " value". Two appends rather than `out += " " + value`: GCC 12 at -O3 inlines that
+// operator+ into a false -Wrestrict report inside std::string (issue #13).
+static void append_value(std::string& out, const std::string& value) {
+  out += ' ';
+  out += value;
+}
+
 std::string format_fap(const FapSequence& seq) {
   std::string name = seq.name.empty() ? std::string("fapstream") : seq.name;
   for (char& c : name)
@@ -204,13 +211,13 @@ std::string format_fap(const FapSequence& seq) {
       if (!f.has(fap)) continue;
       if (fap == 1) {
         for (int v : {f.viseme.select1, f.viseme.select2, f.viseme.blend, f.viseme.def})
-          out += " " + std::to_string(v);
+          append_value(out, std::to_string(v));
       } else if (fap == 2) {
         for (int v : {f.expression.select1, f.expression.intensity1, f.expression.select2,
                       f.expression.intensity2, f.expression.init_face, f.expression.def})
-          out += " " + std::to_string(v);
+          append_value(out, std::to_string(v));
       } else {
-        out += " " + fmt_value(f.get(fap));
+        append_value(out, fmt_value(f.get(fap)));
       }
     }
     out += '\n';

@@ -194,10 +194,17 @@ std::string format_fat_vrml(const Fat& fat, const Mesh& mesh) {
         const std::uint32_t base = mesh.submeshes[static_cast<std::size_t>(s)].first_vertex;
         out += "    FaceDefMesh {\n      faceSceneGraphNode USE " + sub_name(s) +
                "\n      intervalBorders [";
-        for (std::size_t k = 0; k < m.borders.size(); ++k)
-          out += (k ? " " : " ") + std::to_string(m.borders[k]);
+        // Two appends rather than out += " " + std::to_string(...): GCC 12 at -O3 reports a
+        // false -Wrestrict inside that operator+ (issue #13).
+        for (const std::int32_t b : m.borders) {
+          out += ' ';
+          out += std::to_string(b);
+        }
         out += " ]\n      coordIndex [";
-        for (std::size_t i : slots) out += " " + std::to_string(m.vertices[i] - base);
+        for (std::size_t i : slots) {
+          out += ' ';
+          out += std::to_string(m.vertices[i] - base);
+        }
         out += " ]\n      displacements [";
         bool first = true;
         for (std::size_t i : slots)

@@ -8,6 +8,17 @@
 #include "text_util.hpp"
 
 namespace fapstream {
+namespace {
+
+// "'token'" + rest. Built with append(): GCC 12 at -O3 reports a false -Wrestrict inside
+// std::string for "'" + std::string(token) (issue #13).
+std::string quoted(std::string_view token, const char* rest) {
+  std::string s = "'";
+  s.append(token).append("'").append(rest);
+  return s;
+}
+
+}  // namespace
 
 Mesh parse_obj(std::string_view text, std::string_view source) {
   Mesh mesh;
@@ -35,7 +46,7 @@ Mesh parse_obj(std::string_view text, std::string_view source) {
       glm::vec3 p;
       for (std::size_t i = 1; i < tok.size(); ++i) {
         const auto d = text::to_double(tok[i]);
-        if (!d) fail_at(source, ln, "'" + std::string(tok[i]) + "' is not a finite number");
+        if (!d) fail_at(source, ln, quoted(tok[i], " is not a finite number"));
         if (i <= 3) p[static_cast<int>(i - 1)] = static_cast<float>(*d);
       }
       if (mesh.positions.size() >= 0xFFFFFFFFu) fail_at(source, ln, "too many vertices");
@@ -56,7 +67,7 @@ Mesh parse_obj(std::string_view text, std::string_view source) {
       for (std::size_t i = 1; i < tok.size(); ++i) {
         const std::string_view c = tok[i].substr(0, tok[i].find('/'));
         const auto idx = text::to_int<std::int64_t>(c);
-        if (!idx) fail_at(source, ln, "'" + std::string(tok[i]) + "' is not a vertex reference");
+        if (!idx) fail_at(source, ln, quoted(tok[i], " is not a vertex reference"));
         // 1-based, or negative = relative to the vertices read so far (-1 = the last one).
         const std::int64_t abs = *idx > 0 ? *idx - 1 : nv + *idx;
         if (*idx == 0 || abs < 0 || abs >= nv)

@@ -11,7 +11,10 @@ std::string format_progress(std::string_view label, std::size_t done, std::size_
   const std::size_t pct = total ? (done >= total ? 100 : done * 100 / total) : 100;
   char buf[96];
   std::snprintf(buf, sizeof buf, " %zu%% (%zu/%zu) %.1f s", pct, done, total, seconds);
-  return "\r" + std::string(label) + buf;
+  // Appends, not "\r" + std::string(label): GCC 12 -O3 reports a false -Wrestrict on that.
+  std::string out = "\r";
+  out.append(label).append(buf);
+  return out;
 }
 
 Progress::Progress(std::string label, std::size_t total)
