@@ -5,7 +5,7 @@
 // (default kDefaultHold, as `encoder --fap-hold`); rms_error_qp = RMS of reconstruction minus
 // input over the coded FAP values, in units of each FAP's table step QP.
 //
-//   bench_codec [--json] [--shared DIR] [--intra-seconds S] [--hold H] [--fap FILE]...
+//   bench_codec [--json] [--data DIR] [--intra-seconds S] [--hold H] [--fap FILE]...
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -126,14 +126,7 @@ Result run(const Clip& clip, CodecId codec, int q, double intra_seconds, double 
 
 int main(int argc, char** argv) {
   bool json = false;
-#ifdef FAPSTREAM_SHARED_DIR
-  std::string shared = FAPSTREAM_SHARED_DIR;
-#else
-  // Same default as the CMake cache variable: <source>/../shared.
-  std::string shared =
-      (std::filesystem::path(__FILE__).parent_path().parent_path().parent_path() / "shared")
-          .string();
-#endif
+  std::string data = FAPSTREAM_DATA_DIR;  // the repository's data/ (CMake cache variable)
   double intra_seconds = 2.0;
   double hold = kDefaultHold;  // --hold: QuantTuning::hold, steps
   const FaceModel builtin = make_builtin_face(2000).model;
@@ -141,8 +134,8 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--json")) {
       json = true;
-    } else if (!std::strcmp(argv[i], "--shared") && i + 1 < argc) {
-      shared = argv[++i];
+    } else if (!std::strcmp(argv[i], "--data") && i + 1 < argc) {
+      data = argv[++i];
     } else if (!std::strcmp(argv[i], "--intra-seconds") && i + 1 < argc) {
       intra_seconds = std::atof(argv[++i]);
     } else if (!std::strcmp(argv[i], "--hold") && i + 1 < argc) {
@@ -155,13 +148,13 @@ int main(int argc, char** argv) {
       extra.emplace_back(argv[++i]);
     } else {
       std::fprintf(stderr,
-                   "usage: bench_codec [--json] [--shared DIR] [--intra-seconds S] [--hold H] "
+                   "usage: bench_codec [--json] [--data DIR] [--intra-seconds S] [--hold H] "
                    "[--fap FILE]...\n");
       return 2;
     }
   }
   std::vector<Clip> clips;
-  const std::string faps = shared + "/data/xface/Faps";
+  const std::string faps = data + "/xface/Faps";
   if (std::filesystem::is_directory(faps)) {
     std::vector<std::string> paths;
     for (const auto& e : std::filesystem::directory_iterator(faps))

@@ -8,9 +8,9 @@
 // analysis' head motion removed. Error = RMS / max over all vertices and frames, % of ES0.
 // "floor" = the unquantised FAPs (the FAT model's own error). Baselines: raw float32 xyz of
 // every source vertex, ARKit weights (61 float32) and a minimal Live Link Face packet (264 B,
-// shared/mpeg4/fap-coding.md 2.4), all at the input's fps.
+// data/mpeg4/fap-coding.md 2.4), all at the input's fps.
 //
-//   bench_rate_distortion [--json] [--shared DIR] [--source DIR] [--inputs a,b,c]
+//   bench_rate_distortion [--json] [--data DIR] [--source DIR] [--inputs a,b,c]
 //                         [--heatmap OUT.png] [--holds H1,H2,...]
 // inputs: builtin, facecap, s07 (default all three). --holds: the encoder's QuantTuning::hold
 // values to measure (default 0 = plain rounding and kDefaultHold). --heatmap: per-vertex error
@@ -261,18 +261,17 @@ std::string hold_text(double h) {
 
 int main(int argc, char** argv) {
   bool json = false;
-  // Same defaults as the CMake cache: <source>/../shared and the source tree of this file.
-  const std::filesystem::path here = std::filesystem::path(__FILE__).parent_path().parent_path();
-  std::string shared = (here.parent_path() / "shared").string();
-  std::string source = here.string();
+  // Defaults: the CMake cache's FAPSTREAM_DATA_DIR and the source tree of this file.
+  std::string data = FAPSTREAM_DATA_DIR;
+  std::string source = std::filesystem::path(__FILE__).parent_path().parent_path().string();
   std::string which = "builtin,facecap,s07", heatmap;
   std::vector<double> holds{0.0, kDefaultHold};
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json")
       json = true;
-    else if (a == "--shared" && i + 1 < argc)
-      shared = argv[++i];
+    else if (a == "--data" && i + 1 < argc)
+      data = argv[++i];
     else if (a == "--source" && i + 1 < argc)
       source = argv[++i];
     else if (a == "--inputs" && i + 1 < argc)
@@ -294,13 +293,13 @@ int main(int argc, char** argv) {
       }
     } else {
       std::fprintf(stderr,
-                   "usage: bench_rate_distortion [--json] [--shared DIR] [--source DIR] [--inputs "
+                   "usage: bench_rate_distortion [--json] [--data DIR] [--source DIR] [--inputs "
                    "builtin,facecap,s07] "
                    "[--heatmap OUT.png] [--holds H1,H2,...]\n");
       return 2;
     }
   }
-  const std::string glb = shared + "/data/threejs-facecap/facecap_decoded.glb";
+  const std::string glb = data + "/threejs-facecap/facecap_decoded.glb";
   const std::string fdp = source + "/examples/facecap/facecap.fdp";
   std::vector<Input> inputs;
   std::stringstream ws(which);
@@ -319,7 +318,7 @@ int main(int argc, char** argv) {
       in.opt.fdp = fdp;
       in.name = "facecap";
       if (n == "s07") {
-        in.opt.weights = shared + "/data/livelinkface-csv/S07-001.csv";
+        in.opt.weights = data + "/livelinkface-csv/S07-001.csv";
         in.name = "livelink/S07-001";
       }
     } else {

@@ -1,20 +1,23 @@
 # fapstream_decoder: deformation, dumps, client. fapstream_render: GLFW + OpenGL only.
 file(GLOB FAPSTREAM_DECODER_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(fapstream_decoder STATIC ${FAPSTREAM_DECODER_SRC})
-target_include_directories(fapstream_decoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_include_directories(fapstream_decoder PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(fapstream_decoder PUBLIC fapstream_protocol PRIVATE PkgConfig::STB Threads::Threads)
 
 file(GLOB FAPSTREAM_CLIENT_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/client/*.cpp)
 if(FAPSTREAM_CLIENT_SRC)
   add_library(fapstream_client STATIC ${FAPSTREAM_CLIENT_SRC})
-  target_include_directories(fapstream_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_include_directories(fapstream_client PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
   target_link_libraries(fapstream_client PUBLIC fapstream_decoder PRIVATE fapstream_asio)
 endif()
 
 file(GLOB FAPSTREAM_RENDER_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/render/*.cpp)
 if(FAPSTREAM_RENDER_SRC)
   add_library(fapstream_render STATIC ${FAPSTREAM_RENDER_SRC})
-  target_include_directories(fapstream_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_include_directories(fapstream_render PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
   target_compile_definitions(fapstream_render PRIVATE GL_GLEXT_PROTOTYPES)
   target_link_libraries(fapstream_render PUBLIC fapstream_decoder PRIVATE glfw OpenGL::GL)
 endif()

@@ -3,7 +3,8 @@
 file(GLOB FAPSTREAM_ENCODER_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/src/import/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/analysis/*.cpp)
 add_library(fapstream_encoder STATIC ${FAPSTREAM_ENCODER_SRC})
-target_include_directories(fapstream_encoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_include_directories(fapstream_encoder PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(fapstream_encoder PUBLIC fapstream_protocol PRIVATE TinyGLTF::TinyGLTF Threads::Threads)
 # Eigen (header-only) for the small dense solves of the analysis; stb headers for tiny_gltf.h.
 target_include_directories(fapstream_encoder SYSTEM PRIVATE /usr/include/eigen3)
@@ -12,7 +13,8 @@ target_link_libraries(fapstream_encoder PRIVATE PkgConfig::STB)
 file(GLOB FAPSTREAM_SERVE_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/serve/*.cpp)
 if(FAPSTREAM_SERVE_SRC)
   add_library(fapstream_serve STATIC ${FAPSTREAM_SERVE_SRC})
-  target_include_directories(fapstream_serve PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+  target_include_directories(fapstream_serve PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
   target_link_libraries(fapstream_serve PUBLIC fapstream_encoder PRIVATE fapstream_asio)
 endif()
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Generates common/src/fap_table_data.inc and fdp_table_data.inc from ../shared/mpeg4/*.csv.
+"""Generates common/src/fap_table_data.inc and fdp_table_data.inc from data/mpeg4/*.csv.
 
 The generated files are committed; tests/common/fap_table_test.cpp compares the compiled
 tables with the CSVs field by field, so a stale generation fails CI.
@@ -7,7 +7,7 @@ Usage: scripts/gen-fap-table.py [SHARED_MPEG4_DIR]
 """
 import csv, os, sys
 
-src = sys.argv[1] if len(sys.argv) > 1 else os.path.join(os.path.dirname(__file__), '..', '..', 'shared', 'mpeg4')
+src = sys.argv[1] if len(sys.argv) > 1 else os.path.join(os.path.dirname(__file__), '..', 'data', 'mpeg4')
 out_dir = os.path.join(os.path.dirname(__file__), '..', 'common', 'src')
 
 FAPU = {'na': 'kNone', 'IRISD': 'kIRISD', 'ES': 'kES', 'ENS': 'kENS', 'MNS': 'kMNS', 'MW': 'kMW', 'AU': 'kAU'}

@@ -1,6 +1,11 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
+# Every temporary file of a test (::testing::TempDir(), mkstemp, the executables' own) goes to
+# TMPDIR, which ctest points into the build folder: a test run leaves nothing in /tmp.
+set(FAPSTREAM_TEST_TMP ${CMAKE_BINARY_DIR}/test-tmp)
+file(MAKE_DIRECTORY ${FAPSTREAM_TEST_TMP})
+
 # One test executable per room; each links only its room's library (the decoder's tests never
 # link the encoder). Files in tests/<room>/ are picked up automatically.
 function(fapstream_test_room room)
@@ -12,7 +17,7 @@ function(fapstream_test_room room)
   target_link_libraries(tests_${room} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main)
   target_include_directories(tests_${room} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(tests_${room} PRIVATE
-      FAPSTREAM_SHARED_DIR="${FAPSTREAM_SHARED_DIR}"
+      FAPSTREAM_DATA_DIR="${FAPSTREAM_DATA_DIR}"
       FAPSTREAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
       FAPSTREAM_ENCODER_EXE="$<TARGET_FILE:encoder>"
       FAPSTREAM_DECODER_EXE="$<TARGET_FILE:decoder>")
@@ -20,7 +25,7 @@ function(fapstream_test_room room)
     add_dependencies(tests_${room} encoder decoder)  # these rooms run the executables
   endif()
   gtest_discover_tests(tests_${room} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
-                       PROPERTIES TIMEOUT 300)
+                       PROPERTIES TIMEOUT 300 ENVIRONMENT "TMPDIR=${FAPSTREAM_TEST_TMP}")
 endfunction()
 
 fapstream_test_room(common fapstream_common)
@@ -32,3 +37,21 @@ else()
   fapstream_test_room(decoder fapstream_decoder)
 endif()
 fapstream_test_room(e2e fapstream_protocol)
+
+# cmake --install of this build into a prefix under test-tmp/, then examples/play_fap built
+# against it with find_package(fapstream) and run on an Xface clip (tests/install_test.cmake).
+get_property(fapstream_multi GLOBAL PROPERTY GENERATOR_IS_MULTI_CONFIG)
+set(fapstream_example_flags "")
+if(FAPSTREAM_SANITIZE)
+  set(fapstream_example_flags "-fsanitize=address,undefined -fno-sanitize-recover=undefined")
+endif()
+add_test(NAME Install.FindPackageExampleBuildsAndPlays
+         COMMAND ${CMAKE_COMMAND}
+                 -DBUILD_DIR=${CMAKE_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+                 -DWORK_DIR=${FAPSTREAM_TEST_TMP}/install -DDATA_DIR=${FAPSTREAM_DATA_DIR}
+                 -DGENERATOR=${CMAKE_GENERATOR} -DCXX=${CMAKE_CXX_COMPILER}
+                 -DCONFIG=$<CONFIG> -DVERSION=${PROJECT_VERSION}
+                 "-DEXTRA_FLAGS=${fapstream_example_flags}"
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/install_test.cmake)
+set_tests_properties(Install.FindPackageExampleBuildsAndPlays PROPERTIES TIMEOUT 600
+                     ENVIRONMENT "TMPDIR=${FAPSTREAM_TEST_TMP}")

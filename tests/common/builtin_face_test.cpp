@@ -389,9 +389,9 @@ std::map<std::string, std::set<int>> guarded_points(const BuiltinFace& f) {
 }
 
 TEST(BuiltinFace, MovedByIsTheCsvColumn) {
-  const std::string csv = std::string(FAPSTREAM_SHARED_DIR) + "/mpeg4/fdp_points.csv";
+  const std::string csv = std::string(FAPSTREAM_DATA_DIR) + "/mpeg4/fdp_points.csv";
   std::ifstream in(csv);
-  if (!in) GTEST_SKIP() << "no " << csv;
+  if (!in) FAIL() << "missing data: " << csv;
   const BuiltinFace& f = face4k();
   const auto guarded = guarded_points(f);
   const std::set<int> supported(f.supported_faps.begin(), f.supported_faps.end());

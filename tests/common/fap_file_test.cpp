@@ -152,8 +152,8 @@ std::size_t first_mask_count(const std::string& raw) {
 }
 
 TEST(FapFile, EveryXfaceClipParses) {
-  const std::string dir = testing_util::shared_dir() + "/data/xface/Faps";
-  if (!std::filesystem::exists(dir)) GTEST_SKIP() << "no " << dir;
+  const std::string dir = testing_util::data_dir() + "/xface/Faps";
+  if (!std::filesystem::exists(dir)) FAIL() << "missing data: " << dir;
   int clips = 0;
   for (const auto& entry : std::filesystem::directory_iterator(dir)) {
     if (entry.path().extension() != ".fap") continue;
@@ -183,8 +183,8 @@ TEST(FapFile, EveryXfaceClipParses) {
 }
 
 TEST(FapFile, XfaceAngerFirstFrameValues) {
-  const std::string path = testing_util::shared_dir() + "/data/xface/Faps/anger.fap";
-  if (!std::filesystem::exists(path)) GTEST_SKIP() << "no " << path;
+  const std::string path = testing_util::data_dir() + "/xface/Faps/anger.fap";
+  if (!std::filesystem::exists(path)) FAIL() << "missing data: " << path;
   const FapSequence s = read_fap_file(path);
   ASSERT_EQ(s.frames.size(), 108u);
   // Second frame: "1 0 8 10 1 1 8 8 ..." over mask FAPs 3..20, 23..26, ...

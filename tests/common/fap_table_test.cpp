@@ -1,4 +1,4 @@
-// The compiled FAP / FDP tables against the shared CSVs, field by field.
+// The compiled FAP / FDP tables against the CSVs in data/mpeg4/, field by field.
 #include <gtest/gtest.h>
 
 #include <map>
@@ -39,10 +39,10 @@ TEST(CsvReader, HandlesQuotedFields) {
 }
 
 TEST(FapTable, MatchesSharedCsvFieldByField) {
-  if (!testing_util::shared_file_exists("mpeg4/fap_table.csv"))
-    GTEST_SKIP() << "no shared/mpeg4/fap_table.csv";
+  if (!testing_util::data_file_exists("mpeg4/fap_table.csv"))
+    FAIL() << "missing data: " << testing_util::data_dir() << "/mpeg4/fap_table.csv";
   const auto rows =
-      read_csv(testing_util::slurp(testing_util::shared_dir() + "/mpeg4/fap_table.csv"));
+      read_csv(testing_util::slurp(testing_util::data_dir() + "/mpeg4/fap_table.csv"));
   ASSERT_EQ(rows.size(), 69u);
   const auto col = header_index(rows[0]);
   for (const char* c : {"fap", "name", "group", "fapu", "direction", "axis_sign", "uni_or_bi",
@@ -172,10 +172,10 @@ TEST(FapTable, GroupsAndRanges) {
 }
 
 TEST(FdpTable, MatchesSharedCsv) {
-  if (!testing_util::shared_file_exists("mpeg4/fdp_points.csv"))
-    GTEST_SKIP() << "no shared/mpeg4/fdp_points.csv";
+  if (!testing_util::data_file_exists("mpeg4/fdp_points.csv"))
+    FAIL() << "missing data: " << testing_util::data_dir() << "/mpeg4/fdp_points.csv";
   const auto rows =
-      read_csv(testing_util::slurp(testing_util::shared_dir() + "/mpeg4/fdp_points.csv"));
+      read_csv(testing_util::slurp(testing_util::data_dir() + "/mpeg4/fdp_points.csv"));
   ASSERT_EQ(rows.size(), 85u);
   const auto col = header_index(rows[0]);
   for (std::size_t r = 1; r < rows.size(); ++r) {

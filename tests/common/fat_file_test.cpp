@@ -52,7 +52,7 @@ TEST(FatGolden, WriteGoldenWhenAsked) {
 }
 
 TEST(FatBinary, MatchesGoldenBytes) {
-  if (!std::filesystem::exists(kGolden)) GTEST_SKIP() << "golden file missing: " << kGolden;
+  if (!std::filesystem::exists(kGolden)) FAIL() << "golden file missing: " << kGolden;
   const auto golden = read_binary_file(kGolden);
   const auto bytes = encode_fat(small_fat(), 6);
   EXPECT_EQ(bytes, golden);

@@ -89,8 +89,8 @@ TEST(Obj, ErrorsCarryLineNumbers) {
 
 TEST(Obj, MediaPipeCanonicalFaceKeepsFileOrder) {
   const std::string path =
-      testing_util::shared_dir() + "/data/mediapipe-canonical-face/canonical_face_model.obj";
-  if (!std::filesystem::exists(path)) GTEST_SKIP() << "no " << path;
+      testing_util::data_dir() + "/mediapipe-canonical-face/canonical_face_model.obj";
+  if (!std::filesystem::exists(path)) FAIL() << "missing data: " << path;
   const Mesh m = read_obj(path);
   ASSERT_EQ(m.positions.size(), 468u);
   EXPECT_EQ(m.triangles.size(), 898u);

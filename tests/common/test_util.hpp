@@ -12,9 +12,10 @@
 
 namespace fapstream::testing_util {
 
-inline std::string shared_dir() { return FAPSTREAM_SHARED_DIR; }
-inline bool shared_file_exists(const std::string& rel) {
-  return std::filesystem::exists(shared_dir() + "/" + rel);
+// The repository's data/ folder (data/README.md).
+inline std::string data_dir() { return FAPSTREAM_DATA_DIR; }
+inline bool data_file_exists(const std::string& rel) {
+  return std::filesystem::exists(data_dir() + "/" + rel);
 }
 
 // A fresh, empty folder under the GoogleTest temp dir, unique per test.

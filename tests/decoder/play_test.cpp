@@ -111,8 +111,8 @@ std::size_t count_files(const std::string& dir, const std::string& ext) {
 }
 
 TEST(PlayExe, EveryXfaceClipPlaysOnAModelFolder) {
-  const fs::path faps = fs::path(FAPSTREAM_SHARED_DIR) / "data/xface/Faps";
-  if (!fs::is_directory(faps)) GTEST_SKIP() << "no shared data at " << faps;
+  const fs::path faps = fs::path(FAPSTREAM_DATA_DIR) / "xface/Faps";
+  if (!fs::is_directory(faps)) FAIL() << "missing data: " << faps;
   const std::string root = fresh_dir("xface");
   FaceModel model = test::make_grid_model();
   std::vector<int> all;
@@ -150,8 +150,8 @@ TEST(PlayExe, EveryXfaceClipPlaysOnAModelFolder) {
 }
 
 TEST(PlayExe, BuiltinFacePlaysAClipAsPly) {
-  const fs::path joy = fs::path(FAPSTREAM_SHARED_DIR) / "data/xface/Faps/joy.fap";
-  if (!fs::exists(joy)) GTEST_SKIP() << "no shared data at " << joy;
+  const fs::path joy = fs::path(FAPSTREAM_DATA_DIR) / "xface/Faps/joy.fap";
+  if (!fs::exists(joy)) FAIL() << "missing data: " << joy;
   const std::string root = fresh_dir("builtin");
   FapSequence seq = read_fap_file(joy.string());
   seq.frames.resize(4);  // a few frames keep the dump small (about 1 MB per frame)

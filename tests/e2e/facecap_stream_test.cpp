@@ -18,12 +18,11 @@
 namespace fapstream::e2e {
 namespace {
 
-const std::string kShared = FAPSTREAM_SHARED_DIR;
-const std::string kGlb = kShared + "/data/threejs-facecap/facecap_decoded.glb";
+const std::string kGlb = std::string(FAPSTREAM_DATA_DIR) + "/threejs-facecap/facecap_decoded.glb";
 const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
 
 #define REQUIRE_FACECAP() \
-  if (!std::filesystem::exists(kGlb)) GTEST_SKIP() << "no " << kGlb << " (../shared/data)"
+  if (!std::filesystem::exists(kGlb)) FAIL() << "missing data: " << kGlb
 
 // The decoded stream of the own animation equals the extraction's FAPs to the default hold
 // (one quantiser step; fitted ranges: nothing clamped), with the whole model sent in higher
@@ -73,7 +72,7 @@ TEST(FacecapStream, LiveLinkCaptureDumpsEveryFrame) {
   REQUIRE_FACECAP();
   const std::string dir = fresh_dir();
   {  // The header and first 40 rows of S88 (all with a face).
-    std::ifstream in(kShared + "/data/livelinkface-csv/S88-001.csv");
+    std::ifstream in(std::string(FAPSTREAM_DATA_DIR) + "/livelinkface-csv/S88-001.csv");
     std::ofstream out(dir + "/cap.csv");
     std::string line;
     for (int i = 0; i < 41 && std::getline(in, line); ++i) out << line << "\n";

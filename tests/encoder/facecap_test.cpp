@@ -19,14 +19,14 @@
 namespace fapstream {
 namespace {
 
-const std::string kShared = FAPSTREAM_SHARED_DIR;
-const std::string kGlb = kShared + "/data/threejs-facecap/facecap_decoded.glb";
-const std::string kCsvDir = kShared + "/data/livelinkface-csv/";
+const std::string kData = FAPSTREAM_DATA_DIR;
+const std::string kGlb = kData + "/threejs-facecap/facecap_decoded.glb";
+const std::string kCsvDir = kData + "/livelinkface-csv/";
 const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
 
 #define REQUIRE_FACECAP()                                                  \
   if (!std::filesystem::exists(kGlb) || !std::filesystem::exists(kCsvDir)) \
-  GTEST_SKIP() << "shared Face Cap / Live Link data not found under " << kShared
+  FAIL() << "Face Cap / Live Link data missing under " << kData
 
 std::string temp_dir(const std::string& name) {
   const std::string d = ::testing::TempDir() + "/fapstream_facecap_" + name;

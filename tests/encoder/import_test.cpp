@@ -128,9 +128,8 @@ TEST(ImportGltf, NamesUnsupportedRequiredExtension) {
 }
 
 TEST(ImportGltf, FaceCapCapture) {
-  const std::string path =
-      std::string(FAPSTREAM_SHARED_DIR) + "/data/threejs-facecap/facecap_decoded.glb";
-  if (!std::filesystem::exists(path)) GTEST_SKIP() << "shared data absent: " << path;
+  const std::string path = std::string(FAPSTREAM_DATA_DIR) + "/threejs-facecap/facecap_decoded.glb";
+  if (!std::filesystem::exists(path)) FAIL() << "missing data: " << path;
   const AnimatedMesh a = import_gltf(path);
   ASSERT_EQ(a.mesh.submeshes.size(), 4u);
   EXPECT_EQ(a.mesh.submeshes[0].vertex_count, 530u);

@@ -12,8 +12,7 @@
 namespace fapstream {
 namespace {
 
-const std::string kGlb =
-    std::string(FAPSTREAM_SHARED_DIR) + "/data/threejs-facecap/facecap_decoded.glb";
+const std::string kGlb = std::string(FAPSTREAM_DATA_DIR) + "/threejs-facecap/facecap_decoded.glb";
 const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
 
 EncoderOptions builtin_options() {
@@ -56,7 +55,7 @@ TEST(NeutralRest, AutoIsFrameZeroForTheBuiltinFace) {
 // Face Cap: frame 0 of the animation is an expression; auto picks the rest pose (morph
 // weights 0), so frame 0's FAPs are no longer all zero, and the report says "rest".
 TEST(NeutralRest, FacecapAutoUsesTheRestPose) {
-  if (!std::filesystem::exists(kGlb)) GTEST_SKIP() << "shared Face Cap data not found: " << kGlb;
+  if (!std::filesystem::exists(kGlb)) FAIL() << "missing data: " << kGlb;
   EncoderOptions o;
   o.input = kGlb;
   o.fdp = kFdp;

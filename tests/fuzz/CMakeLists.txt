@@ -37,7 +37,7 @@ add_executable(fuzz_make_seeds make_seeds.cpp)
 target_compile_options(fuzz_make_seeds PRIVATE ${FAPSTREAM_FUZZ_FLAGS})
 target_link_options(fuzz_make_seeds PRIVATE -fsanitize=fuzzer-no-link,address,undefined)
 target_include_directories(fuzz_make_seeds PRIVATE ${PROJECT_SOURCE_DIR}/tests)
-target_compile_definitions(fuzz_make_seeds PRIVATE FAPSTREAM_SHARED_DIR="${FAPSTREAM_SHARED_DIR}"
+target_compile_definitions(fuzz_make_seeds PRIVATE FAPSTREAM_DATA_DIR="${FAPSTREAM_DATA_DIR}"
                            FAPSTREAM_SOURCE_DIR_FOR_SEEDS="${PROJECT_SOURCE_DIR}")
 target_link_libraries(fuzz_make_seeds PRIVATE fapstream_protocol)
 add_dependencies(fuzz_all fuzz_make_seeds)

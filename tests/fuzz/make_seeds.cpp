@@ -3,7 +3,7 @@
 // Xface joy.fap clip, sessions recorded from EncoderSession, the FAT/PC2/OBJ/FDP writers, a
 // tiny glTF) plus two Xface .fap clips and tests/common/golden/small.fat copied as they are.
 // One command rebuilds the committed corpus:
-//   fuzz_make_seeds [OUT]        (reads the Xface clips from FAPSTREAM_SHARED_DIR)
+//   fuzz_make_seeds [OUT]        (reads the Xface clips from FAPSTREAM_DATA_DIR)
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -164,12 +164,12 @@ Bytes glb(const std::string& json, const Bytes& bin) {
   return out;
 }
 
-void run(const std::string& shared) {
+void run(const std::string& data) {
   const FaceModel model = test::make_grid_model();
   FaceModel full = model;
   full.fat = test::random_fat(model, 7, {3, 4, 5, 19, 20, 23, 25, 53}, true);
   const auto nv = static_cast<std::uint32_t>(model.mesh.positions.size());
-  const std::string xface = shared + "/data/xface/Faps";
+  const std::string xface = data + "/xface/Faps";
   const FapSequence joy = read_fap_file(xface + "/joy.fap");
   std::vector<FapFrame> frames(joy.frames.begin(), joy.frames.begin() + 12);
 
@@ -190,7 +190,7 @@ void run(const std::string& shared) {
   put("fdp_map", "comments.fdp", "# FDP map\r\n2.1 12   # chin\n\n3.5 7\n9.15 60\n");
   put("obj", "grid.obj", format_obj(model.mesh));
   put("obj", "mediapipe_canonical_face.obj",
-      read_text_file(shared + "/data/mediapipe-canonical-face/canonical_face_model.obj"));
+      read_text_file(data + "/mediapipe-canonical-face/canonical_face_model.obj"));
   put("obj", "groups.obj",
       "# two groups, a quad, negative and slashed indices\nmtllib x.mtl\ng skin\nv 0 0 0\n"
       "v 1 0 0\nv 1 1 0\nv 0 1 0 1.0\nvt 0 0\nvn 0 0 1\nusemtl m\ns off\nf 1/1/1 2/1/1 3/1/1 "
@@ -371,7 +371,7 @@ int main(int argc, char** argv) {
   fapstream::g_out =
       argc > 1 ? argv[1] : std::string(FAPSTREAM_SOURCE_DIR_FOR_SEEDS) + "/tests/fuzz/corpus";
   try {
-    fapstream::run(FAPSTREAM_SHARED_DIR);
+    fapstream::run(FAPSTREAM_DATA_DIR);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "fuzz_make_seeds: %s\n", e.what());
     return 1;

@@ -186,7 +186,7 @@ TEST_P(CodecExact, SyntheticSequence) {
 
 TEST_P(CodecExact, XfaceClips) {
   if (!testing_util::have_xface())
-    GTEST_SKIP() << "no Xface clips under " << testing_util::shared_dir();
+    FAIL() << "no Xface clips under " << testing_util::data_dir() << "/xface/Faps";
   const auto [codec, q] = GetParam();
   for (const std::string& path : testing_util::xface_clips()) {
     const FapSequence seq = read_fap_file(path);
@@ -205,7 +205,7 @@ TEST_P(CodecExact, XfaceClips) {
 
 TEST(Hold, BoundsTheErrorAndSavesBitsOnXface) {
   if (!testing_util::have_xface())
-    GTEST_SKIP() << "no Xface clips under " << testing_util::shared_dir();
+    FAIL() << "no Xface clips under " << testing_util::data_dir() << "/xface/Faps";
   for (CodecId codec : {CodecId::kMpeg4, CodecId::kFapstream}) {
     std::size_t plain = 0, held = 0;
     for (const std::string& path : testing_util::xface_clips()) {
@@ -351,7 +351,7 @@ TEST(Codec, FreshDecoderStartsAtAnyIntraFrame) {
 // bench_codec); the reconstruction is the same, bit for bit.
 TEST(Predictors, CutXfaceBitsAndKeepTheReconstruction) {
   if (!testing_util::have_xface())
-    GTEST_SKIP() << "no Xface clips under " << testing_util::shared_dir();
+    FAIL() << "no Xface clips under " << testing_util::data_dir() << "/xface/Faps";
   std::size_t plain = 0, predicted = 0;
   int with_predictor = 0;
   for (const std::string& path : testing_util::xface_clips()) {

@@ -88,13 +88,12 @@ inline FapSequence synthetic_sequence(int frames = 250, std::uint64_t seed = 7) 
   return seq;
 }
 
-inline std::string shared_dir() { return FAPSTREAM_SHARED_DIR; }
-inline bool have_xface() {
-  return std::filesystem::exists(shared_dir() + "/data/xface/Faps/anger.fap");
-}
+// The repository's data/ folder (data/README.md).
+inline std::string data_dir() { return FAPSTREAM_DATA_DIR; }
+inline bool have_xface() { return std::filesystem::exists(data_dir() + "/xface/Faps/anger.fap"); }
 inline std::vector<std::string> xface_clips() {
   std::vector<std::string> out;
-  for (const auto& e : std::filesystem::directory_iterator(shared_dir() + "/data/xface/Faps"))
+  for (const auto& e : std::filesystem::directory_iterator(data_dir() + "/xface/Faps"))
     if (e.path().extension() == ".fap") out.push_back(e.path().string());
   std::sort(out.begin(), out.end());
   return out;
