@@ -40,7 +40,6 @@ fapstream_test_room(e2e fapstream_protocol)
 
 # cmake --install of this build into a prefix under test-tmp/, then examples/play_fap built
 # against it with find_package(fapstream) and run on an Xface clip (tests/install_test.cmake).
-get_property(fapstream_multi GLOBAL PROPERTY GENERATOR_IS_MULTI_CONFIG)
 set(fapstream_example_flags "")
 if(FAPSTREAM_SANITIZE)
   set(fapstream_example_flags "-fsanitize=address,undefined -fno-sanitize-recover=undefined")
