@@ -46,6 +46,9 @@ add_library(fapstream_asio INTERFACE)
 set_target_properties(fapstream_asio PROPERTIES EXPORT_NAME asio)
 target_include_directories(fapstream_asio SYSTEM INTERFACE $<BUILD_INTERFACE:${ASIO_INCLUDE_DIR}>)
 target_compile_definitions(fapstream_asio INTERFACE ASIO_STANDALONE ASIO_NO_DEPRECATED)
+# Asio looks for clang's coroutines in libc++'s <experimental/coroutine> only; clang 14 with
+# libstdc++ 12 has C++20 <coroutine> (Asio then finds ASIO_HAS_STD_COROUTINE itself).
+target_compile_definitions(fapstream_asio INTERFACE $<$<CXX_COMPILER_ID:Clang>:ASIO_HAS_CO_AWAIT=1>)
 target_link_libraries(fapstream_asio INTERFACE Threads::Threads)
 
 add_subdirectory(common)
