@@ -59,7 +59,7 @@ struct Cell {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string shared = std::string(FAPSTREAM_SOURCE_DIR) + "/../shared/data";
+  std::string shared = FAPSTREAM_DATA_DIR;  // the repository's data/
   std::string fdp_path = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
   std::vector<std::string> rows{"shapes", "own", "s07", "s88", "apfel", "alex"};
   std::vector<std::string> cols{"own", "s07", "s88", "apfel", "alex"};

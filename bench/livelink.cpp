@@ -3,7 +3,7 @@
 // coding + framing), exactly as `encoder --livelink` does it, without the socket system calls
 // (those are in the process CPU that scripts/measure-latency --livelink reports).
 // Usage: bench_livelink [--decoders N] [--packets P] [--json]
-// Data: the Face Cap head and S07 (FAPSTREAM_SHARED_DIR or ../shared). Head: Face Cap
+// Data: the Face Cap head and S07 (data/, or $FAPSTREAM_DATA_DIR). Head: Face Cap
 // (Bannaflak); capture: Alexandre Donciu-Julin (MIT).
 #include <algorithm>
 #include <chrono>
@@ -40,13 +40,13 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  // Same defaults as the other benches: <source>/../shared, or FAPSTREAM_SHARED_DIR.
+  // The repository's data/ (CMake cache variable FAPSTREAM_DATA_DIR), or $FAPSTREAM_DATA_DIR.
   const std::filesystem::path here = std::filesystem::path(__FILE__).parent_path().parent_path();
-  const char* env = std::getenv("FAPSTREAM_SHARED_DIR");
-  const std::string shared = env ? env : (here.parent_path() / "shared").string();
+  const char* env = std::getenv("FAPSTREAM_DATA_DIR");
+  const std::string data = env ? env : FAPSTREAM_DATA_DIR;
   EncoderOptions o;
-  o.input = shared + "/data/threejs-facecap/facecap_decoded.glb";
-  o.weights = shared + "/data/livelinkface-csv/S07-001.csv";
+  o.input = data + "/threejs-facecap/facecap_decoded.glb";
+  o.weights = data + "/livelinkface-csv/S07-001.csv";
   o.fdp = (here / "examples/facecap/facecap.fdp").string();
   o.quiet = true;
   try {

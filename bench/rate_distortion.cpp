@@ -8,9 +8,9 @@
 // analysis' head motion removed. Error = RMS / max over all vertices and frames, % of ES0.
 // "floor" = the unquantised FAPs (the FAT model's own error). Baselines: raw float32 xyz of
 // every source vertex, ARKit weights (61 float32) and a minimal Live Link Face packet (264 B,
-// shared/mpeg4/fap-coding.md 2.4), all at the input's fps.
+// data/mpeg4/fap-coding.md 2.4), all at the input's fps.
 //
-//   bench_rate_distortion [--json] [--shared DIR] [--source DIR] [--inputs a,b,c]
+//   bench_rate_distortion [--json] [--data DIR] [--source DIR] [--inputs a,b,c]
 //                         [--heatmap OUT.png] [--holds H1,H2,...] [--fat-source S]
 // inputs: builtin, facecap, s07 (default all three). --holds: the encoder's QuantTuning::hold
 // values to measure (default 0 = plain rounding and kDefaultHold). --heatmap: per-vertex error
@@ -261,10 +261,9 @@ std::string hold_text(double h) {
 
 int main(int argc, char** argv) {
   bool json = false;
-  // Same defaults as the CMake cache: <source>/../shared and the source tree of this file.
-  const std::filesystem::path here = std::filesystem::path(__FILE__).parent_path().parent_path();
-  std::string shared = (here.parent_path() / "shared").string();
-  std::string source = here.string();
+  // Defaults: the CMake cache's FAPSTREAM_DATA_DIR and the source tree of this file.
+  std::string data = FAPSTREAM_DATA_DIR;
+  std::string source = std::filesystem::path(__FILE__).parent_path().parent_path().string();
   std::string which = "builtin,facecap,s07", heatmap;
   // The Face Cap rows' FAT: the clip fit by default, so these rows stay the codec's figures on
   // the model fitted to them (the encoder's own default is --fat-source auto).
@@ -274,8 +273,8 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (a == "--json")
       json = true;
-    else if (a == "--shared" && i + 1 < argc)
-      shared = argv[++i];
+    else if (a == "--data" && i + 1 < argc)
+      data = argv[++i];
     else if (a == "--source" && i + 1 < argc)
       source = argv[++i];
     else if (a == "--inputs" && i + 1 < argc)
@@ -299,13 +298,13 @@ int main(int argc, char** argv) {
       }
     } else {
       std::fprintf(stderr,
-                   "usage: bench_rate_distortion [--json] [--shared DIR] [--source DIR] [--inputs "
+                   "usage: bench_rate_distortion [--json] [--data DIR] [--source DIR] [--inputs "
                    "builtin,facecap,s07] "
                    "[--heatmap OUT.png] [--holds H1,H2,...]\n");
       return 2;
     }
   }
-  const std::string glb = shared + "/data/threejs-facecap/facecap_decoded.glb";
+  const std::string glb = data + "/threejs-facecap/facecap_decoded.glb";
   const std::string fdp = source + "/examples/facecap/facecap.fdp";
   std::vector<Input> inputs;
   std::stringstream ws(which);
@@ -325,7 +324,7 @@ int main(int argc, char** argv) {
       in.opt.fat_source = fat_source;
       in.name = "facecap";
       if (n == "s07") {
-        in.opt.weights = shared + "/data/livelinkface-csv/S07-001.csv";
+        in.opt.weights = data + "/livelinkface-csv/S07-001.csv";
         in.name = "livelink/S07-001";
       }
     } else {

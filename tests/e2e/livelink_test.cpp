@@ -27,15 +27,15 @@
 namespace fapstream::e2e {
 namespace {
 
-const std::string kShared = FAPSTREAM_SHARED_DIR;
-const std::string kGlb = kShared + "/data/threejs-facecap/facecap_decoded.glb";
-const std::string kCsv = kShared + "/data/livelinkface-csv/S07-001.csv";
+const std::string kData = FAPSTREAM_DATA_DIR;
+const std::string kGlb = kData + "/threejs-facecap/facecap_decoded.glb";
+const std::string kCsv = kData + "/livelinkface-csv/S07-001.csv";
 const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
 constexpr int kRows = 240;
 
 #define REQUIRE_FACECAP()                                               \
   if (!std::filesystem::exists(kGlb) || !std::filesystem::exists(kCsv)) \
-  GTEST_SKIP() << "no Face Cap head / Live Link capture under " << kShared
+  FAIL() << "Face Cap head / Live Link capture missing under " << kData
 
 // The packet value order (ARKit's enumeration); the CSV's column order differs.
 const char* const kNames[61] = {"EyeBlinkLeft",

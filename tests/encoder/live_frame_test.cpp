@@ -21,9 +21,9 @@
 namespace fapstream {
 namespace {
 
-const std::string kShared = FAPSTREAM_SHARED_DIR;
-const std::string kGlb = kShared + "/data/threejs-facecap/facecap_decoded.glb";
-const std::string kCsvDir = kShared + "/data/livelinkface-csv/";
+const std::string kData = FAPSTREAM_DATA_DIR;
+const std::string kGlb = kData + "/threejs-facecap/facecap_decoded.glb";
+const std::string kCsvDir = kData + "/livelinkface-csv/";
 const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
 
 std::vector<std::uint8_t> hex(std::string_view h) {
@@ -125,7 +125,7 @@ TEST(LiveLinkPacket, RejectsEveryMalformedShape) {
 // The CSV path and the per-packet path on the same capture, frame for frame.
 TEST(LiveFrame, EqualsTheCsvPathWithinOneStep) {
   if (!std::filesystem::exists(kGlb) || !std::filesystem::exists(kCsvDir))
-    GTEST_SKIP() << "shared Face Cap / Live Link data not found under " << kShared;
+    FAIL() << "Face Cap / Live Link data missing under " << kData;
   EncoderOptions o;
   o.input = kGlb;
   o.fdp = kFdp;
@@ -199,7 +199,7 @@ TEST(LiveFrame, EqualsTheCsvPathWithinOneStep) {
 // vertices) where the live path reads it from the angles.
 TEST(LiveFrame, HeadAnglesMatchTheFittedHeadMotion) {
   if (!std::filesystem::exists(kGlb) || !std::filesystem::exists(kCsvDir))
-    GTEST_SKIP() << "shared Face Cap / Live Link data not found under " << kShared;
+    FAIL() << "Face Cap / Live Link data missing under " << kData;
   std::istringstream in(read_text_file(kCsvDir + "S07-001.csv"));
   std::string line, text;
   std::getline(in, line);
