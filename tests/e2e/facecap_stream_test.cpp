@@ -11,8 +11,10 @@
 #include <gtest/gtest.h>
 
 #include "e2e/e2e_util.hpp"
+#include "fapstream/common/face_model.hpp"
 #include "fapstream/common/fap_file.hpp"
 #include "fapstream/common/fap_table.hpp"
+#include "fapstream/common/fat.hpp"
 #include "fapstream/protocol/fap_codec.hpp"
 
 namespace fapstream::e2e {
@@ -102,6 +104,50 @@ TEST(FacecapStream, LiveLinkCaptureDumpsEveryFrame) {
     moved = std::max(moved, double(std::abs(last[i] - first[i])));
   EXPECT_GT(moved, 1e-3);
   for (float x : last) ASSERT_TRUE(std::isfinite(x));
+}
+
+// A model made from a short clip knows only that clip's FAP ranges: the decoder counts the
+// frames of another stream that leave them, the same count as FatRangeCounter on the model.
+TEST(FacecapStream, DecoderCountsFramesOutsideTheFatRange) {
+  REQUIRE_FACECAP();
+  const std::string dir = fresh_dir();
+  auto prefix = [&](const std::string& csv, int rows, const std::string& out_path) {
+    std::ifstream in(std::string(FAPSTREAM_DATA_DIR) + "/livelinkface-csv/" + csv);
+    std::ofstream out(out_path);
+    std::string line;
+    for (int i = 0; i <= rows && std::getline(in, line); ++i) out << line << "\n";
+  };
+  prefix("S88-001.csv", 40, dir + "/narrow.csv");  // a narrow range of motion
+  prefix("S07-001.csv", 60, dir + "/other.csv");
+  for (const std::string name : {"narrow", "other"}) {
+    auto ex = std::make_unique<Child>(
+        std::vector<std::string>{FAPSTREAM_ENCODER_EXE, "--input", kGlb, "--weights",
+                                 dir + "/" + name + ".csv", "--fdp", kFdp, "--fat-source",
+                                 "animation", "--extract", dir + "/" + name, "--quiet"},
+        dir + "/extract_" + name + ".log");
+    ASSERT_EQ(ex->wait(120), 0) << ex->log();
+  }
+  const FaceModel narrow = load_model_dir(dir + "/narrow");
+  const FapSequence other = read_fap_file(dir + "/other/anim.fap");
+  FatRangeCounter want(narrow.fat);
+  for (const FapFrame& f : other.frames) want.add(f);
+  ASSERT_GT(want.frames_outside(), 0u);  // S07's start leaves S88's first 40 frames' ranges
+  auto dec = std::make_unique<Child>(
+      std::vector<std::string>{FAPSTREAM_DECODER_EXE, "--play", dir + "/other/anim.fap", "--model",
+                               dir + "/narrow", "--dump", dir + "/f", "--format", "ply"},
+      dir + "/play.log");
+  ASSERT_EQ(dec->wait(120), 0) << dec->log();
+  const std::string expect = std::to_string(want.frames_outside()) + " of " +
+                             std::to_string(other.frames.size()) +
+                             " frames have a FAP outside the range the FAT was fitted on";
+  EXPECT_NE(dec->log().find(expect), std::string::npos) << dec->log();
+  // Its own clip stays inside: no line.
+  auto self = std::make_unique<Child>(
+      std::vector<std::string>{FAPSTREAM_DECODER_EXE, "--play", dir + "/narrow/anim.fap", "--model",
+                               dir + "/narrow", "--dump", dir + "/g", "--format", "ply"},
+      dir + "/self.log");
+  ASSERT_EQ(self->wait(120), 0) << self->log();
+  EXPECT_EQ(self->log().find("outside the range"), std::string::npos) << self->log();
 }
 
 }  // namespace
