@@ -9,6 +9,8 @@
 
 #include <gtest/gtest.h>
 
+#include "encoder/facecap_data.hpp"
+
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/fapu.hpp"
 #include "fapstream/common/files.hpp"
@@ -19,14 +21,7 @@
 namespace fapstream {
 namespace {
 
-const std::string kData = FAPSTREAM_DATA_DIR;
-const std::string kGlb = kData + "/threejs-facecap/facecap_decoded.glb";
-const std::string kCsvDir = kData + "/livelinkface-csv/";
-const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
-
-#define REQUIRE_FACECAP()                                                  \
-  if (!std::filesystem::exists(kGlb) || !std::filesystem::exists(kCsvDir)) \
-  FAIL() << "Face Cap / Live Link data missing under " << kData
+using namespace test_data;
 
 std::string temp_dir(const std::string& name) {
   const std::string d = ::testing::TempDir() + "/fapstream_facecap_" + name;

@@ -10,6 +10,8 @@
 
 #include <gtest/gtest.h>
 
+#include "encoder/facecap_data.hpp"
+
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/files.hpp"
 #include "fapstream/encoder/extract.hpp"
@@ -21,10 +23,7 @@
 namespace fapstream {
 namespace {
 
-const std::string kData = FAPSTREAM_DATA_DIR;
-const std::string kGlb = kData + "/threejs-facecap/facecap_decoded.glb";
-const std::string kCsvDir = kData + "/livelinkface-csv/";
-const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
+using namespace test_data;
 
 std::vector<std::uint8_t> hex(std::string_view h) {
   std::vector<std::uint8_t> out;
@@ -124,8 +123,7 @@ TEST(LiveLinkPacket, RejectsEveryMalformedShape) {
 
 // The CSV path and the per-packet path on the same capture, frame for frame.
 TEST(LiveFrame, EqualsTheCsvPathWithinOneStep) {
-  if (!std::filesystem::exists(kGlb) || !std::filesystem::exists(kCsvDir))
-    FAIL() << "Face Cap / Live Link data missing under " << kData;
+  REQUIRE_FACECAP();
   EncoderOptions o;
   o.input = kGlb;
   o.fdp = kFdp;
@@ -198,8 +196,7 @@ TEST(LiveFrame, EqualsTheCsvPathWithinOneStep) {
 // Head angles through both paths: the CSV path fits the head motion (lsq over the stable
 // vertices) where the live path reads it from the angles.
 TEST(LiveFrame, HeadAnglesMatchTheFittedHeadMotion) {
-  if (!std::filesystem::exists(kGlb) || !std::filesystem::exists(kCsvDir))
-    FAIL() << "Face Cap / Live Link data missing under " << kData;
+  REQUIRE_FACECAP();
   std::istringstream in(read_text_file(kCsvDir + "S07-001.csv"));
   std::string line, text;
   std::getline(in, line);

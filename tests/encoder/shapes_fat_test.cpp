@@ -7,6 +7,8 @@
 
 #include <gtest/gtest.h>
 
+#include "encoder/facecap_data.hpp"
+
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/fat.hpp"
 #include "fapstream/common/files.hpp"
@@ -18,14 +20,7 @@
 namespace fapstream {
 namespace {
 
-const std::string kData = FAPSTREAM_DATA_DIR;
-const std::string kGlb = kData + "/threejs-facecap/facecap_decoded.glb";
-const std::string kCsvDir = kData + "/livelinkface-csv/";
-const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
-
-#define REQUIRE_FACECAP()                                                  \
-  if (!std::filesystem::exists(kGlb) || !std::filesystem::exists(kCsvDir)) \
-  FAIL() << "Face Cap / Live Link data missing under " << kData
+using namespace test_data;
 
 FdpMap facecap_fdps() { return read_fdp_map(kFdp, import_gltf(kGlb).vertex_count()); }
 
