@@ -345,6 +345,12 @@ int run_extract(const EncoderOptions& o) {
         r.model.mesh.vertex_count(), r.faps.frames.size(), r.active_faps.size(),
         r.model.fat.tables.size(), r.recon_rms_pct_es0, r.recon_max_pct_es0, r.seconds.total,
         o.extract.c_str());
+  if (!o.quiet)
+    std::fprintf(stderr, "FAT fitted on: %s (%zu frames)\n", r.fat_source.c_str(),
+                 r.training_frames);
+  if (!o.quiet && r.frames_outside_fat_range > 0)
+    std::fprintf(stderr, "%zu of %zu frames have a FAP outside the FAT's fitted range\n",
+                 r.frames_outside_fat_range, r.faps.frames.size());
   if (!o.quiet && !o.weights.empty())
     std::fprintf(stderr, "Live Link capture: %zu face-lost frames held\n", r.face_lost_frames);
   return 0;

@@ -11,13 +11,12 @@ namespace fapstream::test_data {
 inline const std::string kData = FAPSTREAM_DATA_DIR;
 inline const std::string kGlb = kData + "/threejs-facecap/facecap_decoded.glb";
 inline const std::string kCsvDir = kData + "/livelinkface-csv/";
-inline const std::string kFdp =
-    std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
+inline const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
 
 }  // namespace fapstream::test_data
 
 // Fails the test (data missing is a broken checkout, not a reason to skip).
-#define REQUIRE_FACECAP()                                                  \
-  if (!std::filesystem::exists(fapstream::test_data::kGlb) ||              \
-      !std::filesystem::exists(fapstream::test_data::kCsvDir))             \
+#define REQUIRE_FACECAP()                                      \
+  if (!std::filesystem::exists(fapstream::test_data::kGlb) ||  \
+      !std::filesystem::exists(fapstream::test_data::kCsvDir)) \
   FAIL() << "Face Cap / Live Link data missing under " << fapstream::test_data::kData
