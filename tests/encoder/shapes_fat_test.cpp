@@ -100,7 +100,7 @@ double ratio(AnalysisResult model, AnimatedMesh clip) {
 
 // The promise of the higher mode: a model made once plays a capture it has never seen. S88's
 // first 600 frames (eye angles kept, head still) on the shapes FAT and on the FAT fitted to
-// the head's own animation (measured R 0.080 and 0.49; the whole matrix: bench_generalisation).
+// the head's own animation (measured R 0.067 and 0.99; the whole matrix: bench_generalisation).
 TEST(ShapesFat, PlaysACaptureItWasNotFittedOn) {
   REQUIRE_FACECAP();
   const FdpMap fdps = facecap_fdps();
