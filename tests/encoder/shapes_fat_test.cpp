@@ -145,7 +145,7 @@ TEST(ShapesFat, ExtractReportsSourceAndRanges) {
   EXPECT_EQ(r.fat_source, "both");
   EXPECT_EQ(r.faps.frames.size(), 2028u);
   EXPECT_GT(r.training_frames, 2028u + 1000u);
-  // Measured 0.123% ES0 (fitted on S07 alone: 0.042%; on the drive alone: 0.31%).
+  // Measured 0.171% ES0 (fitted on S07 alone: 0.042%; on the drive alone: 0.20%).
   EXPECT_LT(r.recon_rms_pct_es0, 0.2);
   const std::string report = read_text_file(dir + "/report.json");
   EXPECT_NE(report.find("\"fat_source\": \"both\""), std::string::npos);
