@@ -14,7 +14,12 @@
 //                        [--max-frames N]
 // names: shapes own s07 s88 apfel alex (default all, rows and columns); a row "shapes+NAME"
 // fits the FAT on the drive and that clip together; --max-frames cuts
-// every capture to its first N frames (0 = whole).
+// every capture to its first N frames (0 = whole). --eyes keep leaves the captures' eye angles
+// in. Diagnosis (docs/extraction.md "FAT source"): --diag (error per sub-mesh), --no-gaze
+// (eyeLook weights zeroed), --no-head (no head-motion fit on the clips); fit settings of the
+// clip rows --intervals N --ridge R --coverage C --keep K --locality 0|1, of the shapes rows
+// --shape-intervals --shape-ridge --shape-coverage; drive --train-random N (per target)
+// --train-active A --train-pairs 0|1 --train-steps N.
 #include <chrono>
 #include <cstdio>
 #include <cstring>

@@ -78,6 +78,17 @@ std::string num(double v) {
 
 }  // namespace
 
+namespace {
+
+// The clip's frames outside the FAT's fitted ranges: there the FAT extrapolates.
+void count_outside(AnalysisResult& r) {
+  FatRangeCounter outside(r.model.fat);
+  for (const FapFrame& fr : r.faps.frames) outside.add(fr);
+  r.frames_outside_fat_range = outside.frames_outside();
+}
+
+}  // namespace
+
 AnalysisResult analyse_animation(AnimatedMesh& anim, const FdpMap& fdps, AnalysisOptions ao,
                                  bool rest) {
   // Rest-pose neutral: the rest pose (mesh.positions, same world space as the frames) goes in
@@ -91,7 +102,10 @@ AnalysisResult analyse_animation(AnimatedMesh& anim, const FdpMap& fdps, Analysi
   AnalysisResult r = analyse(anim, fdps, ao);
   r.training_frames = anim.frame_count();
   r.neutral_rest = rest;
-  if (!rest) return r;
+  if (!rest) {
+    count_outside(r);
+    return r;
+  }
   const auto nv = static_cast<std::ptrdiff_t>(anim.vertex_count());
   anim.frames.erase(anim.frames.begin(), anim.frames.begin() + nv);
   r.faps.frames.erase(r.faps.frames.begin());
@@ -105,6 +119,7 @@ AnalysisResult analyse_animation(AnimatedMesh& anim, const FdpMap& fdps, Analysi
   const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
   r.seconds.reconstruction += dt;
   r.seconds.total += dt;
+  count_outside(r);
   return r;
 }
 
@@ -119,9 +134,7 @@ void take_clip(AnalysisResult& r, FapSequence faps, std::vector<RigidMotion> hea
   const auto [rms, worst] = reconstruction_error(r.model, r.faps, clip, threads);
   r.recon_rms_pct_es0 = 100.0 * rms / r.model.fapu.ES0;
   r.recon_max_pct_es0 = 100.0 * worst / r.model.fapu.ES0;
-  FatRangeCounter outside(r.model.fat);
-  for (const FapFrame& fr : r.faps.frames) outside.add(fr);
-  r.frames_outside_fat_range = outside.frames_outside();
+  count_outside(r);
 }
 
 }  // namespace
@@ -146,6 +159,7 @@ AnalysisResult analyse_shapes(const std::string& gltf_path, const FdpMap& fdps,
     // Until a clip is played: the training motion without its rest frame is the stream.
     r.faps.frames.erase(r.faps.frames.begin());
     r.head_motion.erase(r.head_motion.begin());
+    count_outside(r);
     return r;
   }
   // The clip in the model's head frame, then the FAT refitted on the drive and the clip
@@ -242,10 +256,6 @@ AnalysisResult extract(const EncoderOptions& o) {
     a.neutral_frame = rest ? 0 : std::max(o.neutral_frame, 0);
     r = analyse_animation(anim, fdps, a, rest);
   }
-  // The clip's frames outside the FAT's fitted ranges: there the FAT extrapolates.
-  FatRangeCounter outside(r.model.fat);
-  for (const FapFrame& fr : r.faps.frames) outside.add(fr);
-  r.frames_outside_fat_range = outside.frames_outside();
   r.seconds.import = import_s;
   r.seconds.total += import_s;
   r.faps.name = name;
