@@ -36,7 +36,10 @@ struct EncoderOptions {
   // Modes.
   std::string synth_out;  // --synth-out DIR
   std::string extract;    // --extract DIR
-  std::string listen;     // --listen [HOST:]PORT
+  std::string listen;     // --listen [HOST:]PORT: TCP decoders (serve/tcp)
+  std::string http;       // --http [HOST:]PORT: the viewer page + WebSocket (serve/websocket)
+  std::string web_root;   // --web-root DIR: the page's files (default: the installed/built web/)
+  std::string publish;    // --publish nats://HOST:PORT: NATS fan-out (serve/nats), --subject NAME
 
   // Streaming.
   std::string fap_file;             // --fap FILE.fap
@@ -58,7 +61,9 @@ struct EncoderOptions {
 
   // Live input (encoder --livelink, docs/livelink.md).
   std::string livelink;            // --livelink [HOST:]PORT: Live Link Face UDP packets
-  std::string subject;             // --subject NAME: only this phone's packets
+  // --subject NAME: with --publish the NATS subject; with --livelink only this phone's packets
+  // (both at once: the same name, docs/deployment.md).
+  std::string subject;
   std::string livelink_port_file;  // write the bound UDP port here (for --livelink ...:0)
   bool quiet = false;
 };
