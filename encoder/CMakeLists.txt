@@ -14,7 +14,9 @@ target_link_libraries(fapstream_encoder PUBLIC fapstream_protocol PRIVATE TinyGL
 target_include_directories(fapstream_encoder SYSTEM PRIVATE /usr/include/eigen3)
 target_link_libraries(fapstream_encoder PRIVATE PkgConfig::STB)
 
-file(GLOB FAPSTREAM_SERVE_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/serve/*.cpp)
+# fapstream_serve: the core (serve/core: the hub, the source) and the TCP transport (serve/tcp).
+file(GLOB FAPSTREAM_SERVE_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/serve/core/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/serve/tcp/*.cpp)
 if(FAPSTREAM_SERVE_SRC)
   add_library(fapstream_serve STATIC ${FAPSTREAM_SERVE_SRC})
   target_include_directories(fapstream_serve PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>

@@ -6,6 +6,7 @@
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/encoder/app.hpp"
+#include "fapstream/encoder/hub.hpp"
 #include "fapstream/encoder/live.hpp"
 #include "fapstream/encoder/serve.hpp"
 #include "fapstream/encoder/synth_out.hpp"
@@ -123,8 +124,12 @@ int main(int argc, char** argv) {
     // Mode dispatch: one line per mode, in order of precedence.
     if (!o.synth_out.empty()) return fapstream::run_synth_out(o);
     if (!o.extract.empty()) return fapstream::run_extract(o);
-    if (!o.livelink.empty()) return fapstream::run_livelink(o);
-    if (!o.listen.empty()) return fapstream::run_listen(o);
+    // The transports of a serving run, each from its own library (hub.hpp); made before the
+    // (slow) model build so that a bad address fails at once.
+    fapstream::Transports transports;
+    if (!o.listen.empty()) transports.push_back(fapstream::make_tcp_transport(o));
+    if (!o.livelink.empty()) return fapstream::run_livelink(o, std::move(transports));
+    if (!transports.empty()) return fapstream::run_listen(o, std::move(transports));
     std::fputs(app.help().c_str(), stdout);  // no mode given
     return 0;
   } catch (const fapstream::Error& e) {

@@ -36,6 +36,9 @@ if(TARGET fapstream_render)
 else()
   fapstream_test_room(decoder fapstream_decoder)
 endif()
+if(TARGET fapstream_serve)
+  fapstream_test_room(serve fapstream_serve fapstream_asio)
+endif()
 fapstream_test_room(e2e fapstream_protocol)
 
 # cmake --install of this build into a prefix under test-tmp/, then examples/play_fap built

@@ -19,6 +19,7 @@
 #include "fapstream/common/fap_file.hpp"
 #include "fapstream/common/files.hpp"
 #include "fapstream/encoder/extract.hpp"
+#include "fapstream/encoder/hub.hpp"
 #include "fapstream/encoder/live.hpp"
 #include "fapstream/encoder/live_frame.hpp"
 #include "fapstream/encoder/livelink_packet.hpp"
@@ -199,8 +200,9 @@ class UdpInput final : public LiveInput {
 
 }  // namespace
 
-int run_livelink(const EncoderOptions& o) {
-  if (o.listen.empty()) throw Error("--livelink needs --listen [HOST:]PORT for the decoders");
+int run_livelink(const EncoderOptions& o, Transports transports) {
+  if (transports.empty())
+    throw Error("--livelink needs --listen [HOST:]PORT (or --http / --publish) for the decoders");
   if (o.realtime)
     throw Error("--realtime has no meaning with --livelink (the phone sets the pace)");
   if (o.loop) throw Error("--loop has no meaning with --livelink");
@@ -211,7 +213,6 @@ int run_livelink(const EncoderOptions& o) {
         "--model DIR");
   if (o.subject.size() > kLiveLinkMaxName)
     throw Error("--subject is longer than " + std::to_string(kLiveLinkMaxName) + " bytes");
-  parse_listen_address(o.listen);
   try {
     parse_listen_address(o.livelink);
   } catch (const Error&) {
@@ -239,7 +240,7 @@ int run_livelink(const EncoderOptions& o) {
   EncoderOptions live = o;
   live.live = true;
   UdpInput input(live, analyser);
-  return run_listen(live, std::move(src), &input);
+  return run_listen(live, std::move(src), &input, std::move(transports));
 }
 
 }  // namespace fapstream

@@ -83,6 +83,9 @@ class Hub {
 
   const EncoderOptions& options() const;
   bool stopping() const;
+  // What a transport prints after its address: "(N frames at F fps, codec, ...)" without the
+  // parentheses.
+  std::string describe() const;
 
  private:
   struct Impl;

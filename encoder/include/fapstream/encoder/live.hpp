@@ -1,7 +1,7 @@
-// `encoder --livelink [HOST:]PORT --listen ...`: a live face in (fapstream_live, the Live Link
-// Face UDP input; Asio), broadcast as a --live stream by the server (serve.hpp). Each packet
-// becomes one FAP frame (LiveFrameAnalyser, live_frame.hpp) pushed into the server's live
-// timeline at its arrival (docs/livelink.md).
+// `encoder --livelink [HOST:]PORT --listen ...` (or --http / --publish): a live face in
+// (fapstream_live, the Live Link Face UDP input; Asio), broadcast as a --live stream by the server
+// (serve.hpp). Each packet becomes one FAP frame (LiveFrameAnalyser, live_frame.hpp) pushed into
+// the server's live timeline at its arrival (docs/livelink.md).
 //
 //   - the head: --input HEAD.glb with --fdp MAP (its model is built at start as --weights
 //     builds it: from --weights CSV when given, else from the glTF's own animation) or with
@@ -15,6 +15,7 @@
 //     or the first packet's rate; a gap is a jump in the index (decoders hold the last frame).
 #pragma once
 #include "fapstream/encoder/options.hpp"
+#include "fapstream/encoder/serve.hpp"
 
 namespace fapstream {
 
@@ -22,9 +23,9 @@ namespace fapstream {
 inline constexpr double kLiveLinkResyncSeconds = 2.0;
 
 // Checks the flags, builds the model and the per-packet analysis, then serves (run_listen with
-// the UDP input) until signalled or o.clients streams ended. Returns the exit code; throws
-// Error for bad flags, a model that does not fit the head, or a UDP address that cannot be
-// bound.
-int run_livelink(const EncoderOptions& o);
+// the UDP input, through `transports`) until signalled or o.clients streams ended. Returns the
+// exit code; throws Error for bad flags, no transport, a model that does not fit the head, or a
+// UDP address that cannot be bound.
+int run_livelink(const EncoderOptions& o, Transports transports);
 
 }  // namespace fapstream

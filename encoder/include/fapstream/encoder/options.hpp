@@ -60,7 +60,7 @@ struct EncoderOptions {
   std::string record;  // --record FILE.fap: the --live timeline as broadcast, written at the end
 
   // Live input (encoder --livelink, docs/livelink.md).
-  std::string livelink;            // --livelink [HOST:]PORT: Live Link Face UDP packets
+  std::string livelink;  // --livelink [HOST:]PORT: Live Link Face UDP packets
   // --subject NAME: with --publish the NATS subject; with --livelink only this phone's packets
   // (both at once: the same name, docs/deployment.md).
   std::string subject;

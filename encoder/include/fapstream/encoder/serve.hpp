@@ -26,6 +26,7 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include <glm/vec3.hpp>
 
@@ -103,12 +104,17 @@ struct HostPort {
 };
 HostPort parse_listen_address(std::string_view text);
 
+// The transports a run serves through (--listen, --http, --publish), made by the executable
+// (encoder/main.cpp) so that each lives in its own library; see hub.hpp.
+class Transport;
+using Transports = std::vector<std::unique_ptr<Transport>>;
+
 // Runs the server until signalled or until o.clients streams ended. Returns the exit code
-// (0 after a clean shutdown). Throws Error when the address cannot be bound or the source
-// cannot be loaded.
-int run_listen(const EncoderOptions& o);
+// (0 after a clean shutdown). Throws Error when an address cannot be bound or the source
+// cannot be loaded, or when `transports` is empty.
+int run_listen(const EncoderOptions& o, Transports transports);
 // The same with a given source and, when src.pushed, the live input that feeds it (a --live
 // broadcast; --record FILE.fap writes the broadcast timeline, gaps held, at the end).
-int run_listen(const EncoderOptions& o, ServeSource src, LiveInput* input);
+int run_listen(const EncoderOptions& o, ServeSource src, LiveInput* input, Transports transports);
 
 }  // namespace fapstream

@@ -1,9 +1,11 @@
-// The Asio server behind `encoder --listen`. One thread, one io_context, C++20 coroutines: per
-// connection a reader (feeds EncoderSession) and a writer (drains a bounded queue); per
-// connection a producer coroutine (own timeline) or one shared live timeline; one sweeper for
-// every timeout. Single-threaded on purpose: no locks, and the machine has few cores.
-// The live timeline is one core with two sources: the clip, paced by a timer (live_timeline),
-// and frames a LiveInput pushes as they arrive (push); both end in broadcast().
+// The serving core behind `encoder --listen / --http / --publish` (hub.hpp). One thread, one
+// io_context, C++20 coroutines: per viewer a reader (feeds EncoderSession) and a writer (drains
+// a bounded queue) over the Link its transport gave it; per viewer a producer coroutine (own
+// timeline) or one shared live timeline; one sweeper for every timeout. Single-threaded on
+// purpose: no locks, and the machine has few cores. The live timeline is one core with two
+// sources: the clip, paced by a timer (live_timeline), and frames a LiveInput pushes as they
+// arrive (push); both end in broadcast(). Transports (serve/tcp, serve/websocket, serve/nats)
+// only accept or open links.
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -21,6 +23,7 @@
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/fap_file.hpp"
 #include "fapstream/common/files.hpp"
+#include "fapstream/encoder/hub.hpp"
 #include "fapstream/encoder/serve.hpp"
 #include "fapstream/encoder/tuning.hpp"
 #include "fapstream/protocol/session.hpp"
@@ -28,7 +31,6 @@
 namespace fapstream {
 namespace {
 
-using asio::ip::tcp;
 using Clock = std::chrono::steady_clock;
 
 Clock::duration seconds_to_duration(double s) {
@@ -47,12 +49,12 @@ struct Out {
 };
 
 struct Conn {
-  Conn(tcp::socket s, std::uint64_t n)
-      : id(n), socket(std::move(s)), wake(socket.get_executor()), drained(socket.get_executor()) {}
+  Conn(asio::io_context& io, std::unique_ptr<Link> l, std::uint64_t n)
+      : id(n), peer(l->peer()), link(std::move(l)), wake(io), drained(io) {}
 
   std::uint64_t id;
   std::string peer;
-  tcp::socket socket;
+  std::unique_ptr<Link> link;
   std::optional<EncoderSession> session;  // empty for a refused connection
   std::deque<Out> queue;                  // writes waiting for the writer
   asio::steady_timer wake;                // the writer waits here for work
@@ -75,17 +77,20 @@ struct Conn {
 };
 using ConnPtr = std::shared_ptr<Conn>;
 
-class Server final : public LiveSink {
- public:
-  Server(const EncoderOptions& o, ServeSource src, LiveInput* input)
-      : o_(o),
+}  // namespace
+
+struct Hub::Impl final : public LiveSink {
+  Impl(Hub& hub, asio::io_context& io, const EncoderOptions& o, ServeSource src, LiveInput* input)
+      : hub_(hub),
+        o_(o),
         src_(std::move(src)),
         input_(input),
-        acceptor_(io_),
+        io_(io),
         signals_(io_, SIGINT, SIGTERM),
         sweep_timer_(io_),
         stop_timer_(io_) {
-    live_ = o.live || input_ != nullptr;
+    // --publish is a broadcast: its viewers share one timeline.
+    live_ = o.live || input_ != nullptr || !o.publish.empty();
     // A pushed timeline's rate is that of its input, known at its first packet unless --fps
     // says it; decoders that connect before wait in the listen backlog.
     if (!src_.pushed)
@@ -135,7 +140,7 @@ class Server final : public LiveSink {
       configure(fps);
       if (!o_.quiet)
         std::fprintf(stderr, "encoder: live input at %g fps; accepting decoders\n", fps);
-      asio::co_spawn(io_, accept_loop(), asio::detached);
+      for (Transport* t : transports_) t->accept();
     }
     return config_.fps;
   }
@@ -154,45 +159,30 @@ class Server final : public LiveSink {
     broadcast(f->index, intra, f);
   }
 
-  int run() {
-    const HostPort hp = parse_listen_address(o_.listen);
-    std::error_code ec;
-    const auto address = asio::ip::make_address(hp.host, ec);
-    tcp::endpoint ep;
-    if (!ec) {
-      ep = tcp::endpoint(address, hp.port);
-    } else {
-      tcp::resolver resolver(io_);
-      auto results = resolver.resolve(hp.host, std::to_string(hp.port), ec);
-      if (ec || results.empty())
-        throw Error("--listen: cannot resolve '" + hp.host + "': " + ec.message());
-      ep = results.begin()->endpoint();
-    }
-    acceptor_.open(ep.protocol(), ec);
-    if (!ec) acceptor_.set_option(tcp::acceptor::reuse_address(true), ec);
-    if (!ec) acceptor_.bind(ep, ec);
-    if (!ec) acceptor_.listen(asio::socket_base::max_listen_connections, ec);
-    if (ec) throw Error("--listen " + o_.listen + ": " + ec.message());
-    const tcp::endpoint bound = acceptor_.local_endpoint();
-    if (!o_.port_file.empty()) write_file_atomic(o_.port_file, std::to_string(bound.port()) + "\n");
-    if (!o_.quiet && src_.pushed)
-      std::fprintf(stderr, "listening on %s:%u (live input%s, %s, fap_quant %d, hold %g)\n",
-                   bound.address().to_string().c_str(), static_cast<unsigned>(bound.port()),
-                   configured_ ? "" : "; decoders accepted from its first packet", o_.codec.c_str(),
-                   o_.fap_quant, o_.fap_hold);
-    else if (!o_.quiet)
-      std::fprintf(stderr,
-                   "listening on %s:%u (%zu frames at %g fps, %s, fap_quant %d, hold %g, %zu FAPs "
-                   "exempt%s%s%s)\n",
-                   bound.address().to_string().c_str(), static_cast<unsigned>(bound.port()),
-                   src_.faps.frames.size(), config_.fps, o_.codec.c_str(), o_.fap_quant,
-                   o_.fap_hold, config_.tuning.exempt.count(), o_.live ? ", live" : "",
-                   o_.realtime ? ", realtime" : "", o_.loop ? ", loop" : "");
+  // What the transports print next to their address.
+  std::string describe() const {
+    char buf[256];
+    if (src_.pushed)
+      std::snprintf(buf, sizeof buf, "live input%s, %s, fap_quant %d, hold %g",
+                    configured_ ? "" : "; decoders accepted from its first packet",
+                    o_.codec.c_str(), o_.fap_quant, o_.fap_hold);
+    else
+      std::snprintf(buf, sizeof buf,
+                    "%zu frames at %g fps, %s, fap_quant %d, hold %g, %zu FAPs exempt%s%s%s",
+                    src_.faps.frames.size(), config_.fps, o_.codec.c_str(), o_.fap_quant,
+                    o_.fap_hold, config_.tuning.exempt.count(), live_ ? ", live" : "",
+                    o_.realtime ? ", realtime" : "", o_.loop ? ", loop" : "");
+    return buf;
+  }
 
+  int run() {
+    if (transports_.empty()) throw Error("nothing to serve on: give --listen, --http or --publish");
+    for (Transport* t : transports_) t->open(io_, hub_);
     signals_.async_wait([this](const std::error_code& e, int sig) {
       if (!e) shutdown(sig == SIGINT ? "SIGINT" : "SIGTERM", true);
     });
-    if (configured_) asio::co_spawn(io_, accept_loop(), asio::detached);
+    if (configured_)
+      for (Transport* t : transports_) t->accept();
     asio::co_spawn(io_, sweeper(), asio::detached);
     if (input_) input_->start(io_, *this);
     io_.run();
@@ -204,7 +194,68 @@ class Server final : public LiveSink {
     return 0;
   }
 
- private:
+  // A transport's new viewer.
+  void adopt(std::unique_ptr<Link> link) {
+    if (stopping_) {
+      link->close();
+      return;
+    }
+    if (conns_.size() >= static_cast<std::size_t>(o_.max_clients) + 64) {
+      link->close();  // flood: not even an Error message
+      return;
+    }
+    auto c = std::make_shared<Conn>(io_, std::move(link), next_id_++);
+    const bool full = accepted_open() >= static_cast<std::size_t>(o_.max_clients);
+    conns_[c->id] = c;
+    if (full) {
+      log(*c, "refused: too many clients");
+      enqueue(*c, error_frame(ErrorCode::kTooManyClients,
+                              "server has " + std::to_string(o_.max_clients) + " clients"));
+      flush_then_close(c, "refused: too many clients");
+    } else {
+      c->session.emplace(config_, &src_.model, preamble_, "client " + std::to_string(c->id));
+      log(*c, "connected");
+    }
+    asio::co_spawn(io_, reader(c), asio::detached);
+    asio::co_spawn(io_, writer(c), asio::detached);
+  }
+
+  // Stops accepting; open sessions get Error(kShuttingDown) after the frame being written.
+  void shutdown(const std::string& why, bool signalled) {
+    if (stopping_) return;
+    stopping_ = true;
+    if (!o_.quiet) std::fprintf(stderr, "encoder: shutting down (%s)\n", why.c_str());
+    if (input_) input_->stop();
+    for (Transport* t : transports_) t->stop();
+    signals_.cancel();
+    std::vector<ConnPtr> all;
+    for (const auto& [id, c] : conns_) all.push_back(c);
+    for (const auto& c : all) {
+      if (c->closed || c->flushing) continue;
+      c->queue.clear();
+      if (c->session && c->session->state() != EncoderSession::State::kClosed) {
+        Bytes out;
+        c->session->append_error(
+            ErrorCode::kShuttingDown,
+            signalled ? "server shutting down (" + why + ")" : "server shutting down", out);
+        enqueue(*c, std::move(out));
+      }
+      flush_then_close(c, "server shutting down");
+    }
+    if (conns_.empty()) {
+      io_.stop();
+      return;
+    }
+    // Whatever is still open after this is cut.
+    stop_timer_.expires_after(seconds_to_duration(kLingerSeconds + 1.0));
+    stop_timer_.async_wait([this](const std::error_code& e) {
+      if (!e) io_.stop();
+    });
+  }
+
+  std::vector<Transport*> transports_;
+  bool stopping_ = false;
+
   void log(const Conn& c, const std::string& what) {
     if (!o_.quiet)
       std::fprintf(stderr, "encoder: client %llu %s %s\n", static_cast<unsigned long long>(c.id),
@@ -217,53 +268,14 @@ class Server final : public LiveSink {
     return n;
   }
 
-  asio::awaitable<void> accept_loop() {
-    for (;;) {
-      std::error_code ec;
-      tcp::socket s =
-          co_await acceptor_.async_accept(asio::redirect_error(asio::use_awaitable, ec));
-      if (stopping_) co_return;
-      if (ec) {
-        if (ec == asio::error::operation_aborted) co_return;
-        // E.g. out of descriptors: back off briefly instead of spinning on the error.
-        if (!o_.quiet) std::fprintf(stderr, "encoder: accept failed: %s\n", ec.message().c_str());
-        asio::steady_timer t(io_, std::chrono::milliseconds(100));
-        co_await t.async_wait(asio::redirect_error(asio::use_awaitable, ec));
-        continue;
-      }
-      if (conns_.size() >= static_cast<std::size_t>(o_.max_clients) + 64) {
-        s.close(ec);  // flood: not even an Error message
-        continue;
-      }
-      auto c = std::make_shared<Conn>(std::move(s), next_id_++);
-      c->socket.set_option(tcp::no_delay(true), ec);
-      const auto remote = c->socket.remote_endpoint(ec);
-      c->peer = ec ? std::string("?")
-                   : remote.address().to_string() + ":" + std::to_string(remote.port());
-      const bool full = accepted_open() >= static_cast<std::size_t>(o_.max_clients);
-      conns_[c->id] = c;
-      if (full) {
-        log(*c, "refused: too many clients");
-        enqueue(*c, error_frame(ErrorCode::kTooManyClients,
-                                "server has " + std::to_string(o_.max_clients) + " clients"));
-        flush_then_close(c, "refused: too many clients");
-      } else {
-        c->session.emplace(config_, &src_.model, preamble_, "client " + std::to_string(c->id));
-        log(*c, "connected");
-      }
-      asio::co_spawn(io_, reader(c), asio::detached);
-      asio::co_spawn(io_, writer(c), asio::detached);
-    }
-  }
-
   asio::awaitable<void> reader(ConnPtr c) {
     std::array<std::uint8_t, 4096> buf;
     for (;;) {
       std::error_code ec;
-      const std::size_t n = co_await c->socket.async_read_some(
-          asio::buffer(buf), asio::redirect_error(asio::use_awaitable, ec));
+      const std::size_t n = co_await c->link->read_some(buf, ec);
       if (c->closed) co_return;
-      if (ec) {
+      if (ec || n == 0) {
+        if (!ec) ec = asio::error::eof;
         c->reader_done = true;
         if (c->flushing) {
           // Our last message is queued or written; the peer has gone, nothing left to read.
@@ -314,8 +326,7 @@ class Server final : public LiveSink {
           close_conn(c, c->reason);
         } else {
           // Half-close and let the peer read our last message before the socket goes.
-          std::error_code ec;
-          c->socket.shutdown(tcp::socket::shutdown_send, ec);
+          c->link->shutdown_send();
           c->shut_send = true;
           c->linger_deadline = Clock::now() + seconds_to_duration(kLingerSeconds);
         }
@@ -344,10 +355,9 @@ class Server final : public LiveSink {
       c->write_pending = true;
       c->write_started = Clock::now();
       std::error_code ec;
-      // One contiguous buffer per frame: async_write completes it in as few syscalls as the
-      // kernel allows, and no other write can interleave.
-      co_await asio::async_write(c->socket, asio::buffer(buf),
-                                 asio::redirect_error(asio::use_awaitable, ec));
+      // One contiguous buffer per frame: the link writes it in as few syscalls as the kernel
+      // allows, and no other write can interleave.
+      co_await c->link->write(buf, ec);
       c->write_pending = false;
       c->drained.cancel();
       if (c->closed) co_return;
@@ -411,9 +421,7 @@ class Server final : public LiveSink {
   void close_conn(const ConnPtr& c, const std::string& reason) {
     if (c->closed) return;
     c->closed = true;
-    std::error_code ec;
-    c->socket.shutdown(tcp::socket::shutdown_both, ec);
-    c->socket.close(ec);
+    c->link->close();
     c->wake.cancel();
     c->drained.cancel();
     std::string what = "disconnected: " + reason;
@@ -591,40 +599,7 @@ class Server final : public LiveSink {
     }
   }
 
-  // Stops accepting; open sessions get Error(kShuttingDown) after the frame being written.
-  void shutdown(const std::string& why, bool signalled) {
-    if (stopping_) return;
-    stopping_ = true;
-    if (!o_.quiet) std::fprintf(stderr, "encoder: shutting down (%s)\n", why.c_str());
-    if (input_) input_->stop();
-    std::error_code ec;
-    acceptor_.close(ec);
-    signals_.cancel();
-    std::vector<ConnPtr> all;
-    for (const auto& [id, c] : conns_) all.push_back(c);
-    for (const auto& c : all) {
-      if (c->closed || c->flushing) continue;
-      c->queue.clear();
-      if (c->session && c->session->state() != EncoderSession::State::kClosed) {
-        Bytes out;
-        c->session->append_error(
-            ErrorCode::kShuttingDown,
-            signalled ? "server shutting down (" + why + ")" : "server shutting down", out);
-        enqueue(*c, std::move(out));
-      }
-      flush_then_close(c, "server shutting down");
-    }
-    if (conns_.empty()) {
-      io_.stop();
-      return;
-    }
-    // Whatever is still open after this is cut.
-    stop_timer_.expires_after(seconds_to_duration(kLingerSeconds + 1.0));
-    stop_timer_.async_wait([this](const std::error_code& e) {
-      if (!e) io_.stop();
-    });
-  }
-
+  Hub& hub_;
   const EncoderOptions& o_;
   ServeSource src_;
   LiveInput* input_ = nullptr;
@@ -633,8 +608,7 @@ class Server final : public LiveSink {
   std::uint64_t last_pushed_ = 0;
   FapSequence record_;
   std::uint64_t record_base_ = 0;
-  asio::io_context io_;
-  tcp::acceptor acceptor_;
+  asio::io_context& io_;
   asio::signal_set signals_;
   asio::steady_timer sweep_timer_, stop_timer_;
   ServerConfig config_;
@@ -644,26 +618,36 @@ class Server final : public LiveSink {
   std::map<std::uint64_t, ConnPtr> conns_;
   std::uint64_t next_id_ = 1;
   int streams_ended_ = 0;
-  bool stopping_ = false;
   bool live_running_ = false;
 };
 
-}  // namespace
+Hub::Hub(asio::io_context& io, const EncoderOptions& o, ServeSource src, LiveInput* input)
+    : impl_(std::make_unique<Impl>(*this, io, o, std::move(src), input)) {}
+Hub::~Hub() = default;
+void Hub::add(Transport& t) { impl_->transports_.push_back(&t); }
+void Hub::adopt(std::unique_ptr<Link> link) { impl_->adopt(std::move(link)); }
+int Hub::run() { return impl_->run(); }
+void Hub::shutdown(const std::string& why) { impl_->shutdown(why, false); }
+const EncoderOptions& Hub::options() const { return impl_->o_; }
+bool Hub::stopping() const { return impl_->stopping_; }
+std::string Hub::describe() const { return impl_->describe(); }
 
-int run_listen(const EncoderOptions& o) {
+int run_listen(const EncoderOptions& o, Transports transports) {
   if (o.handshake_timeout_s <= 0 || o.handshake_timeout_s > 3600)
     throw Error("--handshake-timeout must be in (0, 3600] seconds");
   if (o.clients < 0) throw Error("--clients must be 0 (serve until signalled) or more");
   if (o.token.size() > kMaxTokenBytes)
     throw Error("--token is longer than " + std::to_string(kMaxTokenBytes) + " bytes");
-  parse_listen_address(o.listen);  // bad flags fail before the (slow) model build
-  return run_listen(o, load_serve_source(o), nullptr);
+  if (transports.empty()) throw Error("nothing to serve on: give --listen, --http or --publish");
+  return run_listen(o, load_serve_source(o), nullptr, std::move(transports));
 }
 
-int run_listen(const EncoderOptions& o, ServeSource src, LiveInput* input) {
+int run_listen(const EncoderOptions& o, ServeSource src, LiveInput* input, Transports transports) {
   if (src.pushed && !input) throw Error("--listen: a pushed source needs its live input");
-  Server server(o, std::move(src), input);
-  return server.run();
+  asio::io_context io;
+  Hub hub(io, o, std::move(src), input);
+  for (auto& t : transports) hub.add(*t);
+  return hub.run();
 }
 
 }  // namespace fapstream

@@ -1,0 +1,201 @@
+// The serving core without a socket: in-memory Links through a test Transport. Shows that the
+// hub's whole protocol (Hello, SessionInfo, preamble, frames, end, refusals) is transport-free,
+// so every real transport (serve/tcp, serve/websocket, serve/nats) is only an adapter.
+#include <algorithm>
+#include <cmath>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <asio.hpp>
+#include <gtest/gtest.h>
+
+#include "fapstream/common/builtin_face.hpp"
+#include "fapstream/common/error.hpp"
+#include "fapstream/common/fap_table.hpp"
+#include "fapstream/encoder/hub.hpp"
+#include "fapstream/protocol/session.hpp"
+
+namespace fapstream {
+namespace {
+
+// What one in-memory viewer received, decoded as the real decoder decodes it.
+struct Viewer {
+  explicit Viewer(ClientMode mode) : client(Hello{kProtocolVersion, mode, ""}, "viewer") {}
+  StreamClient client;
+  std::vector<DecodedFrame> frames;
+  bool closed = false;
+  void take() {
+    DecodedFrame f;
+    while (client.pop_frame(f)) frames.push_back(f);
+  }
+};
+
+// A Link whose peer is a StreamClient: the Hello comes from it, the hub's bytes go into it.
+class MemoryLink final : public Link {
+ public:
+  MemoryLink(asio::io_context& io, Viewer& v) : viewer_(v), wait_(io) {}
+  std::string peer() const override { return "memory"; }
+  asio::awaitable<std::size_t> read_some(std::span<std::uint8_t> buf,
+                                         std::error_code& ec) override {
+    if (!hello_sent_) {
+      hello_sent_ = true;
+      const Bytes hello = viewer_.client.hello_bytes();
+      EXPECT_LE(hello.size(), buf.size());
+      std::copy(hello.begin(), hello.end(), buf.begin());
+      co_return hello.size();
+    }
+    // The viewer sends nothing more; it ends when the hub half-closes (as a decoder does on
+    // reading EndOfStream) or closes.
+    while (!eof_ && !viewer_.closed) {
+      wait_.expires_at(asio::steady_timer::time_point::max());
+      std::error_code wait_ec;
+      co_await wait_.async_wait(asio::redirect_error(asio::use_awaitable, wait_ec));
+    }
+    if (viewer_.closed)
+      ec = asio::error::operation_aborted;
+    else
+      ec = asio::error::eof;
+    co_return 0;
+  }
+  asio::awaitable<void> write(std::span<const std::uint8_t> messages,
+                              std::error_code& ec) override {
+    if (viewer_.closed) {
+      ec = asio::error::broken_pipe;
+      co_return;
+    }
+    viewer_.client.feed(messages);
+    viewer_.take();
+    co_return;
+  }
+  void shutdown_send() override {
+    eof_ = true;
+    wait_.cancel();
+  }
+  void close() override {
+    viewer_.closed = true;
+    wait_.cancel();
+  }
+
+ private:
+  Viewer& viewer_;
+  asio::steady_timer wait_;
+  bool hello_sent_ = false, eof_ = false;
+};
+
+// Hands one MemoryLink per viewer to the hub when it starts accepting.
+class MemoryTransport final : public Transport {
+ public:
+  explicit MemoryTransport(std::vector<Viewer*> v) : viewers_(std::move(v)) {}
+  void open(asio::io_context& io, Hub& hub) override {
+    io_ = &io;
+    hub_ = &hub;
+    ++opened;
+  }
+  void accept() override {
+    for (Viewer* v : viewers_) hub_->adopt(std::make_unique<MemoryLink>(*io_, *v));
+  }
+  void stop() override { ++stopped; }
+  int opened = 0, stopped = 0;
+
+ private:
+  std::vector<Viewer*> viewers_;
+  asio::io_context* io_ = nullptr;
+  Hub* hub_ = nullptr;
+};
+
+EncoderOptions small_face(int clients) {
+  EncoderOptions o;
+  o.vertices = 2000;
+  o.seconds = 1.0;
+  o.synth_fps = 25.0;
+  o.fap_hold = 0;  // plain rounding: every value within half a step
+  o.clients = clients;
+  o.quiet = true;
+  return o;
+}
+
+int serve(const EncoderOptions& o, MemoryTransport& t) {
+  asio::io_context io;
+  Hub hub(io, o, load_serve_source(o), nullptr);
+  hub.add(t);
+  return hub.run();
+}
+
+TEST(Hub, StreamsAWholeClipThroughAnInMemoryLink) {
+  const EncoderOptions o = small_face(2);
+  Viewer higher(ClientMode::kHigher), lower(ClientMode::kLower);
+  MemoryTransport t({&higher, &lower});
+  ASSERT_EQ(serve(o, t), 0);
+  EXPECT_EQ(t.opened, 1);
+  EXPECT_EQ(t.stopped, 1);  // --clients 2 reached: the hub shuts its transports down
+
+  const BuiltinFace face = make_builtin_face(o.vertices, o.seed);
+  const FapSequence src = make_builtin_performance(face, o.seconds, o.synth_fps, o.seed);
+  ASSERT_EQ(src.frames.size(), 25u);
+  for (Viewer* v : {&higher, &lower}) {
+    ASSERT_TRUE(v->client.finish()) << v->client.error();
+    ASSERT_EQ(v->frames.size(), src.frames.size());
+    EXPECT_EQ(v->client.end_of_stream_count(), 25u);
+  }
+  ASSERT_NE(higher.client.model(), nullptr);  // the preamble arrived
+  EXPECT_EQ(higher.client.model()->mesh.positions.size(), face.model.mesh.positions.size());
+  EXPECT_EQ(lower.client.model(), nullptr);
+  // Both modes decode the same FAPs, each within half a quantiser step of the source.
+  double worst = 0;
+  for (std::size_t k = 0; k < src.frames.size(); ++k) {
+    EXPECT_EQ(higher.frames[k].index, k);
+    for (int fap = 3; fap <= kNumFaps; ++fap) {
+      if (!src.frames[k].has(fap)) continue;
+      const double got = higher.frames[k].frame.value[fap - 1];
+      EXPECT_EQ(got, lower.frames[k].frame.value[fap - 1]);
+      const double step = fap_step(fap, o.fap_quant);
+      worst = std::max(worst, std::abs(got - src.frames[k].value[fap - 1]) / step);
+    }
+  }
+  EXPECT_LE(worst, 0.5 + 1e-9);
+  EXPECT_GT(worst, 0.0);  // quantised, not passed through
+}
+
+TEST(Hub, RefusesTheViewerBeyondMaxClients) {
+  EncoderOptions o = small_face(1);
+  o.max_clients = 1;
+  Viewer first(ClientMode::kLower), second(ClientMode::kLower);
+  MemoryTransport t({&first, &second});
+  ASSERT_EQ(serve(o, t), 0);
+  EXPECT_TRUE(first.client.finish()) << first.client.error();
+  EXPECT_EQ(first.frames.size(), 25u);
+  EXPECT_TRUE(second.client.failed());
+  ASSERT_TRUE(second.client.server_error().has_value());
+  EXPECT_EQ(second.client.server_error()->code, ErrorCode::kTooManyClients);
+}
+
+TEST(Hub, LiveViewersShareOneTimeline) {
+  EncoderOptions o = small_face(2);
+  o.live = true;
+  o.live_wait = 2;  // both from frame 0 (paced at 25 fps: one second)
+  Viewer a(ClientMode::kLower), b(ClientMode::kHigher);
+  MemoryTransport t({&a, &b});
+  ASSERT_EQ(serve(o, t), 0);
+  ASSERT_TRUE(a.client.finish()) << a.client.error();
+  ASSERT_TRUE(b.client.finish()) << b.client.error();
+  ASSERT_EQ(a.frames.size(), 25u);
+  ASSERT_EQ(b.frames.size(), 25u);
+  ASSERT_TRUE(a.client.session_info().has_value());
+  EXPECT_EQ(a.client.session_info()->frame_count, 0u);  // a live stream has no length
+  for (std::size_t k = 0; k < 25; ++k) {
+    EXPECT_EQ(a.frames[k].index, k);
+    EXPECT_EQ(b.frames[k].index, k);
+    EXPECT_EQ(a.frames[k].intra, k == 0);  // intra period 2 s: only the first in one second
+    EXPECT_EQ(b.frames[k].intra, k == 0);
+    EXPECT_EQ(a.frames[k].frame.value, b.frames[k].frame.value) << "frame " << k;
+  }
+}
+
+TEST(Hub, NeedsATransport) {
+  const EncoderOptions o = small_face(1);
+  EXPECT_THROW(run_listen(o, Transports{}), Error);
+}
+
+}  // namespace
+}  // namespace fapstream
