@@ -44,5 +44,5 @@ set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
 set(CPACK_DEBIAN_PACKAGE_SECTION graphics)
 set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
 set(CPACK_DEBIAN_PACKAGE_RECOMMENDS
-    "libglm-dev, zlib1g-dev, libtinygltf-dev, libstb-dev, libglfw3-dev, libgl-dev, pkg-config, cmake")
+    "libglm-dev, zlib1g-dev, libtinygltf-dev, libmeshoptimizer-dev, libdraco-dev, libstb-dev, libglfw3-dev, libgl-dev, pkg-config, cmake")
 include(CPack)

@@ -13,6 +13,11 @@ target_link_libraries(fapstream_encoder PUBLIC fapstream_protocol PRIVATE TinyGL
 # Eigen (header-only) for the small dense solves of the analysis; stb headers for tiny_gltf.h.
 target_include_directories(fapstream_encoder SYSTEM PRIVATE /usr/include/eigen3)
 target_link_libraries(fapstream_encoder PRIVATE PkgConfig::STB)
+# Compressed glTF (import/gltf_meshopt.cpp, gltf_draco.cpp): Debian's meshoptimizer and Draco;
+# nlohmann/json (tinygltf's own JSON library) rewrites a meshopt GLB.
+find_package(meshoptimizer REQUIRED)
+find_package(draco REQUIRED)
+target_link_libraries(fapstream_encoder PRIVATE meshoptimizer::meshoptimizer draco::draco)
 
 # fapstream_serve: the core (serve/core: the hub, the source) and the TCP transport (serve/tcp).
 file(GLOB FAPSTREAM_SERVE_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/serve/core/*.cpp

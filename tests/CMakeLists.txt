@@ -31,6 +31,13 @@ endfunction()
 fapstream_test_room(common fapstream_common)
 fapstream_test_room(protocol fapstream_protocol)
 fapstream_test_room(encoder fapstream_encoder TinyGLTF::TinyGLTF)
+# The VRoid head may not be copied into the repository (non-commercial licence): its test is
+# compiled only where the shared data folder beside the checkout has it.
+set(FAPSTREAM_SHARED_VROID "${PROJECT_SOURCE_DIR}/../shared/data/heads/talkinghead-vroid" CACHE PATH
+    "Folder with vroid.glb and its decoded twin (optional)")
+if(TARGET tests_encoder AND EXISTS "${FAPSTREAM_SHARED_VROID}/vroid.glb")
+  target_compile_definitions(tests_encoder PRIVATE FAPSTREAM_SHARED_VROID="${FAPSTREAM_SHARED_VROID}")
+endif()
 if(TARGET fapstream_render)
   fapstream_test_room(decoder fapstream_decoder fapstream_render)
 else()

@@ -113,17 +113,16 @@ TEST(ImportGltf, MorphTrsAndHierarchySampled) {
 }
 
 TEST(ImportGltf, NamesUnsupportedRequiredExtension) {
-  const std::string d = temp_dir("draco");
+  const std::string d = temp_dir("instancing");
   write_file_atomic(
       d + "/tri.gltf",
       tiny_gltf_text(
-          R"(,"extensionsUsed":["KHR_draco_mesh_compression"],"extensionsRequired":["KHR_draco_mesh_compression"])"));
+          R"(,"extensionsUsed":["EXT_mesh_gpu_instancing"],"extensionsRequired":["EXT_mesh_gpu_instancing"])"));
   try {
     import_gltf(d + "/tri.gltf");
     FAIL() << "expected an error";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("KHR_draco_mesh_compression"), std::string::npos)
-        << e.what();
+    EXPECT_NE(std::string(e.what()).find("EXT_mesh_gpu_instancing"), std::string::npos) << e.what();
   }
 }
 

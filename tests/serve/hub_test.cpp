@@ -7,8 +7,8 @@
 #include <string>
 #include <vector>
 
-#include <asio.hpp>
 #include <gtest/gtest.h>
+#include <asio.hpp>
 
 #include "fapstream/common/builtin_face.hpp"
 #include "fapstream/common/error.hpp"

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <map>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -15,8 +17,10 @@
 #include <glm/mat4x4.hpp>
 
 #include "fapstream/common/error.hpp"
+#include "fapstream/common/files.hpp"
 #include "fapstream/common/progress.hpp"
 #include "fapstream/encoder/import.hpp"
+#include "gltf_compression.hpp"
 
 namespace fapstream {
 namespace {
@@ -252,6 +256,24 @@ void split_shared_group(Mesh& mesh, std::size_t first) {
 
 }  // namespace
 
+namespace {
+
+// Required extensions after decompression: what the accessor code reads, or what does not
+// touch the geometry (textures are not decoded).
+void check_required(const tinygltf::Model& m, const std::string& source) {
+  for (const std::string& ext : m.extensionsRequired) {
+    if (ext == "KHR_mesh_quantization") continue;  // plain normalised accessors, handled
+    if (ext == "EXT_texture_webp" || ext == "KHR_texture_basisu") continue;  // images unread
+    fail(source, "required extension " + ext + " is not supported");
+  }
+}
+
+bool is_glb(std::span<const std::uint8_t> b) {
+  return b.size() >= 4 && std::memcmp(b.data(), "glTF", 4) == 0;
+}
+
+}  // namespace
+
 void load_gltf_model(const std::string& path, tinygltf::Model& m) {
   tinygltf::TinyGLTF loader;
   std::string err, warn;
@@ -261,15 +283,25 @@ void load_gltf_model(const std::string& path, tinygltf::Model& m) {
                         nullptr);
   const bool binary = path.size() >= 4 && (path.compare(path.size() - 4, 4, ".glb") == 0 ||
                                            path.compare(path.size() - 4, 4, ".GLB") == 0);
-  const bool ok = binary ? loader.LoadBinaryFromFile(&m, &err, &warn, path)
-                         : loader.LoadASCIIFromFile(&m, &err, &warn, path);
-  if (!ok) fail(path, "cannot load glTF: " + (err.empty() ? std::string("unknown error") : err));
-  for (const std::string& ext : m.extensionsRequired) {
-    if (ext == "KHR_mesh_quantization") continue;  // plain normalised accessors, handled
-    fail(path, "required extension " + ext +
-                   " is not supported (decompress the file first, "
-                   "e.g. gltf-transform)");
+  bool ok = false;
+  if (binary) {
+    // Read once: a meshopt-compressed GLB is rewritten before tinygltf sees it.
+    const std::vector<std::uint8_t> bytes = read_binary_file(path);
+    const std::vector<std::uint8_t> plain = decode_compressed_glb(bytes, path);
+    const std::vector<std::uint8_t>& use = plain.empty() ? bytes : plain;
+    if (use.size() > 0xffffffffu) fail(path, "larger than 4 GiB");
+    const std::string dir = std::filesystem::path(path).parent_path().string();
+    ok = loader.LoadBinaryFromMemory(&m, &err, &warn, use.data(),
+                                     static_cast<unsigned int>(use.size()), dir);
+  } else {
+    ok = loader.LoadASCIIFromFile(&m, &err, &warn, path);
   }
+  if (!ok) fail(path, "cannot load glTF: " + (err.empty() ? std::string("unknown error") : err));
+  for (const std::string& ext : m.extensionsRequired)
+    if (ext == "EXT_meshopt_compression" || ext == "KHR_draco_mesh_compression")
+      fail(path, ext + " is supported in .glb files only (gltfpack -i " + path +
+                     " -o out.glb repacks it)");
+  check_required(m, path);
 }
 
 AnimatedMesh import_gltf(const std::string& path, double fps) {
@@ -712,17 +744,17 @@ AnimatedMesh import_gltf_memory(std::span<const std::uint8_t> bytes, const std::
   loader.SetFsCallbacks(no_files);
   tinygltf::Model m;
   std::string err, warn;
-  const auto len = static_cast<unsigned int>(bytes.size());
-  const bool binary = bytes.size() >= 4 && std::memcmp(bytes.data(), "glTF", 4) == 0;
-  const bool ok = binary
-                      ? loader.LoadBinaryFromMemory(&m, &err, &warn, bytes.data(), len, "")
-                      : loader.LoadASCIIFromString(
-                            &m, &err, &warn, reinterpret_cast<const char*>(bytes.data()), len, "");
+  const bool binary = is_glb(bytes);
+  const std::vector<std::uint8_t> plain =
+      binary ? decode_compressed_glb(bytes, name) : std::vector<std::uint8_t>{};
+  const std::span<const std::uint8_t> use = plain.empty() ? bytes : std::span(plain);
+  if (use.size() > 0xffffffffu) fail(name, "larger than 4 GiB");
+  const auto len = static_cast<unsigned int>(use.size());
+  const bool ok = binary ? loader.LoadBinaryFromMemory(&m, &err, &warn, use.data(), len, "")
+                         : loader.LoadASCIIFromString(
+                               &m, &err, &warn, reinterpret_cast<const char*>(use.data()), len, "");
   if (!ok) fail(name, "cannot load glTF: " + (err.empty() ? std::string("unknown error") : err));
-  for (const std::string& ext : m.extensionsRequired) {
-    if (ext == "KHR_mesh_quantization") continue;
-    fail(name, "required extension " + ext + " is not supported");
-  }
+  check_required(m, name);
   return import_gltf_model(m, name, fps);
 }
 

@@ -24,8 +24,8 @@ class TcpLink final : public Link {
     std::error_code ec;
     socket_.set_option(tcp::no_delay(true), ec);
     const auto remote = socket_.remote_endpoint(ec);
-    peer_ = ec ? std::string("?")
-               : remote.address().to_string() + ":" + std::to_string(remote.port());
+    peer_ =
+        ec ? std::string("?") : remote.address().to_string() + ":" + std::to_string(remote.port());
   }
   std::string peer() const override { return peer_; }
   asio::awaitable<std::size_t> read_some(std::span<std::uint8_t> buf,
