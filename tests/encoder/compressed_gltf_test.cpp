@@ -7,8 +7,8 @@
 #include <string>
 #include <vector>
 
-#include <glm/geometric.hpp>
 #include <gtest/gtest.h>
+#include <glm/geometric.hpp>
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/files.hpp"
@@ -102,7 +102,8 @@ TEST(CompressedGltf, DracoFaceIsTheObjSurface) {
 }
 
 TEST(CompressedGltf, CorruptMeshoptDataIsNamed) {
-  std::vector<std::uint8_t> bytes = read_binary_file(kData + "/threejs-facecap/facecap.meshopt.glb");
+  std::vector<std::uint8_t> bytes =
+      read_binary_file(kData + "/threejs-facecap/facecap.meshopt.glb");
   // Overwrite the middle of the BIN chunk: the meshopt streams there no longer decode.
   const std::size_t json_len = bytes[12] | (bytes[13] << 8) | (bytes[14] << 16) | (bytes[15] << 24);
   const std::size_t bin = 20 + ((json_len + 3) & ~std::size_t{3}) + 8;

@@ -19,6 +19,7 @@
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/files.hpp"
 #include "fapstream/common/progress.hpp"
+#include "fapstream/encoder/arkit.hpp"
 #include "fapstream/encoder/import.hpp"
 #include "gltf_compression.hpp"
 
@@ -268,6 +269,34 @@ void check_required(const tinygltf::Model& m, const std::string& source) {
   }
 }
 
+// A full-body avatar (skinned, with ARKit-named morph targets on some meshes, like Ready
+// Player Me's Wolf3D_Head, Wolf3D_Teeth, EyeLeft, EyeRight): only the nodes of those meshes
+// are imported, in their bind pose with the skin applied; body, outfit and hair are left out.
+// A head-only file (no skin, or every mesh a face mesh) is imported whole.
+void keep_face_meshes(tinygltf::Model& m) {
+  if (m.skins.empty()) return;
+  std::vector<char> face(m.meshes.size(), 0);
+  for (std::size_t i = 0; i < m.meshes.size(); ++i) {
+    const tinygltf::Value& tn = m.meshes[i].extras.Get("targetNames");
+    if (!tn.IsArray()) continue;
+    for (std::size_t k = 0; k < tn.ArrayLen() && !face[i]; ++k) {
+      const tinygltf::Value& n = tn.Get(static_cast<int>(k));
+      face[i] = n.IsString() && match_arkit_name(n.Get<std::string>()).shape >= 0;
+    }
+  }
+  bool any = false, all = true;
+  for (const tinygltf::Node& n : m.nodes)
+    if (n.mesh >= 0 && static_cast<std::size_t>(n.mesh) < m.meshes.size()) {
+      any = any || face[static_cast<std::size_t>(n.mesh)];
+      all = all && face[static_cast<std::size_t>(n.mesh)];
+    }
+  if (!any || all) return;
+  for (tinygltf::Node& n : m.nodes)
+    if (n.mesh >= 0 && static_cast<std::size_t>(n.mesh) < m.meshes.size() &&
+        !face[static_cast<std::size_t>(n.mesh)])
+      n.mesh = -1;
+}
+
 bool is_glb(std::span<const std::uint8_t> b) {
   return b.size() >= 4 && std::memcmp(b.data(), "glTF", 4) == 0;
 }
@@ -302,6 +331,7 @@ void load_gltf_model(const std::string& path, tinygltf::Model& m) {
       fail(path, ext + " is supported in .glb files only (gltfpack -i " + path +
                      " -o out.glb repacks it)");
   check_required(m, path);
+  keep_face_meshes(m);
 }
 
 AnimatedMesh import_gltf(const std::string& path, double fps) {
@@ -755,6 +785,7 @@ AnimatedMesh import_gltf_memory(std::span<const std::uint8_t> bytes, const std::
                                &m, &err, &warn, reinterpret_cast<const char*>(use.data()), len, "");
   if (!ok) fail(name, "cannot load glTF: " + (err.empty() ? std::string("unknown error") : err));
   check_required(m, name);
+  keep_face_meshes(m);
   return import_gltf_model(m, name, fps);
 }
 

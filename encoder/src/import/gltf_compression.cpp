@@ -50,9 +50,9 @@ std::vector<std::uint8_t> decode_compressed_glb(std::span<const std::uint8_t> gl
   if (u32(glb, 16) != 0x4E4F534Au || 20 + json_len > glb.size())
     throw Error(source + ": GLB: the first chunk is not a JSON chunk inside the file");
   Glb g;
-  g.max_bytes = std::min(kMaxDecodedGltfBytes,
-                         std::max<std::uint64_t>(std::uint64_t{16} << 20,
-                                                 kMaxGltfExpansion * glb.size()));
+  g.max_bytes =
+      std::min(kMaxDecodedGltfBytes,
+               std::max<std::uint64_t>(std::uint64_t{16} << 20, kMaxGltfExpansion * glb.size()));
   g.doc = nlohmann::json::parse(glb.begin() + 20,
                                 glb.begin() + 20 + static_cast<std::ptrdiff_t>(json_len), nullptr,
                                 /*allow_exceptions=*/false);

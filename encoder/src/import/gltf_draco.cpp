@@ -85,7 +85,8 @@ void decode_draco(Glb& g, const std::string& source) {
       db.Init(reinterpret_cast<const char*>(g.bin.data() + off), len);
       draco::Decoder decoder;
       auto decoded = decoder.DecodeMeshFromBuffer(&db);
-      if (!decoded.ok()) fail(source, where + ": corrupt Draco data (" + decoded.status().error_msg_string() + ")");
+      if (!decoded.ok())
+        fail(source, where + ": corrupt Draco data (" + decoded.status().error_msg_string() + ")");
       const std::unique_ptr<draco::Mesh> mesh = std::move(decoded).value();
       const std::size_t points = mesh->num_points();
 
@@ -93,7 +94,8 @@ void decode_draco(Glb& g, const std::string& source) {
         if (!p.contains("attributes") || !p["attributes"].contains(name))
           fail(source, where + ": attribute " + name + " is not in the primitive");
         json* acc = index_into(accessors, p["attributes"][name]);
-        if (!acc || !acc->is_object()) fail(source, where + ": attribute " + name + " has no accessor");
+        if (!acc || !acc->is_object())
+          fail(source, where + ": attribute " + name + " has no accessor");
         if (!id.is_number_unsigned() || id.get<std::uint64_t>() > 0xffffffffu)
           fail(source, where + ": attribute " + name + " has a bad Draco id");
         const draco::PointAttribute* pa =
@@ -109,8 +111,8 @@ void decode_draco(Glb& g, const std::string& source) {
         const std::size_t elem = joints ? 2 : 4;
         const std::size_t bytes = points * static_cast<std::size_t>(comps) * elem;
         if (g.bin.size() + bytes > g.max_bytes)
-          fail(source, "Draco data decodes to more than " +
-                           std::to_string(g.max_bytes >> 20) + " MiB");
+          fail(source,
+               "Draco data decodes to more than " + std::to_string(g.max_bytes >> 20) + " MiB");
         std::vector<std::uint8_t> out(bytes);
         for (std::size_t i = 0; i < points; ++i) {
           const auto vi = pa->mapped_index(draco::PointIndex(static_cast<std::uint32_t>(i)));
@@ -136,14 +138,15 @@ void decode_draco(Glb& g, const std::string& source) {
       }
       if (p.contains("indices")) {
         json* acc = index_into(accessors, p["indices"]);
-        if (!acc || !acc->is_object()) fail(source, where + ": its indices accessor does not exist");
+        if (!acc || !acc->is_object())
+          fail(source, where + ": its indices accessor does not exist");
         const std::size_t faces = mesh->num_faces();
         if (acc->value("count", std::uint64_t{0}) != 3 * faces)
           fail(source, where + ": " + std::to_string(faces) +
                            " triangles, the indices accessor says otherwise");
         if (g.bin.size() + faces * 12 > g.max_bytes)
-          fail(source, "Draco data decodes to more than " +
-                           std::to_string(g.max_bytes >> 20) + " MiB");
+          fail(source,
+               "Draco data decodes to more than " + std::to_string(g.max_bytes >> 20) + " MiB");
         std::vector<std::uint8_t> out(faces * 12);
         for (std::size_t f = 0; f < faces; ++f) {
           const draco::Mesh::Face& face =

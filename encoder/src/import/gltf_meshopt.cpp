@@ -69,8 +69,8 @@ void decode_meshopt(Glb& glb, const std::string& source) {
                        std::to_string(count) + " out of range");
     const std::uint64_t size = stride * count;
     if (glb.bin.size() + size > glb.max_bytes)
-      fail(source, "meshopt data decodes to more than " +
-                       std::to_string(glb.max_bytes >> 20) + " MiB");
+      fail(source,
+           "meshopt data decodes to more than " + std::to_string(glb.max_bytes >> 20) + " MiB");
     std::vector<std::uint8_t> dst(static_cast<std::size_t>(size));
     const unsigned char* src = bin.data() + off;
     int rc = -1;

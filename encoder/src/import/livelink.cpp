@@ -16,6 +16,7 @@
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/files.hpp"
+#include "fapstream/encoder/arkit.hpp"
 #include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/livelink.hpp"
 
@@ -366,20 +367,23 @@ MorphDrive drive_from_livelink(const LiveLinkCapture& c) {
 }
 
 namespace {
-// The first mesh with extras.targetNames (Face Cap, three.js exports): its index, names in
-// target order; -1 when none has them.
-int target_mesh(const tinygltf::Model& m, std::vector<std::string>& names) {
-  for (std::size_t i = 0; i < m.meshes.size(); ++i) {
-    const tinygltf::Value& tn = m.meshes[i].extras.Get("targetNames");
-    if (!tn.IsArray() || tn.ArrayLen() == 0) continue;
-    names.clear();
-    for (std::size_t k = 0; k < tn.ArrayLen(); ++k)
-      names.push_back(tn.Get(static_cast<int>(k)).IsString()
-                          ? tn.Get(static_cast<int>(k)).Get<std::string>()
-                          : "");
-    return static_cast<int>(i);
-  }
-  return -1;
+// A mesh's extras.targetNames (Face Cap, three.js and most exporters), in target order.
+std::vector<std::string> target_names(const tinygltf::Mesh& mesh) {
+  std::vector<std::string> names;
+  const tinygltf::Value& tn = mesh.extras.Get("targetNames");
+  if (!tn.IsArray()) return names;
+  for (std::size_t k = 0; k < tn.ArrayLen(); ++k)
+    names.push_back(tn.Get(static_cast<int>(k)).IsString()
+                        ? tn.Get(static_cast<int>(k)).Get<std::string>()
+                        : "");
+  return names;
+}
+
+// The names of the first mesh with targets, in target order; empty when none has them.
+std::vector<std::string> first_target_names(const tinygltf::Model& m) {
+  for (const tinygltf::Mesh& mesh : m.meshes)
+    if (std::vector<std::string> names = target_names(mesh); !names.empty()) return names;
+  return {};
 }
 
 }  // namespace
@@ -388,7 +392,7 @@ GltfRig inspect_gltf_rig(const std::string& path) {
   tinygltf::Model m;
   load_gltf_model(path, m);
   GltfRig rig;
-  target_mesh(m, rig.targets);
+  rig.targets = first_target_names(m);
   bool left = false, right = false;
   for (const tinygltf::Node& n : m.nodes) {
     left = left || n.name == "eyeLeft";
@@ -411,16 +415,45 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
   tinygltf::Model m;
   load_gltf_model(path, m);
 
-  // The morph-target mesh: the one whose extras.targetNames holds the names.
-  std::vector<std::string> names;
-  const int mesh_index = target_mesh(m, names);
-  if (mesh_index < 0) throw Error(path + ": no mesh has extras.targetNames (morph target names)");
-  std::vector<int> target_of(drive.targets.size(), -1);
-  for (std::size_t t = 0; t < drive.targets.size(); ++t) {
-    const auto it = std::find(names.begin(), names.end(), drive.targets[t]);
-    if (it == names.end()) throw Error(path + ": no morph target named '" + drive.targets[t] + "'");
-    target_of[t] = static_cast<int>(it - names.begin());
+  // The morph-target meshes: every mesh with extras.targetNames (a full-body avatar has the
+  // same targets on its head, teeth and eyes). Each of its targets takes the weight of the
+  // drive target of the same name, else of the same ARKit shape in another spelling
+  // (arkit.hpp: "EyeBlinkLeft" drives "eyeBlink_L"; "BrowInnerUp" drives both halves
+  // "browInnerUp_L/_R").
+  struct MorphMesh {
+    int mesh = -1;
+    std::vector<int> source;  // per target of the mesh: drive target index, -1 = weight 0
+  };
+  std::vector<MorphMesh> morph_meshes;
+  std::vector<ArkitMatch> drive_match(drive.targets.size());
+  for (std::size_t t = 0; t < drive.targets.size(); ++t)
+    drive_match[t] = match_arkit_name(drive.targets[t]);
+  std::vector<char> drive_used(drive.targets.size(), 0);
+  for (std::size_t i = 0; i < m.meshes.size(); ++i) {
+    const std::vector<std::string> names = target_names(m.meshes[i]);
+    if (names.empty()) continue;
+    MorphMesh mm{static_cast<int>(i), std::vector<int>(names.size(), -1)};
+    for (std::size_t k = 0; k < names.size(); ++k) {
+      for (std::size_t t = 0; t < drive.targets.size() && mm.source[k] < 0; ++t)
+        if (names[k] == drive.targets[t]) mm.source[k] = static_cast<int>(t);
+      if (mm.source[k] >= 0) continue;
+      const ArkitMatch a = match_arkit_name(names[k]);
+      if (a.shape < 0) continue;
+      for (std::size_t t = 0; t < drive.targets.size() && mm.source[k] < 0; ++t)
+        if (drive_match[t].shape == a.shape && drive_match[t].half == 0)
+          mm.source[k] = static_cast<int>(t);
+    }
+    for (int src : mm.source)
+      if (src >= 0) drive_used[static_cast<std::size_t>(src)] = 1;
+    morph_meshes.push_back(std::move(mm));
   }
+  if (morph_meshes.empty())
+    throw Error(path + ": no mesh has extras.targetNames (morph target names)");
+  // An ARKit shape the head does not have (ICT-FaceKit has no TongueOut) stays unused; any
+  // other name the drive gives must exist.
+  for (std::size_t t = 0; t < drive.targets.size(); ++t)
+    if (!drive_used[t] && drive_match[t].shape < 0)
+      throw Error(path + ": no morph target named '" + drive.targets[t] + "'");
 
   std::vector<int> parent(m.nodes.size(), -1);
   for (std::size_t i = 0; i < m.nodes.size(); ++i)
@@ -440,14 +473,15 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
       w = w * local_matrix(m.nodes[static_cast<std::size_t>(*it)]);
     return w;
   };
-  int morph_node = -1;
+  std::vector<std::pair<int, const MorphMesh*>> morph_nodes;  // node, its morph mesh
   std::vector<int> mesh_nodes;
   for (std::size_t i = 0; i < m.nodes.size(); ++i) {
     if (m.nodes[i].mesh < 0) continue;
     mesh_nodes.push_back(static_cast<int>(i));
-    if (m.nodes[i].mesh == mesh_index && morph_node < 0) morph_node = static_cast<int>(i);
+    for (const MorphMesh& mm : morph_meshes)
+      if (m.nodes[i].mesh == mm.mesh) morph_nodes.emplace_back(static_cast<int>(i), &mm);
   }
-  if (morph_node < 0) throw Error(path + ": the morph-target mesh is not used by any node");
+  if (morph_nodes.empty()) throw Error(path + ": no node uses a morph-target mesh");
 
   struct Rotated {
     int node = -1;
@@ -486,8 +520,9 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
     int eye = -1;
     for (std::size_t i = 0; i < m.nodes.size() && eye < 0; ++i)
       if (m.nodes[i].name == name) eye = static_cast<int>(i);
-    if (eye < 0)
-      throw Error(path + ": no node named '" + std::string(name) + "' for the eye angles");
+    // Heads without eye group nodes (Ready Player Me, ICT-FaceKit) turn their eyes with the
+    // eyeLook* shapes the drive also carries: the angles have nothing to rotate.
+    if (eye < 0) continue;
     const int group =
         parent[static_cast<std::size_t>(eye)] >= 0 ? parent[static_cast<std::size_t>(eye)] : eye;
     if (group == head_node)
@@ -498,17 +533,14 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
   }
 
   // Replace the file's animations by one built from the drive: times f / fps, LINEAR.
-  const std::size_t nt = names.size();
-  if (frames > (std::size_t{1} << 22) || frames * nt > (std::size_t{1} << 28))
+  std::size_t all_targets = 0;
+  for (const MorphMesh& mm : morph_meshes) all_targets += mm.source.size();
+  if (frames > (std::size_t{1} << 22) || frames * all_targets > (std::size_t{1} << 28))
     throw Error(path + ": drive too long");
   std::vector<unsigned char> buf;
-  std::vector<float> times(frames), wv(frames * nt, 0.f);
-  for (std::size_t f = 0; f < frames; ++f) {
+  std::vector<float> times(frames);
+  for (std::size_t f = 0; f < frames; ++f)
     times[f] = static_cast<float>(static_cast<double>(f) / drive.fps);
-    for (std::size_t t = 0; t < drive.targets.size(); ++t)
-      wv[f * nt + static_cast<std::size_t>(target_of[t])] =
-          drive.weights[f * drive.targets.size() + t];
-  }
   m.animations.clear();
   tinygltf::Animation anim;
   anim.name = "livelink";
@@ -540,7 +572,16 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
     c.target_path = target;
     anim.channels.push_back(c);
   };
-  add_channel(morph_node, "weights", add_accessor(wv, TINYGLTF_TYPE_SCALAR, frames * nt));
+  for (const auto& [node, mm] : morph_nodes) {
+    const std::size_t nt = mm->source.size();
+    std::vector<float> wv(frames * nt, 0.f);
+    for (std::size_t f = 0; f < frames; ++f)
+      for (std::size_t k = 0; k < nt; ++k)
+        if (mm->source[k] >= 0)
+          wv[f * nt + k] =
+              drive.weights[f * drive.targets.size() + static_cast<std::size_t>(mm->source[k])];
+    add_channel(node, "weights", add_accessor(wv, TINYGLTF_TYPE_SCALAR, frames * nt));
+  }
   for (const Rotated& r : rotated) {
     const tinygltf::Node& nd = m.nodes[static_cast<std::size_t>(r.node)];
     const glm::quat rest =

@@ -22,9 +22,12 @@ namespace fapstream {
 // CUBICSPLINE; slerp for rotations) are evaluated at t0 + i / fps for every sample between
 // the first and last key of all animations together. `fps` <= 0 picks the animation's own
 // key rate when its keys are regularly spaced, else 30. A file without animation gives one
-// frame. Only triangle primitives (mode 4) are accepted. Throws Error("<path>: <reason>")
+// frame. A skinned full-body avatar with ARKit-named morph targets on some meshes imports only
+// those (its face: Ready Player Me's head, teeth and eyes), in bind pose with the skin applied.
+// EXT_meshopt_compression and KHR_draco_mesh_compression GLBs are decoded first (bounded).
+// Only triangle primitives (mode 4) are accepted. Throws Error("<path>: <reason>")
 // for unreadable files, required extensions we do not implement (named, e.g.
-// KHR_draco_mesh_compression), and malformed accessors (out-of-range views, bad types).
+// EXT_mesh_gpu_instancing), corrupt compressed data, and malformed accessors.
 AnimatedMesh import_gltf(const std::string& path, double fps = 0);
 
 // The two halves of import_gltf, for callers that replace the animation (import_gltf_driven,

@@ -67,11 +67,16 @@ struct MorphDrive {
 MorphDrive drive_from_livelink(const LiveLinkCapture& capture);
 
 // Imports `gltf_path` (as import_gltf does: merged vertex order, world space) with its own
-// animations replaced by `drive`: frame f has time f / drive.fps. The morph targets are those
-// of the mesh whose mesh.extras.targetNames holds the drive's names; the head group node is
-// the lowest common ancestor of all meshes, the eye group nodes the parents of the nodes named
-// eyeLeft / eyeRight (performer's right / left). Throws Error naming the file for a glTF
-// import error, a target name the file does not have, or a missing node when angles are given.
+// animations replaced by `drive`: frame f has time f / drive.fps. Every mesh with
+// extras.targetNames is driven (a full-body avatar has the targets on head, teeth and eyes):
+// each of its targets takes the weight of the drive target of the same name, else of the same
+// ARKit shape in another spelling (arkit.hpp; "BrowInnerUp" drives the halves "browInnerUp_L"
+// and "_R"). An ARKit shape the head lacks is left out; any other drive name the file lacks is
+// an error. The head group node is the lowest common ancestor of all meshes, the eye group
+// nodes the parents of the nodes named eyeLeft / eyeRight (performer's right / left); a head
+// without those nodes ignores the eye angles (its eyeLook* shapes turn the eyes). Throws Error
+// naming the file for a glTF import error, a non-ARKit target name the file does not have,
+// or a missing head node when head angles are given.
 AnimatedMesh import_gltf_driven(const std::string& gltf_path, const MorphDrive& drive);
 
 // What import_gltf_driven can drive in a glTF: the morph target names (extras.targetNames of
