@@ -28,6 +28,10 @@ int main(int argc, char** argv) {
   in->add_option("--cache", o.cache, "Point cache (.pc2 or .mdd) for an OBJ --input");
   in->add_option("--weights", o.weights, "Live Link Face CSV driving a glTF's ARKit morph targets");
   in->add_option("--fdp", o.fdp, "FDP map: '<fdp-id> <vertex-index>' lines (docs/formats.md)");
+  in->add_option("--meshes", o.meshes,
+                 "glTF: import only these meshes or nodes (comma-separated; default: all, or the "
+                 "face meshes of a skinned avatar)")
+      ->delimiter(',');
   in->add_option("--fps", o.fps, "Sampling rate of the input (default: its own, or 30)");
   in->add_option("--neutral-frame", o.neutral_frame,
                  "Neutral face: frame N, rest (the glTF rest pose) or auto (rest for glTF with "

@@ -41,10 +41,10 @@ bool is_gltf(const std::string& path) {
   return ends_with(".glb") || ends_with(".gltf");
 }
 
-bool gltf_rest_is_neutral(const std::string& path) {
+bool gltf_rest_is_neutral(const std::string& path, const std::vector<std::string>& meshes) {
   if (!is_gltf(path)) return false;
   tinygltf::Model m;
-  load_gltf_model(path, m);
+  load_gltf_model(path, m, meshes);
   if (!m.skins.empty()) return false;
   for (const tinygltf::Mesh& mesh : m.meshes)
     for (const tinygltf::Primitive& p : mesh.primitives)
@@ -143,7 +143,7 @@ AnalysisResult analyse_shapes(const std::string& gltf_path, const FdpMap& fdps,
                               const AnalysisOptions& ao,
                               const ShapeTrainingOptions& training_options, AnimatedMesh* clip) {
   const ShapeTraining training = make_shape_training(gltf_path, fdps, training_options);
-  AnimatedMesh train = import_gltf_driven(gltf_path, training.drive);
+  AnimatedMesh train = import_gltf_driven(gltf_path, training.drive, training_options.meshes);
   AnalysisOptions sao = ao;
   sao.neutral_frame = 0;  // the drive's frame 0 is the rest pose
   sao.head_motion = HeadMotionMethod::kNone;
@@ -203,7 +203,7 @@ std::string resolve_fat_source(const EncoderOptions& o) {
     return o.fat_source;
   }
   if (o.fat_source == "animation") return "animation";
-  if (!gltf || inspect_gltf_rig(o.input).targets.empty()) return "animation";  // auto
+  if (!gltf || inspect_gltf_rig(o.input, o.meshes).targets.empty()) return "animation";  // auto
   return o.weights.empty() ? "shapes" : "both";
 }
 
@@ -228,9 +228,9 @@ AnalysisResult extract(const EncoderOptions& o) {
       face_lost = cap.face_lost_frames;
       MorphDrive drive = drive_from_livelink(cap);
       if (o.fps > 0) drive.fps = o.fps;
-      anim = import_gltf_driven(o.input, drive);
+      anim = import_gltf_driven(o.input, drive, o.meshes);
     } else {
-      anim = import_animated(o.input, o.cache, o.fps);
+      anim = import_animated(o.input, o.cache, o.fps, o.meshes);
     }
     fdps = read_fdp_map(o.fdp, anim.vertex_count());
   }
@@ -239,19 +239,21 @@ AnalysisResult extract(const EncoderOptions& o) {
   const AnalysisOptions ao = analysis_options(o);
   AnalysisResult r;
   const bool clip = anim.frame_count() > 1 || !o.weights.empty();
+  ShapeTrainingOptions training;
+  training.meshes = o.meshes;
   if (source == "both" && clip) {
     // The drive and the capture together: the rig's whole space, and a real performance's
     // mix of shapes (bench_generalisation: better than either alone on every held-out clip).
-    r = analyse_shapes(o.input, fdps, ao, {}, &anim);
+    r = analyse_shapes(o.input, fdps, ao, training, &anim);
   } else if (source != "animation") {
     // The FAT from the head's own shapes; the clip (capture or own animation) only makes the
     // FAP stream, measured on that FAT. A file without animation streams the training motion.
-    r = analyse_shapes(o.input, fdps, ao);
+    r = analyse_shapes(o.input, fdps, ao, training);
     if (clip) play_clip(r, anim, ao);
   } else {
-    const bool rest =
-        o.neutral_frame == EncoderOptions::kNeutralRest ||
-        (o.neutral_frame == EncoderOptions::kNeutralAuto && gltf_rest_is_neutral(o.input));
+    const bool rest = o.neutral_frame == EncoderOptions::kNeutralRest ||
+                      (o.neutral_frame == EncoderOptions::kNeutralAuto &&
+                       gltf_rest_is_neutral(o.input, o.meshes));
     AnalysisOptions a = ao;
     a.neutral_frame = rest ? 0 : std::max(o.neutral_frame, 0);
     r = analyse_animation(anim, fdps, a, rest);

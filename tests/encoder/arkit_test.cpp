@@ -3,11 +3,12 @@
 #include <algorithm>
 #include <string>
 
-#include <glm/geometric.hpp>
 #include <gtest/gtest.h>
+#include <glm/geometric.hpp>
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/encoder/arkit.hpp"
+#include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/livelink.hpp"
 
 namespace fapstream {
@@ -72,8 +73,28 @@ TEST(ArkitDrive, ReadyPlayerMeHeadAndTeethFollowOneName) {
   std::vector<std::string> names;
   for (const SubMesh& s : a.mesh.submeshes) names.push_back(s.name);
   std::sort(names.begin(), names.end());
-  EXPECT_EQ(names, (std::vector<std::string>{"EyeLeft", "EyeRight", "Wolf3D_Head", "Wolf3D_Teeth"}));
+  EXPECT_EQ(names,
+            (std::vector<std::string>{"EyeLeft", "EyeRight", "Wolf3D_Head", "Wolf3D_Teeth"}));
   EXPECT_EQ(a.vertex_count(), 2162u + 2 * 120u + 84u);
+}
+
+TEST(ArkitDrive, MeshesFlagOverridesTheFaceChoice) {
+  const std::string rpm = kHeads + "rpm-visage-male/male.glb";
+  const AnimatedMesh head = import_gltf(rpm, 0, {"Wolf3D_Head"});
+  ASSERT_EQ(head.mesh.submeshes.size(), 1u);
+  EXPECT_EQ(head.vertex_count(), 2162u);
+  // The hair (no morph targets, left out by default) when asked for.
+  const AnimatedMesh with_hair = import_gltf(rpm, 0, {"Wolf3D_Head", "Wolf3D_Hair"});
+  EXPECT_EQ(with_hair.mesh.submeshes.size(), 2u);
+  EXPECT_GT(with_hair.vertex_count(), 2162u);
+  try {
+    import_gltf(rpm, 0, {"Wolf3D_Head", "Beard"});
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("--meshes: no mesh or node named 'Beard'"), std::string::npos) << what;
+    EXPECT_NE(what.find("Wolf3D_Teeth"), std::string::npos) << what;  // what the file has
+  }
 }
 
 TEST(ArkitDrive, IctSplitBrowFollowsTheWholeShape) {

@@ -59,7 +59,7 @@ constexpr Gaze kGaze[] = {
 
 ShapeTraining make_shape_training(const std::string& path, const FdpMap& fdps,
                                   const ShapeTrainingOptions& o) {
-  const GltfRig rig = inspect_gltf_rig(path);
+  const GltfRig rig = inspect_gltf_rig(path, o.meshes);
   const std::size_t nt = rig.targets.size();
   if (nt == 0) throw Error(path + ": no named morph targets to build a shapes FAT from");
 
@@ -68,7 +68,7 @@ ShapeTraining make_shape_training(const std::string& path, const FdpMap& fdps,
   probe.targets = rig.targets;
   probe.weights.assign((nt + 1) * nt, 0.f);
   for (std::size_t t = 0; t < nt; ++t) probe.weights[(t + 1) * nt + t] = 1.f;
-  const AnimatedMesh shapes = import_gltf_driven(path, probe);
+  const AnimatedMesh shapes = import_gltf_driven(path, probe, o.meshes);
   const std::size_t nv = shapes.vertex_count();
   const auto rest = shapes.frame(0);
   double diag = 0;

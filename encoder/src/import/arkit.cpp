@@ -40,13 +40,14 @@ ArkitMatch match_arkit_name(std::string_view name) {
     if (squash(arkit_shape_name(s)) == key) return {s, 0};
   // 2. A short side suffix: "eyeBlink_L", "mouthSmile.R", "browDown_l".
   std::string lower;
-  for (char c : name) lower.push_back(static_cast<char>(std::tolower(static_cast<unsigned char>(c))));
+  for (char c : name)
+    lower.push_back(static_cast<char>(std::tolower(static_cast<unsigned char>(c))));
   int side = 0;
   std::string stem;
-  for (const auto& [suffix, s] : {std::pair{"_left", 1}, std::pair{"_right", -1},
-                                  std::pair{"_l", 1}, std::pair{"_r", -1}, std::pair{".l", 1},
-                                  std::pair{".r", -1}, std::pair{"-l", 1}, std::pair{"-r", -1},
-                                  std::pair{" l", 1}, std::pair{" r", -1}})
+  for (const auto& [suffix, s] :
+       {std::pair{"_left", 1}, std::pair{"_right", -1}, std::pair{"_l", 1}, std::pair{"_r", -1},
+        std::pair{".l", 1}, std::pair{".r", -1}, std::pair{"-l", 1}, std::pair{"-r", -1},
+        std::pair{" l", 1}, std::pair{" r", -1}})
     if (ends_with(lower, suffix)) {
       side = s;
       stem = squash(name.substr(0, name.size() - std::string_view(suffix).size()));

@@ -273,7 +273,32 @@ void check_required(const tinygltf::Model& m, const std::string& source) {
 // Player Me's Wolf3D_Head, Wolf3D_Teeth, EyeLeft, EyeRight): only the nodes of those meshes
 // are imported, in their bind pose with the skin applied; body, outfit and hair are left out.
 // A head-only file (no skin, or every mesh a face mesh) is imported whole.
-void keep_face_meshes(tinygltf::Model& m) {
+void keep_face_meshes(tinygltf::Model& m, const std::vector<std::string>& meshes,
+                      const std::string& source) {
+  if (!meshes.empty()) {
+    std::vector<char> found(meshes.size(), 0);
+    auto listed = [&](const std::string& name) {
+      for (std::size_t i = 0; i < meshes.size(); ++i)
+        if (!name.empty() && meshes[i] == name) {
+          found[i] = 1;
+          return true;
+        }
+      return false;
+    };
+    std::string have;
+    for (tinygltf::Node& n : m.nodes) {
+      if (n.mesh < 0 || static_cast<std::size_t>(n.mesh) >= m.meshes.size()) continue;
+      const std::string& mesh_name = m.meshes[static_cast<std::size_t>(n.mesh)].name;
+      have += (have.empty() ? "" : ", ") + (n.name.empty() ? mesh_name : n.name);
+      const bool a = listed(n.name), b = listed(mesh_name);
+      if (!a && !b) n.mesh = -1;
+    }
+    for (std::size_t i = 0; i < meshes.size(); ++i)
+      if (!found[i])
+        fail(source,
+             "--meshes: no mesh or node named '" + meshes[i] + "' (the file has: " + have + ")");
+    return;
+  }
   if (m.skins.empty()) return;
   std::vector<char> face(m.meshes.size(), 0);
   for (std::size_t i = 0; i < m.meshes.size(); ++i) {
@@ -303,7 +328,8 @@ bool is_glb(std::span<const std::uint8_t> b) {
 
 }  // namespace
 
-void load_gltf_model(const std::string& path, tinygltf::Model& m) {
+void load_gltf_model(const std::string& path, tinygltf::Model& m,
+                     const std::vector<std::string>& meshes) {
   tinygltf::TinyGLTF loader;
   std::string err, warn;
   // Textures are irrelevant to the analysis; skip decoding them.
@@ -331,12 +357,13 @@ void load_gltf_model(const std::string& path, tinygltf::Model& m) {
       fail(path, ext + " is supported in .glb files only (gltfpack -i " + path +
                      " -o out.glb repacks it)");
   check_required(m, path);
-  keep_face_meshes(m);
+  keep_face_meshes(m, meshes, path);
 }
 
-AnimatedMesh import_gltf(const std::string& path, double fps) {
+AnimatedMesh import_gltf(const std::string& path, double fps,
+                         const std::vector<std::string>& meshes) {
   tinygltf::Model m;
-  load_gltf_model(path, m);
+  load_gltf_model(path, m, meshes);
   return import_gltf_model(m, path, fps);
 }
 
@@ -785,7 +812,7 @@ AnimatedMesh import_gltf_memory(std::span<const std::uint8_t> bytes, const std::
                                &m, &err, &warn, reinterpret_cast<const char*>(use.data()), len, "");
   if (!ok) fail(name, "cannot load glTF: " + (err.empty() ? std::string("unknown error") : err));
   check_required(m, name);
-  keep_face_meshes(m);
+  keep_face_meshes(m, {}, name);
   return import_gltf_model(m, name, fps);
 }
 

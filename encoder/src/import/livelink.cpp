@@ -388,9 +388,9 @@ std::vector<std::string> first_target_names(const tinygltf::Model& m) {
 
 }  // namespace
 
-GltfRig inspect_gltf_rig(const std::string& path) {
+GltfRig inspect_gltf_rig(const std::string& path, const std::vector<std::string>& meshes) {
   tinygltf::Model m;
-  load_gltf_model(path, m);
+  load_gltf_model(path, m, meshes);
   GltfRig rig;
   rig.targets = first_target_names(m);
   bool left = false, right = false;
@@ -402,7 +402,8 @@ GltfRig inspect_gltf_rig(const std::string& path) {
   return rig;
 }
 
-AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive) {
+AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive,
+                                const std::vector<std::string>& meshes) {
   const std::size_t frames = drive.frames();
   if (frames == 0) throw Error(path + ": the drive has no frames");
   if (!(drive.fps > 0 && drive.fps <= 1000))
@@ -413,7 +414,7 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
     if (!v->empty() && v->size() != frames)
       throw Error(path + ": drive angles do not have one entry per frame");
   tinygltf::Model m;
-  load_gltf_model(path, m);
+  load_gltf_model(path, m, meshes);
 
   // The morph-target meshes: every mesh with extras.targetNames (a full-body avatar has the
   // same targets on its head, teeth and eyes). Each of its targets takes the weight of the

@@ -203,8 +203,11 @@ AnimatedMesh import_obj_sequence(const std::string& pattern, double fps) {
   return out;
 }
 
-AnimatedMesh import_animated(const std::string& input, const std::string& cache, double fps) {
-  if (ends_with_ci(input, ".gltf") || ends_with_ci(input, ".glb")) return import_gltf(input, fps);
+AnimatedMesh import_animated(const std::string& input, const std::string& cache, double fps,
+                             const std::vector<std::string>& meshes) {
+  if (ends_with_ci(input, ".gltf") || ends_with_ci(input, ".glb"))
+    return import_gltf(input, fps, meshes);
+  if (!meshes.empty()) throw Error("--meshes applies to glTF inputs only");
   if (input.find_first_of("*?") != std::string::npos) return import_obj_sequence(input, fps);
   if (ends_with_ci(input, ".obj")) {
     if (cache.empty()) {

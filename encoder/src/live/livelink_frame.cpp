@@ -33,7 +33,8 @@ int round_up_delta(double levels) {
 
 }  // namespace
 
-LiveFrameAnalyser::LiveFrameAnalyser(const std::string& gltf_path, const FaceModel& model) {
+LiveFrameAnalyser::LiveFrameAnalyser(const std::string& gltf_path, const FaceModel& model,
+                                     const std::vector<std::string>& meshes) {
   const auto names = livelink_packet_value_names();
   // The head driven through the same importer as the CSV path: frame 0 the rest pose, frame
   // 1 + s shape s alone at weight 1, then two head rotations about different axes (for the
@@ -50,7 +51,7 @@ LiveFrameAnalyser::LiveFrameAnalyser(const std::string& gltf_path, const FaceMod
   drive.head.assign(nf, glm::vec3(0.f));
   drive.head[nf - 2] = {0.5f, 0.f, 0.f};
   drive.head[nf - 1] = {0.f, 0.5f, 0.f};
-  const AnimatedMesh anim = import_gltf_driven(gltf_path, drive);
+  const AnimatedMesh anim = import_gltf_driven(gltf_path, drive, meshes);
   const std::size_t nv = anim.vertex_count();
   if (nv != model.mesh.vertex_count())
     throw Error(gltf_path + ": has " + std::to_string(nv) + " vertices, the model " +

@@ -233,7 +233,7 @@ int run_livelink(const EncoderOptions& o, Transports transports) {
     src.model = std::move(r.model);
     src.faps = std::move(r.faps);
   }
-  const LiveFrameAnalyser analyser(o.input, src.model);
+  const LiveFrameAnalyser analyser(o.input, src.model, o.meshes);
   src.pushed = true;
   src.mask = analyser.mask();
   src.widen = [&analyser](CodecParams& p) { analyser.widen_ranges(p); };

@@ -3,6 +3,7 @@
 #include <cstdint>
 #include <span>
 #include <string>
+#include <vector>
 
 #include "fapstream/common/builtin_face.hpp"
 #include "fapstream/encoder/animated_mesh.hpp"
@@ -28,12 +29,16 @@ namespace fapstream {
 // Only triangle primitives (mode 4) are accepted. Throws Error("<path>: <reason>")
 // for unreadable files, required extensions we do not implement (named, e.g.
 // EXT_mesh_gpu_instancing), corrupt compressed data, and malformed accessors.
-AnimatedMesh import_gltf(const std::string& path, double fps = 0);
+// `meshes` (--meshes): import only the nodes whose mesh or node name is listed, instead of the
+// automatic choice; a name the file does not have is an Error listing the names it has.
+AnimatedMesh import_gltf(const std::string& path, double fps = 0,
+                         const std::vector<std::string>& meshes = {});
 
 // The two halves of import_gltf, for callers that replace the animation (import_gltf_driven,
 // livelink.hpp): load_gltf_model reads the file (images not decoded; same errors, and refuses
 // unsupported required extensions); import_gltf_model merges and samples a loaded model.
-void load_gltf_model(const std::string& path, tinygltf::Model& out);
+void load_gltf_model(const std::string& path, tinygltf::Model& out,
+                     const std::vector<std::string>& meshes = {});
 AnimatedMesh import_gltf_model(const tinygltf::Model& model, const std::string& path,
                                double fps = 0);
 
@@ -57,7 +62,8 @@ AnimatedMesh import_obj_cache(const std::string& obj_path, const std::string& ca
 AnimatedMesh import_obj_sequence(const std::string& pattern, double fps = 0);
 
 // Picks the importer from `input` (.gltf/.glb, .obj + cache, pattern with '*' or '?').
-AnimatedMesh import_animated(const std::string& input, const std::string& cache, double fps);
+AnimatedMesh import_animated(const std::string& input, const std::string& cache, double fps,
+                             const std::vector<std::string>& meshes = {});
 
 // The built-in face playing `performance`, placed in the world as files written by
 // --synth-out are (pose_builtin_face + to_world). mesh.positions = the neutral mesh in world.

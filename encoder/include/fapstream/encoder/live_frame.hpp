@@ -37,7 +37,8 @@ class LiveFrameAnalyser {
   // default --neutral-frame for a glTF with morph targets). Throws Error when a shape or node
   // is missing (import_gltf_driven's errors) or when the model's neutral does not match the
   // head's rest pose at the FDPs (a model of another head, or one built from frame 0).
-  LiveFrameAnalyser(const std::string& gltf_path, const FaceModel& model);
+  LiveFrameAnalyser(const std::string& gltf_path, const FaceModel& model,
+                    const std::vector<std::string>& meshes = {});
 
   // One sample -> one frame (mask() set, values in FAP units). `head_translation` (optional)
   // receives the head translation, model units, head frame. About 52 x 50 multiply-adds.

@@ -77,7 +77,8 @@ MorphDrive drive_from_livelink(const LiveLinkCapture& capture);
 // without those nodes ignores the eye angles (its eyeLook* shapes turn the eyes). Throws Error
 // naming the file for a glTF import error, a non-ARKit target name the file does not have,
 // or a missing head node when head angles are given.
-AnimatedMesh import_gltf_driven(const std::string& gltf_path, const MorphDrive& drive);
+AnimatedMesh import_gltf_driven(const std::string& gltf_path, const MorphDrive& drive,
+                                const std::vector<std::string>& meshes = {});
 
 // What import_gltf_driven can drive in a glTF: the morph target names (extras.targetNames of
 // the first mesh that has them; empty when none) and whether the eye nodes eyeLeft/eyeRight
@@ -86,6 +87,6 @@ struct GltfRig {
   std::vector<std::string> targets;
   bool eye_nodes = false;
 };
-GltfRig inspect_gltf_rig(const std::string& gltf_path);
+GltfRig inspect_gltf_rig(const std::string& gltf_path, const std::vector<std::string>& meshes = {});
 
 }  // namespace fapstream

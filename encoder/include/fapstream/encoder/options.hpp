@@ -3,6 +3,7 @@
 #pragma once
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "fapstream/protocol/fap_codec.hpp"
 
@@ -10,11 +11,12 @@ namespace fapstream {
 
 struct EncoderOptions {
   // Input (no --input: the built-in face).
-  std::string input;    // .gltf/.glb, .obj (with --cache), or 'dir/frame_*.obj'
-  std::string cache;    // .pc2 / .mdd point cache for an OBJ input
-  std::string weights;  // Live Link Face CSV driving a glTF's morph targets
-  std::string fdp;      // FDP map
-  double fps = 0;       // 0: the input's own rate (glTF key rate, or 30)
+  std::string input;                // .gltf/.glb, .obj (with --cache), or 'dir/frame_*.obj'
+  std::string cache;                // .pc2 / .mdd point cache for an OBJ input
+  std::string weights;              // Live Link Face CSV driving a glTF's morph targets
+  std::string fdp;                  // FDP map
+  std::vector<std::string> meshes;  // --meshes a,b: the glTF nodes/meshes imported (empty: auto)
+  double fps = 0;                   // 0: the input's own rate (glTF key rate, or 30)
   // --neutral-frame: a frame index, or kNeutralRest ("rest": the input's rest pose, for glTF
   // morph weights 0 and node rest TRS) or kNeutralAuto ("auto", the default: the rest pose for
   // glTF inputs with morph targets and no skin, frame 0 otherwise). Resolved by extract().

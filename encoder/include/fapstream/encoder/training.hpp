@@ -13,12 +13,13 @@
 namespace fapstream {
 
 struct ShapeTrainingOptions {
-  int single_steps = 4;        // each target alone at 1/n, 2/n, ..., 1
-  bool pairs = true;           // pairs that share a moved FDP or moved vertices
-  int random_per_target = 48;  // sparse random mixtures: this many per live target
-  double random_active = 8.0;  // expected number of targets on in a random frame
-  bool eyes = true;            // eye yaw/pitch grid when the glTF has eye nodes
-  std::uint64_t seed = 1;      // same seed, same drive
+  int single_steps = 4;             // each target alone at 1/n, 2/n, ..., 1
+  bool pairs = true;                // pairs that share a moved FDP or moved vertices
+  int random_per_target = 48;       // sparse random mixtures: this many per live target
+  double random_active = 8.0;       // expected number of targets on in a random frame
+  bool eyes = true;                 // eye yaw/pitch grid when the glTF has eye nodes
+  std::uint64_t seed = 1;           // same seed, same drive
+  std::vector<std::string> meshes;  // --meshes: the glTF nodes/meshes imported (empty: auto)
   // The FAT fit on the drive (AnalysisOptions; docs/extraction.md "Shapes FAT"): one interval
   // per side (the rig is linear in its weights, and finer intervals learn the drive's quirks),
   // a ridge of 1e-8 (shapes told apart by small FAP differences stay apart) and stage-1
