@@ -39,6 +39,9 @@ find_package(glfw3 REQUIRED)
 find_package(OpenGL REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+# nats.c through pkg-config: Debian 12's cnats CMake config names a static libnats_static.a that
+# libnats-dev does not ship. Linked only by the nats rooms (fapstream_nats, fapstream_client_nats).
+pkg_check_modules(NATS REQUIRED IMPORTED_TARGET libnats)
 find_path(ASIO_INCLUDE_DIR asio.hpp REQUIRED)
 
 # Standalone Asio, header-only: linked only by the transport code (encoder serve, decoder client).

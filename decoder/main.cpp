@@ -8,6 +8,7 @@
 #include "fapstream/decoder/app.hpp"
 #include "fapstream/decoder/client.hpp"
 #include "fapstream/decoder/play.hpp"
+#include "fapstream/decoder/subscribe.hpp"
 
 int main(int argc, char** argv) {
   fapstream::DecoderOptions o;
@@ -20,6 +21,13 @@ int main(int argc, char** argv) {
   app.get_formatter()->column_width(34);
 
   app.add_option("--connect", o.connect, "Receive from an encoder at HOST:PORT");
+  app.add_option("--subscribe", o.subscribe,
+                 "Receive a face published on NATS: nats://HOST:PORT[,nats://HOST:PORT...]");
+  app.add_option("--subject", o.subject, "With --subscribe: the face's NATS subject");
+  app.add_option("--max-pending", o.max_pending,
+                 "With --subscribe: messages waiting undecoded before this decoder is a slow "
+                 "consumer and skips to the next intra frame")
+      ->capture_default_str();
   app.add_flag("--lower", o.lower, "Lower mode: receive FAP frames only, animate our own model");
   app.add_option("--play", o.play, "Play a standard .fap file (no network)");
   app.add_option("--model", o.model_dir,
@@ -33,8 +41,9 @@ int main(int argc, char** argv) {
   app.add_option("--stats-json", o.stats_json, "Write stream statistics as JSON");
   app.add_option("--token", o.token, "Shared secret for the encoder");
   app.add_flag("--reconnect", o.reconnect, "Reconnect to a live stream when it drops");
-  app.add_option("--frames", o.max_frames,
-                 "With --connect: stop after N decoded frames (a live stream has no end)");
+  app.add_option(
+      "--frames", o.max_frames,
+      "With --connect / --subscribe: stop after N decoded frames (a live stream has no end)");
   app.add_flag("-q,--quiet", o.quiet, "Print only errors");
   std::string size;
   app.add_option("--size", size, "Image size WxH for PNG dumps and the window (default 640x480)");
@@ -47,7 +56,12 @@ int main(int argc, char** argv) {
   try {
     if (!size.empty()) fapstream::parse_size(size, o);
     // Mode dispatch: one line per mode, in order of precedence.
+    if (!o.connect.empty() && !o.subscribe.empty())
+      throw fapstream::Error("--connect and --subscribe are alternatives: give one");
+    if (!o.subject.empty() && o.subscribe.empty())
+      throw fapstream::Error("--subject needs --subscribe");
     if (!o.connect.empty()) return fapstream::run_connect(o);
+    if (!o.subscribe.empty()) return fapstream::run_subscribe(o);
     if (!o.play.empty()) return fapstream::run_play(o);
     if (!o.dump.empty() || o.window) return fapstream::run_demo(o);  // built-in performance
     std::fputs(app.help().c_str(), stdout);                          // no mode given

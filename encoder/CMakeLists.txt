@@ -28,6 +28,16 @@ if(TARGET fapstream_serve)
   target_link_libraries(fapstream_live PUBLIC fapstream_serve PRIVATE fapstream_asio)
 endif()
 
+# fapstream_nats: `encoder --publish` (serve/nats/), a hub Transport; the only encoder code linking
+# libnats.
+if(TARGET fapstream_serve)
+  file(GLOB FAPSTREAM_NATS_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/serve/nats/*.cpp)
+  add_library(fapstream_nats STATIC ${FAPSTREAM_NATS_SRC})
+  target_include_directories(fapstream_nats PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                             $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_link_libraries(fapstream_nats PUBLIC fapstream_serve PRIVATE fapstream_asio PkgConfig::NATS)
+endif()
+
 add_executable(encoder main.cpp)
 target_link_libraries(encoder PRIVATE fapstream_encoder CLI11::CLI11)
 if(TARGET fapstream_serve)

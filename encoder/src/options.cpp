@@ -2,6 +2,7 @@
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/encoder/app.hpp"
+#include "fapstream/protocol/nats_wire.hpp"
 
 namespace fapstream {
 
@@ -35,8 +36,18 @@ void check_encoder_options(const EncoderOptions& o) {
   if (o.live_wait > 1 && !o.live) throw Error("--live-wait needs --live");
   if (!o.record.empty() && !o.live && o.livelink.empty())
     throw Error("--record needs --live or --livelink (it writes the broadcast timeline)");
-  if (o.livelink.empty() && (!o.subject.empty() || !o.livelink_port_file.empty()))
-    throw Error("--subject and --livelink-port-file need --livelink");
+  if (o.livelink.empty() && !o.livelink_port_file.empty())
+    throw Error("--livelink-port-file needs --livelink");
+  if (o.livelink.empty() && o.publish.empty() && !o.subject.empty())
+    throw Error("--subject needs --livelink (the phone) or --publish (the NATS subject)");
+  if (!o.publish.empty()) {
+    parse_nats_urls(o.publish, "--publish");
+    // With --livelink too, NAME is both the phone's Live Link subject and the NATS subject
+    // (docs/deployment.md): one name per face end to end.
+    if (o.subject.empty())
+      throw Error("--publish needs --subject NAME: the NATS subject the face is published on");
+    check_nats_subject(o.subject, "--subject");
+  }
 }
 
 }  // namespace fapstream

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "fapstream/decoder/options.hpp"
+#include "fapstream/decoder/receiver.hpp"  // ConnectStats, format_connect_stats_json
 
 namespace fapstream {
 
@@ -36,55 +37,6 @@ struct ConnectAddress {
   std::uint16_t port = 0;
 };
 ConnectAddress parse_connect_address(std::string_view text);
-
-// What one --connect run measured (all connections of a --reconnect run summed).
-struct ConnectStats {
-  std::uint64_t frames = 0;  // frames decoded
-  double fps = 0;            // stream frame rate (SessionInfo)
-  std::string codec;         // "fapstream" | "mpeg4"
-  int fap_quant = 0;
-  int intra_period = 0;                             // frames
-  int fap_mask_count = 0;                           // FAPs in the session mask
-  std::uint32_t vertex_count = 0;                   // of the animated model
-  std::uint64_t preamble_bytes = 0;                 // Model + Fdps + Fat messages, framing included
-  std::uint64_t fap_message_bytes = 0;              // FapFrame messages, framing included
-  std::uint64_t fap_payload_bytes = 0;              // FAP codec payloads only (the bitstream)
-  std::uint64_t total_bytes = 0;                    // every byte received
-  std::array<std::uint64_t, 9> bytes_by_message{};  // index = MsgType number
-  std::vector<std::uint32_t> latency_us;  // per frame: decoded time - send time (same host)
-  std::int64_t first_frame_index = -1;    // stream index of the first frame decoded
-  std::uint64_t frames_skipped = 0;       // inter frames dropped before an intra (late join)
-  // Frames with a FAP outside the range its FAT table covers (fat_range: the motion the FAT
-  // was fitted on); the model extrapolates there. Counted on the model played (own or sent).
-  std::uint64_t frames_outside_fat_range = 0;
-  int fap_most_outside = 0;  // the FAP outside its range most often (0 = none)
-  // Jumps in the stream's frame index between consecutive decoded frames: a live input's
-  // pause or lost face (the decoder holds the last frame), or a server-side skip.
-  std::uint64_t index_gaps = 0;       // consecutive frames whose indices differ by more than 1
-  std::uint64_t indices_missing = 0;  // timeline frames not received between them
-  double longest_hold_s = 0;          // largest index step / fps: the longest frame held
-  std::int64_t last_index = -1;
-  int reconnects = 0;
-  bool higher = true;
-  double seconds = 0;  // wall clock from connect to end
-  // Send-time spacing: consecutive frames sent at least half a frame period apart, and all
-  // pairs seen. An unpaced stream (encoder without --realtime) is sent as fast as the decoder
-  // reads, so its latency is mostly the wait in the socket buffers, not the transport.
-  std::uint64_t paced_intervals = 0, intervals = 0;
-  std::uint64_t last_send_us = 0;
-  bool paced() const;  // >= 90% of the intervals paced (true with fewer than 2 frames)
-
-  double fap_bits_per_frame() const;            // fap_payload_bytes * 8 / frames (0 without frames)
-  double fap_kbit_per_s() const;                // bits per frame * fps / 1000
-  double raw_vertex_stream_kbit_per_s() const;  // vertex_count * 3 * 32 bits * fps / 1000
-  // Nearest-rank percentile of latency_us (p in [0, 100]); 0 without samples.
-  double latency_percentile(double p) const;
-};
-
-// JSON object with the keys above (and fap_bits_per_frame, fap_kbit_per_s,
-// raw_vertex_stream_kbit_per_s, latency_us_p50, latency_us_p99, latency_us_max,
-// bytes_by_message as {"SessionInfo": n, ...}).
-std::string format_connect_stats_json(const ConnectStats& s);
 
 // --connect: connects, streams, renders/dumps, writes --save-fap and --stats-json. Returns 0
 // after a complete stream (or the user closing the window); throws Error otherwise.

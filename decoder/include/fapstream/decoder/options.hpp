@@ -7,6 +7,10 @@ namespace fapstream {
 
 struct DecoderOptions {
   std::string connect;         // HOST:PORT
+  std::string subscribe;       // --subscribe nats://HOST:PORT[,...] (client/nats)
+  std::string subject;         // --subject NAME: the NATS subject of the face
+  int max_pending = 256;       // --max-pending N: NATS messages queued undecoded before we are
+                               // a slow consumer (and skip to the next intra frame)
   bool lower = false;          // lower mode: FAP frames only, own model
   std::string play;            // --play FILE.fap
   std::string model_dir;       // --model DIR (from encoder --extract)
