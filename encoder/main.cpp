@@ -8,6 +8,7 @@
 #include "fapstream/encoder/app.hpp"
 #include "fapstream/encoder/hub.hpp"
 #include "fapstream/encoder/live.hpp"
+#include "fapstream/encoder/nats.hpp"
 #include "fapstream/encoder/serve.hpp"
 #include "fapstream/encoder/synth_out.hpp"
 
@@ -69,6 +70,9 @@ int main(int argc, char** argv) {
   auto* st = app.add_option_group("Streaming");
   st->add_option("--listen", o.listen,
                  "Serve decoders on [HOST:]PORT (HOST defaults to 127.0.0.1; PORT 0 = any)");
+  st->add_option("--publish", o.publish,
+                 "Publish on NATS: nats://HOST:PORT[,nats://HOST:PORT...] with --subject NAME "
+                 "(a shared live timeline, as --live; next to or instead of --listen)");
   st->add_option("--fap", o.fap_file, "Stream this .fap file instead of analysing an input");
   st->add_option("--model", o.model_dir, "Model folder from --extract to send with --fap");
   st->add_option("--codec", o.codec, "FAP codec: fapstream or mpeg4")
@@ -109,7 +113,8 @@ int main(int argc, char** argv) {
       ->expected(0, 1)
       ->default_str("127.0.0.1:11111");
   lv->add_option("--subject", o.subject,
-                 "With --livelink: only this subject's packets (default: the first heard)");
+                 "With --publish: the NATS subject; with --livelink: only this subject's packets "
+                 "(default: the first heard); both: the same name");
   lv->add_option("--livelink-port-file", o.livelink_port_file,
                  "Write the bound UDP port number to this file");
   app.add_flag("-q,--quiet", o.quiet, "Print only errors");
@@ -120,6 +125,8 @@ int main(int argc, char** argv) {
     return app.exit(e);
   }
   try {
+    // --publish streams one shared timeline to every NATS viewer: it is a --live broadcast.
+    if (!o.publish.empty()) o.live = true;
     fapstream::check_encoder_options(o);
     // Mode dispatch: one line per mode, in order of precedence.
     if (!o.synth_out.empty()) return fapstream::run_synth_out(o);
@@ -128,6 +135,7 @@ int main(int argc, char** argv) {
     // (slow) model build so that a bad address fails at once.
     fapstream::Transports transports;
     if (!o.listen.empty()) transports.push_back(fapstream::make_tcp_transport(o));
+    if (!o.publish.empty()) transports.push_back(fapstream::make_nats_transport(o));
     if (!o.livelink.empty()) return fapstream::run_livelink(o, std::move(transports));
     if (!transports.empty()) return fapstream::run_listen(o, std::move(transports));
     std::fputs(app.help().c_str(), stdout);  // no mode given

@@ -40,6 +40,9 @@ if(TARGET fapstream_serve)
   fapstream_test_room(serve fapstream_serve fapstream_asio)
 endif()
 fapstream_test_room(e2e fapstream_protocol)
+# The NATS tests (tests/e2e/nats_test.cpp) start Debian's nats-server themselves.
+find_program(FAPSTREAM_NATS_SERVER_EXE nats-server PATHS /usr/sbin /usr/bin REQUIRED)
+target_compile_definitions(tests_e2e PRIVATE FAPSTREAM_NATS_SERVER="${FAPSTREAM_NATS_SERVER_EXE}")
 
 # cmake --install of this build into a prefix under test-tmp/, then examples/play_fap built
 # against it with find_package(fapstream) and run on an Xface clip (tests/install_test.cmake).

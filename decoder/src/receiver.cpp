@@ -154,124 +154,123 @@ bool StreamReceiver::model_compatible(const StreamClient& sc) const {
 }
 
 void StreamReceiver::note_session(const SessionInfo& info) {
-    stats_.fps = info.fps;
-    stats_.codec = std::string(codec_name(info.codec.codec));
-    stats_.fap_quant = info.codec.fap_quant;
-    stats_.intra_period = info.codec.intra_period;
-    stats_.fap_mask_count = static_cast<int>(info.codec.mask.count());
-    live_ = info.frame_count == 0;
-    saved_.fps = info.fps;
-  }
+  stats_.fps = info.fps;
+  stats_.codec = std::string(codec_name(info.codec.codec));
+  stats_.fap_quant = info.codec.fap_quant;
+  stats_.intra_period = info.codec.intra_period;
+  stats_.fap_mask_count = static_cast<int>(info.codec.mask.count());
+  live_ = info.frame_count == 0;
+  saved_.fps = info.fps;
+}
 
 bool StreamReceiver::on_frame(const StreamClient& sc, const DecodedFrame& f) {
-    const std::uint64_t now = steady_now_us();
-    const std::uint32_t latency =
-        now > f.send_time_us
-            ? static_cast<std::uint32_t>(std::min<std::uint64_t>(now - f.send_time_us, UINT32_MAX))
-            : 0;
-    if (stats_.latency_us.size() < kMaxLatencySamples)
-      stats_.latency_us.push_back(latency);
-    else
-      stats_.latency_us[stats_.frames % kMaxLatencySamples] = latency;
-    if (stats_.first_frame_index < 0) stats_.first_frame_index = f.index;
-    if (stats_.last_index >= 0 && f.index > stats_.last_index) {
-      const auto step = static_cast<std::uint64_t>(f.index - stats_.last_index);
-      if (step > 1) {
-        ++stats_.index_gaps;
-        stats_.indices_missing += step - 1;
-      }
-      if (stats_.fps > 0)
-        stats_.longest_hold_s =
-            std::max(stats_.longest_hold_s, static_cast<double>(step) / stats_.fps);
+  const std::uint64_t now = steady_now_us();
+  const std::uint32_t latency =
+      now > f.send_time_us
+          ? static_cast<std::uint32_t>(std::min<std::uint64_t>(now - f.send_time_us, UINT32_MAX))
+          : 0;
+  if (stats_.latency_us.size() < kMaxLatencySamples)
+    stats_.latency_us.push_back(latency);
+  else
+    stats_.latency_us[stats_.frames % kMaxLatencySamples] = latency;
+  if (stats_.first_frame_index < 0) stats_.first_frame_index = f.index;
+  if (stats_.last_index >= 0 && f.index > stats_.last_index) {
+    const auto step = static_cast<std::uint64_t>(f.index - stats_.last_index);
+    if (step > 1) {
+      ++stats_.index_gaps;
+      stats_.indices_missing += step - 1;
     }
-    stats_.last_index = f.index;
-    if (stats_.frames > 0 && stats_.fps > 0) {
-      ++stats_.intervals;
-      const double half_period_us = 0.5e6 / stats_.fps;
-      if (static_cast<double>(f.send_time_us) >=
-          static_cast<double>(stats_.last_send_us) + half_period_us)
-        ++stats_.paced_intervals;
-    }
-    stats_.last_send_us = f.send_time_us;
-    conn_overhead_ += kFapFrameOverhead + (f.head_translation ? kHeadTranslationBytes : 0);
-    ++stats_.frames;
+    if (stats_.fps > 0)
+      stats_.longest_hold_s =
+          std::max(stats_.longest_hold_s, static_cast<double>(step) / stats_.fps);
+  }
+  stats_.last_index = f.index;
+  if (stats_.frames > 0 && stats_.fps > 0) {
+    ++stats_.intervals;
+    const double half_period_us = 0.5e6 / stats_.fps;
+    if (static_cast<double>(f.send_time_us) >=
+        static_cast<double>(stats_.last_send_us) + half_period_us)
+      ++stats_.paced_intervals;
+  }
+  stats_.last_send_us = f.send_time_us;
+  conn_overhead_ += kFapFrameOverhead + (f.head_translation ? kHeadTranslationBytes : 0);
+  ++stats_.frames;
 
-    if (!model_) {
-      // The model is fixed by the first connection; a reconnect's preamble is the same.
-      if (o_.lower) {
-        model_ = &own_model_;
-      } else {
-        if (!sc.model()) throw Error(where_ + ": frame before the model");
-        received_model_ = *sc.model();
-        model_ = &received_model_;
-      }
-      stats_.vertex_count = static_cast<std::uint32_t>(model_->mesh.vertex_count());
-      if (want_sink_) {
-        sink_ = make_sink(o_);
-        sink_->begin(*model_, stats_.fps);
-        animator_ = std::make_unique<FaceAnimator>(*model_);
-      } else if (!o_.quiet) {
-        std::fprintf(stderr, "decoder: no display and no --dump: decoding only\n");
-      }
-      first_frame_time_us_ = steady_now_us();
-      range_ = std::make_unique<FatRangeCounter>(model_->fat);
+  if (!model_) {
+    // The model is fixed by the first connection; a reconnect's preamble is the same.
+    if (o_.lower) {
+      model_ = &own_model_;
+    } else {
+      if (!sc.model()) throw Error(where_ + ": frame before the model");
+      received_model_ = *sc.model();
+      model_ = &received_model_;
     }
-    range_->add(f.frame);
-    stats_.frames_outside_fat_range = range_->frames_outside();
-    stats_.fap_most_outside = range_->most_often().first;
-    if (!o_.save_fap.empty()) {
-      saved_.frames.push_back(f.frame);
-      if (f.head_translation) {
-        saved_.head_translation.resize(saved_.frames.size() - 1, glm::vec3(0.f));
-        saved_.head_translation.push_back(*f.head_translation);
-      }
+    stats_.vertex_count = static_cast<std::uint32_t>(model_->mesh.vertex_count());
+    if (want_sink_) {
+      sink_ = make_sink(o_);
+      sink_->begin(*model_, stats_.fps);
+      animator_ = std::make_unique<FaceAnimator>(*model_);
+    } else if (!o_.quiet) {
+      std::fprintf(stderr, "decoder: no display and no --dump: decoding only\n");
     }
-    if (sink_) {
-      const glm::vec3* ht = f.head_translation ? &*f.head_translation : nullptr;
-      animator_->update(f.frame, ht);
-      FrameStats fs;
-      fs.frame = f.index;
-      fs.fps = stats_.fps;
-      const double secs = static_cast<double>(now - first_frame_time_us_) / 1e6;
-      fs.kbit_per_s = secs > 0 ? static_cast<double>(sc.bytes_received()) * 8.0 / secs / 1000.0 : 0;
-      if (!sink_->frame(fs, animator_->positions(), animator_->normals())) return false;
+    first_frame_time_us_ = steady_now_us();
+    range_ = std::make_unique<FatRangeCounter>(model_->fat);
+  }
+  range_->add(f.frame);
+  stats_.frames_outside_fat_range = range_->frames_outside();
+  stats_.fap_most_outside = range_->most_often().first;
+  if (!o_.save_fap.empty()) {
+    saved_.frames.push_back(f.frame);
+    if (f.head_translation) {
+      saved_.head_translation.resize(saved_.frames.size() - 1, glm::vec3(0.f));
+      saved_.head_translation.push_back(*f.head_translation);
     }
-    // --frames N: a live stream has no end of its own; stop as a closed window does.
-    return o_.max_frames == 0 || stats_.frames < o_.max_frames;
+  }
+  if (sink_) {
+    const glm::vec3* ht = f.head_translation ? &*f.head_translation : nullptr;
+    animator_->update(f.frame, ht);
+    FrameStats fs;
+    fs.frame = f.index;
+    fs.fps = stats_.fps;
+    const double secs = static_cast<double>(now - first_frame_time_us_) / 1e6;
+    fs.kbit_per_s = secs > 0 ? static_cast<double>(sc.bytes_received()) * 8.0 / secs / 1000.0 : 0;
+    if (!sink_->frame(fs, animator_->positions(), animator_->normals())) return false;
+  }
+  // --frames N: a live stream has no end of its own; stop as a closed window does.
+  return o_.max_frames == 0 || stats_.frames < o_.max_frames;
 }
 
 void StreamReceiver::finish(double seconds) {
   stats_.seconds = seconds;
   if (sink_) sink_->end();
-    if (!o_.save_fap.empty() && !saved_.frames.empty()) {
-      if (!saved_.head_translation.empty())
-        saved_.head_translation.resize(saved_.frames.size(), glm::vec3(0.f));
-      write_fap_file(o_.save_fap, saved_);
-    }
-    if (!o_.stats_json.empty()) write_file_atomic(o_.stats_json, format_connect_stats_json(stats_));
+  if (!o_.save_fap.empty() && !saved_.frames.empty()) {
+    if (!saved_.head_translation.empty())
+      saved_.head_translation.resize(saved_.frames.size(), glm::vec3(0.f));
+    write_fap_file(o_.save_fap, saved_);
+  }
+  if (!o_.stats_json.empty()) write_file_atomic(o_.stats_json, format_connect_stats_json(stats_));
 }
 
 void StreamReceiver::print_summary() const {
-    std::fprintf(stderr,
-                 "decoder: %llu frames at %g fps, %s fap_quant %d: %.1f bits/frame (%.2f kbit/s; "
-                 "raw vertices %.0f kbit/s), preamble %llu B, total %llu B, latency p50 %.0f us "
-                 "p99 %.0f us%s\n",
-                 static_cast<unsigned long long>(stats_.frames), stats_.fps, stats_.codec.c_str(),
-                 stats_.fap_quant, stats_.fap_bits_per_frame(), stats_.fap_kbit_per_s(),
-                 stats_.raw_vertex_stream_kbit_per_s(),
-                 static_cast<unsigned long long>(stats_.preamble_bytes),
-                 static_cast<unsigned long long>(stats_.total_bytes), stats_.latency_percentile(50),
-                 stats_.latency_percentile(99),
-                 stats_.paced()
-                     ? ""
+  std::fprintf(
+      stderr,
+      "decoder: %llu frames at %g fps, %s fap_quant %d: %.1f bits/frame (%.2f kbit/s; "
+      "raw vertices %.0f kbit/s), preamble %llu B, total %llu B, latency p50 %.0f us "
+      "p99 %.0f us%s\n",
+      static_cast<unsigned long long>(stats_.frames), stats_.fps, stats_.codec.c_str(),
+      stats_.fap_quant, stats_.fap_bits_per_frame(), stats_.fap_kbit_per_s(),
+      stats_.raw_vertex_stream_kbit_per_s(), static_cast<unsigned long long>(stats_.preamble_bytes),
+      static_cast<unsigned long long>(stats_.total_bytes), stats_.latency_percentile(50),
+      stats_.latency_percentile(99),
+      stats_.paced() ? ""
                      : " (stream not paced: frames waited in the socket while this decoder "
                        "worked; encoder --realtime measures transport latency)");
-    if (stats_.frames_outside_fat_range > 0)
-      std::fprintf(stderr,
-                   "decoder: %llu of %llu frames have a FAP outside the range the FAT was fitted "
-                   "on (most often FAP %d): the model extrapolates there\n",
-                   static_cast<unsigned long long>(stats_.frames_outside_fat_range),
-                   static_cast<unsigned long long>(stats_.frames), stats_.fap_most_outside);
+  if (stats_.frames_outside_fat_range > 0)
+    std::fprintf(stderr,
+                 "decoder: %llu of %llu frames have a FAP outside the range the FAT was fitted "
+                 "on (most often FAP %d): the model extrapolates there\n",
+                 static_cast<unsigned long long>(stats_.frames_outside_fat_range),
+                 static_cast<unsigned long long>(stats_.frames), stats_.fap_most_outside);
   if (stats_.transport == "nats")
     std::fprintf(stderr,
                  "decoder: nats: %llu sessions, %llu messages lost, %llu inter frames dropped "
@@ -285,6 +284,5 @@ void StreamReceiver::print_summary() const {
                  static_cast<unsigned long long>(stats_.slow_consumer),
                  static_cast<unsigned long long>(stats_.nats_reconnects));
 }
-
 
 }  // namespace fapstream

@@ -27,8 +27,8 @@ TEST(NatsSubject, AcceptsLiteralSubjects) {
 }
 
 TEST(NatsSubject, RejectsWildcardsEmptyTokensAndOurSuffixes) {
-  for (const char* bad : {"", "a.*", "a.>", ".a", "a.", "a..b", "a b", "a\tb", "face.session",
-                          "x.preamble", "ü"}) {
+  for (const char* bad :
+       {"", "a.*", "a.>", ".a", "a.", "a..b", "a b", "a\tb", "face.session", "x.preamble", "ü"}) {
     try {
       check_nats_subject(bad, "--subject");
       FAIL() << "accepted '" << bad << "'";
@@ -148,8 +148,8 @@ TEST(NatsManifest, RoundTripAndChunks) {
   B joined;
   for (std::uint32_t k = 0; k < m.chunks; ++k) {
     const std::size_t begin = k * 1024u, end = std::min<std::size_t>(begin + 1024, 2500);
-    const B c = encode_nats_chunk(99, k,
-                                  std::span<const std::uint8_t>(preamble).subspan(begin, end - begin));
+    const B c = encode_nats_chunk(
+        99, k, std::span<const std::uint8_t>(preamble).subspan(begin, end - begin));
     const auto bytes = decode_nats_chunk(c, *back, k, why);
     ASSERT_TRUE(bytes) << why;
     joined.insert(joined.end(), bytes->begin(), bytes->end());

@@ -51,15 +51,15 @@ struct ConnectStats {
   std::int64_t last_index = -1;
   int reconnects = 0;
   // --subscribe only (written to the JSON when transport == "nats"):
-  std::string transport = "tcp";      // "tcp" (--connect) | "nats" (--subscribe)
-  std::uint64_t messages_lost = 0;    // envelope sequence gaps: messages the encoder published
-                                      // that never arrived (NATS restart, slow consumer)
-  std::uint64_t garbage_messages = 0;  // messages on the subject that are no fapstream message
-  std::uint64_t foreign_messages = 0;  // valid messages of a session we were not playing
-  std::uint64_t slow_consumer = 0;     // times we were told we are a slow consumer
+  std::string transport = "tcp";           // "tcp" (--connect) | "nats" (--subscribe)
+  std::uint64_t messages_lost = 0;         // envelope sequence gaps: messages the encoder published
+                                           // that never arrived (NATS restart, slow consumer)
+  std::uint64_t garbage_messages = 0;      // messages on the subject that are no fapstream message
+  std::uint64_t foreign_messages = 0;      // valid messages of a session we were not playing
+  std::uint64_t slow_consumer = 0;         // times we were told we are a slow consumer
   std::uint64_t frames_waiting_intra = 0;  // inter frames dropped after a loss (until intra)
-  std::uint64_t sessions = 0;          // encoder sessions played (encoder restarts + 1)
-  std::uint64_t nats_reconnects = 0;   // reconnects of the NATS client
+  std::uint64_t sessions = 0;              // encoder sessions played (encoder restarts + 1)
+  std::uint64_t nats_reconnects = 0;       // reconnects of the NATS client
   bool higher = true;
   double seconds = 0;  // wall clock from connect to end
   // Send-time spacing: consecutive frames sent at least half a frame period apart, and all

@@ -43,7 +43,7 @@ std::string status_text(natsStatus s) {
 struct Gate {
   std::mutex m;
   asio::io_context* io = nullptr;
-  std::atomic<int> in_flight{0};     // frame messages posted, not yet handled
+  std::atomic<int> in_flight{0};      // frame messages posted, not yet handled
   std::atomic<bool> overflow{false};  // dropped one since the io thread last looked
   int max_in_flight = 256;
   std::function<void(std::vector<std::uint8_t>)> on_frame, on_manifest;
@@ -175,7 +175,8 @@ class Subscriber {
     if (!nc_) return;
     for (natsSubscription* sub : {frames_, manifests_}) {
       if (!sub) continue;
-      if (natsSubscription_Drain(sub) == NATS_OK) natsSubscription_WaitForDrainCompletion(sub, 1000);
+      if (natsSubscription_Drain(sub) == NATS_OK)
+        natsSubscription_WaitForDrainCompletion(sub, 1000);
     }
     {
       std::lock_guard lock(gate_.m);
@@ -202,8 +203,9 @@ class Subscriber {
         std::chrono::duration<double>(kSubscribeIdleTimeoutSeconds)));
     idle_.async_wait([this](const std::error_code& ec) {
       if (ec) return;
-      stop(where_ + ": no frame for " + std::to_string(static_cast<int>(kSubscribeIdleTimeoutSeconds)) +
-           " s after " + std::to_string(rx_.stats().frames) + " frames" +
+      stop(where_ + ": no frame for " +
+           std::to_string(static_cast<int>(kSubscribeIdleTimeoutSeconds)) + " s after " +
+           std::to_string(rx_.stats().frames) + " frames" +
            (manifest_ ? "" : " (no session stored: is the encoder publishing on this subject?)"));
     });
   }
@@ -253,7 +255,9 @@ class Subscriber {
     auto m = decode_nats_manifest(data, why);
     if (!m) {
       ++rx_.stats().garbage_messages;
-      if (!o_.quiet) std::fprintf(stderr, "decoder: %s: bad manifest dropped: %s\n", where_.c_str(), why.c_str());
+      if (!o_.quiet)
+        std::fprintf(stderr, "decoder: %s: bad manifest dropped: %s\n", where_.c_str(),
+                     why.c_str());
       return;
     }
     if (manifest_ && m->session == manifest_->session) return;
@@ -294,7 +298,8 @@ class Subscriber {
     if (!ok || sc->state() != StreamClient::State::kStreaming) {
       ++rx_.stats().garbage_messages;
       if (!o_.quiet)
-        std::fprintf(stderr, "decoder: %s: session %08x does not decode (%s); waiting for another\n",
+        std::fprintf(stderr,
+                     "decoder: %s: session %08x does not decode (%s); waiting for another\n",
                      where_.c_str(), m.session, sc->error().c_str());
       return;
     }
@@ -310,11 +315,14 @@ class Subscriber {
     preamble_ = std::move(preamble);
     last_seq_.reset();
     need_intra_ = true;
+    announced_ = false;
     ++rx_.stats().sessions;
     rx_.note_session(*sc_->session_info());
     if (!o_.quiet)
-      std::fprintf(stderr, "decoder: %s: session %08x (%s mode, %llu preamble bytes); waiting for "
-                   "an intra frame\n", where_.c_str(), m.session, o_.lower ? "lower" : "higher",
+      std::fprintf(stderr,
+                   "decoder: %s: session %08x (%s mode, %llu preamble bytes); waiting for "
+                   "an intra frame\n",
+                   where_.c_str(), m.session, o_.lower ? "lower" : "higher",
                    static_cast<unsigned long long>(m.preamble_bytes));
   }
 
@@ -338,8 +346,10 @@ class Subscriber {
     std::string why;
     if (!decode_nats_frame(data, env, framed, why)) {
       if (rx_.stats().garbage_messages++ == 0 && !o_.quiet)
-        std::fprintf(stderr, "decoder: %s: dropped a message that is no fapstream frame (%s); "
-                     "counting the rest\n", where_.c_str(), why.c_str());
+        std::fprintf(stderr,
+                     "decoder: %s: dropped a message that is no fapstream frame (%s); "
+                     "counting the rest\n",
+                     where_.c_str(), why.c_str());
       return;
     }
     if (!manifest_ || env.session != manifest_->session) {
@@ -385,6 +395,12 @@ class Subscriber {
     const bool ok = sc_->feed(framed);
     DecodedFrame f;
     while (sc_->pop_frame(f)) {
+      if (!announced_) {
+        announced_ = true;
+        if (!o_.quiet)
+          std::fprintf(stderr, "decoder: %s: session %08x: first frame %u\n", where_.c_str(),
+                       manifest_->session, f.index);
+      }
       if (!rx_.on_frame(*sc_, f)) {
         stop("");
         return;
@@ -404,9 +420,10 @@ class Subscriber {
       ++rx_.stats().slow_consumer;
       need_intra_ = true;
       if (!o_.quiet)
-        std::fprintf(stderr, "decoder: %s: slow consumer: more than %d messages waiting; dropping "
-                     "them and catching up at the next intra frame\n", where_.c_str(),
-                     o_.max_pending);
+        std::fprintf(stderr,
+                     "decoder: %s: slow consumer: more than %d messages waiting; dropping "
+                     "them and catching up at the next intra frame\n",
+                     where_.c_str(), o_.max_pending);
       return;
     }
     if (!o_.quiet)
@@ -439,7 +456,7 @@ class Subscriber {
   std::vector<std::uint8_t> preamble_;
   std::unique_ptr<StreamClient> sc_;
   std::optional<std::uint32_t> last_seq_;
-  bool need_intra_ = true, said_waiting_ = false;
+  bool need_intra_ = true, said_waiting_ = false, announced_ = false;
   Clock::time_point last_fetch_{};
   std::string error_;
 };

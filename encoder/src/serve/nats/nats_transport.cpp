@@ -48,7 +48,8 @@ std::uint32_t read_u32(const std::uint8_t* p) {
 // would splice two sessions' frames together.
 std::uint32_t new_session_id() {
   std::random_device rd;
-  const auto t = static_cast<std::uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
+  const auto t =
+      static_cast<std::uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
   std::uint32_t id = rd() ^ static_cast<std::uint32_t>(t ^ (t >> 32));
   return id == 0 ? 1 : id;
 }
@@ -71,8 +72,10 @@ void on_disconnected(natsConnection*, void* closure) {
   auto* g = static_cast<Gate*>(closure);
   g->post([g] {
     if (!g->quiet)
-      std::fprintf(stderr, "encoder: --publish %s: disconnected from NATS; reconnecting (frames "
-                   "until then are dropped)\n", g->name.c_str());
+      std::fprintf(stderr,
+                   "encoder: --publish %s: disconnected from NATS; reconnecting (frames "
+                   "until then are dropped)\n",
+                   g->name.c_str());
   });
 }
 
@@ -189,16 +192,15 @@ class Publisher {
 
   std::string summary() const {
     return "nats " + subject_ + ": " + std::to_string(published_) + " messages published, " +
-           std::to_string(dropped_) + " dropped while disconnected, " +
-           std::to_string(sessions_) + " sessions";
+           std::to_string(dropped_) + " dropped while disconnected, " + std::to_string(sessions_) +
+           " sessions";
   }
 
   const std::string& subject() const { return subject_; }
 
  private:
   void check(natsStatus s, const char* what) {
-    if (s != NATS_OK)
-      throw Error("--publish " + o_.publish + ": " + what + ": " + status_text(s));
+    if (s != NATS_OK) throw Error("--publish " + o_.publish + ": " + what + ": " + status_text(s));
   }
 
   void create_stream() {
@@ -373,8 +375,8 @@ class NatsLink final : public Link {
                                          std::error_code& ec) override {
     if (!hello_sent_) {
       if (hello_.empty())
-        hello_ = frame_message(MsgType::kHello,
-                               encode_hello(Hello{kProtocolVersion, ClientMode::kHigher, o_.token}));
+        hello_ = frame_message(
+            MsgType::kHello, encode_hello(Hello{kProtocolVersion, ClientMode::kHigher, o_.token}));
       const std::size_t n = std::min(buf.size(), hello_.size() - hello_pos_);
       std::memcpy(buf.data(), hello_.data() + hello_pos_, n);
       hello_pos_ += n;
@@ -425,8 +427,7 @@ class NatsLink final : public Link {
 
 class NatsTransport final : public Transport {
  public:
-  explicit NatsTransport(const EncoderOptions& o)
-      : o_(o), pub_(std::make_shared<Publisher>(o)) {}
+  explicit NatsTransport(const EncoderOptions& o) : o_(o), pub_(std::make_shared<Publisher>(o)) {}
   ~NatsTransport() override {
     if (!o_.quiet) std::fprintf(stderr, "encoder: %s\n", pub_->summary().c_str());
   }

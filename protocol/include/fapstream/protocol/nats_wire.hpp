@@ -72,10 +72,10 @@ bool decode_nats_frame(std::span<const std::uint8_t> data, NatsFrameEnvelope& en
 inline constexpr std::uint8_t kNatsManifestMagic = 0xF6;
 struct NatsManifest {
   std::uint32_t session = 0;
-  std::uint32_t chunk_bytes = 0;     // preamble bytes per chunk (the last may be shorter)
-  std::uint32_t chunks = 0;          // ceil(preamble_bytes / chunk_bytes); 0 = no preamble
-  std::uint64_t preamble_bytes = 0;  // framed Model + Fdps + Fat, as on a TCP stream
-  std::uint32_t preamble_crc = 0;    // crc32_of the whole preamble
+  std::uint32_t chunk_bytes = 0;           // preamble bytes per chunk (the last may be shorter)
+  std::uint32_t chunks = 0;                // ceil(preamble_bytes / chunk_bytes); 0 = no preamble
+  std::uint64_t preamble_bytes = 0;        // framed Model + Fdps + Fat, as on a TCP stream
+  std::uint32_t preamble_crc = 0;          // crc32_of the whole preamble
   std::vector<std::uint8_t> session_info;  // the framed SessionInfo message
 };
 std::vector<std::uint8_t> encode_nats_manifest(const NatsManifest& m);
