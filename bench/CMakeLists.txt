@@ -14,3 +14,12 @@ endforeach()
 if(TARGET bench_generalisation)
   target_compile_definitions(bench_generalisation PRIVATE FAPSTREAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()
+# bench_fanout: N NATS viewers in one process (libnats) against encoder --publish, and the
+# direct TCP server at the same N; it runs nats-server and the built encoder itself.
+if(TARGET bench_fanout)
+  find_program(FAPSTREAM_NATS_SERVER_EXE nats-server PATHS /usr/sbin /usr/bin REQUIRED)
+  target_link_libraries(bench_fanout PRIVATE PkgConfig::NATS Threads::Threads)
+  target_compile_definitions(bench_fanout PRIVATE FAPSTREAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+      FAPSTREAM_NATS_SERVER="${FAPSTREAM_NATS_SERVER_EXE}" FAPSTREAM_ENCODER_EXE="$<TARGET_FILE:encoder>")
+  add_dependencies(bench_fanout encoder)
+endif()

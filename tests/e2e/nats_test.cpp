@@ -19,8 +19,8 @@
 namespace fapstream::e2e {
 namespace {
 
-const std::vector<std::string> kLiveFace = {"--vertices", "2000", "--seconds", "3", "--realtime",
-                                            "--loop", "--intra-period", "0.4"};
+const std::vector<std::string> kLiveFace = {"--vertices", "2000",   "--seconds",      "3",
+                                            "--realtime", "--loop", "--intra-period", "0.4"};
 const std::string kSubject = "e2e.face";
 
 struct Received {
@@ -47,8 +47,9 @@ std::size_t expect_same_frames(const Received& a, const Received& b) {
   const auto a0 = static_cast<std::int64_t>(json_number(a.json, "first_frame_index"));
   const auto b0 = static_cast<std::int64_t>(json_number(b.json, "first_frame_index"));
   const std::int64_t from = std::max(a0, b0);
-  const std::int64_t to = std::min<std::int64_t>(a0 + static_cast<std::int64_t>(a.faps.frames.size()),
-                                                 b0 + static_cast<std::int64_t>(b.faps.frames.size()));
+  const std::int64_t to =
+      std::min<std::int64_t>(a0 + static_cast<std::int64_t>(a.faps.frames.size()),
+                             b0 + static_cast<std::int64_t>(b.faps.frames.size()));
   std::size_t shared = 0;
   for (std::int64_t k = from; k < to; ++k, ++shared) {
     const FapFrame& x = a.faps.frames[static_cast<std::size_t>(k - a0)];
@@ -64,7 +65,8 @@ std::size_t expect_same_frames(const Received& a, const Received& b) {
 }
 
 bool shows_first_frame(Child& c, int n = 1) {
-  return wait_until([&] { return count_of(c.log(), "first frame") >= n || !c.running(); }, 60) >= 0 &&
+  return wait_until([&] { return count_of(c.log(), "first frame") >= n || !c.running(); }, 60) >=
+             0 &&
          count_of(c.log(), "first frame") >= n;
 }
 
@@ -82,11 +84,11 @@ TEST(Nats, PublishSubscribeEqualsTcpAndLateJoinerEntersAtIntra) {
   }
   NatsServer ns(dir + "/ns", "ns", -1, {"-c", conf});
   ASSERT_TRUE(ns.ok()) << ns.child().log();
-  Encoder enc = start_encoder(
-      dir, join(kLiveFace, {"--publish", ns.url(), "--subject", kSubject}), "encoder");
+  Encoder enc = start_encoder(dir, join(kLiveFace, {"--publish", ns.url(), "--subject", kSubject}),
+                              "encoder");
   ASSERT_GT(enc.port, 0) << enc.child->log();
-  auto sub = start_subscriber(dir, ns.url(), kSubject, outputs(dir, "sub", {"--frames", "60"}),
-                              "sub");
+  auto sub =
+      start_subscriber(dir, ns.url(), kSubject, outputs(dir, "sub", {"--frames", "60"}), "sub");
   auto tcp = start_decoder(dir, enc.port, outputs(dir, "tcp", {"--frames", "60"}), "tcp");
   ASSERT_TRUE(shows_first_frame(*sub)) << sub->log();
   auto late = start_subscriber(dir, ns.url(), kSubject,
@@ -122,8 +124,8 @@ TEST(Nats, EncoderRestartIsANewSessionForTheSameSubscriber) {
   ASSERT_TRUE(ns.ok()) << ns.child().log();
   auto enc = start_publisher(dir, ns.url(), kSubject, kLiveFace, "encoder1");
   ASSERT_TRUE(enc->running()) << enc->log();
-  auto sub = start_subscriber(dir, ns.url(), kSubject, outputs(dir, "sub", {"--frames", "50"}),
-                              "sub");
+  auto sub =
+      start_subscriber(dir, ns.url(), kSubject, outputs(dir, "sub", {"--frames", "50"}), "sub");
   ASSERT_TRUE(shows_first_frame(*sub)) << sub->log();
   enc->signal(SIGTERM);
   ASSERT_EQ(enc->wait(30), 0) << enc->log();
@@ -154,8 +156,8 @@ TEST(Nats, ServerKillAndRestartIsAGapCountedAsLost) {
   auto sub = start_subscriber(dir, url, kSubject, outputs(dir, "sub", {"--frames", "60"}), "sub");
   ASSERT_TRUE(shows_first_frame(*sub)) << sub->log();
   ns->kill();
-  ASSERT_TRUE(wait_until([&] { return sub->log().find("disconnected") != std::string::npos; }, 30) >=
-              0)
+  ASSERT_TRUE(
+      wait_until([&] { return sub->log().find("disconnected") != std::string::npos; }, 30) >= 0)
       << sub->log();
   ns = std::make_unique<NatsServer>(dir + "/ns", "ns2", port);
   ASSERT_TRUE(ns->ok()) << ns->child().log();
@@ -181,8 +183,8 @@ TEST(Nats, GarbageOnTheSubjectIsCountedAndDropped) {
   ASSERT_TRUE(ns.ok()) << ns.child().log();
   Encoder enc = start_encoder(dir, join(kLiveFace, {"--publish", ns.url(), "--subject", kSubject}));
   ASSERT_GT(enc.port, 0) << enc.child->log();
-  auto sub = start_subscriber(dir, ns.url(), kSubject, outputs(dir, "sub", {"--frames", "50"}),
-                              "sub");
+  auto sub =
+      start_subscriber(dir, ns.url(), kSubject, outputs(dir, "sub", {"--frames", "50"}), "sub");
   auto tcp = start_decoder(dir, enc.port, outputs(dir, "tcp", {"--frames", "50"}), "tcp");
   ASSERT_TRUE(shows_first_frame(*sub)) << sub->log();
 
@@ -203,7 +205,8 @@ TEST(Nats, GarbageOnTheSubjectIsCountedAndDropped) {
   garbage.push_back(encode_nats_frame({1, 0, false}, frame_message(MsgType::kSessionInfo, {})));
   const std::size_t n_garbage = garbage.size();
   // Valid envelopes of an unknown session (not intra, so no manifest look-up): foreign.
-  for (std::uint32_t k = 0; k < 4; ++k) garbage.push_back(encode_nats_frame({0xBAD, k, false}, frame));
+  for (std::uint32_t k = 0; k < 4; ++k)
+    garbage.push_back(encode_nats_frame({0xBAD, k, false}, frame));
   ASSERT_TRUE(nats_publish_raw(ns.port(), kSubject, garbage));
 
   ASSERT_EQ(sub->wait(60), 0) << sub->log();
@@ -224,8 +227,8 @@ TEST(Nats, SlowConsumerIsToldAndCatchesUpAtTheNextIntraFrame) {
   NatsServer ns(dir + "/ns", "ns");
   ASSERT_TRUE(ns.ok()) << ns.child().log();
   auto enc = start_publisher(dir, ns.url(), kSubject,
-                             {"--vertices", "20000", "--seconds", "2", "--fps", "500",
-                              "--realtime", "--loop", "--intra-period", "0.02"});
+                             {"--vertices", "20000", "--seconds", "2", "--fps", "500", "--realtime",
+                              "--loop", "--intra-period", "0.02"});
   ASSERT_TRUE(enc->running()) << enc->log();
   auto sub = start_subscriber(
       dir, ns.url(), kSubject,
@@ -252,22 +255,24 @@ TEST(Nats, ThreeNodeClusterDeliversIdenticalFapsOnEveryNode) {
   for (int i = 0; i < 3; ++i) {
     std::string routes;
     for (int j = 0; j < 3; ++j)
-      if (j != i) routes += (routes.empty() ? "" : ",") + std::string("nats://127.0.0.1:") +
-                            std::to_string(cp[static_cast<std::size_t>(j)]);
+      if (j != i)
+        routes += (routes.empty() ? "" : ",") + std::string("nats://127.0.0.1:") +
+                  std::to_string(cp[static_cast<std::size_t>(j)]);
     nodes.push_back(std::make_unique<NatsServer>(
         dir + "/n" + std::to_string(i + 1), "n" + std::to_string(i + 1), -1,
-        std::vector<std::string>{"--cluster_name", "e2e", "--cluster",
-                                 "nats://127.0.0.1:" + std::to_string(cp[static_cast<std::size_t>(i)]),
-                                 "--routes", routes},
+        std::vector<std::string>{
+            "--cluster_name", "e2e", "--cluster",
+            "nats://127.0.0.1:" + std::to_string(cp[static_cast<std::size_t>(i)]), "--routes",
+            routes},
         false));
   }
   for (auto& n : nodes) ASSERT_TRUE(n->wait_ready(60)) << n->child().log();
   auto enc = start_publisher(dir, nodes[0]->url(), kSubject, kLiveFace);
   ASSERT_TRUE(enc->running()) << enc->log();
-  auto a = start_subscriber(dir, nodes[1]->url(), kSubject, outputs(dir, "a", {"--frames", "50"}),
-                            "a");
-  auto b = start_subscriber(dir, nodes[2]->url(), kSubject, outputs(dir, "b", {"--frames", "50"}),
-                            "b");
+  auto a =
+      start_subscriber(dir, nodes[1]->url(), kSubject, outputs(dir, "a", {"--frames", "50"}), "a");
+  auto b =
+      start_subscriber(dir, nodes[2]->url(), kSubject, outputs(dir, "b", {"--frames", "50"}), "b");
   ASSERT_EQ(a->wait(60), 0) << a->log();
   ASSERT_EQ(b->wait(60), 0) << b->log();
   const Received ra = result(dir, "a"), rb = result(dir, "b");

@@ -126,8 +126,9 @@ std::unique_ptr<Child> start_publisher(const std::string& dir, const std::string
   std::vector<std::string> argv = {FAPSTREAM_ENCODER_EXE, "--publish", url, "--subject", subject};
   argv.insert(argv.end(), extra.begin(), extra.end());
   auto c = std::make_unique<Child>(argv, dir + "/" + name + ".log");
-  wait_until([&] { return !c->running() || c->log().find("stored (SessionInfo") != std::string::npos; },
-             60);
+  wait_until(
+      [&] { return !c->running() || c->log().find("stored (SessionInfo") != std::string::npos; },
+      60);
   return c;
 }
 
@@ -135,8 +136,7 @@ std::unique_ptr<Child> start_subscriber(const std::string& dir, const std::strin
                                         const std::string& subject,
                                         const std::vector<std::string>& extra,
                                         const std::string& name) {
-  std::vector<std::string> argv = {FAPSTREAM_DECODER_EXE, "--subscribe", url, "--subject",
-                                   subject};
+  std::vector<std::string> argv = {FAPSTREAM_DECODER_EXE, "--subscribe", url, "--subject", subject};
   argv.insert(argv.end(), extra.begin(), extra.end());
   return std::make_unique<Child>(argv, dir + "/" + name + ".log");
 }
