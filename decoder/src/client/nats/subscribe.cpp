@@ -320,10 +320,10 @@ class Subscriber {
     rx_.note_session(*sc_->session_info());
     if (!o_.quiet)
       std::fprintf(stderr,
-                   "decoder: %s: session %08x (%s mode, %llu preamble bytes); waiting for "
-                   "an intra frame\n",
+                   "decoder: %s: session %08x (%s mode, %llu preamble bytes fetched); waiting "
+                   "for an intra frame\n",
                    where_.c_str(), m.session, o_.lower ? "lower" : "higher",
-                   static_cast<unsigned long long>(m.preamble_bytes));
+                   static_cast<unsigned long long>(preamble_.size()));
   }
 
   // A StreamClient that has failed on a frame (one that passed the envelope checks but does
