@@ -464,13 +464,22 @@ int main(int argc, char** argv) {
   }
   const std::string data = FAPSTREAM_DATA_DIR;
   std::vector<std::string> source =
-      builtin ? std::vector<std::string>{"--vertices", "20000", "--seconds", "10", "--fps", "30"}
-              : std::vector<std::string>{"--input", data + "/threejs-facecap/facecap_decoded.glb",
-                                         "--fdp", FAPSTREAM_SOURCE_DIR "/examples/facecap/facecap.fdp"};
+      builtin
+          ? std::vector<std::string>{"--vertices", "20000", "--seconds", "10", "--fps", "30"}
+          : std::vector<std::string>{"--input", data + "/threejs-facecap/facecap_decoded.glb",
+                                     "--fdp", FAPSTREAM_SOURCE_DIR "/examples/facecap/facecap.fdp"};
   const int tcp_port = free_port();
-  std::vector<std::string> enc = {FAPSTREAM_ENCODER_EXE, "--publish", url, "--subject",
-                                  "bench.face", "--listen", "127.0.0.1:" + std::to_string(tcp_port),
-                                  "--realtime", "--loop", "--max-clients", "20000"};
+  std::vector<std::string> enc = {FAPSTREAM_ENCODER_EXE,
+                                  "--publish",
+                                  url,
+                                  "--subject",
+                                  "bench.face",
+                                  "--listen",
+                                  "127.0.0.1:" + std::to_string(tcp_port),
+                                  "--realtime",
+                                  "--loop",
+                                  "--max-clients",
+                                  "20000"};
   enc.insert(enc.end(), source.begin(), source.end());
   const double te = now_s();
   Proc encoder(enc, dir + "/encoder.log");
@@ -493,6 +502,7 @@ int main(int argc, char** argv) {
   server.stop();
   nats_CloseAndWait(5000);
   std::string rm = "rm -rf '" + dir + "'";
-  if (std::system(rm.c_str()) != 0) std::fprintf(stderr, "bench_fanout: cannot remove %s\n", dir.c_str());
+  if (std::system(rm.c_str()) != 0)
+    std::fprintf(stderr, "bench_fanout: cannot remove %s\n", dir.c_str());
   return 0;
 }

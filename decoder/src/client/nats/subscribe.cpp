@@ -31,11 +31,15 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// The library's last error text for this thread ("(conn.c:2088): No server available..."),
+// without its source location, or the status's generic text.
 std::string status_text(natsStatus s) {
-  const char* last = nats_GetLastError(nullptr);
-  std::string t = natsStatus_GetText(s);
-  if (last != nullptr && *last != '\0' && t != last) t += std::string(" (") + last + ")";
-  return t;
+  std::string last = nats_GetLastError(nullptr) ? nats_GetLastError(nullptr) : "";
+  if (!last.empty() && last.front() == '(') {
+    const auto close = last.find("): ");
+    if (close != std::string::npos) last = last.substr(close + 3);
+  }
+  return last.empty() ? std::string(natsStatus_GetText(s)) : last;
 }
 
 // What the library threads may touch. Switched off (io = nullptr) before the connection is

@@ -32,11 +32,15 @@ namespace fapstream {
 
 namespace {
 
+// The library's last error text for this thread ("(conn.c:2088): No server available..."),
+// without its source location, or the status's generic text.
 std::string status_text(natsStatus s) {
-  const char* last = nats_GetLastError(nullptr);
-  std::string t = natsStatus_GetText(s);
-  if (last != nullptr && *last != '\0' && t != last) t += std::string(" (") + last + ")";
-  return t;
+  std::string last = nats_GetLastError(nullptr) ? nats_GetLastError(nullptr) : "";
+  if (!last.empty() && last.front() == '(') {
+    const auto close = last.find("): ");
+    if (close != std::string::npos) last = last.substr(close + 3);
+  }
+  return last.empty() ? std::string(natsStatus_GetText(s)) : last;
 }
 
 std::uint32_t read_u32(const std::uint8_t* p) {
@@ -154,12 +158,14 @@ class Publisher {
                    o_.publish.c_str(), subject_.c_str(), stream_.c_str(), chunk_bytes_);
   }
 
+  void detach() {
+    std::lock_guard lock(gate_.m);
+    gate_.io = nullptr;
+  }
+
   // Switches the callbacks off, flushes what is queued, closes, and joins the library threads.
   void close() {
-    {
-      std::lock_guard lock(gate_.m);
-      gate_.io = nullptr;
-    }
+    detach();
     if (nc_) {
       natsConnection_FlushTimeout(nc_, 1000);
       natsConnection_Close(nc_);
@@ -197,6 +203,7 @@ class Publisher {
   }
 
   const std::string& subject() const { return subject_; }
+  bool connected_once() const { return chunk_bytes_ > 0; }
 
  private:
   void check(natsStatus s, const char* what) {
@@ -429,7 +436,8 @@ class NatsTransport final : public Transport {
  public:
   explicit NatsTransport(const EncoderOptions& o) : o_(o), pub_(std::make_shared<Publisher>(o)) {}
   ~NatsTransport() override {
-    if (!o_.quiet) std::fprintf(stderr, "encoder: %s\n", pub_->summary().c_str());
+    if (!o_.quiet && pub_->connected_once())
+      std::fprintf(stderr, "encoder: %s\n", pub_->summary().c_str());
   }
 
   void open(asio::io_context& io, Hub& hub) override {
@@ -442,7 +450,9 @@ class NatsTransport final : public Transport {
     accepted_ = true;
     hub_->adopt(std::make_unique<NatsLink>(*io_, pub_, o_));
   }
-  void stop() override {}
+  // The hub is shutting down: its io_context may be gone before the last link, so the
+  // library's callbacks stop reaching it now (publishing the links' last messages still works).
+  void stop() override { pub_->detach(); }
 
  private:
   const EncoderOptions& o_;
