@@ -5,8 +5,8 @@
 // the viewers share the library's global delivery pool (natsOptions_UseGlobalMessageDelivery)
 // and small I/O buffers; the TCP viewers are plain sockets on one epoll thread.
 //
-//   bench_fanout [--viewers 100,1000,10000] [--seconds 60] [--tcp-max 1000] [--builtin]
-//                [--json FILE]
+//   bench_fanout [--viewers 100,1000,10000] [--seconds 60] [--tcp-max 1000]
+//                [--subs-per-connection K] [--builtin]
 //
 // Per run: frames published in the measured window, frames delivered, lost (sequence gaps for
 // NATS, index gaps for TCP, plus frames a viewer never got in the window), latency p50 / p99
@@ -206,7 +206,8 @@ struct Result {
 
 // ---- NATS viewers ----
 struct NatsViewer {
-  natsConnection* nc = nullptr;
+  natsConnection* nc = nullptr;  // owned when own_nc (the first viewer of its connection)
+  bool own_nc = false;
   natsSubscription* sub = nullptr;
   Count count;
 };
@@ -223,9 +224,11 @@ void on_nats_msg(natsConnection*, natsSubscription*, natsMsg* msg, void* closure
   natsMsg_Destroy(msg);
 }
 
-Result run_nats(int n, double seconds, const std::string& url, pid_t server_pid) {
+// `per_conn` viewers share one connection (1 = one connection per viewer, as real viewers on
+// their own machines; more = what a relay or a leaf node next to many viewers costs the server).
+Result run_nats(int n, int per_conn, double seconds, const std::string& url, pid_t server_pid) {
   Result r;
-  r.transport = "nats";
+  r.transport = per_conn == 1 ? "nats" : "nats, " + std::to_string(per_conn) + " subs/conn";
   r.viewers = n;
   const double rss0 = rss_mb(getpid()), srss0 = rss_mb(server_pid);
   std::vector<std::unique_ptr<NatsViewer>> viewers;
@@ -237,15 +240,22 @@ Result run_nats(int n, double seconds, const std::string& url, pid_t server_pid)
   natsOptions_SetMaxPendingMsgs(opts, 4096);
   natsOptions_SetPingInterval(opts, 60000);
   natsOptions_SetTimeout(opts, 10000);
+  // Subscribers publish nothing: no flusher thread per connection.
+  natsOptions_SetSendAsap(opts, true);
   for (int i = 0; i < n; ++i) {
     auto v = std::make_unique<NatsViewer>();
-    if (natsConnection_Connect(&v->nc, opts) != NATS_OK) {
-      r.note = "connect " + std::to_string(i) + ": " + nats_GetLastError(nullptr);
-      break;
+    if (i % per_conn == 0) {
+      if (natsConnection_Connect(&v->nc, opts) != NATS_OK) {
+        r.note = "connect " + std::to_string(i) + ": " + nats_GetLastError(nullptr);
+        break;
+      }
+      v->own_nc = true;
+    } else {
+      v->nc = viewers.back()->nc;
     }
     if (natsConnection_Subscribe(&v->sub, v->nc, "bench.face", on_nats_msg, v.get()) != NATS_OK) {
       r.note = "subscribe " + std::to_string(i) + ": " + nats_GetLastError(nullptr);
-      natsConnection_Destroy(v->nc);
+      if (v->own_nc) natsConnection_Destroy(v->nc);
       break;
     }
     viewers.push_back(std::move(v));
@@ -273,9 +283,12 @@ Result run_nats(int n, double seconds, const std::string& url, pid_t server_pid)
   for (auto& v : viewers) {
     natsSubscription_Unsubscribe(v->sub);
     natsSubscription_Destroy(v->sub);
-    natsConnection_Close(v->nc);
-    natsConnection_Destroy(v->nc);
   }
+  for (auto& v : viewers)
+    if (v->own_nc) {
+      natsConnection_Close(v->nc);
+      natsConnection_Destroy(v->nc);
+    }
   return r;
 }
 
@@ -403,6 +416,7 @@ int main(int argc, char** argv) {
   std::vector<int> ns = {100, 1000, 10000};
   double seconds = 60;
   int tcp_max = 1000;
+  int per_conn = 1;
   bool builtin = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -421,12 +435,14 @@ int main(int argc, char** argv) {
       seconds = std::atof(next().c_str());
     } else if (a == "--tcp-max") {
       tcp_max = std::atoi(next().c_str());
+    } else if (a == "--subs-per-connection") {
+      per_conn = std::max(1, std::atoi(next().c_str()));
     } else if (a == "--builtin") {
       builtin = true;
     } else {
       std::fprintf(stderr,
                    "usage: bench_fanout [--viewers 100,1000,10000] [--seconds 60] [--tcp-max N] "
-                   "[--builtin]\n");
+                   "[--subs-per-connection K] [--builtin]\n");
       return 2;
     }
   }
@@ -495,7 +511,8 @@ int main(int argc, char** argv) {
       "p99 ms | server CPU | client CPU | server KiB/viewer | client KiB/viewer | note |\n"
       "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (int n : ns) {
-    print(run_nats(n, seconds, url, server.pid));
+    print(run_nats(n, 1, seconds, url, server.pid));
+    if (per_conn > 1) print(run_nats(n, per_conn, seconds, url, server.pid));
     if (n <= tcp_max) print(run_tcp(n, seconds, tcp_port, encoder.pid));
   }
   encoder.stop();

@@ -34,15 +34,16 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     default: {
       if (in.size() < 4) return 0;
-      const std::uint32_t mlen = in[0] | in[1] << 8 | in[2] << 16 | static_cast<std::uint32_t>(in[3]) << 24;
+      const std::uint32_t mlen =
+          in[0] | in[1] << 8 | in[2] << 16 | static_cast<std::uint32_t>(in[3]) << 24;
       if (mlen > in.size() - 4) return 0;
       const auto m = decode_nats_manifest(in.subspan(4, mlen), why);
       if (!m) return 0;
       std::span<const std::uint8_t> rest = in.subspan(4 + mlen);
       std::uint64_t total = 0;
       for (std::uint32_t k = 0; rest.size() >= 4 && k < m->chunks; ++k) {
-        const std::uint32_t n = rest[0] | rest[1] << 8 | rest[2] << 16 |
-                                static_cast<std::uint32_t>(rest[3]) << 24;
+        const std::uint32_t n =
+            rest[0] | rest[1] << 8 | rest[2] << 16 | static_cast<std::uint32_t>(rest[3]) << 24;
         if (n > rest.size() - 4) break;
         const auto c = decode_nats_chunk(rest.subspan(4, n), *m, k, why);
         if (c) total += c->size();
