@@ -28,6 +28,8 @@ if(TARGET fapstream_serve)
   target_link_libraries(fapstream_live PUBLIC fapstream_serve PRIVATE fapstream_asio)
 endif()
 
+add_subdirectory(src/serve/websocket)
+
 add_executable(encoder main.cpp)
 target_link_libraries(encoder PRIVATE fapstream_encoder CLI11::CLI11)
 if(TARGET fapstream_serve)

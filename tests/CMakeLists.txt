@@ -21,7 +21,7 @@ function(fapstream_test_room room)
       FAPSTREAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
       FAPSTREAM_ENCODER_EXE="$<TARGET_FILE:encoder>"
       FAPSTREAM_DECODER_EXE="$<TARGET_FILE:decoder>")
-  if(NOT room STREQUAL "common" AND NOT room STREQUAL "protocol")
+  if(NOT room STREQUAL "common" AND NOT room STREQUAL "protocol" AND NOT room STREQUAL "websocket")
     add_dependencies(tests_${room} encoder decoder)  # these rooms run the executables
   endif()
   gtest_discover_tests(tests_${room} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
@@ -37,6 +37,7 @@ else()
   fapstream_test_room(decoder fapstream_decoder)
 endif()
 fapstream_test_room(e2e fapstream_protocol)
+fapstream_test_room(websocket fapstream_ws_codec fapstream_protocol)
 
 # cmake --install of this build into a prefix under test-tmp/, then examples/play_fap built
 # against it with find_package(fapstream) and run on an Xface clip (tests/install_test.cmake).

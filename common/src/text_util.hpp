@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <optional>
 #include <string>
@@ -65,10 +66,23 @@ inline void split(std::string_view line, std::vector<std::string_view>& out) {
 inline std::optional<double> to_double(std::string_view s) {
   if (!s.empty() && s.front() == '+') s.remove_prefix(1);
   double v = 0;
+#if defined(_LIBCPP_VERSION) && _LIBCPP_VERSION < 170000
+  // libc++ before 17 (emscripten's, in the page's WebAssembly build, web/wasm) has no floating
+  // from_chars. strtod in the "C" locale reads the same decimal forms; it also skips leading
+  // spaces and reads hex, which the checks below refuse. The decode path parses no text.
+  if (s.empty() || is_space(s.front()) || s.find_first_of("xX") != std::string_view::npos)
+    return std::nullopt;
+  const std::string text(s);
+  char* end = nullptr;
+  v = std::strtod(text.c_str(), &end);
+  if (end != text.c_str() + text.size() || !std::isfinite(v)) return std::nullopt;
+  return v;
+#else
   const auto r = std::from_chars(s.data(), s.data() + s.size(), v);
   if (s.empty() || r.ec != std::errc{} || r.ptr != s.data() + s.size() || !std::isfinite(v))
     return std::nullopt;
   return v;
+#endif
 }
 
 template <class Int>

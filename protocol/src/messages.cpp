@@ -245,6 +245,31 @@ ErrorMessage decode_error(std::span<const std::uint8_t> payload, std::string_vie
 
 // ---------------- zlib ----------------
 
+#ifdef FAPSTREAM_EXTERNAL_INFLATE
+// The WebAssembly build (web/wasm/build-wasm) has no zlib: the page inflates Model and Fat
+// payloads with the browser's DecompressionStream and hands the bytes over before it feeds the
+// message (web/wasm/fapstream_wasm.cpp). Returns false when it has none for this stream.
+bool external_inflate(std::span<const std::uint8_t> z, std::uint32_t size, Bytes& out);
+
+Bytes compress_payload(std::span<const std::uint8_t>, int) {
+  throw Error("this build has no zlib: it decodes only");
+}
+
+Bytes inflate_payload(std::span<const std::uint8_t> payload, std::uint32_t max_inflated,
+                      std::string_view source) {
+  ByteReader r(payload, source);
+  const std::uint32_t size = r.u32();
+  if (size > max_inflated) {
+    fail(source, 0,
+         "inflated size " + std::to_string(size) + " exceeds the limit of " +
+             std::to_string(max_inflated));
+  }
+  Bytes out;
+  if (!external_inflate(r.bytes(r.remaining()), size, out) || out.size() != size)
+    fail(source, 4, "corrupt or truncated zlib stream (the browser could not inflate it)");
+  return out;
+}
+#else
 Bytes compress_payload(std::span<const std::uint8_t> raw, int level) {
   if (raw.size() > 0xFFFFFFFFu) throw Error("payload too large to compress");
   if (level < 1 || level > 9) level = 6;
@@ -313,6 +338,7 @@ Bytes inflate_payload(std::span<const std::uint8_t> payload, std::uint32_t max_i
   out.resize(size);
   return out;
 }
+#endif  // FAPSTREAM_EXTERNAL_INFLATE
 
 // ---------------- Model ----------------
 

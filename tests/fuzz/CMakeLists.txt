@@ -9,7 +9,7 @@ endif()
 # read or an overflow is a crash, not a silent wrong value.
 set(FAPSTREAM_FUZZ_FLAGS -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
     -fno-omit-frame-pointer)
-foreach(lib fapstream_common fapstream_protocol fapstream_encoder)
+foreach(lib fapstream_common fapstream_protocol fapstream_encoder fapstream_ws_codec)
   target_compile_options(${lib} PRIVATE ${FAPSTREAM_FUZZ_FLAGS})
 endforeach()
 
@@ -27,6 +27,8 @@ foreach(src ${FAPSTREAM_FUZZ_SRC})
   # needs protocol + common.
   if(name STREQUAL "gltf" OR name STREQUAL "livelink_packet")
     target_link_libraries(fuzz_${name} PRIVATE fapstream_encoder)
+  elseif(name STREQUAL "websocket")
+    target_link_libraries(fuzz_${name} PRIVATE fapstream_ws_codec fapstream_common)
   else()
     target_link_libraries(fuzz_${name} PRIVATE fapstream_protocol)
   endif()
@@ -40,5 +42,5 @@ target_link_options(fuzz_make_seeds PRIVATE -fsanitize=fuzzer-no-link,address,un
 target_include_directories(fuzz_make_seeds PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(fuzz_make_seeds PRIVATE FAPSTREAM_DATA_DIR="${FAPSTREAM_DATA_DIR}"
                            FAPSTREAM_SOURCE_DIR_FOR_SEEDS="${PROJECT_SOURCE_DIR}")
-target_link_libraries(fuzz_make_seeds PRIVATE fapstream_encoder)
+target_link_libraries(fuzz_make_seeds PRIVATE fapstream_encoder fapstream_ws_codec)
 add_dependencies(fuzz_all fuzz_make_seeds)

@@ -23,6 +23,7 @@
 #include "fapstream/protocol/framing.hpp"
 #include "fapstream/protocol/messages.hpp"
 #include "fapstream/protocol/session.hpp"
+#include "websocket_codec.hpp"
 
 namespace fapstream {
 namespace {
@@ -246,6 +247,24 @@ void run(const std::string& data) {
     put("livelink_packet", "phone_full", encode_livelink_packet(p));
     p.has_face = false;
     put("livelink_packet", "phone_no_face", encode_livelink_packet(p));
+  }
+
+  // ---- WebSocket (tests/fuzz/websocket.cpp): a browser's upgrade request, a static-file
+  // request, and a client stream (a masked Hello split in two frames, a ping, a close) ----
+  put("websocket", "upgrade",
+      "\x80GET /ws?token=ab HTTP/1.1\r\nHost: 127.0.0.1:8080\r\nUpgrade: websocket\r\n"
+      "Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+      "Sec-WebSocket-Version: 13\r\n\r\n");
+  put("websocket", "get_file", "\x80GET /wasm/fapstream.wasm HTTP/1.1\r\nHost: x\r\n\r\n");
+  {
+    const Bytes hello = frame_message(MsgType::kHello, encode_hello(Hello{}));
+    Bytes s = {6};
+    ws::append_client_frame(s, ws::Opcode::kBinary, std::span(hello).first(5), {1, 2, 3, 4}, false);
+    ws::append_client_frame(s, ws::Opcode::kPing, Bytes{'p'}, {5, 6, 7, 8});
+    ws::append_client_frame(s, ws::Opcode::kContinuation, std::span(hello).subspan(5),
+                            {9, 9, 9, 9});
+    ws::append_client_frame(s, ws::Opcode::kClose, ws::close_payload(1000, "bye"), {0, 1, 0, 1});
+    put("websocket", "client_stream", s);
   }
 
   // ---- codec ----

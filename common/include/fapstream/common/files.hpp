@@ -11,8 +11,10 @@ namespace fapstream {
 // Reads a whole file. Throws Error("<path>: <strerror>") when it cannot be read, or when it
 // is larger than max_bytes.
 std::string read_text_file(const std::string& path, std::size_t max_bytes = std::size_t{1} << 31);
-std::vector<std::uint8_t> read_binary_file(const std::string& path,
-                                           std::size_t max_bytes = std::size_t{1} << 33);
+// (8 GiB by default; on a 32-bit target such as the page's WebAssembly build, 2 GiB.)
+std::vector<std::uint8_t> read_binary_file(
+    const std::string& path,
+    std::size_t max_bytes = std::size_t{1} << (sizeof(std::size_t) > 4 ? 33 : 31));
 
 // Writes to "<path>.tmp.<pid>" then renames over `path`, so readers never see a partial file
 // and a failure leaves any previous file intact. Throws Error naming the path.

@@ -1,0 +1,16 @@
+// The WebAssembly build's stand-in for <zlib.h> (web/wasm/): Debian's emscripten ships no zlib
+// (its zlib "port" is downloaded at build time, and this build has no network), and the
+// decoder path needs only crc32() from it. Inflating the Model and Fat payloads is done by
+// the browser (DecompressionStream("deflate"), web/fapstream.js) and handed over through
+// fapstream::external_inflate (protocol/src/messages.cpp, FAPSTREAM_EXTERNAL_INFLATE).
+#pragma once
+#include <cstddef>
+
+typedef unsigned long uLong;
+typedef unsigned int uInt;
+typedef unsigned char Bytef;
+#define Z_NULL 0
+
+// zlib's crc32(): the CRC-32 (polynomial 0xEDB88320, reflected) of buf[0..len) continuing
+// `crc`; crc32(0, Z_NULL, 0) == 0.
+uLong crc32(uLong crc, const Bytef* buf, uInt len);
