@@ -181,6 +181,16 @@ EMSCRIPTEN_KEEPALIVE int fs_pop(Decoder* d, int deform) {
   }
   return 1;
 }
+// Decoded frames waiting to be popped.
+EMSCRIPTEN_KEEPALIVE int fs_pending(Decoder* d) {
+  return static_cast<int>(d->client.pending_frames());
+}
+// Runs the FAT on the last popped frame (when fs_pop was told not to).
+EMSCRIPTEN_KEEPALIVE void fs_deform_current(Decoder* d) {
+  if (!d->animator) return;
+  const glm::vec3* ht = d->frame.head_translation ? &*d->frame.head_translation : nullptr;
+  d->animator->update(d->frame.frame, ht);
+}
 EMSCRIPTEN_KEEPALIVE double fs_frame_index(Decoder* d) { return d->frame.index; }
 EMSCRIPTEN_KEEPALIVE double fs_frame_send_time_us(Decoder* d) {
   return static_cast<double>(d->frame.send_time_us);
