@@ -10,6 +10,7 @@
 #include "fapstream/encoder/live.hpp"
 #include "fapstream/encoder/serve.hpp"
 #include "fapstream/encoder/synth_out.hpp"
+#include "fapstream/encoder/websocket.hpp"
 
 int main(int argc, char** argv) {
   fapstream::EncoderOptions o;
@@ -92,8 +93,14 @@ int main(int argc, char** argv) {
   st->add_flag("--loop", o.loop, "Repeat the animation forever");
   st->add_option("--max-clients", o.max_clients, "Refuse decoders beyond this many")
       ->capture_default_str();
+  st->add_option("--http", o.http,
+                 "Serve the browser viewer and its WebSocket endpoint (/ws) on [HOST:]PORT "
+                 "(default host 127.0.0.1); may run next to --listen");
+  st->add_option("--web-root", o.web_root,
+                 "With --http: the viewer's files (default: the build's or the installed web/)");
   st->add_option("--token", o.token, "Shared secret a decoder must present");
-  st->add_option("--port-file", o.port_file, "Write the bound port number to this file");
+  st->add_option("--port-file", o.port_file,
+                 "Write the bound port number to this file (--http with --listen: to FILE.http)");
   st->add_option("--clients", o.clients,
                  "Exit after N client streams ended (default: serve until signalled)");
   st->add_option("--handshake-timeout", o.handshake_timeout_s,
@@ -128,6 +135,7 @@ int main(int argc, char** argv) {
     // (slow) model build so that a bad address fails at once.
     fapstream::Transports transports;
     if (!o.listen.empty()) transports.push_back(fapstream::make_tcp_transport(o));
+    if (!o.http.empty()) transports.push_back(fapstream::make_websocket_transport(o));
     if (!o.livelink.empty()) return fapstream::run_livelink(o, std::move(transports));
     if (!transports.empty()) return fapstream::run_listen(o, std::move(transports));
     std::fputs(app.help().c_str(), stdout);  // no mode given
