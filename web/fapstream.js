@@ -66,6 +66,7 @@ export class FapClient {
     this.onFrame = null;
     this.onModel = null;
     this.modelSeen = false;
+    this.timings = {};  // ms spent inflating / decoding each preamble message, by type
   }
 
   close() {
@@ -98,7 +99,9 @@ export class FapClient {
       const payload = msg.subarray(kFrameHeader);
       const size = new DataView(payload.buffer, payload.byteOffset).getUint32(0, true);
       const z = payload.subarray(4);
+      const t = performance.now();
       const raw = await inflate(z, size);
+      this.timings[`inflate_${type}`] = performance.now() - t;
       if (raw) {
         // Both buffers on the heap at once: one allocation for the pair.
         const both = new Uint8Array(z.length + raw.length);
@@ -111,7 +114,9 @@ export class FapClient {
       const flags = msg[kFrameHeader + 12];
       this.fapPayloadBytes += msg.length - kFapFrameOverhead - (flags & 2 ? 12 : 0);
     }
+    const t = performance.now();
     const ok = this.withHeap(msg, (p, n) => this.m._fs_feed(this.d, p, n)) === 1;
+    if (type !== kFapFrame) this.timings[`feed_${type}`] = performance.now() - t;
     if (!this.modelSeen && this.m._fs_model_ready(this.d)) {
       this.modelSeen = true;
       if (this.onModel) this.onModel(this.model());

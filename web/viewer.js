@@ -22,7 +22,8 @@ if (params.get('overlay') === '0') overlayEl.classList.add('hidden');
 
 // For scripts and tests: decoded frames (record=1), timings, renderer.
 window.fapstreamFrames = [];
-window.fapstreamPerf = { firstFrameMs: null, frameIntervalsMs: [], renderedFrames: 0 };
+window.fapstreamPerf = { firstFrameMs: null, frameIntervalsMs: [], renderedFrames: 0, marks: {} };
+const mark = (k) => { window.fapstreamPerf.marks[k] ??= Math.round(performance.now()); };
 
 const canvas = document.getElementById('view');
 const fixed = params.get('size')?.match(/^(\d+)x(\d+)$/);
@@ -179,35 +180,51 @@ function updateOverlay(now) {
       `preamble ${f.preamble_bytes} B`;
 }
 
-function connect(module) {
+// Opens the WebSocket at once, in parallel with the WASM module's download and compile;
+// messages wait in the decode chain until the module is there.
+function connect(modulePromise) {
   state = 'connecting';
   const url = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}${wsPath}`;
   const ws = new WebSocket(url);
   ws.binaryType = 'arraybuffer';
-  const c = new FapClient(module, { higher: true, token, deform: hold < 0 });
-  client = c;
-  c.onModel = (model) => buildMesh(model);
-  c.onFrame = (f) => {
-    if (record) window.fapstreamFrames.push({ index: f.index, values: Array.from(f.values),
-                                              mask: Array.from(f.mask), viseme: f.viseme,
-                                              expression: f.expression });
-    if (hold >= 0) {
-      if (f.index !== hold) return;
-      c.deformCurrent();
-    }
-    if (hold < 0 || shownIndex < 0) {
-      shownIndex = f.index;
-      dirty = true;
-    }
-  };
-  let chain = Promise.resolve(true);
+  let c = null;
+  let chain = modulePromise.then((module) => {
+    c = new FapClient(module, { higher: true, token, deform: hold < 0 });
+    client = c;
+    c.onModel = (model) => {
+      mark('model');
+      buildMesh(model);
+      mark('mesh');
+    };
+    c.onFrame = (f) => {
+      if (record) window.fapstreamFrames.push({ index: f.index, values: Array.from(f.values),
+                                                mask: Array.from(f.mask), viseme: f.viseme,
+                                                expression: f.expression });
+      if (hold >= 0) {
+        if (f.index !== hold) return;
+        c.deformCurrent();
+      }
+      if (hold < 0 || shownIndex < 0) {
+        shownIndex = f.index;
+        dirty = true;
+      }
+    };
+    return true;
+  });
   ws.onopen = () => {
     state = 'handshake';
+    mark('open');
     retryMs = 500;
-    ws.send(c.hello());
+    chain = chain.then((ok) => {
+      if (ok) ws.send(c.hello());
+      return ok;
+    });
   };
   ws.onmessage = (ev) => {
     const msg = new Uint8Array(ev.data);
+    if (msg[0] === 4) mark('model_message');
+    if (msg[0] === 7) mark('first_frame_message');
+    if (msg[0] === 8) mark('end_message');
     // Messages are decoded strictly in order; the inflate of Model / Fat is asynchronous.
     chain = chain.then(async (ok) => {
       if (!ok) return false;
@@ -227,8 +244,10 @@ function connect(module) {
     });
   };
   ws.onclose = () => {
+    mark('closed');
     chain.then(() => {
-      if (client !== c) return;
+      if (!c || client !== c) return;
+      window.fapstreamPerf.preamble = c.timings;
       if (state === 'refused') return;  // a refusal is final: reconnecting would be refused again
       if (c.state() === State.kEnded && c.finish()) {
         state = 'ended';
@@ -236,7 +255,7 @@ function connect(module) {
       }
       // The encoder went away (restart, network): try again, backing off to 5 s.
       state = 'disconnected';
-      setTimeout(() => connect(module), retryMs);
+      setTimeout(() => connect(modulePromise), retryMs);
       retryMs = Math.min(retryMs * 2, 5000);
     });
   };
@@ -266,12 +285,25 @@ function animate(now) {
   updateOverlay(now);
 }
 
-loadModule(new URL('./wasm/fapstream.mjs', import.meta.url).href).then((module) => {
-  connect(module);
-  requestAnimationFrame(animate);
-}).catch((e) => {
+mark('script');
+// The shader is compiled while the stream's preamble is still on its way (a software GL
+// takes hundreds of ms for the first program).
+{
+  const warm = new THREE.Mesh(new THREE.BufferGeometry(), material);
+  warm.geometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array(9), 3));
+  warm.geometry.setAttribute('normal', new THREE.BufferAttribute(new Float32Array(9), 3));
+  scene.add(warm);
+  renderer.compile(scene, camera);
+  renderer.render(scene, camera);
+  scene.remove(warm);
+  warm.geometry.dispose();
+}
+const modulePromise = loadModule(new URL('./wasm/fapstream.mjs', import.meta.url).href);
+modulePromise.then(() => mark('wasm'), (e) => {
   state = 'error';
   refusal = String(e);
   showMessage(`Could not load the decoder: ${e}`);
   updateOverlay(performance.now());
 });
+connect(modulePromise);
+requestAnimationFrame(animate);

@@ -1,0 +1,334 @@
+// Browser tests of the viewer (docs/web.md), in Debian's chromium (headless) driven by
+// playwright-core (web/node_modules, npm ci). Every server and browser here is started and
+// stopped by this script; everything it writes is under $TMPDIR (ctest: <build>/test-tmp).
+//
+//   node tests/web/viewer_test.mjs BUILD_DIR [--bench]
+//
+// 1. exact: the Face Cap head streamed by `encoder --http --listen` to the page and to
+//    `decoder --save-fap` at once: every FAP of every frame the page decoded (WASM) equals the
+//    native decoder's; the page's #stats agree with `decoder --stats-json`.
+// 2. render: the page holding frame 100 vs `decoder --dump` frame 100 (same size, same camera
+//    and shading): mean colour difference inside the face (pixels the native image does not
+//    leave at the background) below kMaxFaceDiff.
+// 3. refusal + reconnect: a wrong ?token= shows the refusal and does not reconnect; a page
+//    whose encoder is restarted on the same port reconnects and decodes again.
+// 4. (--bench, also printed) page load to first rendered frame, render frame-time p50/p99 at
+//    the display rate, WASM decode time per frame (in the page's own module).
+// WebGL must be software (SwiftShader or Mesa llvmpipe): the renderer string is asserted.
+import { spawn } from 'node:child_process';
+import fs from 'node:fs';
+import path from 'node:path';
+import zlib from 'node:zlib';
+import { fileURLToPath, pathToFileURL } from 'node:url';
+
+const here = path.dirname(fileURLToPath(import.meta.url));
+const root = path.resolve(here, '../..');
+const build = path.resolve(process.argv[2] ?? 'build');
+const bench = process.argv.includes('--bench');
+const { chromium } = await import(pathToFileURL(path.join(root, 'web/node_modules/playwright-core/index.mjs')).href);
+
+const encoderExe = path.join(build, 'encoder/encoder');
+const decoderExe = path.join(build, 'decoder/decoder');
+const glb = path.join(root, 'data/threejs-facecap/facecap_decoded.glb');
+const fdp = path.join(root, 'examples/facecap/facecap.fdp');
+const tmp = fs.mkdtempSync(path.join(process.env.TMPDIR ?? path.join(build, 'test-tmp'), 'web-'));
+
+// Mean |RGB| difference (0..255 per channel) inside the face that the page may show against
+// the native PNG of the same frame. Both draw the same mesh, camera and shading; they differ
+// in the native decoder's painted eyes, teeth and lips (the page has one skin colour), the
+// rasteriser (SwiftShader vs llvmpipe MSAA edges) and float rounding. Measured: see
+// docs/benchmarks.md (the figure this script prints).
+const kMaxFaceDiff = 12;
+const kHoldFrame = 100;
+
+const children = [];
+let failures = 0;
+function check(ok, what) {
+  console.log(`${ok ? 'ok  ' : 'FAIL'} ${what}`);
+  if (!ok) failures++;
+}
+
+function run(exe, args, name) {
+  const log = fs.openSync(path.join(tmp, `${name}.log`), 'w');
+  const child = spawn(exe, args, { stdio: ['ignore', log, log] });
+  child.exitCode_ = null;
+  child.done = new Promise((resolve) => child.on('exit', (code, sig) => resolve(code ?? sig)));
+  children.push(child);
+  return child;
+}
+const log = (name) => fs.readFileSync(path.join(tmp, `${name}.log`), 'utf8');
+
+async function until(pred, timeoutMs, what) {
+  const end = Date.now() + timeoutMs;
+  while (Date.now() < end) {
+    const v = await pred();
+    if (v) return v;
+    await new Promise((r) => setTimeout(r, 50));
+  }
+  throw new Error(`timed out after ${timeoutMs} ms waiting for ${what}`);
+}
+
+async function startEncoder(args, name, portFile) {
+  fs.rmSync(portFile, { force: true });
+  fs.rmSync(portFile + '.http', { force: true });
+  const enc = run(encoderExe, args, name);
+  const httpFile = args.includes('--listen') ? portFile + '.http' : portFile;
+  await until(() => fs.existsSync(httpFile) || enc.exitCode !== null, 30000, `${name} port`);
+  if (!fs.existsSync(httpFile)) throw new Error(`${name} exited: ${log(name)}`);
+  const tcp = args.includes('--listen') ? Number(fs.readFileSync(portFile, 'utf8')) : 0;
+  return { enc, http: Number(fs.readFileSync(httpFile, 'utf8')), tcp };
+}
+
+// .fap text (common/src/fap_file.cpp format_fap): per frame a mask line and a value line.
+function readFap(file) {
+  const lines = fs.readFileSync(file, 'utf8').split('\n').filter((l) => l && !l.startsWith('#'));
+  const frames = [];
+  for (let i = 1; i + 1 < lines.length; i += 2) {
+    const mask = lines[i].trim().split(/\s+/).map(Number);
+    const vals = lines[i + 1].trim().split(/\s+/).map(Number).slice(1);
+    const values = new Array(68).fill(0);
+    let k = 0;
+    for (let fap = 1; fap <= 68; fap++) {
+      if (!mask[fap - 1]) continue;
+      if (fap === 1) k += 4;
+      else if (fap === 2) k += 6;
+      else values[fap - 1] = vals[k++];
+    }
+    frames.push({ mask, values });
+  }
+  return frames;
+}
+
+// Minimal PNG reader (8-bit RGB/RGBA, non-interlaced: what stb and chromium write).
+function readPng(buf) {
+  let pos = 8, w = 0, h = 0, channels = 0;
+  const idat = [];
+  while (pos < buf.length) {
+    const len = buf.readUInt32BE(pos);
+    const type = buf.toString('latin1', pos + 4, pos + 8);
+    const data = buf.subarray(pos + 8, pos + 8 + len);
+    if (type === 'IHDR') {
+      w = data.readUInt32BE(0);
+      h = data.readUInt32BE(4);
+      if (data[8] !== 8 || data[12] !== 0) throw new Error('PNG: only 8-bit non-interlaced');
+      channels = { 2: 3, 6: 4 }[data[9]];
+      if (!channels) throw new Error(`PNG: colour type ${data[9]}`);
+    } else if (type === 'IDAT') {
+      idat.push(data);
+    }
+    pos += 12 + len;
+  }
+  const raw = zlib.inflateSync(Buffer.concat(idat));
+  const stride = w * channels;
+  const out = new Uint8Array(w * h * 3);
+  let prev = new Uint8Array(stride), cur = new Uint8Array(stride);
+  for (let y = 0; y < h; y++) {
+    const f = raw[y * (stride + 1)];
+    const line = raw.subarray(y * (stride + 1) + 1, (y + 1) * (stride + 1));
+    for (let x = 0; x < stride; x++) {
+      const a = x >= channels ? cur[x - channels] : 0, b = prev[x];
+      const c = x >= channels ? prev[x - channels] : 0;
+      let p = line[x];
+      if (f === 1) p += a;
+      else if (f === 2) p += b;
+      else if (f === 3) p += (a + b) >> 1;
+      else if (f === 4) {
+        const pa = Math.abs(b - c), pb = Math.abs(a - c), pc = Math.abs(a + b - 2 * c);
+        p += pa <= pb && pa <= pc ? a : pb <= pc ? b : c;
+      }
+      cur[x] = p & 255;
+    }
+    for (let x = 0; x < w; x++)
+      for (let k = 0; k < 3; k++) out[(y * w + x) * 3 + k] = cur[x * channels + k];
+    [prev, cur] = [cur, prev];
+  }
+  return { w, h, rgb: out };
+}
+
+function percentile(v, p) {
+  const s = [...v].sort((a, b) => a - b);
+  return s.length ? s[Math.min(s.length - 1, Math.max(0, Math.ceil((p / 100) * s.length) - 1))] : 0;
+}
+
+const browser = await chromium.launch({
+  executablePath: process.env.FAPSTREAM_CHROMIUM ?? '/usr/bin/chromium',
+  headless: true,
+  args: ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+         '--disable-background-networking', '--disable-component-update', '--disable-sync',
+         '--use-gl=angle', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'],
+});
+
+try {
+  // ---- the model: the Face Cap head's own animation, extracted once (~8 s) ----
+  const ex = run(encoderExe, ['--input', glb, '--fdp', fdp, '--fat-source', 'animation',
+                              '--extract', path.join(tmp, 'fc'), '--quiet'], 'extract');
+  check((await ex.done) === 0, 'Face Cap head extracted');
+  const model = ['--fap', path.join(tmp, 'fc/anim.fap'), '--model', path.join(tmp, 'fc')];
+
+  // ---- 1 + 2: exact decode and the rendered frame ----
+  const portFile = path.join(tmp, 'port');
+  const s1 = await startEncoder([...model, '--listen', '127.0.0.1:0', '--http', '127.0.0.1:0',
+                                 '--port-file', portFile], 'enc1', portFile);
+  const dec = run(decoderExe, ['--connect', `127.0.0.1:${s1.tcp}`, '--save-fap',
+                               path.join(tmp, 'native.fap'), '--stats-json',
+                               path.join(tmp, 'native.json'), '--quiet'], 'dec');
+  const dump = run(decoderExe, ['--connect', `127.0.0.1:${s1.tcp}`, '--dump', path.join(tmp, 'png'),
+                                '--format', 'png', '--size', '320x240', '--frames',
+                                String(kHoldFrame + 1), '--quiet'], 'dump');
+  const page = await browser.newPage({ viewport: { width: 640, height: 480 } });
+  const t0 = Date.now();
+  await page.goto(`http://127.0.0.1:${s1.http}/?record=1`);
+  const renderer = await page.evaluate(() => window.fapstreamRenderer);
+  check(/SwiftShader|llvmpipe|Mesa/i.test(renderer), `software WebGL renderer: ${renderer}`);
+  await until(async () => JSON.parse(await page.textContent('#stats')).state === 'ended', 60000,
+              'the page to end the stream');
+  const stats = JSON.parse(await page.textContent('#stats'));
+  const got = await page.evaluate(() => window.fapstreamFrames);
+  const perf1 = await page.evaluate(() => window.fapstreamPerf);
+  check((await dec.done) === 0, 'decoder --save-fap finished');
+  const want = readFap(path.join(tmp, 'native.fap'));
+  const nativeStats = JSON.parse(fs.readFileSync(path.join(tmp, 'native.json'), 'utf8'));
+  check(got.length === want.length && got.length === 335,
+        `page decoded ${got.length} frames, decoder ${want.length}`);
+  let mismatches = 0, compared = 0;
+  for (let i = 0; i < Math.min(got.length, want.length); i++) {
+    if (got[i].index !== i) mismatches++;
+    for (let f = 3; f <= 68; f++) {
+      if (got[i].mask[f - 1] !== want[i].mask[f - 1]) mismatches++;
+      if (!want[i].mask[f - 1]) continue;
+      compared++;
+      if (got[i].values[f - 1] !== want[i].values[f - 1]) mismatches++;
+    }
+  }
+  check(mismatches === 0 && compared > 0,
+        `every FAP value identical to decoder --save-fap (${compared} values, ${mismatches} differ)`);
+  for (const k of ['frames', 'preamble_bytes'])
+    check(stats[k] === nativeStats[k], `stats.${k} = ${stats[k]} (decoder: ${nativeStats[k]})`);
+  for (const k of ['fps', 'fap_bits_per_frame', 'fap_kbit_per_s'])
+    check(Math.abs(stats[k] - nativeStats[k]) <= 1e-4 * Math.max(1, nativeStats[k]),
+          `stats.${k} = ${stats[k].toFixed(3)} (decoder: ${nativeStats[k]})`);
+  console.log(`     page load to first rendered frame: ${perf1.firstFrameMs.toFixed(0)} ms ` +
+              `(whole stream decoded in ${Date.now() - t0} ms; ` +
+              `marks ${JSON.stringify(perf1.marks)})`);
+  check(perf1.firstFrameMs <= 1000, 'first frame within 1 s of page load');
+
+  check((await dump.done) === 0, `decoder --dump finished`);
+  const shot = await browser.newPage({ viewport: { width: 320, height: 240 } });
+  await shot.goto(`http://127.0.0.1:${s1.http}/?hold=${kHoldFrame}&overlay=0`);
+  await until(async () => (await shot.evaluate(() => window.fapstreamPerf.renderedFrames)) > 3 &&
+                          JSON.parse(await shot.textContent('#stats')).frame === kHoldFrame,
+              30000, 'the held frame on screen');
+  const pagePng = readPng(await shot.screenshot({ type: 'png' }));
+  const nativePng = readPng(fs.readFileSync(path.join(tmp, 'png', `frame_${String(kHoldFrame).padStart(6, '0')}.png`)));
+  fs.writeFileSync(path.join(tmp, 'page.png'), await shot.screenshot({ type: 'png' }));
+  check(pagePng.w === nativePng.w && pagePng.h === nativePng.h, `image sizes ${pagePng.w}x${pagePng.h}`);
+  // The face: pixels the native image does not leave at its background gradient
+  // (decoder/src/render/gl.cpp kBackgroundFs: bottom (0.10, 0.11, 0.14) to top (0.36, 0.40, 0.47)).
+  let face = 0, diff = 0;
+  for (let y = 0; y < nativePng.h; y++) {
+    const t = 1 - (y + 0.5) / nativePng.h;
+    const bg = [0.10 + 0.26 * t, 0.11 + 0.29 * t, 0.14 + 0.33 * t].map((c) => c * 255);
+    for (let x = 0; x < nativePng.w; x++) {
+      const i = (y * nativePng.w + x) * 3;
+      const n = nativePng.rgb.subarray(i, i + 3);
+      if (Math.abs(n[0] - bg[0]) + Math.abs(n[1] - bg[1]) + Math.abs(n[2] - bg[2]) < 24) continue;
+      face++;
+      diff += (Math.abs(n[0] - pagePng.rgb[i]) + Math.abs(n[1] - pagePng.rgb[i + 1]) +
+               Math.abs(n[2] - pagePng.rgb[i + 2])) / 3;
+    }
+  }
+  const meanDiff = face ? diff / face : Infinity;
+  check(face > 0.1 * nativePng.w * nativePng.h && meanDiff < kMaxFaceDiff,
+        `frame ${kHoldFrame}: mean colour difference inside the face ${meanDiff.toFixed(2)} ` +
+        `(${face} px) < ${kMaxFaceDiff}`);
+  await shot.close();
+  await page.close();
+  s1.enc.kill('SIGTERM');
+  check((await s1.enc.done) === 0, 'encoder 1 exited cleanly on SIGTERM');
+
+  // ---- 3: a token refusal; a restart of the encoder on the same port ----
+  const s2 = await startEncoder([...model, '--http', '127.0.0.1:0', '--port-file', portFile,
+                                 '--token', 'sesame', '--realtime', '--loop'], 'enc2', portFile);
+  const bad = await browser.newPage();
+  await bad.goto(`http://127.0.0.1:${s2.http}/?token=wrong`);
+  await until(async () => JSON.parse(await bad.textContent('#stats')).state === 'refused', 10000,
+              'the refusal');
+  const msg = await bad.textContent('#message');
+  check(/bad token/.test(msg) && (await bad.isVisible('#message')), `refusal shown: "${msg}"`);
+  const live = await browser.newPage({ viewport: { width: 640, height: 480 } });
+  await live.goto(`http://127.0.0.1:${s2.http}/?token=sesame`);
+  await until(async () => JSON.parse(await live.textContent('#stats')).frames > 30, 15000, 'frames');
+  if (bench) {
+    // Frame times at the display rate with the head animating (30 fps stream, looping).
+    await live.evaluate(() => { window.fapstreamPerf.frameIntervalsMs.length = 0; });
+    await new Promise((r) => setTimeout(r, 5000));
+    const iv = await live.evaluate(() => window.fapstreamPerf.frameIntervalsMs);
+    console.log(`     render: ${iv.length} frames in 5 s = ${(iv.length / 5).toFixed(1)} fps, ` +
+                `frame time p50 ${percentile(iv, 50).toFixed(2)} ms p99 ${percentile(iv, 99).toFixed(2)} ms`);
+  }
+  s2.enc.kill('SIGTERM');
+  await s2.enc.done;
+  await until(async () => JSON.parse(await live.textContent('#stats')).state === 'disconnected',
+              10000, 'the page to see the encoder go');
+  const s3 = await startEncoder([...model, '--http', `127.0.0.1:${s2.http}`, '--port-file',
+                                 portFile, '--token', 'sesame', '--realtime', '--loop'],
+                                'enc3', portFile);
+  await until(async () => {
+    const s = JSON.parse(await live.textContent('#stats'));
+    return s.state === 'streaming' && s.frames > 10;
+  }, 15000, 'the page to reconnect');
+  check(true, 'the page reconnected to the restarted encoder and streams again');
+  check(JSON.parse(await bad.textContent('#stats')).state === 'refused',
+        'the refused page stayed refused (no reconnect loop)');
+  if (bench) {
+    // WASM decode per frame: the page's module decoding a recorded stream (no deformation,
+    // then with the FAT applied), 20 passes.
+    const r = await live.evaluate(async () => {
+      const { FapClient, loadModule } = await import('./fapstream.js');
+      const m = await loadModule(new URL('./wasm/fapstream.mjs', location.href).href);
+      const ws = new WebSocket(`ws://${location.host}/ws`);
+      ws.binaryType = 'arraybuffer';
+      const msgs = [];
+      const rec = new FapClient(m, { token: 'sesame' });
+      await new Promise((ok) => { ws.onopen = () => ws.send(rec.hello()); ws.onmessage = (e) => {
+        msgs.push(new Uint8Array(e.data));
+        if (msgs.length > 400) { ws.close(); ok(); } }; });
+      const out = {};
+      for (const deform of [false, true]) {
+        let frames = 0, ms = 0;
+        for (let pass = 0; pass < 20; pass++) {
+          const c = new FapClient(m, { token: 'sesame', deform });
+          let k = 0;
+          for (; k < msgs.length && msgs[k][0] !== 7; k++) await c.feed(msgs[k]);
+          const t = performance.now();
+          for (; k < msgs.length; k++) {
+            if (msgs[k][0] !== 7) continue;
+            // One message per drain, so every frame is decoded (and deformed) on its own.
+            await c.feed(msgs[k]);
+            frames++;
+          }
+          ms += performance.now() - t;
+          c.close();
+        }
+        out[deform ? 'deform' : 'decode'] = (ms * 1000) / frames;
+      }
+      return out;
+    });
+    console.log(`     WASM per frame: decode ${r.decode.toFixed(1)} us, decode + FAT + normals ` +
+                `${r.deform.toFixed(1)} us (Face Cap head, 4368 vertices)`);
+  }
+  s3.enc.kill('SIGTERM');
+  await s3.enc.done;
+} catch (e) {
+  console.log(`FAIL ${e.stack ?? e}`);
+  failures++;
+} finally {
+  await browser.close();
+  for (const c of children) if (c.exitCode === null && c.signalCode === null) c.kill('SIGKILL');
+}
+if (failures) {
+  console.log(`viewer_test: ${failures} failed; logs in ${tmp}`);
+  process.exit(1);
+}
+fs.rmSync(tmp, { recursive: true, force: true });
+console.log('viewer_test: all passed');
