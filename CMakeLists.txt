@@ -55,7 +55,7 @@ add_subdirectory(common)
 add_subdirectory(protocol)
 add_subdirectory(encoder)
 add_subdirectory(decoder)
-add_subdirectory(web)
+add_subdirectory(web ${CMAKE_BINARY_DIR}/web-cmake)  # the web root itself is <build>/web
 include(cmake/install.cmake)
 if(FAPSTREAM_TESTS)
   enable_testing()

@@ -41,6 +41,7 @@ if(FAPSTREAM_EMCC)
        ${CMAKE_CURRENT_SOURCE_DIR}/wasm/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/wasm/compat/*)
   add_custom_command(OUTPUT ${FAPSTREAM_WEB_OUT}/wasm/fapstream.mjs ${FAPSTREAM_WEB_OUT}/wasm/fapstream.wasm
                      COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/wasm/build-wasm ${FAPSTREAM_WEB_OUT}/wasm
+                             ${CMAKE_BINARY_DIR}/wasm-build
                      DEPENDS ${wasm_deps} ${CMAKE_CURRENT_SOURCE_DIR}/wasm/build-wasm
                      COMMENT "WebAssembly decoder (emcc)" VERBATIM)
   list(APPEND outputs ${FAPSTREAM_WEB_OUT}/wasm/fapstream.mjs)
@@ -48,3 +49,7 @@ else()
   message(STATUS "web: no emcc (apt-get install emscripten): the viewer page has no decoder")
 endif()
 add_custom_target(web ALL DEPENDS ${outputs})
+
+# Installed next to the executables: <prefix>/share/fapstream/web (default_web_root() finds it
+# from bin/encoder), so the .deb serves the page with no --web-root.
+install(DIRECTORY ${FAPSTREAM_WEB_OUT}/ DESTINATION ${CMAKE_INSTALL_DATADIR}/fapstream/web)
