@@ -187,7 +187,9 @@ export class FapClient {
   // bits per frame and kbit/s, preamble bytes (Model + Fdps + Fat, frame headers included).
   stats() {
     const frames = this.framesDecoded;
-    const fps = this.fps();
+    // Six significant digits, as decoder --stats-json prints it (a .fap's 30 is 29.9999987 as
+    // the f64 the encoder derives from its header).
+    const fps = Number(this.fps().toPrecision(6));
     const bits = frames ? (this.fapPayloadBytes * 8) / frames : 0;
     return {
       frames,

@@ -175,7 +175,7 @@ function updateOverlay(now) {
   statsEl.textContent = JSON.stringify(f);
   overlayEl.textContent =
       `${f.state}${f.error ? ': ' + f.error : ''}\n` +
-      `frame ${f.frame}   ${f.render_fps.toFixed(0)} fps (stream ${f.fps})\n` +
+      `frame ${f.frame}   ${f.render_fps.toFixed(0)} fps (stream ${f.fps} fps)\n` +
       `${f.fap_bits_per_frame.toFixed(1)} bits/frame   ${f.fap_kbit_per_s.toFixed(2)} kbit/s\n` +
       `preamble ${f.preamble_bytes} B`;
 }

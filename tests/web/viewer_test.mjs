@@ -34,11 +34,13 @@ const fdp = path.join(root, 'examples/facecap/facecap.fdp');
 const tmp = fs.mkdtempSync(path.join(process.env.TMPDIR ?? path.join(build, 'test-tmp'), 'web-'));
 
 // Mean |RGB| difference (0..255 per channel) inside the face that the page may show against
-// the native PNG of the same frame. Both draw the same mesh, camera and shading; they differ
+// the native PNG of the same frame. Both draw the same mesh, camera and shading
+// (web/viewer.js copies decoder/src/render/gl.cpp's shader and OrbitCamera::fit); they differ
 // in the native decoder's painted eyes, teeth and lips (the page has one skin colour), the
-// rasteriser (SwiftShader vs llvmpipe MSAA edges) and float rounding. Measured: see
-// docs/benchmarks.md (the figure this script prints).
-const kMaxFaceDiff = 12;
+// rasteriser (SwiftShader vs llvmpipe, MSAA edge pixels) and float rounding. Measured 1.72
+// (docs/benchmarks.md §11); 4 is a little over twice that: room for another software
+// rasteriser's edges, tight enough that a changed camera, shading or a different frame shows.
+const kMaxFaceDiff = 4;
 const kHoldFrame = 100;
 
 const children = [];
