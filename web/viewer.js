@@ -31,7 +31,8 @@ if (fixed) {
   canvas.style.width = `${fixed[1]}px`;
   canvas.style.height = `${fixed[2]}px`;
 }
-const renderer = new THREE.WebGLRenderer({ canvas, antialias: true, alpha: true,
+// aa=0: no MSAA (a software rasteriser's fill rate is what limits the frame rate).
+const renderer = new THREE.WebGLRenderer({ canvas, antialias: params.get('aa') !== '0', alpha: true,
                                            preserveDrawingBuffer: true });
 renderer.setClearColor(0x000000, 0);
 const gl = renderer.getContext();

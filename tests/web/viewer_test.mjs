@@ -13,7 +13,8 @@
 // 3. refusal + reconnect: a wrong ?token= shows the refusal and does not reconnect; a page
 //    whose encoder is restarted on the same port reconnects and decodes again.
 // 4. (--bench, also printed) page load to first rendered frame, render frame-time p50/p99 at
-//    the display rate, WASM decode time per frame (in the page's own module).
+//    the display rate (with and without MSAA), WASM decode time per frame (in the page's own
+//    module).
 // WebGL must be software (SwiftShader or Mesa llvmpipe): the renderer string is asserted.
 import { spawn } from 'node:child_process';
 import fs from 'node:fs';
@@ -263,12 +264,19 @@ try {
   await live.goto(`http://127.0.0.1:${s2.http}/?token=sesame`);
   await until(async () => JSON.parse(await live.textContent('#stats')).frames > 30, 15000, 'frames');
   if (bench) {
-    // Frame times at the display rate with the head animating (30 fps stream, looping).
-    await live.evaluate(() => { window.fapstreamPerf.frameIntervalsMs.length = 0; });
-    await new Promise((r) => setTimeout(r, 5000));
-    const iv = await live.evaluate(() => window.fapstreamPerf.frameIntervalsMs);
-    console.log(`     render: ${iv.length} frames in 5 s = ${(iv.length / 5).toFixed(1)} fps, ` +
-                `frame time p50 ${percentile(iv, 50).toFixed(2)} ms p99 ${percentile(iv, 99).toFixed(2)} ms`);
+    // Frame times at the display rate with the head animating (30 fps stream, looping), with
+    // and without MSAA (aa=0), at two sizes.
+    for (const [w, h, q] of [[640, 480, ''], [640, 480, '&aa=0'], [320, 240, '&aa=0']]) {
+      const p = await browser.newPage({ viewport: { width: w, height: h } });
+      await p.goto(`http://127.0.0.1:${s2.http}/?token=sesame${q}`);
+      await until(async () => JSON.parse(await p.textContent('#stats')).frames > 30, 15000, 'frames');
+      await p.evaluate(() => { window.fapstreamPerf.frameIntervalsMs.length = 0; });
+      await new Promise((r) => setTimeout(r, 5000));
+      const iv = await p.evaluate(() => window.fapstreamPerf.frameIntervalsMs);
+      console.log(`     render ${w}x${h}${q}: ${(iv.length / 5).toFixed(1)} fps, frame time ` +
+                  `p50 ${percentile(iv, 50).toFixed(2)} ms p99 ${percentile(iv, 99).toFixed(2)} ms`);
+      await p.close();
+    }
   }
   s2.enc.kill('SIGTERM');
   await s2.enc.done;
