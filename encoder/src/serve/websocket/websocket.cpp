@@ -4,12 +4,9 @@
 // messages on the socket.
 #include "fapstream/encoder/websocket.hpp"
 
-#include <unistd.h>
-
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
-#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -120,6 +117,10 @@ class WsConn : public std::enable_shared_from_this<WsConn> {
           finish(asio::error::eof);
         }
       }
+    }
+    if (data_.empty()) {  // the reader failed with nothing valid before the violation
+      ec = end_ec_;
+      co_return 0;
     }
     const std::size_t n = std::min(buf.size(), data_.size());
     std::copy_n(data_.begin(), n, buf.begin());
