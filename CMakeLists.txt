@@ -13,6 +13,7 @@ option(FAPSTREAM_TESTS "Build the GoogleTest suites" ON)
 option(FAPSTREAM_BENCH "Build the benchmarks in bench/" ON)
 option(FAPSTREAM_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(FAPSTREAM_FUZZ "Build libFuzzer targets (clang only)" OFF)
+option(FAPSTREAM_WEB "Build the viewer's web root (<build>/web: page, three.js, the WASM decoder with emcc)" ON)
 option(FAPSTREAM_WERROR "Warnings are errors (scripts/test turns it on; off for users' builds)" OFF)
 set(FAPSTREAM_DATA_DIR "${PROJECT_SOURCE_DIR}/data" CACHE PATH
     "Folder with the test and benchmark data (xface/, threejs-facecap/, livelinkface-csv/, mpeg4/...)")
@@ -55,7 +56,9 @@ add_subdirectory(common)
 add_subdirectory(protocol)
 add_subdirectory(encoder)
 add_subdirectory(decoder)
-add_subdirectory(web ${CMAKE_BINARY_DIR}/web-cmake)  # the web root itself is <build>/web
+if(FAPSTREAM_WEB)
+  add_subdirectory(web ${CMAKE_BINARY_DIR}/web-cmake)  # the web root itself is <build>/web
+endif()
 include(cmake/install.cmake)
 if(FAPSTREAM_TESTS)
   enable_testing()

@@ -7,6 +7,8 @@
 #include <unistd.h>
 
 #include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -98,8 +100,12 @@ ServerFrames parse_server(const std::vector<std::uint8_t>& b) {
 
 TEST(WebSocket, ViewersGetOneMessagePerBinaryMessageAndBadInputNeverDisturbsThem) {
   const std::string dir = fresh_dir();
-  Encoder enc = start_encoder(dir, {"--fap", kJoy, "--http", "127.0.0.1:0", "--live",
-                                    "--realtime", "--loop", "--max-clients", "8"});
+  // A web root of our own: the test does not depend on the build's web target.
+  std::filesystem::create_directories(dir + "/www");
+  { std::ofstream(dir + "/www/index.html") << "<!doctype html><title>t</title>\n"; }
+  Encoder enc =
+      start_encoder(dir, {"--fap", kJoy, "--http", "127.0.0.1:0", "--web-root", dir + "/www",
+                          "--live", "--realtime", "--loop", "--max-clients", "8"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
   ASSERT_TRUE(wait_for_file(dir + "/encoder.port.http", 10, enc.child.get())) << enc.child->log();
   const int port = std::stoi(read_file(dir + "/encoder.port.http"));
@@ -205,6 +211,7 @@ TEST(WebSocket, ViewersGetOneMessagePerBinaryMessageAndBadInputNeverDisturbsThem
     EXPECT_EQ(ask("GET / HTTP/1.1\r\nX: " + std::string(9000, 'a')),
               "HTTP/1.1 431 Request Header Fields Too Large");
     EXPECT_EQ(ask("GET / HTTP/1.1\r\nHost: x\r\n\r\n"), "HTTP/1.1 200 OK");
+    EXPECT_EQ(ask("GET /index.html/ HTTP/1.1\r\nHost: x\r\n\r\n"), "HTTP/1.1 404 Not Found");
   }
 
   // The good viewer kept streaming throughout, and a new one is served.
@@ -212,7 +219,8 @@ TEST(WebSocket, ViewersGetOneMessagePerBinaryMessageAndBadInputNeverDisturbsThem
   EXPECT_FALSE(closed);
   f = parse_server(got);
   std::size_t fap_frames = 0;
-  for (const auto& m : f.binary) fap_frames += m[0] == static_cast<std::uint8_t>(MsgType::kFapFrame);
+  for (const auto& m : f.binary)
+    fap_frames += m[0] == static_cast<std::uint8_t>(MsgType::kFapFrame);
   EXPECT_GE(fap_frames, 10u) << "the good viewer stalled (" << frames_before << " before)";
   const int late = upgraded(port);
   ASSERT_GE(late, 0);

@@ -71,8 +71,11 @@ class SerialWriter {
 class WsConn : public std::enable_shared_from_this<WsConn> {
  public:
   WsConn(tcp::socket s, std::string peer, ws::Bytes early)
-      : socket_(std::move(s)), writer_(socket_), peer_(std::move(peer)),
-        reader_(kMaxClientMessage), early_(std::move(early)) {}
+      : socket_(std::move(s)),
+        writer_(socket_),
+        peer_(std::move(peer)),
+        reader_(kMaxClientMessage),
+        early_(std::move(early)) {}
 
   const std::string& peer() const { return peer_; }
 
@@ -100,7 +103,8 @@ class WsConn : public std::enable_shared_from_this<WsConn> {
       if (!reader_.feed(std::span(raw.data(), n), data_, controls)) {
         // A broken frame: say why in a close frame, then end the link (the hub closes it).
         co_await send_close(reader_.close_code(), reader_.error());
-        if (!quiet_) std::fprintf(stderr, "encoder: ws %s: %s\n", peer_.c_str(), reader_.error().c_str());
+        if (!quiet_)
+          std::fprintf(stderr, "encoder: ws %s: %s\n", peer_.c_str(), reader_.error().c_str());
         finish(asio::error::connection_aborted);
         break;
       }
@@ -285,7 +289,8 @@ class WsTransport final : public Transport {
       if (hub_->stopping() || stopped_) co_return;
       if (ec) {
         if (ec == asio::error::operation_aborted) co_return;
-        if (!o_.quiet) std::fprintf(stderr, "encoder: http accept failed: %s\n", ec.message().c_str());
+        if (!o_.quiet)
+          std::fprintf(stderr, "encoder: http accept failed: %s\n", ec.message().c_str());
         asio::steady_timer t(*io_, std::chrono::milliseconds(100));
         co_await t.async_wait(asio::redirect_error(asio::use_awaitable, ec));
         continue;
@@ -323,8 +328,8 @@ class WsTransport final : public Transport {
     ws::HttpParse p;
     std::array<std::uint8_t, 2048> buf;
     while (p.status == ws::HttpParse::Status::kNeedMore) {
-      const std::size_t n =
-          co_await s.async_read_some(asio::buffer(buf), asio::redirect_error(asio::use_awaitable, ec));
+      const std::size_t n = co_await s.async_read_some(
+          asio::buffer(buf), asio::redirect_error(asio::use_awaitable, ec));
       if (ec) co_return;  // closed, reset or timed out before a whole head
       head.insert(head.end(), buf.begin(), buf.begin() + static_cast<std::ptrdiff_t>(n));
       p = ws::parse_request_head(head);
@@ -342,13 +347,15 @@ class WsTransport final : public Transport {
       }
       const std::string why = ws::check_upgrade(req);
       if (!why.empty()) {
-        if (!o_.quiet) std::fprintf(stderr, "encoder: http %s: bad upgrade: %s\n", peer.c_str(), why.c_str());
+        if (!o_.quiet)
+          std::fprintf(stderr, "encoder: http %s: bad upgrade: %s\n", peer.c_str(), why.c_str());
         co_await respond(s, ws::error_response(400), {});
         co_return;
       }
       deadline.cancel();
       const std::string ok = ws::upgrade_response(req);
-      co_await asio::async_write(s, asio::buffer(ok), asio::redirect_error(asio::use_awaitable, ec));
+      co_await asio::async_write(s, asio::buffer(ok),
+                                 asio::redirect_error(asio::use_awaitable, ec));
       if (ec || hub_->stopping()) co_return;
       ws::Bytes early(head.begin() + static_cast<std::ptrdiff_t>(p.head_size), head.end());
       auto conn = std::make_shared<WsConn>(std::move(s), peer, std::move(early));
