@@ -24,13 +24,15 @@ export async function loadModule(url = './wasm/fapstream.mjs') {
 }
 
 // Inflates a zlib stream to exactly `size` bytes, or returns null (corrupt, truncated, or more
-// than stated: reading stops as soon as the output passes `size`).
+// than stated: reading stops as soon as the output passes `size`). Memory follows what the
+// stream really produces, not the stated size (as protocol/'s inflate_payload does): a short
+// message claiming 256 MiB costs nothing.
 async function inflate(z, size) {
   if (size > kMaxInflated) return null;
   try {
     const stream = new Blob([z]).stream().pipeThrough(new DecompressionStream('deflate'));
     const reader = stream.getReader();
-    const out = new Uint8Array(size);
+    const chunks = [];
     let have = 0;
     for (;;) {
       const { done, value } = await reader.read();
@@ -39,10 +41,17 @@ async function inflate(z, size) {
         reader.cancel();
         return null;
       }
-      out.set(value, have);
+      chunks.push(value);
       have += value.length;
     }
-    return have === size ? out : null;
+    if (have !== size) return null;
+    const out = new Uint8Array(size);
+    let at = 0;
+    for (const c of chunks) {
+      out.set(c, at);
+      at += c.length;
+    }
+    return out;
   } catch (e) {
     return null;
   }
