@@ -22,7 +22,8 @@ if (params.get('overlay') === '0') overlayEl.classList.add('hidden');
 
 // For scripts and tests: decoded frames (record=1), timings, renderer.
 window.fapstreamFrames = [];
-window.fapstreamPerf = { firstFrameMs: null, frameIntervalsMs: [], renderedFrames: 0, marks: {} };
+window.fapstreamPerf = { firstFrameMs: null, frameIntervalsMs: [], renderedFrames: 0, marks: {},
+                         connections: 0 };
 const mark = (k) => { window.fapstreamPerf.marks[k] ??= Math.round(performance.now()); };
 
 const canvas = document.getElementById('view');
@@ -215,6 +216,7 @@ function connect(modulePromise) {
   ws.onopen = () => {
     state = 'handshake';
     mark('open');
+    window.fapstreamPerf.connections++;
     retryMs = 500;
     chain = chain.then((ok) => {
       if (ok) ws.send(c.hello());
@@ -239,6 +241,7 @@ function connect(modulePromise) {
         state = kRefusals[code] ? 'refused' : 'error';
         if (state === 'refused') showMessage(`The encoder refused this viewer (${refusal}).` +
                                              (code === 2 ? ' Add ?token=... to the page URL.' : ''));
+        updateOverlay(performance.now());
         ws.close();
       }
       return fed;
@@ -252,10 +255,13 @@ function connect(modulePromise) {
       if (state === 'refused') return;  // a refusal is final: reconnecting would be refused again
       if (c.state() === State.kEnded && c.finish()) {
         state = 'ended';
+        mark('ended');
+        updateOverlay(performance.now());  // now, not at the next animation frame
         return;
       }
       // The encoder went away (restart, network): try again, backing off to 5 s.
       state = 'disconnected';
+      updateOverlay(performance.now());
       setTimeout(() => connect(modulePromise), retryMs);
       retryMs = Math.min(retryMs * 2, 5000);
     });

@@ -178,9 +178,11 @@ try {
   const dump = run(decoderExe, ['--connect', `127.0.0.1:${s1.tcp}`, '--dump', path.join(tmp, 'png'),
                                 '--format', 'png', '--size', '320x240', '--frames',
                                 String(kHoldFrame + 1), '--quiet'], 'dump');
-  const page = await browser.newPage({ viewport: { width: 640, height: 480 } });
+  // Small and without MSAA: this page is about decoding, and a software rasteriser busy with
+  // large frames slows everything else on the page's main thread.
+  const page = await browser.newPage({ viewport: { width: 320, height: 240 } });
   const t0 = Date.now();
-  await page.goto(`http://127.0.0.1:${s1.http}/?record=1`);
+  await page.goto(`http://127.0.0.1:${s1.http}/?record=1&aa=0`);
   const renderer = await page.evaluate(() => window.fapstreamRenderer);
   check(/SwiftShader|llvmpipe|Mesa/i.test(renderer), `software WebGL renderer: ${renderer}`);
   await until(async () => JSON.parse(await page.textContent('#stats')).state === 'ended', 60000,
@@ -211,7 +213,8 @@ try {
     check(Math.abs(stats[k] - nativeStats[k]) <= 1e-4 * Math.max(1, nativeStats[k]),
           `stats.${k} = ${stats[k].toFixed(3)} (decoder: ${nativeStats[k]})`);
   console.log(`     page load to first rendered frame: ${perf1.firstFrameMs.toFixed(0)} ms ` +
-              `(whole stream decoded in ${Date.now() - t0} ms; ` +
+              `(the page ended the stream at ${perf1.marks.ended} ms; ` +
+              `test part 1 took ${Date.now() - t0} ms; ` +
               `marks ${JSON.stringify(perf1.marks)})`);
   // The 1 s goal is a benchmark figure (--bench, docs/benchmarks.md), not asserted here: on a
   // shared 2-core runner the Face Cap head's 3.7 MB preamble alone takes longer to inflate.
@@ -256,13 +259,13 @@ try {
                                  '--token', 'sesame', '--realtime', '--loop'], 'enc2', portFile);
   const bad = await browser.newPage();
   await bad.goto(`http://127.0.0.1:${s2.http}/?token=wrong`);
-  await until(async () => JSON.parse(await bad.textContent('#stats')).state === 'refused', 10000,
+  await until(async () => JSON.parse(await bad.textContent('#stats')).state === 'refused', 30000,
               'the refusal');
   const msg = await bad.textContent('#message');
   check(/bad token/.test(msg) && (await bad.isVisible('#message')), `refusal shown: "${msg}"`);
-  const live = await browser.newPage({ viewport: { width: 640, height: 480 } });
-  await live.goto(`http://127.0.0.1:${s2.http}/?token=sesame`);
-  await until(async () => JSON.parse(await live.textContent('#stats')).frames > 30, 15000, 'frames');
+  const live = await browser.newPage({ viewport: { width: 320, height: 240 } });
+  await live.goto(`http://127.0.0.1:${s2.http}/?token=sesame&aa=0`);
+  await until(async () => JSON.parse(await live.textContent('#stats')).frames > 30, 30000, 'frames');
   if (bench) {
     // Frame times at the display rate with the head animating (30 fps stream, looping), with
     // and without MSAA (aa=0), at two sizes.
@@ -278,17 +281,19 @@ try {
       await p.close();
     }
   }
+  const connections = await live.evaluate(() => window.fapstreamPerf.connections);
   s2.enc.kill('SIGTERM');
   await s2.enc.done;
-  await until(async () => JSON.parse(await live.textContent('#stats')).state === 'disconnected',
-              10000, 'the page to see the encoder go');
+  await until(async () => JSON.parse(await live.textContent('#stats')).state !== 'streaming',
+              30000, 'the page to see the encoder go');
   const s3 = await startEncoder([...model, '--http', `127.0.0.1:${s2.http}`, '--port-file',
                                  portFile, '--token', 'sesame', '--realtime', '--loop'],
                                 'enc3', portFile);
   await until(async () => {
     const s = JSON.parse(await live.textContent('#stats'));
-    return s.state === 'streaming' && s.frames > 10;
-  }, 15000, 'the page to reconnect');
+    const n = await live.evaluate(() => window.fapstreamPerf.connections);
+    return n > connections && s.state === 'streaming' && s.frames > 10;
+  }, 30000, 'the page to reconnect');
   check(true, 'the page reconnected to the restarted encoder and streams again');
   check(JSON.parse(await bad.textContent('#stats')).state === 'refused',
         'the refused page stayed refused (no reconnect loop)');
