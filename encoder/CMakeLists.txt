@@ -45,8 +45,10 @@ if(TARGET fapstream_serve)
   target_link_libraries(fapstream_nats PUBLIC fapstream_serve PRIVATE fapstream_asio PkgConfig::NATS)
 endif()
 
+add_subdirectory(src/serve/websocket)
+
 add_executable(encoder main.cpp)
 target_link_libraries(encoder PRIVATE fapstream_encoder CLI11::CLI11)
 if(TARGET fapstream_serve)
-  target_link_libraries(encoder PRIVATE fapstream_live fapstream_nats fapstream_serve)
+  target_link_libraries(encoder PRIVATE fapstream_live fapstream_nats fapstream_ws fapstream_serve)
 endif()

@@ -21,7 +21,7 @@ function(fapstream_test_room room)
       FAPSTREAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
       FAPSTREAM_ENCODER_EXE="$<TARGET_FILE:encoder>"
       FAPSTREAM_DECODER_EXE="$<TARGET_FILE:decoder>")
-  if(NOT room STREQUAL "common" AND NOT room STREQUAL "protocol")
+  if(NOT room STREQUAL "common" AND NOT room STREQUAL "protocol" AND NOT room STREQUAL "websocket")
     add_dependencies(tests_${room} encoder decoder)  # these rooms run the executables
   endif()
   gtest_discover_tests(tests_${room} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
@@ -50,6 +50,7 @@ fapstream_test_room(e2e fapstream_protocol)
 # The NATS tests (tests/e2e/nats_test.cpp) start Debian's nats-server themselves.
 find_program(FAPSTREAM_NATS_SERVER_EXE nats-server PATHS /usr/sbin /usr/bin REQUIRED)
 target_compile_definitions(tests_e2e PRIVATE FAPSTREAM_NATS_SERVER="${FAPSTREAM_NATS_SERVER_EXE}")
+fapstream_test_room(websocket fapstream_ws_codec fapstream_protocol)
 
 # cmake --install of this build into a prefix under test-tmp/, then examples/play_fap built
 # against it with find_package(fapstream) and run on an Xface clip (tests/install_test.cmake).
