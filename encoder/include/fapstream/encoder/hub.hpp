@@ -16,6 +16,7 @@
 #include <system_error>
 
 #include <asio/awaitable.hpp>
+#include <asio/ip/tcp.hpp>
 
 #include "fapstream/encoder/serve.hpp"  // EncoderOptions, ServeSource, LiveInput
 
@@ -91,6 +92,12 @@ class Hub {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// For the transports that listen on TCP (serve/tcp, serve/websocket): an acceptor bound to
+// `where` (a host name is resolved; SO_REUSEADDR; the system's backlog). Throws
+// Error("<flag>: cannot resolve 'HOST': ...") or Error("<flag> <text>: <reason>").
+asio::ip::tcp::acceptor bind_tcp_listener(asio::io_context& io, const HostPort& where,
+                                          std::string_view flag, std::string_view text);
 
 // serve/tcp: `--listen [HOST:]PORT` (parse_listen_address), --port-file.
 std::unique_ptr<Transport> make_tcp_transport(const EncoderOptions& o);

@@ -239,24 +239,8 @@ class WsTransport final : public Transport {
   void open(asio::io_context& io, Hub& hub) override {
     io_ = &io;
     hub_ = &hub;
-    acceptor_.emplace(io);
+    acceptor_.emplace(bind_tcp_listener(io, where_, "--http", o_.http));
     std::error_code ec;
-    const auto address = asio::ip::make_address(where_.host, ec);
-    tcp::endpoint ep;
-    if (!ec) {
-      ep = tcp::endpoint(address, where_.port);
-    } else {
-      tcp::resolver resolver(io);
-      auto results = resolver.resolve(where_.host, std::to_string(where_.port), ec);
-      if (ec || results.empty())
-        throw Error("--http: cannot resolve '" + where_.host + "': " + ec.message());
-      ep = results.begin()->endpoint();
-    }
-    acceptor_->open(ep.protocol(), ec);
-    if (!ec) acceptor_->set_option(tcp::acceptor::reuse_address(true), ec);
-    if (!ec) acceptor_->bind(ep, ec);
-    if (!ec) acceptor_->listen(asio::socket_base::max_listen_connections, ec);
-    if (ec) throw Error("--http " + o_.http + ": " + ec.message());
     const tcp::endpoint bound = acceptor_->local_endpoint();
     if (!o_.port_file.empty()) {
       // --port-file belongs to --listen when both run; the HTTP port then goes next to it.

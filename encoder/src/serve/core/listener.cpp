@@ -1,0 +1,35 @@
+// The TCP listener both socket transports bind (hub.hpp): one place for resolving and binding.
+#include <string>
+
+#include <asio.hpp>
+
+#include "fapstream/common/error.hpp"
+#include "fapstream/encoder/hub.hpp"
+
+namespace fapstream {
+
+asio::ip::tcp::acceptor bind_tcp_listener(asio::io_context& io, const HostPort& where,
+                                          std::string_view flag, std::string_view text) {
+  using asio::ip::tcp;
+  std::error_code ec;
+  const auto address = asio::ip::make_address(where.host, ec);
+  tcp::endpoint ep;
+  if (!ec) {
+    ep = tcp::endpoint(address, where.port);
+  } else {
+    tcp::resolver resolver(io);
+    auto results = resolver.resolve(where.host, std::to_string(where.port), ec);
+    if (ec || results.empty())
+      throw Error(std::string(flag) + ": cannot resolve '" + where.host + "': " + ec.message());
+    ep = results.begin()->endpoint();
+  }
+  tcp::acceptor acceptor(io);
+  acceptor.open(ep.protocol(), ec);
+  if (!ec) acceptor.set_option(tcp::acceptor::reuse_address(true), ec);
+  if (!ec) acceptor.bind(ep, ec);
+  if (!ec) acceptor.listen(asio::socket_base::max_listen_connections, ec);
+  if (ec) throw Error(std::string(flag) + " " + std::string(text) + ": " + ec.message());
+  return acceptor;
+}
+
+}  // namespace fapstream
