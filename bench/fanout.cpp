@@ -23,6 +23,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <memory>
 #include <sstream>
@@ -461,8 +462,8 @@ int main(int argc, char** argv) {
   fl.rlim_cur = fl.rlim_max;
   setrlimit(RLIMIT_NOFILE, &fl);
 
-  const char* tmpdir = std::getenv("TMPDIR");
-  std::string tmpl = std::string(tmpdir && *tmpdir ? tmpdir : "/tmp") + "/bench_fanout_XXXXXX";
+  // TMPDIR when set (the system's temporary folder otherwise): the server's store goes there.
+  std::string tmpl = std::filesystem::temp_directory_path().string() + "/bench_fanout_XXXXXX";
   if (!mkdtemp(tmpl.data())) {
     std::fprintf(stderr, "bench_fanout: cannot create %s\n", tmpl.c_str());
     return 1;
