@@ -26,7 +26,8 @@ if(FAPSTREAM_SERVE_SRC)
   add_library(fapstream_serve STATIC ${FAPSTREAM_SERVE_SRC})
   target_include_directories(fapstream_serve PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                              $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-  target_link_libraries(fapstream_serve PUBLIC fapstream_encoder PRIVATE fapstream_asio)
+  # PUBLIC: hub.hpp (the transports' contract) names Asio types.
+  target_link_libraries(fapstream_serve PUBLIC fapstream_encoder fapstream_asio)
 endif()
 
 if(TARGET fapstream_serve)
