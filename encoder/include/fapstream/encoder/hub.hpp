@@ -13,6 +13,7 @@
 #include <memory>
 #include <span>
 #include <string>
+#include <string_view>
 #include <system_error>
 
 #include <asio/awaitable.hpp>
@@ -98,6 +99,13 @@ class Hub {
 // Error("<flag>: cannot resolve 'HOST': ...") or Error("<flag> <text>: <reason>").
 asio::ip::tcp::acceptor bind_tcp_listener(asio::io_context& io, const HostPort& where,
                                           std::string_view flag, std::string_view text);
+
+// Accepts on `acceptor` until it is closed or the hub stops, handing each socket to `take`. A
+// failed accept (out of descriptors) is logged as "encoder: <what> accept failed: ..." (unless
+// --quiet) and retried after 100 ms instead of spinning.
+asio::awaitable<void> accept_tcp_loop(asio::ip::tcp::acceptor& acceptor, Hub& hub,
+                                      std::string_view what,
+                                      std::function<void(asio::ip::tcp::socket)> take);
 
 // serve/tcp: `--listen [HOST:]PORT` (parse_listen_address), --port-file.
 std::unique_ptr<Transport> make_tcp_transport(const EncoderOptions& o);

@@ -1,4 +1,6 @@
-// The TCP listener both socket transports bind (hub.hpp): one place for resolving and binding.
+// The TCP listener both socket transports bind and accept on (hub.hpp): one place for it.
+#include <chrono>
+#include <cstdio>
 #include <string>
 
 #include <asio.hpp>
@@ -30,6 +32,27 @@ asio::ip::tcp::acceptor bind_tcp_listener(asio::io_context& io, const HostPort& 
   if (!ec) acceptor.listen(asio::socket_base::max_listen_connections, ec);
   if (ec) throw Error(std::string(flag) + " " + std::string(text) + ": " + ec.message());
   return acceptor;
+}
+
+asio::awaitable<void> accept_tcp_loop(asio::ip::tcp::acceptor& acceptor, Hub& hub,
+                                      std::string_view what,
+                                      std::function<void(asio::ip::tcp::socket)> take) {
+  for (;;) {
+    std::error_code ec;
+    asio::ip::tcp::socket s =
+        co_await acceptor.async_accept(asio::redirect_error(asio::use_awaitable, ec));
+    if (hub.stopping()) co_return;
+    if (ec) {
+      if (ec == asio::error::operation_aborted) co_return;
+      if (!hub.options().quiet)
+        std::fprintf(stderr, "encoder: %.*s accept failed: %s\n", static_cast<int>(what.size()),
+                     what.data(), ec.message().c_str());
+      asio::steady_timer t(acceptor.get_executor(), std::chrono::milliseconds(100));
+      co_await t.async_wait(asio::redirect_error(asio::use_awaitable, ec));
+      continue;
+    }
+    take(std::move(s));
+  }
 }
 
 }  // namespace fapstream

@@ -68,7 +68,14 @@ class TcpTransport final : public Transport {
                    static_cast<unsigned>(bound.port()), hub.describe().c_str());
   }
 
-  void accept() override { asio::co_spawn(*io_, accept_loop(), asio::detached); }
+  void accept() override {
+    asio::co_spawn(*io_,
+                   accept_tcp_loop(*acceptor_, *hub_, "tcp",
+                                   [this](tcp::socket s) {
+                                     hub_->adopt(std::make_unique<TcpLink>(std::move(s)));
+                                   }),
+                   asio::detached);
+  }
 
   void stop() override {
     std::error_code ec;
@@ -76,24 +83,6 @@ class TcpTransport final : public Transport {
   }
 
  private:
-  asio::awaitable<void> accept_loop() {
-    for (;;) {
-      std::error_code ec;
-      tcp::socket s =
-          co_await acceptor_->async_accept(asio::redirect_error(asio::use_awaitable, ec));
-      if (hub_->stopping()) co_return;
-      if (ec) {
-        if (ec == asio::error::operation_aborted) co_return;
-        // E.g. out of descriptors: back off briefly instead of spinning on the error.
-        if (!o_.quiet) std::fprintf(stderr, "encoder: accept failed: %s\n", ec.message().c_str());
-        asio::steady_timer t(*io_, std::chrono::milliseconds(100));
-        co_await t.async_wait(asio::redirect_error(asio::use_awaitable, ec));
-        continue;
-      }
-      hub_->adopt(std::make_unique<TcpLink>(std::move(s)));
-    }
-  }
-
   const EncoderOptions& o_;
   HostPort where_;
   asio::io_context* io_ = nullptr;

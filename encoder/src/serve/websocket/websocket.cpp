@@ -256,7 +256,21 @@ class WsTransport final : public Transport {
                    root_.c_str(), kWebSocketPath);
   }
 
-  void accept() override { asio::co_spawn(*io_, accept_loop(), asio::detached); }
+  void accept() override {
+    asio::co_spawn(*io_,
+                   accept_tcp_loop(*acceptor_, *hub_, "http",
+                                   [this](tcp::socket s) {
+                                     std::error_code ec;
+                                     if (stopped_) return;
+                                     if (pending_ >= kMaxHttpPending) {
+                                       // A flood of half-open requests: refuse unread.
+                                       s.close(ec);
+                                       return;
+                                     }
+                                     asio::co_spawn(*io_, serve(std::move(s)), asio::detached);
+                                   }),
+                   asio::detached);
+  }
 
   void stop() override {
     stopped_ = true;
@@ -265,28 +279,6 @@ class WsTransport final : public Transport {
   }
 
  private:
-  asio::awaitable<void> accept_loop() {
-    for (;;) {
-      std::error_code ec;
-      tcp::socket s =
-          co_await acceptor_->async_accept(asio::redirect_error(asio::use_awaitable, ec));
-      if (hub_->stopping() || stopped_) co_return;
-      if (ec) {
-        if (ec == asio::error::operation_aborted) co_return;
-        if (!o_.quiet)
-          std::fprintf(stderr, "encoder: http accept failed: %s\n", ec.message().c_str());
-        asio::steady_timer t(*io_, std::chrono::milliseconds(100));
-        co_await t.async_wait(asio::redirect_error(asio::use_awaitable, ec));
-        continue;
-      }
-      if (pending_ >= kMaxHttpPending) {
-        s.close(ec);  // a flood of half-open requests: refuse before reading anything
-        continue;
-      }
-      asio::co_spawn(*io_, serve(std::move(s)), asio::detached);
-    }
-  }
-
   // One HTTP connection: read the head (bounded in size and time), then a file, an error, or
   // the upgrade.
   asio::awaitable<void> serve(tcp::socket s) {
