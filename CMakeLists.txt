@@ -22,6 +22,11 @@ include(GNUInstallDirs)
 add_compile_options(-Wall -Wextra)
 if(FAPSTREAM_WERROR)
   add_compile_options(-Werror)
+  # GCC 12 at -O3 (Release) reports -Wrestrict false positives inside libstdc++'s
+  # operator+(const char*, std::string&&) (GCC bug 105329): a warning, not an error.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    add_compile_options(-Wno-error=restrict)
+  endif()
 endif()
 if(FAPSTREAM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)

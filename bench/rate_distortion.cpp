@@ -26,13 +26,17 @@
 #include <cstring>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include <glm/geometric.hpp>
+#include <glm/gtc/quaternion.hpp>
+#include <glm/gtx/euler_angles.hpp>
 #include <glm/mat3x3.hpp>
 #include <glm/vec3.hpp>
+#include <tiny_gltf.h>
 
 #include "fapstream/common/builtin_face.hpp"
 #include "fapstream/common/error.hpp"
@@ -251,6 +255,278 @@ void write_heatmap(const std::string& png, const Mesh& mesh, std::span<const glm
   write_file_atomic(png, bytes);
 }
 
+// ---- The blendshape baseline (issue 15): what a careful user sends instead of FAPs. ----
+// The rig's own channels, per frame: every morph weight quantised to 1/N, every eye and head
+// angle (yaw, pitch, roll) to kAngleStepRad / N (0.5 rad over N steps, the weights' relative
+// resolution over a gaze's range), temporal deltas of the integer levels, each channel with its
+// own adaptive binary models (zero flag with the previous delta's zero-ness as context, sign,
+// unary magnitude bins, Exp-Golomb escape at 1 bit per bin), cost = the ideal adaptive
+// arithmetic-coding cost sum(-log2 p). `reset` = the same service as our stream: an intra frame
+// (levels, not deltas) every intra period with every model restarted, so a viewer can join
+// there; without it only frame 0 is intra and the models learn over the whole clip. Head
+// translation is left out of both sides. The receiver has the same rig, so the baseline has no
+// model error at all: its error is the quantisation's alone, measured on the head driven with
+// the quantised channels against the head driven with the exact ones (same head motion on
+// both), RMS over all vertices and frames.
+constexpr double kAngleStepRad = 0.5;
+constexpr std::array<int, 9> kBaselineLevels = {16, 24, 32, 48, 64, 96, 128, 192, 255};
+
+// Count-based adaptive bit model (KT start, counts halved past 1024 to follow the signal).
+struct BitModel {
+  double c0 = 0.5, c1 = 0.5;
+  double cost(bool bit) {
+    const double p = (bit ? c1 : c0) / (c0 + c1);
+    (bit ? c1 : c0) += 1;
+    if (c0 + c1 > 1024) {
+      c0 *= 0.5;
+      c1 *= 0.5;
+    }
+    return -std::log2(p);
+  }
+};
+
+struct ChannelCoder {
+  static constexpr int kBins = 14;
+  std::array<BitModel, 2> zero;
+  BitModel sign;
+  std::array<BitModel, kBins> mag;
+  bool last_zero = true;
+  double code(long v) {
+    double bits = zero[last_zero ? 1 : 0].cost(v == 0);
+    last_zero = v == 0;
+    if (v == 0) return bits;
+    bits += sign.cost(v < 0);
+    const unsigned long m = static_cast<unsigned long>(v < 0 ? -v : v) - 1;  // >= 0
+    const unsigned long unary = std::min<unsigned long>(m, kBins);
+    for (unsigned long k = 0; k < unary; ++k) bits += mag[k].cost(true);
+    if (m < static_cast<unsigned long>(kBins)) return bits + mag[m].cost(false);
+    // Exp-Golomb order 0 of the rest, bypass bits.
+    const unsigned long rest = m - kBins + 1;
+    int len = 0;
+    while ((rest >> len) > 1) ++len;
+    return bits + 2.0 * len + 1;
+  }
+};
+
+// Integer levels of a drive's channels: frames x channels (weights, then 3 per present angle
+// track: left eye, right eye, head).
+struct Levels {
+  std::size_t frames = 0, channels = 0;
+  std::vector<long> v;
+};
+
+Levels quantise_drive(MorphDrive& d, int n) {
+  const double astep = kAngleStepRad / n;
+  Levels l;
+  l.frames = d.frames();
+  const std::size_t nt = d.targets.size();
+  std::vector<std::vector<glm::vec3>*> angles;
+  for (auto* a : {&d.left_eye, &d.right_eye, &d.head})
+    if (!a->empty()) angles.push_back(a);
+  l.channels = nt + 3 * angles.size();
+  l.v.resize(l.frames * l.channels);
+  for (std::size_t f = 0; f < l.frames; ++f) {
+    long* out = l.v.data() + f * l.channels;
+    for (std::size_t t = 0; t < nt; ++t) {
+      float& w = d.weights[f * nt + t];
+      out[t] = std::lround(static_cast<double>(w) * n);
+      w = static_cast<float>(static_cast<double>(out[t]) / n);
+    }
+    for (std::size_t a = 0; a < angles.size(); ++a)
+      for (int c = 0; c < 3; ++c) {
+        float& x = (*angles[a])[f][c];
+        const long q = std::lround(static_cast<double>(x) / astep);
+        out[nt + 3 * a + static_cast<std::size_t>(c)] = q;
+        x = static_cast<float>(static_cast<double>(q) * astep);
+      }
+  }
+  return l;
+}
+
+double baseline_bits(const Levels& l, std::uint32_t intra_period, bool reset) {
+  std::vector<ChannelCoder> inter(l.channels), intra(l.channels);
+  double bits = 0;
+  for (std::size_t f = 0; f < l.frames; ++f) {
+    const bool is_intra = f == 0 || (reset && is_intra_index(f, intra_period));
+    if (is_intra && reset) {
+      inter.assign(l.channels, ChannelCoder{});
+      intra.assign(l.channels, ChannelCoder{});
+    }
+    for (std::size_t c = 0; c < l.channels; ++c) {
+      const long cur = l.v[f * l.channels + c];
+      bits += is_intra ? intra[c].code(cur) : inter[c].code(cur - l.v[(f - 1) * l.channels + c]);
+    }
+  }
+  return bits;
+}
+
+// The Face Cap glTF's own animation as a drive: the morph-weight channel and the eye groups'
+// and head group's rotation channels, one frame per key (the file keys every frame), angles =
+// the Euler YXZ (yaw, pitch, roll) of the rotation relative to the node's rest rotation.
+// Returns the loaded model too, so the quantised drive can be written back into it.
+struct OwnAnimation {
+  tinygltf::Model model;
+  MorphDrive drive;
+  std::vector<int> weight_accessor;  // per weights channel
+  std::vector<std::pair<int, int>> rotation;  // (accessor, node) per rotation channel
+};
+
+float* accessor_floats(tinygltf::Model& m, int accessor, std::size_t components) {
+  const tinygltf::Accessor& a = m.accessors.at(static_cast<std::size_t>(accessor));
+  const tinygltf::BufferView& bv = m.bufferViews.at(static_cast<std::size_t>(a.bufferView));
+  if (a.componentType != TINYGLTF_COMPONENT_TYPE_FLOAT ||
+      (bv.byteStride != 0 && bv.byteStride != components * sizeof(float)))
+    throw Error("own animation: accessor " + std::to_string(accessor) + " is not packed float");
+  tinygltf::Buffer& b = m.buffers.at(static_cast<std::size_t>(bv.buffer));
+  const std::size_t off = bv.byteOffset + a.byteOffset;
+  if (off + a.count * components * sizeof(float) > b.data.size())
+    throw Error("own animation: accessor " + std::to_string(accessor) + " out of its buffer");
+  return reinterpret_cast<float*>(b.data.data() + off);
+}
+
+glm::quat rest_rotation(const tinygltf::Node& nd) {
+  return nd.rotation.size() == 4
+             ? glm::quat(static_cast<float>(nd.rotation[3]), static_cast<float>(nd.rotation[0]),
+                         static_cast<float>(nd.rotation[1]), static_cast<float>(nd.rotation[2]))
+             : glm::quat(1.f, 0.f, 0.f, 0.f);
+}
+
+OwnAnimation own_animation(const std::string& glb, std::size_t frames) {
+  OwnAnimation o;
+  load_gltf_model(glb, o.model);
+  if (o.model.animations.empty()) throw Error(glb + ": no animation");
+  const tinygltf::Animation& an = o.model.animations.front();
+  std::size_t nt = 0;
+  std::vector<glm::vec3>* tracks[] = {&o.drive.left_eye, &o.drive.right_eye, &o.drive.head};
+  std::size_t next_track = 0;
+  for (const tinygltf::AnimationChannel& ch : an.channels) {
+    const tinygltf::AnimationSampler& sm = an.samplers.at(static_cast<std::size_t>(ch.sampler));
+    const tinygltf::Accessor& out = o.model.accessors.at(static_cast<std::size_t>(sm.output));
+    const tinygltf::Node& nd = o.model.nodes.at(static_cast<std::size_t>(ch.target_node));
+    if (ch.target_path == "weights") {
+      const tinygltf::Mesh& mesh = o.model.meshes.at(static_cast<std::size_t>(nd.mesh));
+      nt = mesh.weights.size() ? mesh.weights.size() : mesh.primitives.at(0).targets.size();
+      if (nt == 0 || out.count != frames * nt)
+        throw Error(glb + ": weights channel does not key every frame");
+      if (mesh.extras.Has("targetNames"))
+        for (std::size_t k = 0; k < nt; ++k)
+          o.drive.targets.push_back(mesh.extras.Get("targetNames").Get(static_cast<int>(k)).Get<std::string>());
+      else
+        for (std::size_t k = 0; k < nt; ++k) o.drive.targets.push_back("t" + std::to_string(k));
+      const float* w = accessor_floats(o.model, sm.output, 1);
+      o.drive.weights.assign(w, w + frames * nt);
+      o.weight_accessor.push_back(sm.output);
+    } else if (ch.target_path == "rotation") {
+      if (out.count != frames || next_track == 3)
+        throw Error(glb + ": rotation channel does not key every frame");
+      const float* q = accessor_floats(o.model, sm.output, 4);
+      const glm::quat rest_inv = glm::inverse(rest_rotation(nd));
+      std::vector<glm::vec3>& t = *tracks[next_track++];
+      for (std::size_t f = 0; f < frames; ++f) {
+        const glm::quat l(q[4 * f + 3], q[4 * f], q[4 * f + 1], q[4 * f + 2]);
+        float y = 0, x = 0, z = 0;
+        glm::extractEulerAngleYXZ(glm::mat4_cast(rest_inv * l), y, x, z);
+        t.emplace_back(y, x, z);
+      }
+      o.rotation.emplace_back(sm.output, ch.target_node);
+    }
+  }
+  return o;
+}
+
+// Writes a (quantised) drive back into the own animation's channels and imports it.
+AnimatedMesh import_own(OwnAnimation& o, const MorphDrive& d, const std::string& glb,
+                        double fps) {
+  for (int acc : o.weight_accessor)
+    std::copy(d.weights.begin(), d.weights.end(), accessor_floats(o.model, acc, 1));
+  const std::vector<glm::vec3>* tracks[] = {&d.left_eye, &d.right_eye, &d.head};
+  for (std::size_t i = 0; i < o.rotation.size(); ++i) {
+    float* q = accessor_floats(o.model, o.rotation[i].first, 4);
+    const glm::quat rest =
+        rest_rotation(o.model.nodes.at(static_cast<std::size_t>(o.rotation[i].second)));
+    for (std::size_t f = 0; f < tracks[i]->size(); ++f) {
+      const glm::vec3 a = (*tracks[i])[f];
+      const glm::quat l = rest * glm::quat_cast(glm::eulerAngleYXZ(a.x, a.y, a.z));
+      q[4 * f] = l.x;
+      q[4 * f + 1] = l.y;
+      q[4 * f + 2] = l.z;
+      q[4 * f + 3] = l.w;
+    }
+  }
+  return import_gltf_model(o.model, glb, fps);
+}
+
+// RMS and max distance (model units) between two imports of the same head.
+ErrorStats compare(const AnimatedMesh& a, const AnimatedMesh& b) {
+  if (a.frames.size() != b.frames.size()) throw Error("baseline: imports differ in size");
+  ErrorStats s;
+  double sum = 0;
+  const std::size_t nv = a.vertex_count();
+  for (std::size_t f = 0; f < a.frame_count(); ++f) {
+    double fs = 0;
+    for (std::size_t v = 0; v < nv; ++v) {
+      const glm::vec3 d = a.frames[f * nv + v] - b.frames[f * nv + v];
+      const double q = glm::dot(d, d);
+      fs += q;
+      s.max = std::max(s.max, q);
+    }
+    sum += fs;
+    if (fs / static_cast<double>(nv) > s.worst_frame_rms) {
+      s.worst_frame_rms = fs / static_cast<double>(nv);
+      s.worst_frame = f;
+    }
+  }
+  s.rms = std::sqrt(sum / static_cast<double>(std::max<std::size_t>(a.frames.size(), 1)));
+  s.max = std::sqrt(s.max);
+  s.worst_frame_rms = std::sqrt(s.worst_frame_rms);
+  return s;
+}
+
+// Bits per frame of `codec` (a blendshape baseline) on `input` at RMS error `rms_pct`,
+// interpolated log-log between its two measured levels that bracket it; NaN outside them.
+double bits_at(const std::vector<Row>& rows, const std::string& input, const std::string& codec,
+               double rms_pct) {
+  std::vector<std::pair<double, double>> pts;  // (rms %, bits)
+  for (const Row& r : rows)
+    if (r.input == input && r.codec == codec && r.rms_pct > 0 && r.bits_per_frame > 0)
+      pts.emplace_back(r.rms_pct, r.bits_per_frame);
+  std::sort(pts.begin(), pts.end());
+  for (std::size_t i = 1; i < pts.size(); ++i)
+    if (rms_pct >= pts[i - 1].first && rms_pct <= pts[i].first) {
+      const double t = std::log(rms_pct / pts[i - 1].first) / std::log(pts[i].first / pts[i - 1].first);
+      return std::exp(std::log(pts[i - 1].second) +
+                      t * (std::log(pts[i].second) - std::log(pts[i - 1].second)));
+    }
+  return std::nan("");
+}
+
+// One line of the comparison: a fapstream setting against the baselines at its error.
+struct Versus {
+  const Row* row = nullptr;
+  double reset_bits = 0, noreset_bits = 0;  // NaN when outside the baseline's measured range
+};
+std::vector<Versus> versus(const std::vector<Row>& rows) {
+  std::vector<Versus> out;
+  for (const Row& r : rows) {
+    if (r.codec != "fapstream") continue;
+    Versus v;
+    v.row = &r;
+    v.reset_bits = bits_at(rows, r.input, "blendshape", r.rms_pct);
+    v.noreset_bits = bits_at(rows, r.input, "blendshape-noreset", r.rms_pct);
+    bool any = false;
+    for (const Row& b : rows) any = any || (b.input == r.input && b.codec == "blendshape");
+    if (any) out.push_back(v);
+  }
+  return out;
+}
+
+std::string ratio_text(double ours, double theirs) {
+  if (std::isnan(theirs)) return "-";
+  char b[32];
+  std::snprintf(b, sizeof b, "%.2f", ours / theirs);
+  return b;
+}
+
 std::string hold_text(double h) {
   char b[32];
   std::snprintf(b, sizeof b, "%g", h);
@@ -264,7 +540,7 @@ int main(int argc, char** argv) {
   // Defaults: the CMake cache's FAPSTREAM_DATA_DIR and the source tree of this file.
   std::string data = FAPSTREAM_DATA_DIR;
   std::string source = std::filesystem::path(__FILE__).parent_path().parent_path().string();
-  std::string which = "builtin,facecap,s07", heatmap;
+  std::string which = "builtin,facecap,s07,s88,apfel,alex", heatmap;
   // The Face Cap rows' FAT: the clip fit by default, so these rows stay the codec's figures on
   // the model fitted to them (the encoder's own default is --fat-source auto).
   std::string fat_source = "animation";
@@ -299,13 +575,15 @@ int main(int argc, char** argv) {
     } else {
       std::fprintf(stderr,
                    "usage: bench_rate_distortion [--json] [--data DIR] [--source DIR] [--inputs "
-                   "builtin,facecap,s07] "
+                   "builtin,facecap,s07,s88,apfel,alex] "
                    "[--heatmap OUT.png] [--holds H1,H2,...]\n");
       return 2;
     }
   }
   const std::string glb = data + "/threejs-facecap/facecap_decoded.glb";
   const std::string fdp = source + "/examples/facecap/facecap.fdp";
+  const std::map<std::string, std::string> captures{
+      {"s07", "S07-001"}, {"s88", "S88-001"}, {"apfel", "apfel"}, {"alex", "alex_rom_3"}};
   std::vector<Input> inputs;
   std::stringstream ws(which);
   for (std::string n; std::getline(ws, n, ',');) {
@@ -314,7 +592,7 @@ int main(int argc, char** argv) {
     in.opt.quiet = true;
     if (n == "builtin") {
       in.name = "built-in (20k v, 10 s)";
-    } else if (n == "facecap" || n == "s07") {
+    } else if (n == "facecap" || captures.count(n)) {
       if (!std::filesystem::exists(glb)) {
         std::fprintf(stderr, "note: %s missing, input %s skipped\n", glb.c_str(), n.c_str());
         continue;
@@ -323,9 +601,9 @@ int main(int argc, char** argv) {
       in.opt.fdp = fdp;
       in.opt.fat_source = fat_source;
       in.name = "facecap";
-      if (n == "s07") {
-        in.opt.weights = data + "/livelinkface-csv/S07-001.csv";
-        in.name = "livelink/S07-001";
+      if (const auto c = captures.find(n); c != captures.end()) {
+        in.opt.weights = data + "/livelinkface-csv/" + c->second + ".csv";
+        in.name = "livelink/" + c->second;
       }
     } else {
       std::fprintf(stderr, "unknown input '%s'\n", n.c_str());
@@ -413,6 +691,32 @@ int main(int argc, char** argv) {
             add(std::string(codec_name(c)), q, hold,
                 8.0 * static_cast<double>(bytes) / static_cast<double>(nf), e);
           }
+      // The blendshape baseline on the rigged head's own channels (not for the built-in face,
+      // which has no blendshape rig).
+      if (!in.opt.input.empty()) {
+        std::optional<OwnAnimation> own;
+        MorphDrive exact;
+        AnimatedMesh ref;
+        if (in.opt.weights.empty()) {
+          own.emplace(own_animation(in.opt.input, nf));
+          exact = own->drive;
+          ref = import_own(*own, exact, in.opt.input, fps);
+        } else {
+          exact = drive_from_livelink(read_livelink_csv(in.opt.weights));
+          ref = import_gltf_driven(in.opt.input, exact);
+        }
+        for (int n : kBaselineLevels) {
+          MorphDrive dq = exact;
+          const Levels lv = quantise_drive(dq, n);
+          dq.head = exact.head;  // head motion costs bits but is not part of the error
+          const AnimatedMesh qm =
+              own ? import_own(*own, dq, in.opt.input, fps) : import_gltf_driven(in.opt.input, dq);
+          const ErrorStats e = compare(qm, ref);
+          const double per = 1.0 / static_cast<double>(nf);
+          add("blendshape", n, 0, baseline_bits(lv, p.intra_period, true) * per, e);
+          add("blendshape-noreset", n, 0, baseline_bits(lv, p.intra_period, false) * per, e);
+        }
+      }
     }
   } catch (const Error& e) {
     std::fprintf(stderr, "bench_rate_distortion: %s\n", e.what());
@@ -447,6 +751,18 @@ int main(int argc, char** argv) {
           r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct, r.worst_frame, r.worst_frame_rms_pct,
           i + 1 < rows.size() ? "," : "");
     }
+    std::printf("  ],\n  \"vs_baseline\": [\n");
+    const std::vector<Versus> vs = versus(rows);
+    auto num = [](double x) { return std::isnan(x) ? std::string("null") : fmt("%.2f", x); };
+    for (std::size_t i = 0; i < vs.size(); ++i) {
+      const Row& r = *vs[i].row;
+      std::printf(
+          "    {\"input\": \"%s\", \"fap_quant\": %d, \"hold\": %.3g, \"rms_pct_es0\": %.4f, "
+          "\"bits_per_frame\": %.2f, \"blendshape_bits_per_frame\": %s, "
+          "\"blendshape_noreset_bits_per_frame\": %s}%s\n",
+          r.input.c_str(), r.q, r.hold, r.rms_pct, r.bits_per_frame, num(vs[i].reset_bits).c_str(),
+          num(vs[i].noreset_bits).c_str(), i + 1 < vs.size() ? "," : "");
+    }
     std::printf("  ]\n}\n");
     return 0;
   }
@@ -460,8 +776,22 @@ int main(int argc, char** argv) {
         "| %s | %zu | %zu | %.4g | %d | %s | %s | %s | %.1f | %.2f | %.3f | %.2f | %zu (%.3f) |\n",
         r.input.c_str(), r.frames, r.vertices, r.fps, r.faps,
         r.codec == "floor" ? "unquantised (floor)" : r.codec.c_str(),
-        r.q ? std::to_string(r.q).c_str() : "-", r.q ? hold_text(r.hold).c_str() : "-",
+        r.q ? std::to_string(r.q).c_str() : "-",
+        r.q && r.codec.rfind("blendshape", 0) != 0 ? hold_text(r.hold).c_str() : "-",
         r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct, r.worst_frame, r.worst_frame_rms_pct);
+  std::printf(
+      "\n| input | q | hold | rms %% ES0 | fapstream bits/frame | blendshape bits/frame at that "
+      "error | ratio | blendshape without refresh | ratio |\n");
+  std::printf("|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  for (const Versus& v : versus(rows)) {
+    const Row& r = *v.row;
+    std::printf("| %s | %d | %s | %.3f | %.1f | %s | %s | %s | %s |\n", r.input.c_str(), r.q,
+                hold_text(r.hold).c_str(), r.rms_pct, r.bits_per_frame,
+                std::isnan(v.reset_bits) ? "-" : fmt("%.1f", v.reset_bits).c_str(),
+                ratio_text(r.bits_per_frame, v.reset_bits).c_str(),
+                std::isnan(v.noreset_bits) ? "-" : fmt("%.1f", v.noreset_bits).c_str(),
+                ratio_text(r.bits_per_frame, v.noreset_bits).c_str());
+  }
   std::printf(
       "\n| input | neutral | extraction s | extraction rms / max %% ES0 | raw xyz kbit/s | ARKit "
       "61 x f32 kbit/s | Live Link packet (264 B) kbit/s |\n");
