@@ -31,12 +31,12 @@
 #include <string>
 #include <vector>
 
+#include <tiny_gltf.h>
 #include <glm/geometric.hpp>
 #include <glm/gtc/quaternion.hpp>
 #include <glm/gtx/euler_angles.hpp>
 #include <glm/mat3x3.hpp>
 #include <glm/vec3.hpp>
-#include <tiny_gltf.h>
 
 #include "fapstream/common/builtin_face.hpp"
 #include "fapstream/common/error.hpp"
@@ -367,7 +367,7 @@ double baseline_bits(const Levels& l, std::uint32_t intra_period, bool reset) {
 struct OwnAnimation {
   tinygltf::Model model;
   MorphDrive drive;
-  std::vector<int> weight_accessor;  // per weights channel
+  std::vector<int> weight_accessor;           // per weights channel
   std::vector<std::pair<int, int>> rotation;  // (accessor, node) per rotation channel
 };
 
@@ -410,7 +410,8 @@ OwnAnimation own_animation(const std::string& glb, std::size_t frames) {
         throw Error(glb + ": weights channel does not key every frame");
       if (mesh.extras.Has("targetNames"))
         for (std::size_t k = 0; k < nt; ++k)
-          o.drive.targets.push_back(mesh.extras.Get("targetNames").Get(static_cast<int>(k)).Get<std::string>());
+          o.drive.targets.push_back(
+              mesh.extras.Get("targetNames").Get(static_cast<int>(k)).Get<std::string>());
       else
         for (std::size_t k = 0; k < nt; ++k) o.drive.targets.push_back("t" + std::to_string(k));
       const float* w = accessor_floats(o.model, sm.output, 1);
@@ -435,8 +436,7 @@ OwnAnimation own_animation(const std::string& glb, std::size_t frames) {
 }
 
 // Writes a (quantised) drive back into the own animation's channels and imports it.
-AnimatedMesh import_own(OwnAnimation& o, const MorphDrive& d, const std::string& glb,
-                        double fps) {
+AnimatedMesh import_own(OwnAnimation& o, const MorphDrive& d, const std::string& glb, double fps) {
   for (int acc : o.weight_accessor)
     std::copy(d.weights.begin(), d.weights.end(), accessor_floats(o.model, acc, 1));
   const std::vector<glm::vec3>* tracks[] = {&d.left_eye, &d.right_eye, &d.head};
@@ -493,7 +493,8 @@ double bits_at(const std::vector<Row>& rows, const std::string& input, const std
   std::sort(pts.begin(), pts.end());
   for (std::size_t i = 1; i < pts.size(); ++i)
     if (rms_pct >= pts[i - 1].first && rms_pct <= pts[i].first) {
-      const double t = std::log(rms_pct / pts[i - 1].first) / std::log(pts[i].first / pts[i - 1].first);
+      const double t =
+          std::log(rms_pct / pts[i - 1].first) / std::log(pts[i].first / pts[i - 1].first);
       return std::exp(std::log(pts[i - 1].second) +
                       t * (std::log(pts[i].second) - std::log(pts[i - 1].second)));
     }

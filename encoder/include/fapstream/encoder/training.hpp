@@ -22,10 +22,11 @@ struct ShapeTrainingOptions {
   std::vector<std::string> meshes;  // --meshes: the glTF nodes/meshes imported (empty: auto)
   // The FAT fit on the drive (AnalysisOptions; docs/extraction.md "Shapes FAT"): one interval
   // per side (the rig is linear in its weights, and finer intervals learn the drive's quirks),
-  // a ridge of 1e-8 (shapes told apart by small FAP differences stay apart) and stage-1
-  // coverage 0.1 (several shapes move each FAP, each over its own patch).
+  // a ridge of 1e-7 of each column's diagonal (shapes told apart by small FAP differences stay
+  // apart; 1e-7 played the held-out captures best, docs/extraction.md) and stage-1 coverage 0.1
+  // (several shapes move each FAP, each over its own patch).
   int intervals_per_side = 1;
-  double ridge = 1e-8;
+  double ridge = 1e-7;
   double coverage = 0.1;
 };
 
