@@ -1,0 +1,304 @@
+// bench_retarget: FAPs made on one head, played on another (MPEG-4's model independence).
+// For the ARKit heads in data/ (Face Cap, ICT-FaceKit, Ready Player Me; credits in each
+// folder's SOURCE.md) and one Live Link Face capture (Alexandre Donciu-Julin, MIT): every head
+// is extracted with the capture (`extract()`, --fdp auto, default FAT source), then for every
+// ordered pair (A, B) A's FAP stream is played on B's model and compared with B driven directly
+// by the same capture, head motion removed:
+//   R = RMS(played - direct) / RMS(neutral - direct), over all vertices and frames of B.
+// The diagonal (A = B) is each head's own reconstruction. Also per pair: the FAPs whose values
+// on A and on B differ by a systematic gain (least-squares g = sum a b / sum a^2, FAP present
+// on both and moving), which FAPU scaling alone should make 1.
+//
+//   bench_retarget [--json] [--data DIR] [--capture NAME] [--heads a,b,c]
+//                  [--picture OUT.png] [--gains]
+// heads: facecap ict rpm (default all); capture: a CSV in DATA/livelinkface-csv (default
+// S07-001); --picture: one frame (the capture's most expressive on Face Cap) on every head,
+// top row driven directly, bottom row played from Face Cap's FAPs; --gains prints every FAP's
+// gain per pair.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <glm/geometric.hpp>
+#include <glm/vec3.hpp>
+
+#include "fapstream/common/error.hpp"
+#include "fapstream/common/files.hpp"
+#include "fapstream/decoder/deform.hpp"
+#include "fapstream/encoder/extract.hpp"
+
+#include "bench_source.hpp"
+#include "soft_raster.hpp"
+
+using namespace fapstream;
+
+namespace {
+
+struct Head {
+  std::string name, path;
+  EncoderOptions opt;
+  AnalysisResult r;
+  AnimatedMesh direct;    // driven by the capture, head motion removed (head frame)
+  double motion_rms = 0;  // RMS(neutral - direct), model units
+  double seconds = 0;
+};
+
+struct Cell {
+  double r = 0, pct = 0;  // R, RMS error % of B's ES0
+};
+
+struct Gain {
+  int fap = 0;
+  double g = 0;
+};
+
+// Least-squares gain of B's FAP values on A's, per FAP that both streams carry and that moves on
+// A by at least one unit on average.
+std::vector<Gain> fap_gains(const FapSequence& a, const FapSequence& b) {
+  std::vector<Gain> out;
+  const std::size_t n = std::min(a.frames.size(), b.frames.size());
+  for (int fap = 3; fap <= 68; ++fap) {
+    if (fap >= 48 && fap <= 50) continue;  // head rotation: removed on both
+    double ab = 0, aa = 0;
+    std::size_t used = 0;
+    for (std::size_t f = 0; f < n; ++f) {
+      if (!a.frames[f].has(fap) || !b.frames[f].has(fap)) continue;
+      const double x = a.frames[f].get(fap), y = b.frames[f].get(fap);
+      ab += x * y;
+      aa += x * x;
+      ++used;
+    }
+    if (used == 0 || aa < static_cast<double>(used)) continue;
+    out.push_back({fap, ab / aa});
+  }
+  return out;
+}
+
+// Front view of `pos` (head frame: +x the face's left, +y up, +z out), grey Lambert shading,
+// framed on `lo`/`hi` inside the box [x0, x0 + size)^2.
+void draw(bench::Canvas& img, const Mesh& mesh, const std::vector<glm::vec3>& pos, int x0, int y0,
+          int size, glm::vec3 lo, glm::vec3 hi) {
+  const glm::vec3 c = 0.5f * (lo + hi);
+  const float extent = std::max(hi.x - lo.x, hi.y - lo.y) * 0.55f;
+  const float k = static_cast<float>(size) / (2 * extent);
+  std::vector<glm::vec3> nrm(pos.size());
+  compute_normals(mesh, pos, nrm);
+  const glm::vec3 light = glm::normalize(glm::vec3(0.3f, 0.5f, 1.f));
+  std::vector<glm::vec3> sp(pos.size()), col(pos.size());
+  for (std::size_t v = 0; v < pos.size(); ++v) {
+    const glm::vec3 q = pos[v] - c;
+    sp[v] = glm::vec3(static_cast<float>(x0) + static_cast<float>(size) / 2 + q.x * k,
+                      static_cast<float>(y0) + static_cast<float>(size) / 2 - q.y * k, q.z);
+    col[v] = glm::vec3(225, 210, 195) * (0.3f + 0.7f * std::max(0.f, glm::dot(nrm[v], light)));
+  }
+  for (const Triangle& tr : mesh.triangles)
+    bench::raster_triangle(sp[tr[0]], sp[tr[1]], sp[tr[2]], x0, y0, x0 + size, y0 + size,
+                           img.z.data(), static_cast<std::size_t>(img.w),
+                           [&](int x, int y, float w0, float w1, float w2) {
+                             img.px(x, y, w0 * col[tr[0]] + w1 * col[tr[1]] + w2 * col[tr[2]]);
+                           });
+}
+
+// B's model deformed by one FAP frame (head FAPs cleared).
+std::vector<glm::vec3> deform_frame(const FaceModel& model, FapFrame fr) {
+  for (int h = 48; h <= 50; ++h) fr.clear(h);
+  const DeformPlan plan(model);
+  DeformContext ctx(plan);
+  std::vector<glm::vec3> pos(plan.vertex_count());
+  DeformJob job;
+  job.plan = &plan;
+  job.frame = &fr;
+  job.context = &ctx;
+  job.positions = pos;
+  if (!job.run()) throw Error("deform job rejected");
+  return pos;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  bool json = false, gains = false;
+  std::string data = FAPSTREAM_DATA_DIR, capture = "S07-001", which = "facecap,ict,rpm", picture;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "bench_retarget: %s needs a value\n", a.c_str());
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--json")
+      json = true;
+    else if (a == "--gains")
+      gains = true;
+    else if (a == "--data")
+      data = next();
+    else if (a == "--capture")
+      capture = next();
+    else if (a == "--heads")
+      which = next();
+    else if (a == "--picture")
+      picture = next();
+    else {
+      std::fprintf(stderr,
+                   "usage: bench_retarget [--json] [--data DIR] [--capture NAME] "
+                   "[--heads facecap,ict,rpm] [--picture OUT.png] [--gains]\n");
+      return 2;
+    }
+  }
+  const std::map<std::string, std::string> known{{"facecap", "threejs-facecap/facecap_decoded.glb"},
+                                                 {"ict", "heads/ict-facekit/ict_facekit_53.glb"},
+                                                 {"rpm", "heads/rpm-visage-male/male.glb"}};
+  std::vector<Head> heads;
+  try {
+    const std::string csv = data + "/livelinkface-csv/" + capture + ".csv";
+    std::stringstream ws(which);
+    for (std::string n; std::getline(ws, n, ',');) {
+      const auto it = known.find(n);
+      if (it == known.end()) throw Error("unknown head '" + n + "' (facecap, ict, rpm)");
+      Head h;
+      h.name = n;
+      h.path = data + "/" + it->second;
+      h.opt.input = h.path;
+      h.opt.weights = csv;
+      h.opt.fdp = "auto";
+      h.opt.quiet = true;
+      heads.push_back(std::move(h));
+    }
+    for (Head& h : heads) {
+      const auto t0 = std::chrono::steady_clock::now();
+      std::fprintf(stderr, "bench_retarget: extracting %s with %s ...\n", h.name.c_str(),
+                   capture.c_str());
+      h.r = extract(h.opt);
+      h.direct = bench::head_removed_source(h.opt, h.r);
+      h.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const std::size_t nf = h.r.faps.frames.size(), nv = h.direct.vertex_count();
+      double sum = 0;
+      for (std::size_t f = 0; f < nf; ++f)
+        for (std::size_t v = 0; v < nv; ++v) {
+          const glm::vec3 d = h.direct.frame(f)[v] - h.r.model.mesh.positions[v];
+          sum += glm::dot(d, d);
+        }
+      h.motion_rms = std::sqrt(sum / static_cast<double>(std::max<std::size_t>(nf * nv, 1)));
+    }
+    const std::size_t n = heads.size();
+    std::vector<std::vector<Cell>> cells(n, std::vector<Cell>(n));
+    std::vector<std::vector<std::vector<Gain>>> g(n, std::vector<std::vector<Gain>>(n));
+    for (std::size_t b = 0; b < n; ++b) {
+      const DeformPlan plan(heads[b].r.model);
+      for (std::size_t a = 0; a < n; ++a) {
+        std::vector<FapFrame> faps = heads[a].r.faps.frames;
+        faps.resize(std::min(faps.size(), heads[b].r.faps.frames.size()));
+        const bench::ErrorStats e = bench::measure(plan, faps, heads[b].direct);
+        cells[a][b].r = e.rms / heads[b].motion_rms;
+        cells[a][b].pct = 100.0 * e.rms / heads[b].r.model.fapu.ES0;
+        g[a][b] = fap_gains(heads[a].r.faps, heads[b].r.faps);
+      }
+    }
+
+    if (!picture.empty()) {
+      // The most expressive frame of the capture on the first head.
+      const Head& h0 = heads.front();
+      std::size_t best = 0;
+      double best_d = -1;
+      for (std::size_t f = 0; f < h0.r.faps.frames.size(); ++f) {
+        double d = 0;
+        for (std::size_t v = 0; v < h0.direct.vertex_count(); ++v)
+          d += glm::dot(h0.direct.frame(f)[v] - h0.r.model.mesh.positions[v],
+                        h0.direct.frame(f)[v] - h0.r.model.mesh.positions[v]);
+        if (d > best_d) best_d = d, best = f;
+      }
+      const int size = 420;
+      bench::Canvas img(static_cast<int>(n) * size, 2 * size + 40);
+      for (std::size_t b = 0; b < n; ++b) {
+        const Head& h = heads[b];
+        glm::vec3 lo(1e30f), hi(-1e30f);
+        for (const glm::vec3& p : h.r.model.mesh.positions) {
+          lo = glm::min(lo, p);
+          hi = glm::max(hi, p);
+        }
+        const auto src = h.direct.frame(best);
+        draw(img, h.r.model.mesh, std::vector<glm::vec3>(src.begin(), src.end()),
+             static_cast<int>(b) * size, 0, size, lo, hi);
+        draw(img, h.r.model.mesh, deform_frame(h.r.model, h0.r.faps.frames[best]),
+             static_cast<int>(b) * size, size, size, lo, hi);
+        char label[32];
+        std::snprintf(label, sizeof label, "%.3f", cells[0][b].r);  // R of Face Cap's FAPs here
+        img.text(static_cast<int>(b) * size + 10, 2 * size + 8, label, 4);
+      }
+      const std::vector<std::uint8_t> bytes = img.png();
+      if (bytes.empty()) throw Error("PNG encoding failed");
+      write_file_atomic(picture, bytes);
+      std::fprintf(stderr, "wrote %s (frame %zu)\n", picture.c_str(), best);
+    }
+
+    if (json) {
+      std::printf("{\n  \"capture\": \"%s\",\n  \"heads\": [", capture.c_str());
+      for (std::size_t i = 0; i < n; ++i)
+        std::printf(
+            "%s{\"name\": \"%s\", \"vertices\": %zu, \"frames\": %zu, \"es0\": %.6g, "
+            "\"recon_rms_pct_es0\": %.4f, \"extract_seconds\": %.2f}",
+            i ? ", " : "", heads[i].name.c_str(), heads[i].direct.vertex_count(),
+            heads[i].r.faps.frames.size(), heads[i].r.model.fapu.ES0, heads[i].r.recon_rms_pct_es0,
+            heads[i].seconds);
+      std::printf("],\n  \"pairs\": [\n");
+      bool first = true;
+      for (std::size_t a = 0; a < n; ++a)
+        for (std::size_t b = 0; b < n; ++b) {
+          std::printf(
+              "%s    {\"from\": \"%s\", \"to\": \"%s\", \"r\": %.4f, \"rms_pct_es0\": %.4f}",
+              first ? "" : ",\n", heads[a].name.c_str(), heads[b].name.c_str(), cells[a][b].r,
+              cells[a][b].pct);
+          first = false;
+        }
+      std::printf("\n  ]\n}\n");
+      return 0;
+    }
+    std::printf(
+        "Capture %s. R = RMS(played - direct) / RMS(neutral - direct) over B's vertices "
+        "and frames; RMS error in %% of B's ES0.\n\n| FAPs of \\ played on |",
+        capture.c_str());
+    for (const Head& h : heads) std::printf(" %s |", h.name.c_str());
+    std::printf("\n|---|");
+    for (std::size_t i = 0; i < n; ++i) std::printf("---|");
+    std::printf("\n");
+    for (std::size_t a = 0; a < n; ++a) {
+      std::printf("| %s |", heads[a].name.c_str());
+      for (std::size_t b = 0; b < n; ++b)
+        std::printf(" %.3f / %.3f%% |", cells[a][b].r, cells[a][b].pct);
+      std::printf("\n");
+    }
+    std::printf(
+        "\n| head | vertices | frames | ES0 | own reconstruction %% ES0 | extraction s |\n"
+        "|---|---:|---:|---:|---:|---:|\n");
+    for (const Head& h : heads)
+      std::printf("| %s | %zu | %zu | %.4g | %.3f | %.1f |\n", h.name.c_str(),
+                  h.direct.vertex_count(), h.r.faps.frames.size(), h.r.model.fapu.ES0,
+                  h.r.recon_rms_pct_es0, h.seconds);
+    std::printf("\nFAP gains B/A (least squares) outside 0.67..1.5, per ordered pair:\n\n");
+    for (std::size_t a = 0; a < n; ++a)
+      for (std::size_t b = 0; b < n; ++b) {
+        if (a == b) continue;
+        std::string line;
+        for (const Gain& x : g[a][b])
+          if (gains || x.g < 0.67 || x.g > 1.5) {
+            char buf[48];
+            std::snprintf(buf, sizeof buf, " %d:%.2f", x.fap, x.g);
+            line += buf;
+          }
+        std::printf("- %s -> %s:%s\n", heads[a].name.c_str(), heads[b].name.c_str(),
+                    line.empty() ? " none" : line.c_str());
+      }
+  } catch (const Error& e) {
+    std::fprintf(stderr, "bench_retarget: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
