@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -46,14 +47,60 @@ inline AnimatedMesh head_removed_source(const EncoderOptions& o, const AnalysisR
   return anim;
 }
 
-// Error of `plan` deformed by every frame of `faps` (head FAPs 48-50 cleared, no translation:
-// the source has the head motion removed) against `src`, model units. per_vertex_frame >= 0:
-// also returns that frame's per-vertex error and positions in `vert_err` / `frame_pos`.
+// RMS / max / worst frame of per-vertex distances, accumulated one frame at a time.
 struct ErrorStats {
-  double rms = 0, max = 0;  // over all vertices and frames
+  double rms = 0, max = 0;  // over all vertices and frames, model units
   std::size_t worst_frame = 0;
   double worst_frame_rms = 0;
 };
+class ErrorAccumulator {
+ public:
+  // Adds frame f: the distances between a[v] and b[v] for v < nv.
+  void add(std::size_t f, const glm::vec3* a, const glm::vec3* b, std::size_t nv) {
+    double fs = 0;
+    for (std::size_t v = 0; v < nv; ++v) {
+      const glm::vec3 d = a[v] - b[v];
+      const double q = glm::dot(d, d);
+      fs += q;
+      s_.max = std::max(s_.max, q);
+    }
+    sum_ += fs;
+    count_ += nv;
+    if (nv && fs / static_cast<double>(nv) > s_.worst_frame_rms) {
+      s_.worst_frame_rms = fs / static_cast<double>(nv);
+      s_.worst_frame = f;
+    }
+  }
+  ErrorStats result() const {
+    ErrorStats s = s_;
+    s.rms = std::sqrt(sum_ / static_cast<double>(std::max<std::size_t>(count_, 1)));
+    s.max = std::sqrt(s.max);
+    s.worst_frame_rms = std::sqrt(s.worst_frame_rms);
+    return s;
+  }
+
+ private:
+  ErrorStats s_;
+  double sum_ = 0;
+  std::size_t count_ = 0;
+};
+
+// `plan` deformed by `frame` with the head FAPs 48-50 cleared (no head rotation or
+// translation) into `pos` (plan.vertex_count() elements). Throws Error when the job is refused.
+inline void deform_without_head(const DeformPlan& plan, DeformContext& ctx, FapFrame frame,
+                                std::span<glm::vec3> pos) {
+  for (int h = 48; h <= 50; ++h) frame.clear(h);
+  DeformJob job;
+  job.plan = &plan;
+  job.frame = &frame;
+  job.context = &ctx;
+  job.positions = pos;
+  if (!job.run()) throw Error("deform job rejected");
+}
+
+// Error of `plan` deformed by every frame of `faps` (deform_without_head: the source has the
+// head motion removed) against `src`. per_vertex_frame >= 0: also returns that frame's
+// per-vertex error and positions in `vert_err` / `frame_pos`.
 inline ErrorStats measure(const DeformPlan& plan, const std::vector<FapFrame>& faps,
                           const AnimatedMesh& src, long per_vertex_frame = -1,
                           std::vector<float>* vert_err = nullptr,
@@ -65,41 +112,18 @@ inline ErrorStats measure(const DeformPlan& plan, const std::vector<FapFrame>& f
                 " x " + std::to_string(faps.size()));
   DeformContext ctx(plan);
   std::vector<glm::vec3> pos(nv);
-  ErrorStats s;
-  double sum = 0;
+  ErrorAccumulator acc;
   for (std::size_t f = 0; f < faps.size(); ++f) {
-    FapFrame fr = faps[f];
-    for (int h = 48; h <= 50; ++h) fr.clear(h);
-    DeformJob job;
-    job.plan = &plan;
-    job.frame = &fr;
-    job.context = &ctx;
-    job.positions = pos;
-    if (!job.run()) throw Error("deform job rejected");
+    deform_without_head(plan, ctx, faps[f], pos);
     const glm::vec3* p = src.frames.data() + f * nv;
-    double fs = 0;
-    for (std::size_t v = 0; v < nv; ++v) {
-      const glm::vec3 d = pos[v] - p[v];
-      const double q = glm::dot(d, d);
-      fs += q;
-      s.max = std::max(s.max, q);
-    }
-    sum += fs;
-    if (fs / static_cast<double>(nv) > s.worst_frame_rms) {
-      s.worst_frame_rms = fs / static_cast<double>(nv);
-      s.worst_frame = f;
-    }
+    acc.add(f, pos.data(), p, nv);
     if (static_cast<long>(f) == per_vertex_frame && vert_err && frame_pos) {
       vert_err->resize(nv);
       for (std::size_t v = 0; v < nv; ++v) (*vert_err)[v] = glm::length(pos[v] - p[v]);
       *frame_pos = pos;
     }
   }
-  s.rms = std::sqrt(
-      sum / (static_cast<double>(nv) * static_cast<double>(std::max<std::size_t>(faps.size(), 1))));
-  s.max = std::sqrt(s.max);
-  s.worst_frame_rms = std::sqrt(s.worst_frame_rms);
-  return s;
+  return acc.result();
 }
 
 }  // namespace fapstream::bench

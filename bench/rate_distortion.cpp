@@ -123,33 +123,6 @@ glm::vec3 heat(float t) {
              (c[static_cast<std::size_t>(i) + 1] - c[static_cast<std::size_t>(i)]);
 }
 
-// Front view (+x right, +y up, +z toward the viewer) of `pos` in the box [x0, x0+size)^2,
-// framed on lo/hi; colour per vertex (interpolated) times a Lambert shade.
-void draw(Canvas& img, const Mesh& mesh, const std::vector<glm::vec3>& pos,
-          const std::vector<glm::vec3>& colour, int x0, int y0, int size, glm::vec3 lo,
-          glm::vec3 hi) {
-  const glm::vec3 c = 0.5f * (lo + hi);
-  const float extent = std::max(hi.x - lo.x, hi.y - lo.y) * 0.53f;
-  const float k = static_cast<float>(size) / (2 * extent);
-  std::vector<glm::vec3> nrm(pos.size());
-  compute_normals(mesh, pos, nrm);
-  const glm::vec3 light = glm::normalize(glm::vec3(0.3f, 0.5f, 1.f));
-  std::vector<glm::vec3> sp(pos.size()), col(pos.size());
-  for (std::size_t v = 0; v < pos.size(); ++v) {
-    const glm::vec3 q = pos[v] - c;
-    sp[v] = glm::vec3(static_cast<float>(x0) + static_cast<float>(size) / 2 + q.x * k,
-                      static_cast<float>(y0) + static_cast<float>(size) / 2 - q.y * k, q.z);
-    col[v] = colour[v] * (0.35f + 0.65f * std::max(0.f, glm::dot(nrm[v], light)));
-  }
-  for (const Triangle& tr : mesh.triangles) {
-    bench::raster_triangle(sp[tr[0]], sp[tr[1]], sp[tr[2]], x0, y0, x0 + size, y0 + size,
-                           img.z.data(), static_cast<std::size_t>(img.w),
-                           [&](int x, int y, float w0, float w1, float w2) {
-                             img.px(x, y, w0 * col[tr[0]] + w1 * col[tr[1]] + w2 * col[tr[2]]);
-                           });
-  }
-}
-
 std::string fmt(const char* f, double v) {
   char b[64];
   std::snprintf(b, sizeof b, f, v);
@@ -170,8 +143,8 @@ void write_heatmap(const std::string& png, const Mesh& mesh, std::span<const glm
   const std::vector<glm::vec3> src(source.begin(), source.end());
   std::vector<glm::vec3> grey(src.size(), glm::vec3(225, 215, 205)), col(src.size());
   for (std::size_t v = 0; v < src.size(); ++v) col[v] = heat(err[v] / emax);
-  draw(img, mesh, src, grey, 0, 0, size, lo, hi);
-  draw(img, mesh, decoded, col, size, 0, size, lo, hi);
+  bench::draw_front(img, mesh, src, grey, 0, 0, size, lo, hi);
+  bench::draw_front(img, mesh, decoded, col, size, 0, size, lo, hi);
   // Colour bar: 0 .. frame max, labelled in % of ES0.
   const int bx = size + 100, bw = size - 200, by = size + 20;
   for (int x = 0; x < bw; ++x)
@@ -389,27 +362,11 @@ AnimatedMesh import_own(OwnAnimation& o, const MorphDrive& d, const std::string&
 // RMS and max distance (model units) between two imports of the same head.
 ErrorStats compare(const AnimatedMesh& a, const AnimatedMesh& b) {
   if (a.frames.size() != b.frames.size()) throw Error("baseline: imports differ in size");
-  ErrorStats s;
-  double sum = 0;
+  bench::ErrorAccumulator acc;
   const std::size_t nv = a.vertex_count();
-  for (std::size_t f = 0; f < a.frame_count(); ++f) {
-    double fs = 0;
-    for (std::size_t v = 0; v < nv; ++v) {
-      const glm::vec3 d = a.frames[f * nv + v] - b.frames[f * nv + v];
-      const double q = glm::dot(d, d);
-      fs += q;
-      s.max = std::max(s.max, q);
-    }
-    sum += fs;
-    if (fs / static_cast<double>(nv) > s.worst_frame_rms) {
-      s.worst_frame_rms = fs / static_cast<double>(nv);
-      s.worst_frame = f;
-    }
-  }
-  s.rms = std::sqrt(sum / static_cast<double>(std::max<std::size_t>(a.frames.size(), 1)));
-  s.max = std::sqrt(s.max);
-  s.worst_frame_rms = std::sqrt(s.worst_frame_rms);
-  return s;
+  for (std::size_t f = 0; f < a.frame_count(); ++f)
+    acc.add(f, a.frames.data() + f * nv, b.frames.data() + f * nv, nv);
+  return acc.result();
 }
 
 // Bits per frame of `codec` (a blendshape baseline) on `input` at RMS error `rms_pct`,

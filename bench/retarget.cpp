@@ -80,43 +80,12 @@ std::vector<Gain> fap_gains(const FapSequence& a, const FapSequence& b) {
   return out;
 }
 
-// Front view of `pos` (head frame: +x the face's left, +y up, +z out), grey Lambert shading,
-// framed on `lo`/`hi` inside the box [x0, x0 + size)^2.
-void draw(bench::Canvas& img, const Mesh& mesh, const std::vector<glm::vec3>& pos, int x0, int y0,
-          int size, glm::vec3 lo, glm::vec3 hi) {
-  const glm::vec3 c = 0.5f * (lo + hi);
-  const float extent = std::max(hi.x - lo.x, hi.y - lo.y) * 0.55f;
-  const float k = static_cast<float>(size) / (2 * extent);
-  std::vector<glm::vec3> nrm(pos.size());
-  compute_normals(mesh, pos, nrm);
-  const glm::vec3 light = glm::normalize(glm::vec3(0.3f, 0.5f, 1.f));
-  std::vector<glm::vec3> sp(pos.size()), col(pos.size());
-  for (std::size_t v = 0; v < pos.size(); ++v) {
-    const glm::vec3 q = pos[v] - c;
-    sp[v] = glm::vec3(static_cast<float>(x0) + static_cast<float>(size) / 2 + q.x * k,
-                      static_cast<float>(y0) + static_cast<float>(size) / 2 - q.y * k, q.z);
-    col[v] = glm::vec3(225, 210, 195) * (0.3f + 0.7f * std::max(0.f, glm::dot(nrm[v], light)));
-  }
-  for (const Triangle& tr : mesh.triangles)
-    bench::raster_triangle(sp[tr[0]], sp[tr[1]], sp[tr[2]], x0, y0, x0 + size, y0 + size,
-                           img.z.data(), static_cast<std::size_t>(img.w),
-                           [&](int x, int y, float w0, float w1, float w2) {
-                             img.px(x, y, w0 * col[tr[0]] + w1 * col[tr[1]] + w2 * col[tr[2]]);
-                           });
-}
-
 // B's model deformed by one FAP frame (head FAPs cleared).
-std::vector<glm::vec3> deform_frame(const FaceModel& model, FapFrame fr) {
-  for (int h = 48; h <= 50; ++h) fr.clear(h);
+std::vector<glm::vec3> deform_frame(const FaceModel& model, const FapFrame& fr) {
   const DeformPlan plan(model);
   DeformContext ctx(plan);
   std::vector<glm::vec3> pos(plan.vertex_count());
-  DeformJob job;
-  job.plan = &plan;
-  job.frame = &fr;
-  job.context = &ctx;
-  job.positions = pos;
-  if (!job.run()) throw Error("deform job rejected");
+  bench::deform_without_head(plan, ctx, fr, pos);
   return pos;
 }
 
@@ -225,10 +194,12 @@ int main(int argc, char** argv) {
           hi = glm::max(hi, p);
         }
         const auto src = h.direct.frame(best);
-        draw(img, h.r.model.mesh, std::vector<glm::vec3>(src.begin(), src.end()),
-             static_cast<int>(b) * size, 0, size, lo, hi);
-        draw(img, h.r.model.mesh, deform_frame(h.r.model, h0.r.faps.frames[best]),
-             static_cast<int>(b) * size, size, size, lo, hi);
+        const std::vector<glm::vec3> skin(h.r.model.mesh.positions.size(),
+                                          glm::vec3(225, 210, 195));
+        bench::draw_front(img, h.r.model.mesh, std::vector<glm::vec3>(src.begin(), src.end()), skin,
+                          static_cast<int>(b) * size, 0, size, lo, hi);
+        bench::draw_front(img, h.r.model.mesh, deform_frame(h.r.model, h0.r.faps.frames[best]),
+                          skin, static_cast<int>(b) * size, size, size, lo, hi);
         char label[32];
         std::snprintf(label, sizeof label, "%.3f", cells[0][b].r);  // R of Face Cap's FAPs here
         img.text(static_cast<int>(b) * size + 10, 2 * size + 8, label, 4);

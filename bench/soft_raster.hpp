@@ -12,7 +12,10 @@
 #include <vector>
 
 #include <stb/stb_image_write.h>
+#include <glm/geometric.hpp>
 #include <glm/vec3.hpp>
+
+#include "fapstream/common/mesh.hpp"
 
 namespace fapstream::bench {
 
@@ -97,6 +100,33 @@ void raster_triangle(glm::vec3 a, glm::vec3 b, glm::vec3 d, int x0, int y0, int 
       zb = z;
       plot(x, y, w0, w1, w2);
     }
+}
+
+// Front view (+x right, +y up, +z toward the viewer) of `pos` in the box [x0, x0+size)^2,
+// framed on lo/hi; colour per vertex (interpolated) times a Lambert shade.
+inline void draw_front(Canvas& img, const Mesh& mesh, const std::vector<glm::vec3>& pos,
+                       const std::vector<glm::vec3>& colour, int x0, int y0, int size, glm::vec3 lo,
+                       glm::vec3 hi) {
+  const glm::vec3 c = 0.5f * (lo + hi);
+  const float extent = std::max(hi.x - lo.x, hi.y - lo.y) * 0.53f;
+  const float k = static_cast<float>(size) / (2 * extent);
+  std::vector<glm::vec3> nrm(pos.size());
+  compute_normals(mesh, pos, nrm);
+  const glm::vec3 light = glm::normalize(glm::vec3(0.3f, 0.5f, 1.f));
+  std::vector<glm::vec3> sp(pos.size()), col(pos.size());
+  for (std::size_t v = 0; v < pos.size(); ++v) {
+    const glm::vec3 q = pos[v] - c;
+    sp[v] = glm::vec3(static_cast<float>(x0) + static_cast<float>(size) / 2 + q.x * k,
+                      static_cast<float>(y0) + static_cast<float>(size) / 2 - q.y * k, q.z);
+    col[v] = colour[v] * (0.35f + 0.65f * std::max(0.f, glm::dot(nrm[v], light)));
+  }
+  for (const Triangle& tr : mesh.triangles) {
+    raster_triangle(sp[tr[0]], sp[tr[1]], sp[tr[2]], x0, y0, x0 + size, y0 + size, img.z.data(),
+                    static_cast<std::size_t>(img.w),
+                    [&](int x, int y, float w0, float w1, float w2) {
+                      img.px(x, y, w0 * col[tr[0]] + w1 * col[tr[1]] + w2 * col[tr[2]]);
+                    });
+  }
 }
 
 }  // namespace fapstream::bench
