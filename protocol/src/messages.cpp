@@ -1,14 +1,11 @@
 #include "fapstream/protocol/messages.hpp"
 
-#include <zlib.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <string>
 
 #include "fapstream/common/error.hpp"
-#include "fapstream/common/fat_file.hpp"
 #include "fapstream/protocol/byte_io.hpp"
 
 namespace fapstream {
@@ -243,184 +240,6 @@ ErrorMessage decode_error(std::span<const std::uint8_t> payload, std::string_vie
   return m;
 }
 
-// ---------------- zlib ----------------
-
-#ifdef FAPSTREAM_EXTERNAL_INFLATE
-// The WebAssembly build (web/wasm/build-wasm) has no zlib: the page inflates Model and Fat
-// payloads with the browser's DecompressionStream and hands the bytes over before it feeds the
-// message (web/wasm/fapstream_wasm.cpp). Returns false when it has none for this stream.
-bool external_inflate(std::span<const std::uint8_t> z, std::uint32_t size, Bytes& out);
-
-Bytes compress_payload(std::span<const std::uint8_t>, int) {
-  throw Error("this build has no zlib: it decodes only");
-}
-
-Bytes inflate_payload(std::span<const std::uint8_t> payload, std::uint32_t max_inflated,
-                      std::string_view source) {
-  ByteReader r(payload, source);
-  const std::uint32_t size = r.u32();
-  if (size > max_inflated) {
-    fail(source, 0,
-         "inflated size " + std::to_string(size) + " exceeds the limit of " +
-             std::to_string(max_inflated));
-  }
-  Bytes out;
-  if (!external_inflate(r.bytes(r.remaining()), size, out) || out.size() != size)
-    fail(source, 4, "corrupt or truncated zlib stream (the browser could not inflate it)");
-  return out;
-}
-#else
-Bytes compress_payload(std::span<const std::uint8_t> raw, int level) {
-  if (raw.size() > 0xFFFFFFFFu) throw Error("payload too large to compress");
-  if (level < 1 || level > 9) level = 6;
-  Bytes out;
-  ByteWriter w(out);
-  w.u32(static_cast<std::uint32_t>(raw.size()));
-  uLongf bound = compressBound(static_cast<uLong>(raw.size()));
-  out.resize(4 + bound);
-  const int rc =
-      compress2(out.data() + 4, &bound, raw.data(), static_cast<uLong>(raw.size()), level);
-  if (rc != Z_OK) throw Error("zlib compress failed (" + std::to_string(rc) + ")");
-  out.resize(4 + bound);
-  return out;
-}
-
-Bytes inflate_payload(std::span<const std::uint8_t> payload, std::uint32_t max_inflated,
-                      std::string_view source) {
-  ByteReader r(payload, source);
-  const std::uint32_t size = r.u32();
-  if (size > max_inflated) {
-    fail(source, 0,
-         "inflated size " + std::to_string(size) + " exceeds the limit of " +
-             std::to_string(max_inflated));
-  }
-  auto z = r.bytes(r.remaining());
-  // One spare byte of output space: a stream that inflates to more than stated shows up as
-  // produced > size instead of being silently cut. The buffer grows with what the stream
-  // really produces (doubling from 64 KiB), not with the stated size: a 13-byte message
-  // claiming 256 MiB used to make the peer allocate and zero 256 MiB (found by fuzzing).
-  const std::size_t cap = static_cast<std::size_t>(size) + 1;
-  Bytes out(std::min<std::size_t>(cap, std::size_t{1} << 16));
-  z_stream s{};
-  if (inflateInit(&s) != Z_OK) throw Error(std::string(source) + ": zlib init failed");
-  s.next_in = const_cast<Bytef*>(z.data());
-  s.avail_in = static_cast<uInt>(z.size());
-  s.next_out = out.data();
-  s.avail_out = static_cast<uInt>(out.size());
-  int rc = Z_OK;
-  for (;;) {
-    rc = inflate(&s, Z_NO_FLUSH);
-    // inflate stops at the stream end, an error, or when input or output space runs out.
-    if (rc != Z_OK || s.avail_out != 0 || out.size() >= cap) break;
-    const std::size_t have = out.size();
-    out.resize(std::min(cap, have * 2));
-    s.next_out = out.data() + have;
-    s.avail_out = static_cast<uInt>(out.size() - have);
-  }
-  const std::size_t produced = out.size() - s.avail_out;
-  const std::size_t used = z.size() - s.avail_in;
-  inflateEnd(&s);
-  if (produced > size) {
-    fail(source, 4 + used,
-         "zlib stream inflates to more than the stated " + std::to_string(size) + " bytes");
-  }
-  if (rc != Z_STREAM_END) {
-    fail(source, 4 + used,
-         std::string("corrupt or truncated zlib stream (") +
-             (rc == Z_DATA_ERROR ? "data error" : "incomplete") + ")");
-  }
-  if (produced != size) {
-    fail(source, 4 + used,
-         "zlib stream inflates to " + std::to_string(produced) + " bytes, stated " +
-             std::to_string(size));
-  }
-  if (used != z.size()) fail(source, 4 + used, "trailing bytes after the zlib stream");
-  out.resize(size);
-  return out;
-}
-#endif  // FAPSTREAM_EXTERNAL_INFLATE
-
-// ---------------- Model ----------------
-
-Bytes encode_model(const Mesh& mesh, int level) {
-  validate_mesh(mesh, "Model");
-  if (mesh.positions.size() > kMaxVertices || mesh.triangles.size() > kMaxTriangles ||
-      mesh.submeshes.size() > kMaxSubMeshes) {
-    throw Error("Model: mesh exceeds the protocol limits (vertices, triangles or sub-meshes)");
-  }
-  Bytes raw;
-  ByteWriter w(raw);
-  w.u32(static_cast<std::uint32_t>(mesh.positions.size()));
-  w.u32(static_cast<std::uint32_t>(mesh.triangles.size()));
-  w.u32(static_cast<std::uint32_t>(mesh.submeshes.size()));
-  raw.reserve(12 + mesh.positions.size() * 12 + mesh.triangles.size() * 12);
-  for (const glm::vec3& p : mesh.positions) {
-    w.f32(p.x);
-    w.f32(p.y);
-    w.f32(p.z);
-  }
-  for (const Triangle& t : mesh.triangles) {
-    w.u32(t[0]);
-    w.u32(t[1]);
-    w.u32(t[2]);
-  }
-  for (const SubMesh& s : mesh.submeshes) {
-    w.str16(s.name, kMaxSubMeshNameBytes);
-    w.u32(s.first_vertex);
-    w.u32(s.vertex_count);
-    w.u32(s.first_triangle);
-    w.u32(s.triangle_count);
-  }
-  if (raw.size() > kMaxModelBytes) throw Error("Model: mesh data exceeds 256 MiB");
-  Bytes out = compress_payload(raw, level);
-  if (out.size() > kMaxModelBytes) throw Error("Model: compressed mesh exceeds 256 MiB");
-  return out;
-}
-
-Mesh decode_model(std::span<const std::uint8_t> payload, std::string_view source) {
-  const Bytes raw = inflate_payload(payload, kMaxModelBytes, source);
-  const std::string inner = std::string(source) + " (inflated)";
-  ByteReader r(raw, inner);
-  const std::uint32_t nv = r.count32(0, kMaxVertices, "vertex");
-  const std::uint32_t nt = r.count32(0, kMaxTriangles, "triangle");
-  const std::uint32_t ns = r.count32(0, kMaxSubMeshes, "sub-mesh");
-  Mesh mesh;
-  r.need(nv, 12, "vertex");
-  mesh.positions.resize(nv);
-  for (auto& p : mesh.positions) {
-    p.x = r.f32();
-    p.y = r.f32();
-    p.z = r.f32();
-    if (!finite3(p)) fail(inner, r.offset() - 12, "vertex position is not finite");
-  }
-  r.need(nt, 12, "triangle");
-  mesh.triangles.resize(nt);
-  for (auto& t : mesh.triangles) {
-    for (auto& c : t) {
-      c = r.u32();
-      if (c >= nv)
-        fail(inner, r.offset() - 4,
-             "triangle corner " + std::to_string(c) + " >= vertex count " + std::to_string(nv));
-    }
-  }
-  r.need(ns, 18, "sub-mesh");  // smallest sub-mesh record: empty name + 4 x u32
-  mesh.submeshes.resize(ns);
-  for (auto& s : mesh.submeshes) {
-    s.name = r.str16(kMaxSubMeshNameBytes, "sub-mesh name");
-    s.first_vertex = r.u32();
-    s.vertex_count = r.u32();
-    s.first_triangle = r.u32();
-    s.triangle_count = r.u32();
-  }
-  r.expect_end();
-  try {
-    validate_mesh(mesh, source);
-  } catch (const Error& e) {
-    throw Error(std::string(e.what()));
-  }
-  return mesh;
-}
-
 // ---------------- Fdps ----------------
 
 Bytes encode_fdps(const FdpMap& map) {
@@ -468,29 +287,6 @@ FdpMap decode_fdps(std::span<const std::uint8_t> payload, std::uint32_t vertex_c
   }
   r.expect_end();
   return map;
-}
-
-// ---------------- Fat ----------------
-
-Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count, int level) {
-  const std::vector<std::uint8_t> raw = encode_fat(fat, vertex_count);
-  if (raw.size() > kMaxFatBytes) throw Error("Fat: FAT data exceeds 256 MiB");
-  Bytes out = compress_payload(raw, level);
-  if (out.size() > kMaxFatBytes) throw Error("Fat: compressed FAT exceeds 256 MiB");
-  return out;
-}
-
-Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vertex_count,
-                       std::string_view source) {
-  const Bytes raw = inflate_payload(payload, kMaxFatBytes, source);
-  std::uint32_t stored = 0;
-  Fat fat = decode_fat(raw, std::string(source) + " (inflated)", &stored);
-  if (vertex_count > 0 && stored != vertex_count) {
-    fail(source, 0,
-         "FAT is for " + std::to_string(stored) + " vertices, the model has " +
-             std::to_string(vertex_count));
-  }
-  return fat;
 }
 
 // ---------------- FapFrame ----------------

@@ -43,9 +43,9 @@ std::shared_ptr<const Bytes> build_preamble(const FaceModel& model) {
   validate_face_model(model, "model");
   const auto nv = static_cast<std::uint32_t>(model.mesh.positions.size());
   auto out = std::make_shared<Bytes>();
-  append_frame(*out, MsgType::kModel, encode_model(model.mesh));
+  append_frame(*out, MsgType::kModel, encode_model(model.mesh, model.fapu.ES0));
   append_frame(*out, MsgType::kFdps, encode_fdps(model.fdps));
-  append_frame(*out, MsgType::kFat, encode_fat_message(model.fat, nv));
+  append_frame(*out, MsgType::kFat, encode_fat_message(model.fat, nv, model.fapu));
   return out;
 }
 

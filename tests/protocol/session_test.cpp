@@ -2,6 +2,7 @@
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/protocol/crc32.hpp"
+#include "fapstream/protocol/preamble.hpp"
 #include "fapstream/protocol/session.hpp"
 #include "test_util.hpp"
 
@@ -90,7 +91,8 @@ TEST(Session, LowerModeStreamDecodesExactly) {
 
 TEST(Session, HigherModeCarriesTheModel) {
   const FapSequence seq = testing_util::synthetic_sequence(30);
-  const FaceModel model = testing_util::small_model();
+  // The encoder streams its reconstruction, which the decoder gets bit for bit.
+  const FaceModel model = reconstruct_preamble(testing_util::small_model());
   const Stream st = run_session(seq, CodecId::kFapstream, ClientMode::kHigher, &model);
   StreamClient c(Hello{kProtocolVersion, ClientMode::kHigher, "secret"});
   ASSERT_TRUE(c.feed(st.bytes)) << c.error();
@@ -102,6 +104,9 @@ TEST(Session, HigherModeCarriesTheModel) {
   EXPECT_EQ(c.model()->fapu.MW0, 0.6);
   ASSERT_EQ(c.model()->fat.tables.size(), 2u);
   EXPECT_EQ(c.model()->fat.tables[1].rigids[0].first_vertex, 36u);
+  EXPECT_EQ(c.model()->fat.tables[0].meshes[0].vertices, model.fat.tables[0].meshes[0].vertices);
+  EXPECT_EQ(c.model()->fat.tables[0].meshes[0].displacements,
+            model.fat.tables[0].meshes[0].displacements);
   EXPECT_EQ(c.session_info()->vertex_count, 72u);
   EXPECT_GT(c.bytes_by_message(MsgType::kModel), 9u);
   EXPECT_GT(c.bytes_by_message(MsgType::kFat), 9u);
@@ -128,6 +133,11 @@ TEST(Session, RefusalsAreErrorMessages) {
   expect_refused(frame_message(MsgType::kHello,
                                encode_hello(Hello{static_cast<std::uint16_t>(kProtocolVersion + 1),
                                                   ClientMode::kLower, "secret"})),
+                 ErrorCode::kVersionMismatch, ClientMode::kLower);
+  // A protocol 2 peer (zlib preamble) is refused the same way.
+  static_assert(kProtocolVersion == 3);
+  expect_refused(frame_message(MsgType::kHello,
+                               B{'F', 'A', 'P', 'S', 2, 0, 0, 6, 0, 's', 'e', 'c', 'r', 'e', 't'}),
                  ErrorCode::kVersionMismatch, ClientMode::kLower);
   expect_refused(StreamClient(Hello{kProtocolVersion, ClientMode::kHigher, "secret"}).hello_bytes(),
                  ErrorCode::kUnsupportedMode, ClientMode::kHigher);

@@ -203,46 +203,11 @@ TEST(Messages, SessionInfoPredictors) {
   EXPECT_THROW(encode_session_info(m4), Error);  // only fapstream predicts
 }
 
-TEST(Messages, ModelFdpsFatRoundTrip) {
+TEST(Messages, FdpsRoundTrip) {
   const FaceModel m = testing_util::small_model();
-  const Mesh mesh = decode_model(encode_model(m.mesh));
-  EXPECT_EQ(mesh.positions, m.mesh.positions);
-  EXPECT_EQ(mesh.triangles, m.mesh.triangles);
-  ASSERT_EQ(mesh.submeshes.size(), 2u);
-  EXPECT_EQ(mesh.submeshes[1].name, "left_eye");
-  EXPECT_EQ(mesh.submeshes[1].first_vertex, 36u);
   const FdpMap fdps = decode_fdps(encode_fdps(m.fdps), 72);
   EXPECT_EQ(fdps.points, m.fdps.points);
   EXPECT_THROW(decode_fdps(encode_fdps(m.fdps), 30), Error);  // vertex 40 >= 30
-  const Fat fat = decode_fat_message(encode_fat_message(m.fat, 72), 72);
-  ASSERT_EQ(fat.tables.size(), 2u);
-  EXPECT_EQ(fat.tables[0].meshes[0].displacements, m.fat.tables[0].meshes[0].displacements);
-  EXPECT_THROW(decode_fat_message(encode_fat_message(m.fat, 72), 73), Error);
-}
-
-TEST(Messages, InflateChecksTheStatedSize) {
-  const B raw(1000, 7);
-  B p = compress_payload(raw, 6);
-  EXPECT_EQ(inflate_payload(p, 1000, "x"), raw);
-  EXPECT_THROW(inflate_payload(p, 999, "x"), Error);  // stated size above the cap
-  B lie = p;
-  lie[0] = 0xE7;  // states 999 (0x3E7): inflates to more
-  lie[1] = 0x03;
-  try {
-    inflate_payload(lie, 1000, "x");
-    FAIL();
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("more than the stated 999"), std::string::npos)
-        << e.what();
-  }
-  lie = p;
-  lie[0] = 0xE9;  // states 1001: inflates to less
-  EXPECT_THROW(inflate_payload(lie, 2000, "x"), Error);
-  B cut(p.begin(), p.end() - 3);
-  EXPECT_THROW(inflate_payload(cut, 1000, "x"), Error);
-  // A model whose inflated size claims 4 GiB is refused before anything is inflated.
-  B huge = {0xFF, 0xFF, 0xFF, 0xFF, 0x78, 0x9C};
-  EXPECT_THROW(decode_model(huge), Error);
 }
 
 TEST(Messages, FapFrameAndEndOfStream) {

@@ -26,6 +26,7 @@
 #include "fapstream/encoder/hub.hpp"
 #include "fapstream/encoder/serve.hpp"
 #include "fapstream/encoder/tuning.hpp"
+#include "fapstream/protocol/preamble.hpp"
 #include "fapstream/protocol/session.hpp"
 
 namespace fapstream {
@@ -89,6 +90,9 @@ struct Hub::Impl final : public LiveSink {
         signals_(io_, SIGINT, SIGTERM),
         sweep_timer_(io_),
         stop_timer_(io_) {
+    // The decoders get the quantised preamble (preamble.hpp): the encoder's level choice and
+    // everything it reports use that same model, so both sides agree bit for bit.
+    if (!src_.model.mesh.positions.empty()) src_.model = reconstruct_preamble(src_.model);
     // --publish is a broadcast: its viewers share one timeline.
     live_ = o.live || input_ != nullptr || !o.publish.empty();
     // A pushed timeline's rate is that of its input, known at its first packet unless --fps

@@ -64,14 +64,7 @@ Bytes encode_error(const ErrorMessage& m);
 // Unknown codes are accepted (newer peers may add codes); text is cut at 4096 bytes.
 ErrorMessage decode_error(std::span<const std::uint8_t> payload, std::string_view source = "Error");
 
-// Higher-mode preamble: the neutral mesh. Payload: u32 inflated size, zlib stream of
-// [u32 V, u32 T, u32 S, V x 3 f32, T x 3 u32, S x (str16 name, u32 first_vertex,
-// u32 vertex_count, u32 first_triangle, u32 triangle_count)].
-// zlib `level` 1..9 (6 default).
-Bytes encode_model(const Mesh& mesh, int level = 6);
-// Inflated size capped by kMaxModelBytes before inflating; V/T/S bounded by kMaxVertices etc.;
-// positions must be finite; the mesh is validated (indices, sub-mesh tiling).
-Mesh decode_model(std::span<const std::uint8_t> payload, std::string_view source = "Model");
+// Higher-mode preamble: the neutral mesh (Model) and the FAT (Fat) are in preamble.hpp.
 
 // Higher-mode preamble: FDP map. Payload: u16 count (<= 84), count x (u8 group, u8 index,
 // u32 vertex). Points must be standard and unique.
@@ -79,13 +72,6 @@ Bytes encode_fdps(const FdpMap& map);
 // When vertex_count > 0, every vertex index must be < vertex_count.
 FdpMap decode_fdps(std::span<const std::uint8_t> payload, std::uint32_t vertex_count,
                    std::string_view source = "Fdps");
-
-// Higher-mode preamble: FAT. Payload: u32 inflated size, zlib stream of encode_fat() bytes.
-Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count, int level = 6);
-// Inflated size capped by kMaxFatBytes; then decode_fat(); the stored vertex count must equal
-// `vertex_count` when that is > 0.
-Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vertex_count,
-                       std::string_view source = "Fat");
 
 // One coded frame. Payload: u32 index, u64 send_time_us, u8 flags, u16 codec payload length,
 // codec payload, [3 x f32 head translation when flags has kFrameFlagHeadTranslation].
@@ -110,12 +96,5 @@ struct EndOfStream {
 Bytes encode_end_of_stream(const EndOfStream& m);
 EndOfStream decode_end_of_stream(std::span<const std::uint8_t> payload,
                                  std::string_view source = "EndOfStream");
-
-// zlib helpers used by Model and Fat. compress_payload writes u32 size + zlib stream.
-Bytes compress_payload(std::span<const std::uint8_t> raw, int level);
-// Throws when the stated size exceeds max_inflated, the stream is corrupt, or it inflates to a
-// size other than the stated one.
-Bytes inflate_payload(std::span<const std::uint8_t> payload, std::uint32_t max_inflated,
-                      std::string_view source);
 
 }  // namespace fapstream

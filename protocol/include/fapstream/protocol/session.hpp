@@ -50,8 +50,10 @@ struct ServerConfig {
 // Mask of every FAP present in any frame of `seq` (FAPs 1/2 included when present).
 std::bitset<kNumFaps> sequence_mask(const FapSequence& seq);
 
-// The three framed preamble messages (Model, Fdps, Fat), built once per model (zlib of a large
-// mesh is slow) and shared by all higher-mode sessions. Throws Error when the model is invalid
+// The three framed preamble messages (Model, Fdps, Fat), built once per model (coding a large
+// FAT takes a while) and shared by all higher-mode sessions; Model and Fat use the model's
+// FAPU ES0 and the default PreambleQuant (preamble.hpp), so a model that is its own
+// reconstruct_preamble() reaches the decoder unchanged. Throws Error when the model is invalid
 // or too large for the limits in wire.hpp.
 std::shared_ptr<const Bytes> build_preamble(const FaceModel& model);
 

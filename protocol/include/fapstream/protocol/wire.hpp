@@ -15,7 +15,7 @@ namespace fapstream {
 inline constexpr std::array<std::uint8_t, 4> kProtocolMagic = {'F', 'A', 'P', 'S'};
 // Bumped on any incompatible change. Hello's magic + version stay at payload offsets 0..5 in
 // every version, so a peer can always answer a mismatch with Error(kVersionMismatch).
-inline constexpr std::uint16_t kProtocolVersion = 2;
+inline constexpr std::uint16_t kProtocolVersion = 3;
 
 // u8 type + u32 length + u32 CRC-32.
 inline constexpr std::size_t kFrameHeaderSize = 9;
@@ -25,9 +25,9 @@ enum class MsgType : std::uint8_t {
   kHello = 1,        // decoder -> encoder
   kSessionInfo = 2,  // encoder -> decoder, answer to Hello
   kError = 3,        // encoder -> decoder (answer to Hello, or any time before closing)
-  kModel = 4,        // encoder -> decoder, higher mode preamble: mesh (zlib)
+  kModel = 4,        // encoder -> decoder, higher mode preamble: mesh (range-coded grid, preamble.hpp)
   kFdps = 5,         // higher mode preamble: FdpMap
-  kFat = 6,          // higher mode preamble: encode_fat() bytes (zlib)
+  kFat = 6,          // higher mode preamble: FAT (range-coded grid, preamble.hpp)
   kFapFrame = 7,     // one coded frame
   kEndOfStream = 8,  // last message of a finite stream
 };

@@ -1,0 +1,241 @@
+// bench_preamble: what the higher-mode preamble costs per head, protocol 2 (zlib of the raw
+// mesh and FAT bytes, rebuilt here as protocol 2 sent them) against protocol 3 (preamble.hpp),
+// the error protocol 3 adds end to end and the time to decode it.
+//
+//   bench_preamble [--data DIR] [--source DIR] [--inputs builtin,facecap,s07] [--stats]
+//                  [--position-step S] [--fat-step S] [--prune S]   (steps in ES0)
+//
+// Heads: the built-in face (20k vertices, its 10 s performance) and the Face Cap head as
+// `encoder --listen` serves it (default options; its own animation, and with the S07 Live
+// Link capture). Added error: RMS over every vertex and frame of the head's animation of the
+// decoded face with the protocol 3 model minus with the original one (head FAPs cleared), in
+// % of ES0. Decode time: best of 5 (Model + Fat payloads). --stats prints per FAP where the
+// FAT's vertices and intervals are and how many the prune bound drops.
+#include <zlib.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "fapstream/common/builtin_face.hpp"
+#include "fapstream/common/error.hpp"
+#include "fapstream/common/fat_file.hpp"
+#include "fapstream/decoder/deform.hpp"
+#include "fapstream/encoder/extract.hpp"
+#include "fapstream/protocol/byte_io.hpp"
+#include "fapstream/protocol/messages.hpp"
+#include "fapstream/protocol/preamble.hpp"
+
+using namespace fapstream;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+// Protocol 2's Model bytes before zlib: u32 V, T, S, positions, corners, sub-mesh records.
+Bytes v2_model_raw(const Mesh& mesh) {
+  Bytes raw;
+  ByteWriter w(raw);
+  w.u32(static_cast<std::uint32_t>(mesh.positions.size()));
+  w.u32(static_cast<std::uint32_t>(mesh.triangles.size()));
+  w.u32(static_cast<std::uint32_t>(mesh.submeshes.size()));
+  for (const glm::vec3& p : mesh.positions) {
+    w.f32(p.x);
+    w.f32(p.y);
+    w.f32(p.z);
+  }
+  for (const Triangle& t : mesh.triangles)
+    for (std::uint32_t c : t) w.u32(c);
+  for (const SubMesh& s : mesh.submeshes) {
+    w.str16(s.name, 256);
+    w.u32(s.first_vertex);
+    w.u32(s.vertex_count);
+    w.u32(s.first_triangle);
+    w.u32(s.triangle_count);
+  }
+  return raw;
+}
+
+// Protocol 2's payload: u32 raw size + zlib level 6.
+std::size_t v2_zlib_size(const Bytes& raw) {
+  uLongf bound = compressBound(static_cast<uLong>(raw.size()));
+  Bytes z(bound);
+  if (compress2(z.data(), &bound, raw.data(), static_cast<uLong>(raw.size()), 6) != Z_OK)
+    throw Error("zlib compress failed");
+  return 4 + bound;
+}
+
+// RMS (model units) of the decoded face with `b` minus with `a` over all frames and vertices.
+double added_rms(const FaceModel& a, const FaceModel& b, const std::vector<FapFrame>& faps) {
+  const DeformPlan pa(a), pb(b);
+  DeformContext ca(pa), cb(pb);
+  const std::size_t nv = pa.vertex_count();
+  std::vector<glm::vec3> xa(nv), xb(nv);
+  double sum = 0;
+  for (const FapFrame& f0 : faps) {
+    FapFrame f = f0;
+    for (int h = 48; h <= 50; ++h) f.clear(h);
+    DeformJob ja{}, jb{};
+    ja.plan = &pa, ja.frame = &f, ja.context = &ca, ja.positions = xa;
+    jb.plan = &pb, jb.frame = &f, jb.context = &cb, jb.positions = xb;
+    if (!ja.run() || !jb.run()) throw Error("deform job rejected");
+    for (std::size_t v = 0; v < nv; ++v) {
+      const glm::vec3 d = xb[v] - xa[v];
+      sum += double(glm::dot(d, d));
+    }
+  }
+  return std::sqrt(sum / double(std::max<std::size_t>(1, faps.size() * nv)));
+}
+
+void print_stats(const FaceModel& m, const PreambleQuant& q) {
+  std::printf("  FAP  entries  vertices  intervals  slots  below-prune\n");
+  std::size_t tv = 0, ts = 0, tb = 0;
+  for (const FatTable& t : m.fat.tables) {
+    std::size_t nv = 0, slots = 0, below = 0, ni = 0;
+    const double unit = m.fapu.unit_of_fap(t.fap);
+    for (const FatMeshEntry& e : t.meshes) {
+      const std::size_t n = e.intervals();
+      ni = std::max(ni, n);
+      nv += e.vertices.size();
+      slots += e.vertices.size() * n;
+      for (std::size_t i = 0; i < e.vertices.size(); ++i) {
+        double largest = 0;
+        for (std::size_t b = 0; b < e.borders.size(); ++b) {
+          const glm::vec3 d = fat_eval(e, i, float(e.borders[b]), unit);
+          largest = std::max(largest, double(glm::length(d)));
+        }
+        below += largest < q.fat_prune_es0 * m.fapu.ES0 ? 1 : 0;
+      }
+    }
+    std::printf("  %3d  %7zu  %8zu  %9zu  %5zu  %11zu\n", t.fap, t.meshes.size(), nv, ni, slots,
+                below);
+    tv += nv, ts += slots, tb += below;
+  }
+  std::printf("  all           %8zu             %5zu  %11zu\n", tv, ts, tb);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string data = FAPSTREAM_DATA_DIR, source = std::string(FAPSTREAM_DATA_DIR) + "/..";
+  std::string which = "builtin,facecap,s07";
+  bool stats = false;
+  PreambleQuant q;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) throw Error(a + " needs a value");
+      return argv[++i];
+    };
+    if (a == "--data") {
+      data = next();
+    } else if (a == "--source") {
+      source = next();
+    } else if (a == "--inputs") {
+      which = next();
+    } else if (a == "--stats") {
+      stats = true;
+    } else if (a == "--position-step") {
+      q.position_step_es0 = std::stod(next());
+    } else if (a == "--fat-step") {
+      q.fat_step_es0 = std::stod(next());
+    } else if (a == "--prune") {
+      q.fat_prune_es0 = std::stod(next());
+    } else {
+      std::fprintf(stderr,
+                   "usage: bench_preamble [--data DIR] [--source DIR] [--inputs "
+                   "builtin,facecap,s07] [--stats] [--position-step S] [--fat-step S] "
+                   "[--prune S]\n");
+      return 2;
+    }
+  }
+  const std::string glb = data + "/threejs-facecap/facecap_decoded.glb";
+  const std::string meshopt = data + "/threejs-facecap/facecap.meshopt.glb";
+  std::printf("steps (ES0): positions %g, FAT %g, prune %g\n", q.position_step_es0,
+              q.fat_step_es0, q.fat_prune_es0);
+  std::printf(
+      "%-18s %6s | %9s %7s %9s %9s | %8s %7s %8s %8s | %9s %9s %9s | %s\n", "head", "verts",
+      "v2 model", "fdps", "v2 fat", "v2 total", "v3 model", "fdps", "v3 fat", "v3 total",
+      "added %ES0", "v3 dec ms", "v2 dec ms", "glTF (meshopt)");
+  std::stringstream ws(which);
+  for (std::string n; std::getline(ws, n, ',');) {
+    FaceModel model;
+    std::vector<FapFrame> faps;
+    std::string name = n, gltf = "-";
+    if (n == "builtin") {
+      const BuiltinFace face = make_builtin_face(20000);
+      faps = make_builtin_performance(face, 10.0, 25.0).frames;
+      model = face.model;
+      name = "built-in (10 s)";
+    } else if (n == "facecap" || n == "s07") {
+      EncoderOptions o;
+      o.quiet = true;
+      o.input = glb;
+      o.fdp = source + "/examples/facecap/facecap.fdp";
+      if (n == "s07") o.weights = data + "/livelinkface-csv/S07-001.csv";
+      AnalysisResult r = extract(o);
+      model = std::move(r.model);
+      faps = std::move(r.faps.frames);
+      name = n == "s07" ? "Face Cap + S07" : "Face Cap (own)";
+      if (std::filesystem::exists(meshopt))
+        gltf = std::to_string(std::filesystem::file_size(meshopt));
+    } else {
+      std::fprintf(stderr, "unknown input '%s'\n", n.c_str());
+      return 2;
+    }
+    const auto nv = static_cast<std::uint32_t>(model.mesh.positions.size());
+    const Bytes fdps = encode_fdps(model.fdps);
+    const Bytes raw_model = v2_model_raw(model.mesh);
+    const Bytes raw_fat = encode_fat(model.fat, nv);
+    const std::size_t v2_model = v2_zlib_size(raw_model), v2_fat = v2_zlib_size(raw_fat);
+    const Bytes v3_model = encode_model(model.mesh, model.fapu.ES0, q);
+    const Bytes v3_fat = encode_fat_message(model.fat, nv, model.fapu, q);
+    // Decode time: best of 5 runs.
+    double dec_ms = 1e30;
+    FaceModel recon = model;
+    for (int k = 0; k < 5; ++k) {
+      const auto t0 = Clock::now();
+      recon.mesh = decode_model(v3_model);
+      recon.fat = decode_fat_message(v3_fat, nv);
+      dec_ms = std::min(dec_ms, ms_since(t0));
+    }
+    // Protocol 2's decode for comparison: inflate both, parse the FAT.
+    double v2_ms = 1e30;
+    {
+      Bytes zm(compressBound(static_cast<uLong>(raw_model.size()))),
+          zf(compressBound(static_cast<uLong>(raw_fat.size())));
+      uLongf lm = zm.size(), lf = zf.size();
+      compress2(zm.data(), &lm, raw_model.data(), static_cast<uLong>(raw_model.size()), 6);
+      compress2(zf.data(), &lf, raw_fat.data(), static_cast<uLong>(raw_fat.size()), 6);
+      Bytes om(raw_model.size()), of(raw_fat.size());
+      for (int k = 0; k < 5; ++k) {
+        const auto t0 = Clock::now();
+        uLongf a = om.size(), b = of.size();
+        uncompress(om.data(), &a, zm.data(), lm);
+        uncompress(of.data(), &b, zf.data(), lf);
+        const Fat f = decode_fat(of, "v2");
+        v2_ms = std::min(v2_ms, ms_since(t0));
+        if (f.tables.size() != model.fat.tables.size()) throw Error("v2 FAT mismatch");
+      }
+    }
+    const double added = added_rms(model, recon, faps) / model.fapu.ES0 * 100.0;
+    const std::size_t frame = 9;  // framing per message: type, length, CRC
+    const std::size_t v2_total = v2_model + fdps.size() + v2_fat + 3 * frame;
+    const std::size_t v3_total = v3_model.size() + fdps.size() + v3_fat.size() + 3 * frame;
+    std::printf(
+        "%-18s %6u | %9zu %7zu %9zu %9zu | %8zu %7zu %8zu %8zu | %9.4f%% %9.1f %9.1f | %s\n",
+        name.c_str(), nv, v2_model, fdps.size(), v2_fat, v2_total, v3_model.size(), fdps.size(),
+        v3_fat.size(), v3_total, added, dec_ms, v2_ms, gltf.c_str());
+    if (stats) print_stats(model, q);
+    std::fflush(stdout);
+  }
+  return 0;
+}

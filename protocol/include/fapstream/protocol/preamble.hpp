@@ -1,0 +1,47 @@
+// The v3 higher-mode preamble's Model and Fat payloads (docs/protocol.md §3.5): the neutral mesh
+// and the FAT quantised on grids stated in ES0 and coded with the project's adaptive binary
+// range coder. Lossy: the decoder reproduces the encoder's reconstruction
+// (reconstruct_preamble) bit for bit, and the encoder works with that reconstruction.
+#pragma once
+#include <cstdint>
+#include <span>
+#include <string_view>
+#include <vector>
+
+#include "fapstream/common/face_model.hpp"
+#include "fapstream/common/fapu.hpp"
+#include "fapstream/common/fat.hpp"
+#include "fapstream/common/mesh.hpp"
+
+namespace fapstream {
+
+// Grid steps of the preamble, in ES0 units (the model's FAPU ES0, as in SessionInfo). A value
+// rounded to a grid of step s is off by at most s/2 per coordinate (RMS s/sqrt(12)).
+struct PreambleQuant {
+  double position_step_es0 = 2e-4;  // neutral vertex positions
+  double fat_step_es0 = 2e-4;       // FAT offsets at each interval border (model units)
+  // A FAT vertex whose largest offset over its entry's borders (Euclidean, model units) is
+  // below this is dropped from the entry; empty entries and tables are dropped.
+  double fat_prune_es0 = 2e-4;
+};
+
+// Model payload v3. `es0` > 0 in model units. Throws Error when the mesh exceeds the protocol
+// limits or es0 / the steps are not finite and > 0.
+std::vector<std::uint8_t> encode_model(const Mesh& mesh, double es0, const PreambleQuant& q = {});
+// Every count is checked against the limits in wire.hpp and against what the payload's size
+// can carry before anything is allocated; throws Error("<source>: offset N: <reason>").
+Mesh decode_model(std::span<const std::uint8_t> payload, std::string_view source = "Model");
+
+// Fat payload v3. `fapu` gives each FAP's unit (model units); validates `fat` first.
+std::vector<std::uint8_t> encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
+                                             const FapuValues& fapu, const PreambleQuant& q = {});
+// The stored vertex count must equal `vertex_count` when that is > 0. Bounds as decode_model.
+Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vertex_count,
+                       std::string_view source = "Fat");
+
+// What a decoder receives for `model`: decode(encode()) of its mesh and FAT (FDPs and FAPUs
+// unchanged). Idempotent: reconstructing a reconstruction returns it unchanged, so an encoder
+// that streams its reconstruction sends exactly the model it reports on.
+FaceModel reconstruct_preamble(const FaceModel& model, const PreambleQuant& q = {});
+
+}  // namespace fapstream

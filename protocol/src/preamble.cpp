@@ -1,0 +1,587 @@
+#include "fapstream/protocol/preamble.hpp"
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <string>
+
+#include "fapstream/common/error.hpp"
+#include "fapstream/protocol/byte_io.hpp"
+#include "fapstream/protocol/wire.hpp"
+#include "range_coder.hpp"
+
+namespace fapstream {
+namespace {
+
+using Bytes = std::vector<std::uint8_t>;
+
+constexpr std::uint32_t kMaxFatBorders = 1024;  // per mesh entry (the analysis uses <= 16)
+constexpr std::int32_t kMaxGrid = 1 << 24;      // grid coordinates are 0..2^24
+
+[[noreturn]] void fail(std::string_view source, std::size_t offset, const std::string& why) {
+  fail_at_offset(source, offset, why);
+}
+
+void check_step(double es0, double step_es0, const char* what) {
+  if (!std::isfinite(es0) || es0 <= 0)
+    throw Error(std::string(what) + ": ES0 " + std::to_string(es0) + " is not finite and > 0");
+  if (!std::isfinite(step_es0) || step_es0 <= 0)
+    throw Error(std::string(what) + ": grid step " + std::to_string(step_es0) +
+                " ES0 is not finite and > 0");
+}
+
+std::uint32_t float_bits(float f) {
+  std::uint32_t u;
+  std::memcpy(&u, &f, 4);
+  return u;
+}
+float bits_float(std::uint32_t u) {
+  float f;
+  std::memcpy(&f, &u, 4);
+  return f;
+}
+
+// The coded part of a payload starts after a small raw header; decoder errors name the
+// absolute payload offset of the coder's read position.
+struct CodedReader {
+  rc::Decoder d;
+  std::size_t base;
+  std::string source;
+  std::size_t offset() const { return base + std::min(d.position(), d.size()); }
+  [[noreturn]] void fail(const std::string& why) const { fapstream::fail(source, offset(), why); }
+  void check_overrun(const char* what) const {
+    if (d.overrun()) fail(std::string("coded data ends inside ") + what + " (truncated?)");
+  }
+  std::uint32_t uint(rc::UInt& m, std::uint32_t max, const char* what) {
+    std::uint32_t v = 0;
+    if (!m.get(d, v) || v > max)
+      fail(std::string(what) + " exceeds " + std::to_string(max));
+    return v;
+  }
+  std::int32_t sint(rc::SInt& m, const char* what) {
+    std::int32_t v = 0;
+    if (!m.get(d, v)) fail(std::string(what) + " exceeds 2^30 in magnitude");
+    return v;
+  }
+  void expect_end() const {
+    if (d.position() != d.size())
+      fail(d.position() > d.size() ? std::string("coded data is truncated")
+                                   : std::to_string(d.size() - d.position()) +
+                                         " trailing bytes after the coded data");
+  }
+};
+
+// ---------------- Model ----------------
+
+// Vertex predictor of the mesh codec, on grid coordinates, computed identically on both sides
+// from the triangles (sent first) and the vertices already coded (index < v): the
+// parallelogram of a coded triangle across an edge of a triangle of v, else that edge's
+// midpoint, else the previous vertex.
+class VertexPredictor {
+ public:
+  VertexPredictor(std::span<const Triangle> tris, std::size_t nv) : tris_(tris) {
+    start_.assign(nv + 1, 0);
+    for (const Triangle& t : tris)
+      for (std::uint32_t c : t) ++start_[c + 1];
+    for (std::size_t i = 0; i < nv; ++i) start_[i + 1] += start_[i];
+    list_.resize(start_[nv]);
+    std::vector<std::uint32_t> fill(start_.begin(), start_.end() - 1);
+    for (std::uint32_t t = 0; t < tris.size(); ++t)
+      for (std::uint32_t c : tris[t]) list_[fill[c]++] = t;
+  }
+  // Returns the predictor kind (0 previous, 1 midpoint, 2 parallelogram) and fills `pred`.
+  int predict(std::uint32_t v, std::span<const std::array<std::int32_t, 3>> q,
+              std::array<std::int32_t, 3>& pred) const {
+    int kind = 0;
+    for (std::uint32_t i = start_[v]; i < start_[v + 1]; ++i) {
+      const Triangle& t = tris_[list_[i]];
+      std::uint32_t a = 0, b = 0;
+      if (!others(t, v, a, b) || a >= v || b >= v) continue;
+      // A triangle (a, b, c) with c coded: the parallelogram a + b - c.
+      for (std::uint32_t j = start_[a]; j < start_[a + 1]; ++j) {
+        const Triangle& u = tris_[list_[j]];
+        std::uint32_t x = 0, y = 0;
+        if (!others(u, a, x, y)) continue;
+        const std::uint32_t c = x == b ? y : (y == b ? x : v);
+        if (c >= v) continue;
+        for (int k = 0; k < 3; ++k) pred[k] = q[a][k] + q[b][k] - q[c][k];
+        return 2;
+      }
+      if (kind == 0) {
+        for (int k = 0; k < 3; ++k) pred[k] = (q[a][k] + q[b][k]) / 2;
+        kind = 1;
+      }
+    }
+    if (kind == 0) {
+      if (v == 0) {
+        pred = {0, 0, 0};
+      } else {
+        pred = q[v - 1];
+      }
+    }
+    return kind;
+  }
+
+ private:
+  // The two corners of t other than v (false when v is not a corner or t is degenerate).
+  static bool others(const Triangle& t, std::uint32_t v, std::uint32_t& a, std::uint32_t& b) {
+    if (t[0] == v) {
+      a = t[1], b = t[2];
+    } else if (t[1] == v) {
+      a = t[2], b = t[0];
+    } else if (t[2] == v) {
+      a = t[0], b = t[1];
+    } else {
+      return false;
+    }
+    return a != v && b != v && a != b;
+  }
+  std::span<const Triangle> tris_;
+  std::vector<std::uint32_t> start_, list_;
+};
+
+struct ModelContexts {
+  rc::SInt corner[3];
+  rc::SInt pos[3][3];  // [predictor kind][axis]
+};
+
+}  // namespace
+
+// Raw header: u32 V, u32 T, u32 S, S x sub-mesh record, f32 step, 3 x f32 origin; then the
+// range-coded triangles (corner 0 minus the previous triangle's corner 0, corners 1 and 2
+// minus corner 0) and grid positions (minus their prediction).
+Bytes encode_model(const Mesh& mesh, double es0, const PreambleQuant& q) {
+  validate_mesh(mesh, "Model");
+  check_step(es0, q.position_step_es0, "Model");
+  if (mesh.positions.size() > kMaxVertices || mesh.triangles.size() > kMaxTriangles ||
+      mesh.submeshes.size() > kMaxSubMeshes) {
+    throw Error("Model: mesh exceeds the protocol limits (vertices, triangles or sub-meshes)");
+  }
+  const std::size_t nv = mesh.positions.size();
+  glm::vec3 lo(0.f), hi(0.f);
+  if (nv > 0) lo = hi = mesh.positions[0];
+  for (const glm::vec3& p : mesh.positions) {
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z))
+      throw Error("Model: vertex position is not finite");
+    lo = glm::min(lo, p);
+    hi = glm::max(hi, p);
+  }
+  // The grid step from the bound, coarsened only when the mesh would need more than 2^24
+  // steps across (a float's precision).
+  double step = q.position_step_es0 * es0;
+  const double span = std::max({double(hi.x - lo.x), double(hi.y - lo.y), double(hi.z - lo.z)});
+  if (span / step > kMaxGrid - 1) step = span / (kMaxGrid - 1);
+  const float fstep = static_cast<float>(step);
+
+  Bytes out;
+  ByteWriter w(out);
+  w.u32(static_cast<std::uint32_t>(nv));
+  w.u32(static_cast<std::uint32_t>(mesh.triangles.size()));
+  w.u32(static_cast<std::uint32_t>(mesh.submeshes.size()));
+  for (const SubMesh& s : mesh.submeshes) {
+    w.str16(s.name, kMaxSubMeshNameBytes);
+    w.u32(s.first_vertex);
+    w.u32(s.vertex_count);
+    w.u32(s.first_triangle);
+    w.u32(s.triangle_count);
+  }
+  w.f32(fstep);
+  w.f32(lo.x);
+  w.f32(lo.y);
+  w.f32(lo.z);
+
+  std::vector<std::array<std::int32_t, 3>> grid(nv);
+  for (std::size_t v = 0; v < nv; ++v)
+    for (int k = 0; k < 3; ++k) {
+      const double g = std::nearbyint((double(mesh.positions[v][k]) - double(lo[k])) / fstep);
+      grid[v][k] = static_cast<std::int32_t>(std::clamp(g, 0.0, double(kMaxGrid)));
+    }
+
+  ModelContexts ctx;
+  rc::Encoder e(out);
+  std::uint32_t prev0 = 0;
+  for (const Triangle& t : mesh.triangles) {
+    ctx.corner[0].put(e, static_cast<std::int32_t>(t[0] - prev0));
+    ctx.corner[1].put(e, static_cast<std::int32_t>(t[1] - t[0]));
+    ctx.corner[2].put(e, static_cast<std::int32_t>(t[2] - t[0]));
+    prev0 = t[0];
+  }
+  const VertexPredictor predictor(mesh.triangles, nv);
+  for (std::uint32_t v = 0; v < nv; ++v) {
+    std::array<std::int32_t, 3> pred{};
+    const int kind = predictor.predict(v, grid, pred);
+    for (int k = 0; k < 3; ++k) ctx.pos[kind][k].put(e, grid[v][k] - pred[k]);
+  }
+  e.finish();
+  if (out.size() > kMaxModelBytes) throw Error("Model: coded mesh exceeds 256 MiB");
+  return out;
+}
+
+Mesh decode_model(std::span<const std::uint8_t> payload, std::string_view source) {
+  ByteReader r(payload, source);
+  const std::uint32_t nv = r.count32(0, kMaxVertices, "vertex");
+  const std::uint32_t nt = r.count32(0, kMaxTriangles, "triangle");
+  const std::uint32_t ns = r.count32(0, kMaxSubMeshes, "sub-mesh");
+  r.need(ns, 18, "sub-mesh");  // smallest sub-mesh record: empty name + 4 x u32
+  Mesh mesh;
+  mesh.submeshes.resize(ns);
+  for (auto& s : mesh.submeshes) {
+    s.name = r.str16(kMaxSubMeshNameBytes, "sub-mesh name");
+    s.first_vertex = r.u32();
+    s.vertex_count = r.u32();
+    s.first_triangle = r.u32();
+    s.triangle_count = r.u32();
+  }
+  std::size_t at = r.offset();
+  const float step = r.f32();
+  if (!std::isfinite(step) || step <= 0) fail(source, at, "grid step is not finite and > 0");
+  at = r.offset();
+  glm::vec3 origin;
+  for (int k = 0; k < 3; ++k) origin[k] = r.f32();
+  if (!std::isfinite(origin.x) || !std::isfinite(origin.y) || !std::isfinite(origin.z))
+    fail(source, at, "grid origin is not finite");
+  const std::size_t base = r.offset();
+  const auto coded = r.bytes(r.remaining());
+  // Every corner and coordinate costs at least one coded decision: bound the counts by what
+  // the coded bytes can carry before allocating.
+  const std::uint64_t budget = rc::kMaxDecisionsPerByte * (coded.size() + 8);
+  if (3 * (std::uint64_t{nt} + nv) > budget)
+    fail(source, 0,
+         std::to_string(nv) + " vertices and " + std::to_string(nt) +
+             " triangles cannot fit in " + std::to_string(coded.size()) + " coded bytes");
+  CodedReader cr{rc::Decoder(coded), base, std::string(source)};
+  ModelContexts ctx;
+  mesh.triangles.resize(nt);
+  std::int64_t prev0 = 0;
+  for (Triangle& t : mesh.triangles) {
+    const std::int64_t c0 = prev0 + cr.sint(ctx.corner[0], "corner delta");
+    const std::int64_t c1 = c0 + cr.sint(ctx.corner[1], "corner delta");
+    const std::int64_t c2 = c0 + cr.sint(ctx.corner[2], "corner delta");
+    for (std::int64_t c : {c0, c1, c2})
+      if (c < 0 || c >= nv)
+        cr.fail("triangle corner " + std::to_string(c) + " outside 0.." +
+                std::to_string(nv == 0 ? 0 : nv - 1));
+    t = {static_cast<std::uint32_t>(c0), static_cast<std::uint32_t>(c1),
+         static_cast<std::uint32_t>(c2)};
+    prev0 = c0;
+    cr.check_overrun("the triangles");
+  }
+  const VertexPredictor predictor(mesh.triangles, nv);
+  std::vector<std::array<std::int32_t, 3>> grid(nv);
+  mesh.positions.resize(nv);
+  for (std::uint32_t v = 0; v < nv; ++v) {
+    std::array<std::int32_t, 3> pred{};
+    const int kind = predictor.predict(v, grid, pred);
+    for (int k = 0; k < 3; ++k) {
+      const std::int64_t g = std::int64_t{pred[k]} + cr.sint(ctx.pos[kind][k], "position");
+      if (g < 0 || g > kMaxGrid) cr.fail("grid coordinate " + std::to_string(g) + " outside 0..2^24");
+      grid[v][k] = static_cast<std::int32_t>(g);
+      mesh.positions[v][k] = origin[k] + static_cast<float>(g) * step;
+    }
+    cr.check_overrun("the positions");
+  }
+  cr.expect_end();
+  validate_mesh(mesh, source);
+  return mesh;
+}
+
+// ---------------- Fat ----------------
+
+namespace {
+
+// One FAT vertex's grid offsets at every border but the zero one, and how they are coded:
+// per border, going outwards from the zero border on each side, the increment over the
+// border next to it (toward zero) minus the previous vertex's increment there; contexts by
+// side, distance from zero (capped), axis and the previous vertex's increment size.
+struct FatContexts {
+  rc::UInt fap_delta, mesh_count, rigid_count, border_count, vertex_count, vertex_delta;
+  rc::SInt border_first;
+  rc::UInt border_gap;
+  rc::SInt inc[2][3][3][6];  // [side][min(distance, 3) - 1][axis][bucket of previous increment]
+};
+
+int bucket(std::int32_t v) {
+  const auto m = static_cast<std::uint32_t>(v < 0 ? -std::int64_t{v} : v);
+  return std::min(static_cast<int>(std::bit_width(m)), 5);
+}
+
+// The order in which a vertex's borders are coded: from the zero border outwards, negative
+// side first. Each item: (border index, neighbour toward zero, side, distance).
+struct BorderStep {
+  std::size_t k, toward;
+  int side, dist;
+};
+std::vector<BorderStep> border_order(std::span<const std::int32_t> borders) {
+  std::size_t z = 0;
+  while (z < borders.size() && borders[z] != 0) ++z;
+  std::vector<BorderStep> order;
+  for (std::size_t k = z; k-- > 0;) order.push_back({k, k + 1, 0, int(std::min<std::size_t>(z - k, 3))});
+  for (std::size_t k = z + 1; k < borders.size(); ++k)
+    order.push_back({k, k - 1, 1, int(std::min<std::size_t>(k - z, 3))});
+  return order;
+}
+
+}  // namespace
+
+// Raw header: u32 vertex count, u32 table count; then range-coded: per table the FAP (minus
+// the previous FAP), mesh and rigid entry counts; rigid entries as raw 32-bit fields; per mesh
+// entry the border count, borders, one f32 scale per interval, the vertex count, vertices
+// (ascending, as gaps) and each vertex's grid offsets. D(m, k) = (c[k+1] - c[k]) x scale[k].
+Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count, const FapuValues& fapu,
+                         const PreambleQuant& q) {
+  validate_fat(fat, vertex_count, "Fat");
+  check_step(fapu.ES0, q.fat_step_es0, "Fat");
+  if (!std::isfinite(q.fat_prune_es0) || q.fat_prune_es0 < 0)
+    throw Error("Fat: prune bound is not finite and >= 0");
+  const double step = q.fat_step_es0 * fapu.ES0;
+  const double prune = q.fat_prune_es0 * fapu.ES0;
+
+  // First quantise and prune, so the table count is known before coding.
+  struct Entry {
+    const FatMeshEntry* src;
+    std::vector<float> scale;
+    std::vector<std::uint32_t> vertices;
+    std::vector<std::int32_t> grid;  // vertices x borders x 3, zero border included (0)
+  };
+  struct Table {
+    const FatTable* src;
+    std::vector<Entry> meshes;
+  };
+  std::vector<Table> tables;
+  for (const FatTable& t : fat.tables) {
+    Table out{&t, {}};
+    const double unit = fapu.unit_of_fap(t.fap);
+    for (const FatMeshEntry& m : t.meshes) {
+      if (!(unit > 0)) break;  // a FAP without a unit moves nothing
+      if (m.borders.size() > kMaxFatBorders)
+        throw Error("Fat: FAP " + std::to_string(t.fap) + " entry has more than 1024 borders");
+      if (m.borders.front() < -(1 << 29) || m.borders.back() > (1 << 29))
+        throw Error("Fat: FAP " + std::to_string(t.fap) + " border beyond 2^29");
+      const std::size_t n = m.intervals(), nb = n + 1;
+      Entry e{&m, {}, {}, {}};
+      e.scale.resize(n);
+      for (std::size_t k = 0; k < n; ++k)
+        e.scale[k] = static_cast<float>(step / (unit * (double(m.borders[k + 1]) - m.borders[k])));
+      std::size_t z = 0;
+      while (m.borders[z] != 0) ++z;
+      std::vector<std::int32_t> g(nb * 3);
+      for (std::size_t i = 0; i < m.vertices.size(); ++i) {
+        // Offsets at the borders, model units: the integral of D from 0 (docs/fat.md).
+        std::vector<glm::dvec3> off(nb, glm::dvec3(0));
+        for (std::size_t k = z; k < n; ++k)
+          off[k + 1] = off[k] + glm::dvec3(m.displacements[i * n + k]) *
+                                    (unit * (double(m.borders[k + 1]) - m.borders[k]));
+        for (std::size_t k = z; k-- > 0;)
+          off[k] = off[k + 1] - glm::dvec3(m.displacements[i * n + k]) *
+                                    (unit * (double(m.borders[k + 1]) - m.borders[k]));
+        double largest = 0;
+        bool any = false;
+        for (std::size_t k = 0; k < nb; ++k) {
+          largest = std::max(largest, glm::length(off[k]));
+          for (int a = 0; a < 3; ++a) {
+            const double c = std::nearbyint(off[k][a] / step);
+            if (std::abs(c) > double(1 << 28))
+              throw Error("Fat: FAP " + std::to_string(t.fap) +
+                          " offset too large for the grid step");
+            g[k * 3 + a] = static_cast<std::int32_t>(c);
+            any = any || c != 0;
+          }
+        }
+        if (!any || largest < prune) continue;
+        e.vertices.push_back(m.vertices[i]);
+        e.grid.insert(e.grid.end(), g.begin(), g.end());
+      }
+      // Ascending vertex order (the vertices are coded as gaps); rows follow their vertex.
+      std::vector<std::size_t> idx(e.vertices.size());
+      for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = i;
+      std::sort(idx.begin(), idx.end(),
+                [&](std::size_t a, std::size_t b) { return e.vertices[a] < e.vertices[b]; });
+      Entry sorted{&m, e.scale, {}, {}};
+      for (std::size_t i : idx) {
+        sorted.vertices.push_back(e.vertices[i]);
+        sorted.grid.insert(sorted.grid.end(), e.grid.begin() + std::ptrdiff_t(i * nb * 3),
+                           e.grid.begin() + std::ptrdiff_t((i + 1) * nb * 3));
+      }
+      if (!sorted.vertices.empty()) out.meshes.push_back(std::move(sorted));
+    }
+    if (!out.meshes.empty() || !t.rigids.empty()) tables.push_back(std::move(out));
+  }
+
+  Bytes bytes;
+  ByteWriter w(bytes);
+  w.u32(vertex_count);
+  w.u32(static_cast<std::uint32_t>(tables.size()));
+  FatContexts ctx;
+  rc::Encoder e(bytes);
+  int prev_fap = 2;
+  for (const Table& t : tables) {
+    ctx.fap_delta.put(e, static_cast<std::uint32_t>(t.src->fap - prev_fap - 1));
+    prev_fap = t.src->fap;
+    ctx.mesh_count.put(e, static_cast<std::uint32_t>(t.meshes.size()));
+    ctx.rigid_count.put(e, static_cast<std::uint32_t>(t.src->rigids.size()));
+    for (const FatRigidEntry& r : t.src->rigids) {
+      e.direct(r.first_vertex, 32);
+      e.direct(r.vertex_count, 32);
+      for (int k = 0; k < 3; ++k) e.direct(float_bits(r.pivot[k]), 32);
+      for (int k = 0; k < 3; ++k) e.direct(float_bits(r.axis[k]), 32);
+      e.direct(float_bits(r.angle_per_unit), 32);
+    }
+    for (const Entry& m : t.meshes) {
+      const auto& borders = m.src->borders;
+      ctx.border_count.put(e, static_cast<std::uint32_t>(borders.size() - 2));
+      ctx.border_first.put(e, borders[0]);
+      for (std::size_t k = 1; k < borders.size(); ++k)
+        ctx.border_gap.put(e, static_cast<std::uint32_t>(
+                                  std::int64_t{borders[k]} - borders[k - 1] - 1));
+      for (float s : m.scale) e.direct(float_bits(s), 32);
+      ctx.vertex_count.put(e, static_cast<std::uint32_t>(m.vertices.size() - 1));
+      std::int64_t prev_v = -1;
+      const std::size_t nb = borders.size();
+      const std::vector<BorderStep> order = border_order(borders);
+      std::vector<std::int32_t> prev_inc(nb * 3, 0);
+      for (std::size_t i = 0; i < m.vertices.size(); ++i) {
+        ctx.vertex_delta.put(e, static_cast<std::uint32_t>(m.vertices[i] - prev_v - 1));
+        prev_v = m.vertices[i];
+        const std::int32_t* g = m.grid.data() + i * nb * 3;
+        for (const BorderStep& s : order)
+          for (int a = 0; a < 3; ++a) {
+            const std::int32_t inc = g[s.k * 3 + a] - g[s.toward * 3 + a];
+            std::int32_t& p = prev_inc[s.k * 3 + a];
+            ctx.inc[s.side][s.dist - 1][a][bucket(p)].put(e, inc - p);
+            p = inc;
+          }
+      }
+    }
+  }
+  e.finish();
+  if (bytes.size() > kMaxFatBytes) throw Error("Fat: coded FAT exceeds 256 MiB");
+  return bytes;
+}
+
+Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vertex_count,
+                       std::string_view source) {
+  ByteReader r(payload, source);
+  std::size_t at = r.offset();
+  const std::uint32_t stored = r.u32();
+  if (stored > kMaxVertices)
+    fail(source, at, "vertex count " + std::to_string(stored) + " exceeds the limit");
+  if (vertex_count > 0 && stored != vertex_count)
+    fail(source, at,
+         "FAT is for " + std::to_string(stored) + " vertices, the model has " +
+             std::to_string(vertex_count));
+  at = r.offset();
+  const std::uint32_t ntables = r.u32();
+  if (ntables > kNumFaps - 2)
+    fail(source, at, std::to_string(ntables) + " tables (at most 66: FAPs 3..68)");
+  const std::size_t base = r.offset();
+  const auto coded = r.bytes(r.remaining());
+  // What is allocated is paid for with coded decisions (a vertex's offsets cost at least one
+  // each); the budget runs down as entries are allocated.
+  std::uint64_t budget = rc::kMaxDecisionsPerByte * (coded.size() + 8);
+  CodedReader cr{rc::Decoder(coded), base, std::string(source)};
+  auto spend = [&](std::uint64_t n, const char* what) {
+    if (n > budget) cr.fail(std::string(what) + " cannot fit in the coded bytes left");
+    budget -= n;
+  };
+  FatContexts ctx;
+  Fat fat;
+  fat.tables.reserve(ntables);
+  int prev_fap = 2;
+  for (std::uint32_t ti = 0; ti < ntables; ++ti) {
+    FatTable t;
+    const std::uint32_t gap = cr.uint(ctx.fap_delta, 68, "FAP gap");
+    if (prev_fap + 1 + std::int64_t{gap} > kNumFaps) cr.fail("table FAP beyond 68");
+    t.fap = prev_fap + 1 + static_cast<int>(gap);
+    prev_fap = t.fap;
+    const std::string who = "FAP " + std::to_string(t.fap);
+    const std::uint32_t nm = cr.uint(ctx.mesh_count, 0xFFFF, "mesh entry count");
+    const std::uint32_t nr = cr.uint(ctx.rigid_count, 0xFFFF, "rigid entry count");
+    spend(std::uint64_t{nm} + nr, "entries");
+    t.rigids.resize(nr);
+    for (FatRigidEntry& rg : t.rigids) {
+      rg.first_vertex = cr.d.direct(32);
+      rg.vertex_count = cr.d.direct(32);
+      for (int k = 0; k < 3; ++k) rg.pivot[k] = bits_float(cr.d.direct(32));
+      for (int k = 0; k < 3; ++k) rg.axis[k] = bits_float(cr.d.direct(32));
+      rg.angle_per_unit = bits_float(cr.d.direct(32));
+      if (std::uint64_t{rg.first_vertex} + rg.vertex_count > stored)
+        cr.fail(who + ": rigid vertex range exceeds " + std::to_string(stored) + " vertices");
+      cr.check_overrun("a rigid entry");
+    }
+    t.meshes.resize(nm);
+    for (FatMeshEntry& m : t.meshes) {
+      const std::uint32_t nb = cr.uint(ctx.border_count, kMaxFatBorders - 2, "border count") + 2;
+      spend(nb, "borders");
+      m.borders.resize(nb);
+      std::int64_t b = cr.sint(ctx.border_first, "border");
+      int zeros = b == 0 ? 1 : 0;
+      m.borders[0] = static_cast<std::int32_t>(b);
+      for (std::uint32_t k = 1; k < nb; ++k) {
+        b += std::int64_t{cr.uint(ctx.border_gap, 1u << 30, "border gap")} + 1;
+        if (b > (std::int64_t{1} << 30)) cr.fail(who + ": border beyond 2^30");
+        m.borders[k] = static_cast<std::int32_t>(b);
+        zeros += b == 0 ? 1 : 0;
+      }
+      if (zeros != 1) cr.fail(who + ": borders do not hold exactly one 0");
+      const std::size_t n = nb - 1;
+      std::vector<float> scale(n);
+      for (float& s : scale) {
+        s = bits_float(cr.d.direct(32));
+        if (!std::isfinite(s)) cr.fail(who + ": interval scale is not finite");
+      }
+      const std::uint32_t nvert =
+          cr.uint(ctx.vertex_count, stored == 0 ? 0 : stored - 1, "vertex count") + 1;
+      if (stored == 0) cr.fail(who + ": mesh entry in a FAT for 0 vertices");
+      spend(std::uint64_t{nvert} * n * 3, "vertex offsets");
+      m.vertices.resize(nvert);
+      m.displacements.resize(std::size_t{nvert} * n);
+      const std::vector<BorderStep> order = border_order(m.borders);
+      std::vector<std::int32_t> prev_inc(nb * 3, 0), g(nb * 3, 0);
+      std::int64_t prev_v = -1;
+      for (std::uint32_t i = 0; i < nvert; ++i) {
+        const std::int64_t v = prev_v + 1 + cr.uint(ctx.vertex_delta, stored, "vertex gap");
+        if (v >= stored)
+          cr.fail(who + ": vertex " + std::to_string(v) + " >= " + std::to_string(stored));
+        m.vertices[i] = static_cast<std::uint32_t>(v);
+        prev_v = v;
+        for (const BorderStep& s : order)
+          for (int a = 0; a < 3; ++a) {
+            std::int32_t& p = prev_inc[s.k * 3 + a];
+            const std::int64_t inc =
+                std::int64_t{p} + cr.sint(ctx.inc[s.side][s.dist - 1][a][bucket(p)], "offset");
+            const std::int64_t c = std::int64_t{g[s.toward * 3 + a]} + inc;
+            if (inc < -(1 << 30) || inc > (1 << 30) || c < -(1 << 30) || c > (1 << 30))
+              cr.fail(who + ": offset beyond 2^30 grid steps");
+            p = static_cast<std::int32_t>(inc);
+            g[s.k * 3 + a] = static_cast<std::int32_t>(c);
+          }
+        for (std::size_t k = 0; k < n; ++k)
+          for (int a = 0; a < 3; ++a)
+            m.displacements[std::size_t{i} * n + k][a] =
+                static_cast<float>(std::int64_t{g[(k + 1) * 3 + a]} - g[k * 3 + a]) * scale[k];
+        cr.check_overrun("the vertex offsets");
+      }
+    }
+    fat.tables.push_back(std::move(t));
+  }
+  cr.expect_end();
+  try {
+    validate_fat(fat, stored, source);
+  } catch (const Error& e) {
+    fail(source, 0, e.what());
+  }
+  return fat;
+}
+
+FaceModel reconstruct_preamble(const FaceModel& model, const PreambleQuant& q) {
+  FaceModel out = model;
+  out.mesh = decode_model(encode_model(model.mesh, model.fapu.ES0, q));
+  const auto nv = static_cast<std::uint32_t>(model.mesh.positions.size());
+  out.fat = decode_fat_message(encode_fat_message(model.fat, nv, model.fapu, q), nv);
+  return out;
+}
+
+}  // namespace fapstream

@@ -1,0 +1,197 @@
+// The v3 preamble codec (preamble.hpp): error bounds, exact reproduction of the encoder's
+// reconstruction, golden bytes and the checks on untrusted payloads.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "fapstream/common/builtin_face.hpp"
+#include "fapstream/common/error.hpp"
+#include "fapstream/protocol/crc32.hpp"
+#include "fapstream/protocol/messages.hpp"
+#include "fapstream/protocol/preamble.hpp"
+#include "test_util.hpp"
+
+namespace fapstream {
+namespace {
+
+using B = std::vector<std::uint8_t>;
+
+std::string error_of(auto&& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+void expect_same_fat(const Fat& a, const Fat& b) {
+  ASSERT_EQ(a.tables.size(), b.tables.size());
+  for (std::size_t t = 0; t < a.tables.size(); ++t) {
+    const FatTable &x = a.tables[t], &y = b.tables[t];
+    ASSERT_EQ(x.fap, y.fap);
+    ASSERT_EQ(x.meshes.size(), y.meshes.size()) << "FAP " << x.fap;
+    for (std::size_t e = 0; e < x.meshes.size(); ++e) {
+      EXPECT_EQ(x.meshes[e].borders, y.meshes[e].borders);
+      EXPECT_EQ(x.meshes[e].vertices, y.meshes[e].vertices);
+      EXPECT_EQ(x.meshes[e].displacements, y.meshes[e].displacements);  // bit for bit
+    }
+    ASSERT_EQ(x.rigids.size(), y.rigids.size());
+    for (std::size_t e = 0; e < x.rigids.size(); ++e) {
+      EXPECT_EQ(x.rigids[e].first_vertex, y.rigids[e].first_vertex);
+      EXPECT_EQ(x.rigids[e].pivot, y.rigids[e].pivot);
+      EXPECT_EQ(x.rigids[e].axis, y.rigids[e].axis);
+      EXPECT_EQ(x.rigids[e].angle_per_unit, y.rigids[e].angle_per_unit);
+    }
+  }
+}
+
+TEST(Preamble, ModelWithinHalfAStepAndExactOnItsReconstruction) {
+  const FaceModel m = make_builtin_face(3000).model;
+  const PreambleQuant q;
+  const B p = encode_model(m.mesh, m.fapu.ES0, q);
+  const Mesh d = decode_model(p);
+  ASSERT_EQ(d.positions.size(), m.mesh.positions.size());
+  EXPECT_EQ(d.triangles, m.mesh.triangles);
+  ASSERT_EQ(d.submeshes.size(), m.mesh.submeshes.size());
+  for (std::size_t s = 0; s < d.submeshes.size(); ++s) {
+    EXPECT_EQ(d.submeshes[s].name, m.mesh.submeshes[s].name);
+    EXPECT_EQ(d.submeshes[s].first_vertex, m.mesh.submeshes[s].first_vertex);
+    EXPECT_EQ(d.submeshes[s].triangle_count, m.mesh.submeshes[s].triangle_count);
+  }
+  // Rounding to the grid: at most half a step per coordinate (plus float rounding).
+  const double half = 0.5 * q.position_step_es0 * m.fapu.ES0 * (1 + 1e-3);
+  double worst = 0;
+  for (std::size_t v = 0; v < d.positions.size(); ++v)
+    for (int k = 0; k < 3; ++k)
+      worst = std::max(worst, double(std::abs(d.positions[v][k] - m.mesh.positions[v][k])));
+  EXPECT_LE(worst, half);
+  EXPECT_GT(worst, 0.3 * half);  // it really is quantised
+  // The decoder reproduces what the encoder reconstructed, and re-sending changes nothing.
+  EXPECT_EQ(decode_model(encode_model(d, m.fapu.ES0, q)).positions, d.positions);
+  EXPECT_EQ(encode_model(d, m.fapu.ES0, q), p);
+  // Much smaller than the 12 bytes per position + 12 per triangle of protocol 2's raw bytes.
+  EXPECT_LT(p.size(), (m.mesh.positions.size() * 12 + m.mesh.triangles.size() * 12) / 3);
+}
+
+TEST(Preamble, FatWithinTheBoundAndExactOnItsReconstruction) {
+  const FaceModel m = make_builtin_face(3000).model;
+  const PreambleQuant q;
+  const auto nv = static_cast<std::uint32_t>(m.mesh.positions.size());
+  const B p = encode_fat_message(m.fat, nv, m.fapu, q);
+  const Fat d = decode_fat_message(p, nv);
+  // Every kept vertex's offset at every border within half a grid step per axis; dropped
+  // vertices moved by less than the prune bound (plus half a step) at every border.
+  const double step = q.fat_step_es0 * m.fapu.ES0;
+  double worst_kept = 0, worst_dropped = 0;
+  std::size_t kept = 0, all = 0;
+  for (const FatTable& t : m.fat.tables) {
+    const FatTable* u = d.find(t.fap);
+    const double unit = m.fapu.unit_of_fap(t.fap);
+    for (std::size_t e = 0; e < t.meshes.size(); ++e) {
+      const FatMeshEntry& a = t.meshes[e];
+      for (std::size_t i = 0; i < a.vertices.size(); ++i) {
+        ++all;
+        // The decoded entry with the same borders holding this vertex, if any.
+        const FatMeshEntry* b = nullptr;
+        std::size_t j = 0;
+        for (const FatMeshEntry& c : u ? u->meshes : std::vector<FatMeshEntry>{}) {
+          if (c.borders != a.borders) continue;
+          auto it = std::find(c.vertices.begin(), c.vertices.end(), a.vertices[i]);
+          if (it != c.vertices.end()) {
+            b = &c;
+            j = static_cast<std::size_t>(it - c.vertices.begin());
+            break;
+          }
+        }
+        for (std::int32_t border : a.borders) {
+          const glm::vec3 x = fat_eval(a, i, float(border), unit);
+          if (b) {
+            const glm::vec3 y = fat_eval(*b, j, float(border), unit);
+            for (int k = 0; k < 3; ++k) worst_kept = std::max(worst_kept, double(std::abs(x[k] - y[k])));
+          } else {
+            worst_dropped = std::max(worst_dropped, double(glm::length(x)));
+          }
+        }
+        kept += b ? 1 : 0;
+      }
+    }
+  }
+  EXPECT_LE(worst_kept, 0.5 * step * 1.01);
+  EXPECT_LT(worst_dropped, std::max(q.fat_prune_es0 * m.fapu.ES0, 0.5 * std::sqrt(3.0) * step) * 1.01);
+  EXPECT_GT(kept, all / 10);
+  // Exactness: the decoder's FAT is the encoder's reconstruction, and re-coding it is stable.
+  FaceModel r = m;
+  r.fat = d;
+  const FaceModel rr = reconstruct_preamble(r, q);
+  expect_same_fat(rr.fat, d);
+  EXPECT_EQ(encode_fat_message(d, nv, m.fapu, q), p);
+  expect_same_fat(reconstruct_preamble(m, q).fat, d);
+}
+
+TEST(Preamble, GoldenBytesOfTheSmallModel) {
+  const FaceModel m = testing_util::small_model();
+  const B model = encode_model(m.mesh, m.fapu.ES0);
+  const B fat = encode_fat_message(m.fat, 72, m.fapu);
+  EXPECT_EQ(model.size(), 0u);
+  EXPECT_EQ(crc32_of(model), 0u);
+  EXPECT_EQ(fat.size(), 0u);
+  EXPECT_EQ(crc32_of(fat), 0u);
+  // Header of the Fat payload: u32 vertex count 72, u32 two tables.
+  EXPECT_EQ(B(fat.begin(), fat.begin() + 8), (B{72, 0, 0, 0, 2, 0, 0, 0}));
+  const Fat d = decode_fat_message(fat, 72);
+  ASSERT_EQ(d.tables.size(), 2u);
+  EXPECT_EQ(d.tables[0].meshes[0].vertices, (std::vector<std::uint32_t>{1, 2, 3}));
+  EXPECT_EQ(d.tables[1].rigids[0].pivot, glm::vec3(1.25f, 0.25f, 0.25f));  // rigid: exact
+  // ES0 0.5, step 1e-4: vertex 3's x offset 0.25 x (1000 x MNS0/1024) rounds to the grid.
+  const double off = 0.25 * 1000 * 0.3 / 1024;
+  EXPECT_NEAR(fat_eval(d.tables[0].meshes[0], 2, 1000.f, 0.3 / 1024).x, off, 0.5e-4);
+  EXPECT_THROW(decode_fat_message(fat, 73), Error);  // the model has another vertex count
+}
+
+TEST(Preamble, RejectsMalformedPayloadsNamingTheOffset) {
+  const FaceModel m = make_builtin_face(1000).model;
+  const auto nv = static_cast<std::uint32_t>(m.mesh.positions.size());
+  const B model = encode_model(m.mesh, m.fapu.ES0);
+  const B fat = encode_fat_message(m.fat, nv, m.fapu);
+  // Every truncation and a trailing byte: an Error, never a crash.
+  for (const B* p : {&model, &fat}) {
+    for (std::size_t n = 0; n < p->size(); n += 1 + p->size() / 300) {
+      const B cut(p->begin(), p->begin() + std::ptrdiff_t(n));
+      if (p == &model)
+        EXPECT_THROW(decode_model(cut), Error) << n;
+      else
+        EXPECT_THROW(decode_fat_message(cut, nv), Error) << n;
+    }
+    B more = *p;
+    more.push_back(0);
+    const std::string e = p == &model ? error_of([&] { decode_model(more); })
+                                      : error_of([&] { decode_fat_message(more, nv); });
+    EXPECT_NE(e.find("offset"), std::string::npos) << e;
+  }
+  // A model stating 16 Mi vertices in 20 coded bytes is refused before allocating.
+  B huge = {0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0};  // V = 2^24, T = 0, S = 0
+  for (float f : {1.f, 0.f, 0.f, 0.f}) {
+    std::uint32_t u;
+    std::memcpy(&u, &f, 4);
+    for (int k = 0; k < 4; ++k) huge.push_back(static_cast<std::uint8_t>(u >> (8 * k)));
+  }
+  huge.resize(huge.size() + 20, 0);
+  const std::string e = error_of([&] { decode_model(huge); });
+  EXPECT_NE(e.find("Model: offset 0: 16777216 vertices and 0 triangles cannot fit in 20 coded"),
+            std::string::npos)
+      << e;
+  // Flipped bytes anywhere in the coded part: an Error or a valid FAT, never a crash.
+  for (std::size_t i = 8; i < fat.size(); i += 1 + fat.size() / 200) {
+    B bad = fat;
+    bad[i] ^= 0x5A;
+    try {
+      const Fat f = decode_fat_message(bad, nv);
+      validate_fat(f, nv, "flipped");
+    } catch (const Error&) {
+    }
+  }
+}
+
+}  // namespace
+}  // namespace fapstream
