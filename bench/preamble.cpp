@@ -120,6 +120,29 @@ void print_stats(const FaceModel& m, const PreambleQuant& q) {
     tv += nv, ts += slots, tb += below;
   }
   std::printf("  all           %8zu             %5zu  %11zu\n", tv, ts, tb);
+  // How large the rows are (largest offset over the borders, ES0) and how many are linear.
+  std::vector<double> big;
+  std::size_t linear = 0, two = 0;
+  for (const FatTable& t : m.fat.tables) {
+    const double unit = m.fapu.unit_of_fap(t.fap);
+    for (const FatMeshEntry& e : t.meshes)
+      for (std::size_t i = 0; i < e.vertices.size(); ++i) {
+        double largest = 0;
+        for (std::int32_t b : e.borders)
+          largest = std::max(largest, double(glm::length(fat_eval(e, i, float(b), unit))));
+        big.push_back(largest / m.fapu.ES0);
+        if (e.intervals() == 2) {
+          ++two;
+          const glm::vec3 a = e.displacements[i * 2], b = e.displacements[i * 2 + 1];
+          linear += glm::length(a - b) <= 0.01f * glm::length(b) ? 1 : 0;
+        }
+      }
+  }
+  std::sort(big.begin(), big.end());
+  std::printf("  row size (ES0) percentiles:");
+  for (double pc : {0.1, 0.25, 0.5, 0.75, 0.9, 0.99})
+    std::printf(" p%g %.2e", pc * 100, big.empty() ? 0.0 : big[std::size_t(pc * double(big.size() - 1))]);
+  std::printf("\n  two-interval rows %zu, linear (D equal on both sides within 1%%) %zu\n", two, linear);
 }
 
 }  // namespace

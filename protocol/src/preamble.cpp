@@ -309,18 +309,41 @@ int bucket(std::int32_t v) {
 }
 
 // The order in which a vertex's borders are coded: from the zero border outwards, negative
-// side first. Each item: (border index, neighbour toward zero, side, distance).
+// side first. Each item: border index, neighbour toward zero, side, distance (capped at 3),
+// and for the first border of the positive side, the first negative border `mirror` with the
+// ratio of the two borders: a FAT linear across 0 (D equal on both sides, about half of the
+// Face Cap rows) has c[k] = c[mirror] x ratio, so that is the prediction there.
 struct BorderStep {
   std::size_t k, toward;
   int side, dist;
+  bool mirrored = false;
+  std::size_t mirror = 0;
+  double ratio = 0;
+  // The prediction of g[k * 3] (g: one axis of a vertex's grid values) before the previous vertex's residual is added.
+  std::int64_t base(const std::int32_t* g) const {
+    std::int64_t b = g[toward * 3];
+    if (mirrored) {
+      const double m =
+          std::clamp(std::nearbyint(double(g[mirror * 3]) * ratio), -134217728.0, 134217728.0);
+      b += static_cast<std::int64_t>(m);
+    }
+    return b;
+  }
 };
 std::vector<BorderStep> border_order(std::span<const std::int32_t> borders) {
   std::size_t z = 0;
   while (z < borders.size() && borders[z] != 0) ++z;
   std::vector<BorderStep> order;
-  for (std::size_t k = z; k-- > 0;) order.push_back({k, k + 1, 0, int(std::min<std::size_t>(z - k, 3))});
+  for (std::size_t k = z; k-- > 0;)
+    order.push_back({k, k + 1, 0, int(std::min<std::size_t>(z - k, 3))});
   for (std::size_t k = z + 1; k < borders.size(); ++k)
     order.push_back({k, k - 1, 1, int(std::min<std::size_t>(k - z, 3))});
+  for (BorderStep& s : order)
+    if (s.side == 1 && s.dist == 1 && z >= 1) {
+      s.mirrored = true;
+      s.mirror = z - 1;
+      s.ratio = double(borders[s.k]) / double(borders[z - 1]);
+    }
   return order;
 }
 
@@ -383,7 +406,7 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count, const FapuV
           largest = std::max(largest, glm::length(off[k]));
           for (int a = 0; a < 3; ++a) {
             const double c = std::nearbyint(off[k][a] / step);
-            if (std::abs(c) > double(1 << 28))
+            if (std::abs(c) > double(1 << 26))
               throw Error("Fat: FAP " + std::to_string(t.fap) +
                           " offset too large for the grid step");
             g[k * 3 + a] = static_cast<std::int32_t>(c);
@@ -448,7 +471,7 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count, const FapuV
         const std::int32_t* g = m.grid.data() + i * nb * 3;
         for (const BorderStep& s : order)
           for (int a = 0; a < 3; ++a) {
-            const std::int32_t inc = g[s.k * 3 + a] - g[s.toward * 3 + a];
+            const auto inc = static_cast<std::int32_t>(g[s.k * 3 + a] - s.base(g + a));
             std::int32_t& p = prev_inc[s.k * 3 + a];
             ctx.inc[s.side][s.dist - 1][a][bucket(p)].put(e, inc - p);
             p = inc;
@@ -552,7 +575,7 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
             std::int32_t& p = prev_inc[s.k * 3 + a];
             const std::int64_t inc =
                 std::int64_t{p} + cr.sint(ctx.inc[s.side][s.dist - 1][a][bucket(p)], "offset");
-            const std::int64_t c = std::int64_t{g[s.toward * 3 + a]} + inc;
+            const std::int64_t c = s.base(g.data() + a) + inc;
             if (inc < -(1 << 30) || inc > (1 << 30) || c < -(1 << 30) || c > (1 << 30))
               cr.fail(who + ": offset beyond 2^30 grid steps");
             p = static_cast<std::int32_t>(inc);

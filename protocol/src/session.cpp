@@ -5,6 +5,7 @@
 #include <string>
 
 #include "fapstream/common/error.hpp"
+#include "fapstream/protocol/preamble.hpp"
 
 namespace fapstream {
 namespace {}  // namespace

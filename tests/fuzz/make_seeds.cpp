@@ -22,6 +22,7 @@
 #include "fapstream/encoder/livelink_packet.hpp"
 #include "fapstream/protocol/framing.hpp"
 #include "fapstream/protocol/messages.hpp"
+#include "fapstream/protocol/preamble.hpp"
 #include "fapstream/protocol/session.hpp"
 #include "websocket_codec.hpp"
 

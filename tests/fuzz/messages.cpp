@@ -11,6 +11,7 @@
 
 #include "fapstream/protocol/framing.hpp"
 #include "fapstream/protocol/messages.hpp"
+#include "fapstream/protocol/preamble.hpp"
 #include "fuzz/fuzz_util.hpp"
 
 namespace fapstream {

@@ -2,7 +2,9 @@
 // reconstruction, golden bytes and the checks on untrusted payloads.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include "fapstream/common/builtin_face.hpp"
 #include "fapstream/common/error.hpp"
@@ -95,7 +97,8 @@ TEST(Preamble, FatWithinTheBoundAndExactOnItsReconstruction) {
         // The decoded entry with the same borders holding this vertex, if any.
         const FatMeshEntry* b = nullptr;
         std::size_t j = 0;
-        for (const FatMeshEntry& c : u ? u->meshes : std::vector<FatMeshEntry>{}) {
+        static const std::vector<FatMeshEntry> none;
+        for (const FatMeshEntry& c : u ? u->meshes : none) {
           if (c.borders != a.borders) continue;
           auto it = std::find(c.vertices.begin(), c.vertices.end(), a.vertices[i]);
           if (it != c.vertices.end()) {
@@ -133,10 +136,11 @@ TEST(Preamble, GoldenBytesOfTheSmallModel) {
   const FaceModel m = testing_util::small_model();
   const B model = encode_model(m.mesh, m.fapu.ES0);
   const B fat = encode_fat_message(m.fat, 72, m.fapu);
-  EXPECT_EQ(model.size(), 0u);
-  EXPECT_EQ(crc32_of(model), 0u);
-  EXPECT_EQ(fat.size(), 0u);
-  EXPECT_EQ(crc32_of(fat), 0u);
+  // Golden: any change to the coder or the layout shows here (and needs a protocol bump).
+  EXPECT_EQ(model.size(), 222u);
+  EXPECT_EQ(crc32_of(model), 221087229u);
+  EXPECT_EQ(fat.size(), 70u);
+  EXPECT_EQ(crc32_of(fat), 692617302u);
   // Header of the Fat payload: u32 vertex count 72, u32 two tables.
   EXPECT_EQ(B(fat.begin(), fat.begin() + 8), (B{72, 0, 0, 0, 2, 0, 0, 0}));
   const Fat d = decode_fat_message(fat, 72);
@@ -150,7 +154,7 @@ TEST(Preamble, GoldenBytesOfTheSmallModel) {
 }
 
 TEST(Preamble, RejectsMalformedPayloadsNamingTheOffset) {
-  const FaceModel m = make_builtin_face(1000).model;
+  const FaceModel m = make_builtin_face(2000).model;
   const auto nv = static_cast<std::uint32_t>(m.mesh.positions.size());
   const B model = encode_model(m.mesh, m.fapu.ES0);
   const B fat = encode_fat_message(m.fat, nv, m.fapu);

@@ -18,8 +18,10 @@ namespace fapstream {
 // Grid steps of the preamble, in ES0 units (the model's FAPU ES0, as in SessionInfo). A value
 // rounded to a grid of step s is off by at most s/2 per coordinate (RMS s/sqrt(12)).
 struct PreambleQuant {
-  double position_step_es0 = 2e-4;  // neutral vertex positions
-  double fat_step_es0 = 2e-4;       // FAT offsets at each interval border (model units)
+  // Defaults: the Face Cap head's own animation decodes within 0.01% of ES0 RMS of the
+  // unquantised model (0.005% from the positions; bench_preamble).
+  double position_step_es0 = 1e-4;  // neutral vertex positions
+  double fat_step_es0 = 8e-5;       // FAT offsets at each interval border (model units)
   // A FAT vertex whose largest offset over its entry's borders (Euclidean, model units) is
   // below this is dropped from the entry; empty entries and tables are dropped.
   double fat_prune_es0 = 2e-4;
