@@ -3,9 +3,9 @@
 // the error protocol 3 adds end to end and the time to decode it.
 //
 //   bench_preamble [--data DIR] [--source DIR] [--inputs builtin,facecap,s07] [--stats]
-//                  [--position-step S] [--fat-step S] [--prune S]   (steps in ES0)
+//                  [--vertices N] [--position-step S] [--fat-step S] [--prune S] (steps in ES0)
 //
-// Heads: the built-in face (20k vertices, its 10 s performance) and the Face Cap head as
+// Heads: the built-in face (20k vertices unless --vertices, its 10 s performance) and the Face Cap head as
 // `encoder --listen` serves it (default options; its own animation, and with the S07 Live
 // Link capture). Added error: RMS over every vertex and frame of the head's animation of the
 // decoded face with the protocol 3 model minus with the original one (head FAPs cleared), in
@@ -151,6 +151,7 @@ int main(int argc, char** argv) {
   std::string data = FAPSTREAM_DATA_DIR, source = std::string(FAPSTREAM_DATA_DIR) + "/..";
   std::string which = "builtin,facecap,s07";
   bool stats = false;
+  std::uint32_t builtin_vertices = 20000;
   PreambleQuant q;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -164,6 +165,8 @@ int main(int argc, char** argv) {
       source = next();
     } else if (a == "--inputs") {
       which = next();
+    } else if (a == "--vertices") {
+      builtin_vertices = static_cast<std::uint32_t>(std::stoul(next()));
     } else if (a == "--stats") {
       stats = true;
     } else if (a == "--position-step") {
@@ -175,8 +178,8 @@ int main(int argc, char** argv) {
     } else {
       std::fprintf(stderr,
                    "usage: bench_preamble [--data DIR] [--source DIR] [--inputs "
-                   "builtin,facecap,s07] [--stats] [--position-step S] [--fat-step S] "
-                   "[--prune S]\n");
+                   "builtin,facecap,s07] [--stats] [--vertices N (built-in face)] "
+                   "[--position-step S] [--fat-step S] [--prune S]\n");
       return 2;
     }
   }
@@ -194,7 +197,7 @@ int main(int argc, char** argv) {
     std::vector<FapFrame> faps;
     std::string name = n, gltf = "-";
     if (n == "builtin") {
-      const BuiltinFace face = make_builtin_face(20000);
+      const BuiltinFace face = make_builtin_face(builtin_vertices);
       faps = make_builtin_performance(face, 10.0, 25.0).frames;
       model = face.model;
       name = "built-in (10 s)";

@@ -2,15 +2,12 @@
 // WebAssembly (wasm/fapstream.mjs, built by web/wasm/build-wasm), driven one fapstream
 // message at a time. No DOM and no WebSocket here, so Node runs it too (tests/web).
 //
-// The WASM build has no zlib (docs/web.md): Model and Fat payloads are inflated here with the
-// browser's DecompressionStream('deflate') (RFC 1950, what zlib writes) and handed to the WASM
-// side, which checks the size and decodes them exactly as the native decoder does.
+// Model and Fat payloads (protocol 3) are range-coded by the project's own coder, which is
+// part of the WASM build: every message, the preamble included, goes straight to the WASM
+// side and is decoded exactly as the native decoder does (docs/web.md).
 
-const kModel = 4;
-const kFat = 6;
 const kFapFrame = 7;
 const kFrameHeader = 9;
-const kMaxInflated = 256 * 1024 * 1024;  // kMaxModelBytes / kMaxFatBytes (wire.hpp)
 const kFapFrameOverhead = 9 + 15;        // frame header + FapFrame fields (docs/protocol.md)
 
 export const State = Object.freeze({
@@ -21,40 +18,6 @@ export const State = Object.freeze({
 export async function loadModule(url = './wasm/fapstream.mjs') {
   const { default: createFapstream } = await import(url);
   return createFapstream();
-}
-
-// Inflates a zlib stream to exactly `size` bytes, or returns null (corrupt, truncated, or more
-// than stated: reading stops as soon as the output passes `size`). Memory follows what the
-// stream really produces, not the stated size (as protocol/'s inflate_payload does): a short
-// message claiming 256 MiB costs nothing.
-async function inflate(z, size) {
-  if (size > kMaxInflated) return null;
-  try {
-    const stream = new Blob([z]).stream().pipeThrough(new DecompressionStream('deflate'));
-    const reader = stream.getReader();
-    const chunks = [];
-    let have = 0;
-    for (;;) {
-      const { done, value } = await reader.read();
-      if (done) break;
-      if (have + value.length > size) {
-        reader.cancel();
-        return null;
-      }
-      chunks.push(value);
-      have += value.length;
-    }
-    if (have !== size) return null;
-    const out = new Uint8Array(size);
-    let at = 0;
-    for (const c of chunks) {
-      out.set(c, at);
-      at += c.length;
-    }
-    return out;
-  } catch (e) {
-    return null;
-  }
 }
 
 // One connection's decoder. Feed it every binary message in order (feed() is async: await
@@ -75,7 +38,7 @@ export class FapClient {
     this.onFrame = null;
     this.onModel = null;
     this.modelSeen = false;
-    this.timings = {};  // ms spent inflating / decoding each preamble message, by type
+    this.timings = {};  // ms spent decoding each preamble message, by type
   }
 
   close() {
@@ -104,21 +67,6 @@ export class FapClient {
   async feed(msg) {
     if (!this.d) return false;
     const type = msg.length >= kFrameHeader ? msg[0] : 0;
-    if ((type === kModel || type === kFat) && msg.length >= kFrameHeader + 4) {
-      const payload = msg.subarray(kFrameHeader);
-      const size = new DataView(payload.buffer, payload.byteOffset).getUint32(0, true);
-      const z = payload.subarray(4);
-      const t = performance.now();
-      const raw = await inflate(z, size);
-      this.timings[`inflate_${type}`] = performance.now() - t;
-      if (raw) {
-        // Both buffers on the heap at once: one allocation for the pair.
-        const both = new Uint8Array(z.length + raw.length);
-        both.set(z, 0);
-        both.set(raw, z.length);
-        this.withHeap(both, (p) => this.m._fs_set_inflated(p, z.length, p + z.length, raw.length));
-      }
-    }
     if (type === kFapFrame && msg.length >= kFrameHeader + 15) {
       const flags = msg[kFrameHeader + 12];
       this.fapPayloadBytes += msg.length - kFapFrameOverhead - (flags & 2 ? 12 : 0);

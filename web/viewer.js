@@ -228,7 +228,7 @@ function connect(modulePromise) {
     if (msg[0] === 4) mark('model_message');
     if (msg[0] === 7) mark('first_frame_message');
     if (msg[0] === 8) mark('end_message');
-    // Messages are decoded strictly in order; the inflate of Model / Fat is asynchronous.
+    // Messages are decoded strictly in order (feed() is async).
     chain = chain.then(async (ok) => {
       if (!ok) return false;
       const fed = await c.feed(msg);

@@ -101,11 +101,8 @@ std::string format_connect_stats_json(const ConnectStats& s) {
   for (std::uint8_t t = kMinMsgType; t <= kMaxMsgType; ++t) {
     if (!first) j += ", ";
     first = false;
-    // Appended piece by piece: GCC 12 -O3 reports a false -Wrestrict on "\"" + std::string.
-    j += '"';
-    j += msg_type_name(static_cast<MsgType>(t));
-    j += "\": ";
-    j += u(s.bytes_by_message[t]);
+    j += "\"" + std::string(msg_type_name(static_cast<MsgType>(t))) +
+         "\": " + u(s.bytes_by_message[t]);
   }
   j += "}\n}\n";
   return j;

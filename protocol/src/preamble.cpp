@@ -18,6 +18,7 @@ namespace {
 
 using Bytes = std::vector<std::uint8_t>;
 
+static_assert(kPreambleMaxDecisionsPerByte == rc::kMaxDecisionsPerByte);
 constexpr std::uint32_t kMaxFatBorders = 1024;  // per mesh entry (the analysis uses <= 16)
 constexpr std::int32_t kMaxGrid = 1 << 24;      // grid coordinates are 0..2^24
 

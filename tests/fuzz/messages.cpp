@@ -38,8 +38,7 @@ void decode_one(MsgType type, std::span<const std::uint8_t> p) {
         decode_error(p);
         break;
       case MsgType::kModel: {
-        const Mesh mesh = decode_model(p);
-        check(decode_model(encode_model(mesh, 1)).positions.size() == mesh.positions.size());
+        decode_model(p);  // checked further by the preamble target
         break;
       }
       case MsgType::kFdps: {

@@ -10,37 +10,14 @@
 #include <cstdint>
 #include <cstring>
 #include <memory>
-#include <optional>
 #include <span>
 #include <string>
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/decoder/deform.hpp"
-#include "fapstream/protocol/crc32.hpp"
 #include "fapstream/protocol/session.hpp"
 
 namespace fapstream {
-
-namespace {
-// The one inflated buffer the page handed over for the next Model/Fat message, keyed by the
-// CRC and length of the zlib stream it came from (so a stale buffer is never used for a
-// different message).
-struct Inflated {
-  std::uint32_t z_crc = 0;
-  std::size_t z_size = 0;
-  Bytes bytes;
-};
-std::optional<Inflated> g_inflated;
-}  // namespace
-
-bool external_inflate(std::span<const std::uint8_t> z, std::uint32_t size, Bytes& out) {
-  if (!g_inflated || g_inflated->z_size != z.size() || g_inflated->bytes.size() != size ||
-      g_inflated->z_crc != crc32_of(z))
-    return false;
-  out = std::move(g_inflated->bytes);
-  g_inflated.reset();
-  return true;
-}
 
 namespace {
 
@@ -82,17 +59,6 @@ EMSCRIPTEN_KEEPALIVE std::uint8_t* fs_alloc(int size) {
   return new std::uint8_t[static_cast<std::size_t>(size > 0 ? size : 1)];
 }
 EMSCRIPTEN_KEEPALIVE void fs_free(std::uint8_t* p) { delete[] p; }
-
-// The page inflated the zlib stream `z` (z_size bytes) of the next Model or Fat message into
-// `raw` (raw_size bytes); inflate_payload takes it when that message is decoded.
-EMSCRIPTEN_KEEPALIVE void fs_set_inflated(const std::uint8_t* z, int z_size,
-                                          const std::uint8_t* raw, int raw_size) {
-  fapstream::Inflated in;
-  in.z_size = static_cast<std::size_t>(z_size);
-  in.z_crc = fapstream::crc32_of({z, in.z_size});
-  in.bytes.assign(raw, raw + raw_size);
-  fapstream::g_inflated = std::move(in);
-}
 
 // Bytes received from the encoder. Returns 1, or 0 once the stream has failed (fs_error).
 // Builds the animator as soon as the preamble is complete.

@@ -1,8 +1,7 @@
 // The WebAssembly build's stand-in for <zlib.h> (web/wasm/): Debian's emscripten ships no zlib
 // (its zlib "port" is downloaded at build time, and this build has no network), and the
-// decoder path needs only crc32() from it. Inflating the Model and Fat payloads is done by
-// the browser (DecompressionStream("deflate"), web/fapstream.js) and handed over through
-// fapstream::external_inflate (protocol/src/messages.cpp, FAPSTREAM_EXTERNAL_INFLATE).
+// decoder path needs only crc32() from it (the message CRC; the protocol 3 Model and Fat
+// payloads use protocol/'s own range coder, no zlib).
 #pragma once
 #include <cstddef>
 

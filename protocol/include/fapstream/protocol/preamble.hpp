@@ -27,6 +27,11 @@ struct PreambleQuant {
   double fat_prune_es0 = 2e-4;
 };
 
+// Most binary decisions one coded byte can carry (the range coder's most probable symbol
+// costs at least 0.011 bits). The decoders refuse counts that would need more before they
+// allocate, so a payload of n bytes allocates O(n x this) at most.
+inline constexpr std::uint64_t kPreambleMaxDecisionsPerByte = 800;
+
 // Model payload v3. `es0` > 0 in model units. Throws Error when the mesh exceeds the protocol
 // limits or es0 / the steps are not finite and > 0.
 std::vector<std::uint8_t> encode_model(const Mesh& mesh, double es0, const PreambleQuant& q = {});
