@@ -2,15 +2,17 @@
 // mesh and FAT bytes, rebuilt here as protocol 2 sent them) against protocol 3 (preamble.hpp),
 // the error protocol 3 adds end to end and the time to decode it.
 //
-//   bench_preamble [--data DIR] [--source DIR] [--inputs builtin,facecap,s07] [--stats]
-//                  [--vertices N] [--position-step S] [--fat-step S] [--prune S] (steps in ES0)
+//   bench_preamble [--data DIR] [--source DIR] [--inputs builtin,facecap,s07,facecap-animation]
+//                  [--stats] [--vertices N] [--position-step S] [--fat-step S] [--prune S]
+//   (steps in ES0)
 //
-// Heads: the built-in face (20k vertices unless --vertices, its 10 s performance) and the Face Cap head as
-// `encoder --listen` serves it (default options; its own animation, and with the S07 Live
-// Link capture). Added error: RMS over every vertex and frame of the head's animation of the
-// decoded face with the protocol 3 model minus with the original one (head FAPs cleared), in
-// % of ES0. Decode time: best of 5 (Model + Fat payloads). --stats prints per FAP where the
-// FAT's vertices and intervals are and how many the prune bound drops.
+// Heads: the built-in face (20k vertices unless --vertices, its 10 s performance) and the Face
+// Cap head as `encoder --listen` serves it (default options: the shapes FAT; its own animation,
+// and with the S07 Live Link capture), and with `--fat-source animation` (facecap-animation,
+// the FAT the web viewer's test streams). Added error: RMS over every vertex and frame of the
+// head's animation of the decoded face with the protocol 3 model minus with the original one
+// (head FAPs cleared), in % of ES0. Decode time: best of 5 (Model + Fat payloads). --stats
+// prints per FAP where the FAT's vertices and intervals are and how many the prune bound drops.
 #include <zlib.h>
 
 #include <algorithm>
@@ -149,7 +151,7 @@ void print_stats(const FaceModel& m, const PreambleQuant& q) {
 
 int main(int argc, char** argv) {
   std::string data = FAPSTREAM_DATA_DIR, source = std::string(FAPSTREAM_DATA_DIR) + "/..";
-  std::string which = "builtin,facecap,s07";
+  std::string which = "builtin,facecap,s07,facecap-animation";
   bool stats = false;
   std::uint32_t builtin_vertices = 20000;
   PreambleQuant q;
@@ -178,7 +180,7 @@ int main(int argc, char** argv) {
     } else {
       std::fprintf(stderr,
                    "usage: bench_preamble [--data DIR] [--source DIR] [--inputs "
-                   "builtin,facecap,s07] [--stats] [--vertices N (built-in face)] "
+                   "builtin,facecap,s07,facecap-animation] [--stats] [--vertices N (built-in face)] "
                    "[--position-step S] [--fat-step S] [--prune S]\n");
       return 2;
     }
@@ -201,16 +203,17 @@ int main(int argc, char** argv) {
       faps = make_builtin_performance(face, 10.0, 25.0).frames;
       model = face.model;
       name = "built-in (10 s)";
-    } else if (n == "facecap" || n == "s07") {
+    } else if (n == "facecap" || n == "s07" || n == "facecap-animation") {
       EncoderOptions o;
       o.quiet = true;
       o.input = glb;
       o.fdp = source + "/examples/facecap/facecap.fdp";
       if (n == "s07") o.weights = data + "/livelinkface-csv/S07-001.csv";
+      if (n == "facecap-animation") o.fat_source = "animation";
       AnalysisResult r = extract(o);
       model = std::move(r.model);
       faps = std::move(r.faps.frames);
-      name = n == "s07" ? "Face Cap + S07" : "Face Cap (own)";
+      name = n == "s07" ? "Face Cap + S07" : n == "facecap" ? "Face Cap (own)" : "Face Cap, anim FAT";
       if (std::filesystem::exists(meshopt))
         gltf = std::to_string(std::filesystem::file_size(meshopt));
     } else {
