@@ -143,8 +143,10 @@ void print_stats(const FaceModel& m, const PreambleQuant& q) {
   std::sort(big.begin(), big.end());
   std::printf("  row size (ES0) percentiles:");
   for (double pc : {0.1, 0.25, 0.5, 0.75, 0.9, 0.99})
-    std::printf(" p%g %.2e", pc * 100, big.empty() ? 0.0 : big[std::size_t(pc * double(big.size() - 1))]);
-  std::printf("\n  two-interval rows %zu, linear (D equal on both sides within 1%%) %zu\n", two, linear);
+    std::printf(" p%g %.2e", pc * 100,
+                big.empty() ? 0.0 : big[std::size_t(pc * double(big.size() - 1))]);
+  std::printf("\n  two-interval rows %zu, linear (D equal on both sides within 1%%) %zu\n", two,
+              linear);
 }
 
 }  // namespace
@@ -178,21 +180,21 @@ int main(int argc, char** argv) {
     } else if (a == "--prune") {
       q.fat_prune_es0 = std::stod(next());
     } else {
-      std::fprintf(stderr,
-                   "usage: bench_preamble [--data DIR] [--source DIR] [--inputs "
-                   "builtin,facecap,s07,facecap-animation] [--stats] [--vertices N (built-in face)] "
-                   "[--position-step S] [--fat-step S] [--prune S]\n");
+      std::fprintf(
+          stderr,
+          "usage: bench_preamble [--data DIR] [--source DIR] [--inputs "
+          "builtin,facecap,s07,facecap-animation] [--stats] [--vertices N (built-in face)] "
+          "[--position-step S] [--fat-step S] [--prune S]\n");
       return 2;
     }
   }
   const std::string glb = data + "/threejs-facecap/facecap_decoded.glb";
   const std::string meshopt = data + "/threejs-facecap/facecap.meshopt.glb";
-  std::printf("steps (ES0): positions %g, FAT %g, prune %g\n", q.position_step_es0,
-              q.fat_step_es0, q.fat_prune_es0);
-  std::printf(
-      "%-18s %6s | %9s %7s %9s %9s | %8s %7s %8s %8s | %9s %9s %9s | %s\n", "head", "verts",
-      "v2 model", "fdps", "v2 fat", "v2 total", "v3 model", "fdps", "v3 fat", "v3 total",
-      "added %ES0", "v3 dec ms", "v2 dec ms", "glTF (meshopt)");
+  std::printf("steps (ES0): positions %g, FAT %g, prune %g\n", q.position_step_es0, q.fat_step_es0,
+              q.fat_prune_es0);
+  std::printf("%-18s %6s | %9s %7s %9s %9s | %8s %7s %8s %8s | %9s %9s %9s | %s\n", "head", "verts",
+              "v2 model", "fdps", "v2 fat", "v2 total", "v3 model", "fdps", "v3 fat", "v3 total",
+              "added %ES0", "v3 dec ms", "v2 dec ms", "glTF (meshopt)");
   std::stringstream ws(which);
   for (std::string n; std::getline(ws, n, ',');) {
     FaceModel model;
@@ -213,7 +215,9 @@ int main(int argc, char** argv) {
       AnalysisResult r = extract(o);
       model = std::move(r.model);
       faps = std::move(r.faps.frames);
-      name = n == "s07" ? "Face Cap + S07" : n == "facecap" ? "Face Cap (own)" : "Face Cap, anim FAT";
+      name = n == "s07"       ? "Face Cap + S07"
+             : n == "facecap" ? "Face Cap (own)"
+                              : "Face Cap, anim FAT";
       if (std::filesystem::exists(meshopt))
         gltf = std::to_string(std::filesystem::file_size(meshopt));
     } else {

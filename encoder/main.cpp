@@ -101,6 +101,9 @@ int main(int argc, char** argv) {
   st->add_flag("--loop", o.loop, "Repeat the animation forever");
   st->add_option("--max-clients", o.max_clients, "Refuse decoders beyond this many")
       ->capture_default_str();
+  st->add_option("--send-buffer", o.send_buffer,
+                 "SO_SNDBUF of each --listen viewer's socket in bytes (0: kernel autotuning)")
+      ->capture_default_str();
   st->add_option("--http", o.http,
                  "Serve the browser viewer and its WebSocket endpoint (/ws) on [HOST:]PORT "
                  "(default host 127.0.0.1); may run next to --listen");

@@ -30,6 +30,8 @@ void check_encoder_options(const EncoderOptions& o) {
   if (o.fps < 0 || o.fps > 1000) throw Error("--fps must be in (0, 1000]");
   if (o.intra_period_s <= 0) throw Error("--intra-period must be positive");
   if (o.max_clients < 1) throw Error("--max-clients must be at least 1");
+  if (o.send_buffer != 0 && (o.send_buffer < 4096 || o.send_buffer > (64 << 20)))
+    throw Error("--send-buffer must be 0 (kernel default) or 4096..67108864 bytes");
   if (o.live_wait < 1 || o.live_wait > o.max_clients)
     throw Error("--live-wait must be 1..--max-clients (" + std::to_string(o.max_clients) +
                 "), got " + std::to_string(o.live_wait));

@@ -58,8 +58,7 @@ struct CodedReader {
   }
   std::uint32_t uint(rc::UInt& m, std::uint32_t max, const char* what) {
     std::uint32_t v = 0;
-    if (!m.get(d, v) || v > max)
-      fail(std::string(what) + " exceeds " + std::to_string(max));
+    if (!m.get(d, v) || v > max) fail(std::string(what) + " exceeds " + std::to_string(max));
     return v;
   }
   std::int32_t sint(rc::SInt& m, const char* what) {
@@ -69,9 +68,9 @@ struct CodedReader {
   }
   void expect_end() const {
     if (d.position() != d.size())
-      fail(d.position() > d.size() ? std::string("coded data is truncated")
-                                   : std::to_string(d.size() - d.position()) +
-                                         " trailing bytes after the coded data");
+      fail(d.position() > d.size()
+               ? std::string("coded data is truncated")
+               : std::to_string(d.size() - d.position()) + " trailing bytes after the coded data");
   }
 };
 
@@ -251,8 +250,8 @@ Mesh decode_model(std::span<const std::uint8_t> payload, std::string_view source
   const std::uint64_t budget = rc::kMaxDecisionsPerByte * (coded.size() + 8);
   if (3 * (std::uint64_t{nt} + nv) > budget)
     fail(source, 0,
-         std::to_string(nv) + " vertices and " + std::to_string(nt) +
-             " triangles cannot fit in " + std::to_string(coded.size()) + " coded bytes");
+         std::to_string(nv) + " vertices and " + std::to_string(nt) + " triangles cannot fit in " +
+             std::to_string(coded.size()) + " coded bytes");
   CodedReader cr{rc::Decoder(coded), base, std::string(source)};
   ModelContexts ctx;
   mesh.triangles.resize(nt);
@@ -278,7 +277,8 @@ Mesh decode_model(std::span<const std::uint8_t> payload, std::string_view source
     const int kind = predictor.predict(v, grid, pred);
     for (int k = 0; k < 3; ++k) {
       const std::int64_t g = std::int64_t{pred[k]} + cr.sint(ctx.pos[kind][k], "position");
-      if (g < 0 || g > kMaxGrid) cr.fail("grid coordinate " + std::to_string(g) + " outside 0..2^24");
+      if (g < 0 || g > kMaxGrid)
+        cr.fail("grid coordinate " + std::to_string(g) + " outside 0..2^24");
       grid[v][k] = static_cast<std::int32_t>(g);
       mesh.positions[v][k] = origin[k] + static_cast<float>(g) * step;
     }
@@ -320,7 +320,8 @@ struct BorderStep {
   bool mirrored = false;
   std::size_t mirror = 0;
   double ratio = 0;
-  // The prediction of g[k * 3] (g: one axis of a vertex's grid values) before the previous vertex's residual is added.
+  // The prediction of g[k * 3] (g: one axis of a vertex's grid values) before the previous vertex's
+  // residual is added.
   std::int64_t base(const std::int32_t* g) const {
     std::int64_t b = g[toward * 3];
     if (mirrored) {
@@ -458,8 +459,8 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count, const FapuV
       ctx.border_count.put(e, static_cast<std::uint32_t>(borders.size() - 2));
       ctx.border_first.put(e, borders[0]);
       for (std::size_t k = 1; k < borders.size(); ++k)
-        ctx.border_gap.put(e, static_cast<std::uint32_t>(
-                                  std::int64_t{borders[k]} - borders[k - 1] - 1));
+        ctx.border_gap.put(
+            e, static_cast<std::uint32_t>(std::int64_t{borders[k]} - borders[k - 1] - 1));
       for (float s : m.scale) e.direct(float_bits(s), 32);
       ctx.vertex_count.put(e, static_cast<std::uint32_t>(m.vertices.size() - 1));
       std::int64_t prev_v = -1;

@@ -75,10 +75,12 @@ std::size_t count(const std::string& text, const std::string& what) {
   return n;
 }
 
-// A face whose higher-mode preamble (Model + Fdps + Fat, about 9 MB) is larger than the
-// kernel's largest TCP send buffer (net.ipv4.tcp_wmem max, 4 MiB here) plus the stuck
-// client's small receive window: a client that never reads then blocks the server's writes.
-const std::vector<std::string> kBigFace = {"--vertices", "300000"};
+// A face whose higher-mode preamble (Model + Fdps + Fat, 1.9 MB in protocol 3: bench_preamble
+// --vertices 300000) is larger than the viewer socket's send buffer (--send-buffer 65536, which
+// the kernel doubles) plus the stuck client's small receive window: a client that never reads
+// then blocks the server's writes. (Protocol 2's 9 MB preamble outgrew even the kernel's
+// autotuned 4 MiB buffer, net.ipv4.tcp_wmem max; protocol 3's fits in it.)
+const std::vector<std::string> kBigFace = {"--vertices", "300000", "--send-buffer", "65536"};
 
 // Under ASan/UBSan the executables run several times slower and ASan's quarantine holds freed
 // memory, so time bounds stretch and resident-memory bounds are checked only in plain builds.

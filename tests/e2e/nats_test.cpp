@@ -70,16 +70,17 @@ bool shows_first_frame(Child& c, int n = 1) {
          count_of(c.log(), "first frame") >= n;
 }
 
-// The preamble travels in chunks of the server's max_payload (here 16 KiB, so the 57 KB of a
-// 2,000-vertex face take 4); the subscriber's frames equal a direct TCP viewer's, index by index,
-// and a late subscriber enters at an intra frame with the same values.
+// The preamble travels in chunks of the server's max_payload less 256 B (here 6 KiB, so the
+// 21.8 KB of a 2,000-vertex face's protocol 3 preamble take 4); the subscriber's frames equal a
+// direct TCP viewer's, index by index, and a late subscriber enters at an intra frame with the same
+// values.
 TEST(Nats, PublishSubscribeEqualsTcpAndLateJoinerEntersAtIntra) {
   const std::string dir = fresh_dir();
   const std::string conf = dir + "/small.conf";
   {
     std::FILE* f = std::fopen(conf.c_str(), "w");
     ASSERT_NE(f, nullptr);
-    std::fputs("max_payload: 16384\n", f);
+    std::fputs("max_payload: 6144\n", f);
     std::fclose(f);
   }
   NatsServer ns(dir + "/ns", "ns", -1, {"-c", conf});
@@ -102,9 +103,9 @@ TEST(Nats, PublishSubscribeEqualsTcpAndLateJoinerEntersAtIntra) {
   EXPECT_EQ(json_number(s.json, "messages_lost"), 0);
   EXPECT_EQ(json_number(s.json, "garbage_messages"), 0);
   EXPECT_EQ(json_number(s.json, "sessions"), 1);
-  // The same preamble bytes as over TCP, reassembled from chunks of at most 16 KiB.
+  // The same preamble bytes as over TCP, reassembled from chunks of at most 5,888 B.
   EXPECT_EQ(json_number(s.json, "preamble_bytes"), json_number(t.json, "preamble_bytes"));
-  EXPECT_GT(json_number(s.json, "preamble_bytes"), 3 * 16384.0);
+  EXPECT_GT(json_number(s.json, "preamble_bytes"), 3 * 5888.0);
   EXPECT_NE(enc.child->log().find("in 4 chunks"), std::string::npos) << enc.child->log();
   EXPECT_EQ(std::fmod(json_number(s.json, "first_frame_index"), 10.0), 0.0);
   EXPECT_GT(expect_same_frames(s, t), 20u);

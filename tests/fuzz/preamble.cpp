@@ -3,8 +3,8 @@
 // count 0: the payload states its own; byte 0 >> 1 & 1 set: the stated count must be 2000,
 // that of the seeds). The rest is the payload.
 // Checks: only fapstream::Error escapes; a decoded mesh is valid (the FAT is validated by
-// the decoder against its stated count) and no larger than the coded decisions the payload can carry (the
-// bound the decoders enforce before they allocate).
+// the decoder against its stated count) and no larger than the coded decisions the payload can
+// carry (the bound the decoders enforce before they allocate).
 #include <cstdint>
 #include <cstdlib>
 

@@ -111,7 +111,8 @@ TEST(Preamble, FatWithinTheBoundAndExactOnItsReconstruction) {
           const glm::vec3 x = fat_eval(a, i, float(border), unit);
           if (b) {
             const glm::vec3 y = fat_eval(*b, j, float(border), unit);
-            for (int k = 0; k < 3; ++k) worst_kept = std::max(worst_kept, double(std::abs(x[k] - y[k])));
+            for (int k = 0; k < 3; ++k)
+              worst_kept = std::max(worst_kept, double(std::abs(x[k] - y[k])));
           } else {
             worst_dropped = std::max(worst_dropped, double(glm::length(x)));
           }
@@ -121,7 +122,8 @@ TEST(Preamble, FatWithinTheBoundAndExactOnItsReconstruction) {
     }
   }
   EXPECT_LE(worst_kept, 0.5 * step * 1.01);
-  EXPECT_LT(worst_dropped, std::max(q.fat_prune_es0 * m.fapu.ES0, 0.5 * std::sqrt(3.0) * step) * 1.01);
+  EXPECT_LT(worst_dropped,
+            std::max(q.fat_prune_es0 * m.fapu.ES0, 0.5 * std::sqrt(3.0) * step) * 1.01);
   EXPECT_GT(kept, all / 10);
   // Exactness: the decoder's FAT is the encoder's reconstruction, and re-coding it is stable.
   FaceModel r = m;

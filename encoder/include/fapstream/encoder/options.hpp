@@ -55,6 +55,10 @@ struct EncoderOptions {
   bool realtime = false;
   bool loop = false;
   int max_clients = 64;
+  // --send-buffer BYTES: SO_SNDBUF of each --listen viewer's socket (0 = the kernel's
+  // autotuning, up to net.ipv4.tcp_wmem max): bounds what a viewer that stops reading holds
+  // in the kernel before the hub's write timeout and queue rules see it.
+  int send_buffer = 0;
   std::string token;
   std::string port_file;  // write the bound port here (for --listen ...:0)
   int clients = 0;  // --clients N: exit after N client streams ended (0 = serve until signalled)

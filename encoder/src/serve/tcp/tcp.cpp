@@ -20,9 +20,10 @@ using asio::ip::tcp;
 
 class TcpLink final : public Link {
  public:
-  explicit TcpLink(tcp::socket s) : socket_(std::move(s)) {
+  TcpLink(tcp::socket s, int send_buffer) : socket_(std::move(s)) {
     std::error_code ec;
     socket_.set_option(tcp::no_delay(true), ec);
+    if (send_buffer > 0) socket_.set_option(asio::socket_base::send_buffer_size(send_buffer), ec);
     const auto remote = socket_.remote_endpoint(ec);
     peer_ =
         ec ? std::string("?") : remote.address().to_string() + ":" + std::to_string(remote.port());
@@ -69,12 +70,13 @@ class TcpTransport final : public Transport {
   }
 
   void accept() override {
-    asio::co_spawn(*io_,
-                   accept_tcp_loop(*acceptor_, *hub_, "tcp",
-                                   [this](tcp::socket s) {
-                                     hub_->adopt(std::make_unique<TcpLink>(std::move(s)));
-                                   }),
-                   asio::detached);
+    asio::co_spawn(
+        *io_,
+        accept_tcp_loop(*acceptor_, *hub_, "tcp",
+                        [this](tcp::socket s) {
+                          hub_->adopt(std::make_unique<TcpLink>(std::move(s), o_.send_buffer));
+                        }),
+        asio::detached);
   }
 
   void stop() override {

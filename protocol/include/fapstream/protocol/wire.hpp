@@ -25,10 +25,10 @@ enum class MsgType : std::uint8_t {
   kHello = 1,        // decoder -> encoder
   kSessionInfo = 2,  // encoder -> decoder, answer to Hello
   kError = 3,        // encoder -> decoder (answer to Hello, or any time before closing)
-  kModel = 4,        // encoder -> decoder, higher mode preamble: mesh (range-coded grid, preamble.hpp)
-  kFdps = 5,         // higher mode preamble: FdpMap
-  kFat = 6,          // higher mode preamble: FAT (range-coded grid, preamble.hpp)
-  kFapFrame = 7,     // one coded frame
+  kModel = 4,     // encoder -> decoder, higher mode preamble: mesh (range-coded grid, preamble.hpp)
+  kFdps = 5,      // higher mode preamble: FdpMap
+  kFat = 6,       // higher mode preamble: FAT (range-coded grid, preamble.hpp)
+  kFapFrame = 7,  // one coded frame
   kEndOfStream = 8,  // last message of a finite stream
 };
 inline constexpr std::uint8_t kMinMsgType = 1;
