@@ -217,7 +217,7 @@ try {
               `test part 1 took ${Date.now() - t0} ms; ` +
               `marks ${JSON.stringify(perf1.marks)})`);
   // The 1 s goal is a benchmark figure (--bench, docs/benchmarks.md), not asserted here: on a
-  // shared 2-core runner the Face Cap head's 3.7 MB preamble alone takes longer to inflate.
+  // shared 2-core runner parsing three.js and decoding the Face Cap head's preamble take longer.
   check(perf1.firstFrameMs > 0, 'a frame was rendered');
 
   check((await dump.done) === 0, `decoder --dump finished`);
