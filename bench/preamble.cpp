@@ -260,6 +260,19 @@ int main(int argc, char** argv) {
       }
     }
     const double added = added_rms(model, recon, faps) / model.fapu.ES0 * 100.0;
+    // Exactness on a real head: what the hub streams (its reconstruction, coded again) decodes
+    // to that reconstruction bit for bit.
+    const FaceModel again = reconstruct_preamble(recon, q);
+    bool exact = again.mesh.positions == recon.mesh.positions &&
+                 again.fat.tables.size() == recon.fat.tables.size();
+    for (std::size_t t = 0; exact && t < recon.fat.tables.size(); ++t) {
+      const auto &a = again.fat.tables[t].meshes, &b = recon.fat.tables[t].meshes;
+      exact = a.size() == b.size();
+      for (std::size_t e = 0; exact && e < a.size(); ++e)
+        exact = a[e].vertices == b[e].vertices && a[e].displacements == b[e].displacements;
+    }
+    if (!exact)
+      std::printf("NOT EXACT: re-coding the reconstruction changed it (%s)\n", name.c_str());
     const std::size_t frame = 9;  // framing per message: type, length, CRC
     const std::size_t v2_total = v2_model + fdps.size() + v2_fat + 3 * frame;
     const std::size_t v3_total = v3_model.size() + fdps.size() + v3_fat.size() + 3 * frame;

@@ -402,10 +402,12 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count, const FapuV
         for (std::size_t k = z; k-- > 0;)
           off[k] = off[k + 1] - glm::dvec3(m.displacements[i * n + k]) *
                                     (unit * (double(m.borders[k + 1]) - m.borders[k]));
+        // The prune test is on the grid values, not the exact offsets: re-coding a
+        // reconstruction then drops exactly the same vertices (idempotence).
         double largest = 0;
         bool any = false;
         for (std::size_t k = 0; k < nb; ++k) {
-          largest = std::max(largest, glm::length(off[k]));
+          double sq = 0;
           for (int a = 0; a < 3; ++a) {
             const double c = std::nearbyint(off[k][a] / step);
             if (std::abs(c) > double(1 << 26))
@@ -413,7 +415,9 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count, const FapuV
                           " offset too large for the grid step");
             g[k * 3 + a] = static_cast<std::int32_t>(c);
             any = any || c != 0;
+            sq += c * c;
           }
+          largest = std::max(largest, std::sqrt(sq) * step);
         }
         if (!any || largest < prune) continue;
         e.vertices.push_back(m.vertices[i]);

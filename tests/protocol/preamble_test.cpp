@@ -77,7 +77,9 @@ TEST(Preamble, ModelWithinHalfAStepAndExactOnItsReconstruction) {
 }
 
 TEST(Preamble, FatWithinTheBoundAndExactOnItsReconstruction) {
-  const FaceModel m = make_builtin_face(3000).model;
+  // 20k vertices: enough rows near the prune bound that a prune test on the exact offsets
+  // (not the grid values) made re-coding drop more rows.
+  const FaceModel m = make_builtin_face(20000).model;
   const PreambleQuant q;
   const auto nv = static_cast<std::uint32_t>(m.mesh.positions.size());
   const B p = encode_fat_message(m.fat, nv, m.fapu, q);
@@ -122,8 +124,10 @@ TEST(Preamble, FatWithinTheBoundAndExactOnItsReconstruction) {
     }
   }
   EXPECT_LE(worst_kept, 0.5 * step * 1.01);
-  EXPECT_LT(worst_dropped,
-            std::max(q.fat_prune_es0 * m.fapu.ES0, 0.5 * std::sqrt(3.0) * step) * 1.01);
+  // The prune test is on grid values: a dropped vertex's true offset is below the bound plus
+  // the rounding of its grid vector (half a step per axis).
+  EXPECT_LT(worst_dropped, (q.fat_prune_es0 * m.fapu.ES0 + 0.5 * std::sqrt(3.0) * step) * 1.01);
+  EXPECT_GT(worst_dropped, 0.5 * q.fat_prune_es0 * m.fapu.ES0);  // some rows were pruned
   EXPECT_GT(kept, all / 10);
   // Exactness: the decoder's FAT is the encoder's reconstruction, and re-coding it is stable.
   FaceModel r = m;

@@ -22,8 +22,8 @@ struct PreambleQuant {
   // unquantised model (0.005% from the positions; bench_preamble).
   double position_step_es0 = 1e-4;  // neutral vertex positions
   double fat_step_es0 = 8e-5;       // FAT offsets at each interval border (model units)
-  // A FAT vertex whose largest offset over its entry's borders (Euclidean, model units) is
-  // below this is dropped from the entry; empty entries and tables are dropped.
+  // A FAT vertex whose largest grid offset over its entry's borders (Euclidean, model units)
+  // is below this is dropped from the entry; empty entries and tables are dropped.
   double fat_prune_es0 = 2e-4;
 };
 
