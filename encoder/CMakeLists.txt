@@ -3,14 +3,16 @@
 # and the per-packet analysis). fapstream_serve: the Asio server (serve/). fapstream_live: the
 # Live Link UDP input (live/udp.cpp, Asio), feeding the server's live timeline.
 file(GLOB FAPSTREAM_ENCODER_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp
-     ${CMAKE_CURRENT_SOURCE_DIR}/src/import/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/analysis/*.cpp)
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/import/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/src/analysis/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/analysis/fdp/*.cpp)
 list(APPEND FAPSTREAM_ENCODER_SRC ${CMAKE_CURRENT_SOURCE_DIR}/src/live/livelink_packet.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/src/live/livelink_frame.cpp)
 add_library(fapstream_encoder STATIC ${FAPSTREAM_ENCODER_SRC})
 target_include_directories(fapstream_encoder PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                              $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(fapstream_encoder PUBLIC fapstream_protocol PRIVATE TinyGLTF::TinyGLTF Threads::Threads)
-# Eigen (header-only) for the small dense solves of the analysis; stb headers for tiny_gltf.h.
+# Eigen (header-only) for the small dense solves of the analysis; stb for tiny_gltf.h and
+# analysis/fdp/fdp_png.cpp (DIR/fdp.png).
 target_include_directories(fapstream_encoder SYSTEM PRIVATE /usr/include/eigen3)
 target_link_libraries(fapstream_encoder PRIVATE PkgConfig::STB)
 # Compressed glTF (import/gltf_meshopt.cpp, gltf_draco.cpp): Debian's meshoptimizer and Draco;

@@ -29,7 +29,9 @@ int main(int argc, char** argv) {
                  "Animated face: .gltf/.glb, .obj (+ --cache), or 'dir/frame_*.obj'");
   in->add_option("--cache", o.cache, "Point cache (.pc2 or .mdd) for an OBJ --input");
   in->add_option("--weights", o.weights, "Live Link Face CSV driving a glTF's ARKit morph targets");
-  in->add_option("--fdp", o.fdp, "FDP map: '<fdp-id> <vertex-index>' lines (docs/formats.md)");
+  in->add_option("--fdp", o.fdp,
+                 "FDP map: '<fdp-id> <vertex-index>' lines (docs/formats.md), or auto: placed "
+                 "from the head's ARKit shapes and geometry (default for --input)");
   in->add_option("--meshes", o.meshes,
                  "glTF: import only these meshes or nodes (comma-separated; default: all, or the "
                  "face meshes of a skinned avatar)")

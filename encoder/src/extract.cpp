@@ -12,6 +12,7 @@
 #include "fapstream/common/fat_file.hpp"
 #include "fapstream/common/files.hpp"
 #include "fapstream/encoder/extract.hpp"
+#include "fapstream/encoder/fdp_auto.hpp"
 #include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/livelink.hpp"
 #include "fapstream/encoder/training.hpp"
@@ -214,6 +215,21 @@ AnalysisResult extract(const EncoderOptions& o) {
   std::string name = "fapstream";
   std::size_t face_lost = 0;
   const std::string source = resolve_fat_source(o);
+  // No --fdp (or --fdp auto) for an input: the FDPs are placed from its ARKit shapes, before the
+  // long import, so a head that is not a face is refused early and nothing is written.
+  const bool auto_fdp = !o.input.empty() && (o.fdp.empty() || o.fdp == "auto");
+  FdpPlacement placement;
+  if (auto_fdp) {
+    if (!is_gltf(o.input))
+      throw Error(o.input +
+                  ": --fdp auto needs a glTF head with ARKit-named morph targets (placement from "
+                  "an unnamed animation is not implemented): give --fdp MAP");
+    placement = place_fdps_auto(o.input, o.meshes);
+    if (!o.quiet)
+      std::fprintf(stderr,
+                   "FDPs placed automatically: %zu points, %zu needed ones missing, %.2f s\n",
+                   placement.points.size(), placement.missing.size(), placement.seconds);
+  }
   if (o.input.empty()) {
     const BuiltinFace face = make_builtin_face(o.vertices, o.seed);
     const FapSequence perf =
@@ -232,7 +248,16 @@ AnalysisResult extract(const EncoderOptions& o) {
     } else {
       anim = import_animated(o.input, o.cache, o.fps, o.meshes);
     }
-    fdps = read_fdp_map(o.fdp, anim.vertex_count());
+    if (!auto_fdp) {
+      fdps = read_fdp_map(o.fdp, anim.vertex_count());
+    } else {
+      for (const auto& [id, v] : placement.map.points)
+        if (v >= anim.vertex_count())
+          throw Error(o.input + ": automatic FDP " + id.str() + " = vertex " + std::to_string(v) +
+                      " is outside the imported " + std::to_string(anim.vertex_count()) +
+                      " vertices");
+      fdps = placement.map;
+    }
   }
   const double import_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -262,6 +287,13 @@ AnalysisResult extract(const EncoderOptions& o) {
   r.seconds.total += import_s;
   r.faps.name = name;
   r.face_lost_frames = face_lost;
+  if (auto_fdp) {
+    r.fdp_method = "auto";
+    r.fdp_points = placement.points;
+    r.fdp_missing = placement.missing;
+    r.fdp_seconds = placement.seconds;
+    r.seconds.total += placement.seconds;
+  }
   return r;
 }
 
@@ -270,6 +302,17 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
   save_model_dir(dir, r.model);
   write_file_atomic(dir + "/face.wrl", format_fat_vrml(r.model.fat, r.model.mesh));
   write_fap_file(dir + "/anim.fap", r.faps);
+  // The FDPs drawn on the neutral (head frame), whichever way they were chosen; with --fdp auto
+  // face.fdp also carries each point's rule and the missing points as comments.
+  write_file_atomic(dir + "/fdp.png",
+                    render_fdp_png(r.model.mesh, r.model.mesh.positions, r.model.fdps));
+  if (r.fdp_method == "auto") {
+    FdpPlacement pl;
+    pl.map = r.model.fdps;
+    pl.points = r.fdp_points;
+    pl.missing = r.fdp_missing;
+    write_file_atomic(dir + "/face.fdp", format_placement(pl, o.input));
+  }
   std::ostringstream j;
   const FapuValues& u = r.model.fapu;
   j << "{\n";
@@ -326,6 +369,37 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
   }
   j << "},\n";
   j << "  \"frames_outside_fat_range\": " << r.frames_outside_fat_range << ",\n";
+  // Where the FDPs came from: per point its vertex (and, when placed automatically, which
+  // evidence decided it and how clearly), and the needed points that are not mapped.
+  j << "  \"fdp\": {\"method\": \"" << r.fdp_method << "\", \"points\": {";
+  first = true;
+  if (r.fdp_method == "auto") {
+    for (const PlacedFdp& p : r.fdp_points) {
+      j << (first ? "" : ", ") << "\"" << p.id.str() << "\": {\"vertex\": " << p.vertex
+        << ", \"from\": \"" << p.from << "\", \"confidence\": " << num(p.confidence) << "}";
+      first = false;
+    }
+  } else {
+    for (const auto& [id, v] : r.model.fdps.points) {
+      j << (first ? "" : ", ") << "\"" << id.str() << "\": {\"vertex\": " << v << "}";
+      first = false;
+    }
+  }
+  j << "}, \"missing\": [";
+  if (r.fdp_method == "auto") {
+    for (std::size_t i = 0; i < r.fdp_missing.size(); ++i)
+      j << (i ? ", " : "") << "{\"fdp\": \"" << r.fdp_missing[i].id.str() << "\", \"why\": \""
+        << json_escape(r.fdp_missing[i].why) << "\"}";
+  } else {
+    first = true;
+    for (const FdpId id : fdps_needed())
+      if (!r.model.fdps.vertex(id)) {
+        j << (first ? "" : ", ") << "{\"fdp\": \"" << id.str()
+          << "\", \"why\": \"not in the map\"}";
+        first = false;
+      }
+  }
+  j << "]},\n";
   j << "  \"recon_rms_pct_es0\": " << num(r.recon_rms_pct_es0) << ",\n";
   j << "  \"recon_max_pct_es0\": " << num(r.recon_max_pct_es0) << ",\n";
   const StageSeconds& s = r.seconds;
@@ -333,7 +407,7 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
     << ", \"head_motion\": " << num(s.head_motion) << ", \"faps\": " << num(s.faps)
     << ", \"fat_stage1\": " << num(s.fat_stage1) << ", \"fat_stage2\": " << num(s.fat_stage2)
     << ", \"fat_fit\": " << num(s.fat_fit) << ", \"reconstruction\": " << num(s.reconstruction)
-    << ", \"total\": " << num(s.total) << "},\n";
+    << ", \"fdp_auto\": " << num(r.fdp_seconds) << ", \"total\": " << num(s.total) << "},\n";
   j << "  \"fat_fit\": \"" << (o.fat_fit == "paper" ? "paper" : "lsq") << "\",\n";
   j << "  \"head_motion\": \"" << (o.head_motion == "three-point" ? "three-point" : "lsq")
     << "\",\n";

@@ -21,9 +21,10 @@ void check_encoder_options(const EncoderOptions& o) {
                 o.input + "')");
   if (!o.input.empty() && !o.fap_file.empty())
     throw Error("--input and --fap are alternatives: give one");
-  // --livelink --model DIR: the FDPs come with the model (DIR/face.fdp).
-  if (!o.input.empty() && o.fdp.empty() && (o.livelink.empty() || o.model_dir.empty()))
-    throw Error("--input needs --fdp: the FDP map of that model");
+  // --input without --fdp places the FDPs itself (--fdp auto, fdp_auto.hpp); --livelink
+  // --model DIR: the FDPs come with the model (DIR/face.fdp).
+  if (!o.input.empty() && o.fdp.empty() && !o.livelink.empty() && o.model_dir.empty())
+    throw Error("--livelink --input needs --fdp (a map, or auto) or --model DIR");
   if (o.vertices < 2000 || o.vertices > 400000)
     throw Error("--vertices " + std::to_string(o.vertices) + " is outside 2000..400000");
   if (!(o.seconds > 0) || o.seconds > 3600) throw Error("--seconds must be in (0, 3600]");

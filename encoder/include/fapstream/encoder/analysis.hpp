@@ -16,6 +16,7 @@
 #include "fapstream/common/fap_frame.hpp"
 #include "fapstream/common/fdp_map.hpp"
 #include "fapstream/encoder/animated_mesh.hpp"
+#include "fapstream/encoder/fdp_auto.hpp"
 
 namespace fapstream {
 
@@ -169,6 +170,12 @@ struct AnalysisResult {
   std::size_t training_frames = 0;           // frames of the motion the FAT was fitted on
   std::vector<std::string> empty_targets;    // shapes source: morph targets that move nothing
   std::size_t frames_outside_fat_range = 0;  // clip frames with a FAP outside fat_range()
+  // The FDPs (set by extract()): "file" (--fdp MAP, or the built-in face's own) or "auto"
+  // (fdp_auto.hpp: placed, with each point's rule, and the needed points it could not place).
+  std::string fdp_method = "file";
+  std::vector<PlacedFdp> fdp_points;
+  std::vector<MissingFdp> fdp_missing;
+  double fdp_seconds = 0;  // wall time of the automatic placement
 };
 
 // Runs the whole analysis. `anim` is transformed IN PLACE into the neutral head frame with

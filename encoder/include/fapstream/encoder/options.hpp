@@ -14,7 +14,7 @@ struct EncoderOptions {
   std::string input;                // .gltf/.glb, .obj (with --cache), or 'dir/frame_*.obj'
   std::string cache;                // .pc2 / .mdd point cache for an OBJ input
   std::string weights;              // Live Link Face CSV driving a glTF's morph targets
-  std::string fdp;                  // FDP map
+  std::string fdp;                  // FDP map, "auto" or empty (= auto for --input)
   std::vector<std::string> meshes;  // --meshes a,b: the glTF nodes/meshes imported (empty: auto)
   double fps = 0;                   // 0: the input's own rate (glTF key rate, or 30)
   // --neutral-frame: a frame index, or kNeutralRest ("rest": the input's rest pose, for glTF

@@ -1,0 +1,88 @@
+// Automatic FDPs from a glTF file (fdp_auto.hpp): the shapes probed one at a time, then the
+// rules of place_shapes.cpp; and the map's text.
+#include <algorithm>
+#include <string>
+#include <vector>
+
+#include <glm/geometric.hpp>
+
+#include "fapstream/common/error.hpp"
+#include "fapstream/encoder/arkit.hpp"
+#include "fapstream/encoder/fdp_auto.hpp"
+#include "fapstream/encoder/livelink.hpp"
+
+namespace fapstream {
+
+ArkitHead load_arkit_head(const std::string& path, const std::vector<std::string>& meshes) {
+  const GltfRig rig = inspect_gltf_rig(path, meshes);
+  bool any = false;
+  for (const std::string& t : rig.targets) any = any || match_arkit_name(t).shape >= 0;
+  if (!any)
+    throw Error(path +
+                ": --fdp auto needs ARKit-named morph targets (jawOpen, eyeBlinkLeft, ... in any "
+                "spelling); this file has none, and placement from an unnamed animation is not "
+                "implemented: give --fdp MAP");
+  // Frame 0 the rest pose, frame 1 + k ARKit shape k alone at weight 1 (in the file's own
+  // spelling, the halves of a split shape together: import_gltf_driven matches the names).
+  MorphDrive probe;
+  for (int k = 0; k < kArkitShapeCount; ++k) probe.targets.emplace_back(arkit_shape_name(k));
+  const std::size_t nt = probe.targets.size();
+  probe.weights.assign((nt + 1) * nt, 0.f);
+  for (std::size_t t = 0; t < nt; ++t) probe.weights[(t + 1) * nt + t] = 1.f;
+  const AnimatedMesh a = import_gltf_driven(path, probe, meshes);
+  const std::size_t nv = a.vertex_count();
+  const auto rest = a.frame(0);
+  glm::vec3 lo(1e30f), hi(-1e30f);
+  for (const glm::vec3& p : rest) {
+    lo = glm::min(lo, p);
+    hi = glm::max(hi, p);
+  }
+  // Below 1e-5 of the size a displacement is the importer's float noise (training.cpp too).
+  const float noise = 1e-5f * glm::length(hi - lo);
+  ArkitHead head;
+  std::vector<ArkitShapeDelta>& shapes = head.shapes;
+  for (int k = 0; k < kArkitShapeCount; ++k) {
+    ArkitShapeDelta sd;
+    sd.shape = k;
+    sd.delta.resize(nv);
+    const auto p = a.frame(static_cast<std::size_t>(k) + 1);
+    bool moves = false;
+    for (std::size_t v = 0; v < nv; ++v) {
+      const glm::vec3 d = p[v] - rest[v];
+      if (glm::length(d) > noise) {
+        sd.delta[v] = d;
+        moves = true;
+      }
+    }
+    if (moves) shapes.push_back(std::move(sd));
+  }
+  head.rest = a.mesh;
+  head.rest.positions.assign(rest.begin(), rest.end());
+  return head;
+}
+
+FdpPlacement place_fdps_auto(const std::string& path, const std::vector<std::string>& meshes) {
+  const ArkitHead head = load_arkit_head(path, meshes);
+  try {
+    return place_fdps_from_shapes(head.rest, head.shapes);
+  } catch (const Error& e) {
+    throw Error(path + ": " + e.what());
+  }
+}
+
+std::string format_placement(const FdpPlacement& pl, const std::string& source) {
+  std::string s = "# FDP map placed by `encoder --fdp auto` from " + source +
+                  " (docs/extraction.md, \"Automatic FDPs\").\n"
+                  "# Correct a line and rerun with --fdp THIS_FILE. Rule per point "
+                  "(from, confidence):\n";
+  for (const PlacedFdp& p : pl.points) {
+    char conf[16];
+    std::snprintf(conf, sizeof conf, "%.2f", p.confidence);
+    s += "#   " + p.id.str() + ": " + p.why + " (" + p.from + ", " + conf + ")\n";
+  }
+  if (!pl.missing.empty()) s += "# Not placed (the FAPs that move them are left out of the FAT):\n";
+  for (const MissingFdp& m : pl.missing) s += "#   " + m.id.str() + ": " + m.why + "\n";
+  return s + format_fdp_map(pl.map);
+}
+
+}  // namespace fapstream
