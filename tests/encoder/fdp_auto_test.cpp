@@ -5,9 +5,11 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <numeric>
 #include <random>
 #include <string>
+#include <tuple>
 
 #include <glm/geometric.hpp>
 #include <glm/gtc/matrix_transform.hpp>
@@ -69,64 +71,227 @@ TEST(FdpAuto, FacecapNamedShapesMatchTheHandMap) {
   }
   std::printf("Face Cap: %zu of %zu identical, %zu within 2%% of the width, worst %.4f; %.3f s\n",
               same, hand.points.size(), near, worst, pl.seconds);
-  std::printf("origin %f %f %f x %f %f %f y %f %f %f\n", pl.origin.x, pl.origin.y, pl.origin.z,
-              pl.axes[0].x, pl.axes[0].y, pl.axes[0].z, pl.axes[1].x, pl.axes[1].y, pl.axes[1].z);
-  for (const char* id : {"2.1", "2.10", "9.15", "8.8"}) {
-    const glm::vec3 a = h.rest.positions[*hand.vertex(id)],
-                    b = h.rest.positions[*pl.map.vertex(id)];
-    std::printf("%s hand (%f %f %f) auto (%f %f %f)\n", id, a.x, a.y, a.z, b.x, b.y, b.z);
-  }
   EXPECT_EQ(pl.points.size(), hand.points.size());
+  EXPECT_GE(same, 39u);
+  EXPECT_GE(near, 41u);
+  EXPECT_LT(worst, 0.12);  // 2.1: the chin's lowest midline vertex, one row further under
+  // What no ARKit shape can show: the tongue (6.x) and the ears (10.x).
+  std::vector<std::string> missing;
+  for (const MissingFdp& m : pl.missing) missing.push_back(m.id.str());
+  EXPECT_EQ(missing, (std::vector<std::string>{"6.1", "6.2", "10.1", "10.2", "10.3", "10.4"}));
 }
 
-}  // namespace
-}  // namespace fapstream
-namespace fapstream {
-namespace {
-glm::dvec3 wc(const ArkitHead& h, const char* name) {
-  const int k = match_arkit_name(name).shape;
-  for (const auto& s : h.shapes)
-    if (s.shape == k) {
-      glm::dvec3 c(0.0);
-      double w = 0;
-      for (std::size_t v = 0; v < s.delta.size(); ++v) {
-        const double l = glm::length(s.delta[v]);
-        c += l * glm::dvec3(h.rest.positions[v]);
-        w += l;
+// The same head rotated, scaled from its units to a thousandth of them, moved, and with the
+// vertices of every sub-mesh in a random order: the same surface points.
+TEST(FdpAuto, FrameScaleAndVertexOrderDoNotMatter) {
+  REQUIRE_FACECAP();
+  const ArkitHead& h = facecap_head();
+  const FdpPlacement ref = place_fdps_from_shapes(h.rest, h.shapes);
+  const std::size_t nv = h.rest.positions.size();
+  std::mt19937 rng(7);
+  for (const auto& [axis, deg, scale] : {std::tuple{glm::vec3(0.3f, 1.f, -0.2f), 73.f, 1e-3f},
+                                         std::tuple{glm::vec3(1.f, 0.f, 0.f), -90.f, 1000.f},
+                                         std::tuple{glm::vec3(-0.5f, 0.2f, 1.f), 180.f, 0.0254f}}) {
+    const glm::mat3 r(glm::rotate(glm::mat4(1.f), glm::radians(deg), glm::normalize(axis)));
+    const glm::vec3 t(5.f, -2.f, 11.f);
+    // new_of[old] within each sub-mesh's range.
+    std::vector<std::uint32_t> new_of(nv), old_of(nv);
+    for (const SubMesh& sm : h.rest.submeshes) {
+      std::vector<std::uint32_t> idx(sm.vertex_count);
+      std::iota(idx.begin(), idx.end(), sm.first_vertex);
+      std::shuffle(idx.begin(), idx.end(), rng);
+      for (std::uint32_t i = 0; i < sm.vertex_count; ++i) {
+        new_of[sm.first_vertex + i] = idx[i];
+        old_of[idx[i]] = sm.first_vertex + i;
       }
-      return c / w;
     }
-  return glm::dvec3(0.0);
-}
-glm::dvec3 dsum(const ArkitHead& h, const char* name) {
-  const int k = match_arkit_name(name).shape;
-  for (const auto& s : h.shapes)
-    if (s.shape == k) {
-      glm::dvec3 c(0.0);
-      for (std::size_t v = 0; v < s.delta.size(); ++v) c += glm::dvec3(s.delta[v]);
-      return c;
+    ArkitHead m;
+    m.rest = h.rest;
+    for (std::uint32_t v = 0; v < nv; ++v)
+      m.rest.positions[new_of[v]] = scale * (r * h.rest.positions[v]) + t;
+    for (Triangle& tr : m.rest.triangles)
+      for (auto& i : tr) i = new_of[i];
+    for (const ArkitShapeDelta& sd : h.shapes) {
+      ArkitShapeDelta d{sd.shape, std::vector<glm::vec3>(nv)};
+      for (std::uint32_t v = 0; v < nv; ++v) d.delta[new_of[v]] = scale * (r * sd.delta[v]);
+      m.shapes.push_back(std::move(d));
     }
-  return glm::dvec3(0.0);
-}
-TEST(FdpAutoDev, UpCandidates) {
-  for (const std::string& f : {kGlb, kIct, kRpm}) {
-    const ArkitHead h = load_arkit_head(f, {});
-    const glm::dvec3 x = glm::normalize(wc(h, "EyeBlinkLeft") - wc(h, "EyeBlinkRight"));
-    auto ang = [&](glm::dvec3 y) {
-      y = glm::normalize(y - glm::dot(y, x) * x);
-      return std::atan2(y.z, y.y) * 180 / 3.14159;
-    };
-    const glm::dvec3 a = -(dsum(h, "EyeBlinkLeft") + dsum(h, "EyeBlinkRight"));
-    const glm::dvec3 b = wc(h, "BrowInnerUp") - wc(h, "JawOpen");
-    const glm::dvec3 c = 0.5 * (wc(h, "EyeBlinkLeft") + wc(h, "EyeBlinkRight")) - wc(h, "JawOpen");
-    const glm::dvec3 d = dsum(h, "BrowInnerUp");
-    const glm::dvec3 e = dsum(h, "BrowOuterUpLeft") + dsum(h, "BrowOuterUpRight");
-    const glm::dvec3 g = -(dsum(h, "JawOpen"));
-    std::printf(
-        "%s: x (%.3f %.3f %.3f) blink %.1f brow-jaw %.1f eyes-jaw %.1f browUp %.1f outerUp %.1f "
-        "-jaw %.1f\n",
-        f.c_str(), x.x, x.y, x.z, ang(a), ang(b), ang(c), ang(d), ang(e), ang(g));
+    const FdpPlacement got = place_fdps_from_shapes(m.rest, m.shapes);
+    EXPECT_NEAR(got.scale, scale * ref.scale, 1e-3 * scale * ref.scale);
+    ASSERT_EQ(got.points.size(), ref.points.size());
+    std::size_t same = 0;
+    double worst = 0;
+    for (const auto& [id, v] : ref.map.points) {
+      const auto g = got.map.vertex(id);
+      ASSERT_TRUE(g) << id.str();
+      same += old_of[*g] == v;
+      worst = std::max(worst, static_cast<double>(
+                                  glm::length(h.rest.positions[old_of[*g]] - h.rest.positions[v])) /
+                                  ref.scale);
+    }
+    std::printf("rotation %.0f deg, scale %g: %zu of %zu on the same vertex, worst %.4f width\n",
+                deg, scale, same, ref.map.points.size(), worst);
+    EXPECT_LT(worst, 0.01);
+    EXPECT_GE(same, ref.map.points.size() - 2);
   }
 }
+
+// The other ARKit heads of data/heads: ICT-FaceKit (one mesh, split brow/cheek shapes, `_L/_R`)
+// and Ready Player Me (skinned, camelCase `Left/Right`, separate eye meshes). Every point the
+// FAPUs and the head pivot need is placed, on the side it belongs to.
+TEST(FdpAuto, IctAndReadyPlayerMeHeads) {
+  for (const std::string& file : {kIct, kRpm}) {
+    ASSERT_TRUE(std::filesystem::exists(file)) << file;
+    const ArkitHead h = load_arkit_head(file, {});
+    const FdpPlacement pl = place_fdps_from_shapes(h.rest, h.shapes);
+    std::printf("%s: %zu placed, %zu missing, %.3f s:", file.c_str(), pl.points.size(),
+                pl.missing.size(), pl.seconds);
+    for (const MissingFdp& m : pl.missing)
+      std::printf(" %s (%s)", m.id.str().c_str(), m.why.c_str());
+    std::printf("\n");
+    auto q = [&](const char* id) {
+      const auto v = pl.map.vertex(id);
+      EXPECT_TRUE(v) << file << ": " << id;
+      return v ? glm::transpose(pl.axes) * (h.rest.positions[*v] - pl.origin) : glm::vec3(0.f);
+    };
+    for (const char* id : {"3.5", "3.6", "3.1", "3.3", "9.15", "2.2", "8.3", "8.4", "7.1"}) q(id);
+    EXPECT_GT(q("3.5").x, 0.f);
+    EXPECT_LT(q("3.6").x, 0.f);
+    EXPECT_GT(q("3.1").y, q("3.3").y);
+    EXPECT_GT(q("9.15").y, q("2.2").y);
+    EXPECT_GT(q("8.3").x, q("8.4").x);
+    EXPECT_GT(q("9.3").z, q("7.1").z);
+  }
+}
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// A closed box or ball (with ARKit shapes that move it anyhow), a single triangle: not faces.
+TEST(FdpAuto, NonFacesAreRefused) {
+  Mesh tri;
+  tri.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+  tri.triangles = {{0, 1, 2}};
+  EXPECT_NE(error_of([&] { place_fdps_from_shapes(tri, {}); }).find("not a face"),
+            std::string::npos);
+  // A UV sphere of 40 x 20 quads.
+  Mesh ball;
+  const int nu = 40, nvv = 20;
+  for (int j = 0; j <= nvv; ++j)
+    for (int i = 0; i < nu; ++i) {
+      const float th = 3.14159265f * static_cast<float>(j) / nvv,
+                  ph = 6.2831853f * static_cast<float>(i) / nu;
+      ball.positions.push_back(
+          {std::sin(th) * std::cos(ph), std::cos(th), std::sin(th) * std::sin(ph)});
+    }
+  for (int j = 0; j < nvv; ++j)
+    for (int i = 0; i < nu; ++i) {
+      const auto a = static_cast<std::uint32_t>(j * nu + i),
+                 b = static_cast<std::uint32_t>(j * nu + (i + 1) % nu);
+      ball.triangles.push_back({a, b, a + nu});
+      ball.triangles.push_back({b, b + nu, a + nu});
+    }
+  ball.submeshes = {{"ball", 0, static_cast<std::uint32_t>(ball.positions.size()), 0,
+                     static_cast<std::uint32_t>(ball.triangles.size())}};
+  // Without shapes; then with "blinks" and "jaw" that all push the same cap outward.
+  EXPECT_NE(error_of([&] { place_fdps_from_shapes(ball, {}); }).find("not a face"),
+            std::string::npos);
+  std::vector<ArkitShapeDelta> shapes;
+  for (const char* n : {"EyeBlinkLeft", "EyeBlinkRight", "JawOpen"}) {
+    ArkitShapeDelta d{match_arkit_name(n).shape, std::vector<glm::vec3>(ball.positions.size())};
+    for (std::size_t v = 0; v < ball.positions.size(); ++v)
+      if (ball.positions[v].y > 0.8f) d.delta[v] = 0.1f * ball.positions[v];
+    shapes.push_back(std::move(d));
+  }
+  EXPECT_NE(error_of([&] { place_fdps_from_shapes(ball, shapes); }).find("not a face"),
+            std::string::npos);
+  // Through the encoder: an OBJ cube without --fdp is refused before anything is written.
+  const std::string dir = temp_dir("cube");
+  Mesh cube;
+  cube.positions = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0},
+                    {0, 0, 1}, {1, 0, 1}, {1, 1, 1}, {0, 1, 1}};
+  cube.triangles = {{0, 2, 1}, {0, 3, 2}, {4, 5, 6}, {4, 6, 7}, {0, 1, 5}, {0, 5, 4},
+                    {2, 3, 7}, {2, 7, 6}, {1, 2, 6}, {1, 6, 5}, {0, 4, 7}, {0, 7, 3}};
+  write_obj(dir + "/cube.obj", cube);
+  EncoderOptions o;
+  o.input = dir + "/cube.obj";
+  o.extract = dir + "/out";
+  o.quiet = true;
+  const std::string e = error_of([&] { run_extract(o); });
+  EXPECT_NE(e.find("cube.obj"), std::string::npos) << e;
+  EXPECT_NE(e.find("--fdp"), std::string::npos) << e;
+  EXPECT_FALSE(std::filesystem::exists(dir + "/out"));
+}
+
+// A shape the head lacks: its points are listed as missing with the reason, the rest placed.
+TEST(FdpAuto, AnEmptyShapeLeavesItsPointsMissingWithTheReason) {
+  REQUIRE_FACECAP();
+  const ArkitHead& h = facecap_head();
+  std::vector<ArkitShapeDelta> shapes;
+  for (const ArkitShapeDelta& sd : h.shapes)
+    if (sd.shape != match_arkit_name("CheekPuff").shape) shapes.push_back(sd);
+  const FdpPlacement pl = place_fdps_from_shapes(h.rest, shapes);
+  EXPECT_FALSE(pl.map.vertex("5.1"));
+  EXPECT_FALSE(pl.map.vertex("5.2"));
+  bool listed = false;
+  for (const MissingFdp& m : pl.missing)
+    if (m.id.str() == "5.1") {
+      listed = true;
+      EXPECT_NE(m.why.find("CheekPuff"), std::string::npos) << m.why;
+    }
+  EXPECT_TRUE(listed);
+  EXPECT_TRUE(pl.map.vertex("2.1"));
+}
+
+// encoder --input FACECAP.glb (no --fdp): face.fdp (rules as comments, readable as a map),
+// fdp.png, and report.json's fdp key; the FDPs read back are the placed ones, and the
+// reconstruction is as good as with the hand map (docs/benchmarks.md: 0.34% vs 0.36% ES0).
+TEST(FdpAuto, ExtractWritesMapPictureAndReport) {
+  REQUIRE_FACECAP();
+  const std::string dir = temp_dir("extract");
+  EncoderOptions o;
+  o.input = kGlb;
+  o.extract = dir + "/auto";
+  o.quiet = true;
+  ASSERT_EQ(run_extract(o), 0);
+  const FdpMap map = read_fdp_map(dir + "/auto/face.fdp", 4368);
+  const FdpPlacement pl = place_fdps_auto(kGlb, {});
+  EXPECT_EQ(map.points.size(), pl.map.points.size());
+  for (const auto& [id, v] : pl.map.points) EXPECT_EQ(map.vertex(id), v) << id.str();
+  const std::string fdp_text = read_text_file(dir + "/auto/face.fdp");
+  EXPECT_NE(fdp_text.find("#   6.1: "), std::string::npos);
+  const std::string png = read_text_file(dir + "/auto/fdp.png");
+  ASSERT_GT(png.size(), 1000u);
+  EXPECT_EQ(png.substr(1, 3), "PNG");
+  const std::string report = read_text_file(dir + "/auto/report.json");
+  EXPECT_NE(report.find("\"fdp\": {\"method\": \"auto\", \"points\": {\"3.5\": {\"vertex\": " +
+                        std::to_string(*pl.map.vertex("3.5")) +
+                        ", \"from\": \"geometry\", \"confidence\": 1}"),
+            std::string::npos);
+  EXPECT_NE(report.find("\"2.1\": {\"vertex\": " + std::to_string(*pl.map.vertex("2.1")) +
+                        ", \"from\": \"shapes\", \"confidence\": "),
+            std::string::npos);
+  EXPECT_NE(report.find("\"missing\": [{\"fdp\": \"6.1\", \"why\": "), std::string::npos);
+  // The hand map: method file, its 44 points, and the same reconstruction quality.
+  o.fdp = kFdp;
+  o.extract = dir + "/hand";
+  ASSERT_EQ(run_extract(o), 0);
+  const std::string hand = read_text_file(dir + "/hand/report.json");
+  EXPECT_NE(hand.find("\"fdp\": {\"method\": \"file\", \"points\": {\"3.5\": {\"vertex\": 552}"),
+            std::string::npos);
+  auto rms = [](const std::string& r) {
+    const auto at = r.find("\"recon_rms_pct_es0\": ");
+    return std::stod(r.substr(at + 21));
+  };
+  std::printf("recon rms %% ES0: auto %.4f, hand map %.4f\n", rms(report), rms(hand));
+  EXPECT_LE(rms(report), 1.1 * rms(hand));
+}
+
 }  // namespace
 }  // namespace fapstream

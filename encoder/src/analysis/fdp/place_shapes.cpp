@@ -251,7 +251,9 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
     const std::vector<std::uint32_t>* eye = nullptr;
     double bd = 0.6 * eye_dist;
     for (const auto& [cid, vs] : parts) {
-      if (vs.size() < 8 || extent(vs) > 0.6 * eye_dist) continue;
+      // Eyeball-sized: a ball or a cap (Ready Player Me's eyes are front halves) no wider
+      // than the distance between the eyes.
+      if (vs.size() < 8 || extent(vs) > eye_dist) continue;
       const double dd = glm::length(mean_in(vs) - c);
       if (dd < bd) {
         bd = dd;
@@ -268,7 +270,7 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
       if (&sm == skin_sm) break;
       std::vector<std::uint32_t> all_sm(sm.vertex_count);
       std::iota(all_sm.begin(), all_sm.end(), sm.first_vertex);
-      if (extent(all_sm) <= 0.6 * eye_dist) eyeball[side] = all_sm;
+      if (extent(all_sm) <= eye_dist) eyeball[side] = all_sm;
     }
   }
   // x: from the right side to the left (performer's sides: ARKit's left is the face's left),
@@ -611,15 +613,15 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
        {std::tuple{"5.1", "8.3", 1.f}, std::tuple{"5.2", "8.4", -1.f}})
     put(id, "shapes", f.has(kPuff) ? shape_conf(kPuff) : 0,
         std::string("largest cheekPuff displacement lateral to ") + corner + " (|x| > 1.4 |x(" +
-            corner + ")|), between 8.2 and 9.1",
+            corner + ")|), between 8.2 and 9.1, front half of the head",
         [&, id = id, corner = corner, sign = sign] {
           f.need(kPuff);
           const float xc = std::abs(P(corner).x), ytop = P(sign > 0 ? "9.1" : "9.2").y,
-                      ybot = P("8.2").y;
+                      ybot = P("8.2").y, zfront = 0.5f * (zmin + P("9.3").z);
           return f.best(
               [&](std::uint32_t v) {
                 return f.p(v).x * sign > 1.4f * xc && f.p(v).y < ytop && f.p(v).y > ybot &&
-                       f.p(v).z > 0;
+                       f.p(v).z > zfront;
               },
               [&](std::uint32_t v) { return f.len(kPuff, v); }, id);
         });
