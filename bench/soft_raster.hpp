@@ -1,4 +1,4 @@
-// The benches' software renderer (bench_facecap_fdp_tool's FDP pictures, bench_rate_distortion's
+// The benches' software renderer (bench_rate_distortion's
 // heat maps): an RGB + z canvas, a 3x5 digit font, PNG encoding and one triangle rasteriser, so
 // pictures need no GPU and no display.
 #pragma once

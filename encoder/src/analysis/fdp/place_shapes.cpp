@@ -506,6 +506,19 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
 
   // Mouth: the inner lip contour is the midline boundary loop whose lower part jawOpen drags
   // while the upper part stays.
+  // The loop must sit between the mouth corners (mouthSmile's centroids) and on the front half of
+  // the head: ICT-FaceKit's one mesh also has a mouth socket, whose rim is a boundary far behind
+  // closed lips.
+  const int kSmileL0 = shape_index("MouthSmileLeft"), kSmileR0 = shape_index("MouthSmileRight");
+  const bool smiles = f.has(kSmileL0) && f.has(kSmileR0);
+  const glm::vec3 smile_l =
+      smiles ? to_q(centroid(rest, *f.d[static_cast<std::size_t>(kSmileL0)], f.skin))
+             : glm::vec3(0.f);
+  const glm::vec3 smile_r =
+      smiles ? to_q(centroid(rest, *f.d[static_cast<std::size_t>(kSmileR0)], f.skin))
+             : glm::vec3(0.f);
+  const glm::vec3 mouth_c = 0.5f * (smile_l + smile_r);
+  const float mouth_w = glm::length(smile_l - smile_r);
   const std::vector<std::uint32_t>* mouth = nullptr;
   {
     double bm = -1;
@@ -516,7 +529,10 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
       std::size_t still = 0;
       for (std::uint32_t v : l) still += f.len(kJaw, v) < 0.2 * lmax;
       const double frac = static_cast<double>(still) / static_cast<double>(l.size());
-      if (l.size() >= 16 && std::abs(c.x) < 0.02f * s && frac > 0.25 && frac < 0.75 && lmax > bm) {
+      const bool placed_ok = !smiles || (glm::length(c - mouth_c) < 0.5f * mouth_w &&
+                                         c.z > mouth_c.z - 0.2f * mouth_w);
+      if (l.size() >= 16 && std::abs(c.x) < 0.02f * s && frac > 0.25 && frac < 0.75 && placed_ok &&
+          lmax > bm) {
         bm = lmax;
         mouth = &l;
       }
@@ -557,9 +573,65 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
             return f.best([&](std::uint32_t v) { return in_loop(v) && lower(v) != upper; },
                           [&](std::uint32_t v) { return -std::abs(f.p(v).x - xx); }, id);
           });
+  } else if (smiles) {
+    // Closed lips (no opening in the skin): the seam between the part jawOpen carries (lower
+    // lip) and the part it leaves (upper lip), on the front of the face between the corners.
+    for (std::uint32_t v : f.skin)
+      if (std::abs(f.p(v).x - mouth_c.x) < 0.6f * mouth_w &&
+          std::abs(f.p(v).y - mouth_c.y) < 0.5f * mouth_w)
+        jmax = std::max(jmax, f.len(kJaw, v));
+    auto front_mouth = [&](std::uint32_t v) {
+      // The lips' outer surface: not deeper than a quarter mouth width behind the corners.
+      return f.p(v).z > mouth_c.z - 0.25f * mouth_w &&
+             std::abs(f.p(v).y - mouth_c.y) < 0.5f * mouth_w;
+    };
+    const char* seam = "closed lips: ";
+    put("2.2", "shapes", 0.5 * jaw_conf,
+        std::string(seam) + "lowest front midline vertex jawOpen moves < 50%", [&] {
+          return f.best([&](std::uint32_t v) { return mid(v) && front_mouth(v) && !lower(v); },
+                        [&](std::uint32_t v) { return -f.p(v).y; }, "2.2");
+        });
+    put("2.3", "shapes", 0.5 * jaw_conf,
+        std::string(seam) + "highest front midline vertex below 2.2 that jawOpen moves > 50%", [&] {
+          const float y22 = P("2.2").y;
+          return f.best(
+              [&](std::uint32_t v) {
+                return mid(v) && front_mouth(v) && lower(v) && f.p(v).y <= y22;
+              },
+              [&](std::uint32_t v) { return f.p(v).y; }, "2.3");
+        });
+    for (const auto& [id, sign] : {std::tuple{"2.4", 1.f}, std::tuple{"2.5", -1.f}})
+      put(id, "geometry", 0.4,
+          std::string(seam) + "outermost front vertex at the seam's height within the corners",
+          [&, id = id, sign = sign] {
+            const float yseam = 0.5f * (P("2.2").y + P("2.3").y),
+                        band = std::max(0.25f * std::abs(P("2.2").y - P("2.3").y), 0.01f * s);
+            const float xc = (sign > 0 ? smile_l : smile_r).x;
+            return f.best(
+                [&](std::uint32_t v) {
+                  return front_mouth(v) && std::abs(f.p(v).y - yseam) < band &&
+                         f.p(v).x * sign < std::abs(xc);
+                },
+                [&](std::uint32_t v) { return f.p(v).x * sign; }, id);
+          });
+    for (const auto& [id, corner, upper] :
+         {std::tuple{"2.6", "2.4", true}, std::tuple{"2.7", "2.5", true},
+          std::tuple{"2.8", "2.4", false}, std::tuple{"2.9", "2.5", false}})
+      put(id, "shapes", 0.4 * jaw_conf,
+          std::string(seam) + (upper ? "upper" : "lower") + " lip seam vertex at x halfway to " +
+              corner,
+          [&, id = id, corner = corner, upper = upper] {
+            const float xx = 0.5f * P(corner).x, y22 = P("2.2").y;
+            return f.best(
+                [&](std::uint32_t v) {
+                  return front_mouth(v) && std::abs(f.p(v).x - xx) < 0.02f * s &&
+                         lower(v) != upper && (upper || f.p(v).y <= y22);
+                },
+                [&](std::uint32_t v) { return upper ? -f.p(v).y : f.p(v).y; }, id);
+          });
   } else {
     for (const char* id : {"2.2", "2.3", "2.4", "2.5", "2.6", "2.7", "2.8", "2.9"})
-      failed[id] = "no mouth opening (a midline boundary loop that jawOpen opens)";
+      failed[id] = "no mouth opening and no mouthSmile shapes to find closed lips";
   }
   // Outer lip corners: largest mouthSmile off the inner contour.
   for (const auto& [id, smile] : {std::tuple{"8.3", kSmileL}, std::tuple{"8.4", kSmileR}})
