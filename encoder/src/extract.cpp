@@ -224,7 +224,11 @@ AnalysisResult extract(const EncoderOptions& o) {
       throw Error(o.input +
                   ": --fdp auto needs a glTF head with ARKit-named morph targets (placement from "
                   "an unnamed animation is not implemented): give --fdp MAP");
+    // Timed whole (the probe import of every shape and the rules): what --fdp auto costs.
+    const auto tp = std::chrono::steady_clock::now();
     placement = place_fdps_auto(o.input, o.meshes);
+    placement.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - tp).count();
     if (!o.quiet)
       std::fprintf(stderr,
                    "FDPs placed automatically: %zu points, %zu needed ones missing, %.2f s\n",
@@ -292,7 +296,6 @@ AnalysisResult extract(const EncoderOptions& o) {
     r.fdp_points = placement.points;
     r.fdp_missing = placement.missing;
     r.fdp_seconds = placement.seconds;
-    r.seconds.total += placement.seconds;
   }
   return r;
 }

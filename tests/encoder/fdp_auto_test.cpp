@@ -295,25 +295,3 @@ TEST(FdpAuto, ExtractWritesMapPictureAndReport) {
 
 }  // namespace
 }  // namespace fapstream
-namespace fapstream {
-TEST(FdpAutoDev, Ict) {
-  const ArkitHead h = load_arkit_head(kIct, {});
-  const FdpPlacement pl = place_fdps_from_shapes(h.rest, h.shapes);
-  std::printf("scale %f origin %f %f %f\n", pl.scale, pl.origin.x, pl.origin.y, pl.origin.z);
-  for (const PlacedFdp& p : pl.points) {
-    const glm::vec3 q = glm::transpose(pl.axes) * (h.rest.positions[p.vertex] - pl.origin);
-    std::printf("%s %u (%.3f %.3f %.3f) %s\n", p.id.str().c_str(), p.vertex, q.x, q.y, q.z,
-                p.why.c_str());
-  }
-  write_file_atomic(::testing::TempDir() + "/ict_fdp.png",
-                    render_fdp_png(
-                        h.rest,
-                        [&] {
-                          std::vector<glm::vec3> v;
-                          for (auto p : h.rest.positions)
-                            v.push_back(glm::transpose(pl.axes) * (p - pl.origin));
-                          return v;
-                        }(),
-                        pl.map));
-}
-}  // namespace fapstream

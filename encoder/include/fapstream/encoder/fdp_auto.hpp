@@ -55,6 +55,8 @@ struct FdpPlacement {
   glm::vec3 origin{0.f};
   float scale = 1;
   double seconds = 0;  // wall time of the placement
+  // Non-ARKit targets that stood in for an empty ARKit shape ("JawOpen <- Fcl_MTH_A").
+  std::vector<std::string> notes;
 };
 
 // The FDPs every FAP with a moved FDP (fap_table) and every FAPU needs, plus 7.1 (the head
@@ -73,9 +75,13 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
 // order) and each ARKit shape that moves something alone at weight 1 (displacements below 1e-5
 // of the bounding-box diagonal are the importer's noise and set to 0). Throws Error naming the
 // file when it has no ARKit-named morph targets or cannot be read.
+// When jawOpen or an eyeBlink is empty, a target the head's own naming uses for the same motion
+// stands in (Ready Player Me's mouthOpen, VRoid's Fcl_MTH_A and Fcl_EYE_Close_L/_R); `notes`
+// says which.
 struct ArkitHead {
   Mesh rest;
   std::vector<ArkitShapeDelta> shapes;
+  std::vector<std::string> notes;
 };
 ArkitHead load_arkit_head(const std::string& gltf_path, const std::vector<std::string>& meshes);
 

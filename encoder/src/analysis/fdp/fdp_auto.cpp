@@ -58,13 +58,49 @@ ArkitHead load_arkit_head(const std::string& path, const std::vector<std::string
   }
   head.rest = a.mesh;
   head.rest.positions.assign(rest.begin(), rest.end());
+  // Stand-ins for the three shapes the face frame needs (VRoid's jawOpen is empty).
+  const std::pair<const char*, std::vector<std::string>> stand_ins[] = {
+      {"JawOpen", {"mouthOpen", "Fcl_MTH_A"}},
+      {"EyeBlinkLeft", {"Fcl_EYE_Close_L"}},
+      {"EyeBlinkRight", {"Fcl_EYE_Close_R"}}};
+  for (const auto& [arkit, names] : stand_ins) {
+    const int k = match_arkit_name(arkit).shape;
+    bool have = false;
+    for (const ArkitShapeDelta& sd : shapes) have = have || sd.shape == k;
+    if (have) continue;
+    for (const std::string& n : names) {
+      if (std::find(rig.targets.begin(), rig.targets.end(), n) == rig.targets.end()) continue;
+      MorphDrive one;
+      one.targets = {n};
+      one.weights = {0.f, 1.f};
+      const AnimatedMesh b = import_gltf_driven(path, one, meshes);
+      if (b.vertex_count() != nv) continue;
+      ArkitShapeDelta sd;
+      sd.shape = k;
+      sd.delta.resize(nv);
+      bool moves = false;
+      for (std::size_t v = 0; v < nv; ++v) {
+        const glm::vec3 d = b.frame(1)[v] - b.frame(0)[v];
+        if (glm::length(d) > noise) {
+          sd.delta[v] = d;
+          moves = true;
+        }
+      }
+      if (!moves) continue;
+      shapes.push_back(std::move(sd));
+      head.notes.push_back(std::string(arkit) + " is empty: " + n + " stands in");
+      break;
+    }
+  }
   return head;
 }
 
 FdpPlacement place_fdps_auto(const std::string& path, const std::vector<std::string>& meshes) {
   const ArkitHead head = load_arkit_head(path, meshes);
   try {
-    return place_fdps_from_shapes(head.rest, head.shapes);
+    FdpPlacement pl = place_fdps_from_shapes(head.rest, head.shapes);
+    pl.notes = head.notes;
+    return pl;
   } catch (const Error& e) {
     throw Error(path + ": " + e.what());
   }
@@ -80,6 +116,7 @@ std::string format_placement(const FdpPlacement& pl, const std::string& source) 
     std::snprintf(conf, sizeof conf, "%.2f", p.confidence);
     s += "#   " + p.id.str() + ": " + p.why + " (" + p.from + ", " + conf + ")\n";
   }
+  for (const std::string& n : pl.notes) s += "# Note: " + n + "\n";
   if (!pl.missing.empty()) s += "# Not placed (the FAPs that move them are left out of the FAT):\n";
   for (const MissingFdp& m : pl.missing) s += "#   " + m.id.str() + ": " + m.why + "\n";
   return s + format_fdp_map(pl.map);
