@@ -295,3 +295,28 @@ TEST(FdpAuto, ExtractWritesMapPictureAndReport) {
 
 }  // namespace
 }  // namespace fapstream
+
+#ifdef FAPSTREAM_SHARED_VROID
+namespace fapstream {
+namespace {
+
+// The VRoid head (../shared only: its licence keeps it out of the repository): 14 of its ARKit
+// shapes are empty, jawOpen among them. Fcl_MTH_A stands in for the jaw; what cannot be placed
+// is listed with the reason.
+TEST(FdpAuto, VroidPlacesWhatItCanAndSaysWhatIsMissing) {
+  const FdpPlacement pl =
+      place_fdps_auto(std::string(FAPSTREAM_SHARED_VROID) + "/vroid.glb", {});
+  ASSERT_EQ(pl.notes.size(), 1u);
+  EXPECT_EQ(pl.notes[0], "JawOpen is empty: Fcl_MTH_A stands in");
+  for (const char* id : {"3.5", "3.6", "3.1", "3.3", "9.15", "2.2", "8.3", "8.4", "7.1"})
+    EXPECT_TRUE(pl.map.vertex(id)) << id;
+  bool cheek = false;
+  for (const MissingFdp& m : pl.missing)
+    if (m.id.str() == "5.1") cheek = m.why == "CheekPuff is missing or moves nothing";
+  EXPECT_TRUE(cheek);
+  EXPECT_GE(pl.missing.size(), 10u);
+}
+
+}  // namespace
+}  // namespace fapstream
+#endif
