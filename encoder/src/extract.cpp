@@ -239,7 +239,9 @@ AnalysisResult extract(const EncoderOptions& o) {
     const FapSequence perf =
         make_builtin_performance(face, o.seconds, o.fps > 0 ? o.fps : o.synth_fps, o.seed);
     anim = builtin_animated(face, perf);
-    fdps = o.fdp.empty() ? face.model.fdps : read_fdp_map(o.fdp, anim.vertex_count());
+    // The built-in face brings its own FDPs (--fdp auto changes nothing for it).
+    fdps = o.fdp.empty() || o.fdp == "auto" ? face.model.fdps
+                                            : read_fdp_map(o.fdp, anim.vertex_count());
     name = "builtin";
   } else {
     if (!o.weights.empty()) {
