@@ -2,6 +2,7 @@
 // repository's ARKit heads (Face Cap by Bannaflak, Niels Jansson; ICT-FaceKit, MIT; Ready Player
 // Me, MIT), frame invariance, non-face refusal, the extraction's outputs and report keys.
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -142,10 +143,16 @@ TEST(FdpAuto, FrameScaleAndVertexOrderDoNotMatter) {
 TEST(FdpAuto, IctAndReadyPlayerMeHeads) {
   for (const std::string& file : {kIct, kRpm}) {
     ASSERT_TRUE(std::filesystem::exists(file)) << file;
+    const auto t0 = std::chrono::steady_clock::now();
     const ArkitHead h = load_arkit_head(file, {});
     const FdpPlacement pl = place_fdps_from_shapes(h.rest, h.shapes);
-    std::printf("%s: %zu placed, %zu missing, %.3f s:", file.c_str(), pl.points.size(),
-                pl.missing.size(), pl.seconds);
+    const double total =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf(
+        "%s: %zu vertices, %zu placed, %zu missing, rules %.3f s, with the probe import "
+        "%.3f s:",
+        file.c_str(), h.rest.positions.size(), pl.points.size(), pl.missing.size(), pl.seconds,
+        total);
     for (const MissingFdp& m : pl.missing)
       std::printf(" %s (%s)", m.id.str().c_str(), m.why.c_str());
     std::printf("\n");
@@ -304,8 +311,7 @@ namespace {
 // shapes are empty, jawOpen among them. Fcl_MTH_A stands in for the jaw; what cannot be placed
 // is listed with the reason.
 TEST(FdpAuto, VroidPlacesWhatItCanAndSaysWhatIsMissing) {
-  const FdpPlacement pl =
-      place_fdps_auto(std::string(FAPSTREAM_SHARED_VROID) + "/vroid.glb", {});
+  const FdpPlacement pl = place_fdps_auto(std::string(FAPSTREAM_SHARED_VROID) + "/vroid.glb", {});
   ASSERT_EQ(pl.notes.size(), 1u);
   EXPECT_EQ(pl.notes[0], "JawOpen is empty: Fcl_MTH_A stands in");
   for (const char* id : {"3.5", "3.6", "3.1", "3.3", "9.15", "2.2", "8.3", "8.4", "7.1"})
