@@ -258,7 +258,7 @@ TEST(FdpAuto, AnEmptyShapeLeavesItsPointsMissingWithTheReason) {
 
 // encoder --input FACECAP.glb (no --fdp): face.fdp (rules as comments, readable as a map),
 // fdp.png, and report.json's fdp key; the FDPs read back are the placed ones, and the
-// reconstruction is as good as with the hand map (docs/benchmarks.md: 0.34% vs 0.36% ES0).
+// reconstruction is as good as with the hand map (docs/benchmarks.md §13: 0.335% vs 0.358% ES0).
 TEST(FdpAuto, ExtractWritesMapPictureAndReport) {
   REQUIRE_FACECAP();
   const std::string dir = temp_dir("extract");
