@@ -4,7 +4,8 @@
 // "auto"); then for both codecs and fap_quant 1, 2, 4, 8 every FAP frame is encoded with the
 // protocol codec (intra period 2 s), decoded (checked bit-exact against the encoder's own
 // reconstruction), the model is deformed by the decoder's DeformPlan with the decoded FAPs
-// (head rotation and translation left out), and compared with the source frame with the
+// (head rotation and translation left out; the model as the protocol 3 preamble delivers it,
+// reconstruct_preamble), and compared with the source frame with the
 // analysis' head motion removed. Error = RMS / max over all vertices and frames, % of ES0.
 // "floor" = the unquantised FAPs (the FAT model's own error). Baselines: raw float32 xyz of
 // every source vertex, ARKit weights (61 float32) and a minimal Live Link Face packet (264 B,
@@ -48,6 +49,7 @@
 #include "fapstream/encoder/tuning.hpp"
 #include "fapstream/protocol/fap_codec.hpp"
 #include "fapstream/protocol/messages.hpp"
+#include "fapstream/protocol/preamble.hpp"
 
 #include "bench_source.hpp"
 #include "soft_raster.hpp"
@@ -518,8 +520,11 @@ int main(int argc, char** argv) {
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       const AnimatedMesh src = head_removed_source(in.opt, r);
       validate_face_model(r.model, in.name);
-      const DeformPlan plan(r.model);
-      const double es0 = r.model.fapu.ES0, fps = r.faps.fps;
+      // What a viewer receives: the protocol 3 preamble's reconstruction of the model (the
+      // encoder streams and tunes on exactly this), so the errors are end to end.
+      const FaceModel model = reconstruct_preamble(r.model);
+      const DeformPlan plan(model);
+      const double es0 = model.fapu.ES0, fps = r.faps.fps;
       const std::size_t nf = r.faps.frames.size(), nv = plan.vertex_count();
       Baselines b;
       b.input = in.name;
@@ -561,7 +566,7 @@ int main(int argc, char** argv) {
           for (double hold : holds) {
             p.codec = c;
             p.fap_quant = q;
-            const QuantTuning tuning = hold_tuning(r.model, q, hold);  // as the encoder does
+            const QuantTuning tuning = hold_tuning(model, q, hold);  // as the encoder does
             fit_codec(p, r.faps.frames, tuning);
             const std::size_t bytes = code(p, tuning, r.faps.frames, decoded);
             const bool heat = !heatmap.empty() && in.name == "facecap" &&
@@ -571,7 +576,7 @@ int main(int argc, char** argv) {
               std::vector<float> err;
               std::vector<glm::vec3> pos;
               e = measure(plan, decoded, src, static_cast<long>(e.worst_frame), &err, &pos);
-              write_heatmap(heatmap, r.model.mesh, src.frame(e.worst_frame), pos, err, es0);
+              write_heatmap(heatmap, model.mesh, src.frame(e.worst_frame), pos, err, es0);
               std::fprintf(stderr, "wrote %s (frame %zu, rms %.3f%%, max %.3f%% of ES0)\n",
                            heatmap.c_str(), e.worst_frame, 100.0 * e.worst_frame_rms / es0,
                            100.0 * *std::max_element(err.begin(), err.end()) / es0);

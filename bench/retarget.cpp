@@ -14,7 +14,7 @@
 // heads: facecap ict rpm (default all); capture: a CSV in DATA/livelinkface-csv (default
 // S07-001); --picture: one frame (the capture's most expressive on Face Cap) on every head,
 // top row driven directly, bottom row played from Face Cap's FAPs; --gains prints every FAP's
-// gain per pair.
+// gain per pair; --diag the error and motion per sub-mesh of B (stderr).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -92,7 +92,7 @@ std::vector<glm::vec3> deform_frame(const FaceModel& model, const FapFrame& fr) 
 }  // namespace
 
 int main(int argc, char** argv) {
-  bool json = false, gains = false;
+  bool json = false, gains = false, diag = false;
   std::string data = FAPSTREAM_DATA_DIR, capture = "S07-001", which = "facecap,ict,rpm", picture;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -107,6 +107,8 @@ int main(int argc, char** argv) {
       json = true;
     else if (a == "--gains")
       gains = true;
+    else if (a == "--diag")
+      diag = true;
     else if (a == "--data")
       data = next();
     else if (a == "--capture")
@@ -118,7 +120,7 @@ int main(int argc, char** argv) {
     else {
       std::fprintf(stderr,
                    "usage: bench_retarget [--json] [--data DIR] [--capture NAME] "
-                   "[--heads facecap,ict,rpm] [--picture OUT.png] [--gains]\n");
+                   "[--heads facecap,ict,rpm] [--picture OUT.png] [--gains] [--diag]\n");
       return 2;
     }
   }
@@ -167,6 +169,57 @@ int main(int argc, char** argv) {
         faps.resize(std::min(faps.size(), heads[b].r.faps.frames.size()));
         const bench::ErrorStats e = bench::measure(plan, faps, heads[b].direct);
         cells[a][b].r = e.rms / heads[b].motion_rms;
+        if (diag) {
+          // Where the error is: per sub-mesh of B, RMS error and RMS motion (model units).
+          const std::size_t nv = plan.vertex_count();
+          DeformContext ctx(plan);
+          std::vector<glm::vec3> pos(nv);
+          const Mesh& m = heads[b].r.model.mesh;
+          std::vector<double> err(m.submeshes.size()), mot(m.submeshes.size());
+          for (std::size_t f = 0; f < faps.size(); ++f) {
+            bench::deform_without_head(plan, ctx, faps[f], pos);
+            for (std::size_t k = 0; k < m.submeshes.size(); ++k)
+              for (std::uint32_t v = m.submeshes[k].first_vertex;
+                   v < m.submeshes[k].first_vertex + m.submeshes[k].vertex_count; ++v) {
+                const glm::vec3 d = heads[b].direct.frame(f)[v];
+                err[k] += glm::dot(pos[v] - d, pos[v] - d);
+                mot[k] += glm::dot(d - m.positions[v], d - m.positions[v]);
+              }
+          }
+          std::fprintf(stderr, "%s -> %s:", heads[a].name.c_str(), heads[b].name.c_str());
+          for (std::size_t k = 0; k < m.submeshes.size(); ++k)
+            std::fprintf(stderr, " %s err %.3g motion %.3g;", m.submeshes[k].name.c_str(),
+                         std::sqrt(err[k] / static_cast<double>(faps.size())),
+                         std::sqrt(mot[k] / static_cast<double>(faps.size())));
+          std::fprintf(stderr, "\n");
+          // Which FAPs of A hurt on B: R with each one left out (the eight largest drops), and
+          // how often A's values leave B's fitted ranges.
+          FatRangeCounter outside(heads[b].r.model.fat);
+          for (const FapFrame& fr : faps) outside.add(fr);
+          const auto [worst_fap, worst_n] = outside.most_often();
+          std::vector<std::pair<double, int>> drops;
+          for (int fap = 3; fap <= 68; ++fap) {
+            if (fap >= 48 && fap <= 50) continue;
+            std::vector<FapFrame> less = faps;
+            bool any = false;
+            for (FapFrame& fr : less)
+              if (fr.has(fap)) {
+                fr.clear(fap);
+                any = true;
+              }
+            if (!any) continue;
+            const double rr = bench::measure(plan, less, heads[b].direct).rms / heads[b].motion_rms;
+            drops.emplace_back(cells[a][b].r - rr, fap);
+          }
+          std::sort(drops.rbegin(), drops.rend());
+          std::fprintf(stderr,
+                       "  frames outside B's FAT ranges %llu (most: FAP %d, %llu); R without:",
+                       static_cast<unsigned long long>(outside.frames_outside()), worst_fap,
+                       static_cast<unsigned long long>(worst_n));
+          for (std::size_t k = 0; k < std::min<std::size_t>(8, drops.size()); ++k)
+            std::fprintf(stderr, " %d -%.3f", drops[k].second, drops[k].first);
+          std::fprintf(stderr, "\n");
+        }
         cells[a][b].pct = 100.0 * e.rms / heads[b].r.model.fapu.ES0;
         g[a][b] = fap_gains(heads[a].r.faps, heads[b].r.faps);
       }

@@ -163,12 +163,6 @@ glm::quat rotation_of(const glm::mat4& m) {
   return glm::normalize(glm::quat_cast(r));
 }
 
-// R = Ry(yaw) Rx(pitch) Rz(roll) about the head frame's axes (x left, y up, z forward).
-glm::quat angles_quat(glm::vec3 ypr) {
-  return glm::angleAxis(ypr.x, glm::vec3(0, 1, 0)) * glm::angleAxis(ypr.y, glm::vec3(1, 0, 0)) *
-         glm::angleAxis(ypr.z, glm::vec3(0, 0, 1));
-}
-
 template <typename T>
 void append_bytes(std::vector<unsigned char>& buf, const T* data, std::size_t n) {
   const auto* p = reinterpret_cast<const unsigned char*>(data);
@@ -355,6 +349,14 @@ LiveLinkCapture read_livelink_csv(const std::string& path, std::size_t max_rows)
   return parse_livelink_csv(read_text_file(path, std::size_t{1} << 30), path, max_rows);
 }
 
+glm::quat livelink_rotation(glm::vec3 ypr, bool eye) {
+  // Why the eye's minus signs: see livelink.hpp (Live Link's eye angles are those of the
+  // mirrored frame: yaw toward the performer's right, and roll with it).
+  const float s = eye ? -1.f : 1.f;
+  return glm::angleAxis(s * ypr.x, glm::vec3(0, 1, 0)) * glm::angleAxis(ypr.y, glm::vec3(1, 0, 0)) *
+         glm::angleAxis(s * ypr.z, glm::vec3(0, 0, 1));
+}
+
 MorphDrive drive_from_livelink(const LiveLinkCapture& c) {
   MorphDrive d;
   d.fps = c.fps;
@@ -489,6 +491,7 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
     const std::vector<glm::vec3>* angles = nullptr;
     glm::quat parent_rest{1.f, 0.f, 0.f,
                           0.f};  // rest world rotation of the frame the angles are in
+    bool eye = false;            // livelink_rotation's eye convention
   };
   std::vector<Rotated> rotated;
   auto require_trs = [&](int n) {
@@ -530,7 +533,7 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
       throw Error(path + ": eye node '" + std::string(name) + "' has no own group node");
     require_trs(group);
     // Eye angles are relative to the head: rotate in the head group's rest frame.
-    rotated.push_back({group, angles, rotation_of(world_of(head_node))});
+    rotated.push_back({group, angles, rotation_of(world_of(head_node)), true});
   }
 
   // Replace the file's animations by one built from the drive: times f / fps, LINEAR.
@@ -593,8 +596,9 @@ AnimatedMesh import_gltf_driven(const std::string& path, const MorphDrive& drive
     std::vector<float> q(frames * 4);
     for (std::size_t f = 0; f < frames; ++f) {
       // World-frame rotation R about the node's origin: local' = P^-1 R P local.
-      const glm::quat l = glm::normalize(glm::conjugate(r.parent_rest) *
-                                         angles_quat((*r.angles)[f]) * r.parent_rest * rest);
+      const glm::quat l =
+          glm::normalize(glm::conjugate(r.parent_rest) * livelink_rotation((*r.angles)[f], r.eye) *
+                         r.parent_rest * rest);
       q[4 * f] = l.x;
       q[4 * f + 1] = l.y;
       q[4 * f + 2] = l.z;

@@ -17,11 +17,9 @@
 namespace fapstream {
 namespace {
 
-// R = Ry(yaw) Rx(pitch) Rz(roll), the convention import_gltf_driven applies (livelink.hpp).
-glm::mat3 angles_matrix(glm::vec3 ypr) {
-  return glm::mat3_cast(glm::angleAxis(ypr.x, glm::vec3(0, 1, 0)) *
-                        glm::angleAxis(ypr.y, glm::vec3(1, 0, 0)) *
-                        glm::angleAxis(ypr.z, glm::vec3(0, 0, 1)));
+// The rotation import_gltf_driven applies (livelink_rotation, livelink.hpp).
+glm::mat3 angles_matrix(glm::vec3 ypr, bool eye) {
+  return glm::mat3_cast(livelink_rotation(ypr, eye));
 }
 
 float au(double radians) { return static_cast<float>(std::nearbyint(radians / kAngleUnit)); }
@@ -150,12 +148,12 @@ FapFrame LiveFrameAnalyser::frame(const LiveLinkSample& s, glm::vec3* head_trans
   }
   const glm::mat3 qt = glm::transpose(q_);
   for (const Eye& e : eyes_) {
-    const glm::mat3 r = q_ * angles_matrix(e.left ? s.left_eye : s.right_eye) * qt;
+    const glm::mat3 r = q_ * angles_matrix(e.left ? s.left_eye : s.right_eye, true) * qt;
     const glm::vec2 yp = eye_yaw_pitch(glm::transpose(e.axes) * r * e.axes);
     out.set(e.yaw_fap, au(yp.x));
     out.set(e.pitch_fap, au(yp.y));
   }
-  const glm::mat3 rh = q_ * angles_matrix(s.head) * qt;
+  const glm::mat3 rh = q_ * angles_matrix(s.head, false) * qt;
   const glm::vec3 ang = head_angles(rh);  // (pitch, yaw, roll)
   out.set(48, au(ang.x));
   out.set(49, au(ang.y));

@@ -6,6 +6,7 @@
 #include <string_view>
 #include <vector>
 
+#include <glm/gtc/quaternion.hpp>
 #include <glm/vec3.hpp>
 
 #include "fapstream/encoder/animated_mesh.hpp"
@@ -65,6 +66,18 @@ struct MorphDrive {
 
 // The drive of a capture: weights renamed by arkit_to_facecap_name, angles copied.
 MorphDrive drive_from_livelink(const LiveLinkCapture& capture);
+
+// The rotation of Live Link angles (yaw, pitch, roll; radians) in the head's rest frame
+// (x = the face's left, y = up, z = out of the face). Eyes (`eye` true): R = Ry(-yaw) Rx(pitch)
+// Rz(-roll), the angles of the mirrored frame: Live Link's eye yaw is positive toward the
+// performer's RIGHT (-x) and pitch positive looking down, measured on the captures in data/
+// (S07: LeftEyeYaw against EyeLookInLeft - EyeLookOutLeft: correlation +0.9999; RightEyeYaw
+// against EyeLookOutRight - EyeLookInRight: +0.9999; LeftEyePitch against EyeLookDownLeft -
+// EyeLookUpLeft: +0.997); its eye roll is the Euler by-product of yaw x pitch (correlation
+// 0.9999), so it flips with the yaw. Head: R = Ry(yaw) Rx(pitch) Rz(roll), unverified (no
+// capture here moves its head).
+// import_gltf_driven and LiveFrameAnalyser both turn angles into rotations with this.
+glm::quat livelink_rotation(glm::vec3 ypr, bool eye);
 
 // Imports `gltf_path` (as import_gltf does: merged vertex order, world space) with its own
 // animations replaced by `drive`: frame f has time f / drive.fps. Every mesh with
