@@ -14,7 +14,8 @@
 // heads: facecap ict rpm (default all); capture: a CSV in DATA/livelinkface-csv (default
 // S07-001); --picture: one frame (the capture's most expressive on Face Cap) on every head,
 // top row driven directly, bottom row played from Face Cap's FAPs; --gains prints every FAP's
-// gain per pair; --diag the error and motion per sub-mesh of B (stderr).
+// gain per pair; --diag the error and motion per sub-mesh of B and the FAPs that hurt most
+// (stderr); --fat-source the heads' FAT source (default: the encoder's, auto).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -94,6 +95,7 @@ std::vector<glm::vec3> deform_frame(const FaceModel& model, const FapFrame& fr) 
 int main(int argc, char** argv) {
   bool json = false, gains = false, diag = false;
   std::string data = FAPSTREAM_DATA_DIR, capture = "S07-001", which = "facecap,ict,rpm", picture;
+  std::string fat_source = "auto";  // the encoder's default
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -109,6 +111,8 @@ int main(int argc, char** argv) {
       gains = true;
     else if (a == "--diag")
       diag = true;
+    else if (a == "--fat-source")
+      fat_source = next();
     else if (a == "--data")
       data = next();
     else if (a == "--capture")
@@ -118,9 +122,10 @@ int main(int argc, char** argv) {
     else if (a == "--picture")
       picture = next();
     else {
-      std::fprintf(stderr,
-                   "usage: bench_retarget [--json] [--data DIR] [--capture NAME] "
-                   "[--heads facecap,ict,rpm] [--picture OUT.png] [--gains] [--diag]\n");
+      std::fprintf(
+          stderr,
+          "usage: bench_retarget [--json] [--data DIR] [--capture NAME] "
+          "[--heads facecap,ict,rpm] [--picture OUT.png] [--gains] [--diag] [--fat-source S]\n");
       return 2;
     }
   }
@@ -140,6 +145,7 @@ int main(int argc, char** argv) {
       h.opt.input = h.path;
       h.opt.weights = csv;
       h.opt.fdp = "auto";
+      h.opt.fat_source = fat_source;
       h.opt.quiet = true;
       heads.push_back(std::move(h));
     }
