@@ -198,8 +198,12 @@ TEST(Fault, DecoderKilledInALiveStreamIsLoggedAndTheOthersFinish) {
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
   const std::string log = enc.child->log();
   EXPECT_EQ(count(log, "disconnected: end of stream"), 2u) << log;
+  EXPECT_EQ(count(log, "disconnected:"), 3u) << log;
+  // The victim's line: which side of the dead socket the encoder sees first is a race (an
+  // orderly close, a failed write, or the kernel's reset of unread data on a read).
   EXPECT_TRUE(log.find("client closed the connection") != std::string::npos ||
-              log.find("write failed") != std::string::npos)
+              log.find("write failed") != std::string::npos ||
+              log.find("read failed: Connection reset by peer") != std::string::npos)
       << log;
   // Live: both survivors got the stream from their first (intra) frame to the end (frame 74).
   for (const char* s : {"/a.json", "/b.json"}) {
