@@ -46,13 +46,13 @@
 #include "fapstream/encoder/extract.hpp"
 #include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/livelink.hpp"
+#include "fapstream/encoder/picture.hpp"
 #include "fapstream/encoder/tuning.hpp"
 #include "fapstream/protocol/fap_codec.hpp"
 #include "fapstream/protocol/messages.hpp"
 #include "fapstream/protocol/preamble.hpp"
 
 #include "bench_source.hpp"
-#include "soft_raster.hpp"
 
 using namespace fapstream;
 
@@ -110,8 +110,6 @@ std::size_t code(const CodecParams& p, const QuantTuning& tuning,
 
 // ---- Heat map: a small z-buffered rasteriser with per-vertex colours (orthographic). ----
 
-using bench::Canvas;
-
 // Blue (0) -> cyan -> green -> yellow -> red (1).
 glm::vec3 heat(float t) {
   t = std::clamp(t, 0.f, 1.f);
@@ -145,8 +143,8 @@ void write_heatmap(const std::string& png, const Mesh& mesh, std::span<const glm
   const std::vector<glm::vec3> src(source.begin(), source.end());
   std::vector<glm::vec3> grey(src.size(), glm::vec3(225, 215, 205)), col(src.size());
   for (std::size_t v = 0; v < src.size(); ++v) col[v] = heat(err[v] / emax);
-  bench::draw_front(img, mesh, src, grey, 0, 0, size, lo, hi);
-  bench::draw_front(img, mesh, decoded, col, size, 0, size, lo, hi);
+  draw_front(img, mesh, src, grey, 0, 0, size, lo, hi);
+  draw_front(img, mesh, decoded, col, size, 0, size, lo, hi);
   // Colour bar: 0 .. frame max, labelled in % of ES0.
   const int bx = size + 100, bw = size - 200, by = size + 20;
   for (int x = 0; x < bw; ++x)

@@ -10,12 +10,16 @@
 // on both and moving), which FAPU scaling alone should make 1.
 //
 //   bench_retarget [--json] [--data DIR] [--capture NAME] [--heads a,b,c]
-//                  [--picture OUT.png] [--gains]
+//                  [--picture OUT.png] [--gains] [--diag] [--fat-source S] [--frames] [--clamp]
+//                  [--fat-ridge R]
 // heads: facecap ict rpm (default all); capture: a CSV in DATA/livelinkface-csv (default
 // S07-001); --picture: one frame (the capture's most expressive on Face Cap) on every head,
 // top row driven directly, bottom row played from Face Cap's FAPs; --gains prints every FAP's
 // gain per pair; --diag the error and motion per sub-mesh of B and the FAPs that hurt most
-// (stderr); --fat-source the heads' FAT source (default: the encoder's, auto).
+// (stderr); --fat-source the heads' FAT source (default: the encoder's, auto); --frames only
+// places each head's FDPs and prints its head frame against the file's axes (no extraction);
+// --clamp also prints R with A's values clamped to B's fitted FAT ranges and scaled from A's
+// range to B's; --fat-ridge the heads' shapes/both FAT ridge (encoder --fat-ridge).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -29,13 +33,16 @@
 #include <glm/geometric.hpp>
 #include <glm/vec3.hpp>
 
+#include "fapstream/common/builtin_face.hpp"
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/files.hpp"
 #include "fapstream/decoder/deform.hpp"
+#include "fapstream/encoder/analysis.hpp"
 #include "fapstream/encoder/extract.hpp"
+#include "fapstream/encoder/fdp_auto.hpp"
+#include "fapstream/encoder/picture.hpp"
 
 #include "bench_source.hpp"
-#include "soft_raster.hpp"
 
 using namespace fapstream;
 
@@ -93,9 +100,10 @@ std::vector<glm::vec3> deform_frame(const FaceModel& model, const FapFrame& fr) 
 }  // namespace
 
 int main(int argc, char** argv) {
-  bool json = false, gains = false, diag = false;
+  bool json = false, gains = false, diag = false, frames = false, clamp = false;
   std::string data = FAPSTREAM_DATA_DIR, capture = "S07-001", which = "facecap,ict,rpm", picture;
   std::string fat_source = "auto";  // the encoder's default
+  double fat_ridge = 0;             // the encoder's default
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -111,6 +119,12 @@ int main(int argc, char** argv) {
       gains = true;
     else if (a == "--diag")
       diag = true;
+    else if (a == "--frames")
+      frames = true;
+    else if (a == "--clamp")
+      clamp = true;
+    else if (a == "--fat-ridge")
+      fat_ridge = std::stod(next());
     else if (a == "--fat-source")
       fat_source = next();
     else if (a == "--data")
@@ -125,7 +139,8 @@ int main(int argc, char** argv) {
       std::fprintf(
           stderr,
           "usage: bench_retarget [--json] [--data DIR] [--capture NAME] "
-          "[--heads facecap,ict,rpm] [--picture OUT.png] [--gains] [--diag] [--fat-source S]\n");
+          "[--heads facecap,ict,rpm] [--picture OUT.png] [--gains] [--diag] [--fat-source S] "
+          "[--frames] [--clamp] [--fat-ridge R]\n");
       return 2;
     }
   }
@@ -146,8 +161,91 @@ int main(int argc, char** argv) {
       h.opt.weights = csv;
       h.opt.fdp = "auto";
       h.opt.fat_source = fat_source;
+      h.opt.fat_ridge = fat_ridge;
       h.opt.quiet = true;
       heads.push_back(std::move(h));
+    }
+    if (frames) {
+      // The head frame of each head's auto-placed FDPs against the file's axes and the
+      // placer's face frame: angles (degrees) of the pose's y and z from the file's +y, +z and
+      // from the face frame's y, z; no extraction.
+      for (const Head& h : heads) {
+        const ArkitHead head = load_arkit_head(h.path, {});
+        const FdpPlacement pl = place_fdps_from_shapes(head.rest, head.shapes);
+        const NeutralPose pose = find_neutral_pose(head.rest.positions, pl.map);
+        const glm::mat3 rt = glm::transpose(pose.rotation);  // columns: x, y, z in world
+        auto deg = [](glm::vec3 a, glm::vec3 b) {
+          return std::acos(std::clamp(glm::dot(glm::normalize(a), glm::normalize(b)), -1.f, 1.f)) *
+                 57.29578f;
+        };
+        std::printf(
+            "%s: pose y vs file +y %.1f (%+.2f toward +z), vs face-frame y %.1f; pose z vs "
+            "file +z %.1f; face-frame y vs file +y %.1f\n",
+            h.name.c_str(), deg(rt[1], {0, 1, 0}), std::atan2(rt[1].z, rt[1].y) * 57.29578f,
+            deg(rt[1], pl.axes[1]), deg(rt[2], {0, 0, 1}), deg(pl.axes[1], {0, 1, 0}));
+        {
+          // Lean (degrees toward the face's front, about x) of the lid line 3.1-3.3 + 3.2-3.4
+          // and of the brow-lip line against the face frame's y.
+          auto P = [&](const char* id) {
+            const auto v = pl.map.vertex(id);
+            return v ? glm::transpose(pl.axes) * (head.rest.positions[*v] - pl.origin)
+                     : glm::vec3(0.f);
+          };
+          const glm::vec3 lids =
+              glm::normalize(P("3.1") - P("3.3")) + glm::normalize(P("3.2") - P("3.4"));
+          const glm::vec3 bl = P("4.1") + P("4.2") - P("2.2") - P("2.3");
+          std::printf("   lean in the face frame: lids %+.2f, brows-lips %+.2f\n",
+                      std::atan2(lids.z, lids.y) * 57.29578f, std::atan2(bl.z, bl.y) * 57.29578f);
+        }
+        if (!picture.empty()) {
+          // The placement drawn in the face frame, as the encoder's fdp.png.
+          std::vector<glm::vec3> q(head.rest.positions.size());
+          for (std::size_t v = 0; v < q.size(); ++v)
+            q[v] = glm::transpose(pl.axes) * (head.rest.positions[v] - pl.origin);
+          write_file_atomic(picture + "." + h.name + ".png", render_fdp_png(head.rest, q, pl.map));
+        }
+        for (const char* pupil : {"3.5", "3.6"}) {
+          // Gaze of the neutral: the pupil from the centre of its sub-mesh (when that is not the
+          // skin's), in degrees about x (toward -y = down) and about y (toward +x).
+          const auto v = pl.map.vertex(pupil);
+          if (!v) continue;
+          for (const SubMesh& sm : head.rest.submeshes)
+            if (*v >= sm.first_vertex && *v < sm.first_vertex + sm.vertex_count &&
+                sm.vertex_count < head.rest.positions.size() / 2) {
+              glm::vec3 lo(1e30f), hi(-1e30f);
+              for (std::uint32_t k = sm.first_vertex; k < sm.first_vertex + sm.vertex_count; ++k) {
+                lo = glm::min(lo, head.rest.positions[k]);
+                hi = glm::max(hi, head.rest.positions[k]);
+              }
+              const glm::vec3 g = head.rest.positions[*v] - 0.5f * (lo + hi);
+              std::printf("   gaze %s (%s, %u v): %.2f down, %.2f toward +x (file axes)\n", pupil,
+                          sm.name.c_str(), sm.vertex_count, -std::atan2(g.y, g.z) * 57.29578f,
+                          std::atan2(g.x, g.z) * 57.29578f);
+            }
+        }
+        for (const char* id : {"3.1", "3.3", "3.2", "3.4", "3.5", "3.6", "2.2", "2.3", "8.1", "8.2",
+                               "2.1", "9.3", "4.1", "4.2", "11.1", "7.1"}) {
+          const auto v = pl.map.vertex(id);
+          if (!v) continue;
+          const glm::vec3 q =
+              glm::transpose(pl.axes) * (head.rest.positions[*v] - pl.origin) / pl.scale;
+          std::printf("   %s face frame (%.3f %.3f %.3f) of the skin width\n", id, q.x, q.y, q.z);
+        }
+      }
+      const BuiltinFace face = make_builtin_face();
+      const NeutralPose pose = find_neutral_pose(face.model.mesh.positions, face.model.fdps);
+      const glm::mat3 rt = glm::transpose(pose.rotation);
+      std::printf("builtin: pose y %+.2f toward +z\n", std::atan2(rt[1].z, rt[1].y) * 57.29578f);
+      {
+        const auto& P = face.model.mesh.positions;
+        auto at = [&](const char* id) { return P[*face.model.fdps.vertex(id)]; };
+        const glm::vec3 lids =
+            glm::normalize(at("3.1") - at("3.3")) + glm::normalize(at("3.2") - at("3.4"));
+        const glm::vec3 bl = at("4.1") + at("4.2") - at("2.2") - at("2.3");
+        std::printf("   lean in the file frame: lids %+.2f, brows-lips %+.2f\n",
+                    std::atan2(lids.z, lids.y) * 57.29578f, std::atan2(bl.z, bl.y) * 57.29578f);
+      }
+      return 0;
     }
     for (Head& h : heads) {
       const auto t0 = std::chrono::steady_clock::now();
@@ -167,12 +265,35 @@ int main(int argc, char** argv) {
     }
     const std::size_t n = heads.size();
     std::vector<std::vector<Cell>> cells(n, std::vector<Cell>(n));
+    std::vector<std::vector<std::vector<double>>> clamped(
+        3, std::vector<std::vector<double>>(n, std::vector<double>(n, 0.0)));
     std::vector<std::vector<std::vector<Gain>>> g(n, std::vector<std::vector<Gain>>(n));
     for (std::size_t b = 0; b < n; ++b) {
       const DeformPlan plan(heads[b].r.model);
       for (std::size_t a = 0; a < n; ++a) {
         std::vector<FapFrame> faps = heads[a].r.faps.frames;
         faps.resize(std::min(faps.size(), heads[b].r.faps.frames.size()));
+        if (clamp && a != b) {
+          // Variants measured in the same run: [0] A's values clamped to B's fitted FAT range;
+          // [1] each FAP side scaled from A's fitted range to B's (hi_B / hi_A above 0,
+          // lo_B / lo_A below); [2] scaled, then clamped.
+          const FapRangeMap range_map(heads[a].r.model.fat, heads[b].r.model.fat);
+          for (int variant = 0; variant < 3; ++variant) {
+            std::vector<FapFrame> held = faps;
+            for (FapFrame& fr : held) {
+              if (variant >= 1) range_map.apply(fr);  // decoder --retarget-from
+              if (variant != 1)
+                for (const FatTable& t : heads[b].r.model.fat.tables) {
+                  const FatRange rg = fat_range(t);
+                  if (rg.covered && fr.has(t.fap))
+                    fr.set(t.fap, std::clamp(fr.get(t.fap), static_cast<float>(rg.lo),
+                                             static_cast<float>(rg.hi)));
+                }
+            }
+            clamped[variant][a][b] =
+                bench::measure(plan, held, heads[b].direct).rms / heads[b].motion_rms;
+          }
+        }
         const bench::ErrorStats e = bench::measure(plan, faps, heads[b].direct);
         cells[a][b].r = e.rms / heads[b].motion_rms;
         if (diag) {
@@ -244,7 +365,7 @@ int main(int argc, char** argv) {
         if (d > best_d) best_d = d, best = f;
       }
       const int size = 420;
-      bench::Canvas img(static_cast<int>(n) * size, 2 * size + 40);
+      Canvas img(static_cast<int>(n) * size, 2 * size + 40);
       for (std::size_t b = 0; b < n; ++b) {
         const Head& h = heads[b];
         glm::vec3 lo(1e30f), hi(-1e30f);
@@ -255,10 +376,10 @@ int main(int argc, char** argv) {
         const auto src = h.direct.frame(best);
         const std::vector<glm::vec3> skin(h.r.model.mesh.positions.size(),
                                           glm::vec3(225, 210, 195));
-        bench::draw_front(img, h.r.model.mesh, std::vector<glm::vec3>(src.begin(), src.end()), skin,
-                          static_cast<int>(b) * size, 0, size, lo, hi);
-        bench::draw_front(img, h.r.model.mesh, deform_frame(h.r.model, h0.r.faps.frames[best]),
-                          skin, static_cast<int>(b) * size, size, size, lo, hi);
+        draw_front(img, h.r.model.mesh, std::vector<glm::vec3>(src.begin(), src.end()), skin,
+                   static_cast<int>(b) * size, 0, size, lo, hi);
+        draw_front(img, h.r.model.mesh, deform_frame(h.r.model, h0.r.faps.frames[best]), skin,
+                   static_cast<int>(b) * size, size, size, lo, hi);
         char label[32];
         std::snprintf(label, sizeof label, "%.3f", cells[0][b].r);  // R of Face Cap's FAPs here
         img.text(static_cast<int>(b) * size + 10, 2 * size + 8, label, 4);
@@ -304,6 +425,24 @@ int main(int argc, char** argv) {
       for (std::size_t b = 0; b < n; ++b)
         std::printf(" %.3f / %.3f%% |", cells[a][b].r, cells[a][b].pct);
       std::printf("\n");
+    }
+    if (clamp) {
+      const char* what[3] = {"clamped to B's fitted FAT ranges",
+                             "scaled from A's fitted FAT range to B's, per side",
+                             "scaled from A's range to B's, then clamped"};
+      for (int variant = 0; variant < 3; ++variant) {
+        std::printf("\nR with A's values %s (--clamp):\n\n| FAPs of \\ played on |", what[variant]);
+        for (const Head& h : heads) std::printf(" %s |", h.name.c_str());
+        std::printf("\n|---|");
+        for (std::size_t i = 0; i < n; ++i) std::printf("---|");
+        std::printf("\n");
+        for (std::size_t a = 0; a < n; ++a) {
+          std::printf("| %s |", heads[a].name.c_str());
+          for (std::size_t b = 0; b < n; ++b)
+            std::printf(" %.3f |", a == b ? cells[a][b].r : clamped[variant][a][b]);
+          std::printf("\n");
+        }
+      }
     }
     std::printf(
         "\n| head | vertices | frames | ES0 | own reconstruction %% ES0 | extraction s |\n"

@@ -32,6 +32,10 @@ int main(int argc, char** argv) {
   app.add_option("--play", o.play, "Play a standard .fap file (no network)");
   app.add_option("--model", o.model_dir,
                  "Model folder from 'encoder --extract' (default: built-in face)");
+  app.add_option("--retarget-from", o.retarget_from,
+                 "With --play and --model: the model folder of the head the FAPs were made on; "
+                 "each FAP is scaled from that head's fitted FAT range to --model's "
+                 "(docs/retargeting.md)");
   app.add_flag("--window", o.window, "Show a window (default when a display exists and no --dump)");
   app.add_option("--dump", o.dump, "Write one file per frame to DIR (frame_000000.png ...)");
   app.add_option("--format", o.format, "Dump format: png, obj or ply")
@@ -60,6 +64,8 @@ int main(int argc, char** argv) {
       throw fapstream::Error("--connect and --subscribe are alternatives: give one");
     if (!o.subject.empty() && o.subscribe.empty())
       throw fapstream::Error("--subject needs --subscribe");
+    if (!o.retarget_from.empty() && (o.play.empty() || o.model_dir.empty()))
+      throw fapstream::Error("--retarget-from needs --play FILE.fap and --model DIR");
     if (!o.connect.empty()) return fapstream::run_connect(o);
     if (!o.subscribe.empty()) return fapstream::run_subscribe(o);
     if (!o.play.empty()) return fapstream::run_play(o);

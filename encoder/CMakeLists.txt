@@ -12,7 +12,7 @@ target_include_directories(fapstream_encoder PUBLIC $<BUILD_INTERFACE:${CMAKE_CU
                              $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(fapstream_encoder PUBLIC fapstream_protocol PRIVATE TinyGLTF::TinyGLTF Threads::Threads)
 # Eigen (header-only) for the small dense solves of the analysis; stb for tiny_gltf.h and
-# analysis/fdp/fdp_png.cpp (DIR/fdp.png).
+# picture.cpp (PNG encoding of DIR/fdp.png and the benches' pictures).
 target_include_directories(fapstream_encoder SYSTEM PRIVATE /usr/include/eigen3)
 target_link_libraries(fapstream_encoder PRIVATE PkgConfig::STB)
 # Compressed glTF (import/gltf_meshopt.cpp, gltf_draco.cpp): Debian's meshoptimizer and Draco;

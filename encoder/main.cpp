@@ -69,6 +69,11 @@ int main(int argc, char** argv) {
                  "for other glTF with named morph targets, else animation")
       ->check(CLI::IsMember({"auto", "shapes", "both", "animation"}))
       ->capture_default_str();
+  an->add_option("--fat-ridge", o.fat_ridge,
+                 "Ridge of the shapes/both FAT fit, relative (default 1e-7: plays every capture "
+                 "of the same rig best; 1e-3: a model for other heads' FAP streams, "
+                 "docs/retargeting.md)")
+      ->check(CLI::PositiveNumber);
   an->add_option("--head-motion", o.head_motion,
                  "Head motion removal: lsq (rigid fit) or three-point (the paper)")
       ->check(CLI::IsMember({"lsq", "three-point"}))

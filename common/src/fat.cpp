@@ -84,6 +84,34 @@ std::pair<int, std::uint64_t> FatRangeCounter::most_often() const {
   return best;
 }
 
+FapRangeMap::FapRangeMap(const Fat& source, const Fat& target) {
+  pos_.fill(1.f);
+  neg_.fill(1.f);
+  for (const FatTable& t : target.tables) {
+    const FatTable* s = source.find(t.fap);
+    if (!s) continue;
+    const FatRange a = fat_range(*s), b = fat_range(t);
+    if (!a.covered || !b.covered) continue;
+    const std::size_t i = static_cast<std::size_t>(t.fap - 1);
+    if (a.hi > 0 && b.hi > 0) pos_[i] = static_cast<float>(b.hi) / static_cast<float>(a.hi);
+    if (a.lo < 0 && b.lo < 0) neg_[i] = static_cast<float>(b.lo) / static_cast<float>(a.lo);
+  }
+}
+
+void FapRangeMap::apply(FapFrame& frame) const {
+  for (int fap = 1; fap <= kNumFaps; ++fap)
+    if (frame.has(fap)) {
+      const float v = frame.get(fap);
+      frame.set(fap, v * gain(fap, v > 0));
+    }
+}
+
+float FapRangeMap::gain(int fap, bool positive) const {
+  if (fap < 1 || fap > kNumFaps) return 1.f;
+  const std::size_t i = static_cast<std::size_t>(fap - 1);
+  return positive ? pos_[i] : neg_[i];
+}
+
 void validate_fat(const Fat& fat, std::size_t vertex_count, std::string_view source) {
   int prev = 0;
   // Uniqueness by sorting a copy: costs O(M log M) per entry and never allocates by

@@ -60,8 +60,15 @@ int finish(const DecoderOptions& o, const PlayResult& r) {
 }  // namespace
 
 int run_play(const DecoderOptions& o) {
-  const FapSequence seq = read_fap_file(o.play);
+  FapSequence seq = read_fap_file(o.play);
   const FaceModel model = load_decoder_model(o);
+  if (!o.retarget_from.empty()) {
+    // Another head's FAPs: its extremes become this model's (docs/retargeting.md).
+    const FapRangeMap map(load_model_dir(o.retarget_from).fat, model.fat);
+    for (FapFrame& f : seq.frames) map.apply(f);
+    // That head's translation is in its own units.
+    seq.head_translation.clear();
+  }
   auto sink = make_sink(o);
   return finish(o, play_sequence(model, seq, *sink));
 }

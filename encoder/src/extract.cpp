@@ -102,6 +102,7 @@ AnalysisResult analyse_animation(AnimatedMesh& anim, const FdpMap& fdps, Analysi
   }
   AnalysisResult r = analyse(anim, fdps, ao);
   r.training_frames = anim.frame_count();
+  r.fat_ridge = ao.fat_ridge;
   r.neutral_rest = rest;
   if (!rest) {
     count_outside(r);
@@ -153,6 +154,7 @@ AnalysisResult analyse_shapes(const std::string& gltf_path, const FdpMap& fdps,
   sao.fat_coverage = training_options.coverage;
   AnalysisResult r = analyse(train, fdps, sao);
   r.fat_source = "shapes";
+  r.fat_ridge = sao.fat_ridge;
   r.training_frames = train.frame_count();
   r.empty_targets = training.empty;
   r.neutral_rest = true;
@@ -272,6 +274,7 @@ AnalysisResult extract(const EncoderOptions& o) {
   const bool clip = anim.frame_count() > 1 || !o.weights.empty();
   ShapeTrainingOptions training;
   training.meshes = o.meshes;
+  if (o.fat_ridge > 0) training.ridge = o.fat_ridge;
   if (source == "both" && clip) {
     // The drive and the capture together: the rig's whole space, and a real performance's
     // mix of shapes (bench_generalisation: better than either alone on every held-out clip).
@@ -357,6 +360,7 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
   j << "],\n";
   j << "  \"fat_source\": \"" << r.fat_source << "\",\n";
   j << "  \"training_frames\": " << r.training_frames << ",\n";
+  j << "  \"fat_ridge\": " << num(r.fat_ridge) << ",\n";
   if (r.fat_source != "animation") {
     j << "  \"empty_targets\": [";
     for (std::size_t i = 0; i < r.empty_targets.size(); ++i)

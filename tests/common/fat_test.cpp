@@ -63,6 +63,45 @@ TEST(FatRange, OutermostBordersAndFramesOutside) {
   EXPECT_EQ(FatRangeCounter(Fat{}).most_often(), (std::pair<int, std::uint64_t>{0, 0}));
 }
 
+// Each side of a FAP scales from the source's fitted range to the target's; a side either FAT
+// never fitted, a FAP only one FAT has and a rigid-only table pass unchanged.
+TEST(FapRangeMap, ScalesEachSideBetweenFittedRanges) {
+  auto entry = [](std::vector<std::int32_t> borders) {
+    FatMeshEntry m;
+    m.borders = std::move(borders);
+    return m;
+  };
+  Fat source, target;
+  source.get_or_add(3).meshes = {entry({-100, 0, 400})};
+  target.get_or_add(3).meshes = {entry({-300, 0, 100}), entry({0, 50, 200})};  // hi = 200
+  source.get_or_add(19).meshes = {entry({0, 500})};  // never negative on the source
+  target.get_or_add(19).meshes = {entry({-80, 0, 1000})};
+  source.get_or_add(31).meshes = {entry({0, 10})};  // only the source has 31
+  target.get_or_add(23).rigids.push_back(FatRigidEntry{});
+  source.get_or_add(23).rigids.push_back(FatRigidEntry{});
+  const FapRangeMap map(source, target);
+  EXPECT_FLOAT_EQ(map.gain(3, true), 0.5f);  // 200 / 400
+  EXPECT_FLOAT_EQ(map.gain(3, false), 3.f);  // -300 / -100
+  EXPECT_FLOAT_EQ(map.gain(19, true), 2.f);
+  EXPECT_FLOAT_EQ(map.gain(19, false), 1.f);
+  EXPECT_FLOAT_EQ(map.gain(31, true), 1.f);
+  EXPECT_FLOAT_EQ(map.gain(23, true), 1.f);
+  EXPECT_FLOAT_EQ(map.gain(0, true), 1.f);
+  EXPECT_FLOAT_EQ(map.gain(69, false), 1.f);
+  FapFrame f;
+  f.set(3, 400.f);
+  f.set(19, -40.f);
+  f.set(23, 777.f);
+  map.apply(f);
+  EXPECT_FLOAT_EQ(f.get(3), 200.f);
+  EXPECT_FLOAT_EQ(f.get(19), -40.f);
+  EXPECT_FLOAT_EQ(f.get(23), 777.f);
+  EXPECT_FALSE(f.has(4));
+  f.set(3, -50.f);
+  map.apply(f);
+  EXPECT_FLOAT_EQ(f.get(3), -150.f);
+}
+
 TEST(FatWeights, ExtrapolatesBeyondBothEnds) {
   EXPECT_EQ(weights(1600), (std::vector<float>{0, 0, 500, 1100}));
   EXPECT_EQ(weights(-1500), (std::vector<float>{-1100, -400, 0, 0}));

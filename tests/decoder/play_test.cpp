@@ -176,3 +176,62 @@ TEST(PlayExe, MissingFileFailsWithAMessage) {
 
 }  // namespace
 }  // namespace fapstream
+
+namespace fapstream {
+namespace {
+
+// A one-table FAT for FAP 3 over the grid's vertex 60 with borders lo..hi (one interval each
+// side): the fitted range of "a head".
+Fat range_fat(std::int32_t lo, std::int32_t hi) {
+  Fat fat;
+  FatMeshEntry m;
+  m.borders = {lo, 0, hi};
+  m.vertices = {60};
+  m.displacements = {{0, 0.001f, 0}, {0, 0.002f, 0}};
+  fat.get_or_add(3).meshes.push_back(m);
+  return fat;
+}
+
+// --retarget-from: A's extreme of a FAP is played as B's extreme; without it the value passes
+// as it is; without --model it is refused.
+TEST(PlayExe, RetargetFromScalesEachSideToTheModelsRange) {
+  const std::string root = fresh_dir("retarget");
+  FaceModel a = test::make_grid_model(), b = test::make_grid_model();
+  a.fat = range_fat(-500, 1000);
+  b.fat = range_fat(-250, 3000);
+  save_model_dir(root + "/a", a);
+  save_model_dir(root + "/b", b);
+  FapSequence seq;
+  seq.fps = 25;
+  FapFrame up, down;
+  up.set(3, 1000.f);    // A's highest: becomes 3000 on B
+  down.set(3, -500.f);  // A's lowest: becomes -250
+  seq.frames = {up, down};
+  write_fap_file(root + "/a.fap", seq);
+  const std::string log = root + "/log";
+  ASSERT_EQ(run("--play '" + root + "/a.fap' --model '" + root + "/b' --retarget-from '" + root +
+                    "/a' --dump '" + root + "/out' --format obj -q",
+                log),
+            0)
+      << read_text_file(log);
+  FaceAnimator anim(b);
+  for (const float v : {3000.f, -250.f}) {
+    FapFrame f;
+    f.set(3, v);
+    anim.update(f);
+    const Mesh got = read_obj(dump_frame_path(root + "/out", v > 0 ? 0 : 1, "obj"));
+    ASSERT_EQ(got.positions.size(), b.mesh.positions.size());
+    for (std::size_t k = 0; k < got.positions.size(); ++k)
+      ASSERT_NEAR(glm::length(got.positions[k] - anim.positions()[k]), 0.f, 1e-6f) << v << " " << k;
+  }
+  EXPECT_EQ(run("--play '" + root + "/a.fap' --retarget-from '" + root + "/a' --dump '" + root +
+                    "/out2' --format obj",
+                log),
+            1);
+  EXPECT_NE(read_text_file(log).find("--retarget-from needs --play FILE.fap and --model DIR"),
+            std::string::npos)
+      << read_text_file(log);
+}
+
+}  // namespace
+}  // namespace fapstream

@@ -150,6 +150,7 @@ TEST(ShapesFat, ExtractReportsSourceAndRanges) {
   const std::string report = read_text_file(dir + "/report.json");
   EXPECT_NE(report.find("\"fat_source\": \"both\""), std::string::npos);
   EXPECT_NE(report.find("\"empty_targets\": [\"tongueOut\"]"), std::string::npos);
+  EXPECT_NE(report.find("\"fat_ridge\": 1e-07,"), std::string::npos);  // --fat-ridge default
   EXPECT_NE(report.find("\"fat_fitted_range\": {\"3\": ["), std::string::npos);
   EXPECT_NE(
       report.find("\"frames_outside_fat_range\": " + std::to_string(r.frames_outside_fat_range)),

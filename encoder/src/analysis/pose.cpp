@@ -27,6 +27,11 @@ constexpr const char* kPairs[][2] = {
     {"10.1", "10.2"}, {"10.3", "10.4"}, {"10.5", "10.6"}, {"10.7", "10.8"}, {"10.9", "10.10"},
     {"11.3", "11.2"}};
 
+// The lid line leans this far forward of the brow-lip line on well-placed heads, and a lid line
+// further than kLidCheckRad from the (turned) brow-lip line is taken for a misplaced lid.
+constexpr double kLidLeanRad = 6.3 * 3.14159265358979 / 180.0;
+constexpr double kLidCheckRad = 25.0 * 3.14159265358979 / 180.0;
+
 glm::vec3 at(std::span<const glm::vec3> p, const FdpMap& fdps, const char* id) {
   return p[*fdps.vertex(id)];
 }
@@ -83,20 +88,51 @@ NeutralPose find_neutral_pose(std::span<const glm::vec3> world, const FdpMap& fd
   }
   if (glm::length(x) <= 0) throw Error("neutral pose: the left/right FDPs coincide");
   x = glm::normalize(x);
-  glm::dvec3 up(0.0);
-  int lids = 0;
+  // Up: the eyelid direction 3.1-3.3 (+ 3.2-3.4), made orthogonal to x ("eyelids vertical",
+  // the paper's rule; exact for the built-in face). Two lid vertices are a short baseline, and
+  // one misplaced lid tilts every vertical FAP into a depth one (ICT-FaceKit's auto-placed lids
+  // gave 69 degrees, docs/retargeting.md), so the line from the inner-lip midpoints (2.2, 2.3)
+  // to the inner eyebrows (4.1, 4.2) checks it: where the two disagree by more than 25 degrees,
+  // or the lids are not mapped, y is that line turned forward by the 6.3 degrees the lid line
+  // leans past it on the heads where both are right (Face Cap 8.9, RPM 3.7, built-in 6.2).
+  auto mean_of = [&](std::initializer_list<const char*> ids, glm::dvec3& out) {
+    glm::dvec3 sum(0.0);
+    int k = 0;
+    for (const char* id : ids) {
+      const auto v = fdps.vertex(id);
+      if (!v || *v >= world.size()) return false;
+      sum += glm::dvec3(world[*v]);
+      ++k;
+    }
+    out = sum / static_cast<double>(k);
+    return true;
+  };
+  auto across = [&](glm::dvec3 v) {
+    v -= glm::dot(v, x) * x;
+    return glm::length(v) > 0 ? glm::normalize(v) : glm::dvec3(0.0);
+  };
+  glm::dvec3 lids(0.0);
   for (const auto& [top, bottom] : {std::pair{"3.1", "3.3"}, std::pair{"3.2", "3.4"}}) {
     const auto t = fdps.vertex(top), b = fdps.vertex(bottom);
     if (!t || !b || *t >= world.size() || *b >= world.size()) continue;
-    up += glm::normalize(glm::dvec3(world[*t] - world[*b]));
-    ++lids;
+    lids += glm::normalize(glm::dvec3(world[*t] - world[*b]));
   }
-  if (lids == 0) {
-    require(fdps, {"3.1", "3.3"}, "neutral pose (eyelids)", world.size());
+  lids = across(lids);
+  glm::dvec3 brows, lips, line(0.0);
+  if (mean_of({"4.1", "4.2"}, brows) && mean_of({"2.2", "2.3"}, lips)) {
+    line = across(brows - lips);
+    if (glm::length(line) > 0)
+      line = std::cos(kLidLeanRad) * line + std::sin(kLidLeanRad) * glm::cross(x, line);
   }
-  glm::dvec3 y = up - glm::dot(up, x) * x;
-  if (glm::length(y) < 1e-9) throw Error("neutral pose: the eyelid FDPs are not above each other");
-  y = glm::normalize(y);
+  if (glm::length(lids) == 0 && glm::length(line) == 0) {
+    require(fdps, {"3.1", "3.3"}, "neutral pose (eyelids, or eyebrows 4.1/4.2 and lips 2.2/2.3)",
+            world.size());
+    throw Error("neutral pose: the eyelid FDPs are not above each other");
+  }
+  const glm::dvec3 y = glm::length(lids) == 0 || (glm::length(line) > 0 &&
+                                                  glm::dot(lids, line) < std::cos(kLidCheckRad))
+                           ? line
+                           : lids;
   const glm::dvec3 z = glm::cross(x, y);
   NeutralPose pose;
   // Rows x, y, z: head = R (world - origin).

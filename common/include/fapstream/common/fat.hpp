@@ -1,5 +1,6 @@
 // The Facial Animation Table (FAT) and its evaluation. Exact rules: docs/fat.md.
 #pragma once
+#include <array>
 #include <cstdint>
 #include <span>
 #include <utility>
@@ -86,6 +87,22 @@ class FatRangeCounter {
   std::vector<FatRange> ranges_;
   std::vector<std::uint64_t> count_;  // per ranges_ entry
   std::uint64_t frames_outside_ = 0;
+};
+
+// Retargeting by fitted ranges (docs/retargeting.md): a FAP stream made on head A, played on
+// head B, with each FAP side scaled from A's fitted FAT range to B's (v * hi_B / hi_A for
+// v > 0, v * lo_B / lo_A for v < 0), so that A's extreme of a FAP becomes B's extreme (full
+// jaw opening on A is full jaw opening on B) where FAPU scaling alone leaves the rigs'
+// differences. A FAP side that either FAT has not fitted (range end 0, or no table) passes
+// unchanged.
+class FapRangeMap {
+ public:
+  FapRangeMap(const Fat& source, const Fat& target);
+  void apply(FapFrame& frame) const;         // scales the FAPs present in `frame`, in place
+  float gain(int fap, bool positive) const;  // the factor of one side (1 = unchanged)
+
+ private:
+  std::array<float, kNumFaps> pos_{}, neg_{};  // per FAP 1..68, index fap - 1
 };
 
 // Head rotation from FAPs 48 (pitch, about +x), 49 (yaw, +y), 50 (roll, +z), all in AU:

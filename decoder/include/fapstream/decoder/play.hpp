@@ -32,7 +32,8 @@ struct PlayResult {
 // per frame.
 PlayResult play_sequence(const FaceModel& model, const FapSequence& seq, FrameSink& sink);
 
-// --play: read_fap_file(o.play), load_decoder_model(o), make_sink(o), play_sequence, then
+// --play: read_fap_file(o.play), load_decoder_model(o), with o.retarget_from each frame mapped
+// by FapRangeMap(that folder's FAT, the model's FAT), make_sink(o), play_sequence, then
 // "played N frames at F fps in S s" on stderr unless o.quiet. Returns 0.
 int run_play(const DecoderOptions& o);
 

@@ -58,9 +58,12 @@ struct NeutralPose {
 // Finds the pose from one frame's world positions. x (the face's left) is the sum of the
 // left-minus-right vectors of every mapped symmetric FDP pair (at least two pairs; else the
 // normal of the plane through 2.1, 11.4, 7.1, the paper's choice), y is the eyelid direction
-// 3.1-3.3 (+ 3.2-3.4) made orthogonal to x ("eyelids vertical", the paper), z = x cross y.
-// Throws Error naming the missing FDPs (7.1, and 3.1/3.3 or 3.2/3.4; 2.1/11.4 when fewer
-// than two pairs are mapped).
+// 3.1-3.3 (+ 3.2-3.4) made orthogonal to x ("eyelids vertical", the paper), checked against the
+// line from the inner-lip midpoints (2.2, 2.3) to the inner eyebrows (4.1, 4.2) turned 6.3
+// degrees forward: that line replaces the lids when they are not mapped or disagree with it by
+// more than 25 degrees (a misplaced lid). z = x cross y. Throws Error naming the missing FDPs
+// (7.1; 3.1/3.3 when neither the lids nor the brow and lip points are mapped; 2.1/11.4 when
+// fewer than two pairs are mapped).
 NeutralPose find_neutral_pose(std::span<const glm::vec3> world, const FdpMap& fdps);
 
 // Head motion of one frame in the neutral head frame: posed = rotation * neutral + translation
@@ -168,6 +171,7 @@ struct AnalysisResult {
   // active_faps and the reconstruction error are the clip's, played on that FAT.
   std::string fat_source = "animation";
   std::size_t training_frames = 0;           // frames of the motion the FAT was fitted on
+  double fat_ridge = 0;                      // the FAT fit's relative ridge (AnalysisOptions)
   std::vector<std::string> empty_targets;    // shapes source: morph targets that move nothing
   std::size_t frames_outside_fat_range = 0;  // clip frames with a FAP outside fat_range()
   // The FDPs (set by extract()): "file" (--fdp MAP, or the built-in face's own) or "auto"

@@ -28,6 +28,10 @@ struct EncoderOptions {
   // --fat-source: shapes (the FAT from a training drive of the glTF's own morph targets),
   // animation (fitted on the clip), both (drive and clip), auto (resolve_fat_source).
   std::string fat_source = "auto";
+  // --fat-ridge: ridge of the shapes / both FAT fit, relative to each column's Gram diagonal
+  // (ShapeTrainingOptions::ridge); <= 0 keeps its default (1e-7: the same rig's other
+  // captures play best). 1e-3 makes a model for other heads' FAP streams (docs/retargeting.md).
+  double fat_ridge = 0;
 
   // Built-in face.
   std::uint32_t vertices = 20000;

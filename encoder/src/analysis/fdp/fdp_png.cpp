@@ -1,7 +1,6 @@
-// DIR/fdp.png (fdp_auto.hpp): a small software rasteriser (flat-shaded z-buffer, orthographic),
-// so the encoder draws its FDP picture without OpenGL or a display.
+// DIR/fdp.png (fdp_auto.hpp): drawn with the software renderer of picture.hpp (flat-shaded,
+// orthographic), so the encoder draws its FDP picture without OpenGL or a display.
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <cstdint>
 #include <map>
@@ -10,77 +9,12 @@
 
 #include <glm/geometric.hpp>
 
-#include <stb_image_write.h>  // Debian libstb: the implementation is in libstb
-
 #include "fapstream/common/error.hpp"
 #include "fapstream/encoder/fdp_auto.hpp"
+#include "fapstream/encoder/picture.hpp"
 
 namespace fapstream {
 namespace {
-
-// 3x5 glyphs for the labels ("3.5"): rows top to bottom, 3 bits each.
-const std::map<char, std::array<int, 5>> kFont = {
-    {'0', {7, 5, 5, 5, 7}}, {'1', {2, 6, 2, 2, 7}}, {'2', {7, 1, 7, 4, 7}}, {'3', {7, 1, 7, 1, 7}},
-    {'4', {5, 5, 7, 1, 1}}, {'5', {7, 4, 7, 1, 7}}, {'6', {7, 4, 7, 5, 7}}, {'7', {7, 1, 1, 1, 1}},
-    {'8', {7, 5, 7, 5, 7}}, {'9', {7, 5, 7, 1, 7}}, {'.', {0, 0, 0, 0, 2}}};
-
-struct Canvas {
-  int w, h;
-  std::vector<std::uint8_t> rgb;
-  std::vector<float> z;
-  Canvas(int w_, int h_)
-      : w(w_),
-        h(h_),
-        rgb(static_cast<std::size_t>(w_) * static_cast<std::size_t>(h_) * 3, 255),
-        z(static_cast<std::size_t>(w_) * static_cast<std::size_t>(h_), -1e30f) {}
-  void px(int x, int y, glm::vec3 c) {
-    if (x < 0 || y < 0 || x >= w || y >= h) return;
-    const std::size_t i =
-        (static_cast<std::size_t>(y) * static_cast<std::size_t>(w) + static_cast<std::size_t>(x)) *
-        3;
-    for (int k = 0; k < 3; ++k)
-      rgb[i + static_cast<std::size_t>(k)] =
-          static_cast<std::uint8_t>(std::clamp(c[k], 0.f, 255.f));
-  }
-  void text(int x, int y, const std::string& s, int scale, glm::vec3 c) {
-    for (char ch : s) {
-      const auto it = kFont.find(ch);
-      if (it != kFont.end())
-        for (int row = 0; row < 5; ++row)
-          for (int col = 0; col < 3; ++col)
-            if (it->second[static_cast<std::size_t>(row)] & (4 >> col))
-              for (int a = 0; a < scale; ++a)
-                for (int b = 0; b < scale; ++b) px(x + col * scale + a, y + row * scale + b, c);
-      x += 4 * scale;
-    }
-  }
-};
-
-// Fills the screen triangle (x, y in pixels, z larger = nearer) inside the viewport.
-template <class Plot>
-void raster(glm::vec3 a, glm::vec3 b, glm::vec3 d, int x0, int y0, int x1, int y1, Canvas& img,
-            Plot&& plot) {
-  const float area = (b.x - a.x) * (d.y - a.y) - (b.y - a.y) * (d.x - a.x);
-  if (std::abs(area) < 1e-8f) return;
-  const int minx = std::max(x0, static_cast<int>(std::floor(std::min({a.x, b.x, d.x}))));
-  const int maxx = std::min(x1 - 1, static_cast<int>(std::ceil(std::max({a.x, b.x, d.x}))));
-  const int miny = std::max(y0, static_cast<int>(std::floor(std::min({a.y, b.y, d.y}))));
-  const int maxy = std::min(y1 - 1, static_cast<int>(std::ceil(std::max({a.y, b.y, d.y}))));
-  for (int y = miny; y <= maxy; ++y)
-    for (int x = minx; x <= maxx; ++x) {
-      const float px = static_cast<float>(x) + 0.5f, py = static_cast<float>(y) + 0.5f;
-      const float w0 = ((b.x - px) * (d.y - py) - (b.y - py) * (d.x - px)) / area;
-      const float w1 = ((d.x - px) * (a.y - py) - (d.y - py) * (a.x - px)) / area;
-      const float w2 = 1 - w0 - w1;
-      if (w0 < 0 || w1 < 0 || w2 < 0) continue;
-      const float z = w0 * a.z + w1 * b.z + w2 * d.z;
-      float& zb = img.z[static_cast<std::size_t>(y) * static_cast<std::size_t>(img.w) +
-                        static_cast<std::size_t>(x)];
-      if (z <= zb) continue;
-      zb = z;
-      plot(x, y);
-    }
-}
 
 struct Viewport {
   int x0, y0, w, h;
@@ -113,8 +47,9 @@ void draw(Canvas& img, const Mesh& mesh, std::span<const glm::vec3> pos, Viewpor
     // Two-sided: artists' meshes do not always wind outward.
     const float shade = 0.25f + 0.75f * std::abs(glm::dot(n, light));
     const glm::vec3 rgb = glm::floor(glm::vec3(235, 200, 175) * shade);
-    raster(a, b, d, vp.x0, vp.y0, vp.x0 + vp.w, vp.y0 + vp.h, img,
-           [&](int x, int y) { img.px(x, y, rgb); });
+    raster_triangle(a, b, d, vp.x0, vp.y0, vp.x0 + vp.w, vp.y0 + vp.h, img.z.data(),
+                    static_cast<std::size_t>(img.w),
+                    [&](int x, int y, float, float, float) { img.px(x, y, rgb); });
   }
   // Markers coloured by FDP group; a ring = behind the surface.
   const std::map<int, glm::vec3> colours = {
@@ -153,13 +88,7 @@ std::vector<std::uint8_t> render_fdp_png(const Mesh& mesh, std::span<const glm::
   const glm::vec3 X(1, 0, 0), Y(0, 1, 0), Z(0, 0, 1);
   draw(img, mesh, pos, {0, 0, 800, 800}, X, Y, Z, fdps, lo, hi);
   draw(img, mesh, pos, {800, 0, 800, 800}, Z, Y, -X, fdps, lo, hi);
-  std::vector<std::uint8_t> bytes;
-  stbi_write_png_to_func(
-      [](void* ctx, void* data, int n) {
-        auto* b = static_cast<std::vector<std::uint8_t>*>(ctx);
-        b->insert(b->end(), static_cast<std::uint8_t*>(data), static_cast<std::uint8_t*>(data) + n);
-      },
-      &bytes, img.w, img.h, 3, img.rgb.data(), img.w * 3);
+  const std::vector<std::uint8_t> bytes = img.png();
   if (bytes.empty()) throw Error("fdp.png: PNG encoding failed");
   return bytes;
 }
