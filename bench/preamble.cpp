@@ -1,6 +1,6 @@
 // bench_preamble: what the higher-mode preamble costs per head, protocol 2 (zlib of the raw
-// mesh and FAT bytes, rebuilt here as protocol 2 sent them) against protocol 3 (preamble.hpp),
-// the error protocol 3 adds end to end and the time to decode it.
+// mesh and FAT bytes, rebuilt here as protocol 2 sent them) against protocol 4 (preamble.hpp),
+// the error protocol 4 adds end to end and the time to encode and decode it.
 //
 //   bench_preamble [--data DIR] [--source DIR] [--inputs builtin,facecap,s07,facecap-animation]
 //                  [--stats] [--vertices N] [--position-step S] [--fat-step S] [--prune S]
@@ -10,7 +10,7 @@
 // Cap head as `encoder --listen` serves it (default options: the shapes FAT; its own animation,
 // and with the S07 Live Link capture), and with `--fat-source animation` (facecap-animation,
 // the FAT the web viewer's test streams). Added error: RMS over every vertex and frame of the
-// head's animation of the decoded face with the protocol 3 model minus with the original one
+// head's animation of the decoded face with the protocol 4 model minus with the original one
 // (head FAPs cleared), in % of ES0. Decode time: best of 5 (Model + Fat payloads). --stats
 // prints per FAP where the FAT's vertices and intervals are and how many the prune bound drops.
 #include <zlib.h>
@@ -192,9 +192,9 @@ int main(int argc, char** argv) {
   const std::string meshopt = data + "/threejs-facecap/facecap.meshopt.glb";
   std::printf("steps (ES0): positions %g, FAT %g, prune %g\n", q.position_step_es0, q.fat_step_es0,
               q.fat_prune_es0);
-  std::printf("%-18s %6s | %9s %7s %9s %9s | %8s %7s %8s %8s | %9s %9s %9s | %s\n", "head", "verts",
-              "v2 model", "fdps", "v2 fat", "v2 total", "v3 model", "fdps", "v3 fat", "v3 total",
-              "added %ES0", "v3 dec ms", "v2 dec ms", "glTF (meshopt)");
+  std::printf("%-18s %6s | %9s %7s %9s %9s | %8s %7s %8s %8s | %9s %9s %9s %9s | %s\n", "head",
+              "verts", "v2 model", "fdps", "v2 fat", "v2 total", "v4 model", "fdps", "v4 fat",
+              "v4 total", "added %ES0", "v4 dec ms", "v4 enc ms", "v2 dec ms", "glTF (meshopt)");
   std::stringstream ws(which);
   for (std::string n; std::getline(ws, n, ',');) {
     FaceModel model;
@@ -229,15 +229,17 @@ int main(int argc, char** argv) {
     const Bytes raw_model = v2_model_raw(model.mesh);
     const Bytes raw_fat = encode_fat(model.fat, nv);
     const std::size_t v2_model = v2_zlib_size(raw_model), v2_fat = v2_zlib_size(raw_fat);
-    const Bytes v3_model = encode_model(model.mesh, model.fapu.ES0, q);
-    const Bytes v3_fat = encode_fat_message(model.fat, nv, model.fapu, q);
+    const auto t_enc = Clock::now();
+    const Bytes v4_model = encode_model(model.mesh, model.fapu.ES0, q);
+    const Bytes v4_fat = encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu, q);
+    const double enc_ms = ms_since(t_enc);
     // Decode time: best of 5 runs.
     double dec_ms = 1e30;
     FaceModel recon = model;
     for (int k = 0; k < 5; ++k) {
       const auto t0 = Clock::now();
-      recon.mesh = decode_model(v3_model);
-      recon.fat = decode_fat_message(v3_fat, nv);
+      recon.mesh = decode_model(v4_model);
+      recon.fat = decode_fat_message(v4_fat, nv, recon.mesh.triangles);
       dec_ms = std::min(dec_ms, ms_since(t0));
     }
     // Protocol 2's decode for comparison: inflate both, parse the FAT.
@@ -275,11 +277,11 @@ int main(int argc, char** argv) {
       std::printf("NOT EXACT: re-coding the reconstruction changed it (%s)\n", name.c_str());
     const std::size_t frame = 9;  // framing per message: type, length, CRC
     const std::size_t v2_total = v2_model + fdps.size() + v2_fat + 3 * frame;
-    const std::size_t v3_total = v3_model.size() + fdps.size() + v3_fat.size() + 3 * frame;
+    const std::size_t v4_total = v4_model.size() + fdps.size() + v4_fat.size() + 3 * frame;
     std::printf(
-        "%-18s %6u | %9zu %7zu %9zu %9zu | %8zu %7zu %8zu %8zu | %9.4f%% %9.1f %9.1f | %s\n",
-        name.c_str(), nv, v2_model, fdps.size(), v2_fat, v2_total, v3_model.size(), fdps.size(),
-        v3_fat.size(), v3_total, added, dec_ms, v2_ms, gltf.c_str());
+        "%-18s %6u | %9zu %7zu %9zu %9zu | %8zu %7zu %8zu %8zu | %9.4f%% %9.1f %9.1f %9.1f | %s\n",
+        name.c_str(), nv, v2_model, fdps.size(), v2_fat, v2_total, v4_model.size(), fdps.size(),
+        v4_fat.size(), v4_total, added, dec_ms, enc_ms, v2_ms, gltf.c_str());
     if (stats) print_stats(model, q);
     std::fflush(stdout);
   }

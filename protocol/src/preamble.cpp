@@ -297,16 +297,19 @@ namespace {
 // per border, going outwards from the zero border on each side, the increment over the
 // border next to it (toward zero) minus the previous vertex's increment there; contexts by
 // side, distance from zero (capped), axis and the previous vertex's increment size.
+constexpr int kBuckets = 6;  // context size classes: bit width of the neighbours' mean magnitude
 struct FatContexts {
   rc::UInt fap_delta, mesh_count, rigid_count, border_count, vertex_count, vertex_delta;
   rc::SInt border_first;
   rc::UInt border_gap;
-  rc::SInt inc[2][3][3][6];  // [side][min(distance, 3) - 1][axis][bucket of previous increment]
+  rc::SInt inc[2][3][3][kBuckets];  // [side][min(distance, 3) - 1][axis][bucket of the prediction]
+  rc::UInt ref_count, ref_back;
+  rc::SInt ref_gain;
 };
 
 int bucket(std::int32_t v) {
   const auto m = static_cast<std::uint32_t>(v < 0 ? -std::int64_t{v} : v);
-  return std::min(static_cast<int>(std::bit_width(m)), 5);
+  return std::min(static_cast<int>(std::bit_width(m)), kBuckets - 1);
 }
 
 // The order in which a vertex's borders are coded: from the zero border outwards, negative
@@ -349,13 +352,222 @@ std::vector<BorderStep> border_order(std::span<const std::int32_t> borders) {
   return order;
 }
 
+// The mesh's vertex 1-rings (CSR, each neighbour once), from the Model's triangles: a FAT
+// vertex's offsets are predicted from its neighbours', which displacement fields make close.
+// Corners >= nv are ignored (the decoder may be given triangles it has not checked).
+struct Rings {
+  std::vector<std::uint32_t> start, list;
+  Rings(std::span<const Triangle> tris, std::size_t nv) {
+    start.assign(nv + 1, 0);
+    auto ok = [&](const Triangle& t) { return t[0] < nv && t[1] < nv && t[2] < nv; };
+    for (const Triangle& t : tris)
+      if (ok(t))
+        for (std::uint32_t c : t) start[c + 1] += 2;
+    for (std::size_t i = 0; i < nv; ++i) start[i + 1] += start[i];
+    list.resize(start[nv]);
+    std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
+    for (const Triangle& t : tris)
+      if (ok(t))
+        for (int c = 0; c < 3; ++c) {
+          list[fill[t[c]]++] = t[(c + 1) % 3];
+          list[fill[t[c]]++] = t[(c + 2) % 3];
+        }
+    // Sort and deduplicate each ring in place, then compact.
+    std::uint32_t out = 0;
+    for (std::size_t v = 0; v < nv; ++v) {
+      const auto b = list.begin() + start[v], e = list.begin() + start[v + 1];
+      std::sort(b, e);
+      const auto u = std::unique(b, e);
+      const std::uint32_t n = static_cast<std::uint32_t>(u - b);
+      std::copy(b, u, list.begin() + out);
+      start[v] = out;
+      out += n;
+    }
+    start[nv] = out;
+    list.resize(out);
+  }
+};
+
+// Per mesh entry: each vertex's increments (grid offset minus its in-row base, per border and
+// axis) are predicted by the mean increment of its mesh neighbours that are known to the
+// decoder: those coded before it in the entry and those not in the entry (0). The entry's
+// vertex list is coded before its offsets, so the decoder knows which neighbours are absent.
+class NeighbourPredictor {
+ public:
+  NeighbourPredictor(const Rings& rings, std::size_t nv) : rings_(rings), slot_(nv, -1) {}
+  void begin(std::span<const std::uint32_t> vertices) {
+    for (std::size_t i = 0; i < vertices.size(); ++i)
+      slot_[vertices[i]] = static_cast<std::int32_t>(i);
+    vertices_ = vertices;
+  }
+  void end() {
+    for (std::uint32_t v : vertices_) slot_[v] = -1;
+  }
+  // Slot of vertex v in the current entry, -1 when absent.
+  std::int32_t slot(std::uint32_t v) const { return slot_[v]; }
+  // Fills pred (width values) for slot i from inc (slots x width, rows < i filled): the
+  // neighbours' mean, and act: their mean magnitude (the context: how busy the area is).
+  void predict(std::size_t i, std::size_t width, const std::int32_t* inc, std::int64_t* sum,
+               std::int32_t* pred, std::int32_t* act) const {
+    const std::uint32_t v = vertices_[i];
+    std::fill(sum, sum + 2 * width, 0);
+    std::int64_t n = 0;
+    for (std::uint32_t j = rings_.start[v]; j < rings_.start[v + 1]; ++j) {
+      const std::int32_t s = slot_[rings_.list[j]];
+      if (s >= static_cast<std::int32_t>(i)) continue;  // not coded yet
+      ++n;
+      if (s < 0) continue;  // not in the entry: offset 0
+      const std::int32_t* r = inc + std::size_t(s) * width;
+      for (std::size_t k = 0; k < width; ++k) {
+        sum[k] += r[k];
+        sum[width + k] += r[k] < 0 ? -std::int64_t{r[k]} : r[k];
+      }
+    }
+    for (std::size_t k = 0; k < width; ++k) {
+      if (n == 0) {
+        pred[k] = act[k] = 0;
+        continue;
+      }
+      // Rounded to nearest, halves away from zero, in integers (identical on both sides).
+      const std::int64_t a = sum[k] < 0 ? -sum[k] : sum[k];
+      const std::int64_t q = (2 * a + n) / (2 * n);
+      pred[k] = static_cast<std::int32_t>(sum[k] < 0 ? -q : q);
+      act[k] = static_cast<std::int32_t>((2 * sum[width + k] + n) / (2 * n));
+    }
+  }
+
+ private:
+  const Rings& rings_;
+  std::vector<std::int32_t> slot_;
+  std::span<const std::uint32_t> vertices_;
+};
+
+// Cross-column prediction. A column is one border's grid offsets of one mesh entry (the
+// entry's vertices x 3); the FAT of a blendshape head is close to low rank (its ~100 columns
+// lie within ~1 grid step of a ~60-dimensional span), so a column is predicted by a linear
+// combination of at most kMaxRefs earlier columns, gains in 1/2^16, chosen by the encoder.
+constexpr std::uint32_t kMaxRefs = 24;
+constexpr std::uint32_t kRefWindow = 128;   // the encoder searches the last 128 columns
+constexpr std::int32_t kMaxGain = 1 << 24;  // |gain| <= 256: sums stay within int64
+constexpr int kGainShift = 16;
+struct Column {
+  std::vector<std::uint32_t> vertices;
+  std::vector<std::int32_t> values;  // vertices x 3
+};
+struct Ref {
+  std::uint32_t back;  // 1 = the previous column
+  std::int32_t gain;
+};
+
+// Adds gain x column, gathered at the current entry's slots, to acc (slots x 3).
+void gather_add(const Column& c, std::int64_t gain, const NeighbourPredictor& at,
+                std::int64_t* acc) {
+  const auto& vs = c.vertices;
+  for (std::size_t i = 0; i < vs.size(); ++i) {
+    const std::int32_t s = at.slot(vs[i]);
+    if (s < 0) continue;
+    for (int a = 0; a < 3; ++a) acc[std::size_t(s) * 3 + a] += gain * c.values[i * 3 + a];
+  }
+}
+// The prediction of slot i, axis a from the accumulated gains, rounded (floor of x + 1/2).
+std::int32_t cross_pred(std::int64_t acc) {
+  return static_cast<std::int32_t>((acc + (std::int64_t{1} << (kGainShift - 1))) >> kGainShift);
+}
+
+// Encoder only: greedy orthogonal matching pursuit of `target` (slots x 3) over the last
+// kRefWindow columns, adding references while the residual energy falls enough to pay for one.
+std::vector<Ref> choose_refs(const std::vector<Column>& cols, const NeighbourPredictor& at,
+                             std::size_t slots, std::span<const std::int32_t> target) {
+  const std::size_t n = slots * 3;
+  const std::size_t first = cols.size() > kRefWindow ? cols.size() - kRefWindow : 0;
+  std::vector<std::vector<double>> cand;
+  std::vector<std::size_t> idx;
+  std::vector<std::int64_t> tmp(n);
+  for (std::size_t c = first; c < cols.size(); ++c) {
+    std::fill(tmp.begin(), tmp.end(), 0);
+    gather_add(cols[c], 1, at, tmp.data());
+    double e = 0;
+    for (std::int64_t x : tmp) e += double(x) * double(x);
+    if (e == 0) continue;
+    cand.emplace_back(tmp.begin(), tmp.end());
+    idx.push_back(c);
+  }
+  std::vector<double> t(target.begin(), target.end()), r = t;
+  double energy = 0;
+  for (double x : t) energy += x * x;
+  std::vector<std::size_t> sel;
+  std::vector<double> x;
+  while (sel.size() < kMaxRefs && !cand.empty()) {
+    std::size_t best = cand.size();
+    double best_score = 0;
+    for (std::size_t k = 0; k < cand.size(); ++k) {
+      if (std::find(sel.begin(), sel.end(), k) != sel.end()) continue;
+      double d = 0, e = 0;
+      for (std::size_t i = 0; i < n; ++i) d += cand[k][i] * r[i], e += cand[k][i] * cand[k][i];
+      const double score = d * d / e;
+      if (score > best_score) best_score = score, best = k;
+    }
+    if (best == cand.size()) break;
+    // Least squares on the selection (normal equations, Gaussian elimination).
+    std::vector<std::size_t> s2 = sel;
+    s2.push_back(best);
+    const std::size_t m = s2.size();
+    std::vector<double> a(m * (m + 1), 0);
+    for (std::size_t p = 0; p < m; ++p) {
+      for (std::size_t q = 0; q < m; ++q) {
+        double d = 0;
+        for (std::size_t i = 0; i < n; ++i) d += cand[s2[p]][i] * cand[s2[q]][i];
+        a[p * (m + 1) + q] = d;
+      }
+      double d = 0;
+      for (std::size_t i = 0; i < n; ++i) d += cand[s2[p]][i] * t[i];
+      a[p * (m + 1) + m] = d;
+    }
+    bool ok = true;
+    for (std::size_t p = 0; p < m && ok; ++p) {
+      std::size_t piv = p;
+      for (std::size_t q = p + 1; q < m; ++q)
+        if (std::abs(a[q * (m + 1) + p]) > std::abs(a[piv * (m + 1) + p])) piv = q;
+      if (std::abs(a[piv * (m + 1) + p]) < 1e-9) ok = false;
+      if (!ok) break;
+      for (std::size_t c = 0; c <= m; ++c) std::swap(a[p * (m + 1) + c], a[piv * (m + 1) + c]);
+      for (std::size_t q = 0; q < m; ++q) {
+        if (q == p) continue;
+        const double f = a[q * (m + 1) + p] / a[p * (m + 1) + p];
+        for (std::size_t c = p; c <= m; ++c) a[q * (m + 1) + c] -= f * a[p * (m + 1) + c];
+      }
+    }
+    if (!ok) break;
+    std::vector<double> x2(m);
+    for (std::size_t p = 0; p < m; ++p) x2[p] = a[p * (m + 1) + m] / a[p * (m + 1) + p];
+    std::vector<double> r2 = t;
+    for (std::size_t p = 0; p < m; ++p)
+      for (std::size_t i = 0; i < n; ++i) r2[i] -= x2[p] * cand[s2[p]][i];
+    double e2 = 0;
+    for (double v : r2) e2 += v * v;
+    // Coding cost ~ n/2 log2(energy): keep the reference when it saves more than ~40 bits.
+    if (!(e2 < energy) || 0.5 * double(n) * std::log2((energy + n) / (e2 + n)) < 40) break;
+    sel = std::move(s2), x = std::move(x2), r = std::move(r2), energy = e2;
+  }
+  std::vector<Ref> refs;
+  for (std::size_t p = 0; p < sel.size(); ++p) {
+    const double g =
+        std::clamp(std::nearbyint(x[p] * (1 << kGainShift)), double(-kMaxGain), double(kMaxGain));
+    if (g == 0) continue;
+    refs.push_back(
+        {static_cast<std::uint32_t>(cols.size() - idx[sel[p]]), static_cast<std::int32_t>(g)});
+  }
+  return refs;
+}
+
 }  // namespace
 
 // Raw header: u32 vertex count, u32 table count; then range-coded: per table the FAP (minus
 // the previous FAP), mesh and rigid entry counts; rigid entries as raw 32-bit fields; per mesh
 // entry the border count, borders, one f32 scale per interval, the vertex count, vertices
 // (ascending, as gaps) and each vertex's grid offsets. D(m, k) = (c[k+1] - c[k]) x scale[k].
-Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count, const FapuValues& fapu,
+Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
+                         std::span<const Triangle> triangles, const FapuValues& fapu,
                          const PreambleQuant& q) {
   validate_fat(fat, vertex_count, "Fat");
   check_step(fapu.ES0, q.fat_step_es0, "Fat");
@@ -444,6 +656,9 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count, const FapuV
   w.u32(vertex_count);
   w.u32(static_cast<std::uint32_t>(tables.size()));
   FatContexts ctx;
+  const Rings rings(triangles, vertex_count);
+  NeighbourPredictor neighbours(rings, vertex_count);
+  std::vector<Column> columns;
   rc::Encoder e(bytes);
   int prev_fap = 2;
   for (const Table& t : tables) {
@@ -468,21 +683,47 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count, const FapuV
       for (float s : m.scale) e.direct(float_bits(s), 32);
       ctx.vertex_count.put(e, static_cast<std::uint32_t>(m.vertices.size() - 1));
       std::int64_t prev_v = -1;
-      const std::size_t nb = borders.size();
-      const std::vector<BorderStep> order = border_order(borders);
-      std::vector<std::int32_t> prev_inc(nb * 3, 0);
-      for (std::size_t i = 0; i < m.vertices.size(); ++i) {
-        ctx.vertex_delta.put(e, static_cast<std::uint32_t>(m.vertices[i] - prev_v - 1));
-        prev_v = m.vertices[i];
-        const std::int32_t* g = m.grid.data() + i * nb * 3;
-        for (const BorderStep& s : order)
-          for (int a = 0; a < 3; ++a) {
-            const auto inc = static_cast<std::int32_t>(g[s.k * 3 + a] - s.base(g + a));
-            std::int32_t& p = prev_inc[s.k * 3 + a];
-            ctx.inc[s.side][s.dist - 1][a][bucket(p)].put(e, inc - p);
-            p = inc;
-          }
+      for (std::uint32_t v : m.vertices) {
+        ctx.vertex_delta.put(e, static_cast<std::uint32_t>(v - prev_v - 1));
+        prev_v = v;
       }
+      const std::size_t nb = borders.size(), width = nb * 3, nv_e = m.vertices.size();
+      const std::vector<BorderStep> order = border_order(borders);
+      neighbours.begin(m.vertices);
+      // Column by column (borders in coding order): the references, then per vertex the
+      // increment over its in-row base minus the cross-column prediction, predicted again
+      // by the mean of its known neighbours' such residuals.
+      std::vector<std::int32_t> target(nv_e * 3), res(nv_e * 3), pred(3);
+      std::vector<std::int64_t> acc(nv_e * 3), sum(6);
+      std::vector<std::int32_t> act(3);
+      for (const BorderStep& s : order) {
+        for (std::size_t i = 0; i < nv_e; ++i)
+          for (int a = 0; a < 3; ++a) {
+            const std::int32_t* g = m.grid.data() + i * width;
+            target[i * 3 + a] = static_cast<std::int32_t>(g[s.k * 3 + a] - s.base(g + a));
+          }
+        const std::vector<Ref> refs = choose_refs(columns, neighbours, nv_e, target);
+        ctx.ref_count.put(e, static_cast<std::uint32_t>(refs.size()));
+        std::fill(acc.begin(), acc.end(), 0);
+        for (const Ref& rf : refs) {
+          ctx.ref_back.put(e, rf.back - 1);
+          ctx.ref_gain.put(e, rf.gain);
+          gather_add(columns[columns.size() - rf.back], rf.gain, neighbours, acc.data());
+        }
+        for (std::size_t i = 0; i < nv_e; ++i) {
+          neighbours.predict(i, 3, res.data(), sum.data(), pred.data(), act.data());
+          for (int a = 0; a < 3; ++a) {
+            const std::size_t k = i * 3 + a;
+            res[k] = target[k] - cross_pred(acc[k]);
+            ctx.inc[s.side][s.dist - 1][a][bucket(act[a])].put(e, res[k] - pred[a]);
+          }
+        }
+        Column col{m.vertices, std::vector<std::int32_t>(nv_e * 3)};
+        for (std::size_t i = 0; i < nv_e; ++i)
+          for (int a = 0; a < 3; ++a) col.values[i * 3 + a] = m.grid[i * width + s.k * 3 + a];
+        columns.push_back(std::move(col));
+      }
+      neighbours.end();
     }
   }
   e.finish();
@@ -491,7 +732,7 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count, const FapuV
 }
 
 Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vertex_count,
-                       std::string_view source) {
+                       std::span<const Triangle> triangles, std::string_view source) {
   ByteReader r(payload, source);
   std::size_t at = r.offset();
   const std::uint32_t stored = r.u32();
@@ -516,6 +757,9 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
     budget -= n;
   };
   FatContexts ctx;
+  const Rings rings(triangles, stored);
+  NeighbourPredictor neighbours(rings, stored);
+  std::vector<Column> columns;
   Fat fat;
   fat.tables.reserve(ntables);
   int prev_fap = 2;
@@ -564,11 +808,8 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
       const std::uint32_t nvert =
           cr.uint(ctx.vertex_count, stored == 0 ? 0 : stored - 1, "vertex count") + 1;
       if (stored == 0) cr.fail(who + ": mesh entry in a FAT for 0 vertices");
-      spend(std::uint64_t{nvert} * n * 3, "vertex offsets");
+      spend(nvert, "vertices");
       m.vertices.resize(nvert);
-      m.displacements.resize(std::size_t{nvert} * n);
-      const std::vector<BorderStep> order = border_order(m.borders);
-      std::vector<std::int32_t> prev_inc(nb * 3, 0), g(nb * 3, 0);
       std::int64_t prev_v = -1;
       for (std::uint32_t i = 0; i < nvert; ++i) {
         const std::int64_t v = prev_v + 1 + cr.uint(ctx.vertex_delta, stored, "vertex gap");
@@ -576,23 +817,61 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
           cr.fail(who + ": vertex " + std::to_string(v) + " >= " + std::to_string(stored));
         m.vertices[i] = static_cast<std::uint32_t>(v);
         prev_v = v;
-        for (const BorderStep& s : order)
+        cr.check_overrun("the vertex list");
+      }
+      spend(std::uint64_t{nvert} * n * 3, "vertex offsets");
+      m.displacements.resize(std::size_t{nvert} * n);
+      const std::size_t width = nb * 3;
+      const std::vector<BorderStep> order = border_order(m.borders);
+      std::vector<std::int32_t> g(std::size_t{nvert} * width, 0), res(std::size_t{nvert} * 3),
+          pred(3);
+      std::vector<std::int64_t> acc(std::size_t{nvert} * 3), sum(6);
+      std::vector<std::int32_t> act(3);
+      neighbours.begin(m.vertices);
+      for (const BorderStep& s : order) {
+        const std::uint32_t nref = cr.uint(ctx.ref_count, kMaxRefs, "reference count");
+        std::fill(acc.begin(), acc.end(), 0);
+        for (std::uint32_t j = 0; j < nref; ++j) {
+          const std::uint32_t back =
+              cr.uint(ctx.ref_back, static_cast<std::uint32_t>(columns.size()), "reference") + 1;
+          if (back > columns.size())
+            cr.fail(who + ": reference to column -" + std::to_string(back) + " of " +
+                    std::to_string(columns.size()));
+          const std::int32_t gain = cr.sint(ctx.ref_gain, "gain");
+          if (gain < -kMaxGain || gain > kMaxGain) cr.fail(who + ": gain beyond 2^24");
+          gather_add(columns[columns.size() - back], gain, neighbours, acc.data());
+          cr.check_overrun("the references");
+        }
+        for (std::uint32_t i = 0; i < nvert; ++i) {
+          neighbours.predict(i, 3, res.data(), sum.data(), pred.data(), act.data());
+          std::int32_t* gi = g.data() + std::size_t{i} * width;
           for (int a = 0; a < 3; ++a) {
-            std::int32_t& p = prev_inc[s.k * 3 + a];
-            const std::int64_t inc =
-                std::int64_t{p} + cr.sint(ctx.inc[s.side][s.dist - 1][a][bucket(p)], "offset");
-            const std::int64_t c = s.base(g.data() + a) + inc;
-            if (inc < -(1 << 30) || inc > (1 << 30) || c < -(1 << 30) || c > (1 << 30))
+            const std::size_t k = std::size_t{i} * 3 + a;
+            const std::int64_t r =
+                std::int64_t{pred[a]} +
+                cr.sint(ctx.inc[s.side][s.dist - 1][a][bucket(act[a])], "offset");
+            const std::int64_t c = s.base(gi + a) + cross_pred(acc[k]) + r;
+            if (r < -(1 << 30) || r > (1 << 30) || c < -(1 << 30) || c > (1 << 30))
               cr.fail(who + ": offset beyond 2^30 grid steps");
-            p = static_cast<std::int32_t>(inc);
-            g[s.k * 3 + a] = static_cast<std::int32_t>(c);
+            res[k] = static_cast<std::int32_t>(r);
+            gi[s.k * 3 + a] = static_cast<std::int32_t>(c);
           }
+          cr.check_overrun("the vertex offsets");
+        }
+        Column col{m.vertices, std::vector<std::int32_t>(std::size_t{nvert} * 3)};
+        for (std::uint32_t i = 0; i < nvert; ++i)
+          for (int a = 0; a < 3; ++a)
+            col.values[std::size_t{i} * 3 + a] = g[std::size_t{i} * width + s.k * 3 + a];
+        columns.push_back(std::move(col));
+      }
+      for (std::uint32_t i = 0; i < nvert; ++i)
         for (std::size_t k = 0; k < n; ++k)
           for (int a = 0; a < 3; ++a)
             m.displacements[std::size_t{i} * n + k][a] =
-                static_cast<float>(std::int64_t{g[(k + 1) * 3 + a]} - g[k * 3 + a]) * scale[k];
-        cr.check_overrun("the vertex offsets");
-      }
+                static_cast<float>(std::int64_t{g[std::size_t{i} * width + (k + 1) * 3 + a]} -
+                                   g[std::size_t{i} * width + k * 3 + a]) *
+                scale[k];
+      neighbours.end();
     }
     fat.tables.push_back(std::move(t));
   }
@@ -609,7 +888,9 @@ FaceModel reconstruct_preamble(const FaceModel& model, const PreambleQuant& q) {
   FaceModel out = model;
   out.mesh = decode_model(encode_model(model.mesh, model.fapu.ES0, q));
   const auto nv = static_cast<std::uint32_t>(model.mesh.positions.size());
-  out.fat = decode_fat_message(encode_fat_message(model.fat, nv, model.fapu, q), nv);
+  out.fat =
+      decode_fat_message(encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu, q), nv,
+                         model.mesh.triangles);
   return out;
 }
 

@@ -46,7 +46,8 @@ std::shared_ptr<const Bytes> build_preamble(const FaceModel& model) {
   auto out = std::make_shared<Bytes>();
   append_frame(*out, MsgType::kModel, encode_model(model.mesh, model.fapu.ES0));
   append_frame(*out, MsgType::kFdps, encode_fdps(model.fdps));
-  append_frame(*out, MsgType::kFat, encode_fat_message(model.fat, nv, model.fapu));
+  append_frame(*out, MsgType::kFat,
+               encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu));
   return out;
 }
 
@@ -240,7 +241,9 @@ void StreamClient::handle(const Message& msg) {
         have_fdps_ = true;
       } else {
         if (have_fat_) throw Error(where + ": second Fat");
-        model_.fat = decode_fat_message(msg.payload, nv, where);
+        // The FAT is predicted over the Model's triangles: it must come after the Model.
+        if (!have_mesh_) throw Error(where + ": Fat before Model");
+        model_.fat = decode_fat_message(msg.payload, nv, model_.mesh.triangles, where);
         have_fat_ = true;
       }
       if (have_mesh_ && have_fdps_ && have_fat_) {

@@ -395,20 +395,24 @@ void run(const std::string& data) {
       {MsgType::kError, encode_error({ErrorCode::kBadToken, "the token does not match"})},
       {MsgType::kModel, encode_model(full.mesh, full.fapu.ES0)},
       {MsgType::kFdps, encode_fdps(full.fdps)},
-      {MsgType::kFat, encode_fat_message(full.fat, nv, full.fapu)},
+      {MsgType::kFat, encode_fat_message(full.fat, nv, full.mesh.triangles, full.fapu)},
       {MsgType::kFapFrame, encode_fap_frame(fm)},
       {MsgType::kEndOfStream, encode_end_of_stream({6})},
   };
   // preamble: byte 0 even - Model, odd - Fat (bit 1: the stated vertex count must be 2000).
   put("preamble", "model", cat({Bytes{0}, encode_model(full.mesh, full.fapu.ES0)}));
-  put("preamble", "fat", cat({Bytes{1}, encode_fat_message(full.fat, nv, full.fapu)}));
+  // Mode 1 decodes without triangles: the seed is coded without them too.
+  put("preamble", "fat", cat({Bytes{1}, encode_fat_message(full.fat, nv, {}, full.fapu)}));
   {
     const FaceModel b = make_builtin_face(2000).model;
     const auto n = static_cast<std::uint32_t>(b.mesh.positions.size());
     put("preamble", "builtin_model", cat({Bytes{0}, encode_model(b.mesh, b.fapu.ES0)}));
     put("preamble", "builtin_fat",
         cat({Bytes{n == 2000 ? std::uint8_t{3} : std::uint8_t{1}},
-             encode_fat_message(b.fat, n, b.fapu)}));
+             encode_fat_message(b.fat, n,
+                                n == 2000 ? std::span<const Triangle>(b.mesh.triangles)
+                                          : std::span<const Triangle>(),
+                                b.fapu)}));
   }
   for (const auto& [type, p] : payloads)
     put("messages", "payload_" + std::string(msg_type_name(type)),

@@ -47,7 +47,7 @@ void decode_one(MsgType type, std::span<const std::uint8_t> p) {
         break;
       }
       case MsgType::kFat:
-        decode_fat_message(p, 0);
+        decode_fat_message(p, 0, {});  // no mesh: no neighbour prediction
         break;
       case MsgType::kFapFrame: {
         const FapFrameMessage m = decode_fap_frame(p);

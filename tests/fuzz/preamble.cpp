@@ -1,13 +1,15 @@
 // Fuzz target: the protocol 3 preamble decoders (preamble.hpp), without framing or CRC in
 // the way. Byte 0 picks the decoder: even - decode_model, odd - decode_fat_message (vertex
-// count 0: the payload states its own; byte 0 >> 1 & 1 set: the stated count must be 2000,
-// that of the seeds). The rest is the payload.
+// count 0: the payload states its own, no triangles; byte 0 >> 1 & 1 set: the stated count
+// must be 2000, the triangles are those of the built-in face with 2000 vertices, as the seeds').
+// The rest is the payload.
 // Checks: only fapstream::Error escapes; a decoded mesh is valid (the FAT is validated by
 // the decoder against its stated count) and no larger than the coded decisions the payload can
 // carry (the bound the decoders enforce before they allocate).
 #include <cstdint>
 #include <cstdlib>
 
+#include "fapstream/common/builtin_face.hpp"
 #include "fapstream/protocol/preamble.hpp"
 #include "fuzz/fuzz_util.hpp"
 
@@ -33,8 +35,12 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       validate_mesh(mesh, "fuzz");
       check(3 * (mesh.positions.size() + mesh.triangles.size()) <= budget);
     } else {
+      static const std::vector<Triangle> seed_triangles =
+          make_builtin_face(2000).model.mesh.triangles;
       const std::uint32_t nv = (mode & 2) ? 2000 : 0;
-      const Fat fat = decode_fat_message(p, nv);
+      const Fat fat = decode_fat_message(
+          p, nv,
+          (mode & 2) ? std::span<const Triangle>(seed_triangles) : std::span<const Triangle>());
       std::uint64_t slots = 0;
       for (const FatTable& t : fat.tables)
         for (const FatMeshEntry& m : t.meshes) slots += m.displacements.size();

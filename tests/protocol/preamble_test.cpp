@@ -61,8 +61,9 @@ TEST(Preamble, ModelWithinHalfAStepAndExactOnItsReconstruction) {
     EXPECT_EQ(d.submeshes[s].first_vertex, m.mesh.submeshes[s].first_vertex);
     EXPECT_EQ(d.submeshes[s].triangle_count, m.mesh.submeshes[s].triangle_count);
   }
-  // Rounding to the grid: at most half a step per coordinate (plus float rounding).
-  const double half = 0.5 * q.position_step_es0 * m.fapu.ES0 * (1 + 1e-3);
+  // Rounding to the grid: at most half a step per coordinate (plus float rounding, 0.3% of
+  // half a step at 5e-5 ES0).
+  const double half = 0.5 * q.position_step_es0 * m.fapu.ES0 * (1 + 1e-2);
   double worst = 0;
   for (std::size_t v = 0; v < d.positions.size(); ++v)
     for (int k = 0; k < 3; ++k)
@@ -82,8 +83,8 @@ TEST(Preamble, FatWithinTheBoundAndExactOnItsReconstruction) {
   const FaceModel m = make_builtin_face(20000).model;
   const PreambleQuant q;
   const auto nv = static_cast<std::uint32_t>(m.mesh.positions.size());
-  const B p = encode_fat_message(m.fat, nv, m.fapu, q);
-  const Fat d = decode_fat_message(p, nv);
+  const B p = encode_fat_message(m.fat, nv, m.mesh.triangles, m.fapu, q);
+  const Fat d = decode_fat_message(p, nv, m.mesh.triangles);
   // Every kept vertex's offset at every border within half a grid step per axis; dropped
   // vertices moved by less than the prune bound (plus half a step) at every border.
   const double step = q.fat_step_es0 * m.fapu.ES0;
@@ -134,36 +135,61 @@ TEST(Preamble, FatWithinTheBoundAndExactOnItsReconstruction) {
   r.fat = d;
   const FaceModel rr = reconstruct_preamble(r, q);
   expect_same_fat(rr.fat, d);
-  EXPECT_EQ(encode_fat_message(d, nv, m.fapu, q), p);
+  EXPECT_EQ(encode_fat_message(d, nv, m.mesh.triangles, m.fapu, q), p);
   expect_same_fat(reconstruct_preamble(m, q).fat, d);
 }
 
 TEST(Preamble, GoldenBytesOfTheSmallModel) {
   const FaceModel m = testing_util::small_model();
   const B model = encode_model(m.mesh, m.fapu.ES0);
-  const B fat = encode_fat_message(m.fat, 72, m.fapu);
+  const B fat = encode_fat_message(m.fat, 72, m.mesh.triangles, m.fapu);
   // Golden: any change to the coder or the layout shows here (and needs a protocol bump).
-  EXPECT_EQ(model.size(), 222u);
-  EXPECT_EQ(crc32_of(model), 221087229u);
-  EXPECT_EQ(fat.size(), 70u);
-  EXPECT_EQ(crc32_of(fat), 692617302u);
+  EXPECT_EQ(model.size(), 226u);
+  EXPECT_EQ(crc32_of(model), 2593013983u);
+  EXPECT_EQ(fat.size(), 71u);
+  EXPECT_EQ(crc32_of(fat), 1864781630u);
   // Header of the Fat payload: u32 vertex count 72, u32 two tables.
   EXPECT_EQ(B(fat.begin(), fat.begin() + 8), (B{72, 0, 0, 0, 2, 0, 0, 0}));
-  const Fat d = decode_fat_message(fat, 72);
+  const Fat d = decode_fat_message(fat, 72, m.mesh.triangles);
   ASSERT_EQ(d.tables.size(), 2u);
   EXPECT_EQ(d.tables[0].meshes[0].vertices, (std::vector<std::uint32_t>{1, 2, 3}));
   EXPECT_EQ(d.tables[1].rigids[0].pivot, glm::vec3(1.25f, 0.25f, 0.25f));  // rigid: exact
-  // ES0 0.5, step 1e-4: vertex 3's x offset 0.25 x (1000 x MNS0/1024) rounds to the grid.
+  // ES0 0.5, step 6.5e-5: vertex 3's x offset 0.25 x (1000 x MNS0/1024) rounds to the grid.
   const double off = 0.25 * 1000 * 0.3 / 1024;
   EXPECT_NEAR(fat_eval(d.tables[0].meshes[0], 2, 1000.f, 0.3 / 1024).x, off, 0.5e-4);
-  EXPECT_THROW(decode_fat_message(fat, 73), Error);  // the model has another vertex count
+  // The model has another vertex count.
+  EXPECT_THROW(decode_fat_message(fat, 73, m.mesh.triangles), Error);
+}
+
+TEST(Preamble, FatPredictionUsesTheModelsTriangles) {
+  // The offsets are predicted over the mesh and from earlier columns: with the triangles the
+  // FAT of a real face codes smaller, and decoding needs the same triangles the encoder had
+  // (other triangles give another, still valid, FAT or an Error, never a crash).
+  const FaceModel m = make_builtin_face(3000).model;
+  const auto nv = static_cast<std::uint32_t>(m.mesh.positions.size());
+  const B with = encode_fat_message(m.fat, nv, m.mesh.triangles, m.fapu);
+  const B without = encode_fat_message(m.fat, nv, {}, m.fapu);
+  EXPECT_LT(with.size(), without.size());
+  expect_same_fat(decode_fat_message(without, nv, {}),
+                  decode_fat_message(with, nv, m.mesh.triangles));
+  std::vector<Triangle> other = m.mesh.triangles;
+  std::reverse(other.begin(), other.end());
+  for (Triangle& t : other) t = {t[0], t[1], (t[2] + 1) % nv};
+  try {
+    const Fat f = decode_fat_message(with, nv, other);
+    validate_fat(f, nv, "other triangles");
+  } catch (const Error&) {
+  }
+  // Corners beyond the vertex count are ignored, not read.
+  other.push_back({nv + 5, 0, 1});
+  EXPECT_NO_THROW(decode_fat_message(encode_fat_message(m.fat, nv, other, m.fapu), nv, other));
 }
 
 TEST(Preamble, RejectsMalformedPayloadsNamingTheOffset) {
   const FaceModel m = make_builtin_face(2000).model;
   const auto nv = static_cast<std::uint32_t>(m.mesh.positions.size());
   const B model = encode_model(m.mesh, m.fapu.ES0);
-  const B fat = encode_fat_message(m.fat, nv, m.fapu);
+  const B fat = encode_fat_message(m.fat, nv, m.mesh.triangles, m.fapu);
   // Every truncation and a trailing byte: an Error, never a crash.
   for (const B* p : {&model, &fat}) {
     for (std::size_t n = 0; n < p->size(); n += 1 + p->size() / 300) {
@@ -171,12 +197,13 @@ TEST(Preamble, RejectsMalformedPayloadsNamingTheOffset) {
       if (p == &model)
         EXPECT_THROW(decode_model(cut), Error) << n;
       else
-        EXPECT_THROW(decode_fat_message(cut, nv), Error) << n;
+        EXPECT_THROW(decode_fat_message(cut, nv, m.mesh.triangles), Error) << n;
     }
     B more = *p;
     more.push_back(0);
-    const std::string e = p == &model ? error_of([&] { decode_model(more); })
-                                      : error_of([&] { decode_fat_message(more, nv); });
+    const std::string e = p == &model
+                              ? error_of([&] { decode_model(more); })
+                              : error_of([&] { decode_fat_message(more, nv, m.mesh.triangles); });
     EXPECT_NE(e.find("offset"), std::string::npos) << e;
   }
   // A model stating 16 Mi vertices in 20 coded bytes is refused before allocating.
@@ -196,7 +223,7 @@ TEST(Preamble, RejectsMalformedPayloadsNamingTheOffset) {
     B bad = fat;
     bad[i] ^= 0x5A;
     try {
-      const Fat f = decode_fat_message(bad, nv);
+      const Fat f = decode_fat_message(bad, nv, m.mesh.triangles);
       validate_fat(f, nv, "flipped");
     } catch (const Error&) {
     }

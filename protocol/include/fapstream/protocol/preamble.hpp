@@ -18,10 +18,10 @@ namespace fapstream {
 // Grid steps of the preamble, in ES0 units (the model's FAPU ES0, as in SessionInfo). A value
 // rounded to a grid of step s is off by at most s/2 per coordinate (RMS s/sqrt(12)).
 struct PreambleQuant {
-  // Defaults: the Face Cap head's own animation decodes within 0.01% of ES0 RMS of the
-  // unquantised model (0.005% from the positions; bench_preamble).
-  double position_step_es0 = 1e-4;  // neutral vertex positions
-  double fat_step_es0 = 8e-5;       // FAT offsets at each interval border (model units)
+  // Defaults: the Face Cap head's own animation decodes within 0.007% of ES0 RMS of the
+  // unquantised model, with the animation-fitted FAT within 0.0097% (bench_preamble).
+  double position_step_es0 = 5e-5;  // neutral vertex positions
+  double fat_step_es0 = 6.5e-5;     // FAT offsets at each interval border (model units)
   // A FAT vertex whose largest grid offset over its entry's borders (Euclidean, model units)
   // is below this is dropped from the entry; empty entries and tables are dropped.
   double fat_prune_es0 = 2e-4;
@@ -39,12 +39,17 @@ std::vector<std::uint8_t> encode_model(const Mesh& mesh, double es0, const Pream
 // can carry before anything is allocated; throws Error("<source>: offset N: <reason>").
 Mesh decode_model(std::span<const std::uint8_t> payload, std::string_view source = "Model");
 
-// Fat payload v3. `fapu` gives each FAP's unit (model units); validates `fat` first.
+// Fat payload v3. `fapu` gives each FAP's unit (model units); `triangles` are the Model's
+// (a vertex's offsets are predicted from its mesh neighbours'; corners >= vertex_count are
+// ignored); validates `fat` first.
 std::vector<std::uint8_t> encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
+                                             std::span<const Triangle> triangles,
                                              const FapuValues& fapu, const PreambleQuant& q = {});
-// The stored vertex count must equal `vertex_count` when that is > 0. Bounds as decode_model.
+// The stored vertex count must equal `vertex_count` when that is > 0; `triangles` must be the
+// ones the encoder was given (the decoded Model's), corners >= the stored count are ignored.
+// Bounds as decode_model.
 Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vertex_count,
-                       std::string_view source = "Fat");
+                       std::span<const Triangle> triangles, std::string_view source = "Fat");
 
 // What a decoder receives for `model`: decode(encode()) of its mesh and FAT (FDPs and FAPUs
 // unchanged). Idempotent: reconstructing a reconstruction returns it unchanged, so an encoder
