@@ -405,25 +405,26 @@ class NeighbourPredictor {
   }
   // Slot of vertex v in the current entry, -1 when absent.
   std::int32_t slot(std::uint32_t v) const { return slot_[v]; }
-  // Fills pred (width values) for slot i from inc (slots x width, rows < i filled): the
-  // neighbours' mean, and act: their mean magnitude (the context: how busy the area is).
-  void predict(std::size_t i, std::size_t width, const std::int32_t* inc, std::int64_t* sum,
-               std::int32_t* pred, std::int32_t* act) const {
+  // Fills pred[3] for slot i from res (slots x 3, rows < i filled): the neighbours' mean,
+  // and act[3]: their mean magnitude (the context: how busy the area is). Fixed width, local
+  // sums: no calls in the hot loop (memset was a call per vertex in the WASM build).
+  void predict(std::size_t i, const std::int32_t* res, std::int32_t* pred,
+               std::int32_t* act) const {
     const std::uint32_t v = vertices_[i];
-    std::fill(sum, sum + 2 * width, 0);
+    std::int64_t sum[3] = {0, 0, 0}, mag[3] = {0, 0, 0};
     std::int64_t n = 0;
     for (std::uint32_t j = rings_.start[v]; j < rings_.start[v + 1]; ++j) {
       const std::int32_t s = slot_[rings_.list[j]];
       if (s >= static_cast<std::int32_t>(i)) continue;  // not coded yet
       ++n;
-      if (s < 0) continue;  // not in the entry: offset 0
-      const std::int32_t* r = inc + std::size_t(s) * width;
-      for (std::size_t k = 0; k < width; ++k) {
+      if (s < 0) continue;  // not in the entry: 0
+      const std::int32_t* r = res + std::size_t(s) * 3;
+      for (int k = 0; k < 3; ++k) {
         sum[k] += r[k];
-        sum[width + k] += r[k] < 0 ? -std::int64_t{r[k]} : r[k];
+        mag[k] += r[k] < 0 ? -std::int64_t{r[k]} : r[k];
       }
     }
-    for (std::size_t k = 0; k < width; ++k) {
+    for (int k = 0; k < 3; ++k) {
       if (n == 0) {
         pred[k] = act[k] = 0;
         continue;
@@ -432,7 +433,7 @@ class NeighbourPredictor {
       const std::int64_t a = sum[k] < 0 ? -sum[k] : sum[k];
       const std::int64_t q = (2 * a + n) / (2 * n);
       pred[k] = static_cast<std::int32_t>(sum[k] < 0 ? -q : q);
-      act[k] = static_cast<std::int32_t>((2 * sum[width + k] + n) / (2 * n));
+      act[k] = static_cast<std::int32_t>((2 * mag[k] + n) / (2 * n));
     }
   }
 
@@ -693,9 +694,9 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
       // Column by column (borders in coding order): the references, then per vertex the
       // increment over its in-row base minus the cross-column prediction, predicted again
       // by the mean of its known neighbours' such residuals.
-      std::vector<std::int32_t> target(nv_e * 3), res(nv_e * 3), pred(3);
-      std::vector<std::int64_t> acc(nv_e * 3), sum(6);
-      std::vector<std::int32_t> act(3);
+      std::vector<std::int32_t> target(nv_e * 3), res(nv_e * 3);
+      std::vector<std::int64_t> acc(nv_e * 3);
+      std::int32_t pred[3], act[3];
       for (const BorderStep& s : order) {
         for (std::size_t i = 0; i < nv_e; ++i)
           for (int a = 0; a < 3; ++a) {
@@ -711,7 +712,7 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
           gather_add(columns[columns.size() - rf.back], rf.gain, neighbours, acc.data());
         }
         for (std::size_t i = 0; i < nv_e; ++i) {
-          neighbours.predict(i, 3, res.data(), sum.data(), pred.data(), act.data());
+          neighbours.predict(i, res.data(), pred, act);
           for (int a = 0; a < 3; ++a) {
             const std::size_t k = i * 3 + a;
             res[k] = target[k] - cross_pred(acc[k]);
@@ -823,10 +824,9 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
       m.displacements.resize(std::size_t{nvert} * n);
       const std::size_t width = nb * 3;
       const std::vector<BorderStep> order = border_order(m.borders);
-      std::vector<std::int32_t> g(std::size_t{nvert} * width, 0), res(std::size_t{nvert} * 3),
-          pred(3);
-      std::vector<std::int64_t> acc(std::size_t{nvert} * 3), sum(6);
-      std::vector<std::int32_t> act(3);
+      std::vector<std::int32_t> g(std::size_t{nvert} * width, 0), res(std::size_t{nvert} * 3);
+      std::vector<std::int64_t> acc(std::size_t{nvert} * 3);
+      std::int32_t pred[3], act[3];
       neighbours.begin(m.vertices);
       for (const BorderStep& s : order) {
         const std::uint32_t nref = cr.uint(ctx.ref_count, kMaxRefs, "reference count");
@@ -843,7 +843,7 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
           cr.check_overrun("the references");
         }
         for (std::uint32_t i = 0; i < nvert; ++i) {
-          neighbours.predict(i, 3, res.data(), sum.data(), pred.data(), act.data());
+          neighbours.predict(i, res.data(), pred, act);
           std::int32_t* gi = g.data() + std::size_t{i} * width;
           for (int a = 0; a < 3; ++a) {
             const std::size_t k = std::size_t{i} * 3 + a;
