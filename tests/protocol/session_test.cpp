@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "fapstream/common/error.hpp"
 #include "fapstream/protocol/crc32.hpp"
 #include "fapstream/protocol/preamble.hpp"
@@ -112,6 +114,33 @@ TEST(Session, HigherModeCarriesTheModel) {
   EXPECT_GT(c.bytes_by_message(MsgType::kFat), 9u);
   EXPECT_EQ(c.bytes_by_message(MsgType::kFdps), 9u + 2 + 3 * 6);
   EXPECT_EQ(c.frames_decoded(), 30u);
+}
+
+TEST(Session, FatBeforeModelIsRefused) {
+  // Protocol 4 predicts the FAT over the Model's triangles: a Fat ahead of its Model is an
+  // error, not a FAT decoded without them.
+  const FapSequence seq = testing_util::synthetic_sequence(3);
+  const FaceModel model = reconstruct_preamble(testing_util::small_model());
+  const Stream st = run_session(seq, CodecId::kFapstream, ClientMode::kHigher, &model);
+  std::vector<B> frames;  // u8 type, u32 length, u32 CRC, payload
+  for (std::size_t at = 0; at + 9 <= st.bytes.size();) {
+    const std::size_t len = st.bytes[at + 1] | (st.bytes[at + 2] << 8) | (st.bytes[at + 3] << 16) |
+                            (std::size_t{st.bytes[at + 4]} << 24);
+    frames.emplace_back(st.bytes.begin() + std::ptrdiff_t(at),
+                        st.bytes.begin() + std::ptrdiff_t(at + 9 + len));
+    at += 9 + len;
+  }
+  auto of_type = [&](int type) {
+    return std::find_if(frames.begin(), frames.end(), [&](const B& f) { return f[0] == type; });
+  };
+  ASSERT_NE(of_type(4), frames.end());
+  ASSERT_NE(of_type(6), frames.end());
+  std::iter_swap(of_type(4), of_type(6));
+  B swapped;
+  for (const B& f : frames) swapped.insert(swapped.end(), f.begin(), f.end());
+  StreamClient c(Hello{kProtocolVersion, ClientMode::kHigher, "secret"});
+  EXPECT_FALSE(c.feed(swapped));
+  EXPECT_NE(c.error().find("Fat before Model"), std::string::npos) << c.error();
 }
 
 TEST(Session, RefusalsAreErrorMessages) {
