@@ -752,6 +752,15 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
   // What is allocated is paid for with coded decisions (a vertex's offsets cost at least one
   // each); the budget runs down as entries are allocated.
   std::uint64_t budget = rc::kMaxDecisionsPerByte * (coded.size() + 8);
+  // The predictor keeps a slot per vertex: with the caller's (the Model's) count that is the
+  // size of what was already received; a count only the payload states is paid for too.
+  if (vertex_count == 0) {
+    if (stored > budget)
+      fail(source, 0,
+           "FAT for " + std::to_string(stored) + " vertices cannot fit in " +
+               std::to_string(coded.size()) + " coded bytes");
+    budget -= stored;
+  }
   CodedReader cr{rc::Decoder(coded), base, std::string(source)};
   auto spend = [&](std::uint64_t n, const char* what) {
     if (n > budget) cr.fail(std::string(what) + " cannot fit in the coded bytes left");

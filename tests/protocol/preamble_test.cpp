@@ -218,6 +218,14 @@ TEST(Preamble, RejectsMalformedPayloadsNamingTheOffset) {
   EXPECT_NE(e.find("Model: offset 0: 16777216 vertices and 0 triangles cannot fit in 20 coded"),
             std::string::npos)
       << e;
+  // A Fat stating 16 Mi vertices in 20 coded bytes, decoded without the Model's count, is
+  // refused before the per-vertex arrays are allocated.
+  B big = {0, 0, 0, 1, 0, 0, 0, 0};  // V = 2^24, 0 tables
+  big.resize(big.size() + 20, 0);
+  const std::string ef = error_of([&] { decode_fat_message(big, 0, {}); });
+  EXPECT_NE(ef.find("Fat: offset 0: FAT for 16777216 vertices cannot fit in 20 coded bytes"),
+            std::string::npos)
+      << ef;
   // Flipped bytes anywhere in the coded part: an Error or a valid FAT, never a crash.
   for (std::size_t i = 8; i < fat.size(); i += 1 + fat.size() / 200) {
     B bad = fat;

@@ -45,9 +45,10 @@ Mesh decode_model(std::span<const std::uint8_t> payload, std::string_view source
 std::vector<std::uint8_t> encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
                                              std::span<const Triangle> triangles,
                                              const FapuValues& fapu, const PreambleQuant& q = {});
-// The stored vertex count must equal `vertex_count` when that is > 0; `triangles` must be the
-// ones the encoder was given (the decoded Model's), corners >= the stored count are ignored.
-// Bounds as decode_model.
+// The stored vertex count must equal `vertex_count` when that is > 0 (when 0, the stated count
+// is charged to the payload's decision budget before the per-vertex arrays are allocated);
+// `triangles` must be the ones the encoder was given (the decoded Model's), corners >= the
+// stored count are ignored. Bounds as decode_model.
 Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vertex_count,
                        std::span<const Triangle> triangles, std::string_view source = "Fat");
 
