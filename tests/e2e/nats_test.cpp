@@ -71,7 +71,7 @@ bool shows_first_frame(Child& c, int n = 1) {
 }
 
 // The preamble travels in chunks of the server's max_payload less 256 B (here 6 KiB, so the
-// 21.8 KB of a 2,000-vertex face's protocol 3 preamble take 4); the subscriber's frames equal a
+// ~20 KB protocol 4 preamble of a 2,000-vertex face take 4); the subscriber's frames equal a
 // direct TCP viewer's, index by index, and a late subscriber enters at an intra frame with the same
 // values.
 TEST(Nats, PublishSubscribeEqualsTcpAndLateJoinerEntersAtIntra) {
