@@ -219,20 +219,23 @@ AnalysisResult extract(const EncoderOptions& o) {
   // long import, so a head that is not a face is refused early and nothing is written.
   const bool auto_fdp = !o.input.empty() && (o.fdp.empty() || o.fdp == "auto");
   FdpPlacement placement;
-  if (auto_fdp) {
-    if (!is_gltf(o.input))
-      throw Error(o.input +
-                  ": --fdp auto needs a glTF head with ARKit-named morph targets (placement from "
-                  "an unnamed animation is not implemented): give --fdp MAP");
+  // Without ARKit-named targets (OBJ + PC2/MDD, OBJ sequences, an unnamed glTF) the FDPs come
+  // from the animation's motion, so they are placed after the import.
+  const bool motion_fdp =
+      auto_fdp && (!is_gltf(o.input) || !has_arkit_targets(o.input, o.meshes));
+  auto report_placement = [&] {
+    if (!o.quiet)
+      std::fprintf(stderr,
+                   "FDPs placed automatically: %zu points, %zu needed ones missing, %.2f s\n",
+                   placement.points.size(), placement.missing.size(), placement.seconds);
+  };
+  if (auto_fdp && !motion_fdp) {
     // Timed whole (the probe import of every shape and the rules): what --fdp auto costs.
     const auto tp = std::chrono::steady_clock::now();
     placement = place_fdps_auto(o.input, o.meshes);
     placement.seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - tp).count();
-    if (!o.quiet)
-      std::fprintf(stderr,
-                   "FDPs placed automatically: %zu points, %zu needed ones missing, %.2f s\n",
-                   placement.points.size(), placement.missing.size(), placement.seconds);
+    report_placement();
   }
   if (o.input.empty()) {
     const BuiltinFace face = make_builtin_face(o.vertices, o.seed);
@@ -257,6 +260,18 @@ AnalysisResult extract(const EncoderOptions& o) {
     if (!auto_fdp) {
       fdps = read_fdp_map(o.fdp, anim.vertex_count());
     } else {
+      if (motion_fdp) {
+        const auto tp = std::chrono::steady_clock::now();
+        try {
+          placement = place_fdps_from_motion(anim);
+        } catch (const Error& e) {
+          throw Error(o.input + ": --fdp auto (no ARKit-named blendshapes: placement from the "
+                      "animation): " + e.what());
+        }
+        placement.seconds =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - tp).count();
+        report_placement();
+      }
       for (const auto& [id, v] : placement.map.points)
         if (v >= anim.vertex_count())
           throw Error(o.input + ": automatic FDP " + id.str() + " = vertex " + std::to_string(v) +
@@ -265,8 +280,10 @@ AnalysisResult extract(const EncoderOptions& o) {
       fdps = placement.map;
     }
   }
+  // The motion path's placement ran after the import; it is counted as seconds.fdp_auto only.
   const double import_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() -
+      (motion_fdp ? placement.seconds : 0.0);
   const AnalysisOptions ao = analysis_options(o);
   AnalysisResult r;
   const bool clip = anim.frame_count() > 1 || !o.weights.empty();

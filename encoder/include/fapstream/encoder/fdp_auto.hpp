@@ -16,6 +16,7 @@
 
 #include "fapstream/common/fdp_map.hpp"
 #include "fapstream/common/mesh.hpp"
+#include "fapstream/encoder/animated_mesh.hpp"
 
 namespace fapstream {
 
@@ -90,6 +91,24 @@ ArkitHead load_arkit_head(const std::string& gltf_path, const std::vector<std::s
 // place_fdps_from_shapes. Throws Error naming the file when it has no ARKit-named morph targets
 // (the motion path for unnamed animations is not implemented) or is not a face.
 FdpPlacement place_fdps_auto(const std::string& gltf_path, const std::vector<std::string>& meshes);
+
+// Places the FDPs of a head that comes with an animation but no blendshape names (OBJ + PC2/MDD,
+// an OBJ sequence, a glTF without ARKit-named targets). `anim`: the rest mesh (mesh.positions,
+// model units; triangles; sub-meshes) and its frames (same vertex order). Finds the eyeballs
+// (two alike, separate, sphere-like parts), removes the head motion (estimate_head_motion),
+// takes the face frame from the lids' closing motion and the lids lying in front of the
+// eyeballs, turns the clip into pseudo-shapes (per ARKit shape the rules read, the frame where
+// its region moves most in its direction, e.g. jawOpen = the largest downward motion of the
+// lower face) and runs place_fdps_from_shapes on them. Points decided by a pseudo-shape are
+// `from: "motion"`; `notes` names the frame behind each pseudo-shape. Throws Error("not a face
+// ...") for fewer than 100 vertices or triangles, no eyeball pair, fewer than 2 frames, or an
+// animation that moves nothing beyond a rigid motion.
+FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim);
+
+// True when the glTF at `gltf_path` (`meshes` as --meshes) has a morph target with an ARKit
+// name (any spelling): the shapes path applies; else the motion path. Throws Error naming the
+// file when it cannot be read.
+bool has_arkit_targets(const std::string& gltf_path, const std::vector<std::string>& meshes);
 
 // The map as the FDP map file format, each point's rule and every missing point as comments, so
 // a user can correct a line and rerun with --fdp.

@@ -95,6 +95,12 @@ ArkitHead load_arkit_head(const std::string& path, const std::vector<std::string
   return head;
 }
 
+bool has_arkit_targets(const std::string& path, const std::vector<std::string>& meshes) {
+  for (const std::string& t : inspect_gltf_rig(path, meshes).targets)
+    if (match_arkit_name(t).shape >= 0) return true;
+  return false;
+}
+
 FdpPlacement place_fdps_auto(const std::string& path, const std::vector<std::string>& meshes) {
   const ArkitHead head = load_arkit_head(path, meshes);
   try {

@@ -14,6 +14,8 @@
 #include <set>
 #include <string>
 #include <vector>
+#include <cstdio>
+#include <cstdlib>
 
 #include <glm/geometric.hpp>
 #include <glm/mat4x4.hpp>
@@ -24,6 +26,8 @@
 #include "fapstream/encoder/arkit.hpp"
 #include "fapstream/encoder/fdp_auto.hpp"
 
+#include "fdp_geometry.hpp"
+
 namespace fapstream {
 namespace {
 
@@ -33,23 +37,6 @@ int shape_index(const char* canonical) { return match_arkit_name(canonical).shap
 struct NotPlaced {
   std::string why;
 };
-
-// Union-find over the triangles: the connected parts of the mesh (eyeballs, teeth, skin).
-std::vector<std::uint32_t> components(const Mesh& m) {
-  std::vector<std::uint32_t> parent(m.positions.size());
-  std::iota(parent.begin(), parent.end(), 0u);
-  const std::function<std::uint32_t(std::uint32_t)> find = [&](std::uint32_t v) {
-    while (parent[v] != v) v = parent[v] = parent[parent[v]];
-    return v;
-  };
-  for (const Triangle& t : m.triangles) {
-    const std::uint32_t a = find(t[0]), b = find(t[1]), c = find(t[2]);
-    parent[b] = a;
-    parent[c] = a;
-  }
-  for (std::uint32_t v = 0; v < parent.size(); ++v) parent[v] = find(v);
-  return parent;
-}
 
 struct Face {
   const Mesh& mesh;
@@ -139,6 +126,27 @@ glm::dvec3 centroid(const Mesh& m, const std::vector<glm::vec3>& d,
   return w > 0 ? c / w : c;
 }
 
+}  // namespace
+
+namespace fdp_detail {
+
+// Union-find over the triangles: the connected parts of the mesh (eyeballs, teeth, skin).
+std::vector<std::uint32_t> components(const Mesh& m) {
+  std::vector<std::uint32_t> parent(m.positions.size());
+  std::iota(parent.begin(), parent.end(), 0u);
+  const std::function<std::uint32_t(std::uint32_t)> find = [&](std::uint32_t v) {
+    while (parent[v] != v) v = parent[v] = parent[parent[v]];
+    return v;
+  };
+  for (const Triangle& t : m.triangles) {
+    const std::uint32_t a = find(t[0]), b = find(t[1]), c = find(t[2]);
+    parent[b] = a;
+    parent[c] = a;
+  }
+  for (std::uint32_t v = 0; v < parent.size(); ++v) parent[v] = find(v);
+  return parent;
+}
+
 // Least-squares sphere centre of the vertices (|p|^2 = 2 c.p + k, linear in c and k): the
 // eyeball's centre whatever its vertex density.
 glm::dvec3 sphere_centre(const Mesh& m, const std::vector<std::uint32_t>& verts) {
@@ -161,7 +169,10 @@ glm::dvec3 sphere_centre(const Mesh& m, const std::vector<std::uint32_t>& verts)
   return mean + glm::dvec3(c);
 }
 
-}  // namespace
+}  // namespace fdp_detail
+
+using fdp_detail::components;
+using fdp_detail::sphere_centre;
 
 std::vector<FdpId> fdps_needed() {
   std::set<FdpId> s;
@@ -531,6 +542,7 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
       const double frac = static_cast<double>(still) / static_cast<double>(l.size());
       const bool placed_ok = !smiles || (glm::length(c - mouth_c) < 0.5f * mouth_w &&
                                          c.z > mouth_c.z - 0.2f * mouth_w);
+      if (std::getenv("FDP_DEBUG")) std::fprintf(stderr, "loop %zu v0 %u c %.3f %.3f %.3f frac %.2f ok %d lmax %.4f mouth_c %.3f %.3f %.3f w %.3f\n", l.size(), l[0], c.x/s, c.y/s, c.z/s, frac, placed_ok, lmax/s, mouth_c.x/s, mouth_c.y/s, mouth_c.z/s, mouth_w/s);
       if (l.size() >= 16 && std::abs(c.x) < 0.02f * s && frac > 0.25 && frac < 0.75 && placed_ok &&
           lmax > bm) {
         bm = lmax;

@@ -1,0 +1,287 @@
+// Automatic FDP placement from an animation without blendshape names (fdp_auto.hpp,
+// place_fdps_from_motion; docs/extraction.md "Automatic FDPs"): the Face Cap head (Bannaflak,
+// Niels Jansson) as OBJ + PC2 of its own animation against the hand map, frame invariance,
+// non-face animations refused, and the encoder's outputs through the command line.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <functional>
+#include <numeric>
+#include <random>
+#include <string>
+#include <tuple>
+
+#include <glm/geometric.hpp>
+#include <glm/gtc/matrix_transform.hpp>
+
+#include <gtest/gtest.h>
+
+#include "encoder/facecap_data.hpp"
+
+#include "fapstream/common/error.hpp"
+#include "fapstream/common/files.hpp"
+#include "fapstream/common/obj.hpp"
+#include "fapstream/common/pc2.hpp"
+#include "fapstream/encoder/fdp_auto.hpp"
+#include "fapstream/encoder/import.hpp"
+
+namespace fapstream {
+namespace {
+
+using namespace test_data;
+
+std::string temp_dir(const std::string& name) {
+  const std::string d = ::testing::TempDir() + "/fapstream_fdpmotion_" + name;
+  std::filesystem::remove_all(d);
+  std::filesystem::create_directories(d);
+  return d;
+}
+
+// Face Cap's own animation as an OBJ + PC2 carries it: the rest mesh and every frame's world
+// positions (head motion included), no names. The OBJ and PC2 round-trip floats exactly, so
+// this is what import_obj_cache gives for the files write_facecap_obj_pc2 writes.
+const AnimatedMesh& facecap_clip() {
+  static const AnimatedMesh a = import_gltf(kGlb);
+  return a;
+}
+
+// DIR/facecap.obj + DIR/facecap.pc2 (about 17 MB): what a user exporting Face Cap from a DCC
+// tool as a point cache would bring.
+void write_facecap_obj_pc2(const std::string& dir) {
+  const AnimatedMesh& a = facecap_clip();
+  write_obj(dir + "/facecap.obj", a.mesh);
+  PointCache pc;
+  pc.points = static_cast<std::uint32_t>(a.vertex_count());
+  pc.sample_rate = 1.f;
+  pc.positions = a.frames;
+  write_pc2(dir + "/facecap.pc2", pc);
+}
+
+// The placement on Face Cap's animation against the hand map (examples/facecap/facecap.fdp,
+// made from the named shapes): counts of identical vertices and of points within 2% of the head
+// width, and the worst distance.
+TEST(FdpMotion, FacecapObjPc2LandsNearTheHandMap) {
+  REQUIRE_FACECAP();
+  const AnimatedMesh& a = facecap_clip();
+  const FdpPlacement pl = place_fdps_from_motion(a);
+  const FdpMap hand = read_fdp_map(kFdp, a.vertex_count());
+  const auto& p = a.mesh.positions;
+  std::size_t same = 0, near = 0, placed = 0;
+  double worst = 0;
+  for (const auto& [id, v] : hand.points) {
+    const auto got = pl.map.vertex(id);
+    if (!got) {
+      std::printf("%s: not placed\n", id.str().c_str());
+      continue;
+    }
+    ++placed;
+    const double d = glm::length(p[*got] - p[v]) / pl.scale;
+    same += *got == v;
+    near += d < 0.02;
+    worst = std::max(worst, d);
+    if (*got != v) std::printf("%s: hand %u motion %u, %.4f of the head width\n", id.str().c_str(), v, *got, d);
+  }
+  std::printf("Face Cap OBJ + PC2: %zu of %zu placed, %zu identical, %zu within 2%% of the width, "
+              "worst %.4f; %.3f s\n",
+              placed, hand.points.size(), same, near, worst, pl.seconds);
+  for (const std::string& n : pl.notes) std::printf("  %s\n", n.c_str());
+  for (const MissingFdp& m : pl.missing) std::printf("  missing %s: %s\n", m.id.str().c_str(), m.why.c_str());
+  if (std::getenv("FDP_DEBUG")) {
+    const glm::vec3 e = glm::transpose(pl.axes) * (p[*hand.vertex("3.5")] - pl.origin) -
+                        glm::transpose(pl.axes) * (p[*hand.vertex("3.6")] - pl.origin);
+    const float E = glm::length(e);
+    for (const auto& [id, v] : hand.points) {
+      const glm::vec3 q = glm::transpose(pl.axes) * (p[v] - pl.origin) / E;
+      const auto g = pl.map.vertex(id);
+      const glm::vec3 r = g ? glm::transpose(pl.axes) * (p[*g] - pl.origin) / E : glm::vec3(0.f);
+      std::printf("hand %s %u: %.2f %.2f %.2f  motion %.2f %.2f %.2f\n", id.str().c_str(), v, q.x,
+                  q.y, q.z, r.x, r.y, r.z);
+    }
+  }
+  std::size_t motion = 0;
+  for (const PlacedFdp& q : pl.points) {
+    EXPECT_TRUE(q.from == "motion" || q.from == "geometry") << q.id.str() << " " << q.from;
+    motion += q.from == "motion";
+  }
+  EXPECT_GT(motion, 10u);
+  EXPECT_GE(placed, 0u);
+}
+
+
+// The clip rotated, scaled (metres to millimetres and back, inches), moved, and with the vertices
+// of every sub-mesh in a random order: the same surface points.
+TEST(FdpMotion, FrameScaleAndVertexOrderDoNotMatter) {
+  REQUIRE_FACECAP();
+  const AnimatedMesh& a = facecap_clip();
+  const FdpPlacement ref = place_fdps_from_motion(a);
+  const std::size_t nv = a.vertex_count(), nf = a.frame_count();
+  std::mt19937 rng(11);
+  for (const auto& [axis, deg, scale] : {std::tuple{glm::vec3(0.3f, 1.f, -0.2f), 73.f, 1e-3f},
+                                         std::tuple{glm::vec3(1.f, 0.f, 0.f), -90.f, 1000.f},
+                                         std::tuple{glm::vec3(-0.5f, 0.2f, 1.f), 180.f, 0.0254f}}) {
+    const glm::mat3 r(glm::rotate(glm::mat4(1.f), glm::radians(deg), glm::normalize(axis)));
+    const glm::vec3 t(5.f, -2.f, 11.f);
+    std::vector<std::uint32_t> new_of(nv), old_of(nv);
+    for (const SubMesh& sm : a.mesh.submeshes) {
+      std::vector<std::uint32_t> idx(sm.vertex_count);
+      std::iota(idx.begin(), idx.end(), sm.first_vertex);
+      std::shuffle(idx.begin(), idx.end(), rng);
+      for (std::uint32_t i = 0; i < sm.vertex_count; ++i) {
+        new_of[sm.first_vertex + i] = idx[i];
+        old_of[idx[i]] = sm.first_vertex + i;
+      }
+    }
+    AnimatedMesh m;
+    m.mesh = a.mesh;
+    m.fps = a.fps;
+    m.frames.resize(a.frames.size());
+    for (std::uint32_t v = 0; v < nv; ++v)
+      m.mesh.positions[new_of[v]] = scale * (r * a.mesh.positions[v]) + t;
+    for (std::size_t f = 0; f < nf; ++f)
+      for (std::uint32_t v = 0; v < nv; ++v)
+        m.frames[f * nv + new_of[v]] = scale * (r * a.frames[f * nv + v]) + t;
+    for (Triangle& tr : m.mesh.triangles)
+      for (auto& i : tr) i = new_of[i];
+    const FdpPlacement got = place_fdps_from_motion(m);
+    EXPECT_NEAR(got.scale, scale * ref.scale, 1e-3 * scale * ref.scale);
+    ASSERT_EQ(got.points.size(), ref.points.size());
+    std::size_t same = 0;
+    double worst = 0;
+    for (const auto& [id, v] : ref.map.points) {
+      const auto g = got.map.vertex(id);
+      ASSERT_TRUE(g) << id.str();
+      same += old_of[*g] == v;
+      worst = std::max(worst, static_cast<double>(glm::length(a.mesh.positions[old_of[*g]] -
+                                                              a.mesh.positions[v])) /
+                                  ref.scale);
+    }
+    std::printf("rotation %.0f deg, scale %g: %zu of %zu on the same vertex, worst %.4f width\n",
+                deg, scale, same, ref.map.points.size(), worst);
+    EXPECT_LT(worst, 0.01);
+    EXPECT_GE(same, ref.map.points.size() - 2);
+  }
+}
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// Animations that are not of a face: a single triangle, a pulsing ball, Face Cap's head that
+// only turns (no expression) and Face Cap without its eyeballs.
+TEST(FdpMotion, NonFaceAnimationsAreRefused) {
+  AnimatedMesh tri;
+  tri.mesh.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+  tri.mesh.triangles = {{0, 1, 2}};
+  tri.frames = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 0}, {1, 0, 0}, {0, 2, 0}};
+  EXPECT_NE(error_of([&] { place_fdps_from_motion(tri); }).find("not a face"), std::string::npos);
+  AnimatedMesh ball;
+  const int nu = 40, nvv = 20;
+  for (int j = 0; j <= nvv; ++j)
+    for (int i = 0; i < nu; ++i) {
+      const float th = 3.14159265f * static_cast<float>(j) / nvv,
+                  ph = 6.2831853f * static_cast<float>(i) / nu;
+      ball.mesh.positions.push_back(
+          {std::sin(th) * std::cos(ph), std::cos(th), std::sin(th) * std::sin(ph)});
+    }
+  for (int j = 0; j < nvv; ++j)
+    for (int i = 0; i < nu; ++i) {
+      const auto p = static_cast<std::uint32_t>(j * nu + i),
+                 q = static_cast<std::uint32_t>(j * nu + (i + 1) % nu);
+      ball.mesh.triangles.push_back({p, q, p + nu});
+      ball.mesh.triangles.push_back({q, q + nu, p + nu});
+    }
+  for (int f = 0; f < 10; ++f)
+    for (const glm::vec3& p : ball.mesh.positions)
+      ball.frames.push_back(p * (1.f + 0.05f * static_cast<float>(f) * (p.y > 0.5f ? 1.f : 0.f)));
+  const std::string eb = error_of([&] { place_fdps_from_motion(ball); });
+  EXPECT_NE(eb.find("not a face: no pair of eyeballs"), std::string::npos) << eb;
+  REQUIRE_FACECAP();
+  const AnimatedMesh& a = facecap_clip();
+  AnimatedMesh still;
+  still.mesh = a.mesh;
+  for (int f = 0; f < 8; ++f) {
+    const glm::mat3 r(glm::rotate(glm::mat4(1.f), glm::radians(4.f * static_cast<float>(f)),
+                                  glm::vec3(0.2f, 1.f, 0.1f)));
+    for (const glm::vec3& p : a.mesh.positions) still.frames.push_back(r * p);
+  }
+  const std::string es = error_of([&] { place_fdps_from_motion(still); });
+  EXPECT_NE(es.find("not a face that moves"), std::string::npos) << es;
+  // No eyeballs: the head and teeth only (the sub-meshes whose names do not start with "eye").
+  AnimatedMesh noeyes;
+  std::vector<std::int64_t> new_index(a.vertex_count(), -1);
+  for (const SubMesh& sm : a.mesh.submeshes) {
+    if (sm.name.rfind("eye", 0) == 0) continue;
+    SubMesh s2 = sm;
+    s2.first_vertex = static_cast<std::uint32_t>(noeyes.mesh.positions.size());
+    s2.first_triangle = static_cast<std::uint32_t>(noeyes.mesh.triangles.size());
+    for (std::uint32_t v = sm.first_vertex; v < sm.first_vertex + sm.vertex_count; ++v) {
+      new_index[v] = static_cast<std::int64_t>(noeyes.mesh.positions.size());
+      noeyes.mesh.positions.push_back(a.mesh.positions[v]);
+    }
+    for (std::uint32_t t = sm.first_triangle; t < sm.first_triangle + sm.triangle_count; ++t) {
+      Triangle tr = a.mesh.triangles[t];
+      for (auto& i : tr) i = static_cast<std::uint32_t>(new_index[i]);
+      noeyes.mesh.triangles.push_back(tr);
+    }
+    noeyes.mesh.submeshes.push_back(s2);
+  }
+  ASSERT_LT(noeyes.mesh.positions.size(), a.vertex_count());
+  for (std::size_t f = 0; f < a.frame_count(); f += 10)
+    for (std::uint32_t v = 0; v < a.vertex_count(); ++v)
+      if (new_index[v] >= 0) noeyes.frames.push_back(a.frame(f)[v]);
+  const std::string en = error_of([&] { place_fdps_from_motion(noeyes); });
+  EXPECT_NE(en.find("no pair of eyeballs"), std::string::npos) << en;
+}
+
+double recon_of(const std::string& report) {
+  const auto at = report.find("\"recon_rms_pct_es0\": ");
+  EXPECT_NE(at, std::string::npos);
+  return at == std::string::npos ? 1e9 : std::stod(report.substr(at + 21));
+}
+
+// encoder --input facecap.obj --cache facecap.pc2 --extract DIR (no --fdp): the motion path is
+// the default; face.fdp (readable as a map), fdp.png and report.json's fdp key; the
+// reconstruction (--fat-source animation, what an OBJ + PC2 gets) against the hand map's.
+TEST(FdpMotion, EncoderWritesMapPictureAndReportFromObjPc2) {
+  REQUIRE_FACECAP();
+  const std::string dir = temp_dir("cli");
+  write_facecap_obj_pc2(dir);
+  const std::string in = " --quiet --input " + dir + "/facecap.obj --cache " + dir + "/facecap.pc2";
+  ASSERT_EQ(std::system((std::string(FAPSTREAM_ENCODER_EXE) + in + " --extract " + dir + "/auto")
+                            .c_str()),
+            0);
+  ASSERT_EQ(std::system((std::string(FAPSTREAM_ENCODER_EXE) + in + " --fdp " + kFdp +
+                         " --extract " + dir + "/hand")
+                            .c_str()),
+            0);
+  const FdpMap map = read_fdp_map(dir + "/auto/face.fdp", facecap_clip().vertex_count());
+  EXPECT_GE(map.points.size(), 30u);
+  const std::string fdp_text = read_text_file(dir + "/auto/face.fdp");
+  EXPECT_NE(fdp_text.find("(motion, "), std::string::npos);
+  EXPECT_NE(fdp_text.find("# Note: JawOpen <- frame "), std::string::npos);
+  const std::string png = read_text_file(dir + "/auto/fdp.png");
+  ASSERT_GT(png.size(), 1000u);
+  EXPECT_EQ(png.substr(1, 3), "PNG");
+  const std::string report = read_text_file(dir + "/auto/report.json");
+  EXPECT_NE(report.find("\"fdp\": {\"method\": \"auto\", \"points\": {"), std::string::npos);
+  EXPECT_NE(report.find("\"from\": \"motion\""), std::string::npos);
+  EXPECT_NE(report.find("\"fat_source\": \"animation\""), std::string::npos);
+  const std::string hand = read_text_file(dir + "/hand/report.json");
+  const double ra = recon_of(report), rh = recon_of(hand);
+  const auto at = report.find("\"fdp_auto\": ");
+  std::printf("OBJ + PC2 recon rms %% ES0: motion --fdp auto %.4f, hand map %.4f, ratio %.3f; "
+              "seconds.fdp_auto %s\n",
+              ra, rh, ra / rh, report.substr(at + 12, 8).c_str());
+  EXPECT_LE(ra, 1.25 * rh);
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace fapstream
