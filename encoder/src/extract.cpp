@@ -221,8 +221,7 @@ AnalysisResult extract(const EncoderOptions& o) {
   FdpPlacement placement;
   // Without ARKit-named targets (OBJ + PC2/MDD, OBJ sequences, an unnamed glTF) the FDPs come
   // from the animation's motion, so they are placed after the import.
-  const bool motion_fdp =
-      auto_fdp && (!is_gltf(o.input) || !has_arkit_targets(o.input, o.meshes));
+  const bool motion_fdp = auto_fdp && (!is_gltf(o.input) || !has_arkit_targets(o.input, o.meshes));
   auto report_placement = [&] {
     if (!o.quiet)
       std::fprintf(stderr,
@@ -265,8 +264,10 @@ AnalysisResult extract(const EncoderOptions& o) {
         try {
           placement = place_fdps_from_motion(anim);
         } catch (const Error& e) {
-          throw Error(o.input + ": --fdp auto (no ARKit-named blendshapes: placement from the "
-                      "animation): " + e.what());
+          throw Error(o.input +
+                      ": --fdp auto (no ARKit-named blendshapes: placement from the "
+                      "animation): " +
+                      e.what());
         }
         placement.seconds =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - tp).count();

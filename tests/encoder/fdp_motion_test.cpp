@@ -49,13 +49,15 @@ const AnimatedMesh& facecap_clip() {
 
 // DIR/facecap.obj + DIR/facecap.pc2 (about 17 MB): what a user exporting Face Cap from a DCC
 // tool as a point cache would bring.
-void write_facecap_obj_pc2(const std::string& dir) {
+// `stride` > 1 keeps every stride-th frame only.
+void write_facecap_obj_pc2(const std::string& dir, std::size_t stride = 1) {
   const AnimatedMesh& a = facecap_clip();
   write_obj(dir + "/facecap.obj", a.mesh);
   PointCache pc;
   pc.points = static_cast<std::uint32_t>(a.vertex_count());
-  pc.sample_rate = 1.f;
-  pc.positions = a.frames;
+  pc.sample_rate = static_cast<float>(stride);
+  for (std::size_t f = 0; f < a.frame_count(); f += stride)
+    pc.positions.insert(pc.positions.end(), a.frame(f).begin(), a.frame(f).end());
   write_pc2(dir + "/facecap.pc2", pc);
 }
 
@@ -81,34 +83,38 @@ TEST(FdpMotion, FacecapObjPc2LandsNearTheHandMap) {
     same += *got == v;
     near += d < 0.02;
     worst = std::max(worst, d);
-    if (*got != v) std::printf("%s: hand %u motion %u, %.4f of the head width\n", id.str().c_str(), v, *got, d);
+    if (*got != v)
+      std::printf("%s: hand %u motion %u, %.4f of the head width\n", id.str().c_str(), v, *got, d);
   }
-  std::printf("Face Cap OBJ + PC2: %zu of %zu placed, %zu identical, %zu within 2%% of the width, "
-              "worst %.4f; %.3f s\n",
-              placed, hand.points.size(), same, near, worst, pl.seconds);
+  std::printf(
+      "Face Cap OBJ + PC2: %zu of %zu placed, %zu identical, %zu within 2%% of the width, "
+      "worst %.4f; %.3f s\n",
+      placed, hand.points.size(), same, near, worst, pl.seconds);
   for (const std::string& n : pl.notes) std::printf("  %s\n", n.c_str());
-  for (const MissingFdp& m : pl.missing) std::printf("  missing %s: %s\n", m.id.str().c_str(), m.why.c_str());
-  if (std::getenv("FDP_DEBUG")) {
-    const glm::vec3 e = glm::transpose(pl.axes) * (p[*hand.vertex("3.5")] - pl.origin) -
-                        glm::transpose(pl.axes) * (p[*hand.vertex("3.6")] - pl.origin);
-    const float E = glm::length(e);
-    for (const auto& [id, v] : hand.points) {
-      const glm::vec3 q = glm::transpose(pl.axes) * (p[v] - pl.origin) / E;
-      const auto g = pl.map.vertex(id);
-      const glm::vec3 r = g ? glm::transpose(pl.axes) * (p[*g] - pl.origin) / E : glm::vec3(0.f);
-      std::printf("hand %s %u: %.2f %.2f %.2f  motion %.2f %.2f %.2f\n", id.str().c_str(), v, q.x,
-                  q.y, q.z, r.x, r.y, r.z);
-    }
-  }
+  for (const MissingFdp& m : pl.missing)
+    std::printf("  missing %s: %s\n", m.id.str().c_str(), m.why.c_str());
   std::size_t motion = 0;
   for (const PlacedFdp& q : pl.points) {
     EXPECT_TRUE(q.from == "motion" || q.from == "geometry") << q.id.str() << " " << q.from;
     motion += q.from == "motion";
   }
   EXPECT_GT(motion, 10u);
-  EXPECT_GE(placed, 0u);
+  // Measured: 44 placed, 31 identical, 32 within 2%, worst 0.0995 (the brows' outer points,
+  // cheeks and nostrils, whose pseudo-shapes are the clip's mixtures, not the artist's shapes).
+  EXPECT_EQ(placed, hand.points.size());
+  EXPECT_GE(same, 29u);
+  EXPECT_GE(near, 30u);
+  EXPECT_LT(worst, 0.12);
+  // The eyes, the mouth's inner contour, the nose and the skull points are the hand map's.
+  for (const char* id : {"3.5", "3.6", "3.1", "3.2", "3.3", "3.4", "2.2", "2.3", "2.4", "2.5",
+                         "9.3", "9.15", "8.3", "8.4", "7.1", "11.4"})
+    if (const auto g = pl.map.vertex(id)) {
+      EXPECT_LT(glm::length(p[*g] - p[*hand.vertex(id)]) / pl.scale, 0.02) << id;
+    }
+  std::vector<std::string> missing;
+  for (const MissingFdp& m : pl.missing) missing.push_back(m.id.str());
+  EXPECT_EQ(missing, (std::vector<std::string>{"6.1", "6.2", "10.1", "10.2", "10.3", "10.4"}));
 }
-
 
 // The clip rotated, scaled (metres to millimetres and back, inches), moved, and with the vertices
 // of every sub-mesh in a random order: the same surface points.
@@ -122,7 +128,9 @@ TEST(FdpMotion, FrameScaleAndVertexOrderDoNotMatter) {
                                          std::tuple{glm::vec3(1.f, 0.f, 0.f), -90.f, 1000.f},
                                          std::tuple{glm::vec3(-0.5f, 0.2f, 1.f), 180.f, 0.0254f}}) {
     const glm::mat3 r(glm::rotate(glm::mat4(1.f), glm::radians(deg), glm::normalize(axis)));
-    const glm::vec3 t(5.f, -2.f, 11.f);
+    // Moved by about a head width (scaled with the head: a float position far from the head
+    // would round the expression's small displacements away).
+    const glm::vec3 t = scale * ref.scale * glm::vec3(0.5f, -0.2f, 1.1f);
     std::vector<std::uint32_t> new_of(nv), old_of(nv);
     for (const SubMesh& sm : a.mesh.submeshes) {
       std::vector<std::uint32_t> idx(sm.vertex_count);
@@ -153,8 +161,8 @@ TEST(FdpMotion, FrameScaleAndVertexOrderDoNotMatter) {
       const auto g = got.map.vertex(id);
       ASSERT_TRUE(g) << id.str();
       same += old_of[*g] == v;
-      worst = std::max(worst, static_cast<double>(glm::length(a.mesh.positions[old_of[*g]] -
-                                                              a.mesh.positions[v])) /
+      worst = std::max(worst, static_cast<double>(
+                                  glm::length(a.mesh.positions[old_of[*g]] - a.mesh.positions[v])) /
                                   ref.scale);
     }
     std::printf("rotation %.0f deg, scale %g: %zu of %zu on the same vertex, worst %.4f width\n",
@@ -237,7 +245,7 @@ TEST(FdpMotion, NonFaceAnimationsAreRefused) {
     for (std::uint32_t v = 0; v < a.vertex_count(); ++v)
       if (new_index[v] >= 0) noeyes.frames.push_back(a.frame(f)[v]);
   const std::string en = error_of([&] { place_fdps_from_motion(noeyes); });
-  EXPECT_NE(en.find("no pair of eyeballs"), std::string::npos) << en;
+  EXPECT_NE(en.find("not a face"), std::string::npos) << en;
 }
 
 double recon_of(const std::string& report) {
@@ -252,10 +260,13 @@ double recon_of(const std::string& report) {
 TEST(FdpMotion, EncoderWritesMapPictureAndReportFromObjPc2) {
   REQUIRE_FACECAP();
   const std::string dir = temp_dir("cli");
-  write_facecap_obj_pc2(dir);
+  // Every second frame keeps the test within a few seconds; FDP_MOTION_FULL_CLIP=1 runs the
+  // whole clip (the figures of docs/benchmarks.md §14).
+  const bool full = std::getenv("FDP_MOTION_FULL_CLIP") != nullptr;
+  write_facecap_obj_pc2(dir, full ? 1 : 2);
   const std::string in = " --quiet --input " + dir + "/facecap.obj --cache " + dir + "/facecap.pc2";
-  ASSERT_EQ(std::system((std::string(FAPSTREAM_ENCODER_EXE) + in + " --extract " + dir + "/auto")
-                            .c_str()),
+  ASSERT_EQ(std::system(
+                (std::string(FAPSTREAM_ENCODER_EXE) + in + " --extract " + dir + "/auto").c_str()),
             0);
   ASSERT_EQ(std::system((std::string(FAPSTREAM_ENCODER_EXE) + in + " --fdp " + kFdp +
                          " --extract " + dir + "/hand")
@@ -265,7 +276,7 @@ TEST(FdpMotion, EncoderWritesMapPictureAndReportFromObjPc2) {
   EXPECT_GE(map.points.size(), 30u);
   const std::string fdp_text = read_text_file(dir + "/auto/face.fdp");
   EXPECT_NE(fdp_text.find("(motion, "), std::string::npos);
-  EXPECT_NE(fdp_text.find("# Note: JawOpen <- frame "), std::string::npos);
+  EXPECT_NE(fdp_text.find("[JawOpen <- "), std::string::npos);
   const std::string png = read_text_file(dir + "/auto/fdp.png");
   ASSERT_GT(png.size(), 1000u);
   EXPECT_EQ(png.substr(1, 3), "PNG");
@@ -276,9 +287,10 @@ TEST(FdpMotion, EncoderWritesMapPictureAndReportFromObjPc2) {
   const std::string hand = read_text_file(dir + "/hand/report.json");
   const double ra = recon_of(report), rh = recon_of(hand);
   const auto at = report.find("\"fdp_auto\": ");
-  std::printf("OBJ + PC2 recon rms %% ES0: motion --fdp auto %.4f, hand map %.4f, ratio %.3f; "
-              "seconds.fdp_auto %s\n",
-              ra, rh, ra / rh, report.substr(at + 12, 8).c_str());
+  std::printf(
+      "OBJ + PC2 recon rms %% ES0: motion --fdp auto %.4f, hand map %.4f, ratio %.3f; "
+      "seconds.fdp_auto %s\n",
+      ra, rh, ra / rh, report.substr(at + 12, 8).c_str());
   EXPECT_LE(ra, 1.25 * rh);
   std::filesystem::remove_all(dir);
 }

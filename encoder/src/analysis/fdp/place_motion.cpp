@@ -9,9 +9,8 @@
 // vertex order.
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <chrono>
-#include <cstdio>
-#include <cstdlib>
 #include <cmath>
 #include <functional>
 #include <map>
@@ -62,8 +61,7 @@ FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
   const std::size_t nv = mesh.positions.size();
   if (nv < 100 || mesh.triangles.size() < 100)
     throw Error("not a face: " + std::to_string(nv) + " vertices, " +
-                std::to_string(mesh.triangles.size()) +
-                " triangles (automatic FDPs need a head)");
+                std::to_string(mesh.triangles.size()) + " triangles (automatic FDPs need a head)");
   const std::size_t nf = anim.frame_count();
   if (nf < 2)
     throw Error("not a face that moves: " + std::to_string(nf) +
@@ -96,9 +94,9 @@ FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
       const double r = 0.5 * (a.radius + b.radius);
       const double d = glm::length(a.centre - b.centre);
       const double dr = std::abs(a.radius - b.radius) / r;
-      const double dn = std::abs(static_cast<double>(a.verts.size()) -
-                                 static_cast<double>(b.verts.size())) /
-                        static_cast<double>(std::max(a.verts.size(), b.verts.size()));
+      const double dn =
+          std::abs(static_cast<double>(a.verts.size()) - static_cast<double>(b.verts.size())) /
+          static_cast<double>(std::max(a.verts.size(), b.verts.size()));
       if (d < 2 * r || d > 8 * r || dr > 0.2 || dn > 0.3) continue;
       // Alike first; among alike pairs the larger (a cornea pair beside the eyeball pair).
       const double score = dr + dn - 1e-3 * r / diag;
@@ -244,164 +242,166 @@ FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
   FdpPlacement pl;
   std::vector<std::string> notes;
   for (int pass = 0; pass < 2; ++pass) {
-  if (pass == 1) {
-    x = glm::dvec3(pl.axes[0]);
-    up = glm::dvec3(pl.axes[1]);
-    fwd = glm::dvec3(pl.axes[2]);
-    to_head();
-  }
-  std::vector<ArkitShapeDelta> shapes;
-  notes.clear();
-  // A pseudo-shape: the frame where a region vertex moves furthest along `dir`, that frame's
-  // displacements on the mask (0 elsewhere).
-  // `spread` > 0 (eye distances) fades the frame's displacements with the distance from the
-  // winning vertex (and its mirror image), so that what else moves in that frame does not win
-  // the rules' "largest displacement": a clip mixes expressions, a blendshape does not.
-  auto pseudo = [&](const char* name, const std::function<bool(std::uint32_t)>& region,
-                    const std::function<glm::dvec3(std::uint32_t)>& dir,
-                    const std::function<bool(std::uint32_t)>& mask, const char* what,
-                    double spread = 0.15, double blend = 0) {
-    double bs = 0;
-    std::size_t bt = 0;
-    std::uint32_t bv = 0;
-    std::string what_frames;
-    for (std::uint32_t v = 0; v < nv; ++v) {
-      if (!skin[v] || !region(v)) continue;
-      const glm::dvec3 d = dir(v);
-      for (std::size_t t = 0; t < nf; ++t) {
-        const double s = glm::dot(glm::dvec3(D(t, v)), d);
-        if (s > bs) {
-          bs = s;
-          bt = t;
-          bv = v;
+    if (pass == 1) {
+      x = glm::dvec3(pl.axes[0]);
+      up = glm::dvec3(pl.axes[1]);
+      fwd = glm::dvec3(pl.axes[2]);
+      to_head();
+    }
+    std::vector<ArkitShapeDelta> shapes;
+    notes.clear();
+    // A pseudo-shape: the frame where a region vertex moves furthest along `dir`, that frame's
+    // displacements on the mask (0 elsewhere).
+    // `spread` > 0 (eye distances) fades the frame's displacements with the distance from the
+    // winning vertex (and its mirror image), so that what else moves in that frame does not win
+    // the rules' "largest displacement": a clip mixes expressions, a blendshape does not.
+    auto pseudo = [&](const char* name, const std::function<bool(std::uint32_t)>& region,
+                      const std::function<glm::dvec3(std::uint32_t)>& dir,
+                      const std::function<bool(std::uint32_t)>& mask, const char* what,
+                      double spread = 0.15, double blend = 0) {
+      double bs = 0;
+      std::size_t bt = 0;
+      std::uint32_t bv = 0;
+      std::string what_frames;
+      for (std::uint32_t v = 0; v < nv; ++v) {
+        if (!skin[v] || !region(v)) continue;
+        const glm::dvec3 d = dir(v);
+        for (std::size_t t = 0; t < nf; ++t) {
+          const double s = glm::dot(glm::dvec3(D(t, v)), d);
+          if (s > bs) {
+            bs = s;
+            bt = t;
+            bv = v;
+          }
         }
       }
-    }
-    if (!(bs > 1e-3 * E)) return;
-    ArkitShapeDelta sd{match_arkit_name(name).shape, std::vector<glm::vec3>(nv, glm::vec3(0.f))};
-    const glm::dvec3 c = h[bv], cm(-c.x, c.y, c.z);
-    for (std::uint32_t v = 0; v < nv; ++v) {
-      if (!skin[v] || !mask(v)) continue;
-      double w = 1;
-      if (spread > 0) {
-        const double r = std::min(glm::length(h[v] - c), glm::length(h[v] - cm)) / spread;
-        w = std::exp(-0.5 * r * r);
+      if (!(bs > 1e-3 * E)) return;
+      ArkitShapeDelta sd{match_arkit_name(name).shape, std::vector<glm::vec3>(nv, glm::vec3(0.f))};
+      const glm::dvec3 c = h[bv], cm(-c.x, c.y, c.z);
+      for (std::uint32_t v = 0; v < nv; ++v) {
+        if (!skin[v] || !mask(v)) continue;
+        double w = 1;
+        if (spread > 0) {
+          const double r = std::min(glm::length(h[v] - c), glm::length(h[v] - cm)) / spread;
+          w = std::exp(-0.5 * r * r);
+        }
+        sd.delta[v] = static_cast<float>(w) * D(bt, v);
       }
-      sd.delta[v] = static_cast<float>(w) * D(bt, v);
-    }
-    if (blend > 0) {
-      // The mean of every frame where the winner moves at least (1 - blend) of its peak,
-      // weighted by how far: what the other expressions add at the peak frame averages out.
-      const glm::dvec3 d = dir(bv);
-      std::vector<glm::dvec3> acc(nv, glm::dvec3(0.0));
-      double wsum = 0;
-      std::size_t used = 0;
-      for (std::size_t t = 0; t < nf; ++t) {
-        const double a = glm::dot(glm::dvec3(D(t, bv)), d);
-        if (a < (1 - blend) * bs) continue;
-        ++used;
-        wsum += a;
+      if (blend > 0) {
+        // The mean of every frame where the winner moves at least (1 - blend) of its peak,
+        // weighted by how far: what the other expressions add at the peak frame averages out.
+        const glm::dvec3 d = dir(bv);
+        std::vector<glm::dvec3> acc(nv, glm::dvec3(0.0));
+        double wsum = 0;
+        std::size_t used = 0;
+        for (std::size_t t = 0; t < nf; ++t) {
+          const double a = glm::dot(glm::dvec3(D(t, bv)), d);
+          if (a < (1 - blend) * bs) continue;
+          ++used;
+          wsum += a;
+          for (std::uint32_t v = 0; v < nv; ++v)
+            if (sd.delta[v] != glm::vec3(0.f)) acc[v] += a * glm::dvec3(D(t, v));
+        }
+        // Scaled back so that the winner moves as far as at its peak.
+        const double at_winner = glm::dot(acc[bv], d) / wsum;
+        const double k = at_winner > 0 ? bs / (at_winner * wsum) : 0.0;
         for (std::uint32_t v = 0; v < nv; ++v)
-          if (sd.delta[v] != glm::vec3(0.f)) acc[v] += a * glm::dvec3(D(t, v));
+          if (sd.delta[v] != glm::vec3(0.f)) sd.delta[v] = glm::vec3(k * acc[v]);
+        what_frames = std::to_string(used) + " frames around ";
       }
-      // Scaled back so that the winner moves as far as at its peak.
-      const double at_winner = glm::dot(acc[bv], d) / wsum;
-      const double k = at_winner > 0 ? bs / (at_winner * wsum) : 0.0;
-      for (std::uint32_t v = 0; v < nv; ++v)
-        if (sd.delta[v] != glm::vec3(0.f)) sd.delta[v] = glm::vec3(k * acc[v]);
-      what_frames = std::to_string(used) + " frames around ";
-    }
-    shapes.push_back(std::move(sd));
-    notes.push_back(std::string(name) + " <- " + what_frames + "frame " + std::to_string(bt) + " of the animation (" +
-                    what + ")");
-  };
-  auto along = [](glm::dvec3 d) {
-    return [d](std::uint32_t) { return d; };
-  };
-  const glm::dvec3 dn = -up;
-  for (int e = 0; e < 2; ++e) {
-    const std::vector<std::uint32_t>& l = lids[e];
-    std::vector<char> on(nv, 0);
-    for (std::uint32_t v : l) on[v] = 1;
-    pseudo(e == 0 ? "EyeBlinkLeft" : "EyeBlinkRight", [&](std::uint32_t v) { return on[v] != 0; },
-           along(dn), [&, e](std::uint32_t v) { return near_eye(e, v, 2.2); },
-           "largest downward motion of the lids", 0);
-  }
-  pseudo(
-      "JawOpen", [&](std::uint32_t v) { return h[v].y < -1.3 && std::abs(h[v].x) < 0.3; },
-      along(dn), [&](std::uint32_t v) { return h[v].y < -0.35; },
-      "largest downward motion of the lower face", 0, 0.3);
-  pseudo(
-      "BrowInnerUp",
-      [&](std::uint32_t v) {
-        return h[v].y > 0.1 && h[v].y < 0.45 && std::abs(h[v].x) < 0.45 && not_lid(v);
-      },
-      along(up),
-      [&](std::uint32_t v) { return h[v].y > 0.15 && std::abs(h[v].x) < 0.6 && not_lid(v); },
-      "largest upward motion above the eyes, between them");
-  for (const auto& [l, r, dir, ylo, yhi, xlo, xhi, ymask, what] :
-       {std::tuple{"BrowOuterUpLeft", "BrowOuterUpRight", 1.0, 0.1, 0.55, 0.65, 1.1, 0.1,
-                   "largest upward motion above the outer eye"},
-        std::tuple{"BrowDownLeft", "BrowDownRight", -1.0, 0.1, 0.5, 0.15, 0.8, 0.1,
-                   "largest downward motion of the brow"},
-        std::tuple{"CheekSquintLeft", "CheekSquintRight", 1.0, -0.5, -0.15, 0.7, 1.1, -10.0,
-                   "largest upward motion of the cheek below the eye"},
-        std::tuple{"NoseSneerLeft", "NoseSneerRight", 1.0, -0.75, -0.4, 0.1, 0.4, -10.0,
-                   "largest upward motion beside the nose"}}) {
-    for (int side : {1, -1}) {
-      const double ylo_ = ylo, yhi_ = yhi, xlo_ = xlo, xhi_ = xhi, ym = ymask;
+      shapes.push_back(std::move(sd));
+      notes.push_back(std::string(name) + " <- " + what_frames + "frame " + std::to_string(bt) +
+                      " of the animation (" + what + ")");
+    };
+    auto along = [](glm::dvec3 d) { return [d](std::uint32_t) { return d; }; };
+    const glm::dvec3 dn = -up;
+    for (int e = 0; e < 2; ++e) {
+      const std::vector<std::uint32_t>& l = lids[e];
+      std::vector<char> on(nv, 0);
+      for (std::uint32_t v : l) on[v] = 1;
       pseudo(
-          side > 0 ? l : r,
-          [&, side](std::uint32_t v) {
-            const double sx = side * h[v].x;
-            return h[v].y > ylo_ && h[v].y < yhi_ && sx > xlo_ && sx < xhi_ && not_lid(v);
-          },
-          along(dir * up),
-          [&, side](std::uint32_t v) {
-            return side * h[v].x > 0.05 && h[v].y > ym && not_lid(v) &&
-                   (ym > 0 || (h[v].y < 0.0 && h[v].y > -1.3));
-          },
-          what);
+          e == 0 ? "EyeBlinkLeft" : "EyeBlinkRight", [&](std::uint32_t v) { return on[v] != 0; },
+          along(dn), [&, e](std::uint32_t v) { return near_eye(e, v, 2.2); },
+          "largest downward motion of the lids", 0);
     }
-  }
-  for (int side : {1, -1})
     pseudo(
-        side > 0 ? "MouthSmileLeft" : "MouthSmileRight",
-        [&, side](std::uint32_t v) {
-          return h[v].y > -1.4 && h[v].y < -0.8 && side * h[v].x > 0.2 && side * h[v].x < 0.8;
+        "JawOpen", [&](std::uint32_t v) { return h[v].y < -1.3 && std::abs(h[v].x) < 0.3; },
+        along(dn), [&](std::uint32_t v) { return h[v].y < -0.35; },
+        "largest downward motion of the lower face", 0, 0.3);
+    pseudo(
+        "BrowInnerUp",
+        [&](std::uint32_t v) {
+          return h[v].y > 0.1 && h[v].y < 0.45 && std::abs(h[v].x) < 0.45 && not_lid(v);
         },
-        along(glm::normalize(static_cast<double>(side) * x + up)),
-        [&, side](std::uint32_t v) { return h[v].y < -0.5 && side * h[v].x > 0.05; },
-        "largest outward and upward motion of the mouth's side");
-  pseudo(
-      "CheekPuff",
-      [&](std::uint32_t v) {
-        return h[v].y > -1.4 && h[v].y < -0.9 && std::abs(h[v].x) > 0.45 && std::abs(h[v].x) < 1.0;
-      },
-      [&](std::uint32_t v) { return h[v].x > 0 ? x : -x; },
-      [&](std::uint32_t v) { return h[v].y < -0.4 && h[v].y > -2.0 && std::abs(h[v].x) > 0.3; },
-      "largest outward motion of the cheeks beside the mouth");
-
-  pl = place_fdps_from_shapes(mesh, shapes);
-  if (pass == 1 && std::getenv("FDP_DEBUG_VERTS")) {
-    std::string l = std::getenv("FDP_DEBUG_VERTS");
-    std::size_t a = 0;
-    while (a < l.size()) {
-      std::size_t b = l.find(',', a);
-      if (b == std::string::npos) b = l.size();
-      const auto v = static_cast<std::uint32_t>(std::stoul(l.substr(a, b - a)));
-      std::fprintf(stderr, "h %u: %.2f %.2f %.2f\n", v, h[v].x, h[v].y, h[v].z);
-      a = b + 1;
+        along(up),
+        [&](std::uint32_t v) { return h[v].y > 0.15 && std::abs(h[v].x) < 0.6 && not_lid(v); },
+        "largest upward motion above the eyes, between them");
+    for (const auto& [l, r, dir, ylo, yhi, xlo, xhi, ymask, what] :
+         {std::tuple{"BrowOuterUpLeft", "BrowOuterUpRight", 1.0, 0.1, 0.55, 0.65, 1.1, 0.1,
+                     "largest upward motion above the outer eye"},
+          std::tuple{"BrowDownLeft", "BrowDownRight", -1.0, 0.1, 0.5, 0.15, 0.8, 0.1,
+                     "largest downward motion of the brow"},
+          std::tuple{"CheekSquintLeft", "CheekSquintRight", 1.0, -0.5, -0.15, 0.7, 1.1, -10.0,
+                     "largest upward motion of the cheek below the eye"},
+          std::tuple{"NoseSneerLeft", "NoseSneerRight", 1.0, -0.75, -0.4, 0.1, 0.4, -10.0,
+                     "largest upward motion beside the nose"}}) {
+      for (int side : {1, -1}) {
+        const double ylo_ = ylo, yhi_ = yhi, xlo_ = xlo, xhi_ = xhi, ym = ymask;
+        pseudo(
+            side > 0 ? l : r,
+            [&, side](std::uint32_t v) {
+              const double sx = side * h[v].x;
+              return h[v].y > ylo_ && h[v].y < yhi_ && sx > xlo_ && sx < xhi_ && not_lid(v);
+            },
+            along(dir * up),
+            [&, side](std::uint32_t v) {
+              return side * h[v].x > 0.05 && h[v].y > ym && not_lid(v) &&
+                     (ym > 0 || (h[v].y < 0.0 && h[v].y > -1.3));
+            },
+            what);
+      }
     }
-  }
+    for (int side : {1, -1})
+      pseudo(
+          side > 0 ? "MouthSmileLeft" : "MouthSmileRight",
+          [&, side](std::uint32_t v) {
+            return h[v].y > -1.4 && h[v].y < -0.8 && side * h[v].x > 0.2 && side * h[v].x < 0.8;
+          },
+          along(glm::normalize(static_cast<double>(side) * x + up)),
+          [&, side](std::uint32_t v) { return h[v].y < -0.5 && side * h[v].x > 0.05; },
+          "largest outward and upward motion of the mouth's side");
+    pseudo(
+        "CheekPuff",
+        [&](std::uint32_t v) {
+          return h[v].y > -1.4 && h[v].y < -0.9 && std::abs(h[v].x) > 0.45 &&
+                 std::abs(h[v].x) < 1.0;
+        },
+        [&](std::uint32_t v) { return h[v].x > 0 ? x : -x; },
+        [&](std::uint32_t v) { return h[v].y < -0.4 && h[v].y > -2.0 && std::abs(h[v].x) > 0.3; },
+        "largest outward motion of the cheeks beside the mouth");
+
+    try {
+      pl = place_fdps_from_shapes(mesh, shapes);
+    } catch (const Error& e) {
+      throw Error(std::string("not a face: the motion around the eyeballs does not make one (") +
+                  e.what() + ")");
+    }
   }
   // A point a pseudo-shape decided came from the motion; the rules' texts name the ARKit shape
   // whose stand-in it was.
-  for (PlacedFdp& p : pl.points)
-    if (p.from == "shapes") {
-      p.from = "motion";
-      p.why += " (pseudo-shape from the animation)";
-    }
+  auto lower = [](std::string t) {
+    for (char& c : t) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return t;
+  };
+  for (PlacedFdp& p : pl.points) {
+    if (p.from != "shapes") continue;
+    p.from = "motion";
+    // The pseudo-shape the rule read, and its frame (face.fdp carries the rules, not notes).
+    std::string which = "a pseudo-shape from the animation";
+    for (const std::string& n : notes)
+      if (lower(p.why).find(lower(n.substr(0, n.find(' ')))) != std::string::npos) which = n;
+    p.why += " [" + which + "]";
+  }
   for (MissingFdp& m : pl.missing)
     if (m.why.find("is missing or moves nothing") != std::string::npos)
       m.why += " (no such motion in the animation)";

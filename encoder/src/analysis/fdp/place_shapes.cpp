@@ -14,8 +14,6 @@
 #include <set>
 #include <string>
 #include <vector>
-#include <cstdio>
-#include <cstdlib>
 
 #include <glm/geometric.hpp>
 #include <glm/mat4x4.hpp>
@@ -542,7 +540,6 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
       const double frac = static_cast<double>(still) / static_cast<double>(l.size());
       const bool placed_ok = !smiles || (glm::length(c - mouth_c) < 0.5f * mouth_w &&
                                          c.z > mouth_c.z - 0.2f * mouth_w);
-      if (std::getenv("FDP_DEBUG")) std::fprintf(stderr, "loop %zu v0 %u c %.3f %.3f %.3f frac %.2f ok %d lmax %.4f mouth_c %.3f %.3f %.3f w %.3f\n", l.size(), l[0], c.x/s, c.y/s, c.z/s, frac, placed_ok, lmax/s, mouth_c.x/s, mouth_c.y/s, mouth_c.z/s, mouth_w/s);
       if (l.size() >= 16 && std::abs(c.x) < 0.02f * s && frac > 0.25 && frac < 0.75 && placed_ok &&
           lmax > bm) {
         bm = lmax;
