@@ -99,11 +99,11 @@ TEST(FdpMotion, FacecapObjPc2LandsNearTheHandMap) {
     motion += q.from == "motion";
   }
   EXPECT_GT(motion, 10u);
-  // Measured: 44 placed, 31 identical, 32 within 2%, worst 0.0995 (the brows' outer points,
-  // cheeks and nostrils, whose pseudo-shapes are the clip's mixtures, not the artist's shapes).
+  // Measured: 44 placed, 34 identical, 34 within 2%, worst 0.0995 (the nostrils, cheeks, outer
+  // brows and chin, whose pseudo-shapes are the clip's mixtures, not the artist's shapes).
   EXPECT_EQ(placed, hand.points.size());
-  EXPECT_GE(same, 29u);
-  EXPECT_GE(near, 30u);
+  EXPECT_GE(same, 32u);
+  EXPECT_GE(near, 32u);
   EXPECT_LT(worst, 0.12);
   // The eyes, the mouth's inner contour, the nose and the skull points are the hand map's.
   for (const char* id : {"3.5", "3.6", "3.1", "3.2", "3.3", "3.4", "2.2", "2.3", "2.4", "2.5",
@@ -260,10 +260,10 @@ double recon_of(const std::string& report) {
 TEST(FdpMotion, EncoderWritesMapPictureAndReportFromObjPc2) {
   REQUIRE_FACECAP();
   const std::string dir = temp_dir("cli");
-  // Every second frame keeps the test within a few seconds; FDP_MOTION_FULL_CLIP=1 runs the
+  // Every fourth frame keeps the test within a few seconds; FDP_MOTION_FULL_CLIP=1 runs the
   // whole clip (the figures of docs/benchmarks.md §14).
   const bool full = std::getenv("FDP_MOTION_FULL_CLIP") != nullptr;
-  write_facecap_obj_pc2(dir, full ? 1 : 2);
+  write_facecap_obj_pc2(dir, full ? 1 : 4);
   const std::string in = " --quiet --input " + dir + "/facecap.obj --cache " + dir + "/facecap.pc2";
   ASSERT_EQ(std::system(
                 (std::string(FAPSTREAM_ENCODER_EXE) + in + " --extract " + dir + "/auto").c_str()),

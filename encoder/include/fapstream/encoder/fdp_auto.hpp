@@ -3,8 +3,10 @@
 // Point, found from what the head's ARKit-named blendshapes move (jawOpen drags the chin and the
 // lower lip, eyeBlink the upper lids, mouthSmile the lip corners, ...) and from its geometry
 // (eyeballs as separate parts, the eye and mouth openings as boundary loops, the nose tip as the
-// most protruding midline point). The placement works in a face frame measured from the shapes
-// themselves, so any rotation, uniform scale or vertex order of the input gives the same points.
+// most protruding midline point). A head without names is placed from its animation: the clip
+// becomes pseudo-shapes that the same rules read (place_fdps_from_motion). The placement works
+// in a face frame measured from the shapes or the motion themselves, so any rotation, uniform
+// scale or vertex order of the input gives the same points.
 #pragma once
 #include <cstdint>
 #include <span>
@@ -28,9 +30,10 @@ struct ArkitShapeDelta {
 };
 
 // One placed point. from: "shapes" (a blendshape decided it), "geometry" (the rest surface
-// alone), "motion" (the animation's motion; not used by the shapes path). confidence in [0, 1]:
-// how clearly the rule's winner stood out (1 = a rigid geometric fact, lower when the deciding
-// shape is weak or the runner-up scored nearly as high). why: the rule, for the map's comments.
+// alone), "motion" (a pseudo-shape made from the animation, place_fdps_from_motion). confidence
+// in [0, 1]: how clearly the rule's winner stood out (1 = a rigid geometric fact, lower when the
+// deciding shape is weak or the runner-up scored nearly as high). why: the rule, for the map's
+// comments (for "motion": the pseudo-shape and its frame in brackets).
 struct PlacedFdp {
   FdpId id;
   std::uint32_t vertex = 0;
@@ -89,7 +92,7 @@ ArkitHead load_arkit_head(const std::string& gltf_path, const std::vector<std::s
 // Imports the glTF at `gltf_path` (`meshes` as --meshes), drives each ARKit shape alone at weight
 // 1 (import_gltf_driven, so the vertex order is the extraction's) and places the FDPs with
 // place_fdps_from_shapes. Throws Error naming the file when it has no ARKit-named morph targets
-// (the motion path for unnamed animations is not implemented) or is not a face.
+// (such a head goes to place_fdps_from_motion) or is not a face.
 FdpPlacement place_fdps_auto(const std::string& gltf_path, const std::vector<std::string>& meshes);
 
 // Places the FDPs of a head that comes with an animation but no blendshape names (OBJ + PC2/MDD,

@@ -19,9 +19,9 @@ ArkitHead load_arkit_head(const std::string& path, const std::vector<std::string
   for (const std::string& t : rig.targets) any = any || match_arkit_name(t).shape >= 0;
   if (!any)
     throw Error(path +
-                ": --fdp auto needs ARKit-named morph targets (jawOpen, eyeBlinkLeft, ... in any "
-                "spelling); this file has none, and placement from an unnamed animation is not "
-                "implemented: give --fdp MAP");
+                ": the named-shape FDP placement needs ARKit-named morph targets (jawOpen, "
+                "eyeBlinkLeft, ... in any spelling); this file has none (the encoder places such "
+                "a head from its animation: place_fdps_from_motion)");
   // Frame 0 the rest pose, frame 1 + k ARKit shape k alone at weight 1 (in the file's own
   // spelling, the halves of a split shape together: import_gltf_driven matches the names).
   MorphDrive probe;

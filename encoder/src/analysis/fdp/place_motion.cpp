@@ -336,29 +336,27 @@ FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
         along(up),
         [&](std::uint32_t v) { return h[v].y > 0.15 && std::abs(h[v].x) < 0.6 && not_lid(v); },
         "largest upward motion above the eyes, between them");
-    for (const auto& [l, r, dir, ylo, yhi, xlo, xhi, ymask, what] :
-         {std::tuple{"BrowOuterUpLeft", "BrowOuterUpRight", 1.0, 0.1, 0.55, 0.65, 1.1, 0.1,
+    // Sided shapes: region (x to the side, y) in eye distances; the mask is the region with a
+    // margin of 0.1, so the rules' "largest displacement" stays where the shape acts.
+    for (const auto& [l, r, dir, ylo, yhi, xlo, xhi, what] :
+         {std::tuple{"BrowOuterUpLeft", "BrowOuterUpRight", 1.0, 0.1, 0.55, 0.65, 1.1,
                      "largest upward motion above the outer eye"},
-          std::tuple{"BrowDownLeft", "BrowDownRight", -1.0, 0.1, 0.5, 0.15, 0.8, 0.1,
+          std::tuple{"BrowDownLeft", "BrowDownRight", -1.0, 0.1, 0.5, 0.15, 0.8,
                      "largest downward motion of the brow"},
-          std::tuple{"CheekSquintLeft", "CheekSquintRight", 1.0, -0.5, -0.15, 0.7, 1.1, -10.0,
+          std::tuple{"CheekSquintLeft", "CheekSquintRight", 1.0, -0.5, -0.15, 0.7, 1.1,
                      "largest upward motion of the cheek below the eye"},
-          std::tuple{"NoseSneerLeft", "NoseSneerRight", 1.0, -0.75, -0.4, 0.1, 0.4, -10.0,
+          std::tuple{"NoseSneerLeft", "NoseSneerRight", 1.0, -0.75, -0.4, 0.1, 0.4,
                      "largest upward motion beside the nose"}}) {
       for (int side : {1, -1}) {
-        const double ylo_ = ylo, yhi_ = yhi, xlo_ = xlo, xhi_ = xhi, ym = ymask;
+        const double ylo_ = ylo, yhi_ = yhi, xlo_ = xlo, xhi_ = xhi;
+        auto in = [&, side](std::uint32_t v, double m) {
+          const double sx = side * h[v].x;
+          return h[v].y > ylo_ - m && h[v].y < yhi_ + m && sx > xlo_ - m && sx < xhi_ + m &&
+                 not_lid(v);
+        };
         pseudo(
-            side > 0 ? l : r,
-            [&, side](std::uint32_t v) {
-              const double sx = side * h[v].x;
-              return h[v].y > ylo_ && h[v].y < yhi_ && sx > xlo_ && sx < xhi_ && not_lid(v);
-            },
-            along(dir * up),
-            [&, side](std::uint32_t v) {
-              return side * h[v].x > 0.05 && h[v].y > ym && not_lid(v) &&
-                     (ym > 0 || (h[v].y < 0.0 && h[v].y > -1.3));
-            },
-            what);
+            side > 0 ? l : r, [&](std::uint32_t v) { return in(v, 0); }, along(dir * up),
+            [&](std::uint32_t v) { return in(v, 0.1); }, what);
       }
     }
     for (int side : {1, -1})
