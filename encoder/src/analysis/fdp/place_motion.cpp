@@ -62,9 +62,9 @@ FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
   if (nv < 100 || mesh.triangles.size() < 100)
     throw Error("not a face: " + std::to_string(nv) + " vertices, " +
                 std::to_string(mesh.triangles.size()) + " triangles (automatic FDPs need a head)");
-  const std::size_t nf = anim.frame_count();
-  if (nf < 2)
-    throw Error("not a face that moves: " + std::to_string(nf) +
+  const std::size_t nf_in = anim.frame_count();
+  if (nf_in < 2)
+    throw Error("not a face that moves: " + std::to_string(nf_in) +
                 " frame (automatic FDPs without blendshape names read the animation: give "
                 "--fdp MAP)");
   glm::dvec3 lo(1e300), hi(-1e300);
@@ -74,8 +74,10 @@ FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
   }
   const double diag = glm::length(hi - lo);
 
-  // Eyeballs: the pair of small sphere-like parts most alike in radius and vertex count, two
-  // to eight radii apart. A part is a connected component; its sub-mesh when that is no wider
+  // Eyeballs: the pair of small sphere-like parts (rms misfit under 30% of the radius: Ready
+  // Player Me's eyes are caps) of radius 2-15% of the bounding-box diagonal (single teeth are
+  // smaller), alike in radius and vertex count, two to eight radii apart, with the most
+  // vertices. A part is a connected component; its sub-mesh when that is no wider
   // than the eye distance (one node per eye, made of several shells).
   const std::vector<std::uint32_t> comp = fdp_detail::components(mesh);
   std::map<std::uint32_t, std::vector<std::uint32_t>> parts;
@@ -84,7 +86,8 @@ FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
   for (auto& [cid, vs] : parts) {
     if (vs.size() < 8 || vs.size() > nv / 3) continue;
     Ball b = fit_ball(mesh, vs);
-    if (b.misfit < 0.15 && b.radius < 0.15 * diag) balls.push_back(std::move(b));
+    if (b.misfit < 0.3 && b.radius > 0.02 * diag && b.radius < 0.15 * diag)
+      balls.push_back(std::move(b));
   }
   int ea = -1, eb = -1;
   double best = 1e300;
@@ -98,8 +101,9 @@ FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
           std::abs(static_cast<double>(a.verts.size()) - static_cast<double>(b.verts.size())) /
           static_cast<double>(std::max(a.verts.size(), b.verts.size()));
       if (d < 2 * r || d > 8 * r || dr > 0.2 || dn > 0.3) continue;
-      // Alike first; among alike pairs the larger (a cornea pair beside the eyeball pair).
-      const double score = dr + dn - 1e-3 * r / diag;
+      // Among alike pairs the one with the most vertices: eyelash or cornea pieces are alike
+      // too, but smaller than the eyeballs.
+      const double score = -static_cast<double>(a.verts.size() + b.verts.size()) + dr + dn;
       if (score < best) {
         best = score;
         ea = static_cast<int>(i);
@@ -136,12 +140,25 @@ FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
 
   // The expression alone: each frame brought back onto the rest pose by the robust head-motion
   // fit of the analysis (eyeballs excluded), minus the rest.
+  // At most kFrames evenly spaced frames (time and memory bounded for long captures: a blink
+  // of 150 ms still has a frame near its peak at 60 fps and a 34 s clip).
+  constexpr std::size_t kFrames = 400;
+  const std::size_t stride = (nf_in + kFrames - 1) / kFrames;
+  AnimatedMesh sampled;
+  if (stride > 1) {
+    sampled.mesh = mesh;
+    sampled.fps = anim.fps / static_cast<double>(stride);
+    for (std::size_t t = 0; t < nf_in; t += stride)
+      sampled.frames.insert(sampled.frames.end(), anim.frame(t).begin(), anim.frame(t).end());
+  }
+  const AnimatedMesh& clip = stride > 1 ? sampled : anim;
+  const std::size_t nf = clip.frame_count();
   const std::vector<RigidMotion> head = estimate_head_motion(
-      anim, mesh.positions, FdpMap{}, HeadMotionMethod::kLeastSquares, eye_submeshes, 2);
+      clip, mesh.positions, FdpMap{}, HeadMotionMethod::kLeastSquares, eye_submeshes, 2);
   std::vector<glm::vec3> disp(nf * nv);
   for (std::size_t t = 0; t < nf; ++t) {
     const glm::mat3 rt = glm::transpose(head[t].rotation);
-    const auto p = anim.frame(t);
+    const auto p = clip.frame(t);
     for (std::size_t v = 0; v < nv; ++v)
       disp[t * nv + v] = rt * (p[v] - head[t].translation) - mesh.positions[v];
   }
@@ -149,14 +166,13 @@ FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
   // The skin: the sub-mesh of the vertex that moves most (not an eyeball).
   std::uint32_t vmax = 0;
   double emax = -1;
+  std::vector<double> env(nv, 0.0);  // each vertex's largest displacement over the clip
   for (std::uint32_t v = 0; v < nv; ++v) {
     if (is_eye[v]) continue;
-    for (std::size_t t = 0; t < nf; ++t) {
-      const double l = glm::length(D(t, v));
-      if (l > emax) {
-        emax = l;
-        vmax = v;
-      }
+    for (std::size_t t = 0; t < nf; ++t) env[v] = std::max(env[v], double(glm::length(D(t, v))));
+    if (env[v] > emax) {
+      emax = env[v];
+      vmax = v;
     }
   }
   if (!(emax > 1e-3 * E))
@@ -212,6 +228,17 @@ FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
     lidc += glm::length(glm::dvec3(D(ts, v))) * glm::dvec3(mesh.positions[v]);
     lw += glm::length(glm::dvec3(D(ts, v)));
   }
+  // The strongest lid motion may be a widening, not a closing: down is the side of the eyes
+  // most of the motion (the jaw and lips) is on.
+  glm::dvec3 moving(0.0);  // the centroid of the motion off the lids, weighted by how far
+  double msum = 0;
+  for (std::uint32_t v = 0; v < nv; ++v)
+    if (skin[v] && !near_eye(0, v, 1.7) && !near_eye(1, v, 1.7)) {
+      moving += env[v] * glm::dvec3(mesh.positions[v]);
+      msum += env[v];
+    }
+  if (msum > 0 && glm::dot(down, moving / msum - 0.5 * (eye[0].centre + eye[1].centre)) < 0)
+    down = -down;
   glm::dvec3 up = -(down - glm::dot(down, ex) * ex);
   if (!(glm::length(up) > 0) || !(lw > 0))
     throw Error("not a face: the lids around the eyeballs do not move");
@@ -310,8 +337,8 @@ FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
         what_frames = std::to_string(used) + " frames around ";
       }
       shapes.push_back(std::move(sd));
-      notes.push_back(std::string(name) + " <- " + what_frames + "frame " + std::to_string(bt) +
-                      " of the animation (" + what + ")");
+      notes.push_back(std::string(name) + " <- " + what_frames + "frame " +
+                      std::to_string(bt * stride) + " of the animation (" + what + ")");
     };
     auto along = [](glm::dvec3 d) { return [d](std::uint32_t) { return d; }; };
     const glm::dvec3 dn = -up;
