@@ -26,6 +26,7 @@
 #include "fapstream/common/pc2.hpp"
 #include "fapstream/encoder/fdp_auto.hpp"
 #include "fapstream/encoder/import.hpp"
+#include "fapstream/encoder/livelink.hpp"
 
 namespace fapstream {
 namespace {
@@ -293,6 +294,45 @@ TEST(FdpMotion, EncoderWritesMapPictureAndReportFromObjPc2) {
       ra, rh, ra / rh, report.substr(at + 12, 8).c_str());
   EXPECT_LE(ra, 1.25 * rh);
   std::filesystem::remove_all(dir);
+}
+
+// Held-out heads driven by a Live Link capture, without their names: the motion path against
+// the shapes path on the same head (the rules are the same; only the pseudo-shapes differ from
+// the artists' shapes). Ready Player Me (skinned, eye caps) with the first 600 rows (10 s) of
+// S07; with FDP_MOTION_FULL_CLIP=1 the whole capture (2,028 rows) and ICT-FaceKit (one skin
+// mesh, 26,719 vertices) too (docs/benchmarks.md §14). A clip with fewer expressions places
+// worse: with 300 rows RPM gets 10 points within 2%.
+TEST(FdpMotion, HeldOutHeadsDrivenByACaptureLandNearTheShapesPath) {
+  const bool full = std::getenv("FDP_MOTION_FULL_CLIP") != nullptr;
+  const LiveLinkCapture cap = read_livelink_csv(kCsvDir + "S07-001.csv", full ? 0 : 600);
+  std::vector<std::tuple<std::string, std::size_t>> heads = {
+      {kData + "/heads/rpm-visage-male/male.glb", 24u}};
+  if (full) heads.emplace_back(kData + "/heads/ict-facekit/ict_facekit_53.glb", 23u);
+  for (const auto& [file, min_near] : heads) {
+    ASSERT_TRUE(std::filesystem::exists(file)) << file;
+    const AnimatedMesh a = import_gltf_driven(file, drive_from_livelink(cap));
+    const FdpPlacement ref = place_fdps_auto(file, {});
+    const FdpPlacement pl = place_fdps_from_motion(a);
+    std::size_t same = 0, near = 0, placed = 0;
+    double worst = 0;
+    for (const auto& [id, v] : ref.map.points) {
+      const auto g = pl.map.vertex(id);
+      if (!g) continue;
+      ++placed;
+      const double d = glm::length(a.mesh.positions[*g] - a.mesh.positions[v]) / ref.scale;
+      same += *g == v;
+      near += d < 0.02;
+      worst = std::max(worst, d);
+    }
+    std::printf(
+        "%s, %zu frames: shapes path %zu points; motion path placed %zu of them, %zu on "
+        "the same vertex, %zu within 2%% of the head width, worst %.3f; %.3f s\n",
+        file.c_str(), a.frame_count(), ref.map.points.size(), placed, same, near, worst,
+        pl.seconds);
+    EXPECT_GE(near, min_near) << file;
+    for (const char* id : {"3.5", "3.6", "3.1", "3.3", "9.15", "2.2", "8.3", "8.4", "7.1"})
+      EXPECT_TRUE(pl.map.vertex(id)) << file << ": " << id;
+  }
 }
 
 }  // namespace
