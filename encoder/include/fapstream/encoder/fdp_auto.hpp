@@ -102,8 +102,9 @@ FdpPlacement place_fdps_auto(const std::string& gltf_path, const std::vector<std
 // takes the face frame from the lids' closing motion and the lids lying in front of the
 // eyeballs, turns the clip into pseudo-shapes (per ARKit shape the rules read, the frame where
 // its region moves most in its direction, e.g. jawOpen = the largest downward motion of the
-// lower face) and runs place_fdps_from_shapes on them. Points decided by a pseudo-shape are
-// `from: "motion"`; `notes` names the frame behind each pseudo-shape. Throws Error("not a face
+// lower face) and runs place_fdps_from_shapes on them. Reads at most 400 evenly spaced frames.
+// Points decided by a pseudo-shape are `from: "motion"`, their `why` ends with the pseudo-shape
+// and its frame; `notes` lists every pseudo-shape's frame. Throws Error("not a face
 // ...") for fewer than 100 vertices or triangles, no eyeball pair, fewer than 2 frames, or an
 // animation that moves nothing beyond a rigid motion.
 FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim);
