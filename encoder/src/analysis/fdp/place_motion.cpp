@@ -8,7 +8,6 @@
 // of the distance between the eyeball centres, so no rule depends on the file's axes, units or
 // vertex order.
 #include <algorithm>
-#include <array>
 #include <cctype>
 #include <chrono>
 #include <cmath>
@@ -77,8 +76,8 @@ FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
   // Eyeballs: the pair of small sphere-like parts (rms misfit under 30% of the radius: Ready
   // Player Me's eyes are caps) of radius 2-15% of the bounding-box diagonal (single teeth are
   // smaller), alike in radius and vertex count, two to eight radii apart, with the most
-  // vertices. A part is a connected component; its sub-mesh when that is no wider
-  // than the eye distance (one node per eye, made of several shells).
+  // vertices. A part is a connected component; its sub-mesh when that is no wider than 0.9 eye
+  // distances (one node per eye, made of several shells).
   const std::vector<std::uint32_t> comp = fdp_detail::components(mesh);
   std::map<std::uint32_t, std::vector<std::uint32_t>> parts;
   for (std::uint32_t v = 0; v < nv; ++v) parts[comp[v]].push_back(v);
