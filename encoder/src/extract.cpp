@@ -216,7 +216,8 @@ AnalysisResult extract(const EncoderOptions& o) {
   std::size_t face_lost = 0;
   const std::string source = resolve_fat_source(o);
   // No --fdp (or --fdp auto) for an input: the FDPs are placed from its ARKit shapes, before the
-  // long import, so a head that is not a face is refused early and nothing is written.
+  // long import, so a head that is not a face is refused early; or, without ARKit names, from
+  // its animation right after the import. Either way a refusal writes nothing.
   const bool auto_fdp = !o.input.empty() && (o.fdp.empty() || o.fdp == "auto");
   FdpPlacement placement;
   // Without ARKit-named targets (OBJ + PC2/MDD, OBJ sequences, an unnamed glTF) the FDPs come
