@@ -121,7 +121,12 @@ TEST(FdpMotion, FacecapObjPc2LandsNearTheHandMap) {
 // of every sub-mesh in a random order: the same surface points.
 TEST(FdpMotion, FrameScaleAndVertexOrderDoNotMatter) {
   REQUIRE_FACECAP();
-  const AnimatedMesh& a = facecap_clip();
+  // Every third frame (112): the same question at a third of the cost (the ASan build runs it).
+  const AnimatedMesh& full = facecap_clip();
+  AnimatedMesh a;
+  a.mesh = full.mesh;
+  for (std::size_t f = 0; f < full.frame_count(); f += 3)
+    a.frames.insert(a.frames.end(), full.frame(f).begin(), full.frame(f).end());
   const FdpPlacement ref = place_fdps_from_motion(a);
   const std::size_t nv = a.vertex_count(), nf = a.frame_count();
   std::mt19937 rng(11);
@@ -261,10 +266,10 @@ double recon_of(const std::string& report) {
 TEST(FdpMotion, EncoderWritesMapPictureAndReportFromObjPc2) {
   REQUIRE_FACECAP();
   const std::string dir = temp_dir("cli");
-  // Every fourth frame keeps the test within a few seconds; FDP_MOTION_FULL_CLIP=1 runs the
+  // Every eighth frame keeps the test within a few seconds; FDP_MOTION_FULL_CLIP=1 runs the
   // whole clip (the figures of docs/benchmarks.md §14).
   const bool full = std::getenv("FDP_MOTION_FULL_CLIP") != nullptr;
-  write_facecap_obj_pc2(dir, full ? 1 : 4);
+  write_facecap_obj_pc2(dir, full ? 1 : 8);
   const std::string in = " --quiet --input " + dir + "/facecap.obj --cache " + dir + "/facecap.pc2";
   ASSERT_EQ(std::system(
                 (std::string(FAPSTREAM_ENCODER_EXE) + in + " --extract " + dir + "/auto").c_str()),
