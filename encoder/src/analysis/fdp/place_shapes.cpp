@@ -24,6 +24,8 @@
 #include "fapstream/encoder/arkit.hpp"
 #include "fapstream/encoder/fdp_auto.hpp"
 
+#include "fdp_geometry.hpp"
+
 namespace fapstream {
 namespace {
 
@@ -33,23 +35,6 @@ int shape_index(const char* canonical) { return match_arkit_name(canonical).shap
 struct NotPlaced {
   std::string why;
 };
-
-// Union-find over the triangles: the connected parts of the mesh (eyeballs, teeth, skin).
-std::vector<std::uint32_t> components(const Mesh& m) {
-  std::vector<std::uint32_t> parent(m.positions.size());
-  std::iota(parent.begin(), parent.end(), 0u);
-  const std::function<std::uint32_t(std::uint32_t)> find = [&](std::uint32_t v) {
-    while (parent[v] != v) v = parent[v] = parent[parent[v]];
-    return v;
-  };
-  for (const Triangle& t : m.triangles) {
-    const std::uint32_t a = find(t[0]), b = find(t[1]), c = find(t[2]);
-    parent[b] = a;
-    parent[c] = a;
-  }
-  for (std::uint32_t v = 0; v < parent.size(); ++v) parent[v] = find(v);
-  return parent;
-}
 
 struct Face {
   const Mesh& mesh;
@@ -139,6 +124,27 @@ glm::dvec3 centroid(const Mesh& m, const std::vector<glm::vec3>& d,
   return w > 0 ? c / w : c;
 }
 
+}  // namespace
+
+namespace fdp_detail {
+
+// Union-find over the triangles: the connected parts of the mesh (eyeballs, teeth, skin).
+std::vector<std::uint32_t> components(const Mesh& m) {
+  std::vector<std::uint32_t> parent(m.positions.size());
+  std::iota(parent.begin(), parent.end(), 0u);
+  const std::function<std::uint32_t(std::uint32_t)> find = [&](std::uint32_t v) {
+    while (parent[v] != v) v = parent[v] = parent[parent[v]];
+    return v;
+  };
+  for (const Triangle& t : m.triangles) {
+    const std::uint32_t a = find(t[0]), b = find(t[1]), c = find(t[2]);
+    parent[b] = a;
+    parent[c] = a;
+  }
+  for (std::uint32_t v = 0; v < parent.size(); ++v) parent[v] = find(v);
+  return parent;
+}
+
 // Least-squares sphere centre of the vertices (|p|^2 = 2 c.p + k, linear in c and k): the
 // eyeball's centre whatever its vertex density.
 glm::dvec3 sphere_centre(const Mesh& m, const std::vector<std::uint32_t>& verts) {
@@ -161,7 +167,10 @@ glm::dvec3 sphere_centre(const Mesh& m, const std::vector<std::uint32_t>& verts)
   return mean + glm::dvec3(c);
 }
 
-}  // namespace
+}  // namespace fdp_detail
+
+using fdp_detail::components;
+using fdp_detail::sphere_centre;
 
 std::vector<FdpId> fdps_needed() {
   std::set<FdpId> s;
