@@ -25,6 +25,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <sstream>
 #include <string>
@@ -416,32 +417,30 @@ int main(int argc, char** argv) {
         "Capture %s. R = RMS(played - direct) / RMS(neutral - direct) over B's vertices "
         "and frames; RMS error in %% of B's ES0.\n\n| FAPs of \\ played on |",
         capture.c_str());
-    for (const Head& h : heads) std::printf(" %s |", h.name.c_str());
-    std::printf("\n|---|");
-    for (std::size_t i = 0; i < n; ++i) std::printf("---|");
-    std::printf("\n");
-    for (std::size_t a = 0; a < n; ++a) {
-      std::printf("| %s |", heads[a].name.c_str());
-      for (std::size_t b = 0; b < n; ++b)
-        std::printf(" %.3f / %.3f%% |", cells[a][b].r, cells[a][b].pct);
+    // One markdown table row per A, one column per B.
+    auto table = [&](const std::function<void(std::size_t, std::size_t)>& cell) {
+      for (const Head& h : heads) std::printf(" %s |", h.name.c_str());
+      std::printf("\n|---|");
+      for (std::size_t i = 0; i < n; ++i) std::printf("---|");
       std::printf("\n");
-    }
+      for (std::size_t a = 0; a < n; ++a) {
+        std::printf("| %s |", heads[a].name.c_str());
+        for (std::size_t b = 0; b < n; ++b) cell(a, b);
+        std::printf("\n");
+      }
+    };
+    table([&](std::size_t a, std::size_t b) {
+      std::printf(" %.3f / %.3f%% |", cells[a][b].r, cells[a][b].pct);
+    });
     if (clamp) {
       const char* what[3] = {"clamped to B's fitted FAT ranges",
                              "scaled from A's fitted FAT range to B's, per side",
                              "scaled from A's range to B's, then clamped"};
       for (int variant = 0; variant < 3; ++variant) {
         std::printf("\nR with A's values %s (--clamp):\n\n| FAPs of \\ played on |", what[variant]);
-        for (const Head& h : heads) std::printf(" %s |", h.name.c_str());
-        std::printf("\n|---|");
-        for (std::size_t i = 0; i < n; ++i) std::printf("---|");
-        std::printf("\n");
-        for (std::size_t a = 0; a < n; ++a) {
-          std::printf("| %s |", heads[a].name.c_str());
-          for (std::size_t b = 0; b < n; ++b)
-            std::printf(" %.3f |", a == b ? cells[a][b].r : clamped[variant][a][b]);
-          std::printf("\n");
-        }
+        table([&](std::size_t a, std::size_t b) {
+          std::printf(" %.3f |", a == b ? cells[a][b].r : clamped[variant][a][b]);
+        });
       }
     }
     std::printf(

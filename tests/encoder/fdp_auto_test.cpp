@@ -18,6 +18,7 @@
 #include <gtest/gtest.h>
 
 #include "encoder/facecap_data.hpp"
+#include "encoder/fdp_compare.hpp"
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/files.hpp"
@@ -95,17 +96,7 @@ TEST(FdpAuto, FrameScaleAndVertexOrderDoNotMatter) {
                                          std::tuple{glm::vec3(-0.5f, 0.2f, 1.f), 180.f, 0.0254f}}) {
     const glm::mat3 r(glm::rotate(glm::mat4(1.f), glm::radians(deg), glm::normalize(axis)));
     const glm::vec3 t(5.f, -2.f, 11.f);
-    // new_of[old] within each sub-mesh's range.
-    std::vector<std::uint32_t> new_of(nv), old_of(nv);
-    for (const SubMesh& sm : h.rest.submeshes) {
-      std::vector<std::uint32_t> idx(sm.vertex_count);
-      std::iota(idx.begin(), idx.end(), sm.first_vertex);
-      std::shuffle(idx.begin(), idx.end(), rng);
-      for (std::uint32_t i = 0; i < sm.vertex_count; ++i) {
-        new_of[sm.first_vertex + i] = idx[i];
-        old_of[idx[i]] = sm.first_vertex + i;
-      }
-    }
+    const auto [new_of, old_of] = test_data::shuffle_within_submeshes(h.rest, rng);
     ArkitHead m;
     m.rest = h.rest;
     for (std::uint32_t v = 0; v < nv; ++v)
@@ -118,22 +109,9 @@ TEST(FdpAuto, FrameScaleAndVertexOrderDoNotMatter) {
       m.shapes.push_back(std::move(d));
     }
     const FdpPlacement got = place_fdps_from_shapes(m.rest, m.shapes);
-    EXPECT_NEAR(got.scale, scale * ref.scale, 1e-3 * scale * ref.scale);
-    ASSERT_EQ(got.points.size(), ref.points.size());
-    std::size_t same = 0;
-    double worst = 0;
-    for (const auto& [id, v] : ref.map.points) {
-      const auto g = got.map.vertex(id);
-      ASSERT_TRUE(g) << id.str();
-      same += old_of[*g] == v;
-      worst = std::max(worst, static_cast<double>(
-                                  glm::length(h.rest.positions[old_of[*g]] - h.rest.positions[v])) /
-                                  ref.scale);
-    }
-    std::printf("rotation %.0f deg, scale %g: %zu of %zu on the same vertex, worst %.4f width\n",
-                deg, scale, same, ref.map.points.size(), worst);
-    EXPECT_LT(worst, 0.01);
-    EXPECT_GE(same, ref.map.points.size() - 2);
+    char label[64];
+    std::snprintf(label, sizeof label, "rotation %.0f deg, scale %g", deg, scale);
+    test_data::expect_same_placement(ref, got, scale, h.rest.positions, old_of, label);
   }
 }
 
@@ -171,21 +149,12 @@ TEST(FdpAuto, IctAndReadyPlayerMeHeads) {
   }
 }
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
-
 // A closed box or ball (with ARKit shapes that move it anyhow), a single triangle: not faces.
 TEST(FdpAuto, NonFacesAreRefused) {
   Mesh tri;
   tri.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
   tri.triangles = {{0, 1, 2}};
-  EXPECT_NE(error_of([&] { place_fdps_from_shapes(tri, {}); }).find("not a face"),
+  EXPECT_NE(test_data::error_of([&] { place_fdps_from_shapes(tri, {}); }).find("not a face"),
             std::string::npos);
   // A UV sphere of 40 x 20 quads.
   Mesh ball;
@@ -207,7 +176,7 @@ TEST(FdpAuto, NonFacesAreRefused) {
   ball.submeshes = {{"ball", 0, static_cast<std::uint32_t>(ball.positions.size()), 0,
                      static_cast<std::uint32_t>(ball.triangles.size())}};
   // Without shapes; then with "blinks" and "jaw" that all push the same cap outward.
-  EXPECT_NE(error_of([&] { place_fdps_from_shapes(ball, {}); }).find("not a face"),
+  EXPECT_NE(test_data::error_of([&] { place_fdps_from_shapes(ball, {}); }).find("not a face"),
             std::string::npos);
   std::vector<ArkitShapeDelta> shapes;
   for (const char* n : {"EyeBlinkLeft", "EyeBlinkRight", "JawOpen"}) {
@@ -216,7 +185,7 @@ TEST(FdpAuto, NonFacesAreRefused) {
       if (ball.positions[v].y > 0.8f) d.delta[v] = 0.1f * ball.positions[v];
     shapes.push_back(std::move(d));
   }
-  EXPECT_NE(error_of([&] { place_fdps_from_shapes(ball, shapes); }).find("not a face"),
+  EXPECT_NE(test_data::error_of([&] { place_fdps_from_shapes(ball, shapes); }).find("not a face"),
             std::string::npos);
   // Through the encoder: an OBJ cube without --fdp is refused before anything is written.
   const std::string dir = temp_dir("cube");
@@ -230,7 +199,7 @@ TEST(FdpAuto, NonFacesAreRefused) {
   o.input = dir + "/cube.obj";
   o.extract = dir + "/out";
   o.quiet = true;
-  const std::string e = error_of([&] { run_extract(o); });
+  const std::string e = test_data::error_of([&] { run_extract(o); });
   EXPECT_NE(e.find("cube.obj"), std::string::npos) << e;
   EXPECT_NE(e.find("--fdp"), std::string::npos) << e;
   EXPECT_FALSE(std::filesystem::exists(dir + "/out"));

@@ -19,6 +19,7 @@
 #include <gtest/gtest.h>
 
 #include "encoder/facecap_data.hpp"
+#include "encoder/fdp_compare.hpp"
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/files.hpp"
@@ -137,16 +138,7 @@ TEST(FdpMotion, FrameScaleAndVertexOrderDoNotMatter) {
     // Moved by about a head width (scaled with the head: a float position far from the head
     // would round the expression's small displacements away).
     const glm::vec3 t = scale * ref.scale * glm::vec3(0.5f, -0.2f, 1.1f);
-    std::vector<std::uint32_t> new_of(nv), old_of(nv);
-    for (const SubMesh& sm : a.mesh.submeshes) {
-      std::vector<std::uint32_t> idx(sm.vertex_count);
-      std::iota(idx.begin(), idx.end(), sm.first_vertex);
-      std::shuffle(idx.begin(), idx.end(), rng);
-      for (std::uint32_t i = 0; i < sm.vertex_count; ++i) {
-        new_of[sm.first_vertex + i] = idx[i];
-        old_of[idx[i]] = sm.first_vertex + i;
-      }
-    }
+    const auto [new_of, old_of] = test_data::shuffle_within_submeshes(a.mesh, rng);
     AnimatedMesh m;
     m.mesh = a.mesh;
     m.fps = a.fps;
@@ -159,32 +151,10 @@ TEST(FdpMotion, FrameScaleAndVertexOrderDoNotMatter) {
     for (Triangle& tr : m.mesh.triangles)
       for (auto& i : tr) i = new_of[i];
     const FdpPlacement got = place_fdps_from_motion(m);
-    EXPECT_NEAR(got.scale, scale * ref.scale, 1e-3 * scale * ref.scale);
-    ASSERT_EQ(got.points.size(), ref.points.size());
-    std::size_t same = 0;
-    double worst = 0;
-    for (const auto& [id, v] : ref.map.points) {
-      const auto g = got.map.vertex(id);
-      ASSERT_TRUE(g) << id.str();
-      same += old_of[*g] == v;
-      worst = std::max(worst, static_cast<double>(
-                                  glm::length(a.mesh.positions[old_of[*g]] - a.mesh.positions[v])) /
-                                  ref.scale);
-    }
-    std::printf("rotation %.0f deg, scale %g: %zu of %zu on the same vertex, worst %.4f width\n",
-                deg, scale, same, ref.map.points.size(), worst);
-    EXPECT_LT(worst, 0.01);
-    EXPECT_GE(same, ref.map.points.size() - 2);
+    char label[64];
+    std::snprintf(label, sizeof label, "rotation %.0f deg, scale %g", deg, scale);
+    test_data::expect_same_placement(ref, got, scale, a.mesh.positions, old_of, label);
   }
-}
-
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
 }
 
 // Animations that are not of a face: a single triangle, a pulsing ball, Face Cap's head that
@@ -194,7 +164,8 @@ TEST(FdpMotion, NonFaceAnimationsAreRefused) {
   tri.mesh.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
   tri.mesh.triangles = {{0, 1, 2}};
   tri.frames = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {0, 0, 0}, {1, 0, 0}, {0, 2, 0}};
-  EXPECT_NE(error_of([&] { place_fdps_from_motion(tri); }).find("not a face"), std::string::npos);
+  EXPECT_NE(test_data::error_of([&] { place_fdps_from_motion(tri); }).find("not a face"),
+            std::string::npos);
   AnimatedMesh ball;
   const int nu = 40, nvv = 20;
   for (int j = 0; j <= nvv; ++j)
@@ -214,7 +185,7 @@ TEST(FdpMotion, NonFaceAnimationsAreRefused) {
   for (int f = 0; f < 10; ++f)
     for (const glm::vec3& p : ball.mesh.positions)
       ball.frames.push_back(p * (1.f + 0.05f * static_cast<float>(f) * (p.y > 0.5f ? 1.f : 0.f)));
-  const std::string eb = error_of([&] { place_fdps_from_motion(ball); });
+  const std::string eb = test_data::error_of([&] { place_fdps_from_motion(ball); });
   EXPECT_NE(eb.find("not a face: no pair of eyeballs"), std::string::npos) << eb;
   REQUIRE_FACECAP();
   const AnimatedMesh& a = facecap_clip();
@@ -225,7 +196,7 @@ TEST(FdpMotion, NonFaceAnimationsAreRefused) {
                                   glm::vec3(0.2f, 1.f, 0.1f)));
     for (const glm::vec3& p : a.mesh.positions) still.frames.push_back(r * p);
   }
-  const std::string es = error_of([&] { place_fdps_from_motion(still); });
+  const std::string es = test_data::error_of([&] { place_fdps_from_motion(still); });
   EXPECT_NE(es.find("not a face that moves"), std::string::npos) << es;
   // No eyeballs: the head and teeth only (the sub-meshes whose names do not start with "eye").
   AnimatedMesh noeyes;
@@ -250,7 +221,7 @@ TEST(FdpMotion, NonFaceAnimationsAreRefused) {
   for (std::size_t f = 0; f < a.frame_count(); f += 10)
     for (std::uint32_t v = 0; v < a.vertex_count(); ++v)
       if (new_index[v] >= 0) noeyes.frames.push_back(a.frame(f)[v]);
-  const std::string en = error_of([&] { place_fdps_from_motion(noeyes); });
+  const std::string en = test_data::error_of([&] { place_fdps_from_motion(noeyes); });
   EXPECT_NE(en.find("not a face"), std::string::npos) << en;
 }
 
