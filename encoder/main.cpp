@@ -1,5 +1,6 @@
 // encoder: options only; every mode lives in the fapstream_encoder / fapstream_serve libraries.
 #include <cstdio>
+#include <cstdlib>
 #include <exception>
 
 #include <CLI/CLI.hpp>
@@ -73,7 +74,16 @@ int main(int argc, char** argv) {
                  "Ridge of the shapes/both FAT fit, relative (default 1e-7: plays every capture "
                  "of the same rig best; 1e-3: a model for other heads' FAP streams, "
                  "docs/retargeting.md)")
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Validator(
+          [](std::string& v) {
+            // A relative ridge: beyond 1 the fit is mostly the prior; 0 or less is no ridge.
+            char* end = nullptr;
+            const double r = std::strtod(v.c_str(), &end);
+            return end != v.c_str() && *end == 0 && r > 0 && r <= 1
+                       ? std::string()
+                       : "'" + v + "' is not a ridge in (0, 1] (e.g. 1e-7, 1e-3)";
+          },
+          "(0, 1]"));
   an->add_option("--head-motion", o.head_motion,
                  "Head motion removal: lsq (rigid fit) or three-point (the paper)")
       ->check(CLI::IsMember({"lsq", "three-point"}))
