@@ -144,7 +144,7 @@ Encoder start_encoder(const std::string& dir, const std::vector<std::string>& ex
                                    port_file};
   argv.insert(argv.end(), extra.begin(), extra.end());
   e.child = std::make_unique<Child>(argv, dir + "/" + name + ".log");
-  if (!wait_for_file(port_file, 60, e.child.get())) return e;
+  if (!wait_for_file(port_file, 180, e.child.get())) return e;
   e.port = std::atoi(read_file(port_file).c_str());
   return e;
 }

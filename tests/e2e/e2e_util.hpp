@@ -47,7 +47,8 @@ bool wait_for_file(const std::string& path, double timeout_s, Child* alive = nul
 std::string fresh_dir();
 
 // Starts `encoder --listen 127.0.0.1:0 --port-file DIR/port <extra>` and returns its port
-// (0 when it did not start within 60 s; the log says why).
+// (0 when it did not start within 180 s, the log says why: an ASan build of the Face Cap
+// head takes over a minute to extract, fit and code its protocol 4 preamble twice).
 struct Encoder {
   std::unique_ptr<Child> child;
   int port = 0;
