@@ -205,25 +205,6 @@ int main(int argc, char** argv) {
             q[v] = glm::transpose(pl.axes) * (head.rest.positions[v] - pl.origin);
           write_file_atomic(picture + "." + h.name + ".png", render_fdp_png(head.rest, q, pl.map));
         }
-        for (const char* pupil : {"3.5", "3.6"}) {
-          // Gaze of the neutral: the pupil from the centre of its sub-mesh (when that is not the
-          // skin's), in degrees about x (toward -y = down) and about y (toward +x).
-          const auto v = pl.map.vertex(pupil);
-          if (!v) continue;
-          for (const SubMesh& sm : head.rest.submeshes)
-            if (*v >= sm.first_vertex && *v < sm.first_vertex + sm.vertex_count &&
-                sm.vertex_count < head.rest.positions.size() / 2) {
-              glm::vec3 lo(1e30f), hi(-1e30f);
-              for (std::uint32_t k = sm.first_vertex; k < sm.first_vertex + sm.vertex_count; ++k) {
-                lo = glm::min(lo, head.rest.positions[k]);
-                hi = glm::max(hi, head.rest.positions[k]);
-              }
-              const glm::vec3 g = head.rest.positions[*v] - 0.5f * (lo + hi);
-              std::printf("   gaze %s (%s, %u v): %.2f down, %.2f toward +x (file axes)\n", pupil,
-                          sm.name.c_str(), sm.vertex_count, -std::atan2(g.y, g.z) * 57.29578f,
-                          std::atan2(g.x, g.z) * 57.29578f);
-            }
-        }
         for (const char* id : {"3.1", "3.3", "3.2", "3.4", "3.5", "3.6", "2.2", "2.3", "8.1", "8.2",
                                "2.1", "9.3", "4.1", "4.2", "11.1", "7.1"}) {
           const auto v = pl.map.vertex(id);
@@ -279,17 +260,18 @@ int main(int argc, char** argv) {
           // [1] each FAP side scaled from A's fitted range to B's (hi_B / hi_A above 0,
           // lo_B / lo_A below); [2] scaled, then clamped.
           const FapRangeMap range_map(heads[a].r.model.fat, heads[b].r.model.fat);
+          std::vector<FatRange> ranges;  // B's covered ranges, for the clamp
+          for (const FatTable& t : heads[b].r.model.fat.tables)
+            if (const FatRange rg = fat_range(t); rg.covered) ranges.push_back(rg);
           for (int variant = 0; variant < 3; ++variant) {
             std::vector<FapFrame> held = faps;
             for (FapFrame& fr : held) {
               if (variant >= 1) range_map.apply(fr);  // decoder --retarget-from
               if (variant != 1)
-                for (const FatTable& t : heads[b].r.model.fat.tables) {
-                  const FatRange rg = fat_range(t);
-                  if (rg.covered && fr.has(t.fap))
-                    fr.set(t.fap, std::clamp(fr.get(t.fap), static_cast<float>(rg.lo),
-                                             static_cast<float>(rg.hi)));
-                }
+                for (const FatRange& rg : ranges)
+                  if (fr.has(rg.fap))
+                    fr.set(rg.fap, std::clamp(fr.get(rg.fap), static_cast<float>(rg.lo),
+                                              static_cast<float>(rg.hi)));
             }
             clamped[variant][a][b] =
                 bench::measure(plan, held, heads[b].direct).rms / heads[b].motion_rms;

@@ -893,14 +893,17 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
   return fat;
 }
 
-FaceModel reconstruct_preamble(const FaceModel& model, const PreambleQuant& q) {
-  FaceModel out = model;
-  out.mesh = decode_model(encode_model(model.mesh, model.fapu.ES0, q));
+CodedPreamble code_preamble(const FaceModel& model, const PreambleQuant& q) {
+  CodedPreamble out{model, encode_model(model.mesh, model.fapu.ES0, q), {}};
+  out.model.mesh = decode_model(out.model_payload);
   const auto nv = static_cast<std::uint32_t>(model.mesh.positions.size());
-  out.fat =
-      decode_fat_message(encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu, q), nv,
-                         model.mesh.triangles);
+  out.fat_payload = encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu, q);
+  out.model.fat = decode_fat_message(out.fat_payload, nv, model.mesh.triangles);
   return out;
+}
+
+FaceModel reconstruct_preamble(const FaceModel& model, const PreambleQuant& q) {
+  return code_preamble(model, q).model;
 }
 
 }  // namespace fapstream

@@ -43,11 +43,18 @@ std::bitset<kNumFaps> sequence_mask(const FapSequence& seq) {
 std::shared_ptr<const Bytes> build_preamble(const FaceModel& model) {
   validate_face_model(model, "model");
   const auto nv = static_cast<std::uint32_t>(model.mesh.positions.size());
+  return build_preamble(model, encode_model(model.mesh, model.fapu.ES0),
+                        encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu));
+}
+
+std::shared_ptr<const Bytes> build_preamble(const FaceModel& model,
+                                            std::span<const std::uint8_t> model_payload,
+                                            std::span<const std::uint8_t> fat_payload) {
+  validate_face_model(model, "model");
   auto out = std::make_shared<Bytes>();
-  append_frame(*out, MsgType::kModel, encode_model(model.mesh, model.fapu.ES0));
+  append_frame(*out, MsgType::kModel, model_payload);
   append_frame(*out, MsgType::kFdps, encode_fdps(model.fdps));
-  append_frame(*out, MsgType::kFat,
-               encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu));
+  append_frame(*out, MsgType::kFat, fat_payload);
   return out;
 }
 

@@ -91,6 +91,18 @@ TEST(Session, LowerModeStreamDecodesExactly) {
   }
 }
 
+// A server frames the payloads code_preamble decoded (the hub codes its model once): the same
+// bytes as coding the reconstruction again, and they decode to that reconstruction.
+TEST(Session, PreambleFromCodedPayloadsEqualsRecodingTheReconstruction) {
+  const CodedPreamble coded = code_preamble(testing_util::small_model());
+  const auto once = build_preamble(coded.model, coded.model_payload, coded.fat_payload);
+  EXPECT_EQ(*once, *build_preamble(coded.model));
+  const FaceModel again = reconstruct_preamble(coded.model);
+  EXPECT_EQ(again.mesh.positions, coded.model.mesh.positions);
+  ASSERT_EQ(again.fat.tables.size(), coded.model.fat.tables.size());
+  EXPECT_GT(coded.fat_payload.size(), 0u);
+}
+
 TEST(Session, HigherModeCarriesTheModel) {
   const FapSequence seq = testing_util::synthetic_sequence(30);
   // The encoder streams its reconstruction, which the decoder gets bit for bit.

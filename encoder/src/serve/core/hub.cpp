@@ -92,7 +92,13 @@ struct Hub::Impl final : public LiveSink {
         stop_timer_(io_) {
     // The decoders get the quantised preamble (preamble.hpp): the encoder's level choice and
     // everything it reports use that same model, so both sides agree bit for bit.
-    if (!src_.model.mesh.positions.empty()) src_.model = reconstruct_preamble(src_.model);
+    // Coded once: the payloads that carry the reconstruction are framed as they are.
+    if (!src_.model.mesh.positions.empty()) {
+      CodedPreamble coded = code_preamble(src_.model);
+      src_.model = std::move(coded.model);
+      model_payload_ = std::move(coded.model_payload);
+      fat_payload_ = std::move(coded.fat_payload);
+    }
     // --publish is a broadcast: its viewers share one timeline.
     live_ = o.live || input_ != nullptr || !o.publish.empty();
     // A pushed timeline's rate is that of its input, known at its first packet unless --fps
@@ -132,7 +138,8 @@ struct Hub::Impl final : public LiveSink {
     config_.frame_count = (live_ || o_.loop) ? 0u : static_cast<std::uint32_t>(n);
     config_.has_head_translation = src_.pushed || src_.faps.head_translation.size() == n;
     check_codec_params(config_.codec);
-    preamble_ = build_preamble(src_.model);
+    preamble_ = model_payload_.empty() ? build_preamble(src_.model)
+                                       : build_preamble(src_.model, model_payload_, fat_payload_);
     period_ = seconds_to_duration(1.0 / config_.fps);
     // Bounded queue: about two seconds of frames (never fewer than 16).
     queue_frames_ = std::max<std::size_t>(16, static_cast<std::size_t>(2 * config_.fps));
@@ -617,6 +624,7 @@ struct Hub::Impl final : public LiveSink {
   asio::steady_timer sweep_timer_, stop_timer_;
   ServerConfig config_;
   std::shared_ptr<const Bytes> preamble_;
+  std::vector<std::uint8_t> model_payload_, fat_payload_;  // code_preamble's, for preamble_
   Clock::duration period_{};
   std::size_t queue_frames_ = 16;
   std::map<std::uint64_t, ConnPtr> conns_;

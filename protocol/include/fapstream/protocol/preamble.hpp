@@ -57,4 +57,13 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
 // that streams its reconstruction sends exactly the model it reports on.
 FaceModel reconstruct_preamble(const FaceModel& model, const PreambleQuant& q = {});
 
+// reconstruct_preamble with the two payloads it decoded: `model` is the reconstruction,
+// model_payload / fat_payload are encode_model / encode_fat_message of the input, which decode
+// to it. A server frames these (build_preamble) instead of coding the reconstruction again.
+struct CodedPreamble {
+  FaceModel model;
+  std::vector<std::uint8_t> model_payload, fat_payload;
+};
+CodedPreamble code_preamble(const FaceModel& model, const PreambleQuant& q = {});
+
 }  // namespace fapstream

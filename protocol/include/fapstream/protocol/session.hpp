@@ -56,6 +56,11 @@ std::bitset<kNumFaps> sequence_mask(const FapSequence& seq);
 // reconstruct_preamble() reaches the decoder unchanged. Throws Error when the model is invalid
 // or too large for the limits in wire.hpp.
 std::shared_ptr<const Bytes> build_preamble(const FaceModel& model);
+// The same from payloads already coded (code_preamble): `model` is what they decode to (its FDPs
+// are coded here), model_payload / fat_payload are framed as they are.
+std::shared_ptr<const Bytes> build_preamble(const FaceModel& model,
+                                            std::span<const std::uint8_t> model_payload,
+                                            std::span<const std::uint8_t> fat_payload);
 
 // SessionInfo for `config` (vertex_count and FAPUs from `model` when not null).
 SessionInfo make_session_info(const ServerConfig& config, const FaceModel* model);
