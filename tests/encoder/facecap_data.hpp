@@ -13,6 +13,14 @@ inline const std::string kGlb = kData + "/threejs-facecap/facecap_decoded.glb";
 inline const std::string kCsvDir = kData + "/livelinkface-csv/";
 inline const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
 
+// An empty folder ::testing::TempDir()/fapstream_<room>_<name> (emptied when it exists).
+inline std::string fresh_temp_dir(const std::string& room, const std::string& name) {
+  const std::string d = ::testing::TempDir() + "/fapstream_" + room + "_" + name;
+  std::filesystem::remove_all(d);
+  std::filesystem::create_directories(d);
+  return d;
+}
+
 }  // namespace fapstream::test_data
 
 // Fails the test (data missing is a broken checkout, not a reason to skip).

@@ -23,12 +23,7 @@ namespace {
 
 using namespace test_data;
 
-std::string temp_dir(const std::string& name) {
-  const std::string d = ::testing::TempDir() + "/fapstream_facecap_" + name;
-  std::filesystem::remove_all(d);
-  std::filesystem::create_directories(d);
-  return d;
-}
+std::string temp_dir(const std::string& name) { return test_data::fresh_temp_dir("facecap", name); }
 
 // The header + the first `rows` data rows of a capture.
 std::string csv_prefix(const std::string& file, std::size_t rows) {

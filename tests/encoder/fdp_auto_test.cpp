@@ -37,10 +37,7 @@ using namespace test_data;
 [[maybe_unused]] const std::string kRpm = kData + "/heads/rpm-visage-male/male.glb";
 
 [[maybe_unused]] std::string temp_dir(const std::string& name) {
-  const std::string d = ::testing::TempDir() + "/fapstream_fdpauto_" + name;
-  std::filesystem::remove_all(d);
-  std::filesystem::create_directories(d);
-  return d;
+  return test_data::fresh_temp_dir("fdpauto", name);
 }
 
 const ArkitHead& facecap_head() {

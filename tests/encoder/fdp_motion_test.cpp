@@ -35,10 +35,7 @@ namespace {
 using namespace test_data;
 
 std::string temp_dir(const std::string& name) {
-  const std::string d = ::testing::TempDir() + "/fapstream_fdpmotion_" + name;
-  std::filesystem::remove_all(d);
-  std::filesystem::create_directories(d);
-  return d;
+  return test_data::fresh_temp_dir("fdpmotion", name);
 }
 
 // Face Cap's own animation as an OBJ + PC2 carries it: the rest mesh and every frame's world

@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 
+#include "encoder/facecap_data.hpp"
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/files.hpp"
 #include "fapstream/common/obj.hpp"
@@ -16,12 +17,7 @@
 namespace fapstream {
 namespace {
 
-std::string temp_dir(const std::string& name) {
-  const std::string d = ::testing::TempDir() + "/fapstream_import_" + name;
-  std::filesystem::remove_all(d);
-  std::filesystem::create_directories(d);
-  return d;
-}
+std::string temp_dir(const std::string& name) { return test_data::fresh_temp_dir("import", name); }
 
 std::string base64(const std::vector<std::uint8_t>& b) {
   static const char* k = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
