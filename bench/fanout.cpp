@@ -6,7 +6,9 @@
 // and small I/O buffers; the TCP viewers are plain sockets on one epoll thread.
 //
 //   bench_fanout [--viewers 100,1000,10000] [--seconds 60] [--tcp-max 1000]
-//                [--subs-per-connection K] [--builtin]
+//                [--subs-per-connection K [--grouped-only]] [--delivery-threads T] [--builtin]
+// --delivery-threads sets the size of nats.c's global delivery pool (its default is 1 thread,
+// which then runs every viewer's callback in turn).
 //
 // Per run: frames published in the measured window, frames delivered, lost (sequence gaps for
 // NATS, index gaps for TCP, plus frames a viewer never got in the window), latency p50 / p99
@@ -418,6 +420,8 @@ int main(int argc, char** argv) {
   double seconds = 60;
   int tcp_max = 1000;
   int per_conn = 1;
+  int delivery_threads = 0;  // 0: the library's default
+  bool grouped_only = false;  // with K > 1: skip the run of one viewer per connection
   bool builtin = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -438,12 +442,21 @@ int main(int argc, char** argv) {
       tcp_max = std::atoi(next().c_str());
     } else if (a == "--subs-per-connection") {
       per_conn = std::max(1, std::atoi(next().c_str()));
+    } else if (a == "--delivery-threads") {
+      delivery_threads = std::atoi(next().c_str());
+      if (delivery_threads < 1 || delivery_threads > 64) {
+        std::fprintf(stderr, "bench_fanout: --delivery-threads must be 1..64\n");
+        return 2;
+      }
+    } else if (a == "--grouped-only") {
+      grouped_only = true;
     } else if (a == "--builtin") {
       builtin = true;
     } else {
       std::fprintf(stderr,
                    "usage: bench_fanout [--viewers 100,1000,10000] [--seconds 60] [--tcp-max N] "
-                   "[--subs-per-connection K] [--builtin]\n");
+                   "[--subs-per-connection K [--grouped-only]] [--delivery-threads T] "
+                   "[--builtin]\n");
       return 2;
     }
   }
@@ -507,12 +520,20 @@ int main(int argc, char** argv) {
   }
   std::printf("encoder ready after %.1f s (%s), %g s per run, nats-server %s\n\n", now_s() - te,
               builtin ? "built-in face" : "Face Cap head", seconds, url.c_str());
+  if (delivery_threads > 0 && nats_SetMessageDeliveryPoolSize(delivery_threads) != NATS_OK) {
+    std::fprintf(stderr, "bench_fanout: --delivery-threads %d: %s\n", delivery_threads,
+                 nats_GetLastError(nullptr));
+    return 1;
+  }
+  std::printf("nats.c delivery pool: %s\n\n",
+              delivery_threads > 0 ? (std::to_string(delivery_threads) + " threads").c_str()
+                                   : "the library's default (1 thread)");
   std::printf(
       "| transport | viewers | connected | s | frames in window | delivered | lost | p50 ms | "
       "p99 ms | server CPU | client CPU | server KiB/viewer | client KiB/viewer | note |\n"
       "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (int n : ns) {
-    print(run_nats(n, 1, seconds, url, server.pid));
+    if (per_conn == 1 || !grouped_only) print(run_nats(n, 1, seconds, url, server.pid));
     if (per_conn > 1) print(run_nats(n, per_conn, seconds, url, server.pid));
     if (n <= tcp_max) print(run_tcp(n, seconds, tcp_port, encoder.pid));
   }

@@ -5,7 +5,11 @@
 // (this process) paced by absolute deadlines, N receiver processes on 127.0.0.1, TCP_NODELAY,
 // one write() per receiver per tick stamped with CLOCK_MONOTONIC us just before the write
 // (the encoder stamps steady_clock, which is CLOCK_MONOTONIC, just before async_write).
-// Usage: bench_loopback [--receivers N] [--fps F] [--seconds S] [--bytes M] [--json]
+// --stamp tick stamps once per tick, before the first write: the baseline of the live input
+// (`encoder --livelink` stamps every decoder's frame with the packet's arrival, so a decoder's
+// latency includes the writes to the decoders before it).
+// Usage: bench_loopback [--receivers N] [--fps F] [--seconds S] [--bytes M] [--stamp write|tick]
+//                       [--json]
 #include <netinet/in.h>
 #include <netinet/tcp.h>
 #include <poll.h>
@@ -128,7 +132,7 @@ double number_arg(int argc, char** argv, int& i, double lo, double hi) {
 int main(int argc, char** argv) {
   int receivers = 10;
   double fps = 60, seconds = 10, bytes = 40;  // 40 bytes: about one fapstream FapFrame message
-  bool json = false;
+  bool json = false, stamp_per_tick = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--receivers")
@@ -141,9 +145,16 @@ int main(int argc, char** argv) {
       bytes = std::floor(number_arg(argc, argv, i, 8, 65536));  // >= stamp
     else if (a == "--json")
       json = true;
+    else if (a == "--stamp" && i + 1 < argc && (std::string(argv[i + 1]) == "write" ||
+                                                std::string(argv[i + 1]) == "tick"))
+      stamp_per_tick = std::string(argv[++i]) == "tick";
+    else if (a == "--stamp")
+      fail(std::string("--stamp: expected write or tick, got '") + (i + 1 < argc ? argv[i + 1] : "") +
+               "'",
+           false);
     else
       fail("unknown argument " + a + " (usage: bench_loopback [--receivers N] [--fps F] " +
-               "[--seconds S] [--bytes M] [--json])",
+               "[--seconds S] [--bytes M] [--stamp write|tick] [--json])",
            false);
   }
   const auto frames = static_cast<std::size_t>(std::llround(fps * seconds));
@@ -207,8 +218,9 @@ int main(int argc, char** argv) {
     const timespec ts{time_t(due / 1000000000ull), long(due % 1000000000ull)};
     while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
     }
+    const std::uint64_t tick_stamp = mono_ns() / 1000;
     for (int fd : socks) {
-      const std::uint64_t stamp = mono_ns() / 1000;
+      const std::uint64_t stamp = stamp_per_tick ? tick_stamp : mono_ns() / 1000;
       std::memcpy(msg.data(), &stamp, sizeof stamp);
       const ssize_t n = write(fd, msg.data(), size);  // one write() per message
       if (n != static_cast<ssize_t>(size)) {
@@ -246,11 +258,14 @@ int main(int argc, char** argv) {
   }
   const std::uint32_t worst = *std::max_element(p99.begin(), p99.end());
   const std::uint32_t median = percentile(p99, 50);  // nearest rank: the lower median for even N
+  const std::uint32_t worst_p50 = *std::max_element(p50.begin(), p50.end());
   if (json) {
     std::printf("{\n  \"receivers\": %d,\n  \"fps\": %g,\n  \"seconds\": %g,\n  \"bytes\": %zu,\n",
                 receivers, fps, seconds, size);
-    std::printf("  \"worst_p99_us\": %u,\n  \"median_p99_us\": %u,\n  \"per_receiver\": [\n", worst,
-                median);
+    std::printf("  \"stamp\": \"%s\",\n", stamp_per_tick ? "tick" : "write");
+    std::printf("  \"worst_p99_us\": %u,\n  \"median_p99_us\": %u,\n", worst, median);
+    std::printf("  \"worst_p50_us\": %u,\n  \"median_p50_us\": %u,\n  \"per_receiver\": [\n",
+                worst_p50, percentile(p50, 50));
     for (std::size_t r = 0; r < pipes.size(); ++r)
       std::printf(
           "    {\"receiver\": %zu, \"frames\": %zu, \"p50_us\": %u, \"p99_us\": %u, "
@@ -258,14 +273,16 @@ int main(int argc, char** argv) {
           r + 1, samples[r].size(), p50[r], p99[r], pmax[r], r + 1 < pipes.size() ? "," : "");
     std::printf("  ]\n}\n");
   } else {
-    std::printf("bench_loopback: %d receivers, %g fps, %g s, %zu-byte messages, TCP_NODELAY\n",
-                receivers, fps, seconds, size);
+    std::printf("bench_loopback: %d receivers, %g fps, %g s, %zu-byte messages, TCP_NODELAY, "
+                "stamped per %s\n",
+                receivers, fps, seconds, size, stamp_per_tick ? "tick" : "write");
     std::printf("| receiver | frames | p50 us | p99 us | max us |\n");
     std::printf("|---------:|-------:|-------:|-------:|-------:|\n");
     for (std::size_t r = 0; r < pipes.size(); ++r)
       std::printf("| %8zu | %6zu | %6u | %6u | %6u |\n", r + 1, samples[r].size(), p50[r], p99[r],
                   pmax[r]);
-    std::printf("worst p99: %u us, median p99: %u us\n", worst, median);
+    std::printf("worst p99: %u us, median p99: %u us; worst p50: %u us\n", worst, median,
+                worst_p50);
   }
   return ok ? 0 : 1;
 }

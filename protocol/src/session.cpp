@@ -156,6 +156,35 @@ void EncoderSession::append_frame(std::uint32_t index, const FapFrame& frame,
   ++frames_sent_;
 }
 
+void EncoderSession::append_coded(std::span<const std::uint8_t> framed, bool intra, Bytes& out) {
+  if (state_ != State::kStreaming) throw Error("EncoderSession: not streaming");
+  if (frames_sent_ == 0 && !intra)
+    throw Error("EncoderSession: a session's first frame must be an intra frame");
+  out.insert(out.end(), framed.begin(), framed.end());
+  ++frames_sent_;
+}
+
+BroadcastCoder::BroadcastCoder(const ServerConfig& config)
+    : config_(config), encoder_(config_.codec, config_.tuning) {}
+
+BroadcastCoder::Coded BroadcastCoder::code(std::uint32_t index, const FapFrame& frame,
+                                           const glm::vec3* head_translation,
+                                           std::uint64_t send_time_us, bool intra) {
+  // The same message EncoderSession::append_frame builds, so a session fed from here and one
+  // coding for itself from the same intra frame on send the same bytes.
+  FapFrameMessage m;
+  m.index = index;
+  m.send_time_us = send_time_us;
+  const bool want_intra = coded_ == 0 || intra || is_intra_index(index, config_.codec.intra_period);
+  m.intra = encoder_.encode(frame, want_intra, scratch_);
+  m.payload = scratch_;
+  if (head_translation && config_.has_head_translation) m.head_translation = *head_translation;
+  auto framed = std::make_shared<Bytes>();
+  fapstream::append_frame(*framed, MsgType::kFapFrame, encode_fap_frame(m));
+  ++coded_;
+  return Coded{std::move(framed), m.intra};
+}
+
 void EncoderSession::append_end_of_stream(Bytes& out) {
   if (state_ != State::kStreaming) throw Error("EncoderSession: not streaming");
   fapstream::append_frame(out, MsgType::kEndOfStream,

@@ -283,5 +283,96 @@ TEST(Session, LateJoinerStartsAtAnIntraFrame) {
   EXPECT_FALSE(d.head_translation.has_value());
 }
 
+// Decodes everything in `bytes` with a fresh lower-mode client; returns the frames in order.
+std::vector<DecodedFrame> decode_all(const B& bytes) {
+  StreamClient c(Hello{kProtocolVersion, ClientMode::kLower, "secret"});
+  EXPECT_TRUE(c.feed(bytes)) << c.error();
+  EXPECT_TRUE(c.finish()) << c.error();
+  std::vector<DecodedFrame> out;
+  for (DecodedFrame d; c.pop_frame(d);) out.push_back(d);
+  return out;
+}
+
+TEST(Session, BroadcastCoderSendsWhatASessionCodesForItself) {
+  const FapSequence seq = testing_util::synthetic_sequence(80);
+  for (CodecId codec : {CodecId::kMpeg4, CodecId::kFapstream}) {
+    for (double hold : {0.0, 1.0}) {
+      ServerConfig cfg = config_for(seq, codec);
+      cfg.frame_count = 0;
+      cfg.tuning.hold = hold;
+      EncoderSession own(cfg, nullptr, nullptr), fed(cfg, nullptr, nullptr);
+      const StreamClient hello(Hello{kProtocolVersion, ClientMode::kLower, "secret"});
+      B a, b;
+      own.on_received(hello.hello_bytes(), a);
+      fed.on_received(hello.hello_bytes(), b);
+      BroadcastCoder coder(cfg);
+      for (std::uint32_t k = 0; k < seq.frames.size(); ++k) {
+        const glm::vec3 ht(0.001f * k, 0, -0.5f);
+        own.append_frame(k, seq.frames[k], &ht, 1000 + k, a);
+        const BroadcastCoder::Coded c = coder.code(k, seq.frames[k], &ht, 1000 + k, false);
+        EXPECT_EQ(c.intra, k % 25 == 0) << k;
+        fed.append_coded(*c.framed, c.intra, b);
+      }
+      EXPECT_EQ(coder.frames_coded(), 80u);
+      EXPECT_EQ(fed.frames_sent(), 80u);
+      own.append_end_of_stream(a);
+      fed.append_end_of_stream(b);
+      EXPECT_EQ(a, b) << "codec " << static_cast<int>(codec) << " hold " << hold;
+    }
+  }
+}
+
+TEST(Session, BroadcastJoinerAtAnIntraFrameDecodesWhatTheFirstViewerDecodes) {
+  const FapSequence seq = testing_util::synthetic_sequence(80);
+  ServerConfig cfg = config_for(seq, CodecId::kFapstream);
+  cfg.frame_count = 0;
+  cfg.tuning.hold = 1.0;
+  EncoderSession first(cfg, nullptr, nullptr), late(cfg, nullptr, nullptr);
+  const StreamClient hello(Hello{kProtocolVersion, ClientMode::kLower, "secret"});
+  B a, b;
+  first.on_received(hello.hello_bytes(), a);
+  late.on_received(hello.hello_bytes(), b);
+  BroadcastCoder coder(cfg);
+  for (std::uint32_t k = 0; k < seq.frames.size(); ++k) {
+    const BroadcastCoder::Coded c = coder.code(k, seq.frames[k], nullptr, k, false);
+    first.append_coded(*c.framed, c.intra, a);
+    if (k >= 50) late.append_coded(*c.framed, c.intra, b);  // 50: the intra frame it waited for
+  }
+  first.append_end_of_stream(a);
+  late.append_end_of_stream(b);
+  const std::vector<DecodedFrame> da = decode_all(a), db = decode_all(b);
+  ASSERT_EQ(da.size(), 80u);
+  ASSERT_EQ(db.size(), 30u);
+  EXPECT_TRUE(db.front().intra);
+  for (std::size_t i = 0; i < db.size(); ++i) {
+    ASSERT_EQ(db[i].index, da[50 + i].index);
+    for (int fap = 3; fap <= kNumFaps; ++fap)
+      ASSERT_EQ(db[i].frame.get(fap), da[50 + i].frame.get(fap)) << "frame " << 50 + i;
+  }
+}
+
+TEST(Session, AppendCodedRefusesAFirstFrameThatIsNotIntra) {
+  const FapSequence seq = testing_util::synthetic_sequence(10);
+  ServerConfig cfg = config_for(seq, CodecId::kFapstream);
+  cfg.frame_count = 0;
+  BroadcastCoder coder(cfg);
+  const BroadcastCoder::Coded intra = coder.code(0, seq.frames[0], nullptr, 0, false);
+  const BroadcastCoder::Coded inter = coder.code(1, seq.frames[1], nullptr, 1, false);
+  ASSERT_TRUE(intra.intra);
+  ASSERT_FALSE(inter.intra);
+  EncoderSession s(cfg, nullptr, nullptr);
+  B out;
+  EXPECT_THROW(s.append_coded(*intra.framed, true, out), Error);  // no Hello yet
+  s.on_received(StreamClient(Hello{kProtocolVersion, ClientMode::kLower, "secret"}).hello_bytes(),
+                out);
+  const std::size_t before = out.size();
+  EXPECT_THROW(s.append_coded(*inter.framed, false, out), Error);
+  EXPECT_EQ(out.size(), before);
+  EXPECT_EQ(s.frames_sent(), 0u);
+  s.append_coded(*intra.framed, true, out);
+  s.append_coded(*inter.framed, false, out);
+  EXPECT_EQ(s.frames_sent(), 2u);
+}
+
 }  // namespace
 }  // namespace fapstream

@@ -38,15 +38,16 @@ Clock::duration seconds_to_duration(double s) {
   return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
 }
 
-// One queued write. Frames and EndOfStream are coded by the writer just before they are
-// written, so the send time in a frame is the moment it goes to the socket, and the session's
-// frame count always matches what was coded.
+// One queued write. A viewer's own timeline (kFrame) and EndOfStream are coded by the writer
+// just before they are written, so the send time in such a frame is the moment it goes to the
+// socket, and the session's frame count always matches what was coded. A shared timeline's
+// frame (kCoded) is coded once in broadcast() for every viewer and stamped there.
 struct Out {
-  enum Kind { kBytes, kFrame, kEnd } kind = kBytes;
-  Bytes bytes;                              // kBytes
-  std::uint64_t frame = 0;                  // kFrame: timeline index
-  bool intra = false;                       // kFrame: the timeline's refresh frame
-  std::shared_ptr<const LiveFrame> pushed;  // kFrame of a pushed timeline: the frame itself
+  enum Kind { kBytes, kFrame, kCoded, kEnd } kind = kBytes;
+  Bytes bytes;                         // kBytes
+  std::uint64_t frame = 0;             // kFrame: timeline index
+  bool intra = false;                  // kFrame: the timeline's refresh frame; kCoded: as coded
+  std::shared_ptr<const Bytes> coded;  // kCoded: the framed message, shared by every viewer
 };
 
 struct Conn {
@@ -349,12 +350,8 @@ struct Hub::Impl final : public LiveSink {
       if (next.kind != Out::kBytes) {
         if (!c->session || c->session->state() != EncoderSession::State::kStreaming) continue;
         const std::uint64_t k = next.frame;
-        if (next.kind == Out::kFrame && next.pushed) {
-          // Stamped with its packet's arrival: a decoder's latency then runs from the packet
-          // received to the frame decoded.
-          c->session->append_frame(static_cast<std::uint32_t>(k), next.pushed->frame,
-                                   &next.pushed->head_translation, next.pushed->arrival_us, buf,
-                                   next.intra);
+        if (next.kind == Out::kCoded) {
+          c->session->append_coded(*next.coded, next.intra, buf);
         } else if (next.kind == Out::kFrame) {
           c->session->append_frame(static_cast<std::uint32_t>(k),
                                    src_.faps.frames[k % src_.faps.frames.size()],
@@ -411,9 +408,12 @@ struct Hub::Impl final : public LiveSink {
     c.queue.push_back(Out{Out::kBytes, std::move(bytes), 0, false, nullptr});
     c.wake.cancel();
   }
-  void enqueue_frame(Conn& c, std::uint64_t k, bool intra = false,
-                     std::shared_ptr<const LiveFrame> pushed = nullptr) {
-    c.queue.push_back(Out{Out::kFrame, {}, k, intra, std::move(pushed)});
+  void enqueue_frame(Conn& c, std::uint64_t k) {
+    c.queue.push_back(Out{Out::kFrame, {}, k, false, nullptr});
+    c.wake.cancel();
+  }
+  void enqueue_coded(Conn& c, std::uint64_t k, const BroadcastCoder::Coded& coded) {
+    c.queue.push_back(Out{Out::kCoded, {}, k, coded.intra, coded.framed});
     c.wake.cancel();
   }
   void enqueue_end(Conn& c) {
@@ -540,10 +540,32 @@ struct Hub::Impl final : public LiveSink {
 
   // The fan-out of one timeline frame to every streaming decoder: late joiners and decoders
   // that fell behind enter at a refresh frame; a full queue starts skipping (never blocks).
+  // The frame is coded once, for all its receivers (BroadcastCoder): a pushed frame stamped
+  // with its packet's arrival (a decoder's latency then runs from the packet received to the
+  // frame decoded), a clip frame with the moment of its fan-out.
   void broadcast(std::uint64_t k, bool intra, const std::shared_ptr<const LiveFrame>& pushed) {
     std::vector<ConnPtr> all;
     for (const auto& [id, c] : conns_)
       if (can_stream(*c) && c->streaming) all.push_back(c);
+    const std::uint64_t seq = ++broadcasts_;
+    std::optional<BroadcastCoder::Coded> coded;
+    auto code = [&]() -> const BroadcastCoder::Coded& {
+      if (!coded) {
+        if (!coder_) coder_.emplace(config_);
+        // Every receiver of an inter frame received the previous broadcast (joining and
+        // resuming happen at intra frames only), so an uncoded previous frame means intra;
+        // forcing it keeps the stream decodable even if that rule were ever broken.
+        const bool force = intra || last_coded_ + 1 != seq;
+        const glm::vec3* ht = pushed ? &pushed->head_translation : head_translation(k);
+        coded = pushed ? coder_->code(static_cast<std::uint32_t>(k), pushed->frame, ht,
+                                      pushed->arrival_us, force)
+                       : coder_->code(static_cast<std::uint32_t>(k),
+                                      src_.faps.frames[k % src_.faps.frames.size()], ht,
+                                      steady_now_us(), force);
+        last_coded_ = seq;
+      }
+      return *coded;
+    };
     for (const auto& c : all) {
       if (!c->joined) {
         if (!intra) continue;  // a late joiner waits for the next intra frame
@@ -564,7 +586,7 @@ struct Hub::Impl final : public LiveSink {
         log(*c, "too slow: skipping to the next intra frame");
         continue;
       }
-      enqueue_frame(*c, k, intra, pushed);
+      enqueue_coded(*c, k, code());
     }
   }
 
@@ -631,6 +653,10 @@ struct Hub::Impl final : public LiveSink {
   std::uint64_t next_id_ = 1;
   int streams_ended_ = 0;
   bool live_running_ = false;
+  // The shared timeline's coder (made at its first frame, after configure) and its count of
+  // broadcasts, so a frame after an uncoded one is known.
+  std::optional<BroadcastCoder> coder_;
+  std::uint64_t broadcasts_ = 0, last_coded_ = 0;
 };
 
 Hub::Hub(asio::io_context& io, const EncoderOptions& o, ServeSource src, LiveInput* input)
