@@ -6,7 +6,10 @@
 // and small I/O buffers; the TCP viewers are plain sockets on one epoll thread.
 //
 //   bench_fanout [--viewers 100,1000,10000] [--seconds 60] [--tcp-max 1000]
-//                [--subs-per-connection K [--grouped-only]] [--delivery-threads T] [--builtin]
+//                [--subs-per-connection K [--grouped-only]] [--delivery-threads T]
+//                [--event-loop L] [--builtin]
+// --event-loop L reads every NATS connection's socket on L epoll threads of the bench's own
+// (nats.c's external event loop API) instead of a read thread per connection.
 // --delivery-threads sets the size of nats.c's global delivery pool (its default is 1 thread,
 // which then runs every viewer's callback in turn).
 //
@@ -31,6 +34,7 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <mutex>
 #include <vector>
 
 #include <arpa/inet.h>
@@ -227,11 +231,102 @@ void on_nats_msg(natsConnection*, natsSubscription*, natsMsg* msg, void* closure
   natsMsg_Destroy(msg);
 }
 
+// ---- nats.c on our own epoll threads (--event-loop L): no read thread per connection ----
+// nats.c's external event loop API (natsOptions_SetEventLoop): the library tells us which
+// socket to watch for reading / writing and we call natsConnection_Process{Read,Write}Event
+// when it is ready. Each connection belongs to one loop thread, so its events never run
+// concurrently; the loops are stopped before any connection is closed, so no event can reach a
+// destroyed connection.
+struct EvLoop;
+struct EvConn {
+  EvLoop* loop = nullptr;
+  natsConnection* nc = nullptr;
+  int fd = -1;
+  bool read = false, write = false;
+};
+struct EvLoop {
+  int ep = epoll_create1(EPOLL_CLOEXEC);
+  std::atomic<bool> stop{false};
+  std::thread thread;
+  std::mutex m;                               // guards conns (attach runs on nats.c's threads)
+  std::vector<std::unique_ptr<EvConn>> conns;  // freed with the loop, after it has stopped
+  ~EvLoop() {
+    stop = true;
+    if (thread.joinable()) thread.join();
+    if (ep >= 0) close(ep);
+  }
+  void watch(EvConn* c, int op) {
+    epoll_event ev{};
+    ev.events = (c->read ? EPOLLIN : 0u) | (c->write ? EPOLLOUT : 0u);
+    ev.data.ptr = c;
+    epoll_ctl(ep, op, c->fd, &ev);
+  }
+  void run() {
+    std::array<epoll_event, 512> evs;
+    while (!stop.load(std::memory_order_relaxed)) {
+      const int n = epoll_wait(ep, evs.data(), static_cast<int>(evs.size()), 50);
+      for (int i = 0; i < n; ++i) {
+        auto* c = static_cast<EvConn*>(evs[i].data.ptr);
+        if (c->fd < 0) continue;  // detached within this batch
+        if (evs[i].events & (EPOLLIN | EPOLLERR | EPOLLHUP)) natsConnection_ProcessReadEvent(c->nc);
+        if (c->fd >= 0 && (evs[i].events & EPOLLOUT)) natsConnection_ProcessWriteEvent(c->nc);
+      }
+    }
+  }
+};
+natsStatus ev_attach(void** user, void* loop, natsConnection* nc, natsSock fd) {
+  auto* l = static_cast<EvLoop*>(loop);
+  auto* c = static_cast<EvConn*>(*user);
+  if (!c) {
+    auto owned = std::make_unique<EvConn>();
+    c = owned.get();
+    std::lock_guard<std::mutex> lock(l->m);
+    l->conns.push_back(std::move(owned));
+  }
+  // A reconnect brings a new socket; the old one was closed (and so left the epoll set).
+  c->loop = l;
+  c->nc = nc;
+  c->fd = fd;
+  c->read = true;
+  c->write = false;
+  l->watch(c, EPOLL_CTL_ADD);
+  *user = c;
+  return NATS_OK;
+}
+natsStatus ev_read(void* user, bool add) {
+  auto* c = static_cast<EvConn*>(user);
+  c->read = add;
+  if (c->fd >= 0) c->loop->watch(c, EPOLL_CTL_MOD);
+  return NATS_OK;
+}
+natsStatus ev_write(void* user, bool add) {
+  auto* c = static_cast<EvConn*>(user);
+  c->write = add;
+  if (c->fd >= 0) c->loop->watch(c, EPOLL_CTL_MOD);
+  return NATS_OK;
+}
+natsStatus ev_detach(void* user) {
+  auto* c = static_cast<EvConn*>(user);
+  if (c->fd >= 0) epoll_ctl(c->loop->ep, EPOLL_CTL_DEL, c->fd, nullptr);
+  c->fd = -1;
+  return NATS_OK;
+}
+
 // `per_conn` viewers share one connection (1 = one connection per viewer, as real viewers on
 // their own machines; more = what a relay or a leaf node next to many viewers costs the server).
-Result run_nats(int n, int per_conn, double seconds, const std::string& url, pid_t server_pid) {
+// `loops` > 0: the connections' sockets are read by that many epoll threads of ours instead of
+// one nats.c read thread each.
+Result run_nats(int n, int per_conn, double seconds, const std::string& url, pid_t server_pid,
+                int loops) {
   Result r;
   r.transport = per_conn == 1 ? "nats" : "nats, " + std::to_string(per_conn) + " subs/conn";
+  if (loops > 0) r.transport += ", " + std::to_string(loops) + " epoll thread" + (loops > 1 ? "s" : "");
+  std::vector<std::unique_ptr<EvLoop>> evloops;
+  for (int i = 0; i < loops; ++i) {
+    evloops.push_back(std::make_unique<EvLoop>());
+    EvLoop* l = evloops.back().get();
+    l->thread = std::thread([l] { l->run(); });
+  }
   r.viewers = n;
   const double rss0 = rss_mb(getpid()), srss0 = rss_mb(server_pid);
   std::vector<std::unique_ptr<NatsViewer>> viewers;
@@ -248,6 +343,9 @@ Result run_nats(int n, int per_conn, double seconds, const std::string& url, pid
   for (int i = 0; i < n; ++i) {
     auto v = std::make_unique<NatsViewer>();
     if (i % per_conn == 0) {
+      if (loops > 0)
+        natsOptions_SetEventLoop(opts, evloops[static_cast<std::size_t>(i / per_conn) % evloops.size()].get(),
+                                 ev_attach, ev_read, ev_write, ev_detach);
       if (natsConnection_Connect(&v->nc, opts) != NATS_OK) {
         r.note = "connect " + std::to_string(i) + ": " + nats_GetLastError(nullptr);
         break;
@@ -283,15 +381,20 @@ Result run_nats(int n, int per_conn, double seconds, const std::string& url, pid
   std::vector<Count> counts;
   for (auto& v : viewers) counts.push_back(v->count);
   r.t = totals(counts);
-  for (auto& v : viewers) {
-    natsSubscription_Unsubscribe(v->sub);
-    natsSubscription_Destroy(v->sub);
+  if (loops > 0) {
+    // Stop reading first: no event may reach a connection being closed.
+    for (auto& l : evloops) {
+      l->stop = true;
+      l->thread.join();
+    }
+  } else {
+    for (auto& v : viewers) natsSubscription_Unsubscribe(v->sub);
   }
   for (auto& v : viewers)
-    if (v->own_nc) {
-      natsConnection_Close(v->nc);
-      natsConnection_Destroy(v->nc);
-    }
+    if (v->own_nc) natsConnection_Close(v->nc);
+  for (auto& v : viewers) natsSubscription_Destroy(v->sub);
+  for (auto& v : viewers)
+    if (v->own_nc) natsConnection_Destroy(v->nc);
   return r;
 }
 
@@ -422,6 +525,7 @@ int main(int argc, char** argv) {
   int per_conn = 1;
   int delivery_threads = 0;  // 0: the library's default
   bool grouped_only = false;  // with K > 1: skip the run of one viewer per connection
+  int loops = 0;              // --event-loop L: our epoll threads read the NATS sockets
   bool builtin = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -448,6 +552,12 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "bench_fanout: --delivery-threads must be 1..64\n");
         return 2;
       }
+    } else if (a == "--event-loop") {
+      loops = std::atoi(next().c_str());
+      if (loops < 1 || loops > 16) {
+        std::fprintf(stderr, "bench_fanout: --event-loop must be 1..16\n");
+        return 2;
+      }
     } else if (a == "--grouped-only") {
       grouped_only = true;
     } else if (a == "--builtin") {
@@ -456,7 +566,7 @@ int main(int argc, char** argv) {
       std::fprintf(stderr,
                    "usage: bench_fanout [--viewers 100,1000,10000] [--seconds 60] [--tcp-max N] "
                    "[--subs-per-connection K [--grouped-only]] [--delivery-threads T] "
-                   "[--builtin]\n");
+                   "[--event-loop L] [--builtin]\n");
       return 2;
     }
   }
@@ -533,8 +643,8 @@ int main(int argc, char** argv) {
       "p99 ms | server CPU | client CPU | server KiB/viewer | client KiB/viewer | note |\n"
       "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
   for (int n : ns) {
-    if (per_conn == 1 || !grouped_only) print(run_nats(n, 1, seconds, url, server.pid));
-    if (per_conn > 1) print(run_nats(n, per_conn, seconds, url, server.pid));
+    if (per_conn == 1 || !grouped_only) print(run_nats(n, 1, seconds, url, server.pid, loops));
+    if (per_conn > 1) print(run_nats(n, per_conn, seconds, url, server.pid, loops));
     if (n <= tcp_max) print(run_tcp(n, seconds, tcp_port, encoder.pid));
   }
   encoder.stop();
