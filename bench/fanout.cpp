@@ -31,10 +31,10 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <mutex>
 #include <sstream>
 #include <string>
 #include <thread>
-#include <mutex>
 #include <vector>
 
 #include <arpa/inet.h>
@@ -248,7 +248,7 @@ struct EvLoop {
   int ep = epoll_create1(EPOLL_CLOEXEC);
   std::atomic<bool> stop{false};
   std::thread thread;
-  std::mutex m;                               // guards conns (attach runs on nats.c's threads)
+  std::mutex m;                                // guards conns (attach runs on nats.c's threads)
   std::vector<std::unique_ptr<EvConn>> conns;  // freed with the loop, after it has stopped
   ~EvLoop() {
     stop = true;
@@ -320,7 +320,8 @@ Result run_nats(int n, int per_conn, double seconds, const std::string& url, pid
                 int loops) {
   Result r;
   r.transport = per_conn == 1 ? "nats" : "nats, " + std::to_string(per_conn) + " subs/conn";
-  if (loops > 0) r.transport += ", " + std::to_string(loops) + " epoll thread" + (loops > 1 ? "s" : "");
+  if (loops > 0)
+    r.transport += ", " + std::to_string(loops) + " epoll thread" + (loops > 1 ? "s" : "");
   std::vector<std::unique_ptr<EvLoop>> evloops;
   for (int i = 0; i < loops; ++i) {
     evloops.push_back(std::make_unique<EvLoop>());
@@ -344,8 +345,9 @@ Result run_nats(int n, int per_conn, double seconds, const std::string& url, pid
     auto v = std::make_unique<NatsViewer>();
     if (i % per_conn == 0) {
       if (loops > 0)
-        natsOptions_SetEventLoop(opts, evloops[static_cast<std::size_t>(i / per_conn) % evloops.size()].get(),
-                                 ev_attach, ev_read, ev_write, ev_detach);
+        natsOptions_SetEventLoop(
+            opts, evloops[static_cast<std::size_t>(i / per_conn) % evloops.size()].get(), ev_attach,
+            ev_read, ev_write, ev_detach);
       if (natsConnection_Connect(&v->nc, opts) != NATS_OK) {
         r.note = "connect " + std::to_string(i) + ": " + nats_GetLastError(nullptr);
         break;
@@ -523,7 +525,7 @@ int main(int argc, char** argv) {
   double seconds = 60;
   int tcp_max = 1000;
   int per_conn = 1;
-  int delivery_threads = 0;  // 0: the library's default
+  int delivery_threads = 0;   // 0: the library's default
   bool grouped_only = false;  // with K > 1: skip the run of one viewer per connection
   int loops = 0;              // --event-loop L: our epoll threads read the NATS sockets
   bool builtin = false;

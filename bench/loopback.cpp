@@ -145,12 +145,12 @@ int main(int argc, char** argv) {
       bytes = std::floor(number_arg(argc, argv, i, 8, 65536));  // >= stamp
     else if (a == "--json")
       json = true;
-    else if (a == "--stamp" && i + 1 < argc && (std::string(argv[i + 1]) == "write" ||
-                                                std::string(argv[i + 1]) == "tick"))
+    else if (a == "--stamp" && i + 1 < argc &&
+             (std::string(argv[i + 1]) == "write" || std::string(argv[i + 1]) == "tick"))
       stamp_per_tick = std::string(argv[++i]) == "tick";
     else if (a == "--stamp")
-      fail(std::string("--stamp: expected write or tick, got '") + (i + 1 < argc ? argv[i + 1] : "") +
-               "'",
+      fail(std::string("--stamp: expected write or tick, got '") +
+               (i + 1 < argc ? argv[i + 1] : "") + "'",
            false);
     else
       fail("unknown argument " + a + " (usage: bench_loopback [--receivers N] [--fps F] " +
@@ -273,9 +273,10 @@ int main(int argc, char** argv) {
           r + 1, samples[r].size(), p50[r], p99[r], pmax[r], r + 1 < pipes.size() ? "," : "");
     std::printf("  ]\n}\n");
   } else {
-    std::printf("bench_loopback: %d receivers, %g fps, %g s, %zu-byte messages, TCP_NODELAY, "
-                "stamped per %s\n",
-                receivers, fps, seconds, size, stamp_per_tick ? "tick" : "write");
+    std::printf(
+        "bench_loopback: %d receivers, %g fps, %g s, %zu-byte messages, TCP_NODELAY, "
+        "stamped per %s\n",
+        receivers, fps, seconds, size, stamp_per_tick ? "tick" : "write");
     std::printf("| receiver | frames | p50 us | p99 us | max us |\n");
     std::printf("|---------:|-------:|-------:|-------:|-------:|\n");
     for (std::size_t r = 0; r < pipes.size(); ++r)

@@ -293,6 +293,15 @@ std::vector<DecodedFrame> decode_all(const B& bytes) {
   return out;
 }
 
+// Feeds `s` a lower-mode Hello; returns what it answered (SessionInfo).
+B start_streaming(EncoderSession& s) {
+  B out;
+  s.on_received(StreamClient(Hello{kProtocolVersion, ClientMode::kLower, "secret"}).hello_bytes(),
+                out);
+  EXPECT_EQ(s.state(), EncoderSession::State::kStreaming) << s.close_reason();
+  return out;
+}
+
 TEST(Session, BroadcastCoderSendsWhatASessionCodesForItself) {
   const FapSequence seq = testing_util::synthetic_sequence(80);
   for (CodecId codec : {CodecId::kMpeg4, CodecId::kFapstream}) {
@@ -301,10 +310,7 @@ TEST(Session, BroadcastCoderSendsWhatASessionCodesForItself) {
       cfg.frame_count = 0;
       cfg.tuning.hold = hold;
       EncoderSession own(cfg, nullptr, nullptr), fed(cfg, nullptr, nullptr);
-      const StreamClient hello(Hello{kProtocolVersion, ClientMode::kLower, "secret"});
-      B a, b;
-      own.on_received(hello.hello_bytes(), a);
-      fed.on_received(hello.hello_bytes(), b);
+      B a = start_streaming(own), b = start_streaming(fed);
       BroadcastCoder coder(cfg);
       for (std::uint32_t k = 0; k < seq.frames.size(); ++k) {
         const glm::vec3 ht(0.001f * k, 0, -0.5f);
@@ -328,10 +334,7 @@ TEST(Session, BroadcastJoinerAtAnIntraFrameDecodesWhatTheFirstViewerDecodes) {
   cfg.frame_count = 0;
   cfg.tuning.hold = 1.0;
   EncoderSession first(cfg, nullptr, nullptr), late(cfg, nullptr, nullptr);
-  const StreamClient hello(Hello{kProtocolVersion, ClientMode::kLower, "secret"});
-  B a, b;
-  first.on_received(hello.hello_bytes(), a);
-  late.on_received(hello.hello_bytes(), b);
+  B a = start_streaming(first), b = start_streaming(late);
   BroadcastCoder coder(cfg);
   for (std::uint32_t k = 0; k < seq.frames.size(); ++k) {
     const BroadcastCoder::Coded c = coder.code(k, seq.frames[k], nullptr, k, false);
@@ -363,8 +366,7 @@ TEST(Session, AppendCodedRefusesAFirstFrameThatIsNotIntra) {
   EncoderSession s(cfg, nullptr, nullptr);
   B out;
   EXPECT_THROW(s.append_coded(*intra.framed, true, out), Error);  // no Hello yet
-  s.on_received(StreamClient(Hello{kProtocolVersion, ClientMode::kLower, "secret"}).hello_bytes(),
-                out);
+  out = start_streaming(s);
   const std::size_t before = out.size();
   EXPECT_THROW(s.append_coded(*inter.framed, false, out), Error);
   EXPECT_EQ(out.size(), before);
