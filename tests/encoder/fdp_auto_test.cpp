@@ -23,6 +23,7 @@
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/files.hpp"
 #include "fapstream/common/obj.hpp"
+#include "fapstream/encoder/analysis.hpp"
 #include "fapstream/encoder/arkit.hpp"
 #include "fapstream/encoder/extract.hpp"
 #include "fapstream/encoder/fdp_auto.hpp"
@@ -143,6 +144,46 @@ TEST(FdpAuto, IctAndReadyPlayerMeHeads) {
     EXPECT_GT(q("9.15").y, q("2.2").y);
     EXPECT_GT(q("8.3").x, q("8.4").x);
     EXPECT_GT(q("9.3").z, q("7.1").z);
+  }
+}
+
+// ICT-FaceKit is one mesh whose parts include lashes, teeth and eye bands (no eyeballs), and
+// its jawOpen drags the throat as far as the chin. Pinned, in each head's frame
+// (find_neutral_pose, as the extraction measures FAPs): the chin point 2.1 is on the chin
+// (below the lower lip 8.2, and not further behind it than half its height below it; it was on
+// the neck, 0.14 of the skin width behind 8.2 for 0.17 below), the lower lid 3.3 is under the
+// upper lid 3.1 (it was on a lash strip, a third of the eye inward), the pupil 3.5 is below the
+// upper lid (it was a lash's front-most vertex, level with 3.1), and the head frame is upright
+// (within 10 degrees of the file's +y; 69 degrees before the lid check, 18 with these lids
+// trusted). Face Cap and RPM keep the same chin rule.
+TEST(FdpAuto, IctChinIsOnTheChinAndLowerLidUnderTheUpper) {
+  REQUIRE_FACECAP();
+  for (const std::string& file : {kIct, kRpm, kGlb}) {
+    ASSERT_TRUE(std::filesystem::exists(file)) << file;
+    const ArkitHead h = load_arkit_head(file, {});
+    const FdpPlacement pl = place_fdps_from_shapes(h.rest, h.shapes);
+    const NeutralPose pose = find_neutral_pose(h.rest.positions, pl.map);
+    auto q = [&](const char* id) {
+      const auto v = pl.map.vertex(id);
+      EXPECT_TRUE(v) << file << ": " << id;
+      return v ? pose.apply(h.rest.positions[*v]) / pl.scale : glm::vec3(0.f);
+    };
+    const glm::vec3 c21 = q("2.1"), c82 = q("8.2"), l31 = q("3.1"), l33 = q("3.3");
+    std::printf(
+        "%s: 2.1 (%.3f %.3f %.3f), 8.2 (%.3f %.3f %.3f), 3.1 (%.3f %.3f %.3f), "
+        "3.3 (%.3f %.3f %.3f) of the skin width\n",
+        file.c_str(), c21.x, c21.y, c21.z, c82.x, c82.y, c82.z, l31.x, l31.y, l31.z, l33.x, l33.y,
+        l33.z);
+    EXPECT_LT(c21.y, c82.y - 0.1f) << file;
+    EXPECT_LT(c82.z - c21.z, 0.5f * (c82.y - c21.y)) << file;
+    EXPECT_GT(l31.y, l33.y + 0.02f) << file;
+    EXPECT_LT(std::abs(l31.x - l33.x), 0.45f * (l31.y - l33.y)) << file;
+    EXPECT_GT(l31.y - q("3.5").y, 0.005f) << file;
+    if (file == kIct) {
+      EXPECT_LT(std::abs(l31.x - l33.x), 0.25f * (l31.y - l33.y));
+      const glm::vec3 up = glm::transpose(pose.rotation)[1];
+      EXPECT_GT(up.y, std::cos(10.f * 3.14159265f / 180.f)) << "head frame tilted";
+    }
   }
 }
 

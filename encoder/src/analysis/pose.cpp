@@ -30,7 +30,7 @@ constexpr const char* kPairs[][2] = {
 // The lid line leans this far forward of the brow-lip line on well-placed heads, and a lid line
 // further than kLidCheckRad from the (turned) brow-lip line is taken for a misplaced lid.
 constexpr double kLidLeanRad = 6.3 * 3.14159265358979 / 180.0;
-constexpr double kLidCheckRad = 25.0 * 3.14159265358979 / 180.0;
+constexpr double kLidCheckRad = 12.0 * 3.14159265358979 / 180.0;
 
 glm::vec3 at(std::span<const glm::vec3> p, const FdpMap& fdps, const char* id) {
   return p[*fdps.vertex(id)];
@@ -92,9 +92,10 @@ NeutralPose find_neutral_pose(std::span<const glm::vec3> world, const FdpMap& fd
   // the paper's rule; exact for the built-in face). Two lid vertices are a short baseline, and
   // one misplaced lid tilts every vertical FAP into a depth one (ICT-FaceKit's auto-placed lids
   // gave 69 degrees, docs/retargeting.md), so the line from the inner-lip midpoints (2.2, 2.3)
-  // to the inner eyebrows (4.1, 4.2) checks it: where the two disagree by more than 25 degrees,
+  // to the inner eyebrows (4.1, 4.2) checks it: where the two disagree by more than 12 degrees,
   // or the lids are not mapped, y is that line turned forward by the 6.3 degrees the lid line
-  // leans past it on the heads where both are right (Face Cap 8.9, RPM 3.7, built-in 6.2).
+  // leans past it on the heads where both are right (Face Cap 8.9, RPM 3.7, built-in 6.2: all
+  // within 3 degrees of it; ICT-FaceKit's lids, placed without an eye opening, 16 off).
   auto mean_of = [&](std::initializer_list<const char*> ids, glm::dvec3& out) {
     glm::dvec3 sum(0.0);
     int k = 0;

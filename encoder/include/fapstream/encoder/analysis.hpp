@@ -61,7 +61,7 @@ struct NeutralPose {
 // 3.1-3.3 (+ 3.2-3.4) made orthogonal to x ("eyelids vertical", the paper), checked against the
 // line from the inner-lip midpoints (2.2, 2.3) to the inner eyebrows (4.1, 4.2) turned 6.3
 // degrees forward: that line replaces the lids when they are not mapped or disagree with it by
-// more than 25 degrees (a misplaced lid). z = x cross y. Throws Error naming the missing FDPs
+// more than 12 degrees (a misplaced lid). z = x cross y. Throws Error naming the missing FDPs
 // (7.1; 3.1/3.3 when neither the lids nor the brow and lip points are mapped; 2.1/11.4 when
 // fewer than two pairs are mapped).
 NeutralPose find_neutral_pose(std::span<const glm::vec3> world, const FdpMap& fdps);

@@ -27,32 +27,9 @@
 #include "fdp_geometry.hpp"
 
 namespace fapstream {
-namespace {
 
-struct Ball {
-  std::vector<std::uint32_t> verts;
-  glm::dvec3 centre{0.0};
-  double radius = 0;
-  double misfit = 1;  // rms distance from the sphere over the radius
-};
-
-Ball fit_ball(const Mesh& m, std::vector<std::uint32_t> verts) {
-  Ball b;
-  b.centre = fdp_detail::sphere_centre(m, verts);
-  double s = 0, s2 = 0;
-  for (std::uint32_t v : verts) {
-    const double d = glm::length(glm::dvec3(m.positions[v]) - b.centre);
-    s += d;
-    s2 += d * d;
-  }
-  const double n = static_cast<double>(verts.size());
-  b.radius = s / n;
-  b.misfit = b.radius > 0 ? std::sqrt(std::max(0.0, s2 / n - b.radius * b.radius)) / b.radius : 1;
-  b.verts = std::move(verts);
-  return b;
-}
-
-}  // namespace
+using fdp_detail::Ball;
+using fdp_detail::fit_ball;
 
 FdpPlacement place_fdps_from_motion(const AnimatedMesh& anim) {
   const auto t0 = std::chrono::steady_clock::now();

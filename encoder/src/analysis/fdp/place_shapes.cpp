@@ -167,9 +167,26 @@ glm::dvec3 sphere_centre(const Mesh& m, const std::vector<std::uint32_t>& verts)
   return mean + glm::dvec3(c);
 }
 
+Ball fit_ball(const Mesh& m, std::vector<std::uint32_t> verts) {
+  Ball b;
+  b.centre = sphere_centre(m, verts);
+  double s = 0, s2 = 0;
+  for (std::uint32_t v : verts) {
+    const double d = glm::length(glm::dvec3(m.positions[v]) - b.centre);
+    s += d;
+    s2 += d * d;
+  }
+  const double n = static_cast<double>(verts.size());
+  b.radius = s / n;
+  b.misfit = b.radius > 0 ? std::sqrt(std::max(0.0, s2 / n - b.radius * b.radius)) / b.radius : 1;
+  b.verts = std::move(verts);
+  return b;
+}
+
 }  // namespace fdp_detail
 
 using fdp_detail::components;
+using fdp_detail::fit_ball;
 using fdp_detail::sphere_centre;
 
 std::vector<FdpId> fdps_needed() {
@@ -224,9 +241,43 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
   SubMesh whole{"", 0, static_cast<std::uint32_t>(nv), 0,
                 static_cast<std::uint32_t>(rest.triangles.size())};
   if (!skin_sm) skin_sm = &whole;
-  for (std::uint32_t v = skin_sm->first_vertex; v < skin_sm->first_vertex + skin_sm->vertex_count;
-       ++v)
-    f.skin.push_back(v);
+  // One sub-mesh may hold several parts (ICT-FaceKit is one mesh: skin, lashes, teeth, eye
+  // bands, mouth socket; its left blink moves a lash most). When the blink's vertex is on a
+  // part narrower than the blinks' distance (measured on the largest part), the skin is the
+  // sub-mesh without such parts and the blink's vertex is chosen again on it. Otherwise the
+  // whole sub-mesh is the skin (Face Cap's lashes and mouth parts are small parts of its head
+  // that its frame and rules were measured with).
+  const std::vector<std::uint32_t> comp = components(rest);
+  {
+    std::map<std::uint32_t, std::vector<std::uint32_t>> sm_parts;
+    for (std::uint32_t v = skin_sm->first_vertex; v < skin_sm->first_vertex + skin_sm->vertex_count;
+         ++v)
+      sm_parts[comp[v]].push_back(v);
+    const std::vector<std::uint32_t>* largest_part = &sm_parts.begin()->second;
+    for (const auto& [cid, vs] : sm_parts)
+      if (vs.size() > largest_part->size()) largest_part = &vs;
+    const double blinks_apart =
+        glm::length(centroid(rest, *f.d[static_cast<std::size_t>(kBlinkL)], *largest_part) -
+                    centroid(rest, *f.d[static_cast<std::size_t>(kBlinkR)], *largest_part));
+    auto wide = [&](const std::vector<std::uint32_t>& vs) {
+      glm::vec3 a(1e30f), b(-1e30f);
+      for (std::uint32_t v : vs) {
+        a = glm::min(a, rest.positions[v]);
+        b = glm::max(b, rest.positions[v]);
+      }
+      return &vs == largest_part || static_cast<double>(glm::length(b - a)) > blinks_apart;
+    };
+    const bool on_small_part = !wide(sm_parts[comp[vblink]]);
+    for (const auto& [cid, vs] : sm_parts)
+      if (!on_small_part || wide(vs)) f.skin.insert(f.skin.end(), vs.begin(), vs.end());
+    std::sort(f.skin.begin(), f.skin.end());
+    double m = -1;
+    for (std::uint32_t v : f.skin)
+      if (f.len(kBlinkL, v) > m) {
+        m = f.len(kBlinkL, v);
+        vblink = v;
+      }
+  }
 
   // Face frame. Eyes first, in input coordinates (distances and extents only): the eyeball of
   // each side is the small separate part (not the skin's) nearest that side's blink; its
@@ -236,7 +287,6 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
   const double eye_dist = glm::length(cl - cr);
   if (!(eye_dist > 0))
     throw Error("not a face: eyeBlinkLeft and eyeBlinkRight move the same place");
-  const std::vector<std::uint32_t> comp = components(rest);
   std::map<std::uint32_t, std::vector<std::uint32_t>> parts;
   for (std::uint32_t v = 0; v < nv; ++v)
     if (comp[v] != comp[vblink]) parts[comp[v]].push_back(v);
@@ -261,8 +311,12 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
     double bd = 0.6 * eye_dist;
     for (const auto& [cid, vs] : parts) {
       // Eyeball-sized: a ball or a cap (Ready Player Me's eyes are front halves) no wider
-      // than the distance between the eyes.
+      // than the distance between the eyes, and sphere-like with an eyeball's radius (ICT's
+      // lashes and lid bands are separate parts near the blink too).
       if (vs.size() < 8 || extent(vs) > eye_dist) continue;
+      const fdp_detail::Ball ball = fit_ball(rest, vs);
+      if (ball.misfit > 0.3 || ball.radius < 0.08 * eye_dist || ball.radius > 0.4 * eye_dist)
+        continue;
       const double dd = glm::length(mean_in(vs) - c);
       if (dd < bd) {
         bd = dd;
@@ -404,7 +458,18 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
 
   // Eyelids and eye corners from the eye openings (boundary loops of the skin nearest each
   // pupil, or each blink without eyeballs).
-  const std::vector<std::vector<std::uint32_t>> loops = boundary_loops(rest, *skin_sm);
+  // Only the skin's openings: a lash strip's rim is a boundary loop of the sub-mesh too.
+  std::vector<std::vector<std::uint32_t>> loops = boundary_loops(rest, *skin_sm);
+  {
+    const std::set<std::uint32_t> skin_parts = [&] {
+      std::set<std::uint32_t> sp;
+      for (std::uint32_t v : f.skin) sp.insert(comp[v]);
+      return sp;
+    }();
+    std::erase_if(loops, [&](const std::vector<std::uint32_t>& l) {
+      return l.empty() || !skin_parts.count(comp[l[0]]);
+    });
+  }
   for (const auto& [pupil, up, low, outer, inner, blink, sign] :
        {std::tuple{"3.5", "3.1", "3.3", "3.7", "3.11", kBlinkL, 1.f},
         std::tuple{"3.6", "3.2", "3.4", "3.12", "3.8", kBlinkR, -1.f}}) {
@@ -601,11 +666,17 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
                         [&](std::uint32_t v) { return -f.p(v).y; }, "2.2");
         });
     put("2.3", "shapes", 0.5 * jaw_conf,
-        std::string(seam) + "highest front midline vertex below 2.2 that jawOpen moves > 50%", [&] {
-          const float y22 = P("2.2").y;
+        std::string(seam) +
+            "highest front midline vertex below 2.2 that jawOpen moves > 50%, not deeper than "
+            "a tenth of the mouth width behind 2.2",
+        [&] {
+          // The depth limit keeps it on the lip: ICT's mouth socket, inside the welded lips,
+          // is skin the jaw drags too.
+          const float y22 = P("2.2").y, z22 = P("2.2").z;
           return f.best(
               [&](std::uint32_t v) {
-                return mid(v) && front_mouth(v) && lower(v) && f.p(v).y <= y22;
+                return mid(v) && front_mouth(v) && lower(v) && f.p(v).y <= y22 &&
+                       f.p(v).z > z22 - 0.1f * mouth_w;
               },
               [&](std::uint32_t v) { return f.p(v).y; }, "2.3");
         });
@@ -736,11 +807,19 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
       });
   // Chin: 2.1 = lowest midline vertex that jawOpen moves >= 80% of its peak; 2.10 = the
   // front-most midline vertex between 8.2 and 2.1.
-  put("2.1", "shapes", jaw_conf, "lowest midline vertex moved >= 80% of the largest jawOpen", [&] {
-    const double jm = f.peak(kJaw);
-    return f.best([&](std::uint32_t v) { return mid(v) && f.len(kJaw, v) > 0.8 * jm; },
-                  [&](std::uint32_t v) { return -f.p(v).y; }, "2.1");
-  });
+  // "Lowest" alone lands on the neck where jawOpen drags the throat as far as the chin (ICT,
+  // RPM): the bottom of the chin is the front-most of the low points, the midline vertex
+  // furthest down and forward (along -y + z, the chin's profile turning from front to under).
+  put("2.1", "shapes", jaw_conf,
+      "midline vertex below 8.2 moved >= 80% of the largest jawOpen, furthest along down + "
+      "forward",
+      [&] {
+        const double jm = f.peak(kJaw);
+        const float y82 = P("8.2").y;
+        return f.best(
+            [&](std::uint32_t v) { return mid(v) && f.p(v).y < y82 && f.len(kJaw, v) > 0.8 * jm; },
+            [&](std::uint32_t v) { return -f.p(v).y + f.p(v).z; }, "2.1");
+      });
   put("2.10", "geometry", 0.8, "front-most midline vertex between 8.2 and 2.1 (chin boss)", [&] {
     const float y82 = P("8.2").y, y21 = P("2.1").y;
     return f.best(
