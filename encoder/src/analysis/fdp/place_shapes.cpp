@@ -805,17 +805,18 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
             },
             "9.15");
       });
-  // Chin: 2.1 = lowest midline vertex that jawOpen moves >= 80% of its peak; 2.10 = the
-  // front-most midline vertex between 8.2 and 2.1.
+  // Chin: 2.1 = the bottom of the chin (below); 2.10 = the front-most midline vertex between
+  // 8.2 and 2.1.
   // "Lowest" alone lands on the neck where jawOpen drags the throat as far as the chin (ICT,
   // RPM): the bottom of the chin is the front-most of the low points, the midline vertex
   // furthest down and forward (along -y + z, the chin's profile turning from front to under).
   put("2.1", "shapes", jaw_conf,
-      "midline vertex below 8.2 moved >= 80% of the largest jawOpen, furthest along down + "
-      "forward",
+      "midline vertex below 8.2 (if placed) moved >= 80% of the largest jawOpen, furthest along "
+      "down + forward",
       [&] {
         const double jm = f.peak(kJaw);
-        const float y82 = P("8.2").y;
+        // Without a lower lip (VRoid's mouth rules place none) the height limit is dropped.
+        const float y82 = at.count("8.2") ? P("8.2").y : 1e30f;
         return f.best(
             [&](std::uint32_t v) { return mid(v) && f.p(v).y < y82 && f.len(kJaw, v) > 0.8 * jm; },
             [&](std::uint32_t v) { return -f.p(v).y + f.p(v).z; }, "2.1");
