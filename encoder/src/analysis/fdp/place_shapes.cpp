@@ -808,18 +808,24 @@ FdpPlacement place_fdps_from_shapes(const Mesh& rest, std::span<const ArkitShape
   // Chin: 2.1 = the bottom of the chin (below); 2.10 = the front-most midline vertex between
   // 8.2 and 2.1.
   // "Lowest" alone lands on the neck where jawOpen drags the throat as far as the chin (ICT,
-  // RPM): the bottom of the chin is the front-most of the low points, the midline vertex
-  // furthest down and forward (along -y + z, the chin's profile turning from front to under).
+  // RPM): when the lowest point lies further behind the lower lip 8.2 than half its drop below
+  // it, the bottom of the chin is the midline vertex below 8.2 furthest down and forward (along
+  // -y + z, the chin's profile turning from front to under). Face Cap's lowest point (both
+  // paths) is on its chin, and its motion path measured best with it.
   put("2.1", "shapes", jaw_conf,
-      "midline vertex below 8.2 (if placed) moved >= 80% of the largest jawOpen, furthest along "
-      "down + forward",
+      "lowest midline vertex moved >= 80% of the largest jawOpen; if that is further behind 8.2 "
+      "than half its drop (the neck), the one below 8.2 furthest along down + forward",
       [&] {
         const double jm = f.peak(kJaw);
-        // Without a lower lip (VRoid's mouth rules place none) the height limit is dropped.
-        const float y82 = at.count("8.2") ? P("8.2").y : 1e30f;
-        return f.best(
-            [&](std::uint32_t v) { return mid(v) && f.p(v).y < y82 && f.len(kJaw, v) > 0.8 * jm; },
-            [&](std::uint32_t v) { return -f.p(v).y + f.p(v).z; }, "2.1");
+        auto moved = [&](std::uint32_t v) { return mid(v) && f.len(kJaw, v) > 0.8 * jm; };
+        const std::uint32_t lowest = f.best(
+            moved, [&](std::uint32_t v) { return -f.p(v).y; }, "2.1");
+        // Without a lower lip (VRoid's mouth rules place none) the lowest point stays.
+        if (!at.count("8.2")) return lowest;
+        const glm::vec3 l = P("8.2"), c = f.p(lowest);
+        if (l.z - c.z <= 0.5f * (l.y - c.y)) return lowest;
+        return f.best([&](std::uint32_t v) { return moved(v) && f.p(v).y < l.y; },
+                      [&](std::uint32_t v) { return -f.p(v).y + f.p(v).z; }, "2.1");
       });
   put("2.10", "geometry", 0.8, "front-most midline vertex between 8.2 and 2.1 (chin boss)", [&] {
     const float y82 = P("8.2").y, y21 = P("2.1").y;
