@@ -155,7 +155,7 @@ TEST(FdpAuto, IctAndReadyPlayerMeHeads) {
 // upper lid 3.1 (it was on a lash strip, a third of the eye inward), the pupil 3.5 is below the
 // upper lid (it was a lash's front-most vertex, level with 3.1), and the head frame is upright
 // (within 10 degrees of the file's +y; 69 degrees before the lid check, 18 with these lids
-// trusted). Face Cap and RPM keep the same chin rule.
+// trusted). RPM (2.1 was under its jaw) and Face Cap (unchanged) pass the same checks.
 TEST(FdpAuto, IctChinIsOnTheChinAndLowerLidUnderTheUpper) {
   REQUIRE_FACECAP();
   for (const std::string& file : {kIct, kRpm, kGlb}) {
