@@ -71,20 +71,19 @@ DeformPlan::DeformPlan(const FaceModel& model) {
       out.slots = static_cast<std::uint32_t>(m);
       max_intervals_ = std::max(max_intervals_, n);
       // Interval-major: one interval's M vectors contiguous, so a frame touches only the
-      // intervals with a non-zero weight, streaming through memory.
-      out.d.resize(n * m * 3);
-      for (std::size_t s = 0; s < m; ++s) {
+      // intervals with a non-zero weight, streaming through memory. Appended in that order
+      // rather than resized and scattered into: no clearing first (in the page's WASM build,
+      // clearing the Face Cap head's plan cost more than filling it).
+      for (std::size_t s = 0; s < m; ++s)
         if (e.vertices[s] >= vcount)
           throw Error(where + std::to_string(t.fap) + ": vertex " + std::to_string(e.vertices[s]) +
                       " >= vertex count " + std::to_string(vcount));
-        for (std::size_t k = 0; k < n; ++k) {
+      out.d.reserve(n * m * 3);
+      for (std::size_t k = 0; k < n; ++k)
+        for (std::size_t s = 0; s < m; ++s) {
           const glm::vec3 d = e.displacements[s * n + k];
-          float* dst = &out.d[(k * m + s) * 3];
-          dst[0] = d.x;
-          dst[1] = d.y;
-          dst[2] = d.z;
+          out.d.insert(out.d.end(), {d.x, d.y, d.z});
         }
-      }
       // Split slots into runs of consecutive vertices (dense loops) and scattered leftovers.
       std::size_t s = 0;
       while (s < m) {

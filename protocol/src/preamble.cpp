@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <memory>
 #include <string>
 
 #include "fapstream/common/error.hpp"
@@ -323,13 +324,13 @@ struct BorderStep {
   bool mirrored = false;
   std::size_t mirror = 0;
   double ratio = 0;
-  // The prediction of g[k * 3] (g: one axis of a vertex's grid values) before the previous vertex's
-  // residual is added.
-  std::int64_t base(const std::int32_t* g) const {
-    std::int64_t b = g[toward * 3];
+  // The in-row prediction of one axis of a vertex's grid offset at border k, from its offsets
+  // at the borders `toward` and (when mirrored) `mirror` (grid units).
+  std::int64_t base(std::int32_t at_toward, std::int32_t at_mirror) const {
+    std::int64_t b = at_toward;
     if (mirrored) {
       const double m =
-          std::clamp(std::nearbyint(double(g[mirror * 3]) * ratio), -134217728.0, 134217728.0);
+          std::clamp(std::nearbyint(double(at_mirror) * ratio), -134217728.0, 134217728.0);
       b += static_cast<std::int64_t>(m);
     }
     return b;
@@ -393,6 +394,16 @@ struct Rings {
 // decoder: those coded before it in the entry and those not in the entry (0). The entry's
 // vertex list is coded before its offsets, so the decoder knows which neighbours are absent.
 class NeighbourPredictor {
+  // (2x + n) div (2n) for x >= 0, n >= 1: in 32 bits when the operands fit (nearly always:
+  // residuals are small), where a division is several times cheaper than in 64 (natively and
+  // in WebAssembly); the same quotient either way.
+  static std::int64_t round_div(std::int64_t x, std::int64_t n) {
+    const std::int64_t num = 2 * x + n, den = 2 * n;
+    if (num <= 0xFFFFFFFF && den <= 0xFFFFFFFF)
+      return static_cast<std::uint32_t>(num) / static_cast<std::uint32_t>(den);
+    return num / den;
+  }
+
  public:
   NeighbourPredictor(const Rings& rings, std::size_t nv) : rings_(rings), slot_(nv, -1) {}
   void begin(std::span<const std::uint32_t> vertices) {
@@ -407,9 +418,10 @@ class NeighbourPredictor {
   std::int32_t slot(std::uint32_t v) const { return slot_[v]; }
   // Fills pred[3] for slot i from res (slots x 3, rows < i filled): the neighbours' mean,
   // and act[3]: their mean magnitude (the context: how busy the area is). Fixed width, local
-  // sums: no calls in the hot loop (memset was a call per vertex in the WASM build).
-  void predict(std::size_t i, const std::int32_t* res, std::int32_t* pred,
-               std::int32_t* act) const {
+  // sums: no calls in the hot loop (memset was a call per vertex in the WASM build); inlined
+  // into the per-column loops, which emcc left calling it.
+  [[gnu::always_inline]] void predict(std::size_t i, const std::int32_t* res, std::int32_t* pred,
+                                      std::int32_t* act) const {
     const std::uint32_t v = vertices_[i];
     std::int64_t sum[3] = {0, 0, 0}, mag[3] = {0, 0, 0};
     std::int64_t n = 0;
@@ -431,9 +443,9 @@ class NeighbourPredictor {
       }
       // Rounded to nearest, halves away from zero, in integers (identical on both sides).
       const std::int64_t a = sum[k] < 0 ? -sum[k] : sum[k];
-      const std::int64_t q = (2 * a + n) / (2 * n);
+      const std::int64_t q = round_div(a, n);
       pred[k] = static_cast<std::int32_t>(sum[k] < 0 ? -q : q);
-      act[k] = static_cast<std::int32_t>((2 * mag[k] + n) / (2 * n));
+      act[k] = static_cast<std::int32_t>(round_div(mag[k], n));
     }
   }
 
@@ -452,8 +464,10 @@ constexpr std::uint32_t kRefWindow = 128;   // the encoder searches the last 128
 constexpr std::int32_t kMaxGain = 1 << 24;  // |gain| <= 256: sums stay within int64
 constexpr int kGainShift = 16;
 struct Column {
-  std::vector<std::uint32_t> vertices;
-  std::vector<std::int32_t> values;  // vertices x 3
+  // The entry's vertex list (its FatMeshEntry's or the encoder's copy: neither is reallocated
+  // while columns are coded) and the grid offsets at the column's border, vertices x 3.
+  std::span<const std::uint32_t> vertices;
+  std::unique_ptr<std::int32_t[]> values;
 };
 struct Ref {
   std::uint32_t back;  // 1 = the previous column
@@ -701,7 +715,8 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
         for (std::size_t i = 0; i < nv_e; ++i)
           for (int a = 0; a < 3; ++a) {
             const std::int32_t* g = m.grid.data() + i * width;
-            target[i * 3 + a] = static_cast<std::int32_t>(g[s.k * 3 + a] - s.base(g + a));
+            target[i * 3 + a] = static_cast<std::int32_t>(
+                g[s.k * 3 + a] - s.base(g[s.toward * 3 + a], g[s.mirror * 3 + a]));
           }
         const std::vector<Ref> refs = choose_refs(columns, neighbours, nv_e, target);
         ctx.ref_count.put(e, static_cast<std::uint32_t>(refs.size()));
@@ -719,7 +734,7 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
             ctx.inc[s.side][s.dist - 1][a][bucket(act[a])].put(e, res[k] - pred[a]);
           }
         }
-        Column col{m.vertices, std::vector<std::int32_t>(nv_e * 3)};
+        Column col{m.vertices, std::make_unique<std::int32_t[]>(nv_e * 3)};
         for (std::size_t i = 0; i < nv_e; ++i)
           for (int a = 0; a < 3; ++a) col.values[i * 3 + a] = m.grid[i * width + s.k * 3 + a];
         columns.push_back(std::move(col));
@@ -731,6 +746,175 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
   if (bytes.size() > kMaxFatBytes) throw Error("Fat: coded FAT exceeds 256 MiB");
   return bytes;
 }
+
+namespace {
+
+// The decoding state of one Fat payload. The decode runs as one call per mesh entry and two
+// per column (its references, its offsets) rather than one long call: a WebAssembly engine
+// that starts a module in its baseline compiler and uses optimised code for a function only
+// from its next call on (V8: Liftoff, then TurboFan) then runs most of the payload optimised
+// (docs/benchmarks.md §13). Hence noinline on the three: each has one call site.
+struct FatReader {
+  FatReader(std::span<const std::uint8_t> coded, std::size_t base, std::string_view source,
+            std::uint64_t budget_, std::span<const Triangle> triangles, std::uint32_t stored_)
+      : cr{rc::Decoder(coded), base, std::string(source)},
+        stored(stored_),
+        budget(budget_),
+        rings(triangles, stored_),
+        neighbours(rings, stored_) {}
+  FatReader(const FatReader&) = delete;
+  FatReader& operator=(const FatReader&) = delete;
+
+  void spend(std::uint64_t n, const char* what) {
+    if (n > budget) cr.fail(std::string(what) + " cannot fit in the coded bytes left");
+    budget -= n;
+  }
+
+  CodedReader cr;
+  std::uint32_t stored;  // the payload's vertex count
+  std::uint64_t budget;  // coded decisions left to pay for what is allocated
+  FatContexts ctx;
+  Rings rings;
+  NeighbourPredictor neighbours;
+  std::vector<Column> columns;
+  // Per entry, reused (grown, never shrunk: no clearing per entry or column): the residuals
+  // of the column being decoded and its cross-column sums, vertices x 3 each.
+  std::vector<std::int32_t> res;
+  std::vector<std::int64_t> acc;
+};
+
+// Reads one column's references and adds gain x reference into fr.acc (the entry's vertices
+// x 3, zeroed here only when there is a reference). Returns false when there is none (the
+// cross-column prediction is then 0 everywhere).
+[[gnu::noinline]] bool decode_refs(FatReader& fr, std::size_t n, const std::string& who) {
+  CodedReader& cr = fr.cr;
+  const std::uint32_t nref = cr.uint(fr.ctx.ref_count, kMaxRefs, "reference count");
+  if (nref == 0) return false;
+  std::fill_n(fr.acc.begin(), n, 0);
+  for (std::uint32_t j = 0; j < nref; ++j) {
+    const std::uint32_t back =
+        cr.uint(fr.ctx.ref_back, static_cast<std::uint32_t>(fr.columns.size()), "reference") + 1;
+    if (back > fr.columns.size())
+      cr.fail(who + ": reference to column -" + std::to_string(back) + " of " +
+              std::to_string(fr.columns.size()));
+    const std::int32_t gain = cr.sint(fr.ctx.ref_gain, "gain");
+    if (gain < -kMaxGain || gain > kMaxGain) cr.fail(who + ": gain beyond 2^24");
+    gather_add(fr.columns[fr.columns.size() - back], gain, fr.neighbours, fr.acc.data());
+    cr.check_overrun("the references");
+  }
+  return true;
+}
+
+// Decodes one column's offsets into `out` (the entry's vertices x 3, grid units): per vertex
+// in list order and axis, the residual r (the known neighbours' mean + the coded SInt; kept in
+// fr.res for the next vertices) and the offset base + cross prediction + r. `toward` and
+// `mirror` are the columns of the borders s.toward and s.mirror (null: the zero border).
+[[gnu::noinline]] void decode_offsets(FatReader& fr, const BorderStep& s, std::uint32_t nvert,
+                                      bool refs, const std::int32_t* toward,
+                                      const std::int32_t* mirror, std::int32_t* out,
+                                      const std::string& who) {
+  rc::SInt(&inc)[3][kBuckets] = fr.ctx.inc[s.side][s.dist - 1];
+  const NeighbourPredictor& nb = fr.neighbours;
+  std::int32_t* res = fr.res.data();
+  const std::int64_t* acc = fr.acc.data();
+  // The coder's state as a local (kept in registers, or WebAssembly locals, through the loop);
+  // written back before every failure, whose message names the coder's position.
+  rc::Decoder d = fr.cr.d;
+  auto fail = [&](const std::string& why) {
+    fr.cr.d = d;
+    fr.cr.fail(why);
+  };
+  std::int32_t pred[3], act[3];
+  for (std::uint32_t i = 0; i < nvert; ++i) {
+    nb.predict(i, res, pred, act);
+    for (int a = 0; a < 3; ++a) {
+      const std::size_t k = std::size_t{i} * 3 + a;
+      std::int32_t coded = 0;
+      if (!inc[a][bucket(act[a])].get(d, coded)) fail("offset exceeds 2^30 in magnitude");
+      const std::int64_t r = std::int64_t{pred[a]} + coded;
+      const std::int64_t c = s.base(toward ? toward[k] : 0, mirror ? mirror[k] : 0) +
+                             (refs ? cross_pred(acc[k]) : 0) + r;
+      if (r < -(1 << 30) || r > (1 << 30) || c < -(1 << 30) || c > (1 << 30))
+        fail(who + ": offset beyond 2^30 grid steps");
+      res[k] = static_cast<std::int32_t>(r);
+      out[k] = static_cast<std::int32_t>(c);
+    }
+    if (d.overrun()) fail("coded data ends inside the vertex offsets (truncated?)");
+  }
+  fr.cr.d = d;
+}
+
+// One mesh entry: borders, scales, vertex list, then its columns; fills m.
+[[gnu::noinline]] void decode_mesh_entry(FatReader& fr, FatMeshEntry& m, const std::string& who) {
+  CodedReader& cr = fr.cr;
+  FatContexts& ctx = fr.ctx;
+  const std::uint32_t stored = fr.stored;
+  const std::uint32_t nb = cr.uint(ctx.border_count, kMaxFatBorders - 2, "border count") + 2;
+  fr.spend(nb, "borders");
+  m.borders.resize(nb);
+  std::int64_t b = cr.sint(ctx.border_first, "border");
+  int zeros = b == 0 ? 1 : 0;
+  m.borders[0] = static_cast<std::int32_t>(b);
+  for (std::uint32_t k = 1; k < nb; ++k) {
+    b += std::int64_t{cr.uint(ctx.border_gap, 1u << 30, "border gap")} + 1;
+    if (b > (std::int64_t{1} << 30)) cr.fail(who + ": border beyond 2^30");
+    m.borders[k] = static_cast<std::int32_t>(b);
+    zeros += b == 0 ? 1 : 0;
+  }
+  if (zeros != 1) cr.fail(who + ": borders do not hold exactly one 0");
+  const std::size_t n = nb - 1;
+  std::vector<float> scale(n);
+  for (float& sc : scale) {
+    sc = bits_float(cr.d.direct(32));
+    if (!std::isfinite(sc)) cr.fail(who + ": interval scale is not finite");
+  }
+  const std::uint32_t nvert =
+      cr.uint(ctx.vertex_count, stored == 0 ? 0 : stored - 1, "vertex count") + 1;
+  if (stored == 0) cr.fail(who + ": mesh entry in a FAT for 0 vertices");
+  fr.spend(nvert, "vertices");
+  m.vertices.resize(nvert);
+  std::int64_t prev_v = -1;
+  for (std::uint32_t i = 0; i < nvert; ++i) {
+    const std::int64_t v = prev_v + 1 + cr.uint(ctx.vertex_delta, stored, "vertex gap");
+    if (v >= stored)
+      cr.fail(who + ": vertex " + std::to_string(v) + " >= " + std::to_string(stored));
+    m.vertices[i] = static_cast<std::uint32_t>(v);
+    prev_v = v;
+    cr.check_overrun("the vertex list");
+  }
+  const std::size_t slots = std::size_t{nvert} * 3;
+  fr.spend(slots * n, "vertex offsets");
+  if (fr.res.size() < slots) {
+    fr.res.resize(slots);
+    fr.acc.resize(slots);
+  }
+  // Each border's column (null for the zero border: 0 everywhere), filled in coding order.
+  std::vector<const std::int32_t*> at(nb, nullptr);
+  fr.neighbours.begin(m.vertices);
+  for (const BorderStep& s : border_order(m.borders)) {
+    const bool refs = decode_refs(fr, slots, who);
+    // Every value is written before the column is read (or the decode fails first).
+    Column col{m.vertices, std::unique_ptr<std::int32_t[]>(new std::int32_t[slots])};
+    decode_offsets(fr, s, nvert, refs, at[s.toward], s.mirrored ? at[s.mirror] : nullptr,
+                   col.values.get(), who);
+    at[s.k] = col.values.get();
+    fr.columns.push_back(std::move(col));
+  }
+  fr.neighbours.end();
+  // D(m, k) = (c[k+1] - c[k]) x scale[k], vertex-major.
+  m.displacements.reserve(std::size_t{nvert} * n);
+  for (std::size_t i = 0; i < slots; i += 3)
+    for (std::size_t k = 0; k < n; ++k) {
+      glm::vec3 dv;
+      for (int a = 0; a < 3; ++a) {
+        const std::int64_t lo = at[k] ? at[k][i + a] : 0, hi = at[k + 1] ? at[k + 1][i + a] : 0;
+        dv[a] = static_cast<float>(hi - lo) * scale[k];
+      }
+      m.displacements.push_back(dv);
+    }
+}
+
+}  // namespace
 
 Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vertex_count,
                        std::span<const Triangle> triangles, std::string_view source) {
@@ -761,28 +945,21 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
                std::to_string(coded.size()) + " coded bytes");
     budget -= stored;
   }
-  CodedReader cr{rc::Decoder(coded), base, std::string(source)};
-  auto spend = [&](std::uint64_t n, const char* what) {
-    if (n > budget) cr.fail(std::string(what) + " cannot fit in the coded bytes left");
-    budget -= n;
-  };
-  FatContexts ctx;
-  const Rings rings(triangles, stored);
-  NeighbourPredictor neighbours(rings, stored);
-  std::vector<Column> columns;
+  FatReader fr(coded, base, source, budget, triangles, stored);
+  CodedReader& cr = fr.cr;
   Fat fat;
   fat.tables.reserve(ntables);
   int prev_fap = 2;
   for (std::uint32_t ti = 0; ti < ntables; ++ti) {
     FatTable t;
-    const std::uint32_t gap = cr.uint(ctx.fap_delta, 68, "FAP gap");
+    const std::uint32_t gap = cr.uint(fr.ctx.fap_delta, 68, "FAP gap");
     if (prev_fap + 1 + std::int64_t{gap} > kNumFaps) cr.fail("table FAP beyond 68");
     t.fap = prev_fap + 1 + static_cast<int>(gap);
     prev_fap = t.fap;
     const std::string who = "FAP " + std::to_string(t.fap);
-    const std::uint32_t nm = cr.uint(ctx.mesh_count, 0xFFFF, "mesh entry count");
-    const std::uint32_t nr = cr.uint(ctx.rigid_count, 0xFFFF, "rigid entry count");
-    spend(std::uint64_t{nm} + nr, "entries");
+    const std::uint32_t nm = cr.uint(fr.ctx.mesh_count, 0xFFFF, "mesh entry count");
+    const std::uint32_t nr = cr.uint(fr.ctx.rigid_count, 0xFFFF, "rigid entry count");
+    fr.spend(std::uint64_t{nm} + nr, "entries");
     t.rigids.resize(nr);
     for (FatRigidEntry& rg : t.rigids) {
       rg.first_vertex = cr.d.direct(32);
@@ -794,94 +971,10 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
         cr.fail(who + ": rigid vertex range exceeds " + std::to_string(stored) + " vertices");
       cr.check_overrun("a rigid entry");
     }
+    // The entries' vertex lists stay where they are from here on (the columns point at them):
+    // t.meshes is sized once and moving t into fat.tables moves the lists' buffers.
     t.meshes.resize(nm);
-    for (FatMeshEntry& m : t.meshes) {
-      const std::uint32_t nb = cr.uint(ctx.border_count, kMaxFatBorders - 2, "border count") + 2;
-      spend(nb, "borders");
-      m.borders.resize(nb);
-      std::int64_t b = cr.sint(ctx.border_first, "border");
-      int zeros = b == 0 ? 1 : 0;
-      m.borders[0] = static_cast<std::int32_t>(b);
-      for (std::uint32_t k = 1; k < nb; ++k) {
-        b += std::int64_t{cr.uint(ctx.border_gap, 1u << 30, "border gap")} + 1;
-        if (b > (std::int64_t{1} << 30)) cr.fail(who + ": border beyond 2^30");
-        m.borders[k] = static_cast<std::int32_t>(b);
-        zeros += b == 0 ? 1 : 0;
-      }
-      if (zeros != 1) cr.fail(who + ": borders do not hold exactly one 0");
-      const std::size_t n = nb - 1;
-      std::vector<float> scale(n);
-      for (float& s : scale) {
-        s = bits_float(cr.d.direct(32));
-        if (!std::isfinite(s)) cr.fail(who + ": interval scale is not finite");
-      }
-      const std::uint32_t nvert =
-          cr.uint(ctx.vertex_count, stored == 0 ? 0 : stored - 1, "vertex count") + 1;
-      if (stored == 0) cr.fail(who + ": mesh entry in a FAT for 0 vertices");
-      spend(nvert, "vertices");
-      m.vertices.resize(nvert);
-      std::int64_t prev_v = -1;
-      for (std::uint32_t i = 0; i < nvert; ++i) {
-        const std::int64_t v = prev_v + 1 + cr.uint(ctx.vertex_delta, stored, "vertex gap");
-        if (v >= stored)
-          cr.fail(who + ": vertex " + std::to_string(v) + " >= " + std::to_string(stored));
-        m.vertices[i] = static_cast<std::uint32_t>(v);
-        prev_v = v;
-        cr.check_overrun("the vertex list");
-      }
-      spend(std::uint64_t{nvert} * n * 3, "vertex offsets");
-      m.displacements.resize(std::size_t{nvert} * n);
-      const std::size_t width = nb * 3;
-      const std::vector<BorderStep> order = border_order(m.borders);
-      std::vector<std::int32_t> g(std::size_t{nvert} * width, 0), res(std::size_t{nvert} * 3);
-      std::vector<std::int64_t> acc(std::size_t{nvert} * 3);
-      std::int32_t pred[3], act[3];
-      neighbours.begin(m.vertices);
-      for (const BorderStep& s : order) {
-        const std::uint32_t nref = cr.uint(ctx.ref_count, kMaxRefs, "reference count");
-        std::fill(acc.begin(), acc.end(), 0);
-        for (std::uint32_t j = 0; j < nref; ++j) {
-          const std::uint32_t back =
-              cr.uint(ctx.ref_back, static_cast<std::uint32_t>(columns.size()), "reference") + 1;
-          if (back > columns.size())
-            cr.fail(who + ": reference to column -" + std::to_string(back) + " of " +
-                    std::to_string(columns.size()));
-          const std::int32_t gain = cr.sint(ctx.ref_gain, "gain");
-          if (gain < -kMaxGain || gain > kMaxGain) cr.fail(who + ": gain beyond 2^24");
-          gather_add(columns[columns.size() - back], gain, neighbours, acc.data());
-          cr.check_overrun("the references");
-        }
-        for (std::uint32_t i = 0; i < nvert; ++i) {
-          neighbours.predict(i, res.data(), pred, act);
-          std::int32_t* gi = g.data() + std::size_t{i} * width;
-          for (int a = 0; a < 3; ++a) {
-            const std::size_t k = std::size_t{i} * 3 + a;
-            const std::int64_t r =
-                std::int64_t{pred[a]} +
-                cr.sint(ctx.inc[s.side][s.dist - 1][a][bucket(act[a])], "offset");
-            const std::int64_t c = s.base(gi + a) + cross_pred(acc[k]) + r;
-            if (r < -(1 << 30) || r > (1 << 30) || c < -(1 << 30) || c > (1 << 30))
-              cr.fail(who + ": offset beyond 2^30 grid steps");
-            res[k] = static_cast<std::int32_t>(r);
-            gi[s.k * 3 + a] = static_cast<std::int32_t>(c);
-          }
-          cr.check_overrun("the vertex offsets");
-        }
-        Column col{m.vertices, std::vector<std::int32_t>(std::size_t{nvert} * 3)};
-        for (std::uint32_t i = 0; i < nvert; ++i)
-          for (int a = 0; a < 3; ++a)
-            col.values[std::size_t{i} * 3 + a] = g[std::size_t{i} * width + s.k * 3 + a];
-        columns.push_back(std::move(col));
-      }
-      for (std::uint32_t i = 0; i < nvert; ++i)
-        for (std::size_t k = 0; k < n; ++k)
-          for (int a = 0; a < 3; ++a)
-            m.displacements[std::size_t{i} * n + k][a] =
-                static_cast<float>(std::int64_t{g[std::size_t{i} * width + (k + 1) * 3 + a]} -
-                                   g[std::size_t{i} * width + k * 3 + a]) *
-                scale[k];
-      neighbours.end();
-    }
+    for (FatMeshEntry& m : t.meshes) decode_mesh_entry(fr, m, who);
     fat.tables.push_back(std::move(t));
   }
   cr.expect_end();

@@ -91,7 +91,9 @@ class Decoder {
     for (int i = 0; i < 4; ++i) code_ = (code_ << 8) | next();
   }
 
-  unsigned bit(Bit& b) {
+  // The decoding functions are always inlined: in the FAT's per-column loop the coder's state
+  // then stays in registers (WebAssembly locals) instead of memory.
+  [[gnu::always_inline]] unsigned bit(Bit& b) {
     const std::uint32_t bound = (range_ >> kProbBits) * b.p;
     unsigned v;
     if (code_ < bound) {
@@ -110,7 +112,7 @@ class Decoder {
     }
     return v;
   }
-  std::uint32_t direct(int count) {
+  [[gnu::always_inline]] std::uint32_t direct(int count) {
     std::uint32_t v = 0;
     for (int i = 0; i < count; ++i) {
       range_ >>= 1;
@@ -135,7 +137,7 @@ class Decoder {
   bool overrun() const { return pos_ > data_.size() + 8; }
 
  private:
-  std::uint32_t next() {
+  [[gnu::always_inline]] std::uint32_t next() {
     const std::size_t at = pos_++;
     return at < data_.size() ? data_[at] : 0u;
   }
@@ -171,7 +173,7 @@ struct UInt {
     for (; i >= 0; --i) e.direct(static_cast<std::uint32_t>((x >> i) & 1u), 1);
   }
   // Returns false when the exponent exceeds `max_exp` (the value would not fit its field).
-  bool get(Decoder& d, std::uint32_t& v, int max_exp = kMaxExp) {
+  [[gnu::always_inline]] bool get(Decoder& d, std::uint32_t& v, int max_exp = kMaxExp) {
     int n = 0;
     while (n < kMaxExp && d.bit(exp[n]) == 1) {
       ++n;
@@ -188,7 +190,7 @@ struct UInt {
         --i;
       }
     }
-    for (; i >= 0; --i) x = (x << 1) | d.direct(1);
+    if (i >= 0) x = (x << (i + 1)) | d.direct(i + 1);  // the rest: i + 1 <= 30 equiprobable bits
     if (x - 1 > 0xFFFFFFFFu) return false;
     v = static_cast<std::uint32_t>(x - 1);
     return true;
@@ -208,7 +210,7 @@ struct SInt {
     mag.put(e, m - 1);
   }
   // Returns false when |v| would exceed 2^30 (no field of the preamble is larger).
-  bool get(Decoder& d, std::int32_t& v) {
+  [[gnu::always_inline]] bool get(Decoder& d, std::int32_t& v) {
     if (d.bit(zero) == 0) {
       v = 0;
       return true;
