@@ -81,8 +81,11 @@ DeformPlan::DeformPlan(const FaceModel& model) {
       out.d.reserve(n * m * 3);
       for (std::size_t k = 0; k < n; ++k)
         for (std::size_t s = 0; s < m; ++s) {
+          // push_back, not insert of a list: libc++'s insert is a memcpy call per vector.
           const glm::vec3 d = e.displacements[s * n + k];
-          out.d.insert(out.d.end(), {d.x, d.y, d.z});
+          out.d.push_back(d.x);
+          out.d.push_back(d.y);
+          out.d.push_back(d.z);
         }
       // Split slots into runs of consecutive vertices (dense loops) and scattered leftovers.
       std::size_t s = 0;
