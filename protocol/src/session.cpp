@@ -80,7 +80,7 @@ EncoderSession::EncoderSession(ServerConfig config, const FaceModel* model,
       preamble_(std::move(preamble)),
       info_(make_session_info(config_, model)),
       parser_(Direction::kToEncoder, std::move(source)),
-      encoder_(config_.codec, config_.tuning) {}
+      coder_(config_) {}
 
 void EncoderSession::refuse(ErrorCode code, std::string text, Bytes& out) {
   fapstream::append_frame(out, MsgType::kError, encode_error(ErrorMessage{code, text}));
@@ -144,15 +144,8 @@ void EncoderSession::append_frame(std::uint32_t index, const FapFrame& frame,
                                   const glm::vec3* head_translation, std::uint64_t send_time_us,
                                   Bytes& out, bool force_intra) {
   if (state_ != State::kStreaming) throw Error("EncoderSession: not streaming");
-  FapFrameMessage m;
-  m.index = index;
-  m.send_time_us = send_time_us;
-  const bool want_intra =
-      frames_sent_ == 0 || force_intra || is_intra_index(index, config_.codec.intra_period);
-  m.intra = encoder_.encode(frame, want_intra, scratch_);
-  m.payload = scratch_;
-  if (head_translation && config_.has_head_translation) m.head_translation = *head_translation;
-  fapstream::append_frame(out, MsgType::kFapFrame, encode_fap_frame(m));
+  coder_.append(index, frame, head_translation, send_time_us, force_intra || !own_chain_, out);
+  own_chain_ = true;
   ++frames_sent_;
 }
 
@@ -161,6 +154,7 @@ void EncoderSession::append_coded(std::span<const std::uint8_t> framed, bool int
   if (frames_sent_ == 0 && !intra)
     throw Error("EncoderSession: a session's first frame must be an intra frame");
   out.insert(out.end(), framed.begin(), framed.end());
+  own_chain_ = false;
   ++frames_sent_;
 }
 
@@ -170,8 +164,14 @@ BroadcastCoder::BroadcastCoder(const ServerConfig& config)
 BroadcastCoder::Coded BroadcastCoder::code(std::uint32_t index, const FapFrame& frame,
                                            const glm::vec3* head_translation,
                                            std::uint64_t send_time_us, bool intra) {
-  // The same message EncoderSession::append_frame builds, so a session fed from here and one
-  // coding for itself from the same intra frame on send the same bytes.
+  auto framed = std::make_shared<Bytes>();
+  const bool coded_intra = append(index, frame, head_translation, send_time_us, intra, *framed);
+  return Coded{std::move(framed), coded_intra};
+}
+
+bool BroadcastCoder::append(std::uint32_t index, const FapFrame& frame,
+                            const glm::vec3* head_translation, std::uint64_t send_time_us,
+                            bool intra, Bytes& out) {
   FapFrameMessage m;
   m.index = index;
   m.send_time_us = send_time_us;
@@ -179,10 +179,9 @@ BroadcastCoder::Coded BroadcastCoder::code(std::uint32_t index, const FapFrame& 
   m.intra = encoder_.encode(frame, want_intra, scratch_);
   m.payload = scratch_;
   if (head_translation && config_.has_head_translation) m.head_translation = *head_translation;
-  auto framed = std::make_shared<Bytes>();
-  fapstream::append_frame(*framed, MsgType::kFapFrame, encode_fap_frame(m));
+  fapstream::append_frame(out, MsgType::kFapFrame, encode_fap_frame(m));
   ++coded_;
-  return Coded{std::move(framed), m.intra};
+  return m.intra;
 }
 
 void EncoderSession::append_end_of_stream(Bytes& out) {

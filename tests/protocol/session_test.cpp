@@ -376,5 +376,39 @@ TEST(Session, AppendCodedRefusesAFirstFrameThatIsNotIntra) {
   EXPECT_EQ(s.frames_sent(), 2u);
 }
 
+TEST(Session, OwnFramesAfterBroadcastFramesStartIntra) {
+  // A session given broadcast frames and then coding for itself: its own coder never saw the
+  // broadcast frames, so its first own frame must be intra for the decoder to follow.
+  const FapSequence seq = testing_util::synthetic_sequence(12);
+  ServerConfig cfg = config_for(seq, CodecId::kFapstream);
+  cfg.frame_count = 0;
+  BroadcastCoder coder(cfg);
+  EncoderSession s(cfg, nullptr, nullptr);
+  B out = start_streaming(s);
+  for (std::uint32_t k = 0; k < 4; ++k) {
+    const BroadcastCoder::Coded c = coder.code(k, seq.frames[k], nullptr, k, false);
+    s.append_coded(*c.framed, c.intra, out);
+  }
+  for (std::uint32_t k = 4; k < 12; ++k) s.append_frame(k, seq.frames[k], nullptr, k, out);
+  s.append_end_of_stream(out);
+  const std::vector<DecodedFrame> d = decode_all(out);
+  ASSERT_EQ(d.size(), 12u);
+  for (std::uint32_t k = 0; k < 12; ++k) {
+    EXPECT_EQ(d[k].index, k);
+    EXPECT_EQ(d[k].intra, k == 0 || k == 4) << k;
+  }
+  // Frames 4..11 are what a session that starts its own coding at frame 4 sends (the hold of
+  // the tuning depends on the coder's history, so the history must be this one).
+  EncoderSession own(cfg, nullptr, nullptr);
+  B ref = start_streaming(own);
+  for (std::uint32_t k = 4; k < 12; ++k) own.append_frame(k, seq.frames[k], nullptr, k, ref);
+  own.append_end_of_stream(ref);
+  const std::vector<DecodedFrame> r = decode_all(ref);
+  ASSERT_EQ(r.size(), 8u);
+  for (std::uint32_t k = 4; k < 12; ++k)
+    for (int fap = 3; fap <= kNumFaps; ++fap)
+      ASSERT_EQ(d[k].frame.get(fap), r[k - 4].frame.get(fap)) << "frame " << k << " fap " << fap;
+}
+
 }  // namespace
 }  // namespace fapstream

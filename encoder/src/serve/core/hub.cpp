@@ -45,7 +45,7 @@ Clock::duration seconds_to_duration(double s) {
 struct Out {
   enum Kind { kBytes, kFrame, kCoded, kEnd } kind = kBytes;
   Bytes bytes;                         // kBytes
-  std::uint64_t frame = 0;             // kFrame: timeline index
+  std::uint64_t frame = 0;             // kFrame: timeline index (kCoded carries its own)
   bool intra = false;                  // kFrame: the timeline's refresh frame; kCoded: as coded
   std::shared_ptr<const Bytes> coded;  // kCoded: the framed message, shared by every viewer
 };
@@ -412,8 +412,8 @@ struct Hub::Impl final : public LiveSink {
     c.queue.push_back(Out{Out::kFrame, {}, k, false, nullptr});
     c.wake.cancel();
   }
-  void enqueue_coded(Conn& c, std::uint64_t k, const BroadcastCoder::Coded& coded) {
-    c.queue.push_back(Out{Out::kCoded, {}, k, coded.intra, coded.framed});
+  void enqueue_coded(Conn& c, const BroadcastCoder::Coded& coded) {
+    c.queue.push_back(Out{Out::kCoded, {}, 0, coded.intra, coded.framed});
     c.wake.cancel();
   }
   void enqueue_end(Conn& c) {
@@ -547,7 +547,8 @@ struct Hub::Impl final : public LiveSink {
     std::vector<ConnPtr> all;
     for (const auto& [id, c] : conns_)
       if (can_stream(*c) && c->streaming) all.push_back(c);
-    const std::uint64_t seq = ++broadcasts_;
+    const bool after_uncoded = !previous_coded_;
+    previous_coded_ = false;
     std::optional<BroadcastCoder::Coded> coded;
     auto code = [&]() -> const BroadcastCoder::Coded& {
       if (!coded) {
@@ -555,14 +556,14 @@ struct Hub::Impl final : public LiveSink {
         // Every receiver of an inter frame received the previous broadcast (joining and
         // resuming happen at intra frames only), so an uncoded previous frame means intra;
         // forcing it keeps the stream decodable even if that rule were ever broken.
-        const bool force = intra || last_coded_ + 1 != seq;
+        const bool force = intra || after_uncoded;
         const glm::vec3* ht = pushed ? &pushed->head_translation : head_translation(k);
         coded = pushed ? coder_->code(static_cast<std::uint32_t>(k), pushed->frame, ht,
                                       pushed->arrival_us, force)
                        : coder_->code(static_cast<std::uint32_t>(k),
                                       src_.faps.frames[k % src_.faps.frames.size()], ht,
                                       steady_now_us(), force);
-        last_coded_ = seq;
+        previous_coded_ = true;
       }
       return *coded;
     };
@@ -586,7 +587,7 @@ struct Hub::Impl final : public LiveSink {
         log(*c, "too slow: skipping to the next intra frame");
         continue;
       }
-      enqueue_coded(*c, k, code());
+      enqueue_coded(*c, code());
     }
   }
 
@@ -653,10 +654,10 @@ struct Hub::Impl final : public LiveSink {
   std::uint64_t next_id_ = 1;
   int streams_ended_ = 0;
   bool live_running_ = false;
-  // The shared timeline's coder (made at its first frame, after configure) and its count of
-  // broadcasts, so a frame after an uncoded one is known.
+  // The shared timeline's coder (made at its first frame, after configure) and whether the
+  // previous broadcast was coded (no receiver means not), so a frame after a gap is intra.
   std::optional<BroadcastCoder> coder_;
-  std::uint64_t broadcasts_ = 0, last_coded_ = 0;
+  bool previous_coded_ = false;
 };
 
 Hub::Hub(asio::io_context& io, const EncoderOptions& o, ServeSource src, LiveInput* input)

@@ -65,6 +65,40 @@ std::shared_ptr<const Bytes> build_preamble(const FaceModel& model,
 // SessionInfo for `config` (vertex_count and FAPUs from `model` when not null).
 SessionInfo make_session_info(const ServerConfig& config, const FaceModel* model);
 
+// A broadcast timeline's frames coded once for every session that streams it. The sessions of
+// one server share its ServerConfig, and a decoder can start at any intra frame, so every
+// session that entered at an intra frame and was given every coded frame since expects the same
+// bytes: coding per session would repeat the same work N times.
+// Use: code each timeline frame at most once, in timeline order, and hand it to every session
+// that receives that frame; a frame that no session receives need not be coded, but then the
+// next coded frame must be intra for every receiver (force it with `intra`).
+class BroadcastCoder {
+ public:
+  struct Coded {
+    std::shared_ptr<const Bytes> framed;  // the framed FapFrame message
+    bool intra = false;                   // as coded (the first frame is always intra)
+  };
+  // Throws Error on invalid config.codec (check_codec_params).
+  explicit BroadcastCoder(const ServerConfig& config);
+  // Codes timeline frame `index` (mask = config.codec.mask) stamped with `send_time_us`
+  // (steady_now_us() clock); `head_translation` is sent when non-null and the config has the
+  // channel. Intra when `intra`, when it is the first frame coded, or when index %
+  // intra_period == 0.
+  Coded code(std::uint32_t index, const FapFrame& frame, const glm::vec3* head_translation,
+             std::uint64_t send_time_us, bool intra);
+  // As code(), appending the framed message to `out`; returns whether it was coded intra.
+  bool append(std::uint32_t index, const FapFrame& frame, const glm::vec3* head_translation,
+              std::uint64_t send_time_us, bool intra, Bytes& out);
+  // Frames coded so far.
+  std::uint64_t frames_coded() const { return coded_; }
+
+ private:
+  ServerConfig config_;
+  FapFrameEncoder encoder_;
+  std::vector<std::uint8_t> scratch_;
+  std::uint64_t coded_ = 0;
+};
+
 // One client, encoder side.
 class EncoderSession {
  public:
@@ -91,7 +125,8 @@ class EncoderSession {
                     std::uint64_t send_time_us, Bytes& out, bool force_intra = false);
   // Appends a FapFrame message that a BroadcastCoder framed (`intra` as it returned) and counts
   // it as sent. Throws Error when not kStreaming, or when it is this session's first frame and
-  // not intra (a decoder can enter only at an intra frame).
+  // not intra (a decoder can enter only at an intra frame). After it, append_frame's next
+  // frame is intra (its own coder did not see the broadcast frames).
   void append_coded(std::span<const std::uint8_t> framed, bool intra, Bytes& out);
   // Appends EndOfStream{frames_sent()} and closes the session.
   void append_end_of_stream(Bytes& out);
@@ -113,44 +148,15 @@ class EncoderSession {
   std::shared_ptr<const Bytes> preamble_;
   SessionInfo info_;
   FrameParser parser_;
-  FapFrameEncoder encoder_;
+  BroadcastCoder coder_;  // this session's own coding chain (append_frame)
   State state_ = State::kAwaitHello;
   ClientMode mode_ = ClientMode::kLower;
   Hello hello_;
   std::uint32_t frames_sent_ = 0;
   std::string close_reason_;
-  std::vector<std::uint8_t> scratch_;
-};
-
-// A broadcast timeline's frames coded once for every session that streams it. The sessions of
-// one server share its ServerConfig, and a decoder can start at any intra frame, so every
-// session that entered at an intra frame and was given every coded frame since expects the same
-// bytes: coding per session would repeat the same work N times.
-// Use: code each timeline frame at most once, in timeline order, and hand it to every session
-// that receives that frame; a frame that no session receives need not be coded, but then the
-// next coded frame must be intra for every receiver (force it with `intra`).
-class BroadcastCoder {
- public:
-  struct Coded {
-    std::shared_ptr<const Bytes> framed;  // the framed FapFrame message
-    bool intra = false;                   // as coded (the first frame is always intra)
-  };
-  // Throws Error on invalid config.codec (check_codec_params).
-  explicit BroadcastCoder(const ServerConfig& config);
-  // Codes timeline frame `index` (mask = config.codec.mask) stamped with `send_time_us`
-  // (steady_now_us() clock); `head_translation` is sent when non-null and the config has the
-  // channel. Intra when `intra`, when it is the first frame coded, or when index %
-  // intra_period == 0.
-  Coded code(std::uint32_t index, const FapFrame& frame, const glm::vec3* head_translation,
-             std::uint64_t send_time_us, bool intra);
-  // Frames coded so far.
-  std::uint64_t frames_coded() const { return coded_; }
-
- private:
-  ServerConfig config_;
-  FapFrameEncoder encoder_;
-  std::vector<std::uint8_t> scratch_;
-  std::uint64_t coded_ = 0;
+  // The last frame sent came from coder_: false at the start and after append_coded, whose
+  // frames coder_ has not seen, so append_frame's next frame must be intra.
+  bool own_chain_ = false;
 };
 
 // One decoded frame, in stream order.
