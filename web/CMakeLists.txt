@@ -1,6 +1,6 @@
 # The viewer's web root in the build folder (<build>/web), which `encoder --http` serves by
 # default: the page (index.html, viewer.js, fapstream.js), three.js from web/node_modules
-# (npm ci, pinned by web/package-lock.json; three.module.js and the orbit controls only), and
+# (npm ci, pinned by web/package-lock.json; three.module.min.js and the orbit controls only), and
 # the WebAssembly decoder (wasm/, web/wasm/build-wasm with Debian's emcc). Without emcc or
 # node_modules the target still copies the page and says what is missing.
 set(FAPSTREAM_WEB_OUT ${CMAKE_BINARY_DIR}/web)
@@ -15,8 +15,9 @@ foreach(f ${page})
                      DEPENDS ${f} VERBATIM)
   list(APPEND outputs ${FAPSTREAM_WEB_OUT}/${name})
 endforeach()
-if(EXISTS ${three}/build/three.module.js)
-  foreach(pair "build/three.module.js|three.module.js"
+if(EXISTS ${three}/build/three.module.min.js)
+  # The minified build: half the bytes to fetch and parse before the page's script runs.
+  foreach(pair "build/three.module.min.js|three.module.min.js"
                "examples/jsm/controls/OrbitControls.js|addons/controls/OrbitControls.js"
                "LICENSE|LICENSE")
     string(REPLACE "|" ";" pair ${pair})

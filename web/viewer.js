@@ -25,6 +25,7 @@ window.fapstreamFrames = [];
 window.fapstreamPerf = { firstFrameMs: null, frameIntervalsMs: [], renderedFrames: 0, marks: {},
                          connections: 0 };
 const mark = (k) => { window.fapstreamPerf.marks[k] ??= Math.round(performance.now()); };
+mark('modules');  // three.js and the page's modules fetched, parsed and run
 
 const canvas = document.getElementById('view');
 const fixed = params.get('size')?.match(/^(\d+)x(\d+)$/);
@@ -40,6 +41,7 @@ const gl = renderer.getContext();
 const dbg = gl.getExtension('WEBGL_debug_renderer_info');
 window.fapstreamRenderer = dbg ? gl.getParameter(dbg.UNMASKED_RENDERER_WEBGL)
                                : gl.getParameter(gl.RENDERER);
+mark('gl');  // the WebGL context
 
 const scene = new THREE.Scene();
 // fov_y 0.6 rad, as the native OrbitCamera (decoder/include/fapstream/decoder/render.hpp).
@@ -199,6 +201,7 @@ function connect(modulePromise) {
       mark('mesh');
     };
     c.onFrame = (f) => {
+      mark('first_frame');
       if (record) window.fapstreamFrames.push({ index: f.index, values: Array.from(f.values),
                                                 mask: Array.from(f.mask), viseme: f.viseme,
                                                 expression: f.expression });
@@ -278,6 +281,7 @@ function animate(now) {
   }
   controls.update();
   renderer.render(scene, camera);
+  if (mesh) mark('mesh_drawn');
   if (mesh && shownIndex >= 0) {
     const perf = window.fapstreamPerf;
     if (perf.firstFrameMs === null) perf.firstFrameMs = performance.now();
@@ -293,18 +297,7 @@ function animate(now) {
 }
 
 mark('script');
-// The shader is compiled while the stream's preamble is still on its way (a software GL
-// takes hundreds of ms for the first program).
-{
-  const warm = new THREE.Mesh(new THREE.BufferGeometry(), material);
-  warm.geometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array(9), 3));
-  warm.geometry.setAttribute('normal', new THREE.BufferAttribute(new Float32Array(9), 3));
-  scene.add(warm);
-  renderer.compile(scene, camera);
-  renderer.render(scene, camera);
-  scene.remove(warm);
-  warm.geometry.dispose();
-}
+// The WebSocket and the WASM module first, so that the preamble is on its way meanwhile.
 const modulePromise = loadModule(new URL('./wasm/fapstream.mjs', import.meta.url).href);
 modulePromise.then(() => mark('wasm'), (e) => {
   state = 'error';
@@ -313,4 +306,19 @@ modulePromise.then(() => mark('wasm'), (e) => {
   updateOverlay(performance.now());
 });
 connect(modulePromise);
+// One indexed draw at the canvas's real size, as the face's will be: a software GL (SwiftShader)
+// compiles the program and then a pipeline at the first draw with a state, hundreds of ms; done
+// here it is off the path from the preamble to the first frame.
+resize();
+{
+  const warm = new THREE.Mesh(new THREE.BufferGeometry(), material);
+  warm.geometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array(9), 3));
+  warm.geometry.setAttribute('normal', new THREE.BufferAttribute(new Float32Array(9), 3));
+  warm.geometry.setIndex(new THREE.BufferAttribute(new Uint32Array([0, 1, 2]), 1));
+  const warmScene = new THREE.Scene();
+  warmScene.add(warm);
+  renderer.render(warmScene, camera);
+  warm.geometry.dispose();
+  mark('program');
+}
 requestAnimationFrame(animate);
