@@ -174,7 +174,8 @@ try {
       (results[name] ??= { first: [], marks: {}, stats: null }).first.push(perf.first);
       for (const [k, v] of Object.entries(perf.marks)) (results[name].marks[k] ??= []).push(v);
       results[name].stats = perf.stats;
-      process.stderr.write(`  load ${i + 1} ${name}: ${perf.first.toFixed(0)} ms\n`);
+      process.stderr.write(`  load ${i + 1} ${name}: ${perf.first.toFixed(0)} ms ` +
+                           `${JSON.stringify(perf.marks)}\n`);
     }
   }
   for (const [name, r] of Object.entries(results)) {

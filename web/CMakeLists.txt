@@ -1,10 +1,11 @@
 # The viewer's web root in the build folder (<build>/web), which `encoder --http` serves by
-# default: the page (index.html, viewer.js, fapstream.js), three.js from web/node_modules
+# default: the page (index.html, viewer.js, decode_worker.js, fapstream.js), three.js from web/node_modules
 # (npm ci, pinned by web/package-lock.json; three.module.min.js and the orbit controls only), and
 # the WebAssembly decoder (wasm/, web/wasm/build-wasm with Debian's emcc). Without emcc or
 # node_modules the target still copies the page and says what is missing.
 set(FAPSTREAM_WEB_OUT ${CMAKE_BINARY_DIR}/web)
 set(page ${CMAKE_CURRENT_SOURCE_DIR}/index.html ${CMAKE_CURRENT_SOURCE_DIR}/viewer.js
+    ${CMAKE_CURRENT_SOURCE_DIR}/decode_worker.js
     ${CMAKE_CURRENT_SOURCE_DIR}/fapstream.js)
 set(three ${CMAKE_CURRENT_SOURCE_DIR}/node_modules/three)
 set(outputs)

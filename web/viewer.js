@@ -1,6 +1,6 @@
-// The viewer page: connects to the encoder's WebSocket endpoint (same host and port as the
-// page, path /ws), decodes with the WASM decoder (fapstream.js), shows the deformed face with
-// three.js and an orbit camera, and reports what it sees (docs/web.md).
+// The viewer page: shows the face that its decoder worker (decode_worker.js: the encoder's
+// WebSocket endpoint, same host and port as the page, path /ws, and the WASM decoder) deforms,
+// with three.js and an orbit camera, and reports what it sees (docs/web.md).
 //
 // URL parameters: token=SECRET (the encoder's --token), ws=PATH (default /ws), record=1 (keep
 // every decoded frame in window.fapstreamFrames, for tests), hold=N (show frame N and stop
@@ -8,13 +8,7 @@
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 
-import { FapClient, State, loadModule } from './fapstream.js';
-
 const params = new URLSearchParams(location.search);
-const token = params.get('token') ?? '';
-const wsPath = params.get('ws') ?? '/ws';
-const record = params.get('record') === '1';
-const hold = params.has('hold') ? Number(params.get('hold')) : -1;
 const overlayEl = document.getElementById('overlay');
 const statsEl = document.getElementById('stats');
 const messageEl = document.getElementById('message');
@@ -89,12 +83,11 @@ const material = new THREE.ShaderMaterial({
 });
 
 let mesh = null;
-let dirty = false;
-let client = null;
 let state = 'connecting';
 let refusal = '';
 let shownIndex = -1;
-let retryMs = 500;
+let shown = null;    // the newest frame from the worker, not yet copied to the GPU buffers
+let stats = null;    // the decoder's figures, as the worker last sent them
 
 // Fits the camera as the native OrbitCamera::fit does: front view of the neutral bounding box
 // with a 12% margin, from its front face.
@@ -120,28 +113,30 @@ function buildMesh(model) {
     mesh.geometry.dispose();
   }
   const geometry = new THREE.BufferGeometry();
-  const n = model.vertexCount;
-  geometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array(3 * n), 3));
-  geometry.setAttribute('normal', new THREE.BufferAttribute(new Float32Array(3 * n), 3));
+  geometry.setAttribute('position', new THREE.BufferAttribute(model.positions, 3));
+  geometry.setAttribute('normal', new THREE.BufferAttribute(model.normals, 3));
   geometry.setIndex(new THREE.BufferAttribute(model.index, 1));
   geometry.attributes.position.setUsage(THREE.DynamicDrawUsage);
   geometry.attributes.normal.setUsage(THREE.DynamicDrawUsage);
   mesh = new THREE.Mesh(geometry, material);
   mesh.frustumCulled = false;
   scene.add(mesh);
-  copyFace();
   geometry.computeBoundingSphere();
   fitCamera(geometry.attributes.position.array);
 }
 
-// Positions and normals from the WASM heap into the GPU buffers (CPU deformation in WASM:
-// the same DeformJob as the native decoder, docs/web.md says why not morph targets).
-function copyFace() {
+// A deformed frame from the worker into the GPU buffers; its buffers go back to the worker's
+// pool (CPU deformation in WASM: the same DeformJob as the native decoder, docs/web.md says why
+// not morph targets).
+function copyFace(f) {
   const g = mesh.geometry;
-  g.attributes.position.array.set(client.positions());
-  g.attributes.normal.array.set(client.normals());
-  g.attributes.position.needsUpdate = true;
-  g.attributes.normal.needsUpdate = true;
+  if (f.positions.length === g.attributes.position.array.length) {
+    g.attributes.position.array.set(f.positions);
+    g.attributes.normal.array.set(f.normals);
+    g.attributes.position.needsUpdate = true;
+    g.attributes.normal.needsUpdate = true;
+  }
+  release(f);
 }
 
 function resize() {
@@ -155,25 +150,21 @@ function resize() {
   }
 }
 
-const kRefusals = { 1: 'version mismatch', 2: 'bad token', 3: 'too many clients',
-                    6: 'unsupported mode' };
-
 function showMessage(text) {
   messageEl.textContent = text;
   messageEl.style.display = text ? 'block' : 'none';
 }
 
 function figures() {
-  const s = client ? client.stats() : { frames: 0, fps: 0, fap_bits_per_frame: 0,
-                                       fap_kbit_per_s: 0, preamble_bytes: 0 };
-  return { ...s, state, frame: shownIndex, render_fps: renderFps,
-           frames_skipped: client ? client.framesSkipped() : 0, error: refusal };
+  const s = stats ?? { frames: 0, fps: 0, fap_bits_per_frame: 0, fap_kbit_per_s: 0,
+                       preamble_bytes: 0, frames_skipped: 0 };
+  return { ...s, state, frame: shownIndex, render_fps: renderFps, error: refusal };
 }
 
 let renderFps = 0;
 let lastStats = 0;
-function updateOverlay(now) {
-  if (now - lastStats < 200 && state === 'streaming') return;
+function updateOverlay(now, force = false) {
+  if (!force && now - lastStats < 200 && state === 'streaming') return;
   lastStats = now;
   const f = figures();
   statsEl.textContent = JSON.stringify(f);
@@ -184,100 +175,79 @@ function updateOverlay(now) {
       `preamble ${f.preamble_bytes} B`;
 }
 
-// Opens the WebSocket at once, in parallel with the WASM module's download and compile;
-// messages wait in the decode chain until the module is there.
-function connect(modulePromise) {
-  state = 'connecting';
-  const url = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}${wsPath}`;
-  const ws = new WebSocket(url);
-  ws.binaryType = 'arraybuffer';
-  let c = null;
-  let chain = modulePromise.then((module) => {
-    c = new FapClient(module, { higher: true, token, deform: hold < 0 });
-    client = c;
-    c.onModel = (model) => {
-      mark('model');
-      buildMesh(model);
+// The decoder worker: index.html starts it before three.js loads and queues what it posts
+// until this script takes over (window.fapstreamBoot); started here if the page did not.
+const boot = window.fapstreamBoot ?? (() => {
+  const worker = new Worker(`./decode_worker.js${location.search}`, { type: 'module' });
+  const queue = [];
+  worker.onmessage = (e) => queue.push(e.data);
+  return { worker, queue, failed: null };
+})();
+const release = (f) => boot.worker.postMessage({ type: 'release', positions: f.positions,
+                                                normals: f.normals },
+                                              [f.positions.buffer, f.normals.buffer]);
+
+function onWorker(m) {
+  const perf = window.fapstreamPerf;
+  switch (m.type) {
+    case 'mark':
+      perf.marks[m.key] ??= Math.round(m.at - performance.timeOrigin);
+      break;
+    case 'open':
+      perf.connections++;
+      break;
+    case 'state':
+      state = m.state;
+      refusal = m.refusal;
+      if (m.message) showMessage(m.message);
+      if (state === 'ended') mark('ended');
+      updateOverlay(performance.now(), true);  // now, not at the next animation frame
+      break;
+    case 'model':
+      buildMesh(m);
       mark('mesh');
-    };
-    c.onFrame = (f) => {
-      mark('first_frame');
-      if (record) window.fapstreamFrames.push({ index: f.index, values: Array.from(f.values),
-                                                mask: Array.from(f.mask), viseme: f.viseme,
-                                                expression: f.expression });
-      if (hold >= 0) {
-        if (f.index !== hold) return;
-        c.deformCurrent();
-      }
-      if (hold < 0 || shownIndex < 0) {
-        shownIndex = f.index;
-        dirty = true;
-      }
-    };
-    return true;
-  });
-  ws.onopen = () => {
-    state = 'handshake';
-    mark('open');
-    window.fapstreamPerf.connections++;
-    retryMs = 500;
-    chain = chain.then((ok) => {
-      if (ok) ws.send(c.hello());
-      return ok;
-    });
-  };
-  ws.onmessage = (ev) => {
-    const msg = new Uint8Array(ev.data);
-    if (msg[0] === 4) mark('model_message');
-    if (msg[0] === 7) mark('first_frame_message');
-    if (msg[0] === 8) mark('end_message');
-    // Messages are decoded strictly in order (feed() is async).
-    chain = chain.then(async (ok) => {
-      if (!ok) return false;
-      const fed = await c.feed(msg);
-      const s = c.state();
-      if (s === State.kPreamble) state = 'preamble';
-      if (s === State.kStreaming) state = 'streaming';
-      if (!fed) {
-        const code = c.serverErrorCode();
-        refusal = code ? `${kRefusals[code] ?? 'error ' + code}: ${c.serverErrorText()}` : c.error();
-        state = kRefusals[code] ? 'refused' : 'error';
-        if (state === 'refused') showMessage(`The encoder refused this viewer (${refusal}).` +
-                                             (code === 2 ? ' Add ?token=... to the page URL.' : ''));
-        updateOverlay(performance.now());
-        ws.close();
-      }
-      return fed;
-    });
-  };
-  ws.onclose = () => {
-    mark('closed');
-    chain.then(() => {
-      if (!c || client !== c) return;
-      window.fapstreamPerf.preamble = c.timings;
-      if (state === 'refused') return;  // a refusal is final: reconnecting would be refused again
-      if (c.state() === State.kEnded && c.finish()) {
-        state = 'ended';
-        mark('ended');
-        updateOverlay(performance.now());  // now, not at the next animation frame
-        return;
-      }
-      // The encoder went away (restart, network): try again, backing off to 5 s.
-      state = 'disconnected';
-      updateOverlay(performance.now());
-      setTimeout(() => connect(modulePromise), retryMs);
-      retryMs = Math.min(retryMs * 2, 5000);
-    });
-  };
+      shownIndex = -1;
+      if (shown) release(shown);
+      shown = null;
+      break;
+    case 'frame':
+      if (shown) release(shown);  // never drawn: a newer one is here
+      shown = m;
+      shownIndex = m.index;
+      stats = m.stats;
+      break;
+    case 'record':
+      window.fapstreamFrames.push(...m.frames);
+      break;
+    case 'stats':
+      stats = m.stats;
+      break;
+    case 'closed':
+      perf.preamble = m.timings;
+      break;
+  }
 }
+function workerFailed(e) {
+  state = 'error';
+  refusal = `the decoder worker failed: ${e?.message ?? e}`;
+  showMessage(`Could not start the decoder: ${e?.message ?? e}`);
+  updateOverlay(performance.now(), true);
+}
+for (const m of boot.queue) onWorker(m);
+boot.queue.length = 0;
+if (boot.worker) {
+  boot.worker.onmessage = (e) => onWorker(e.data);
+  boot.worker.onerror = workerFailed;
+}
+if (boot.failed || !boot.worker) workerFailed(boot.failed ?? 'no worker');
 
 let lastFrameTime = 0;
 function animate(now) {
   requestAnimationFrame(animate);
   resize();
-  if (dirty && mesh) {
-    copyFace();
-    dirty = false;
+  if (shown && mesh) {
+    copyFace(shown);
+    shown = null;
   }
   controls.update();
   renderer.render(scene, camera);
@@ -297,27 +267,24 @@ function animate(now) {
 }
 
 mark('script');
-// The WebSocket and the WASM module first, so that the preamble is on its way meanwhile.
-const modulePromise = loadModule(new URL('./wasm/fapstream.mjs', import.meta.url).href);
-modulePromise.then(() => mark('wasm'), (e) => {
-  state = 'error';
-  refusal = String(e);
-  showMessage(`Could not load the decoder: ${e}`);
-  updateOverlay(performance.now());
-});
-connect(modulePromise);
 // One indexed draw at the canvas's real size, as the face's will be: a software GL (SwiftShader)
-// compiles the program and then a pipeline at the first draw with a state, hundreds of ms; done
-// here it is off the path from the preamble to the first frame.
+// compiles the program, and its vertex and pixel routines at the first draw that covers pixels
+// with a state, hundreds of ms; done here it runs while the worker fetches and decodes the
+// preamble. The triangle covers a few pixels at the centre for one frame (the next render clears
+// it); gl.finish() makes the page wait here for the compile rather than at a later draw.
 resize();
 {
   const warm = new THREE.Mesh(new THREE.BufferGeometry(), material);
-  warm.geometry.setAttribute('position', new THREE.BufferAttribute(new Float32Array(9), 3));
-  warm.geometry.setAttribute('normal', new THREE.BufferAttribute(new Float32Array(9), 3));
+  const d = 0.005;  // ~4 px at 480 px high, 1 unit in front of the camera
+  warm.geometry.setAttribute('position', new THREE.BufferAttribute(
+      new Float32Array([-d, -d, -1, d, -d, -1, 0, d, -1]), 3));
+  warm.geometry.setAttribute('normal', new THREE.BufferAttribute(
+      new Float32Array([0, 0, 1, 0, 0, 1, 0, 0, 1]), 3));
   warm.geometry.setIndex(new THREE.BufferAttribute(new Uint32Array([0, 1, 2]), 1));
   const warmScene = new THREE.Scene();
   warmScene.add(warm);
   renderer.render(warmScene, camera);
+  gl.finish();
   warm.geometry.dispose();
   mark('program');
 }
