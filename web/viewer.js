@@ -250,11 +250,20 @@ function animate(now) {
     shown = null;
   }
   controls.update();
+  // Nothing to draw before the mesh (the page's background shows through): a software GL's
+  // clears would take CPU from the worker's preamble decode.
+  if (!mesh) {
+    updateOverlay(now);
+    return;
+  }
   renderer.render(scene, camera);
-  if (mesh) mark('mesh_drawn');
+  mark('mesh_drawn');
   if (mesh && shownIndex >= 0) {
     const perf = window.fapstreamPerf;
-    if (perf.firstFrameMs === null) perf.firstFrameMs = performance.now();
+    if (perf.firstFrameMs === null) {
+      perf.firstFrameMs = performance.now();
+      updateOverlay(now, true);
+    }
     perf.renderedFrames++;
     if (lastFrameTime) {
       const dt = now - lastFrameTime;
