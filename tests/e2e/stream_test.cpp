@@ -150,11 +150,13 @@ TEST(Stream, LowerModeGetsNoPreambleAndTheSameFaps) {
   EXPECT_EQ(read_file(dir + "/lo.fap"), a);
 }
 
-TEST(Stream, LiveLateJoinerStartsAtAnIntraFrameWithTheSameValues) {
+// A decoder joins a shared timeline (25 fps, 3 s = 75 frames, intra every `intra_period` s)
+// once the first has shown frame 12: it starts at the next frame broadcast, bridged to the
+// timeline's next intra frame by a coder of its own, and decodes the same values throughout.
+void late_joiner_starts_at_once(const char* intra_period) {
   const std::string dir = fresh_dir();
-  // 25 fps, intra every 0.4 s = 10 frames, 3 s = 75 frames on one shared timeline.
   Encoder enc = start_encoder(dir, {"--vertices", "2000", "--seconds", "3", "--live",
-                                    "--intra-period", "0.4", "--clients", "2"});
+                                    "--intra-period", intra_period, "--clients", "2"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
   auto first = start_decoder(dir, enc.port,
                              {"--dump", dir + "/first", "--format", "obj", "--save-fap",
@@ -172,8 +174,8 @@ TEST(Stream, LiveLateJoinerStartsAtAnIntraFrameWithTheSameValues) {
   EXPECT_EQ(json_number(fs, "first_frame_index"), 0);
   EXPECT_EQ(json_number(fs, "frames"), 75);
   const double start = json_number(ls, "first_frame_index");
-  EXPECT_GE(start, 20);
-  EXPECT_EQ(std::fmod(start, 10.0), 0.0);
+  EXPECT_GE(start, 13);
+  EXPECT_LT(start, 75);
   EXPECT_EQ(json_number(ls, "frames_skipped"), 0);
   EXPECT_EQ(json_number(ls, "frames"), 75 - start);
 
@@ -191,6 +193,13 @@ TEST(Stream, LiveLateJoinerStartsAtAnIntraFrameWithTheSameValues) {
       }
   }
 }
+
+// Intra every 0.4 s: the bridge lasts until the next multiple of 10.
+TEST(Stream, LiveLateJoinerStartsAtOnceWithTheSameValues) { late_joiner_starts_at_once("0.4"); }
+
+// Intra every 10 s: no intra frame after frame 0 in the 75, so a joiner that waited for one
+// would get no frame at all.
+TEST(Stream, LiveLateJoinerOfALongIntraPeriodStartsAtOnce) { late_joiner_starts_at_once("10"); }
 
 // --live-wait 3: the shared timeline waits for the third decoder, so all three see every frame
 // from frame 0, although the second and third connect only after the first is streaming.

@@ -222,14 +222,14 @@ TEST(WebSocket, ViewersGetOneMessagePerBinaryMessageAndBadInputNeverDisturbsThem
   for (const auto& m : f.binary)
     fap_frames += m[0] == static_cast<std::uint8_t>(MsgType::kFapFrame);
   EXPECT_GE(fap_frames, 10u) << "the good viewer stalled (" << frames_before << " before)";
-  // A TCP decoder joins the same live timeline (--listen and --http: one hub): it starts at
-  // an intra frame the WebSocket viewer's timeline has reached, not at frame 0.
+  // A TCP decoder joins the same live timeline (--listen and --http: one hub): it starts
+  // where the WebSocket viewer's timeline has reached (bridged to its next intra frame), not at
+  // frame 0.
   auto tcp =
       start_decoder(dir, enc.port, {"--frames", "10", "--stats-json", dir + "/tcp.json"}, "tcp");
   ASSERT_EQ(tcp->wait(30), 0) << tcp->log();
   const std::string js = read_file(dir + "/tcp.json");
   EXPECT_GT(json_number(js, "first_frame_index"), 0) << js;
-  EXPECT_EQ(static_cast<int>(json_number(js, "first_frame_index")) % 50, 0) << js;  // 2 s at 25 fps
   const int late = upgraded(port);
   ASSERT_GE(late, 0);
   const auto lh = client_frame(0x2, {h.begin(), h.end()});

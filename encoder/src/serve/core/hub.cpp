@@ -73,6 +73,9 @@ struct Conn {
   std::string reason;
   // --live
   bool joined = false, skipping = false;
+  // A viewer that joined between two intra frames of the shared timeline: until the next one,
+  // its frames are the timeline's reconstruction coded by this coder of its own (hold 0).
+  std::optional<BroadcastCoder> bridge;
   std::uint64_t skipped = 0, skip_events = 0;
 
   std::size_t pending() const { return queue.size() + (write_pending ? 1 : 0); }
@@ -538,8 +541,9 @@ struct Hub::Impl final : public LiveSink {
     }
   }
 
-  // The fan-out of one timeline frame to every streaming decoder: late joiners and decoders
-  // that fell behind enter at a refresh frame; a full queue starts skipping (never blocks).
+  // The fan-out of one timeline frame to every streaming decoder: a late joiner starts at once
+  // (bridged to the next refresh frame), a decoder that fell behind resumes at a refresh frame;
+  // a full queue starts skipping (never blocks).
   // The frame is coded once, for all its receivers (BroadcastCoder): a pushed frame stamped
   // with its packet's arrival (a decoder's latency then runs from the packet received to the
   // frame decoded), a clip frame with the moment of its fan-out.
@@ -550,27 +554,33 @@ struct Hub::Impl final : public LiveSink {
     const bool after_uncoded = !previous_coded_;
     previous_coded_ = false;
     std::optional<BroadcastCoder::Coded> coded;
+    const glm::vec3* ht = pushed ? &pushed->head_translation : head_translation(k);
+    const std::uint64_t stamp = pushed ? pushed->arrival_us : steady_now_us();
     auto code = [&]() -> const BroadcastCoder::Coded& {
       if (!coded) {
         if (!coder_) coder_.emplace(config_);
-        // Every receiver of an inter frame received the previous broadcast (joining and
-        // resuming happen at intra frames only), so an uncoded previous frame means intra;
-        // forcing it keeps the stream decodable even if that rule were ever broken.
+        // Every receiver of this coder's inter frame received its previous one (resuming is at
+        // intra frames only, a joiner is bridged by its own coder), so an uncoded previous
+        // frame means intra; forcing it keeps the stream decodable were that rule broken.
         const bool force = intra || after_uncoded;
-        const glm::vec3* ht = pushed ? &pushed->head_translation : head_translation(k);
-        coded = pushed ? coder_->code(static_cast<std::uint32_t>(k), pushed->frame, ht,
-                                      pushed->arrival_us, force)
-                       : coder_->code(static_cast<std::uint32_t>(k),
-                                      src_.faps.frames[k % src_.faps.frames.size()], ht,
-                                      steady_now_us(), force);
+        coded = coder_->code(static_cast<std::uint32_t>(k),
+                             pushed ? pushed->frame : src_.faps.frames[k % src_.faps.frames.size()],
+                             ht, stamp, force);
         previous_coded_ = true;
       }
       return *coded;
     };
     for (const auto& c : all) {
       if (!c->joined) {
-        if (!intra) continue;  // a late joiner waits for the next intra frame
         c->joined = true;
+        // It starts now, not at the next intra frame (up to --intra-period away): the
+        // timeline's reconstruction re-coded exactly, intra first, decodes to what every
+        // other viewer decodes.
+        if (!intra) {
+          ServerConfig exact = config_;
+          exact.tuning = {};
+          c->bridge.emplace(exact);
+        }
       }
       if (c->skipping) {
         if (intra && c->pending() <= queue_frames_ / 4) {
@@ -582,9 +592,17 @@ struct Hub::Impl final : public LiveSink {
       }
       if (c->pending() >= queue_frames_) {
         c->skipping = true;
+        c->bridge.reset();  // it resumes at an intra frame of the timeline
         ++c->skipped;
         ++c->skip_events;
         log(*c, "too slow: skipping to the next intra frame");
+        continue;
+      }
+      if (c->bridge && intra) c->bridge.reset();
+      if (c->bridge) {
+        code();
+        enqueue_coded(*c, c->bridge->code(static_cast<std::uint32_t>(k), coder_->reconstructed(),
+                                          ht, stamp, false));
         continue;
       }
       enqueue_coded(*c, code());

@@ -91,6 +91,11 @@ class BroadcastCoder {
               std::uint64_t send_time_us, bool intra, Bytes& out);
   // Frames coded so far.
   std::uint64_t frames_coded() const { return coded_; }
+  // What decoders output for the last coded frame (its closed-loop reconstruction, FAP units;
+  // mask = config.codec.mask). Coded again with hold 0 (plain rounding) by a coder of the same
+  // codec parameters, it decodes to the same values: how a viewer joins a timeline between its
+  // intra frames (the hub).
+  const FapFrame& reconstructed() const { return encoder_.reconstructed(); }
 
  private:
   ServerConfig config_;
