@@ -5,11 +5,14 @@
 // server over loopback. Each load is a fresh browser context (no HTTP or code cache).
 //
 //   node bench/bench_first_frame.mjs BUILD_DIR [--loads 5] [--size 640x480] [--aa 0|1]
-//        [--fat-source shapes|animation] [--fap FILE (the built-in face instead)]
+//        [--fat-source shapes|animation] [--fap FILE (the built-in face instead)] [--live]
+//        [--web-root DIR (serve another page, e.g. an older build's web root)]
 //
 // fapstream: `encoder --input facecap_decoded.glb --fdp examples/facecap/facecap.fdp --http
 // 127.0.0.1:0 --realtime --loop` (what a user runs; the analysis happens once, before the
-// first load), the page at /. Prints, per side, the median and range of the first frame (ms
+// first load), the page at /; with --live one shared timeline (`--live --loop`) that every load
+// joins wherever it is (a late joiner starts at once, docs/protocol.md), else each load's own
+// timeline from frame 0. Prints, per side, the median and range of the first frame (ms
 // since navigation) and the median of every mark the page sets (web/viewer.js), and the
 // preamble's size. Needs the build's web root (build/web: page, three.js, WASM decoder).
 import { spawn } from 'node:child_process';
@@ -31,6 +34,8 @@ const [w, h] = opt('--size', '640x480').split('x').map(Number);
 const aa = opt('--aa', '1');
 const fatSource = opt('--fat-source', 'shapes');
 const fap = opt('--fap', '');
+const live = argv.includes('--live');
+const webRoot = opt('--web-root', '');  // another page to serve (e.g. an older build's)
 if (!(loads >= 1 && loads <= 100) || !(w > 0 && h > 0) || !['0', '1'].includes(aa) ||
     !['shapes', 'animation'].includes(fatSource)) {
   console.error('bench_first_frame: bad arguments (--loads 1..100, --size WxH, --aa 0|1, ' +
@@ -119,7 +124,8 @@ const basePort = server.address().port;
 const portFile = path.join(tmp, 'port');
 const encArgs = fap ? ['--fap', fap] : ['--input', glb, '--fdp', fdp, '--fat-source', fatSource];
 const enc = spawn(encoderExe, [...encArgs, '--http', '127.0.0.1:0', '--port-file', portFile,
-                               '--realtime', '--loop', '--quiet'],
+                               live ? '--live' : '--realtime', '--loop', '--quiet',
+                               ...(webRoot ? ['--web-root', webRoot] : [])],
                   { stdio: ['ignore', 'ignore', 'inherit'] });
 let encExit = null;
 enc.on('exit', (code, sig) => { encExit = code ?? sig; });
@@ -186,7 +192,7 @@ try {
   }
   const stats = JSON.parse(results.fapstream.stats || '{}');
   console.log(`fapstream preamble ${stats.preamble_bytes} B; baseline glTF ` +
-              `${fs.statSync(glbMeshopt).size} B; ${w}x${h}, aa=${aa}, load average ` +
+              `${fs.statSync(glbMeshopt).size} B; ${w}x${h}, aa=${aa}${live ? ', --live' : ''}, load average ` +
               `${(await import('node:os')).loadavg().map((x) => x.toFixed(1)).join(' ')}`);
 } catch (e) {
   console.error(`bench_first_frame: ${e.message ?? e}`);
