@@ -19,16 +19,13 @@ import { spawn } from 'node:child_process';
 import fs from 'node:fs';
 import http from 'node:http';
 import path from 'node:path';
-import { fileURLToPath, pathToFileURL } from 'node:url';
+import { fileURLToPath } from 'node:url';
+
+import { launchChromium, parseArgs } from '../tests/web/harness.mjs';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const root = path.resolve(here, '..');
-const argv = process.argv.slice(2);
-const opt = (name, def) => {
-  const i = argv.indexOf(name);
-  return i >= 0 && i + 1 < argv.length ? argv[i + 1] : def;
-};
-const build = path.resolve(argv[0] && !argv[0].startsWith('--') ? argv[0] : 'build');
+const { argv, opt, build } = parseArgs();
 const loads = Number(opt('--loads', '5'));
 const [w, h] = opt('--size', '640x480').split('x').map(Number);
 const aa = opt('--aa', '1');
@@ -54,8 +51,6 @@ for (const f of [three, glbMeshopt, glb, encoderExe, path.join(build, 'web/wasm/
     process.exit(2);
   }
 }
-const { chromium } = await import(
-    pathToFileURL(path.join(root, 'web/node_modules/playwright-core/index.mjs')).href);
 const tmp = fs.mkdtempSync(path.join(process.env.TMPDIR ?? path.join(build, 'test-tmp'),
                                      'bench-first-frame-'));
 
@@ -141,13 +136,7 @@ const until = async (pred, ms, what) => {
   throw new Error(`timed out after ${ms} ms waiting for ${what}`);
 };
 
-const browser = await chromium.launch({
-  executablePath: process.env.FAPSTREAM_CHROMIUM ?? '/usr/bin/chromium',
-  headless: true,
-  args: ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
-         '--disable-background-networking', '--disable-component-update', '--disable-sync',
-         '--use-gl=angle', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'],
-});
+const browser = await launchChromium();
 const median = (v) => {
   const s = [...v].sort((a, b) => a - b);
   return s.length ? s[Math.floor((s.length - 1) / 2)] : NaN;

@@ -22,14 +22,11 @@ import path from 'node:path';
 import { createRequire } from 'node:module';
 import { fileURLToPath, pathToFileURL } from 'node:url';
 
+import { parseArgs } from '../tests/web/harness.mjs';
+
 const here = path.dirname(fileURLToPath(import.meta.url));
 const root = path.resolve(here, '..');
-const argv = process.argv.slice(2);
-const opt = (name, def) => {
-  const i = argv.indexOf(name);
-  return i >= 0 && i + 1 < argv.length ? argv[i + 1] : def;
-};
-const build = path.resolve(argv[0] && !argv[0].startsWith('--') ? argv[0] : 'build');
+const { argv, opt, build } = parseArgs();
 const wasmUrl = pathToFileURL(path.resolve(opt('--wasm', path.join(build, 'web/wasm/fapstream.mjs')))).href;
 // The page's script as the build serves it (build/web has no package.json to type it).
 const clientUrl = pathToFileURL(path.join(build, 'web/fapstream.js')).href;

@@ -20,13 +20,14 @@ import { spawn } from 'node:child_process';
 import fs from 'node:fs';
 import path from 'node:path';
 import zlib from 'node:zlib';
-import { fileURLToPath, pathToFileURL } from 'node:url';
+import { fileURLToPath } from 'node:url';
+
+import { launchChromium } from './harness.mjs';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const root = path.resolve(here, '../..');
 const build = path.resolve(process.argv[2] ?? 'build');
 const bench = process.argv.includes('--bench');
-const { chromium } = await import(pathToFileURL(path.join(root, 'web/node_modules/playwright-core/index.mjs')).href);
 
 const encoderExe = path.join(build, 'encoder/encoder');
 const decoderExe = path.join(build, 'decoder/decoder');
@@ -153,13 +154,7 @@ function percentile(v, p) {
   return s.length ? s[Math.min(s.length - 1, Math.max(0, Math.ceil((p / 100) * s.length) - 1))] : 0;
 }
 
-const browser = await chromium.launch({
-  executablePath: process.env.FAPSTREAM_CHROMIUM ?? '/usr/bin/chromium',
-  headless: true,
-  args: ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
-         '--disable-background-networking', '--disable-component-update', '--disable-sync',
-         '--use-gl=angle', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'],
-});
+const browser = await launchChromium();
 
 try {
   // ---- the model: the Face Cap head's own animation, extracted once (~8 s) ----
