@@ -11,6 +11,7 @@
 #include <sstream>
 #include <stdexcept>
 #include <thread>
+#include <vector>
 
 #include <arpa/inet.h>
 #include <fcntl.h>
@@ -126,6 +127,30 @@ bool wait_for_file(const std::string& path, double timeout_s, Child* alive) {
   }
 }
 
+namespace {
+// The folders fresh_dir() made for the running test: removed when it passes, kept (their logs
+// and files say what happened) when it fails.
+std::vector<std::string>& test_dirs() {
+  static std::vector<std::string> dirs;
+  return dirs;
+}
+class RemoveDirsOfPassedTests final : public ::testing::EmptyTestEventListener {
+  void OnTestEnd(const ::testing::TestInfo& info) override {
+    if (info.result()->Passed())
+      for (const std::string& d : test_dirs()) {
+        std::error_code ec;
+        std::filesystem::remove_all(d, ec);
+      }
+    test_dirs().clear();
+  }
+};
+// Registered before main() runs the tests (gtest_main): the listener list owns it.
+const bool kListenerAdded = [] {
+  ::testing::UnitTest::GetInstance()->listeners().Append(new RemoveDirsOfPassedTests);
+  return true;
+}();
+}  // namespace
+
 std::string fresh_dir() {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
   std::string name = std::string("fapstream_e2e_") + info->test_suite_name() + "_" + info->name() +
@@ -133,6 +158,7 @@ std::string fresh_dir() {
   const std::string dir = ::testing::TempDir() + name;
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
+  test_dirs().push_back(dir);
   return dir;
 }
 

@@ -43,7 +43,8 @@ bool file_exists(const std::string& path);
 // Polls until `path` exists and is non-empty (or `alive` has exited): true when it appeared.
 bool wait_for_file(const std::string& path, double timeout_s, Child* alive = nullptr);
 
-// A fresh, empty folder under ::testing::TempDir() named after the running test.
+// A fresh, empty folder under ::testing::TempDir() named after the running test; removed after
+// the test when it passed, kept when it failed.
 std::string fresh_dir();
 
 // Starts `encoder --listen 127.0.0.1:0 --port-file DIR/port <extra>` and returns its port
