@@ -150,10 +150,14 @@ void EncoderSession::append_frame(std::uint32_t index, const FapFrame& frame,
 }
 
 void EncoderSession::append_coded(std::span<const std::uint8_t> framed, bool intra, Bytes& out) {
+  note_coded(intra);
+  out.insert(out.end(), framed.begin(), framed.end());
+}
+
+void EncoderSession::note_coded(bool intra) {
   if (state_ != State::kStreaming) throw Error("EncoderSession: not streaming");
   if (frames_sent_ == 0 && !intra)
     throw Error("EncoderSession: a session's first frame must be an intra frame");
-  out.insert(out.end(), framed.begin(), framed.end());
   own_chain_ = false;
   ++frames_sent_;
 }

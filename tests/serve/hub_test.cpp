@@ -3,6 +3,7 @@
 // so every real transport (serve/tcp, serve/websocket, serve/nats) is only an adapter.
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
@@ -25,6 +26,10 @@ struct Viewer {
   StreamClient client;
   std::vector<DecodedFrame> frames;
   bool closed = false;
+  // How many bytes its link's try_write takes at once (0: none, as a link without that path;
+  // a few: a byte stream whose buffer is nearly full).
+  std::size_t takes_at_once = 0;
+  std::size_t taken_at_once = 0;  // bytes its try_write took
   void take() {
     DecodedFrame f;
     while (client.pop_frame(f)) frames.push_back(f);
@@ -67,6 +72,14 @@ class MemoryLink final : public Link {
     viewer_.client.feed(messages);
     viewer_.take();
     co_return;
+  }
+  std::size_t try_write(std::span<const std::uint8_t> messages) override {
+    if (viewer_.closed) return 0;
+    const std::size_t n = std::min(messages.size(), viewer_.takes_at_once);
+    viewer_.client.feed(messages.first(n));
+    viewer_.take();
+    viewer_.taken_at_once += n;
+    return n;
   }
   void shutdown_send() override {
     eof_ = true;
@@ -170,13 +183,20 @@ TEST(Hub, RefusesTheViewerBeyondMaxClients) {
   EXPECT_EQ(second.client.server_error()->code, ErrorCode::kTooManyClients);
 }
 
-TEST(Hub, LiveViewersShareOneTimeline) {
+// `at_once`: what viewer a's link takes per try_write (b's takes everything): the hub writes a
+// shared frame from its own thread when nothing is queued, and queues what the link did not take.
+void live_viewers_share_one_timeline(std::size_t at_once) {
   EncoderOptions o = small_face(2);
   o.live = true;
   o.live_wait = 2;  // both from frame 0 (paced at 25 fps: one second)
   Viewer a(ClientMode::kLower), b(ClientMode::kHigher);
+  a.takes_at_once = at_once;
+  b.takes_at_once = SIZE_MAX;
   MemoryTransport t({&a, &b});
   ASSERT_EQ(serve(o, t), 0);
+  // b's 25 frames all went out at once; a's took its prefixes, the rest went through write().
+  EXPECT_GT(b.taken_at_once, 25u * 9u);
+  EXPECT_EQ(a.taken_at_once, at_once == 0 ? 0u : 25u * at_once);
   ASSERT_TRUE(a.client.finish()) << a.client.error();
   ASSERT_TRUE(b.client.finish()) << b.client.error();
   ASSERT_EQ(a.frames.size(), 25u);
@@ -190,6 +210,11 @@ TEST(Hub, LiveViewersShareOneTimeline) {
     EXPECT_EQ(b.frames[k].intra, k == 0);
     EXPECT_EQ(a.frames[k].frame.value, b.frames[k].frame.value) << "frame " << k;
   }
+}
+
+TEST(Hub, LiveViewersShareOneTimeline) { live_viewers_share_one_timeline(0); }
+TEST(Hub, LiveViewersShareOneTimelineWhenALinkTakesPartOfAFrameAtOnce) {
+  live_viewers_share_one_timeline(7);
 }
 
 TEST(Hub, NeedsATransport) {

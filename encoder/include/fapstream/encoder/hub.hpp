@@ -43,6 +43,14 @@ class Link {
   // Sets `ec` on failure.
   virtual asio::awaitable<void> write(std::span<const std::uint8_t> messages,
                                       std::error_code& ec) = 0;
+  // Writes what the link takes at once, without waiting (called by the hub, on its thread, only
+  // when no write() is in flight); returns the bytes taken: a byte stream (TCP) may take a
+  // prefix, a message transport all or nothing. 0 also on an error, which write() then meets.
+  // The rest must follow through write(). Default: nothing (every write goes through write()).
+  virtual std::size_t try_write(std::span<const std::uint8_t> messages) {
+    (void)messages;
+    return 0;
+  }
   // Our last message is written: let the peer read it, then end (TCP: shutdown(send);
   // WebSocket: close frame). The hub closes the link after kLingerSeconds or the peer's EOF.
   virtual void shutdown_send() = 0;

@@ -41,13 +41,16 @@ Clock::duration seconds_to_duration(double s) {
 // One queued write. A viewer's own timeline (kFrame) and EndOfStream are coded by the writer
 // just before they are written, so the send time in such a frame is the moment it goes to the
 // socket, and the session's frame count always matches what was coded. A shared timeline's
-// frame (kCoded) is coded once in broadcast() for every viewer and stamped there.
+// frame (kCoded) is coded once in broadcast() for every viewer and stamped there; it is written
+// from the shared buffer (from `offset` on when the link took a prefix at once, enqueue_coded).
 struct Out {
   enum Kind { kBytes, kFrame, kCoded, kEnd } kind = kBytes;
   Bytes bytes;                         // kBytes
   std::uint64_t frame = 0;             // kFrame: timeline index (kCoded carries its own)
   bool intra = false;                  // kFrame: the timeline's refresh frame; kCoded: as coded
   std::shared_ptr<const Bytes> coded;  // kCoded: the framed message, shared by every viewer
+  std::size_t offset = 0;              // kCoded: bytes of it already written
+  bool counted = false;                // kCoded: the session has counted it (note_coded)
 };
 
 struct Conn {
@@ -350,11 +353,16 @@ struct Hub::Impl final : public LiveSink {
       Out next = std::move(c->queue.front());
       c->queue.pop_front();
       Bytes buf = std::move(next.bytes);
-      if (next.kind != Out::kBytes) {
+      // A shared frame is written from its shared buffer; the rest from `buf`, once filled.
+      std::span<const std::uint8_t> shared;
+      if (next.kind == Out::kCoded && next.counted) {
+        shared = std::span<const std::uint8_t>(*next.coded).subspan(next.offset);
+      } else if (next.kind != Out::kBytes) {
         if (!c->session || c->session->state() != EncoderSession::State::kStreaming) continue;
         const std::uint64_t k = next.frame;
         if (next.kind == Out::kCoded) {
-          c->session->append_coded(*next.coded, next.intra, buf);
+          c->session->note_coded(next.intra);
+          shared = *next.coded;
         } else if (next.kind == Out::kFrame) {
           c->session->append_frame(static_cast<std::uint32_t>(k),
                                    src_.faps.frames[k % src_.faps.frames.size()],
@@ -363,12 +371,14 @@ struct Hub::Impl final : public LiveSink {
           c->session->append_end_of_stream(buf);
         }
       }
+      const std::span<const std::uint8_t> data =
+          next.kind == Out::kCoded ? shared : std::span<const std::uint8_t>(buf);
       c->write_pending = true;
       c->write_started = Clock::now();
       std::error_code ec;
       // One contiguous buffer per frame: the link writes it in as few syscalls as the kernel
       // allows, and no other write can interleave.
-      co_await c->link->write(buf, ec);
+      co_await c->link->write(data, ec);
       c->write_pending = false;
       c->drained.cancel();
       if (c->closed) co_return;
@@ -408,19 +418,29 @@ struct Hub::Impl final : public LiveSink {
   }
 
   void enqueue(Conn& c, Bytes bytes) {
-    c.queue.push_back(Out{Out::kBytes, std::move(bytes), 0, false, nullptr});
+    c.queue.push_back(Out{Out::kBytes, std::move(bytes), 0, false, nullptr, 0, false});
     c.wake.cancel();
   }
   void enqueue_frame(Conn& c, std::uint64_t k) {
-    c.queue.push_back(Out{Out::kFrame, {}, k, false, nullptr});
+    c.queue.push_back(Out{Out::kFrame, {}, k, false, nullptr, 0, false});
     c.wake.cancel();
   }
   void enqueue_coded(Conn& c, const BroadcastCoder::Coded& coded) {
-    c.queue.push_back(Out{Out::kCoded, {}, 0, coded.intra, coded.framed});
+    // Nothing queued and no write in flight: the link takes the frame now, from here, instead
+    // of after a trip through its writer coroutine (the 10th viewer's latency is then the 9
+    // writes before it, as with plain sockets); what it does not take is queued.
+    Out out{Out::kCoded, {}, 0, coded.intra, coded.framed, 0, false};
+    if (c.queue.empty() && !c.write_pending) {
+      c.session->note_coded(coded.intra);
+      out.counted = true;
+      out.offset = c.link->try_write(*coded.framed);
+      if (out.offset == coded.framed->size()) return;
+    }
+    c.queue.push_back(std::move(out));
     c.wake.cancel();
   }
   void enqueue_end(Conn& c) {
-    c.queue.push_back(Out{Out::kEnd, {}, 0, false, nullptr});
+    c.queue.push_back(Out{Out::kEnd, {}, 0, false, nullptr, 0, false});
     c.wake.cancel();
   }
 

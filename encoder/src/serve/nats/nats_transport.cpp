@@ -410,6 +410,12 @@ class NatsLink final : public Link {
     pub_->on_bytes(messages);
     co_return;
   }
+  // Publishing never waits on a viewer (the library buffers): always all of it.
+  std::size_t try_write(std::span<const std::uint8_t> messages) override {
+    if (closed_) return 0;
+    pub_->on_bytes(messages);
+    return messages.size();
+  }
 
   void shutdown_send() override {
     // Our last message is published; the "peer" reads nothing, so end at once (EOF).

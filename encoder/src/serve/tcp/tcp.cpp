@@ -24,6 +24,9 @@ class TcpLink final : public Link {
     std::error_code ec;
     socket_.set_option(tcp::no_delay(true), ec);
     if (send_buffer > 0) socket_.set_option(asio::socket_base::send_buffer_size(send_buffer), ec);
+    // try_write's send must never block the hub's thread (asynchronous operations are
+    // unaffected by this flag).
+    socket_.non_blocking(true, ec);
     const auto remote = socket_.remote_endpoint(ec);
     peer_ =
         ec ? std::string("?") : remote.address().to_string() + ":" + std::to_string(remote.port());
@@ -38,6 +41,11 @@ class TcpLink final : public Link {
                               std::error_code& ec) override {
     co_await asio::async_write(socket_, asio::buffer(messages.data(), messages.size()),
                                asio::redirect_error(asio::use_awaitable, ec));
+  }
+  std::size_t try_write(std::span<const std::uint8_t> messages) override {
+    std::error_code ec;
+    const std::size_t n = socket_.write_some(asio::buffer(messages.data(), messages.size()), ec);
+    return ec ? 0 : n;
   }
   void shutdown_send() override {
     std::error_code ec;

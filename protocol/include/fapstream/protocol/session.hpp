@@ -133,6 +133,8 @@ class EncoderSession {
   // not intra (a decoder can enter only at an intra frame). After it, append_frame's next
   // frame is intra (its own coder did not see the broadcast frames).
   void append_coded(std::span<const std::uint8_t> framed, bool intra, Bytes& out);
+  // As append_coded for a frame the transport sends itself (counts it, same checks, no copy).
+  void note_coded(bool intra);
   // Appends EndOfStream{frames_sent()} and closes the session.
   void append_end_of_stream(Bytes& out);
   // Appends an Error frame and closes the session (e.g. kShuttingDown).
