@@ -1,6 +1,8 @@
 // bench_preamble: what the higher-mode preamble costs per head, protocol 2 (zlib of the raw
-// mesh and FAT bytes, rebuilt here as protocol 2 sent them) against protocol 4 (preamble.hpp),
-// the error protocol 4 adds end to end and the time to encode and decode it.
+// mesh and FAT bytes, rebuilt here as protocol 2 sent them) against protocol 4's coding (the
+// Fat payload without a basis) and protocol 5's (with the head's morph targets as the basis,
+// when it has them; preamble.hpp), the error they add end to end (the same: the basis changes
+// the bytes, not the decoded FAT) and the time to encode and decode them.
 //
 //   bench_preamble [--data DIR] [--source DIR] [--inputs builtin,facecap,s07,facecap-animation]
 //                  [--stats] [--vertices N] [--position-step S] [--fat-step S] [--prune S]
@@ -192,14 +194,18 @@ int main(int argc, char** argv) {
   const std::string meshopt = data + "/threejs-facecap/facecap.meshopt.glb";
   std::printf("steps (ES0): positions %g, FAT %g, prune %g\n", q.position_step_es0, q.fat_step_es0,
               q.fat_prune_es0);
-  std::printf("%-18s %6s | %9s %7s %9s %9s | %8s %7s %8s %8s | %9s %9s %9s %9s | %s\n", "head",
-              "verts", "v2 model", "fdps", "v2 fat", "v2 total", "v4 model", "fdps", "v4 fat",
-              "v4 total", "added %ES0", "v4 dec ms", "v4 enc ms", "v2 dec ms", "glTF (meshopt)");
+  std::printf(
+      "%-18s %6s | %9s %7s %9s %9s | %8s %7s %8s %8s | %9s %9s %9s %9s | %7s %7s %8s %8s "
+      "%9s %9s | %s\n",
+      "head", "verts", "v2 model", "fdps", "v2 fat", "v2 total", "v4 model", "fdps", "v4 fat",
+      "v4 total", "added %ES0", "v4 dec ms", "v4 enc ms", "v2 dec ms", "targets", "basis B",
+      "v5 fat", "v5 total", "v5 dec ms", "v5 enc ms", "model %ES0 | glTF (meshopt)");
   std::stringstream ws(which);
   for (std::string n; std::getline(ws, n, ',');) {
     FaceModel model;
     std::vector<FapFrame> faps;
     std::string name = n, gltf = "-";
+    double model_error = -1;  // the analysis' own reconstruction error of its clip, % ES0
     if (n == "builtin") {
       const BuiltinFace face = make_builtin_face(builtin_vertices);
       faps = make_builtin_performance(face, 10.0, 25.0).frames;
@@ -213,6 +219,7 @@ int main(int argc, char** argv) {
       if (n == "s07") o.weights = data + "/livelinkface-csv/S07-001.csv";
       if (n == "facecap-animation") o.fat_source = "animation";
       AnalysisResult r = extract(o);
+      model_error = r.recon_rms_pct_es0;
       model = std::move(r.model);
       faps = std::move(r.faps.frames);
       name = n == "s07"       ? "Face Cap + S07"
@@ -233,6 +240,14 @@ int main(int argc, char** argv) {
     const Bytes v4_model = encode_model(model.mesh, model.fapu.ES0, q);
     const Bytes v4_fat = encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu, q);
     const double enc_ms = ms_since(t_enc);
+    const auto t_enc5 = Clock::now();
+    const Bytes v5_fat =
+        encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu, q, model.targets);
+    const double enc5_ms = ms_since(t_enc5);
+    // The basis alone: a payload with it and no tables, minus one without either.
+    const std::size_t basis_bytes =
+        encode_fat_message(Fat{}, nv, model.mesh.triangles, model.fapu, q, model.targets).size() -
+        encode_fat_message(Fat{}, nv, model.mesh.triangles, model.fapu, q).size();
     // Decode time: best of 5 runs.
     double dec_ms = 1e30;
     FaceModel recon = model;
@@ -241,6 +256,14 @@ int main(int argc, char** argv) {
       recon.mesh = decode_model(v4_model);
       recon.fat = decode_fat_message(v4_fat, nv, recon.mesh.triangles);
       dec_ms = std::min(dec_ms, ms_since(t0));
+    }
+    double dec5_ms = 1e30;
+    Fat fat5;
+    for (int k = 0; k < 5; ++k) {
+      const auto t0 = Clock::now();
+      const Mesh mesh = decode_model(v4_model);
+      fat5 = decode_fat_message(v5_fat, nv, mesh.triangles);
+      dec5_ms = std::min(dec5_ms, ms_since(t0));
     }
     // Protocol 2's decode for comparison: inflate both, parse the FAT.
     double v2_ms = 1e30;
@@ -275,13 +298,25 @@ int main(int argc, char** argv) {
     }
     if (!exact)
       std::printf("NOT EXACT: re-coding the reconstruction changed it (%s)\n", name.c_str());
+    // The basis must not change the decoded FAT.
+    bool same5 = fat5.tables.size() == recon.fat.tables.size();
+    for (std::size_t t = 0; same5 && t < fat5.tables.size(); ++t) {
+      const auto &a = fat5.tables[t].meshes, &b = recon.fat.tables[t].meshes;
+      same5 = a.size() == b.size();
+      for (std::size_t e = 0; same5 && e < a.size(); ++e)
+        same5 = a[e].vertices == b[e].vertices && a[e].displacements == b[e].displacements;
+    }
+    if (!same5) std::printf("NOT EXACT: the v5 FAT differs from the v4 one (%s)\n", name.c_str());
     const std::size_t frame = 9;  // framing per message: type, length, CRC
     const std::size_t v2_total = v2_model + fdps.size() + v2_fat + 3 * frame;
     const std::size_t v4_total = v4_model.size() + fdps.size() + v4_fat.size() + 3 * frame;
+    const std::size_t v5_total = v4_model.size() + fdps.size() + v5_fat.size() + 3 * frame;
     std::printf(
-        "%-18s %6u | %9zu %7zu %9zu %9zu | %8zu %7zu %8zu %8zu | %9.4f%% %9.1f %9.1f %9.1f | %s\n",
+        "%-18s %6u | %9zu %7zu %9zu %9zu | %8zu %7zu %8zu %8zu | %9.4f%% %9.1f %9.1f %9.1f | %7zu "
+        "%7zu %8zu %8zu %9.1f %9.1f | %.4f%% | %s\n",
         name.c_str(), nv, v2_model, fdps.size(), v2_fat, v2_total, v4_model.size(), fdps.size(),
-        v4_fat.size(), v4_total, added, dec_ms, enc_ms, v2_ms, gltf.c_str());
+        v4_fat.size(), v4_total, added, dec_ms, enc_ms, v2_ms, model.targets.size(), basis_bytes,
+        v5_fat.size(), v5_total, dec5_ms, enc5_ms, model_error, gltf.c_str());
     if (stats) print_stats(model, q);
     std::fflush(stdout);
   }

@@ -16,6 +16,7 @@
 #include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/livelink.hpp"
 #include "fapstream/encoder/training.hpp"
+#include "fapstream/protocol/preamble.hpp"
 
 #include <tiny_gltf.h>
 
@@ -139,6 +140,98 @@ void take_clip(AnalysisResult& r, FapSequence faps, std::vector<RigidMotion> hea
   count_outside(r);
 }
 
+// The mesh entries of r.model.fat refitted inside the span of r.model.targets: column (table,
+// entry, interval) = sum_j C[col][j] T_j. The drive's frames are exactly sum_j w_j(f) T_j on
+// the skin (the eyeballs turn with the rigid entries), so with the design a_f (each column's
+// interval weight x FAPU at the frame's FAPs) the least-squares fit over every vertex is the
+// per-target regression of w_j on a_f: C = (A^T A + ridge)^-1 A^T W, no per-vertex solve. An
+// entry's vertices become the union of its targets' supports (the payload drops what rounds
+// to 0). Leaves the FAT as it is when the drive and the FAPs do not line up.
+void fit_fat_in_target_span(AnalysisResult& r, const ShapeTraining& tr, double ridge) {
+  const std::size_t nt = tr.drive.targets.size(), nf = r.faps.frames.size();
+  const std::size_t nb = r.model.targets.size();
+  if (nt == 0 || nb == 0 || tr.drive.weights.size() != nf * nt || tr.target_index.size() != nb)
+    return;
+  struct Col {
+    std::size_t table, entry, k;
+  };
+  std::vector<Col> cols;
+  for (std::size_t t = 0; t < r.model.fat.tables.size(); ++t)
+    for (std::size_t e = 0; e < r.model.fat.tables[t].meshes.size(); ++e)
+      for (std::size_t k = 0; k < r.model.fat.tables[t].meshes[e].intervals(); ++k)
+        cols.push_back({t, e, k});
+  const std::size_t nc = cols.size();
+  if (nc == 0) return;
+  std::vector<double> g(nc * nc, 0), b(nc * nb, 0), a(nc);
+  std::vector<float> w;
+  for (std::size_t f = 0; f < nf; ++f) {
+    const FapFrame& frame = r.faps.frames[f];
+    for (std::size_t c = 0; c < nc; ++c) {
+      const FatTable& t = r.model.fat.tables[cols[c].table];
+      const FatMeshEntry& m = t.meshes[cols[c].entry];
+      a[c] = 0;
+      if (!frame.has(t.fap)) continue;
+      w.assign(m.intervals(), 0.f);
+      fat_interval_weights(m.borders, frame.get(t.fap), w);
+      a[c] = double(w[cols[c].k]) * r.model.fapu.unit_of_fap(t.fap);
+    }
+    for (std::size_t p = 0; p < nc; ++p) {
+      if (a[p] == 0) continue;
+      for (std::size_t q = 0; q < nc; ++q) g[p * nc + q] += a[p] * a[q];
+      for (std::size_t j = 0; j < nb; ++j)
+        b[p * nb + j] += a[p] * double(tr.drive.weights[f * nt + tr.target_index[j]]);
+    }
+  }
+  for (std::size_t c = 0; c < nc; ++c)
+    g[c * nc + c] = g[c * nc + c] > 0 ? g[c * nc + c] * (1 + ridge) : 1;
+  // Gaussian elimination with partial pivoting, nb right-hand sides (b becomes C).
+  for (std::size_t p = 0; p < nc; ++p) {
+    std::size_t piv = p;
+    for (std::size_t q = p + 1; q < nc; ++q)
+      if (std::abs(g[q * nc + p]) > std::abs(g[piv * nc + p])) piv = q;
+    if (!(std::abs(g[piv * nc + p]) > 0)) return;
+    if (piv != p) {
+      for (std::size_t c = 0; c < nc; ++c) std::swap(g[p * nc + c], g[piv * nc + c]);
+      for (std::size_t j = 0; j < nb; ++j) std::swap(b[p * nb + j], b[piv * nb + j]);
+    }
+    for (std::size_t q = 0; q < nc; ++q) {
+      if (q == p || g[q * nc + p] == 0) continue;
+      const double fq = g[q * nc + p] / g[p * nc + p];
+      for (std::size_t c = p; c < nc; ++c) g[q * nc + c] -= fq * g[p * nc + c];
+      for (std::size_t j = 0; j < nb; ++j) b[q * nb + j] -= fq * b[p * nb + j];
+    }
+  }
+  for (std::size_t p = 0; p < nc; ++p)
+    for (std::size_t j = 0; j < nb; ++j) b[p * nb + j] /= g[p * nc + p];
+  // Rebuild each entry on the union of its targets' supports.
+  const std::size_t nv = r.model.mesh.positions.size();
+  std::size_t c0 = 0;
+  for (FatTable& t : r.model.fat.tables)
+    for (FatMeshEntry& m : t.meshes) {
+      const std::size_t n = m.intervals();
+      std::vector<glm::dvec3> d(nv * n, glm::dvec3(0));
+      std::vector<char> in(nv, 0);
+      for (std::size_t k = 0; k < n; ++k)
+        for (std::size_t j = 0; j < nb; ++j) {
+          const double x = b[(c0 + k) * nb + j];
+          if (x == 0) continue;
+          const MorphTarget& mt = r.model.targets[j];
+          for (std::size_t i = 0; i < mt.vertices.size(); ++i) {
+            d[mt.vertices[i] * n + k] += x * glm::dvec3(mt.offsets[i]);
+            in[mt.vertices[i]] = 1;
+          }
+        }
+      m.vertices.clear();
+      m.displacements.clear();
+      for (std::size_t v = 0; v < nv; ++v) {
+        if (!in[v]) continue;
+        m.vertices.push_back(static_cast<std::uint32_t>(v));
+        for (std::size_t k = 0; k < n; ++k) m.displacements.push_back(glm::vec3(d[v * n + k]));
+      }
+      c0 += n;
+    }
+}
+
 }  // namespace
 
 AnalysisResult analyse_shapes(const std::string& gltf_path, const FdpMap& fdps,
@@ -158,7 +251,35 @@ AnalysisResult analyse_shapes(const std::string& gltf_path, const FdpMap& fdps,
   r.training_frames = train.frame_count();
   r.empty_targets = training.empty;
   r.neutral_rest = true;
+  // The targets into the head frame (a displacement turns with the pose, the origin drops),
+  // without the vertices they move by less than kTargetPruneEs0: each such entry costs the
+  // Fat payload's basis ~4 bits and moves the face by less than the FAT's own prune bound.
+  // They are rounded to the grid the Fat payload sends them on (basis_step): a FAT fitted
+  // on the rounded targets is then exactly what the payload's basis predicts, up to the
+  // gains' rounding, and its columns cost next to nothing (docs/codec.md, protocol 5).
+  constexpr double kTargetPruneEs0 = 2e-4;
+  const double prune = kTargetPruneEs0 * r.model.fapu.ES0;
+  const double grid = basis_step(r.model.fapu.ES0);
+  r.model.targets.clear();
+  for (const MorphTarget& t : training.targets) {
+    MorphTarget& out = r.model.targets.emplace_back();
+    for (std::size_t i = 0; i < t.vertices.size(); ++i) {
+      glm::vec3 d = r.pose.rotation * t.offsets[i];
+      if (!(glm::length(d) >= prune)) continue;
+      for (int a = 0; a < 3; ++a)
+        d[a] = static_cast<float>(std::nearbyint(double(d[a]) / grid) * grid);
+      out.vertices.push_back(t.vertices[i]);
+      out.offsets.push_back(d);
+    }
+  }
   if (!clip) {
+    if (training_options.in_target_span) {
+      fit_fat_in_target_span(r, training, sao.fat_ridge);
+      // analyse() left `train` in the head frame: the training error of the refitted FAT.
+      const auto [rms, worst] = reconstruction_error(r.model, r.faps, train, ao.threads);
+      r.recon_rms_pct_es0 = 100.0 * rms / r.model.fapu.ES0;
+      r.recon_max_pct_es0 = 100.0 * worst / r.model.fapu.ES0;
+    }
     // Until a clip is played: the training motion without its rest frame is the stream.
     r.faps.frames.erase(r.faps.frames.begin());
     r.head_motion.erase(r.head_motion.begin());

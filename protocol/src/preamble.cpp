@@ -306,6 +306,10 @@ struct FatContexts {
   rc::SInt inc[2][3][3][kBuckets];  // [side][min(distance, 3) - 1][axis][bucket of the prediction]
   rc::UInt ref_count, ref_back;
   rc::SInt ref_gain;
+  // The basis (the head's morph targets): count, per target its vertex count and gaps, and
+  // its grid offsets minus their known neighbours' mean, by axis and that mean's size.
+  rc::UInt target_count, target_vertex_count, target_vertex_delta;
+  rc::SInt target[3][kBuckets];
 };
 
 int bucket(std::int32_t v) {
@@ -459,10 +463,22 @@ class NeighbourPredictor {
 // entry's vertices x 3); the FAT of a blendshape head is close to low rank (its ~100 columns
 // lie within ~1 grid step of a ~60-dimensional span), so a column is predicted by a linear
 // combination of at most kMaxRefs earlier columns, gains in 1/2^16, chosen by the encoder.
-constexpr std::uint32_t kMaxRefs = 24;
-constexpr std::uint32_t kRefWindow = 128;   // the encoder searches the last 128 columns
+constexpr std::uint32_t kMaxRefs = 64;
+constexpr std::uint32_t kRefWindow = 128;    // the encoder searches the last 128 columns
+constexpr std::uint32_t kMaxTargets = 1024;  // basis fields in one Fat payload
+// The basis is on a grid 2^kBasisShift times finer than the FAT's (basis_step). A FAT built
+// from targets already on that grid (the encoder's shapes FAT) is predicted exactly up to the
+// gains' rounding, whatever the shift; a finer grid only helps FATs built from other targets,
+// and costs ~1 bit per coordinate per step of the shift (docs/codec.md, protocol 5).
+constexpr int kBasisShift = 0;
 constexpr std::int32_t kMaxGain = 1 << 24;  // |gain| <= 256: sums stay within int64
 constexpr int kGainShift = 16;
+// With a basis, a column mixes up to ~50 targets and the rounding of each gain adds up: gains
+// in 1/2^22 (|gain| <= 2^30, still |x| <= 256); every column value is then within 2^26 (what
+// the encoder's grid allows anyway), so 64 references sum below 2^62.
+constexpr std::int64_t kMaxGainBasis = std::int64_t{1} << 30;
+constexpr int kGainShiftBasis = 22;
+constexpr std::int64_t kMaxValueBasis = 1 << 26;
 struct Column {
   // The entry's vertex list (its FatMeshEntry's or the encoder's copy: neither is reallocated
   // while columns are coded) and the grid offsets at the column's border, vertices x 3.
@@ -471,7 +487,7 @@ struct Column {
 };
 struct Ref {
   std::uint32_t back;  // 1 = the previous column
-  std::int32_t gain;
+  std::int64_t gain;
 };
 
 // Adds gain x column, gathered at the current entry's slots, to acc (slots x 3).
@@ -485,20 +501,29 @@ void gather_add(const Column& c, std::int64_t gain, const NeighbourPredictor& at
   }
 }
 // The prediction of slot i, axis a from the accumulated gains, rounded (floor of x + 1/2).
-std::int32_t cross_pred(std::int64_t acc) {
-  return static_cast<std::int32_t>((acc + (std::int64_t{1} << (kGainShift - 1))) >> kGainShift);
+std::int32_t cross_pred(std::int64_t acc, int shift) {
+  return static_cast<std::int32_t>((acc + (std::int64_t{1} << (shift - 1))) >> shift);
 }
 
-// Encoder only: greedy orthogonal matching pursuit of `target` (slots x 3) over the last
-// kRefWindow columns, adding references while the residual energy falls enough to pay for one.
-std::vector<Ref> choose_refs(const std::vector<Column>& cols, const NeighbourPredictor& at,
-                             std::size_t slots, std::span<const std::int32_t> target) {
+// Encoder only: greedy orthogonal matching pursuit of `target` (slots x 3) over the basis
+// (the first `nbasis` columns, always searched: every FAT column of a blendshape head mixes
+// them) and the last kRefWindow columns after it, adding references while the residual energy
+// falls enough to pay for one.
+std::vector<Ref> choose_refs(const std::vector<Column>& cols, std::size_t nbasis,
+                             const NeighbourPredictor& at, std::size_t slots,
+                             std::span<const std::int32_t> target) {
   const std::size_t n = slots * 3;
-  const std::size_t first = cols.size() > kRefWindow ? cols.size() - kRefWindow : 0;
+  const std::size_t first =
+      std::max(nbasis, cols.size() > kRefWindow ? cols.size() - kRefWindow : 0);
   std::vector<std::vector<double>> cand;
   std::vector<std::size_t> idx;
   std::vector<std::int64_t> tmp(n);
-  for (std::size_t c = first; c < cols.size(); ++c) {
+  // With a basis only the basis: an earlier FAT column is a rounded combination of it, and
+  // referencing one adds its rounding to the prediction (measured: 217,488 B of Fat payload
+  // with the FAT's columns searched too, 136,539 without, Face Cap).
+  const std::size_t end = nbasis > 0 ? nbasis : cols.size();
+  for (std::size_t c = 0; c < end; ++c) {
+    if (c >= nbasis && c < first) continue;
     std::fill(tmp.begin(), tmp.end(), 0);
     gather_add(cols[c], 1, at, tmp.data());
     double e = 0;
@@ -507,36 +532,45 @@ std::vector<Ref> choose_refs(const std::vector<Column>& cols, const NeighbourPre
     cand.emplace_back(tmp.begin(), tmp.end());
     idx.push_back(c);
   }
-  std::vector<double> t(target.begin(), target.end()), r = t;
+  // The pursuit works on inner products only: cand.t, cand.cand for the selected columns
+  // (one row of n-products per selection), so that a selection of up to kMaxRefs over the
+  // basis and the window costs O(candidates x n) per step, not a refit over n per candidate.
+  const std::size_t nc = cand.size();
+  std::vector<double> ct(nc, 0), ee(nc, 0);
   double energy = 0;
-  for (double x : t) energy += x * x;
+  for (std::size_t i = 0; i < n; ++i) energy += double(target[i]) * double(target[i]);
+  const double energy0 = energy;
+  for (std::size_t k = 0; k < nc; ++k)
+    for (std::size_t i = 0; i < n; ++i) {
+      ct[k] += cand[k][i] * double(target[i]);
+      ee[k] += cand[k][i] * cand[k][i];
+    }
   std::vector<std::size_t> sel;
+  std::vector<std::vector<double>> gsel;  // per selected p: cand_k . cand_p for every k
   std::vector<double> x;
-  while (sel.size() < kMaxRefs && !cand.empty()) {
-    std::size_t best = cand.size();
+  while (sel.size() < kMaxRefs && nc > 0) {
+    std::size_t best = nc;
     double best_score = 0;
-    for (std::size_t k = 0; k < cand.size(); ++k) {
+    for (std::size_t k = 0; k < nc; ++k) {
       if (std::find(sel.begin(), sel.end(), k) != sel.end()) continue;
-      double d = 0, e = 0;
-      for (std::size_t i = 0; i < n; ++i) d += cand[k][i] * r[i], e += cand[k][i] * cand[k][i];
-      const double score = d * d / e;
+      double d = ct[k];  // cand_k . residual
+      for (std::size_t p = 0; p < sel.size(); ++p) d -= x[p] * gsel[p][k];
+      const double score = d * d / ee[k];
       if (score > best_score) best_score = score, best = k;
     }
-    if (best == cand.size()) break;
-    // Least squares on the selection (normal equations, Gaussian elimination).
+    if (best == nc) break;
+    std::vector<double> row(nc, 0);
+    for (std::size_t k = 0; k < nc; ++k)
+      for (std::size_t i = 0; i < n; ++i) row[k] += cand[k][i] * cand[best][i];
     std::vector<std::size_t> s2 = sel;
     s2.push_back(best);
+    gsel.push_back(std::move(row));
     const std::size_t m = s2.size();
+    // Least squares on the selection (normal equations, Gaussian elimination).
     std::vector<double> a(m * (m + 1), 0);
     for (std::size_t p = 0; p < m; ++p) {
-      for (std::size_t q = 0; q < m; ++q) {
-        double d = 0;
-        for (std::size_t i = 0; i < n; ++i) d += cand[s2[p]][i] * cand[s2[q]][i];
-        a[p * (m + 1) + q] = d;
-      }
-      double d = 0;
-      for (std::size_t i = 0; i < n; ++i) d += cand[s2[p]][i] * t[i];
-      a[p * (m + 1) + m] = d;
+      for (std::size_t q = 0; q < m; ++q) a[p * (m + 1) + q] = gsel[q][s2[p]];
+      a[p * (m + 1) + m] = ct[s2[p]];
     }
     bool ok = true;
     for (std::size_t p = 0; p < m && ok; ++p) {
@@ -552,30 +586,40 @@ std::vector<Ref> choose_refs(const std::vector<Column>& cols, const NeighbourPre
         for (std::size_t c = p; c <= m; ++c) a[q * (m + 1) + c] -= f * a[p * (m + 1) + c];
       }
     }
-    if (!ok) break;
+    if (!ok) {
+      gsel.pop_back();
+      break;
+    }
     std::vector<double> x2(m);
     for (std::size_t p = 0; p < m; ++p) x2[p] = a[p * (m + 1) + m] / a[p * (m + 1) + p];
-    std::vector<double> r2 = t;
-    for (std::size_t p = 0; p < m; ++p)
-      for (std::size_t i = 0; i < n; ++i) r2[i] -= x2[p] * cand[s2[p]][i];
-    double e2 = 0;
-    for (double v : r2) e2 += v * v;
+    // Residual energy of the least-squares fit: |t|^2 - x.(C^T t).
+    double e2 = energy0;
+    for (std::size_t p = 0; p < m; ++p) e2 -= x2[p] * ct[s2[p]];
+    e2 = std::max(e2, 0.0);
     // Coding cost ~ n/2 log2(energy): keep the reference when it saves more than ~40 bits.
-    if (!(e2 < energy) || 0.5 * double(n) * std::log2((energy + n) / (e2 + n)) < 40) break;
-    sel = std::move(s2), x = std::move(x2), r = std::move(r2), energy = e2;
+    if (!(e2 < energy) || 0.5 * double(n) * std::log2((energy + n) / (e2 + n)) < 40) {
+      gsel.pop_back();
+      break;
+    }
+    sel = std::move(s2), x = std::move(x2), energy = e2;
   }
   std::vector<Ref> refs;
   for (std::size_t p = 0; p < sel.size(); ++p) {
-    const double g =
-        std::clamp(std::nearbyint(x[p] * (1 << kGainShift)), double(-kMaxGain), double(kMaxGain));
+    const int shift = nbasis > 0 ? kGainShiftBasis : kGainShift;
+    const double max = nbasis > 0 ? double(kMaxGainBasis) : double(kMaxGain);
+    const double g = std::clamp(std::nearbyint(x[p] * double(std::int64_t{1} << shift)), -max, max);
     if (g == 0) continue;
     refs.push_back(
-        {static_cast<std::uint32_t>(cols.size() - idx[sel[p]]), static_cast<std::int32_t>(g)});
+        {static_cast<std::uint32_t>(cols.size() - idx[sel[p]]), static_cast<std::int64_t>(g)});
   }
   return refs;
 }
 
 }  // namespace
+
+double basis_step(double es0, const PreambleQuant& q) {
+  return q.fat_step_es0 * es0 / (1 << kBasisShift);
+}
 
 // Raw header: u32 vertex count, u32 table count; then range-coded: per table the FAP (minus
 // the previous FAP), mesh and rigid entry counts; rigid entries as raw 32-bit fields; per mesh
@@ -583,8 +627,9 @@ std::vector<Ref> choose_refs(const std::vector<Column>& cols, const NeighbourPre
 // (ascending, as gaps) and each vertex's grid offsets. D(m, k) = (c[k+1] - c[k]) x scale[k].
 Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
                          std::span<const Triangle> triangles, const FapuValues& fapu,
-                         const PreambleQuant& q) {
+                         const PreambleQuant& q, std::span<const MorphTarget> targets) {
   validate_fat(fat, vertex_count, "Fat");
+  if (targets.size() > kMaxTargets) throw Error("Fat: more than 1024 morph targets");
   check_step(fapu.ES0, q.fat_step_es0, "Fat");
   if (!std::isfinite(q.fat_prune_es0) || q.fat_prune_es0 < 0)
     throw Error("Fat: prune bound is not finite and >= 0");
@@ -666,6 +711,41 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
     if (!out.meshes.empty() || !t.rigids.empty()) tables.push_back(std::move(out));
   }
 
+  // The basis on the FAT's grid (model units / step), vertices rounding to 0 dropped. It is
+  // only a predictor: the decoded FAT is the grid values above whatever predicts them.
+  struct Field {
+    std::vector<std::uint32_t> vertices;
+    std::vector<std::int32_t> grid;  // vertices x 3
+  };
+  std::vector<Field> fields;
+  const double bstep = basis_step(fapu.ES0, q);
+  for (std::size_t ti = 0; ti < targets.size(); ++ti) {
+    const MorphTarget& t = targets[ti];
+    const std::string who = "Fat: morph target " + std::to_string(ti);
+    if (t.offsets.size() != t.vertices.size())
+      throw Error(who + ": " + std::to_string(t.vertices.size()) + " vertices but " +
+                  std::to_string(t.offsets.size()) + " offsets");
+    Field f;
+    for (std::size_t i = 0; i < t.vertices.size(); ++i) {
+      if (t.vertices[i] >= vertex_count || (i > 0 && t.vertices[i] <= t.vertices[i - 1]))
+        throw Error(who + ": vertex " + std::to_string(t.vertices[i]) +
+                    " is not ascending or not below " + std::to_string(vertex_count));
+      std::int32_t g[3];
+      bool any = false;
+      for (int a = 0; a < 3; ++a) {
+        const double c = std::nearbyint(double(t.offsets[i][a]) / bstep);
+        if (!(std::abs(c) <= double(1 << 26)))
+          throw Error(who + ": offset not finite or too large for the grid step");
+        g[a] = static_cast<std::int32_t>(c);
+        any = any || c != 0;
+      }
+      if (!any) continue;
+      f.vertices.push_back(t.vertices[i]);
+      f.grid.insert(f.grid.end(), g, g + 3);
+    }
+    if (!f.vertices.empty()) fields.push_back(std::move(f));
+  }
+
   Bytes bytes;
   ByteWriter w(bytes);
   w.u32(vertex_count);
@@ -675,6 +755,26 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
   NeighbourPredictor neighbours(rings, vertex_count);
   std::vector<Column> columns;
   rc::Encoder e(bytes);
+  ctx.target_count.put(e, static_cast<std::uint32_t>(fields.size()));
+  for (const Field& f : fields) {
+    ctx.target_vertex_count.put(e, static_cast<std::uint32_t>(f.vertices.size() - 1));
+    std::int64_t prev_v = -1;
+    for (std::uint32_t v : f.vertices) {
+      ctx.target_vertex_delta.put(e, static_cast<std::uint32_t>(v - prev_v - 1));
+      prev_v = v;
+    }
+    neighbours.begin(f.vertices);
+    std::int32_t pred[3], act[3];
+    for (std::size_t i = 0; i < f.vertices.size(); ++i) {
+      neighbours.predict(i, f.grid.data(), pred, act);
+      for (int a = 0; a < 3; ++a) ctx.target[a][bucket(act[a])].put(e, f.grid[i * 3 + a] - pred[a]);
+    }
+    neighbours.end();
+    Column col{f.vertices, std::make_unique<std::int32_t[]>(f.grid.size())};
+    std::copy(f.grid.begin(), f.grid.end(), col.values.get());
+    columns.push_back(std::move(col));
+  }
+  const std::size_t nbasis = columns.size();
   int prev_fap = 2;
   for (const Table& t : tables) {
     ctx.fap_delta.put(e, static_cast<std::uint32_t>(t.src->fap - prev_fap - 1));
@@ -715,22 +815,26 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
         for (std::size_t i = 0; i < nv_e; ++i)
           for (int a = 0; a < 3; ++a) {
             const std::int32_t* g = m.grid.data() + i * width;
+            // With a basis there is no in-row base: a column is a combination of targets,
+            // and a base would add the rounding of the border it comes from (a reference to
+            // that column with the ratio as gain does what the mirror base did).
             target[i * 3 + a] = static_cast<std::int32_t>(
-                g[s.k * 3 + a] - s.base(g[s.toward * 3 + a], g[s.mirror * 3 + a]));
+                nbasis > 0 ? g[s.k * 3 + a]
+                           : g[s.k * 3 + a] - s.base(g[s.toward * 3 + a], g[s.mirror * 3 + a]));
           }
-        const std::vector<Ref> refs = choose_refs(columns, neighbours, nv_e, target);
+        const std::vector<Ref> refs = choose_refs(columns, nbasis, neighbours, nv_e, target);
         ctx.ref_count.put(e, static_cast<std::uint32_t>(refs.size()));
         std::fill(acc.begin(), acc.end(), 0);
         for (const Ref& rf : refs) {
           ctx.ref_back.put(e, rf.back - 1);
-          ctx.ref_gain.put(e, rf.gain);
+          ctx.ref_gain.put(e, static_cast<std::int32_t>(rf.gain));
           gather_add(columns[columns.size() - rf.back], rf.gain, neighbours, acc.data());
         }
         for (std::size_t i = 0; i < nv_e; ++i) {
           neighbours.predict(i, res.data(), pred, act);
           for (int a = 0; a < 3; ++a) {
             const std::size_t k = i * 3 + a;
-            res[k] = target[k] - cross_pred(acc[k]);
+            res[k] = target[k] - cross_pred(acc[k], nbasis > 0 ? kGainShiftBasis : kGainShift);
             ctx.inc[s.side][s.dist - 1][a][bucket(act[a])].put(e, res[k] - pred[a]);
           }
         }
@@ -777,6 +881,11 @@ struct FatReader {
   Rings rings;
   NeighbourPredictor neighbours;
   std::vector<Column> columns;
+  std::vector<std::vector<std::uint32_t>> target_vertices;  // the basis columns' vertex lists
+  // The references' gain scale and bounds, and the bound on a column value: protocol 4's
+  // without a basis, the finer ones with (set by decode_targets).
+  int gain_shift = kGainShift;
+  std::int64_t max_gain = kMaxGain, max_value = 1 << 30;
   // Per entry, reused (grown, never shrunk: no clearing per entry or column): the residuals
   // of the column being decoded and its cross-column sums, vertices x 3 each.
   std::vector<std::int32_t> res;
@@ -797,8 +906,9 @@ struct FatReader {
     if (back > fr.columns.size())
       cr.fail(who + ": reference to column -" + std::to_string(back) + " of " +
               std::to_string(fr.columns.size()));
-    const std::int32_t gain = cr.sint(fr.ctx.ref_gain, "gain");
-    if (gain < -kMaxGain || gain > kMaxGain) cr.fail(who + ": gain beyond 2^24");
+    const std::int64_t gain = cr.sint(fr.ctx.ref_gain, "gain");  // |gain| <= 2^30
+    if (gain < -fr.max_gain || gain > fr.max_gain)
+      cr.fail(who + ": gain beyond " + (fr.max_gain == kMaxGain ? "2^24" : "2^30"));
     gather_add(fr.columns[fr.columns.size() - back], gain, fr.neighbours, fr.acc.data());
     cr.check_overrun("the references");
   }
@@ -833,15 +943,67 @@ struct FatReader {
       if (!inc[a][bucket(act[a])].get(d, coded)) fail("offset exceeds 2^30 in magnitude");
       const std::int64_t r = std::int64_t{pred[a]} + coded;
       const std::int64_t c = s.base(toward ? toward[k] : 0, mirror ? mirror[k] : 0) +
-                             (refs ? cross_pred(acc[k]) : 0) + r;
-      if (r < -(1 << 30) || r > (1 << 30) || c < -(1 << 30) || c > (1 << 30))
-        fail(who + ": offset beyond 2^30 grid steps");
+                             (refs ? cross_pred(acc[k], fr.gain_shift) : 0) + r;
+      if (r < -(1 << 30) || r > (1 << 30) || c < -fr.max_value || c > fr.max_value)
+        fail(who + ": offset beyond " + (fr.max_value == (1 << 30) ? "2^30" : "2^26") +
+             " grid steps");
       res[k] = static_cast<std::int32_t>(r);
       out[k] = static_cast<std::int32_t>(c);
     }
     if (d.overrun()) fail("coded data ends inside the vertex offsets (truncated?)");
   }
   fr.cr.d = d;
+}
+
+// The basis (the head's morph targets) before the tables: each becomes a column the FAT's
+// columns may reference. Nothing of it is kept in the Fat.
+[[gnu::noinline]] void decode_targets(FatReader& fr) {
+  CodedReader& cr = fr.cr;
+  FatContexts& ctx = fr.ctx;
+  const std::uint32_t stored = fr.stored;
+  const std::uint32_t count = cr.uint(ctx.target_count, kMaxTargets, "morph target count");
+  if (count > 0 && stored == 0) cr.fail("morph target in a FAT for 0 vertices");
+  fr.spend(count, "morph targets");
+  fr.target_vertices.resize(count);
+  for (std::uint32_t t = 0; t < count; ++t) {
+    const std::string who = "morph target " + std::to_string(t);
+    const std::uint32_t nvert =
+        cr.uint(ctx.target_vertex_count, stored - 1, "morph target vertex count") + 1;
+    fr.spend(std::uint64_t{nvert} * 4, "morph target vertices");
+    std::vector<std::uint32_t>& vs = fr.target_vertices[t];
+    vs.resize(nvert);
+    std::int64_t prev_v = -1;
+    for (std::uint32_t i = 0; i < nvert; ++i) {
+      const std::int64_t v = prev_v + 1 + cr.uint(ctx.target_vertex_delta, stored, "vertex gap");
+      if (v >= stored)
+        cr.fail(who + ": vertex " + std::to_string(v) + " >= " + std::to_string(stored));
+      vs[i] = static_cast<std::uint32_t>(v);
+      prev_v = v;
+      cr.check_overrun("a morph target's vertex list");
+    }
+    const std::size_t slots = std::size_t{nvert} * 3;
+    Column col{vs, std::unique_ptr<std::int32_t[]>(new std::int32_t[slots])};
+    std::int32_t* g = col.values.get();
+    fr.neighbours.begin(vs);
+    std::int32_t pred[3], act[3];
+    for (std::uint32_t i = 0; i < nvert; ++i) {
+      fr.neighbours.predict(i, g, pred, act);
+      for (int a = 0; a < 3; ++a) {
+        const std::int64_t c =
+            std::int64_t{pred[a]} + cr.sint(ctx.target[a][bucket(act[a])], "morph target offset");
+        if (c < -(1 << 26) || c > (1 << 26)) cr.fail(who + ": offset beyond 2^26 grid steps");
+        g[std::size_t{i} * 3 + a] = static_cast<std::int32_t>(c);
+      }
+      cr.check_overrun("a morph target's offsets");
+    }
+    fr.neighbours.end();
+    fr.columns.push_back(std::move(col));
+  }
+  if (count > 0) {
+    fr.gain_shift = kGainShiftBasis;
+    fr.max_gain = kMaxGainBasis;
+    fr.max_value = kMaxValueBasis;
+  }
 }
 
 // One mesh entry: borders, scales, vertex list, then its columns; fills m.
@@ -895,8 +1057,10 @@ struct FatReader {
     const bool refs = decode_refs(fr, slots, who);
     // Every value is written before the column is read (or the decode fails first).
     Column col{m.vertices, std::unique_ptr<std::int32_t[]>(new std::int32_t[slots])};
-    decode_offsets(fr, s, nvert, refs, at[s.toward], s.mirrored ? at[s.mirror] : nullptr,
-                   col.values.get(), who);
+    // With a basis, no in-row base (encode_fat_message): both borders count as 0.
+    const bool base = fr.target_vertices.empty();
+    decode_offsets(fr, s, nvert, refs, base ? at[s.toward] : nullptr,
+                   base && s.mirrored ? at[s.mirror] : nullptr, col.values.get(), who);
     at[s.k] = col.values.get();
     fr.columns.push_back(std::move(col));
   }
@@ -947,6 +1111,7 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
   }
   FatReader fr(coded, base, source, budget, triangles, stored);
   CodedReader& cr = fr.cr;
+  decode_targets(fr);
   Fat fat;
   fat.tables.reserve(ntables);
   int prev_fap = 2;
@@ -990,7 +1155,8 @@ CodedPreamble code_preamble(const FaceModel& model, const PreambleQuant& q) {
   CodedPreamble out{model, encode_model(model.mesh, model.fapu.ES0, q), {}};
   out.model.mesh = decode_model(out.model_payload);
   const auto nv = static_cast<std::uint32_t>(model.mesh.positions.size());
-  out.fat_payload = encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu, q);
+  out.fat_payload =
+      encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu, q, model.targets);
   out.model.fat = decode_fat_message(out.fat_payload, nv, model.mesh.triangles);
   return out;
 }

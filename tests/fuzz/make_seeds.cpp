@@ -4,6 +4,7 @@
 // tiny glTF) plus two Xface .fap clips and tests/common/golden/small.fat copied as they are.
 // One command rebuilds the committed corpus:
 //   fuzz_make_seeds [OUT]        (reads the Xface clips from FAPSTREAM_DATA_DIR)
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstdio>
@@ -413,6 +414,25 @@ void run(const std::string& data) {
                                 n == 2000 ? std::span<const Triangle>(b.mesh.triangles)
                                           : std::span<const Triangle>(),
                                 b.fapu)}));
+    // Protocol 5: a Fat payload with a basis (each table's first entry at its top border, as
+    // morph targets), so the fuzzer starts inside the basis decoder too.
+    std::vector<MorphTarget> targets;
+    for (const FatTable& t : b.fat.tables) {
+      if (t.meshes.empty() || n != 2000) continue;
+      const FatMeshEntry& e = t.meshes[0];
+      std::vector<std::pair<std::uint32_t, glm::vec3>> rows;
+      for (std::size_t i = 0; i < e.vertices.size(); ++i)
+        rows.emplace_back(e.vertices[i],
+                          fat_eval(e, i, float(e.borders.back()), b.fapu.unit_of_fap(t.fap)));
+      std::sort(rows.begin(), rows.end(),
+                [](const auto& x, const auto& y) { return x.first < y.first; });
+      MorphTarget mt;
+      for (const auto& [v, d] : rows) mt.vertices.push_back(v), mt.offsets.push_back(d);
+      targets.push_back(std::move(mt));
+    }
+    if (!targets.empty())
+      put("preamble", "builtin_fat_basis",
+          cat({Bytes{3}, encode_fat_message(b.fat, n, b.mesh.triangles, b.fapu, {}, targets)}));
   }
   for (const auto& [type, p] : payloads)
     put("messages", "payload_" + std::string(msg_type_name(type)),

@@ -147,7 +147,7 @@ TEST(Preamble, GoldenBytesOfTheSmallModel) {
   EXPECT_EQ(model.size(), 226u);
   EXPECT_EQ(crc32_of(model), 2593013983u);
   EXPECT_EQ(fat.size(), 71u);
-  EXPECT_EQ(crc32_of(fat), 1864781630u);
+  EXPECT_EQ(crc32_of(fat), 1949344658u);  // protocol 5: + the basis count (0)
   // Header of the Fat payload: u32 vertex count 72, u32 two tables.
   EXPECT_EQ(B(fat.begin(), fat.begin() + 8), (B{72, 0, 0, 0, 2, 0, 0, 0}));
   const Fat d = decode_fat_message(fat, 72, m.mesh.triangles);
@@ -236,6 +236,93 @@ TEST(Preamble, RejectsMalformedPayloadsNamingTheOffset) {
     } catch (const Error&) {
     }
   }
+}
+
+// A basis for a model without morph targets: per table, its first entry's offsets at the top
+// border (model units), vertices ascending. The FAT's top columns are then in its span.
+std::vector<MorphTarget> targets_from_fat(const FaceModel& m) {
+  std::vector<MorphTarget> out;
+  for (const FatTable& t : m.fat.tables) {
+    if (t.meshes.empty()) continue;
+    const FatMeshEntry& e = t.meshes[0];
+    const double unit = m.fapu.unit_of_fap(t.fap);
+    std::vector<std::size_t> idx(e.vertices.size());
+    for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = i;
+    std::sort(idx.begin(), idx.end(),
+              [&](std::size_t a, std::size_t b) { return e.vertices[a] < e.vertices[b]; });
+    MorphTarget mt;
+    for (std::size_t i : idx) {
+      mt.vertices.push_back(e.vertices[i]);
+      mt.offsets.push_back(fat_eval(e, i, float(e.borders.back()), unit));
+    }
+    out.push_back(std::move(mt));
+  }
+  return out;
+}
+
+TEST(Preamble, FatWithABasisDecodesToTheSameFatAndToItsReconstruction) {
+  FaceModel m = make_builtin_face(3000).model;
+  m.targets = targets_from_fat(m);
+  ASSERT_GT(m.targets.size(), 10u);
+  const PreambleQuant q;
+  const auto nv = static_cast<std::uint32_t>(m.mesh.positions.size());
+  const B with = encode_fat_message(m.fat, nv, m.mesh.triangles, m.fapu, q, m.targets);
+  const B without = encode_fat_message(m.fat, nv, m.mesh.triangles, m.fapu, q);
+  EXPECT_NE(with, without);  // the basis is in the payload...
+  const Fat d = decode_fat_message(with, nv, m.mesh.triangles);
+  // ... and changes the bytes only: the same FAT bit for bit, which is the reconstruction the
+  // encoder serves (code_preamble codes with the model's targets).
+  expect_same_fat(d, decode_fat_message(without, nv, m.mesh.triangles));
+  const CodedPreamble c = code_preamble(m, q);
+  EXPECT_EQ(c.fat_payload, with);
+  expect_same_fat(c.model.fat, d);
+  EXPECT_EQ(c.model.targets.size(), m.targets.size());
+  // Idempotent: re-coding the reconstruction (with the same basis) returns the same bytes.
+  EXPECT_EQ(code_preamble(c.model, q).fat_payload, with);
+  // The top columns are the basis: what they cost moves into the basis, whose fields are
+  // coded once (the payload with them is not more than 25% larger than without).
+  EXPECT_LT(with.size(), without.size() * 5 / 4);
+  // A target the encoder cannot send: named.
+  FaceModel bad = m;
+  bad.targets[3].vertices.back() = nv;
+  EXPECT_NE(error_of([&] { code_preamble(bad, q); }).find("Fat: morph target 3: vertex"),
+            std::string::npos);
+  bad = m;
+  bad.targets[1].offsets.pop_back();
+  EXPECT_NE(error_of([&] { code_preamble(bad, q); }).find("Fat: morph target 1: "),
+            std::string::npos);
+}
+
+TEST(Preamble, RejectsMalformedBasisPayloads) {
+  FaceModel m = make_builtin_face(2000).model;
+  m.targets = targets_from_fat(m);
+  const auto nv = static_cast<std::uint32_t>(m.mesh.positions.size());
+  const B fat = encode_fat_message(m.fat, nv, m.mesh.triangles, m.fapu, {}, m.targets);
+  // Every truncation: an Error naming an offset, never a crash.
+  for (std::size_t n = 0; n < fat.size(); n += 1 + fat.size() / 300) {
+    const B cut(fat.begin(), fat.begin() + std::ptrdiff_t(n));
+    const std::string e = error_of([&] { decode_fat_message(cut, nv, m.mesh.triangles); });
+    EXPECT_NE(e.find("offset"), std::string::npos) << n << ": " << e;
+  }
+  // Flipped bytes anywhere in the coded part (the basis comes first): an Error or a valid FAT.
+  std::size_t errors = 0, n = 0;
+  for (std::size_t i = 8; i < fat.size(); i += 1 + fat.size() / 400, ++n) {
+    B bad = fat;
+    bad[i] ^= 0x5A;
+    try {
+      const Fat f = decode_fat_message(bad, nv, m.mesh.triangles);
+      validate_fat(f, nv, "flipped");
+    } catch (const Error&) {
+      ++errors;
+    }
+  }
+  EXPECT_GT(errors, n / 2);
+  // A payload stating 1024 targets of 2000 vertices in a few bytes is refused before it
+  // allocates them (the decision budget), naming what did not fit.
+  B huge = {208, 7, 0, 0, 0, 0, 0, 0};  // V = 2000, 0 tables; then 24 bytes of 0xFF
+  huge.resize(huge.size() + 24, 0xFF);
+  const std::string e = error_of([&] { decode_fat_message(huge, nv, m.mesh.triangles); });
+  EXPECT_NE(e.find("Fat: offset "), std::string::npos) << e;
 }
 
 }  // namespace

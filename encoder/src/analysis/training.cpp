@@ -99,6 +99,14 @@ ShapeTraining make_shape_training(const std::string& path, const FdpMap& fdps,
       continue;
     }
     live.push_back(t);
+    MorphTarget field;
+    for (std::size_t v = 0; v < nv; ++v)
+      if (glm::length(p[v] - rest[v]) > empty_below) {
+        field.vertices.push_back(static_cast<std::uint32_t>(v));
+        field.offsets.push_back(p[v] - rest[v]);
+      }
+    out.targets.push_back(std::move(field));
+    out.target_index.push_back(t);
     std::vector<std::uint32_t> m;
     for (std::size_t v = 0; v < nv; ++v)
       if (glm::length(p[v] - rest[v]) >= 0.1 * peak) m.push_back(static_cast<std::uint32_t>(v));

@@ -1,9 +1,11 @@
 // What the decoder needs to animate a face in higher mode: neutral mesh, FDPs, FAPUs, FAT.
 // The encoder builds it, the protocol carries it, the decoder applies it.
 #pragma once
+#include <cstdint>
 #include <optional>
 #include <span>
 #include <string>
+#include <vector>
 
 #include "fapstream/common/fap_frame.hpp"
 #include "fapstream/common/fapu.hpp"
@@ -13,11 +15,22 @@
 
 namespace fapstream {
 
+// One displacement field of the neutral mesh: a blendshape head's morph target at weight 1, in
+// the head frame and model units, on the vertices it moves (ascending, unique).
+struct MorphTarget {
+  std::vector<std::uint32_t> vertices;
+  std::vector<glm::vec3> offsets;  // one per vertex
+};
+
 struct FaceModel {
   Mesh mesh;  // neutral pose, MPEG-4 head frame
   FdpMap fdps;
   FapuValues fapu;
   Fat fat;
+  // Optional: the head's morph targets, when it has them (a glTF with a shapes FAT). Not part
+  // of the animation: the Fat payload sends them once as the basis its columns are predicted
+  // from (docs/protocol.md, Fat), and decoding the FAT needs no more than that.
+  std::vector<MorphTarget> targets;
   // Centre of head rotation (FDP 7.1 of the neutral mesh).
   glm::vec3 head_pivot() const;
 };

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "fapstream/common/face_model.hpp"
 #include "fapstream/common/fdp_map.hpp"
 #include "fapstream/encoder/livelink.hpp"
 
@@ -28,11 +29,20 @@ struct ShapeTrainingOptions {
   int intervals_per_side = 1;
   double ridge = 1e-7;
   double coverage = 0.1;
+  // Refit the FAT's mesh entries inside the span of the targets (analyse_shapes without a clip):
+  // each column a combination of the targets, fitted on the drive's weights; the Fat payload
+  // then codes the columns as that combination (docs/codec.md, protocol 5).
+  bool in_target_span = true;
 };
 
 struct ShapeTraining {
   MorphDrive drive;                // frame 0 is the rest pose (every weight 0)
   std::vector<std::string> empty;  // targets that move no vertex (left out)
+  // Every non-empty target at weight 1 (gaze shapes included), in the importer's frame (world,
+  // model units): its vertices that move by more than 1e-5 of the head's size. analyse_shapes
+  // turns them into the head frame as FaceModel::targets (the Fat payload's basis).
+  std::vector<MorphTarget> targets;
+  std::vector<std::size_t> target_index;  // per targets[i]: its index in drive.targets
   std::size_t singles = 0, pairs = 0, random = 0, eye_frames = 0;  // frame counts by kind
 };
 

@@ -39,12 +39,21 @@ std::vector<std::uint8_t> encode_model(const Mesh& mesh, double es0, const Pream
 // can carry before anything is allocated; throws Error("<source>: offset N: <reason>").
 Mesh decode_model(std::span<const std::uint8_t> payload, std::string_view source = "Model");
 
-// Fat payload v3. `fapu` gives each FAP's unit (model units); `triangles` are the Model's
-// (a vertex's offsets are predicted from its mesh neighbours'; corners >= vertex_count are
-// ignored); validates `fat` first.
+// Fat payload (protocol 5). `fapu` gives each FAP's unit (model units); `triangles` are the
+// Model's (a vertex's offsets are predicted from its mesh neighbours'; corners >= vertex_count
+// are ignored); validates `fat` first. `targets` (model units, head frame; empty for a head
+// without morph targets) are sent first, on the FAT's grid, as a basis the FAT's columns are
+// predicted from: they change the bytes, not the decoded FAT. Throws Error when a target's
+// vertices are not ascending and < vertex_count, its offsets not finite, or there are > 1024.
 std::vector<std::uint8_t> encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
                                              std::span<const Triangle> triangles,
-                                             const FapuValues& fapu, const PreambleQuant& q = {});
+                                             const FapuValues& fapu, const PreambleQuant& q = {},
+                                             std::span<const MorphTarget> targets = {});
+// The grid (model units) encode_fat_message puts a basis (morph targets) on: the FAT's step
+// fat_step_es0 x `es0` (2^0 times finer: the same grid). A FAT built from targets already on this
+// grid is predicted by the payload's basis to well within a step (docs/codec.md, protocol 5).
+double basis_step(double es0, const PreambleQuant& q = {});
+
 // The stored vertex count must equal `vertex_count` when that is > 0 (when 0, the stated count
 // is charged to the payload's decision budget before the per-vertex arrays are allocated);
 // `triangles` must be the ones the encoder was given (the decoded Model's), corners >= the
@@ -57,7 +66,8 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
 // that streams its reconstruction sends exactly the model it reports on.
 FaceModel reconstruct_preamble(const FaceModel& model, const PreambleQuant& q = {});
 
-// reconstruct_preamble with the two payloads it decoded: `model` is the reconstruction,
+// reconstruct_preamble with the two payloads it decoded (the Fat payload with model.targets
+// as its basis; out.model keeps them): `model` is the reconstruction,
 // model_payload / fat_payload are encode_model / encode_fat_message of the input, which decode
 // to it. A server frames these (build_preamble) instead of coding the reconstruction again.
 struct CodedPreamble {
