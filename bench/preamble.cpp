@@ -2,7 +2,8 @@
 // mesh and FAT bytes, rebuilt here as protocol 2 sent them) against protocol 4's coding (the
 // Fat payload without a basis) and protocol 5's (with the head's morph targets as the basis,
 // when it has them; preamble.hpp), the error they add end to end (the same: the basis changes
-// the bytes, not the decoded FAT) and the time to encode and decode them.
+// the bytes, not the decoded FAT) and the time to encode and decode them. v5 is what
+// code_preamble serves: with the basis when that is smaller (`targets` = 0 when it is not).
 //
 //   bench_preamble [--data DIR] [--source DIR] [--inputs builtin,facecap,s07,facecap-animation]
 //                  [--stats] [--vertices N] [--position-step S] [--fat-step S] [--prune S]
@@ -241,9 +242,11 @@ int main(int argc, char** argv) {
     const Bytes v4_fat = encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu, q);
     const double enc_ms = ms_since(t_enc);
     const auto t_enc5 = Clock::now();
-    const Bytes v5_fat =
+    // What code_preamble serves: the payload with the basis, or without when that is smaller.
+    const Bytes with_basis =
         encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu, q, model.targets);
-    const double enc5_ms = ms_since(t_enc5);
+    const double enc5_ms = ms_since(t_enc5) + enc_ms;
+    const Bytes& v5_fat = with_basis.size() < v4_fat.size() ? with_basis : v4_fat;
     // The basis alone: a payload with it and no tables, minus one without either.
     const std::size_t basis_bytes =
         encode_fat_message(Fat{}, nv, model.mesh.triangles, model.fapu, q, model.targets).size() -
@@ -315,8 +318,9 @@ int main(int argc, char** argv) {
         "%-18s %6u | %9zu %7zu %9zu %9zu | %8zu %7zu %8zu %8zu | %9.4f%% %9.1f %9.1f %9.1f | %7zu "
         "%7zu %8zu %8zu %9.1f %9.1f | %.4f%% | %s\n",
         name.c_str(), nv, v2_model, fdps.size(), v2_fat, v2_total, v4_model.size(), fdps.size(),
-        v4_fat.size(), v4_total, added, dec_ms, enc_ms, v2_ms, model.targets.size(), basis_bytes,
-        v5_fat.size(), v5_total, dec5_ms, enc5_ms, model_error, gltf.c_str());
+        v4_fat.size(), v4_total, added, dec_ms, enc_ms, v2_ms,
+        &v5_fat == &v4_fat ? std::size_t{0} : model.targets.size(), basis_bytes, v5_fat.size(),
+        v5_total, dec5_ms, enc5_ms, model_error, gltf.c_str());
     if (stats) print_stats(model, q);
     std::fflush(stdout);
   }

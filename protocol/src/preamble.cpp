@@ -625,9 +625,11 @@ double basis_step(double es0, const PreambleQuant& q) {
 // the previous FAP), mesh and rigid entry counts; rigid entries as raw 32-bit fields; per mesh
 // entry the border count, borders, one f32 scale per interval, the vertex count, vertices
 // (ascending, as gaps) and each vertex's grid offsets. D(m, k) = (c[k+1] - c[k]) x scale[k].
-Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
-                         std::span<const Triangle> triangles, const FapuValues& fapu,
-                         const PreambleQuant& q, std::span<const MorphTarget> targets) {
+namespace {
+
+Bytes encode_fat_with(const Fat& fat, std::uint32_t vertex_count,
+                      std::span<const Triangle> triangles, const FapuValues& fapu,
+                      const PreambleQuant& q, std::span<const MorphTarget> targets) {
   validate_fat(fat, vertex_count, "Fat");
   if (targets.size() > kMaxTargets) throw Error("Fat: more than 1024 morph targets");
   check_step(fapu.ES0, q.fat_step_es0, "Fat");
@@ -849,6 +851,14 @@ Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
   e.finish();
   if (bytes.size() > kMaxFatBytes) throw Error("Fat: coded FAT exceeds 256 MiB");
   return bytes;
+}
+
+}  // namespace
+
+Bytes encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
+                         std::span<const Triangle> triangles, const FapuValues& fapu,
+                         const PreambleQuant& q, std::span<const MorphTarget> targets) {
+  return encode_fat_with(fat, vertex_count, triangles, fapu, q, targets);
 }
 
 namespace {
@@ -1157,6 +1167,12 @@ CodedPreamble code_preamble(const FaceModel& model, const PreambleQuant& q) {
   const auto nv = static_cast<std::uint32_t>(model.mesh.positions.size());
   out.fat_payload =
       encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu, q, model.targets);
+  // With targets, both codings, the smaller kept: a FAT fitted outside their span (the `both`
+  // FAT, a capture refitted with the drive) can cost more with the basis (docs/codec.md).
+  if (!model.targets.empty()) {
+    Bytes without = encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu, q);
+    if (without.size() < out.fat_payload.size()) out.fat_payload = std::move(without);
+  }
   out.model.fat = decode_fat_message(out.fat_payload, nv, model.mesh.triangles);
   return out;
 }

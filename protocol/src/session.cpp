@@ -42,10 +42,9 @@ std::bitset<kNumFaps> sequence_mask(const FapSequence& seq) {
 
 std::shared_ptr<const Bytes> build_preamble(const FaceModel& model) {
   validate_face_model(model, "model");
-  const auto nv = static_cast<std::uint32_t>(model.mesh.positions.size());
-  return build_preamble(
-      model, encode_model(model.mesh, model.fapu.ES0),
-      encode_fat_message(model.fat, nv, model.mesh.triangles, model.fapu, {}, model.targets));
+  // code_preamble's payloads: it chooses whether the Fat payload uses the model's targets.
+  const CodedPreamble c = code_preamble(model);
+  return build_preamble(model, c.model_payload, c.fat_payload);
 }
 
 std::shared_ptr<const Bytes> build_preamble(const FaceModel& model,

@@ -1,7 +1,8 @@
-// Fuzz target: the protocol 3 preamble decoders (preamble.hpp), without framing or CRC in
-// the way. Byte 0 picks the decoder: even - decode_model, odd - decode_fat_message (vertex
-// count 0: the payload states its own, no triangles; byte 0 >> 1 & 1 set: the stated count
-// must be 2000, the triangles are those of the built-in face with 2000 vertices, as the seeds').
+// Fuzz target: the preamble decoders (preamble.hpp: protocol 5, the Fat payload with its basis of
+// morph targets first, seed builtin_fat_basis), without framing or CRC in the way. Byte 0
+// picks the decoder: even - decode_model, odd - decode_fat_message (vertex count 0: the
+// payload states its own, no triangles; byte 0 >> 1 & 1 set: the stated count must be 2000,
+// the triangles are those of the built-in face with 2000 vertices, as the seeds').
 // The rest is the payload.
 // Checks: only fapstream::Error escapes; a decoded mesh is valid (the FAT is validated by
 // the decoder against its stated count) and no larger than the coded decisions the payload can

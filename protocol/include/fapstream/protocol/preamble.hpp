@@ -43,8 +43,9 @@ Mesh decode_model(std::span<const std::uint8_t> payload, std::string_view source
 // Model's (a vertex's offsets are predicted from its mesh neighbours'; corners >= vertex_count
 // are ignored); validates `fat` first. `targets` (model units, head frame; empty for a head
 // without morph targets) are sent first, on the FAT's grid, as a basis the FAT's columns are
-// predicted from: they change the bytes, not the decoded FAT. Throws Error when a target's
-// vertices are not ascending and < vertex_count, its offsets not finite, or there are > 1024.
+// predicted from (references to the basis only): they change the bytes, not the decoded FAT. Throws
+// Error when a target's vertices are not ascending and < vertex_count, its offsets not finite, or
+// there are > 1024.
 std::vector<std::uint8_t> encode_fat_message(const Fat& fat, std::uint32_t vertex_count,
                                              std::span<const Triangle> triangles,
                                              const FapuValues& fapu, const PreambleQuant& q = {},
@@ -67,9 +68,10 @@ Fat decode_fat_message(std::span<const std::uint8_t> payload, std::uint32_t vert
 FaceModel reconstruct_preamble(const FaceModel& model, const PreambleQuant& q = {});
 
 // reconstruct_preamble with the two payloads it decoded (the Fat payload with model.targets
-// as its basis; out.model keeps them): `model` is the reconstruction,
-// model_payload / fat_payload are encode_model / encode_fat_message of the input, which decode
-// to it. A server frames these (build_preamble) instead of coding the reconstruction again.
+// as its basis, or without when that is smaller: both are coded; out.model keeps them): `model` is
+// the reconstruction, model_payload / fat_payload are encode_model / encode_fat_message of the
+// input, which decode to it. A server frames these (build_preamble) instead of coding the
+// reconstruction again.
 struct CodedPreamble {
   FaceModel model;
   std::vector<std::uint8_t> model_payload, fat_payload;
