@@ -2,6 +2,7 @@
 // training drive, and a model that plays captures it was not fitted on (docs/extraction.md).
 // Head: Face Cap (Bannaflak, Niels Jansson); captures: Alexandre Donciu-Julin (MIT).
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <string>
 
@@ -16,6 +17,7 @@
 #include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/livelink.hpp"
 #include "fapstream/encoder/training.hpp"
+#include "fapstream/protocol/preamble.hpp"
 
 namespace fapstream {
 namespace {
@@ -124,6 +126,47 @@ TEST(ShapesFat, PlaysACaptureItWasNotFittedOn) {
   FatRangeCounter range(played.model.fat);
   for (const FapFrame& f : played.faps.frames) range.add(f);
   EXPECT_EQ(range.frames_outside(), 0u);
+}
+
+// The shapes FAT is refitted inside the span of the head's targets (rounded to the Fat
+// payload's basis grid), and the model carries them: the Fat payload with them as its basis
+// is a fraction of protocol 4's coding of the same FAT and decodes to the same FAT bit for bit
+// (measured: 110,037 against 354,439 bytes; docs/codec.md, protocol 5).
+TEST(ShapesFat, LiesInTheTargetsSpanAndCodesWithThemAsItsBasis) {
+  REQUIRE_FACECAP();
+  AnalysisOptions ao;
+  ao.progress = false;
+  const AnalysisResult shapes = analyse_shapes(kGlb, facecap_fdps(), ao);
+  const FaceModel& m = shapes.model;
+  ASSERT_EQ(m.targets.size(), 51u);  // 52 minus the empty tongueOut
+  // Each target on the basis grid, in the head frame, on vertices it really moves.
+  const double grid = basis_step(m.fapu.ES0);
+  std::size_t entries = 0;
+  for (const MorphTarget& t : m.targets) {
+    ASSERT_EQ(t.vertices.size(), t.offsets.size());
+    EXPECT_TRUE(std::is_sorted(t.vertices.begin(), t.vertices.end()));
+    entries += t.vertices.size();
+    for (const glm::vec3& d : t.offsets) {
+      EXPECT_GE(glm::length(d), 2e-4 * m.fapu.ES0 * 0.999);
+      for (int a = 0; a < 3; ++a)
+        EXPECT_NEAR(double(d[a]) / grid, std::nearbyint(double(d[a]) / grid), 1e-3);
+    }
+  }
+  EXPECT_GT(entries, 10000u);
+  const auto nv = static_cast<std::uint32_t>(m.mesh.positions.size());
+  const std::vector<std::uint8_t> without = encode_fat_message(m.fat, nv, m.mesh.triangles, m.fapu);
+  const CodedPreamble c = code_preamble(m);
+  EXPECT_LT(c.fat_payload.size(), without.size() / 2);
+  const Fat plain = decode_fat_message(without, nv, m.mesh.triangles);
+  ASSERT_EQ(c.model.fat.tables.size(), plain.tables.size());
+  for (std::size_t t = 0; t < plain.tables.size(); ++t) {
+    ASSERT_EQ(c.model.fat.tables[t].meshes.size(), plain.tables[t].meshes.size());
+    for (std::size_t e = 0; e < plain.tables[t].meshes.size(); ++e) {
+      EXPECT_EQ(c.model.fat.tables[t].meshes[e].vertices, plain.tables[t].meshes[e].vertices);
+      EXPECT_EQ(c.model.fat.tables[t].meshes[e].displacements,
+                plain.tables[t].meshes[e].displacements);
+    }
+  }
 }
 
 // --weights with the default FAT source ("both"): the FAT is fitted on the shapes drive and
