@@ -473,11 +473,11 @@ constexpr std::uint32_t kMaxTargets = 1024;  // basis fields in one Fat payload
 constexpr int kBasisShift = 0;
 constexpr std::int32_t kMaxGain = 1 << 24;  // |gain| <= 256: sums stay within int64
 constexpr int kGainShift = 16;
-// With a basis, a column mixes up to ~50 targets and the rounding of each gain adds up: gains
-// in 1/2^22 (|gain| <= 2^30, still |x| <= 256); every column value is then within 2^26 (what
-// the encoder's grid allows anyway), so 64 references sum below 2^62.
+// With a basis, a column mixes up to ~50 targets: gains in 1/2^18 (measured on Face Cap: 1/2^16
+// 108,365 B of Fat, 1/2^18 107,726, 1/2^22 110,037), |gain| <= 2^30; every column value is then
+// within 2^26 (what the encoder's grid allows anyway), so 64 references sum below 2^62.
 constexpr std::int64_t kMaxGainBasis = std::int64_t{1} << 30;
-constexpr int kGainShiftBasis = 22;
+constexpr int kGainShiftBasis = 18;
 constexpr std::int64_t kMaxValueBasis = 1 << 26;
 struct Column {
   // The entry's vertex list (its FatMeshEntry's or the encoder's copy: neither is reallocated

@@ -131,7 +131,7 @@ TEST(ShapesFat, PlaysACaptureItWasNotFittedOn) {
 // The shapes FAT is refitted inside the span of the head's targets (rounded to the Fat
 // payload's basis grid), and the model carries them: the Fat payload with them as its basis
 // is a fraction of protocol 4's coding of the same FAT and decodes to the same FAT bit for bit
-// (measured: 110,037 against 354,439 bytes; docs/codec.md, protocol 5).
+// (measured: 107,726 against 354,439 bytes; docs/codec.md, protocol 5).
 TEST(ShapesFat, LiesInTheTargetsSpanAndCodesWithThemAsItsBasis) {
   REQUIRE_FACECAP();
   AnalysisOptions ao;
