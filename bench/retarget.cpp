@@ -11,7 +11,7 @@
 //
 //   bench_retarget [--json] [--data DIR] [--capture NAME] [--heads a,b,c]
 //                  [--picture OUT.png] [--gains] [--diag] [--fat-source S] [--frames] [--clamp]
-//                  [--fat-ridge R]
+//                  [--fat-ridge R] [--eye-faps auto|mesh|capture] [--eye-axes fitted|head]
 // heads: facecap ict rpm (default all); capture: a CSV in DATA/livelinkface-csv (default
 // S07-001); --picture: one frame (the capture's most expressive on Face Cap) on every head,
 // top row driven directly, bottom row played from Face Cap's FAPs; --gains prints every FAP's
@@ -19,7 +19,9 @@
 // (stderr); --fat-source the heads' FAT source (default: the encoder's, auto); --frames only
 // places each head's FDPs and prints its head frame against the file's axes (no extraction);
 // --clamp also prints R with A's values clamped to B's fitted FAT ranges and scaled from A's
-// range to B's; --fat-ridge the heads' shapes/both FAT ridge (encoder --fat-ridge).
+// range to B's; --fat-ridge the heads' shapes/both FAT ridge (encoder --fat-ridge); --eye-faps
+// where the heads' eyeball FAPs come from (encoder --eye-faps; default auto); --eye-axes the
+// heads' eyeball rotation frames (encoder --eye-axes; default fitted).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -105,6 +107,8 @@ int main(int argc, char** argv) {
   std::string data = FAPSTREAM_DATA_DIR, capture = "S07-001", which = "facecap,ict,rpm", picture;
   std::string fat_source = "auto";  // the encoder's default
   double fat_ridge = 0;             // the encoder's default
+  std::string eye_faps = "auto";    // the encoder's default
+  std::string eye_axes = "fitted";  // the encoder's default
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -126,6 +130,10 @@ int main(int argc, char** argv) {
       clamp = true;
     else if (a == "--fat-ridge")
       fat_ridge = std::stod(next());
+    else if (a == "--eye-axes")
+      eye_axes = next();
+    else if (a == "--eye-faps")
+      eye_faps = next();
     else if (a == "--fat-source")
       fat_source = next();
     else if (a == "--data")
@@ -141,7 +149,8 @@ int main(int argc, char** argv) {
           stderr,
           "usage: bench_retarget [--json] [--data DIR] [--capture NAME] "
           "[--heads facecap,ict,rpm] [--picture OUT.png] [--gains] [--diag] [--fat-source S] "
-          "[--frames] [--clamp] [--fat-ridge R]\n");
+          "[--frames] [--clamp] [--fat-ridge R] [--eye-faps auto|mesh|capture] [--eye-axes "
+          "fitted|head]\n");
       return 2;
     }
   }
@@ -163,6 +172,8 @@ int main(int argc, char** argv) {
       h.opt.fdp = "auto";
       h.opt.fat_source = fat_source;
       h.opt.fat_ridge = fat_ridge;
+      h.opt.eye_faps = eye_faps;
+      h.opt.eye_axes = eye_axes;
       h.opt.quiet = true;
       heads.push_back(std::move(h));
     }
@@ -426,12 +437,13 @@ int main(int argc, char** argv) {
       }
     }
     std::printf(
-        "\n| head | vertices | frames | ES0 | own reconstruction %% ES0 | extraction s |\n"
-        "|---|---:|---:|---:|---:|---:|\n");
+        "\n| head | vertices | frames | ES0 | own reconstruction %% ES0 | eye FAPs from (left, "
+        "right) | extraction s |\n|---|---:|---:|---:|---:|---|---:|\n");
     for (const Head& h : heads)
-      std::printf("| %s | %zu | %zu | %.4g | %.3f | %.1f |\n", h.name.c_str(),
+      std::printf("| %s | %zu | %zu | %.4g | %.3f | %s, %s | %.1f |\n", h.name.c_str(),
                   h.direct.vertex_count(), h.r.faps.frames.size(), h.r.model.fapu.ES0,
-                  h.r.recon_rms_pct_es0, h.seconds);
+                  h.r.recon_rms_pct_es0, h.r.eye_fap_source[0].c_str(),
+                  h.r.eye_fap_source[1].c_str(), h.seconds);
     std::printf("\nFAP gains B/A (least squares) outside 0.67..1.5, per ordered pair:\n\n");
     for (std::size_t a = 0; a < n; ++a)
       for (std::size_t b = 0; b < n; ++b) {

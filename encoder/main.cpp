@@ -84,6 +84,18 @@ int main(int argc, char** argv) {
                        : "'" + v + "' is not a ridge in (0, 1] (e.g. 1e-7, 1e-3)";
           },
           "(0, 1]"));
+  an->add_option("--eye-faps", o.eye_faps,
+                 "Where eyeball FAPs 23-26 come from with --weights: auto (the eyeball's rotation, "
+                 "the capture's eye angles for an eye without an eyeball sub-mesh), mesh, capture "
+                 "(the capture's angles for both eyes; docs/retargeting.md)")
+      ->check(CLI::IsMember({"auto", "mesh", "capture"}))
+      ->capture_default_str();
+  an->add_option("--eye-axes", o.eye_axes,
+                 "Eyeball rotation frames of the model: fitted (per eye, best for its own "
+                 "stream) or head (the head's axes, as other heads' streams and capture angles "
+                 "mean them; docs/retargeting.md)")
+      ->check(CLI::IsMember({"fitted", "head"}))
+      ->capture_default_str();
   an->add_option("--head-motion", o.head_motion,
                  "Head motion removal: lsq (rigid fit) or three-point (the paper)")
       ->check(CLI::IsMember({"lsq", "three-point"}))

@@ -9,6 +9,7 @@
 #include "fapstream/common/builtin_face.hpp"
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/fap_file.hpp"
+#include "fapstream/common/fapu.hpp"
 #include "fapstream/common/fat_file.hpp"
 #include "fapstream/common/files.hpp"
 #include "fapstream/encoder/extract.hpp"
@@ -29,6 +30,7 @@ AnalysisOptions analysis_options(const EncoderOptions& o) {
                                                  : HeadMotionMethod::kLeastSquares;
   a.fat_fit = o.fat_fit == "paper" ? FatFitMethod::kPaper : FatFitMethod::kLeastSquares;
   a.progress = !o.quiet;
+  a.fit_eye_axes = o.eye_axes != "head";
   return a;
 }
 
@@ -210,12 +212,48 @@ std::string resolve_fat_source(const EncoderOptions& o) {
   return o.weights.empty() ? "shapes" : "both";
 }
 
+std::array<std::string, 2> set_capture_eye_faps(FapSequence& faps, std::span<const EyeInfo> eyes,
+                                                const glm::mat3& head_rotation,
+                                                std::span<const glm::vec3> left_eye,
+                                                std::span<const glm::vec3> right_eye,
+                                                const std::string& mode) {
+  if (mode != "auto" && mode != "mesh" && mode != "capture")
+    throw Error("--eye-faps '" + mode + "': expected auto, mesh or capture");
+  const bool have = !left_eye.empty() || !right_eye.empty();
+  if (have && (left_eye.size() != faps.frames.size() || right_eye.size() != faps.frames.size()))
+    throw Error("capture eye angles: " + std::to_string(left_eye.size()) + " left and " +
+                std::to_string(right_eye.size()) + " right for " +
+                std::to_string(faps.frames.size()) + " frames");
+  std::array<std::string, 2> source{"none", "none"};
+  for (int side = 0; side < 2; ++side) {
+    const int yaw = 23 + side, pitch = 25 + side;
+    const EyeInfo* eye = nullptr;
+    for (const EyeInfo& e : eyes)
+      if (e.yaw_fap == yaw) eye = &e;
+    if (eye) source[static_cast<std::size_t>(side)] = "mesh";
+    const bool use = have && (mode == "capture" || (mode == "auto" && !eye));
+    if (!use) continue;
+    // An eyeball's own axes keep the angles comparable with its FAT's rigid entries; without
+    // one the head's axes are the only frame the gaze can be read in.
+    const glm::mat3 axes = eye ? eye->axes : glm::mat3(1.f);
+    const std::span<const glm::vec3> angles = side == 0 ? left_eye : right_eye;
+    for (std::size_t f = 0; f < faps.frames.size(); ++f) {
+      const glm::vec2 yp = livelink_eye_fap_angles(angles[f], head_rotation, axes);
+      faps.frames[f].set(yaw, static_cast<float>(std::nearbyint(yp.x / kAngleUnit)));
+      faps.frames[f].set(pitch, static_cast<float>(std::nearbyint(yp.y / kAngleUnit)));
+    }
+    source[static_cast<std::size_t>(side)] = "capture";
+  }
+  return source;
+}
+
 AnalysisResult extract(const EncoderOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   AnimatedMesh anim;
   FdpMap fdps;
   std::string name = "fapstream";
   std::size_t face_lost = 0;
+  std::vector<glm::vec3> capture_left_eye, capture_right_eye;  // --weights: for --eye-faps
   const std::string source = resolve_fat_source(o);
   // No --fdp (or --fdp auto) for an input: the FDPs are placed from its ARKit shapes, before the
   // long import, so a head that is not a face is refused early; or, without ARKit names, from
@@ -253,6 +291,8 @@ AnalysisResult extract(const EncoderOptions& o) {
       // Live Link Face capture driving the glTF's morph targets, at the capture's own rate.
       const LiveLinkCapture cap = read_livelink_csv(o.weights);
       face_lost = cap.face_lost_frames;
+      capture_left_eye = cap.left_eye;
+      capture_right_eye = cap.right_eye;
       MorphDrive drive = drive_from_livelink(cap);
       if (o.fps > 0) drive.fps = o.fps;
       anim = import_gltf_driven(o.input, drive, o.meshes);
@@ -310,6 +350,22 @@ AnalysisResult extract(const EncoderOptions& o) {
     AnalysisOptions a = ao;
     a.neutral_frame = rest ? 0 : std::max(o.neutral_frame, 0);
     r = analyse_animation(anim, fdps, a, rest);
+  }
+  r.eye_fap_source = set_capture_eye_faps(r.faps, r.eyes, r.pose.rotation, capture_left_eye,
+                                          capture_right_eye, o.eye_faps);
+  bool replaced_eyeball = false;
+  for (const EyeInfo& e : r.eyes)
+    replaced_eyeball |= r.eye_fap_source[static_cast<std::size_t>(e.yaw_fap - 23)] == "capture";
+  if (!capture_left_eye.empty()) {
+    // The stream gained or changed FAPs: what moves, and the ranges, are counted again; the
+    // reconstruction only changes where a FAT turns an eyeball by them (--eye-faps capture).
+    r.active_faps = moving_faps(r.faps, r.model.fapu);
+    count_outside(r);
+    if (replaced_eyeball) {
+      const auto [rms, worst] = reconstruction_error(r.model, r.faps, anim, ao.threads);
+      r.recon_rms_pct_es0 = 100.0 * rms / r.model.fapu.ES0;
+      r.recon_max_pct_es0 = 100.0 * worst / r.model.fapu.ES0;
+    }
   }
   r.seconds.import = import_s;
   r.seconds.total += import_s;
@@ -377,6 +433,9 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
       << ", \"axes_tilt_deg\": " << num(std::acos(c) * 180.0 / 3.14159265358979) << "}";
   }
   j << "],\n";
+  j << "  \"eye_faps\": {\"mode\": \"" << json_escape(o.eye_faps) << "\", \"left\": \""
+    << r.eye_fap_source[0] << "\", \"right\": \"" << r.eye_fap_source[1] << "\", \"axes\": \""
+    << (o.eye_axes == "head" ? "head" : "fitted") << "\"},\n";
   j << "  \"fat_source\": \"" << r.fat_source << "\",\n";
   j << "  \"training_frames\": " << r.training_frames << ",\n";
   j << "  \"fat_ridge\": " << num(r.fat_ridge) << ",\n";

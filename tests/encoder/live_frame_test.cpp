@@ -13,6 +13,7 @@
 #include "encoder/facecap_data.hpp"
 
 #include "fapstream/common/error.hpp"
+#include "fapstream/common/fapu.hpp"
 #include "fapstream/common/files.hpp"
 #include "fapstream/encoder/extract.hpp"
 #include "fapstream/encoder/live_frame.hpp"
@@ -163,6 +164,30 @@ TEST(LiveFrame, EqualsTheCsvPathWithinOneStep) {
   EXPECT_GT(double(exact) / compared, 0.5);
   std::printf("live vs CSV path: %zu values, %.1f%% identical, worst %d step (FAP %d)\n", compared,
               100.0 * exact / compared, worst_steps, worst_fap);
+  EXPECT_EQ(r.eye_fap_source[0], "mesh");  // Face Cap has eyeballs: --eye-faps auto keeps them
+  EXPECT_EQ(r.eye_fap_source[1], "mesh");
+
+  // --eye-faps capture on a head with eyeballs: the capture's angles in the eyeball's axes are
+  // the angles its mesh turned by (same sign, same units), within a few AU of rounding and fit.
+  {
+    FapSequence from_capture = r.faps;
+    const auto src = set_capture_eye_faps(from_capture, r.eyes, r.pose.rotation, cap.left_eye,
+                                          cap.right_eye, "capture");
+    EXPECT_EQ(src[0], "capture");
+    EXPECT_EQ(src[1], "capture");
+    double worst_au = 0, peak = 0;
+    for (std::size_t f = 0; f < cap.rows(); ++f)
+      for (int fap = 23; fap <= 26; ++fap) {
+        worst_au =
+            std::max(worst_au,
+                     double(std::abs(from_capture.frames[f].get(fap) - r.faps.frames[f].get(fap))));
+        peak = std::max(peak, double(std::abs(r.faps.frames[f].get(fap))));
+      }
+    EXPECT_GT(peak, 5000);  // the gaze moves (0.05 rad) in this prefix
+    // Within one quantiser step of the codec (as the live path against the CSV path above).
+    EXPECT_LE(worst_au, fap_step(23, 1));
+    std::printf("capture vs mesh eye FAPs: worst %.0f AU of peak %.0f\n", worst_au, peak);
+  }
 
   // Ranges widened for live input cover any weights in [0, 1].
   CodecParams params;
@@ -191,6 +216,110 @@ TEST(LiveFrame, EqualsTheCsvPathWithinOneStep) {
       EXPECT_EQ(turned.get(fap), base.get(fap)) << fap;
     }
   EXPECT_GT(glm::length(t), 0.f);
+}
+
+// FAPs 23-26 of a head without eyeballs from a capture's eye angles (--eye-faps auto): Live
+// Link's yaw is positive toward the performer's right, FAP yaw toward the face's left, both
+// pitches positive looking down; with the rotation Ry(-yaw) Rx(pitch) read in the FAT's order
+// Rx Ry (FAP yaw = atan2(R02, R00), pitch = atan2(-R12, R22)), worked out here by hand.
+TEST(CaptureEyeFaps, HeadWithoutEyeballsTakesTheCaptureAngles) {
+  FapSequence faps;
+  faps.frames.resize(4);
+  const std::vector<glm::vec3> left{
+      {0.2f, 0.f, 0.f}, {0.f, -0.1f, 0.f}, {0.1f, 0.05f, 0.f}, {0.f, 0.f, 0.f}};
+  const std::vector<glm::vec3> right{
+      {-0.3f, 0.f, 0.f}, {0.f, 0.25f, 0.f}, {-0.15f, -0.2f, 0.f}, {0.f, 0.f, 0.f}};
+  const auto src = set_capture_eye_faps(faps, {}, glm::mat3(1.f), left, right, "auto");
+  EXPECT_EQ(src[0], "capture");
+  EXPECT_EQ(src[1], "capture");
+  auto yaw_au = [](glm::vec3 a) {
+    return std::atan2(-std::cos(a.y) * std::sin(a.x), std::cos(a.x)) / 1e-5;
+  };
+  auto pitch_au = [](glm::vec3 a) {
+    return std::atan2(std::sin(a.y), std::cos(a.y) * std::cos(a.x)) / 1e-5;
+  };
+  // Pure yaw and pure pitch: the angles themselves (0.2 rad = 20,000 AU).
+  EXPECT_EQ(faps.frames[0].get(23), -20000);
+  EXPECT_EQ(faps.frames[0].get(25), 0);
+  EXPECT_EQ(faps.frames[1].get(23), 0);
+  EXPECT_EQ(faps.frames[1].get(25), -10000);
+  EXPECT_EQ(faps.frames[0].get(24), 30000);
+  EXPECT_EQ(faps.frames[1].get(26), 25000);
+  for (std::size_t f = 0; f < 4; ++f) {
+    EXPECT_NEAR(faps.frames[f].get(23), yaw_au(left[f]), 1.0) << f;
+    EXPECT_NEAR(faps.frames[f].get(25), pitch_au(left[f]), 1.0) << f;
+    EXPECT_NEAR(faps.frames[f].get(24), yaw_au(right[f]), 1.0) << f;
+    EXPECT_NEAR(faps.frames[f].get(26), pitch_au(right[f]), 1.0) << f;
+  }
+  // A head turned against the file: the gaze is read in the head frame. A 90-degree turn about
+  // the file's z maps its yaw axis (y) onto the head's x, so a capture yaw becomes a pitch.
+  FapSequence turned;
+  turned.frames.resize(1);
+  const glm::mat3 q(glm::vec3(0, 1, 0), glm::vec3(-1, 0, 0), glm::vec3(0, 0, 1));  // columns
+  const std::vector<glm::vec3> one{{0.2f, 0.f, 0.f}};
+  set_capture_eye_faps(turned, {}, q, one, one, "auto");
+  EXPECT_NEAR(turned.frames[0].get(23), 0, 1.0);
+  EXPECT_NEAR(std::abs(turned.frames[0].get(25)), 20000, 1.0);
+}
+
+// Which eyes take the capture: auto only an eye without an eyeball, capture both, mesh none; no
+// capture angles leave the stream as measured. Bad input is refused with a message.
+TEST(CaptureEyeFaps, ModesAndErrors) {
+  EyeInfo left_ball;
+  left_ball.yaw_fap = 23;
+  left_ball.pitch_fap = 25;
+  const std::vector<EyeInfo> eyes{left_ball};
+  const std::vector<glm::vec3> angles{{0.1f, 0.f, 0.f}, {0.1f, 0.f, 0.f}};
+  auto measured = [] {
+    FapSequence s;
+    s.frames.resize(2);
+    for (FapFrame& fr : s.frames) {
+      fr.set(23, 777);  // as the eyeball's rotation gave it
+      fr.set(25, -55);
+    }
+    return s;
+  };
+  FapSequence a = measured();
+  auto src = set_capture_eye_faps(a, eyes, glm::mat3(1.f), angles, angles, "auto");
+  EXPECT_EQ(src[0], "mesh");
+  EXPECT_EQ(src[1], "capture");
+  EXPECT_EQ(a.frames[1].get(23), 777);
+  EXPECT_EQ(a.frames[1].get(24), -10000);
+
+  FapSequence c = measured();
+  src = set_capture_eye_faps(c, eyes, glm::mat3(1.f), angles, angles, "capture");
+  EXPECT_EQ(src[0], "capture");
+  EXPECT_EQ(c.frames[1].get(23), -10000);
+  EXPECT_EQ(c.frames[1].get(25), 0);
+
+  FapSequence m = measured();
+  src = set_capture_eye_faps(m, eyes, glm::mat3(1.f), angles, angles, "mesh");
+  EXPECT_EQ(src[0], "mesh");
+  EXPECT_EQ(src[1], "none");
+  EXPECT_FALSE(m.frames[0].has(24));
+  EXPECT_EQ(m.frames[0].get(23), 777);
+
+  FapSequence n = measured();
+  src = set_capture_eye_faps(n, {}, glm::mat3(1.f), {}, {}, "auto");
+  EXPECT_EQ(src[0], "none");
+  EXPECT_EQ(src[1], "none");
+  EXPECT_EQ(n.frames[0].get(23), 777);
+
+  FapSequence e = measured();
+  const std::vector<glm::vec3> short_angles{{0.1f, 0.f, 0.f}};
+  try {
+    set_capture_eye_faps(e, eyes, glm::mat3(1.f), short_angles, short_angles, "auto");
+    FAIL() << "no error for 1 angle on 2 frames";
+  } catch (const Error& err) {
+    EXPECT_NE(std::string(err.what()).find("for 2 frames"), std::string::npos) << err.what();
+  }
+  try {
+    set_capture_eye_faps(e, eyes, glm::mat3(1.f), angles, angles, "phone");
+    FAIL() << "no error for an unknown mode";
+  } catch (const Error& err) {
+    EXPECT_NE(std::string(err.what()).find("auto, mesh or capture"), std::string::npos)
+        << err.what();
+  }
 }
 
 // Head angles through both paths: the CSV path fits the head motion (lsq over the stable

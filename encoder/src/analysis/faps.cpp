@@ -119,7 +119,7 @@ glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) {
 FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
                          const FdpMap& fdps, const FapuValues& fapu,
                          std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes, int threads,
-                         bool fit_eyes) {
+                         bool fit_eyes, bool fit_axes) {
   const std::size_t nf = frames.frame_count();
   FapSequence seq;
   seq.fps = frames.fps;
@@ -200,7 +200,10 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
     // The eye's own rotation frame: a capture rig may turn the eye about axes tilted against
     // the head frame the pose finder chose (Face Cap: ~10 degrees); fixed head axes would turn
     // part of every yaw into a roll the FAPs cannot carry.
-    const glm::mat3 t = fit_eyes ? fit_eye_axes(rot[e]) : eyes[e].axes;
+    // fit_axes false: the head's own axes, the frame the standard defines 23-26 in and the one
+    // another head's stream (or a capture's angles) speaks.
+    const glm::mat3 t =
+        fit_eyes ? (fit_axes ? fit_eye_axes(rot[e]) : glm::mat3(1.f)) : eyes[e].axes;
     eyes[e].axes = t;
     const glm::mat3 tt = glm::transpose(t);
     for (std::size_t f = 0; f < nf; ++f) {

@@ -222,7 +222,8 @@ AnalysisResult analyse(AnimatedMesh& anim, const FdpMap& fdps, const AnalysisOpt
 
   // 4. FAPs.
   t = Clock::now();
-  res.faps = extract_faps(anim, neutral, fdps, res.model.fapu, res.head_motion, eyes, threads);
+  res.faps = extract_faps(anim, neutral, fdps, res.model.fapu, res.head_motion, eyes, threads, true,
+                          options.fit_eye_axes);
   res.faps.fps = anim.fps;
   res.seconds.faps = since(t);
   res.eyes = eyes;

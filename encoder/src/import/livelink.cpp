@@ -16,6 +16,7 @@
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/files.hpp"
+#include "fapstream/encoder/analysis.hpp"
 #include "fapstream/encoder/arkit.hpp"
 #include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/livelink.hpp"
@@ -355,6 +356,13 @@ glm::quat livelink_rotation(glm::vec3 ypr, bool eye) {
   const float s = eye ? -1.f : 1.f;
   return glm::angleAxis(s * ypr.x, glm::vec3(0, 1, 0)) * glm::angleAxis(ypr.y, glm::vec3(1, 0, 0)) *
          glm::angleAxis(s * ypr.z, glm::vec3(0, 0, 1));
+}
+
+glm::vec2 livelink_eye_fap_angles(glm::vec3 ypr, const glm::mat3& q, const glm::mat3& axes) {
+  // The eye's rotation seen in the head frame, then in the eye's own frame: the angles
+  // extract_faps reads from a rigid eyeball turned by the same rotation.
+  const glm::mat3 r = q * glm::mat3_cast(livelink_rotation(ypr, true)) * glm::transpose(q);
+  return eye_yaw_pitch(glm::transpose(axes) * r * axes);
 }
 
 MorphDrive drive_from_livelink(const LiveLinkCapture& c) {

@@ -110,6 +110,21 @@ LiveFrameAnalyser::LiveFrameAnalyser(const std::string& gltf_path, const FaceMod
     mask_.set(static_cast<std::size_t>(e.yaw_fap - 1));
     mask_.set(static_cast<std::size_t>(e.pitch_fap - 1));
   }
+  // An eye without an eyeball sub-mesh (ICT): its FAPs come from the phone's eye angles in the
+  // head's own axes, as extract() does with --eye-faps auto, so a model that has eyeballs can
+  // turn them when it plays this stream.
+  for (const bool left : {true, false}) {
+    const int yaw = left ? 23 : 24;
+    if (std::any_of(eyes_.begin(), eyes_.end(), [&](const Eye& e) { return e.yaw_fap == yaw; }))
+      continue;
+    Eye eye;
+    eye.yaw_fap = yaw;
+    eye.pitch_fap = yaw + 2;
+    eye.left = left;
+    eyes_.push_back(eye);
+    mask_.set(static_cast<std::size_t>(eye.yaw_fap - 1));
+    mask_.set(static_cast<std::size_t>(eye.pitch_fap - 1));
+  }
   for (int f = 48; f <= 50; ++f) mask_.set(static_cast<std::size_t>(f - 1));
 
   // Head pivot: the fixed point of the two rigid rotations of the skull's sub-mesh, solved
@@ -148,8 +163,7 @@ FapFrame LiveFrameAnalyser::frame(const LiveLinkSample& s, glm::vec3* head_trans
   }
   const glm::mat3 qt = glm::transpose(q_);
   for (const Eye& e : eyes_) {
-    const glm::mat3 r = q_ * angles_matrix(e.left ? s.left_eye : s.right_eye, true) * qt;
-    const glm::vec2 yp = eye_yaw_pitch(glm::transpose(e.axes) * r * e.axes);
+    const glm::vec2 yp = livelink_eye_fap_angles(e.left ? s.left_eye : s.right_eye, q_, e.axes);
     out.set(e.yaw_fap, au(yp.x));
     out.set(e.pitch_fap, au(yp.y));
   }

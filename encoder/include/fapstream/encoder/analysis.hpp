@@ -2,6 +2,7 @@
 // per-frame FAPs (incl. head rotation 48-50 and the head-translation channel) and a FAT.
 // Method and measurements: docs/extraction.md.
 #pragma once
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <span>
@@ -44,6 +45,9 @@ struct AnalysisOptions {
   bool fat_locality = true;
   // lsq fit: ridge added to each column's own Gram diagonal, relative.
   double fat_ridge = 1e-4;
+  // Eyeball rotation frames: fitted per eye (fit_eye_axes; best for the head's own stream) or,
+  // false, the head's axes (the frame other heads' streams and capture angles use).
+  bool fit_eye_axes = true;
   bool progress = true;  // progress line on a terminal (stderr)
 };
 
@@ -134,11 +138,12 @@ std::vector<EyeInfo> find_eyes(const Mesh& mesh, const FdpMap& fdps);
 // head FAPs 48-50 (AU) from `head` and head_translation from its translations. Values are
 // rounded to integers (FAP units), as the standard's .fap streams carry them.
 // fit_eyes false: `eyes` are kept as given (centre and axes of a model built before) and the
-// eye angles are read in those axes.
+// eye angles are read in those axes. fit_axes false (with fit_eyes): EyeInfo::axes = the head's
+// axes (identity) instead of fit_eye_axes.
 FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
                          const FdpMap& fdps, const FapuValues& fapu,
                          std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes, int threads,
-                         bool fit_eyes = true);
+                         bool fit_eyes = true, bool fit_axes = true);
 
 // FAT from the head-removed frames and the FAPs (docs/extraction.md): stage 1 (a vertex
 // depends on a FAP when it is displaced by > 0.1% ES0 in >= 90% of the frames where the FAP
@@ -174,6 +179,10 @@ struct AnalysisResult {
   double fat_ridge = 0;                      // the FAT fit's relative ridge (AnalysisOptions)
   std::vector<std::string> empty_targets;    // shapes source: morph targets that move nothing
   std::size_t frames_outside_fat_range = 0;  // clip frames with a FAP outside fat_range()
+  // Where the eyeball FAPs came from (set by extract(); set_capture_eye_faps): [0] the left eye
+  // (23, 25), [1] the right (24, 26): "mesh" (the eyeball sub-mesh's rotation), "capture" (the
+  // --weights capture's eye angles) or "none" (no eyeball and no capture angles).
+  std::array<std::string, 2> eye_fap_source{"none", "none"};
   // The FDPs (set by extract()): "file" (--fdp MAP, or the built-in face's own) or "auto"
   // (fdp_auto.hpp: placed, with each point's rule, and the needed points it could not place).
   std::string fdp_method = "file";

@@ -1,6 +1,11 @@
 // `encoder --extract DIR` and the in-memory extraction other modes (serve) build on.
 #pragma once
+#include <array>
+#include <span>
 #include <string>
+
+#include <glm/mat3x3.hpp>
+#include <glm/vec3.hpp>
 
 #include "fapstream/encoder/analysis.hpp"
 #include "fapstream/encoder/options.hpp"
@@ -39,6 +44,23 @@ void play_clip(AnalysisResult& r, AnimatedMesh& clip, const AnalysisOptions& opt
 // for such a glTF otherwise, "animation" for every other input and the built-in face. Throws
 // Error for shapes/both on an input that is not glTF, or when the glTF cannot be read.
 std::string resolve_fat_source(const EncoderOptions& o);
+
+// Eyeball FAPs from a capture's eye angles (--eye-faps; docs/retargeting.md). A head without an
+// eyeball sub-mesh (ICT-FaceKit) measures no eye rotation, so its stream would leave the eyes
+// of every head that plays it still; a capture carries the gaze itself. `left_eye` /
+// `right_eye`: the capture's Live Link eye angles (yaw, pitch, roll; radians), one per frame of
+// `faps`, or both empty (no capture). `eyes`: the head's eyeballs (find_eyes / extract_faps),
+// `head_rotation` its world -> head frame rotation (NeutralPose::rotation). `mode`: "auto" sets
+// the FAPs of each eye that has no eyeball, "capture" of both eyes (in the eyeball's own axes
+// where there is one, else the head's), "mesh" none. Values: livelink_eye_fap_angles /
+// kAngleUnit, rounded (AU, 1e-5 rad), as the live path gives them. Returns the source of each
+// eye's FAPs: [0] left (23, 25), [1] right (24, 26), "capture", "mesh" or "none". Throws Error
+// for an unknown mode, or angles whose count is not the frame count.
+std::array<std::string, 2> set_capture_eye_faps(FapSequence& faps, std::span<const EyeInfo> eyes,
+                                                const glm::mat3& head_rotation,
+                                                std::span<const glm::vec3> left_eye,
+                                                std::span<const glm::vec3> right_eye,
+                                                const std::string& mode);
 
 // Imports the input named by `o` (or the built-in face when o.input is empty), reads the FDP
 // map (o.fdp; the built-in face brings its own) and analyses it. With the shapes FAT source the

@@ -12,7 +12,8 @@
 //     head group node's origin, seen in the head frame (Q R Q^T), as head-motion removal yields
 //     for a rigid head;
 //   - eyeball FAPs 23-26 from each eye's angles in its own rotation frame T (the axes of the
-//     model's rigid FAT entries): eye_yaw_pitch(T^T Q R_eye Q^T T), as extract_faps reads them.
+//     model's rigid FAT entries): eye_yaw_pitch(T^T Q R_eye Q^T T), as extract_faps reads them;
+//     an eye without an eyeball sub-mesh takes T = the head's axes (extract()'s --eye-faps auto).
 // Values are rounded to integers (FAP units), as extract_faps does.
 #pragma once
 #include <bitset>
@@ -45,7 +46,8 @@ class LiveFrameAnalyser {
   FapFrame frame(const LiveLinkSample& s, glm::vec3* head_translation = nullptr) const;
 
   // The FAPs every frame carries (the translation FAPs whose FDP is mapped, the eyeball FAPs
-  // of the model's eyes, 48-50), as the CSV path's sequence_mask.
+  // 23-26: of the model's eyes, or the phone's angles for an eye without an eyeball, 48-50), as
+  // the CSV path's sequence_mask.
   const std::bitset<kNumFaps>& mask() const { return mask_; }
 
   // Widens params.intra_max / inter_max so that every sample with weights in [0, 1] and angles

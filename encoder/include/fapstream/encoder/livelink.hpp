@@ -7,6 +7,8 @@
 #include <vector>
 
 #include <glm/gtc/quaternion.hpp>
+#include <glm/mat3x3.hpp>
+#include <glm/vec2.hpp>
 #include <glm/vec3.hpp>
 
 #include "fapstream/encoder/animated_mesh.hpp"
@@ -78,6 +80,15 @@ MorphDrive drive_from_livelink(const LiveLinkCapture& capture);
 // capture here moves its head).
 // import_gltf_driven and LiveFrameAnalyser both turn angles into rotations with this.
 glm::quat livelink_rotation(glm::vec3 ypr, bool eye);
+
+// The eyeball FAP angles of Live Link eye angles `ypr` (yaw, pitch, roll; radians, as the CSV
+// gives them): returns (yaw, pitch) in radians as FAPs 23/24 and 25/26 measure them (the FAT's
+// R = T Rx(pitch) Ry(yaw) T^T; yaw positive toward the face's left, pitch positive looking
+// down), i.e. eye_yaw_pitch(T^T Q R Q^T T) with R = livelink_rotation(ypr, true). `q` is the
+// world -> head frame rotation (NeutralPose::rotation), `axes` the eye's rotation frame T in
+// the head frame (EyeInfo::axes; identity = the head's own axes, for a head without eyeballs).
+// Divide by kAngleUnit (1e-5 rad) for FAP values. The live path and --eye-faps capture share it.
+glm::vec2 livelink_eye_fap_angles(glm::vec3 ypr, const glm::mat3& q, const glm::mat3& axes);
 
 // Imports `gltf_path` (as import_gltf does: merged vertex order, world space) with its own
 // animations replaced by `drive`: frame f has time f / drive.fps. Every mesh with

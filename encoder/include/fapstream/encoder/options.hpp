@@ -32,6 +32,15 @@ struct EncoderOptions {
   // (ShapeTrainingOptions::ridge); <= 0 keeps its default (1e-7: the same rig's other
   // captures play best). 1e-3 makes a model for other heads' FAP streams (docs/retargeting.md).
   double fat_ridge = 0;
+  // --eye-faps: where FAPs 23-26 come from with --weights (set_capture_eye_faps, extract.hpp):
+  // auto (an eyeball's rotation where the head has an eyeball sub-mesh, the capture's eye
+  // angles for an eye without one), mesh (never the capture), capture (the capture's angles for
+  // both eyes).
+  std::string eye_faps = "auto";
+  // --eye-axes: the eyeball rotation frames of the model: fitted (fit_eye_axes, the default:
+  // the head's own stream plays best) or head (the head's axes: other heads' streams and
+  // capture angles turn its eyes as their rig did; docs/retargeting.md).
+  std::string eye_axes = "fitted";
 
   // Built-in face.
   std::uint32_t vertices = 20000;
