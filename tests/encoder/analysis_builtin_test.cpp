@@ -96,6 +96,38 @@ TEST(AnalysisBuiltin, AllFapsWithinTwoPercentOfPeak) {
   EXPECT_LE(worst, 0.02) << "FAP " << fap;
 }
 
+// --eye-axes head (AnalysisOptions::fit_eye_axes false): the eyeballs turn about the head's own
+// axes, and the built-in rig turns them about exactly those, so the gaze FAPs 23-26 read in the
+// head frame are the truth within 2% of each one's peak, and the axes are the identity.
+TEST(AnalysisBuiltin, HeadEyeAxesReadTheTrueGaze) {
+  BuiltinRun r{make_builtin_face(8000, 3), {}, {}};
+  r.truth = make_builtin_performance(r.face, 6.0, 25.0, 3);
+  AnimatedMesh anim = builtin_animated(r.face, r.truth);
+  AnalysisOptions o;
+  o.progress = false;
+  o.fit_eye_axes = false;
+  r.result = analyse(anim, r.face.model.fdps, o);
+  ASSERT_EQ(r.result.eyes.size(), 2u);
+  for (const EyeInfo& e : r.result.eyes)
+    for (int c = 0; c < 3; ++c)
+      for (int k = 0; k < 3; ++k) EXPECT_EQ(e.axes[c][k], c == k ? 1.f : 0.f);
+  int checked = 0;
+  for (int fap = 23; fap <= 26; ++fap) {
+    if (!std::count(r.face.supported_faps.begin(), r.face.supported_faps.end(), fap)) continue;
+    double se = 0, peak = 0;
+    for (std::size_t f = 0; f < r.truth.frames.size(); ++f) {
+      const double t = r.truth.frames[f].get(fap), got = r.result.faps.frames[f].get(fap);
+      se += (got - t) * (got - t);
+      peak = std::max(peak, std::abs(t));
+    }
+    ASSERT_GT(peak, 0) << "FAP " << fap;
+    EXPECT_LE(std::sqrt(se / static_cast<double>(r.truth.frames.size())), 0.02 * peak)
+        << "FAP " << fap;
+    ++checked;
+  }
+  EXPECT_EQ(checked, 4);
+}
+
 TEST(AnalysisBuiltin, HeadRotationWithinHalfDegree) {
   const BuiltinRun& r = lsq_run();
   const double lsq = worst_head_degrees(r);
