@@ -48,18 +48,44 @@ std::vector<glm::mat3> eye_path(const glm::mat3& t, int frames) {
 }
 
 TEST(AnalysisHelpers, EyeAxesRecoverATiltedEyeFrame) {
-  const glm::mat3 t = axis_angle(glm::normalize(glm::vec3(1.f, 0.f, 0.6f)), 0.17f);  // ~9.7 deg
+  // Tilted about x (Face Cap's eye groups: 9.6 degrees) and y; no roll about the gaze, which
+  // the fit does not search (below).
+  const glm::mat3 t = axis_angle({1, 0, 0}, 0.15f) * axis_angle({0, 1, 0}, 0.08f);
   const std::vector<glm::mat3> r = eye_path(t, 600);
   const glm::mat3 got = fit_eye_axes(r);
-  for (int c = 0; c < 2; ++c)  // pitch and yaw axes within 0.1 degree
-    EXPECT_GT(glm::dot(got[c], t[c]), std::cos(0.1 * 3.14159265 / 180)) << "axis " << c;
-  // The angles in the fitted frame are the path's, to 0.1 mrad.
+  // Pitch and yaw axes within 0.3 degree (0.1 before the fit kept to small turns and gave up
+  // the roll: fewer frames, and x/y steps alone reach this tilt only approximately).
+  for (int c = 0; c < 2; ++c)
+    EXPECT_GT(glm::dot(got[c], t[c]), std::cos(0.3 * 3.14159265 / 180)) << "axis " << c;
+  // The angles in the fitted frame are the path's, to 3 mrad (the axes' error times the yaw).
   const glm::vec2 yp = eye_yaw_pitch(glm::transpose(got) * r[40] * got);
-  EXPECT_NEAR(yp.x, 0.4f * std::sin(0.05f * 40), 1e-4);
-  EXPECT_NEAR(yp.y, 0.2f * std::sin(0.031f * 40 + 1.f), 1e-4);
+  EXPECT_NEAR(yp.x, 0.4f * std::sin(0.05f * 40), 3e-3);
+  EXPECT_NEAR(yp.y, 0.2f * std::sin(0.031f * 40 + 1.f), 3e-3);
   // In the head frame the same path leaves a roll the FAPs cannot carry: the fit removes it.
   const glm::vec2 head = eye_yaw_pitch(r[40]);
-  EXPECT_GT(std::abs(head.x - yp.x) + std::abs(head.y - yp.y), 0.01f);
+  EXPECT_GT(std::abs(head.x - yp.x) + std::abs(head.y - yp.y), 0.005f);
+}
+
+// A rig that turns its eyes in Live Link's order, R = T Ry(y) Rx(p) T^T, over a training-like
+// grid (yaw +-0.5, pitch +-0.4 rad): the FAT's order Rx Ry cannot match it exactly, and a roll
+// of the frame about the gaze changes nothing to first order, so a search over rolls drifted to
+// its limit (Face Cap: 29 degrees, yaw read partly as pitch). The fit searches tilts about x and
+// y only, over the small turns (<= 0.3 rad): it finds T's axes within half a degree.
+TEST(AnalysisHelpers, EyeAxesDoNotRollForARigOfAnotherOrder) {
+  const glm::mat3 t = axis_angle({1, 0, 0}, 0.17f);  // ~9.7 degrees, as Face Cap's eye groups
+  std::vector<glm::mat3> r;
+  for (int i = -2; i <= 2; ++i)
+    for (int k = -2; k <= 2; ++k)
+      r.push_back(t * axis_angle({0, 1, 0}, 0.25f * i) * axis_angle({1, 0, 0}, 0.2f * k) *
+                  glm::transpose(t));
+  const glm::mat3 got = fit_eye_axes(r);
+  for (int c = 0; c < 3; ++c)
+    EXPECT_GT(glm::dot(got[c], t[c]), std::cos(0.5 * 3.14159265 / 180)) << "axis " << c;
+  // A pure yaw of the rig reads as a pure yaw: nothing leaks into the pitch.
+  const glm::vec2 yp =
+      eye_yaw_pitch(glm::transpose(got) * r[(1 + 2) * 5 + (0 + 2)] * got);  // i = 1, k = 0
+  EXPECT_NEAR(yp.x, 0.25f, 2e-3);
+  EXPECT_NEAR(yp.y, 0.f, 2e-3);
 }
 
 TEST(AnalysisHelpers, EyeAxesStayTheHeadsWhenTheyFit) {

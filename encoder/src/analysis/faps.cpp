@@ -87,6 +87,16 @@ glm::vec2 eye_yaw_pitch(const glm::mat3& q) { return glm::vec2(yaw_pitch_of(q));
 
 glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) {
   if (r.empty()) return glm::mat3(1.f);
+  // Small turns only (<= 0.3 rad, when at least 4 frames turn that little but visibly): a rig
+  // that turns its eyes as Ry Rx (Live Link's order) differs from the FAT's Rx Ry at second
+  // order, and over large turns the fit rolls the frame to absorb that (Face Cap: 29 degrees on
+  // its +-0.5 rad training grid) instead of finding the rig's axes.
+  std::vector<glm::mat3> small;
+  for (const glm::mat3& m : r) {
+    const float c = (m[0][0] + m[1][1] + m[2][2] - 1.f) / 2.f;
+    if (c < 1.f - 5e-7f && c >= std::cos(0.3f)) small.push_back(m);
+  }
+  if (small.size() >= 4) r = small;
   const std::size_t n = std::min<std::size_t>(r.size(), 4000);
   std::vector<glm::dmat3> q(n);
   for (std::size_t k = 0; k < n; ++k) q[k] = glm::dmat3(r[k * r.size() / n]);
@@ -100,7 +110,9 @@ glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) {
   double travelled = 0;
   while (step > 0.02 * 3.14159265358979 / 180.0 && travelled < 0.6) {
     bool moved = false;
-    for (int axis = 0; axis < 3; ++axis)
+    // Tilts about x and y only: a roll about the gaze (z) leaves Rx Ry exact to first order,
+    // so the data hardly decide it and a rig of another order pulls it to the search's limit.
+    for (int axis = 0; axis < 2; ++axis)
       for (double s : {step, -step}) {
         const glm::dmat3 c = t * rotation_about(axis, s);
         const double cost = eye_axes_cost(q, c);

@@ -121,10 +121,12 @@ struct EyeInfo {
 // The rotation frame T (orthonormal, columns x', y', z') that best explains the eye rotations
 // `r` (one per frame, head frame) as R = T Rx(pitch) Ry(yaw) T^T, the FAT's order (yaw about
 // y' first): T minimises the summed squared angle of what that model leaves over (roll about
-// the gaze, and tilted axes show up there). Starts at the identity and searches tilts up to
-// about 30 degrees; returns the identity when the motion is tiny (rms residual below 1 mrad)
-// or the best frame removes less than 20% of the squared residual. At most 4,000 frames are
-// used (evenly spaced).
+// the gaze, and tilted axes show up there). Starts at the identity and searches tilts about x
+// and y up to about 30 degrees, never a roll about the gaze (z: to first order any roll fits,
+// so a rig that turns in another order, Ry Rx, would pull it to the limit), over the frames
+// that turn by 1 mrad-0.3 rad (every frame when fewer than 4 do); returns the identity when the
+// motion is tiny (rms residual below 1 mrad) or the best frame removes less than 20% of the
+// squared residual. At most 4,000 frames are used (evenly spaced).
 glm::mat3 fit_eye_axes(std::span<const glm::mat3> r);
 // Yaw and pitch (radians) of R = Rx(pitch) Ry(yaw), the rest (roll) dropped.
 glm::vec2 eye_yaw_pitch(const glm::mat3& r);
