@@ -12,6 +12,7 @@
 //   bench_retarget [--json] [--data DIR] [--capture NAME] [--heads a,b,c]
 //                  [--picture OUT.png] [--gains] [--diag] [--fat-source S] [--frames] [--clamp]
 //                  [--fat-ridge R] [--eye-faps auto|mesh|capture] [--eye-axes fitted|head]
+//                  [--map-eyes 0|1]
 // heads: facecap ict rpm (default all); capture: a CSV in DATA/livelinkface-csv (default
 // S07-001); --picture: one frame (the capture's most expressive on Face Cap) on every head,
 // top row driven directly, bottom row played from Face Cap's FAPs; --gains prints every FAP's
@@ -21,7 +22,8 @@
 // --clamp also prints R with A's values clamped to B's fitted FAT ranges and scaled from A's
 // range to B's; --fat-ridge the heads' shapes/both FAT ridge (encoder --fat-ridge); --eye-faps
 // where the heads' eyeball FAPs come from (encoder --eye-faps; default auto); --eye-axes the
-// heads' eyeball rotation frames (encoder --eye-axes; default fitted).
+// heads' eyeball rotation frames (encoder --eye-axes; default fitted); --map-eyes 0 keeps A's
+// eyeball angles 23-26 out of the --clamp range map (they are angles, the same on every head).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -109,6 +111,7 @@ int main(int argc, char** argv) {
   double fat_ridge = 0;             // the encoder's default
   std::string eye_faps = "auto";    // the encoder's default
   std::string eye_axes = "fitted";  // the encoder's default
+  bool map_eyes = true;             // --map-eyes 0: the range map leaves FAPs 23-26
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -130,6 +133,8 @@ int main(int argc, char** argv) {
       clamp = true;
     else if (a == "--fat-ridge")
       fat_ridge = std::stod(next());
+    else if (a == "--map-eyes")
+      map_eyes = next() != "0";
     else if (a == "--eye-axes")
       eye_axes = next();
     else if (a == "--eye-faps")
@@ -150,7 +155,7 @@ int main(int argc, char** argv) {
           "usage: bench_retarget [--json] [--data DIR] [--capture NAME] "
           "[--heads facecap,ict,rpm] [--picture OUT.png] [--gains] [--diag] [--fat-source S] "
           "[--frames] [--clamp] [--fat-ridge R] [--eye-faps auto|mesh|capture] [--eye-axes "
-          "fitted|head]\n");
+          "fitted|head] [--map-eyes 0|1]\n");
       return 2;
     }
   }
@@ -277,7 +282,13 @@ int main(int argc, char** argv) {
           for (int variant = 0; variant < 3; ++variant) {
             std::vector<FapFrame> held = faps;
             for (FapFrame& fr : held) {
-              if (variant >= 1) range_map.apply(fr);  // decoder --retarget-from
+              if (variant >= 1) {
+                const FapFrame before = fr;
+                range_map.apply(fr);  // decoder --retarget-from
+                if (!map_eyes)        // --map-eyes 0: the eyeball angles as A gave them
+                  for (int fap = 23; fap <= 26; ++fap)
+                    if (before.has(fap)) fr.set(fap, before.get(fap));
+              }
               if (variant != 1)
                 for (const FatRange& rg : ranges)
                   if (fr.has(rg.fap))

@@ -88,6 +88,10 @@ FapRangeMap::FapRangeMap(const Fat& source, const Fat& target) {
   pos_.fill(1.f);
   neg_.fill(1.f);
   for (const FatTable& t : target.tables) {
+    // Eyeball yaw and pitch (23-26) are angles (AU), the same gaze on every head: scaling them
+    // by the heads' fitted ranges (their training grids) turned the eyes wrong (bench_retarget
+    // --map-eyes 0: Face Cap -> RPM 0.409 -> 0.337, RPM -> Face Cap 0.498 -> 0.460).
+    if (t.fap >= 23 && t.fap <= 26) continue;
     const FatTable* s = source.find(t.fap);
     if (!s) continue;
     const FatRange a = fat_range(*s), b = fat_range(t);

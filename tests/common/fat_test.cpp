@@ -64,7 +64,7 @@ TEST(FatRange, OutermostBordersAndFramesOutside) {
 }
 
 // Each side of a FAP scales from the source's fitted range to the target's; a side either FAT
-// never fitted, a FAP only one FAT has and a rigid-only table pass unchanged.
+// never fitted, a FAP only one FAT has, a rigid-only table and the eyeball angles pass unchanged.
 TEST(FapRangeMap, ScalesEachSideBetweenFittedRanges) {
   auto entry = [](std::vector<std::int32_t> borders) {
     FatMeshEntry m;
@@ -79,7 +79,12 @@ TEST(FapRangeMap, ScalesEachSideBetweenFittedRanges) {
   source.get_or_add(31).meshes = {entry({0, 10})};  // only the source has 31
   target.get_or_add(23).rigids.push_back(FatRigidEntry{});
   source.get_or_add(23).rigids.push_back(FatRigidEntry{});
+  // Eyeball angles pass whatever the ranges (the lids' mesh entries give 24 a range on both).
+  source.get_or_add(24).meshes = {entry({-1000, 0, 1000})};
+  target.get_or_add(24).meshes = {entry({-4000, 0, 3000})};
   const FapRangeMap map(source, target);
+  EXPECT_FLOAT_EQ(map.gain(24, true), 1.f);
+  EXPECT_FLOAT_EQ(map.gain(24, false), 1.f);
   EXPECT_FLOAT_EQ(map.gain(3, true), 0.5f);  // 200 / 400
   EXPECT_FLOAT_EQ(map.gain(3, false), 3.f);  // -300 / -100
   EXPECT_FLOAT_EQ(map.gain(19, true), 2.f);

@@ -94,7 +94,8 @@ class FatRangeCounter {
 // v > 0, v * lo_B / lo_A for v < 0), so that A's extreme of a FAP becomes B's extreme (full
 // jaw opening on A is full jaw opening on B) where FAPU scaling alone leaves the rigs'
 // differences. A FAP side that either FAT has not fitted (range end 0, or no table) passes
-// unchanged.
+// unchanged, and so do the eyeball angles 23-26 (AU: the same gaze means the same angle on
+// every head).
 class FapRangeMap {
  public:
   FapRangeMap(const Fat& source, const Fat& target);
