@@ -12,7 +12,7 @@
 //   bench_retarget [--json] [--data DIR] [--capture NAME] [--heads a,b,c]
 //                  [--picture OUT.png] [--gains] [--diag] [--fat-source S] [--frames] [--clamp]
 //                  [--fat-ridge R] [--eye-faps auto|mesh|capture] [--eye-axes fitted|head]
-//                  [--map-eyes 0|1]
+//                  [--map-eyes 0|1] [--fat-ridge-foreign X]
 // heads: facecap ict rpm (default all); capture: a CSV in DATA/livelinkface-csv (default
 // S07-001); --picture: one frame (the capture's most expressive on Face Cap) on every head,
 // top row driven directly, bottom row played from Face Cap's FAPs; --gains prints every FAP's
@@ -112,6 +112,7 @@ int main(int argc, char** argv) {
   std::string eye_faps = "auto";    // the encoder's default
   std::string eye_axes = "fitted";  // the encoder's default
   bool map_eyes = true;             // --map-eyes 0: the range map leaves FAPs 23-26
+  double ridge_foreign = 0;         // --fat-ridge-foreign (encoder's)
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -133,6 +134,8 @@ int main(int argc, char** argv) {
       clamp = true;
     else if (a == "--fat-ridge")
       fat_ridge = std::stod(next());
+    else if (a == "--fat-ridge-foreign")
+      ridge_foreign = std::stod(next());
     else if (a == "--map-eyes")
       map_eyes = next() != "0";
     else if (a == "--eye-axes")
@@ -179,6 +182,7 @@ int main(int argc, char** argv) {
       h.opt.fat_ridge = fat_ridge;
       h.opt.eye_faps = eye_faps;
       h.opt.eye_axes = eye_axes;
+      h.opt.fat_ridge_foreign = ridge_foreign;
       h.opt.quiet = true;
       heads.push_back(std::move(h));
     }

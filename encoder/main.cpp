@@ -84,6 +84,11 @@ int main(int argc, char** argv) {
                        : "'" + v + "' is not a ridge in (0, 1] (e.g. 1e-7, 1e-3)";
           },
           "(0, 1]"));
+  an->add_option("--fat-ridge-foreign", o.fat_ridge_foreign,
+                 "Extra ridge of the lsq FAT fit on the directions the head's own training motion "
+                 "hardly excites only (0 = off; 1e-2: a model for other heads' streams, "
+                 "docs/retargeting.md)")
+      ->check(CLI::Range(0.0, 1.0));
   an->add_option("--eye-faps", o.eye_faps,
                  "Where eyeball FAPs 23-26 come from with --weights: auto (the eyeball's rotation, "
                  "the capture's eye angles for an eye without an eyeball sub-mesh), mesh, capture "

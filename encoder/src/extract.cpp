@@ -31,6 +31,7 @@ AnalysisOptions analysis_options(const EncoderOptions& o) {
   a.fat_fit = o.fat_fit == "paper" ? FatFitMethod::kPaper : FatFitMethod::kLeastSquares;
   a.progress = !o.quiet;
   a.fit_eye_axes = o.eye_axes != "head";
+  a.fat_foreign_ridge = o.fat_ridge_foreign;
   return a;
 }
 
@@ -439,6 +440,8 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
   j << "  \"fat_source\": \"" << r.fat_source << "\",\n";
   j << "  \"training_frames\": " << r.training_frames << ",\n";
   j << "  \"fat_ridge\": " << num(r.fat_ridge) << ",\n";
+  if (o.fat_ridge_foreign > 0)
+    j << "  \"fat_ridge_foreign\": " << num(o.fat_ridge_foreign) << ",\n";
   if (r.fat_source != "animation") {
     j << "  \"empty_targets\": [";
     for (std::size_t i = 0; i < r.empty_targets.size(); ++i)

@@ -128,6 +128,23 @@ TEST(AnalysisBuiltin, HeadEyeAxesReadTheTrueGaze) {
   EXPECT_EQ(checked, 4);
 }
 
+// --fat-ridge-foreign damps only the directions the training motion hardly excites, so the
+// same clip's reconstruction stays close to the plain fit's (and the FAT keeps its tables).
+TEST(AnalysisBuiltin, ForeignRidgeKeepsTheOwnFit) {
+  const BuiltinRun& plain = lsq_run();
+  BuiltinRun r{make_builtin_face(12000, 3), {}, {}};
+  r.truth = make_builtin_performance(r.face, 10.0, 25.0, 3);
+  AnimatedMesh anim = builtin_animated(r.face, r.truth);
+  AnalysisOptions o;
+  o.progress = false;
+  o.fat_foreign_ridge = 1e-2;
+  r.result = analyse(anim, r.face.model.fdps, o);
+  std::printf("own reconstruction: %.4f%% ES0 plain, %.4f%% with the foreign ridge\n",
+              plain.result.recon_rms_pct_es0, r.result.recon_rms_pct_es0);
+  EXPECT_EQ(r.result.model.fat.tables.size(), plain.result.model.fat.tables.size());
+  EXPECT_LE(r.result.recon_rms_pct_es0, 1.5 * plain.result.recon_rms_pct_es0 + 0.01);
+}
+
 TEST(AnalysisBuiltin, HeadRotationWithinHalfDegree) {
   const BuiltinRun& r = lsq_run();
   const double lsq = worst_head_degrees(r);

@@ -32,6 +32,9 @@ struct EncoderOptions {
   // (ShapeTrainingOptions::ridge); <= 0 keeps its default (1e-7: the same rig's other
   // captures play best). 1e-3 makes a model for other heads' FAP streams (docs/retargeting.md).
   double fat_ridge = 0;
+  // --fat-ridge-foreign: AnalysisOptions::fat_foreign_ridge (0 = off): damps only the FAT
+  // directions the head's own training motion hardly excites (retargeting, docs/retargeting.md).
+  double fat_ridge_foreign = 0;
   // --eye-faps: where FAPs 23-26 come from with --weights (set_capture_eye_faps, extract.hpp):
   // auto (an eyeball's rotation where the head has an eyeball sub-mesh, the capture's eye
   // angles for an eye without one), mesh (never the capture), capture (the capture's angles for
