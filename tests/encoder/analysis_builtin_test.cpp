@@ -142,7 +142,7 @@ TEST(AnalysisBuiltin, ForeignRidgeKeepsTheOwnFit) {
   std::printf("own reconstruction: %.4f%% ES0 plain, %.4f%% with the foreign ridge\n",
               plain.result.recon_rms_pct_es0, r.result.recon_rms_pct_es0);
   EXPECT_EQ(r.result.model.fat.tables.size(), plain.result.model.fat.tables.size());
-  EXPECT_LE(r.result.recon_rms_pct_es0, 1.5 * plain.result.recon_rms_pct_es0 + 0.01);
+  EXPECT_LE(r.result.recon_rms_pct_es0, 1.1 * plain.result.recon_rms_pct_es0);  // 0.0168 / 0.0167
 }
 
 TEST(AnalysisBuiltin, HeadRotationWithinHalfDegree) {
