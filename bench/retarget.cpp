@@ -11,7 +11,8 @@
 //
 //   bench_retarget [--json] [--data DIR] [--capture NAME] [--heads a,b,c]
 //                  [--picture OUT.png] [--gains] [--diag] [--fat-source S] [--frames] [--clamp]
-//                  [--fat-ridge R]
+//                  [--fat-ridge R] [--eye-faps auto|mesh|capture] [--eye-axes fitted|head]
+//                  [--map-eyes 0|1] [--fat-ridge-foreign X]
 // heads: facecap ict rpm (default all); capture: a CSV in DATA/livelinkface-csv (default
 // S07-001); --picture: one frame (the capture's most expressive on Face Cap) on every head,
 // top row driven directly, bottom row played from Face Cap's FAPs; --gains prints every FAP's
@@ -19,7 +20,10 @@
 // (stderr); --fat-source the heads' FAT source (default: the encoder's, auto); --frames only
 // places each head's FDPs and prints its head frame against the file's axes (no extraction);
 // --clamp also prints R with A's values clamped to B's fitted FAT ranges and scaled from A's
-// range to B's; --fat-ridge the heads' shapes/both FAT ridge (encoder --fat-ridge).
+// range to B's; --fat-ridge the heads' shapes/both FAT ridge (encoder --fat-ridge); --eye-faps
+// where the heads' eyeball FAPs come from (encoder --eye-faps; default auto); --eye-axes the
+// heads' eyeball rotation frames (encoder --eye-axes; default fitted); --map-eyes 0 keeps A's
+// eyeball angles 23-26 out of the --clamp range map (they are angles, the same on every head).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -105,6 +109,10 @@ int main(int argc, char** argv) {
   std::string data = FAPSTREAM_DATA_DIR, capture = "S07-001", which = "facecap,ict,rpm", picture;
   std::string fat_source = "auto";  // the encoder's default
   double fat_ridge = 0;             // the encoder's default
+  std::string eye_faps = "auto";    // the encoder's default
+  std::string eye_axes = "fitted";  // the encoder's default
+  bool map_eyes = true;             // --map-eyes 0: the range map leaves FAPs 23-26
+  double ridge_foreign = 0;         // --fat-ridge-foreign (encoder's)
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -126,6 +134,14 @@ int main(int argc, char** argv) {
       clamp = true;
     else if (a == "--fat-ridge")
       fat_ridge = std::stod(next());
+    else if (a == "--fat-ridge-foreign")
+      ridge_foreign = std::stod(next());
+    else if (a == "--map-eyes")
+      map_eyes = next() != "0";
+    else if (a == "--eye-axes")
+      eye_axes = next();
+    else if (a == "--eye-faps")
+      eye_faps = next();
     else if (a == "--fat-source")
       fat_source = next();
     else if (a == "--data")
@@ -141,7 +157,8 @@ int main(int argc, char** argv) {
           stderr,
           "usage: bench_retarget [--json] [--data DIR] [--capture NAME] "
           "[--heads facecap,ict,rpm] [--picture OUT.png] [--gains] [--diag] [--fat-source S] "
-          "[--frames] [--clamp] [--fat-ridge R]\n");
+          "[--frames] [--clamp] [--fat-ridge R] [--eye-faps auto|mesh|capture] [--eye-axes "
+          "fitted|head] [--map-eyes 0|1]\n");
       return 2;
     }
   }
@@ -163,6 +180,9 @@ int main(int argc, char** argv) {
       h.opt.fdp = "auto";
       h.opt.fat_source = fat_source;
       h.opt.fat_ridge = fat_ridge;
+      h.opt.eye_faps = eye_faps;
+      h.opt.eye_axes = eye_axes;
+      h.opt.fat_ridge_foreign = ridge_foreign;
       h.opt.quiet = true;
       heads.push_back(std::move(h));
     }
@@ -266,7 +286,13 @@ int main(int argc, char** argv) {
           for (int variant = 0; variant < 3; ++variant) {
             std::vector<FapFrame> held = faps;
             for (FapFrame& fr : held) {
-              if (variant >= 1) range_map.apply(fr);  // decoder --retarget-from
+              if (variant >= 1) {
+                const FapFrame before = fr;
+                range_map.apply(fr);  // decoder --retarget-from
+                if (!map_eyes)        // --map-eyes 0: the eyeball angles as A gave them
+                  for (int fap = 23; fap <= 26; ++fap)
+                    if (before.has(fap)) fr.set(fap, before.get(fap));
+              }
               if (variant != 1)
                 for (const FatRange& rg : ranges)
                   if (fr.has(rg.fap))
@@ -426,12 +452,13 @@ int main(int argc, char** argv) {
       }
     }
     std::printf(
-        "\n| head | vertices | frames | ES0 | own reconstruction %% ES0 | extraction s |\n"
-        "|---|---:|---:|---:|---:|---:|\n");
+        "\n| head | vertices | frames | ES0 | own reconstruction %% ES0 | eye FAPs from (left, "
+        "right) | extraction s |\n|---|---:|---:|---:|---:|---|---:|\n");
     for (const Head& h : heads)
-      std::printf("| %s | %zu | %zu | %.4g | %.3f | %.1f |\n", h.name.c_str(),
+      std::printf("| %s | %zu | %zu | %.4g | %.3f | %s, %s | %.1f |\n", h.name.c_str(),
                   h.direct.vertex_count(), h.r.faps.frames.size(), h.r.model.fapu.ES0,
-                  h.r.recon_rms_pct_es0, h.seconds);
+                  h.r.recon_rms_pct_es0, h.r.eye_fap_source[0].c_str(),
+                  h.r.eye_fap_source[1].c_str(), h.seconds);
     std::printf("\nFAP gains B/A (least squares) outside 0.67..1.5, per ordered pair:\n\n");
     for (std::size_t a = 0; a < n; ++a)
       for (std::size_t b = 0; b < n; ++b) {
