@@ -5,6 +5,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <span>
+#include <utility>
+#include <vector>
 
 #include "fapstream/common/builtin_face.hpp"
 #include "fapstream/common/error.hpp"
@@ -25,6 +28,25 @@ std::string error_of(auto&& f) {
     return e.what();
   }
   return "(no error)";
+}
+
+// Flips one byte in every `stride` of the Fat payload's coded part (from byte 8) and decodes
+// each: an Error or a valid FAT, never a crash. Returns {errors, flips}.
+std::pair<std::size_t, std::size_t> decode_flipped(const B& fat, std::uint32_t nv,
+                                                   std::span<const Triangle> triangles,
+                                                   std::size_t stride) {
+  std::size_t errors = 0, flips = 0;
+  for (std::size_t i = 8; i < fat.size(); i += stride, ++flips) {
+    B bad = fat;
+    bad[i] ^= 0x5A;
+    try {
+      const Fat f = decode_fat_message(bad, nv, triangles);
+      validate_fat(f, nv, "flipped");
+    } catch (const Error&) {
+      ++errors;
+    }
+  }
+  return {errors, flips};
 }
 
 void expect_same_fat(const Fat& a, const Fat& b) {
@@ -227,15 +249,7 @@ TEST(Preamble, RejectsMalformedPayloadsNamingTheOffset) {
             std::string::npos)
       << ef;
   // Flipped bytes anywhere in the coded part: an Error or a valid FAT, never a crash.
-  for (std::size_t i = 8; i < fat.size(); i += 1 + fat.size() / 200) {
-    B bad = fat;
-    bad[i] ^= 0x5A;
-    try {
-      const Fat f = decode_fat_message(bad, nv, m.mesh.triangles);
-      validate_fat(f, nv, "flipped");
-    } catch (const Error&) {
-    }
-  }
+  decode_flipped(fat, nv, m.mesh.triangles, 1 + fat.size() / 200);
 }
 
 // A basis for a model without morph targets: per table, its first entry's offsets at the top
@@ -307,18 +321,8 @@ TEST(Preamble, RejectsMalformedBasisPayloads) {
     EXPECT_NE(e.find("offset"), std::string::npos) << n << ": " << e;
   }
   // Flipped bytes anywhere in the coded part (the basis comes first): an Error or a valid FAT.
-  std::size_t errors = 0, n = 0;
-  for (std::size_t i = 8; i < fat.size(); i += 1 + fat.size() / 400, ++n) {
-    B bad = fat;
-    bad[i] ^= 0x5A;
-    try {
-      const Fat f = decode_fat_message(bad, nv, m.mesh.triangles);
-      validate_fat(f, nv, "flipped");
-    } catch (const Error&) {
-      ++errors;
-    }
-  }
-  EXPECT_GT(errors, n / 2);
+  const auto [errors, flips] = decode_flipped(fat, nv, m.mesh.triangles, 1 + fat.size() / 400);
+  EXPECT_GT(errors, flips / 2);
   // A payload stating 1024 targets of 2000 vertices in a few bytes is refused before it
   // allocates them (the decision budget), naming what did not fit.
   B huge = {208, 7, 0, 0, 0, 0, 0, 0};  // V = 2000, 0 tables; then 24 bytes of 0xFF
