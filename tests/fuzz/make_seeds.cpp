@@ -400,7 +400,8 @@ void run(const std::string& data) {
       {MsgType::kFapFrame, encode_fap_frame(fm)},
       {MsgType::kEndOfStream, encode_end_of_stream({6})},
   };
-  // preamble: byte 0 even - Model, odd - Fat (bit 1: the stated vertex count must be 2000).
+  // preamble: byte 0 even - Model, odd - Fat (bit 1: the stated vertex count and triangles
+  // must be those of make_builtin_face(2000), 2027 vertices).
   put("preamble", "model", cat({Bytes{0}, encode_model(full.mesh, full.fapu.ES0)}));
   // Mode 1 decodes without triangles: the seed is coded without them too.
   put("preamble", "fat", cat({Bytes{1}, encode_fat_message(full.fat, nv, {}, full.fapu)}));
@@ -409,16 +410,12 @@ void run(const std::string& data) {
     const auto n = static_cast<std::uint32_t>(b.mesh.positions.size());
     put("preamble", "builtin_model", cat({Bytes{0}, encode_model(b.mesh, b.fapu.ES0)}));
     put("preamble", "builtin_fat",
-        cat({Bytes{n == 2000 ? std::uint8_t{3} : std::uint8_t{1}},
-             encode_fat_message(b.fat, n,
-                                n == 2000 ? std::span<const Triangle>(b.mesh.triangles)
-                                          : std::span<const Triangle>(),
-                                b.fapu)}));
+        cat({Bytes{3}, encode_fat_message(b.fat, n, b.mesh.triangles, b.fapu)}));
     // Protocol 5: a Fat payload with a basis (each table's first entry at its top border, as
     // morph targets), so the fuzzer starts inside the basis decoder too.
     std::vector<MorphTarget> targets;
     for (const FatTable& t : b.fat.tables) {
-      if (t.meshes.empty() || n != 2000) continue;
+      if (t.meshes.empty()) continue;
       const FatMeshEntry& e = t.meshes[0];
       std::vector<std::pair<std::uint32_t, glm::vec3>> rows;
       for (std::size_t i = 0; i < e.vertices.size(); ++i)

@@ -1,8 +1,8 @@
 // Fuzz target: the preamble decoders (preamble.hpp: protocol 5, the Fat payload with its basis of
 // morph targets first, seed builtin_fat_basis), without framing or CRC in the way. Byte 0
 // picks the decoder: even - decode_model, odd - decode_fat_message (vertex count 0: the
-// payload states its own, no triangles; byte 0 >> 1 & 1 set: the stated count must be 2000,
-// the triangles are those of the built-in face with 2000 vertices, as the seeds').
+// payload states its own, no triangles; byte 0 >> 1 & 1 set: the stated count must be that of
+// the built-in face asked for 2000 vertices (2027), with its triangles, as the seeds').
 // The rest is the payload.
 // Checks: only fapstream::Error escapes; a decoded mesh is valid (the FAT is validated by
 // the decoder against its stated count) and no larger than the coded decisions the payload can
@@ -36,9 +36,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       validate_mesh(mesh, "fuzz");
       check(3 * (mesh.positions.size() + mesh.triangles.size()) <= budget);
     } else {
-      static const std::vector<Triangle> seed_triangles =
-          make_builtin_face(2000).model.mesh.triangles;
-      const std::uint32_t nv = (mode & 2) ? 2000 : 0;
+      static const Mesh seed_mesh = make_builtin_face(2000).model.mesh;
+      static const std::vector<Triangle>& seed_triangles = seed_mesh.triangles;
+      const std::uint32_t nv =
+          (mode & 2) ? static_cast<std::uint32_t>(seed_mesh.positions.size()) : 0;
       const Fat fat = decode_fat_message(
           p, nv,
           (mode & 2) ? std::span<const Triangle>(seed_triangles) : std::span<const Triangle>());
