@@ -20,6 +20,7 @@
 #include "fapstream/protocol/preamble.hpp"
 
 #include <tiny_gltf.h>
+#include <Eigen/Dense>
 
 namespace fapstream {
 namespace {
@@ -147,9 +148,9 @@ void take_clip(AnalysisResult& r, FapSequence faps, std::vector<RigidMotion> hea
 // entry, interval) = sum_j C[col][j] T_j. The drive's frames are exactly sum_j w_j(f) T_j on
 // the skin (the eyeballs turn with the rigid entries), so with the design a_f (each column's
 // interval weight x FAPU at the frame's FAPs) the least-squares fit over every vertex is the
-// per-target regression of w_j on a_f: C = (A^T A + ridge)^-1 A^T W, no per-vertex solve. An
-// entry's vertices become the union of its targets' supports (the payload drops what rounds
-// to 0). Leaves the FAT as it is when the drive and the FAPs do not line up.
+// per-target regression of w_j on a_f: C = (A^T A + ridge)^-1 A^T W (Eigen's LDLT), no
+// per-vertex solve. An entry's vertices become the union of its targets' supports (the payload
+// drops what rounds to 0). Leaves the FAT as it is when the drive and the FAPs do not line up.
 void fit_fat_in_target_span(AnalysisResult& r, const ShapeTraining& tr, double ridge) {
   const std::size_t nt = tr.drive.targets.size(), nf = r.faps.frames.size();
   const std::size_t nb = r.model.targets.size();
@@ -165,47 +166,31 @@ void fit_fat_in_target_span(AnalysisResult& r, const ShapeTraining& tr, double r
         cols.push_back({t, e, k});
   const std::size_t nc = cols.size();
   if (nc == 0) return;
-  std::vector<double> g(nc * nc, 0), b(nc * nb, 0), a(nc);
+  Eigen::MatrixXd g = Eigen::MatrixXd::Zero(Eigen::Index(nc), Eigen::Index(nc));
+  Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(Eigen::Index(nc), Eigen::Index(nb));
+  Eigen::VectorXd a(static_cast<Eigen::Index>(nc));
   std::vector<float> w;
   for (std::size_t f = 0; f < nf; ++f) {
     const FapFrame& frame = r.faps.frames[f];
     for (std::size_t c = 0; c < nc; ++c) {
       const FatTable& t = r.model.fat.tables[cols[c].table];
       const FatMeshEntry& m = t.meshes[cols[c].entry];
-      a[c] = 0;
+      a[Eigen::Index(c)] = 0;
       if (!frame.has(t.fap)) continue;
       w.assign(m.intervals(), 0.f);
       fat_interval_weights(m.borders, frame.get(t.fap), w);
-      a[c] = double(w[cols[c].k]) * r.model.fapu.unit_of_fap(t.fap);
+      a[Eigen::Index(c)] = double(w[cols[c].k]) * r.model.fapu.unit_of_fap(t.fap);
     }
-    for (std::size_t p = 0; p < nc; ++p) {
-      if (a[p] == 0) continue;
-      for (std::size_t q = 0; q < nc; ++q) g[p * nc + q] += a[p] * a[q];
-      for (std::size_t j = 0; j < nb; ++j)
-        b[p * nb + j] += a[p] * double(tr.drive.weights[f * nt + tr.target_index[j]]);
-    }
+    g.noalias() += a * a.transpose();
+    for (std::size_t j = 0; j < nb; ++j)
+      rhs.col(Eigen::Index(j)) += a * double(tr.drive.weights[f * nt + tr.target_index[j]]);
   }
-  for (std::size_t c = 0; c < nc; ++c)
-    g[c * nc + c] = g[c * nc + c] > 0 ? g[c * nc + c] * (1 + ridge) : 1;
-  // Gaussian elimination with partial pivoting, nb right-hand sides (b becomes C).
-  for (std::size_t p = 0; p < nc; ++p) {
-    std::size_t piv = p;
-    for (std::size_t q = p + 1; q < nc; ++q)
-      if (std::abs(g[q * nc + p]) > std::abs(g[piv * nc + p])) piv = q;
-    if (!(std::abs(g[piv * nc + p]) > 0)) return;
-    if (piv != p) {
-      for (std::size_t c = 0; c < nc; ++c) std::swap(g[p * nc + c], g[piv * nc + c]);
-      for (std::size_t j = 0; j < nb; ++j) std::swap(b[p * nb + j], b[piv * nb + j]);
-    }
-    for (std::size_t q = 0; q < nc; ++q) {
-      if (q == p || g[q * nc + p] == 0) continue;
-      const double fq = g[q * nc + p] / g[p * nc + p];
-      for (std::size_t c = p; c < nc; ++c) g[q * nc + c] -= fq * g[p * nc + c];
-      for (std::size_t j = 0; j < nb; ++j) b[q * nb + j] -= fq * b[p * nb + j];
-    }
-  }
-  for (std::size_t p = 0; p < nc; ++p)
-    for (std::size_t j = 0; j < nb; ++j) b[p * nb + j] /= g[p * nc + p];
+  // Relative ridge on the diagonal; a column no frame excites gets 1 (and coefficients 0).
+  for (Eigen::Index c = 0; c < Eigen::Index(nc); ++c)
+    g(c, c) = g(c, c) > 0 ? g(c, c) * (1 + ridge) : 1;
+  const Eigen::LDLT<Eigen::MatrixXd> solver(g);
+  if (solver.info() != Eigen::Success) return;
+  const Eigen::MatrixXd coef = solver.solve(rhs);  // nc x nb: column (c) = sum_j coef(c, j) T_j
   // Rebuild each entry on the union of its targets' supports.
   const std::size_t nv = r.model.mesh.positions.size();
   std::size_t c0 = 0;
@@ -216,7 +201,7 @@ void fit_fat_in_target_span(AnalysisResult& r, const ShapeTraining& tr, double r
       std::vector<char> in(nv, 0);
       for (std::size_t k = 0; k < n; ++k)
         for (std::size_t j = 0; j < nb; ++j) {
-          const double x = b[(c0 + k) * nb + j];
+          const double x = coef(Eigen::Index(c0 + k), Eigen::Index(j));
           if (x == 0) continue;
           const MorphTarget& mt = r.model.targets[j];
           for (std::size_t i = 0; i < mt.vertices.size(); ++i) {
