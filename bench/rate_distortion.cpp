@@ -396,7 +396,7 @@ struct Versus {
 std::vector<Versus> versus(const std::vector<Row>& rows) {
   std::vector<Versus> out;
   for (const Row& r : rows) {
-    if (r.codec != "fapstream") continue;
+    if (r.codec != "fapstream" && r.codec != "fapstream-scalar") continue;
     Versus v;
     v.row = &r;
     v.reset_bits = bits_at(rows, r.input, "blendshape", r.rms_pct);
@@ -559,16 +559,24 @@ int main(int argc, char** argv) {
       };
       add("floor", 0, 0, 0, measure(plan, r.faps.frames, src));
       std::vector<FapFrame> decoded;
-      for (CodecId c : {CodecId::kMpeg4, CodecId::kFapstream})
-        for (int q : {1, 2, 4, 8})
+      // "fapstream" is the encoder's default for a known clip (transform coding, fit_transform);
+      // "fapstream-scalar" the same codec with every FAP on its own (--fap-transform off).
+      enum class Variant { kMpeg4, kScalar, kTransform };
+      for (Variant var : {Variant::kMpeg4, Variant::kScalar, Variant::kTransform})
+        for (int q : {1, 2, 4, 8, 16})
           for (double hold : holds) {
+            if (q == 16 && var != Variant::kTransform) continue;
+            const CodecId c = var == Variant::kMpeg4 ? CodecId::kMpeg4 : CodecId::kFapstream;
             p.codec = c;
             p.fap_quant = q;
+            p.transform = {};
+            p.predict.fill(FapPredictor{});
             const QuantTuning tuning = hold_tuning(model, q, hold);  // as the encoder does
+            if (var == Variant::kTransform) fit_transform(p, model, r.faps.frames);
             fit_codec(p, r.faps.frames, tuning);
             const std::size_t bytes = code(p, tuning, r.faps.frames, decoded);
             const bool heat = !heatmap.empty() && in.name == "facecap" &&
-                              c == CodecId::kFapstream && q == 1 && hold == heat_hold;
+                              var == Variant::kTransform && q == 1 && hold == heat_hold;
             ErrorStats e = measure(plan, decoded, src);
             if (heat) {
               std::vector<float> err;
@@ -579,7 +587,7 @@ int main(int argc, char** argv) {
                            heatmap.c_str(), e.worst_frame, 100.0 * e.worst_frame_rms / es0,
                            100.0 * *std::max_element(err.begin(), err.end()) / es0);
             }
-            add(std::string(codec_name(c)), q, hold,
+            add(var == Variant::kScalar ? "fapstream-scalar" : std::string(codec_name(c)), q, hold,
                 8.0 * static_cast<double>(bytes) / static_cast<double>(nf), e);
           }
       // The blendshape baseline on the rigged head's own channels (not for the built-in face,
@@ -648,11 +656,13 @@ int main(int argc, char** argv) {
     for (std::size_t i = 0; i < vs.size(); ++i) {
       const Row& r = *vs[i].row;
       std::printf(
-          "    {\"input\": \"%s\", \"fap_quant\": %d, \"hold\": %.3g, \"rms_pct_es0\": %.4f, "
+          "    {\"input\": \"%s\", \"codec\": \"%s\", \"fap_quant\": %d, \"hold\": %.3g, "
+          "\"rms_pct_es0\": %.4f, "
           "\"bits_per_frame\": %.2f, \"blendshape_bits_per_frame\": %s, "
           "\"blendshape_noreset_bits_per_frame\": %s}%s\n",
-          r.input.c_str(), r.q, r.hold, r.rms_pct, r.bits_per_frame, num(vs[i].reset_bits).c_str(),
-          num(vs[i].noreset_bits).c_str(), i + 1 < vs.size() ? "," : "");
+          r.input.c_str(), r.codec.c_str(), r.q, r.hold, r.rms_pct, r.bits_per_frame,
+          num(vs[i].reset_bits).c_str(), num(vs[i].noreset_bits).c_str(),
+          i + 1 < vs.size() ? "," : "");
     }
     std::printf("  ]\n}\n");
     return 0;
@@ -671,13 +681,13 @@ int main(int argc, char** argv) {
         r.q && r.codec.rfind("blendshape", 0) != 0 ? hold_text(r.hold).c_str() : "-",
         r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct, r.worst_frame, r.worst_frame_rms_pct);
   std::printf(
-      "\n| input | q | hold | rms %% ES0 | fapstream bits/frame | blendshape bits/frame at that "
+      "\n| input | codec | q | hold | rms %% ES0 | bits/frame | blendshape bits/frame at that "
       "error | ratio | blendshape without refresh | ratio |\n");
-  std::printf("|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+  std::printf("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   for (const Versus& v : versus(rows)) {
     const Row& r = *v.row;
-    std::printf("| %s | %d | %s | %.3f | %.1f | %s | %s | %s | %s |\n", r.input.c_str(), r.q,
-                hold_text(r.hold).c_str(), r.rms_pct, r.bits_per_frame,
+    std::printf("| %s | %s | %d | %s | %.3f | %.1f | %s | %s | %s | %s |\n", r.input.c_str(),
+                r.codec.c_str(), r.q, hold_text(r.hold).c_str(), r.rms_pct, r.bits_per_frame,
                 std::isnan(v.reset_bits) ? "-" : fmt("%.1f", v.reset_bits).c_str(),
                 ratio_text(r.bits_per_frame, v.reset_bits).c_str(),
                 std::isnan(v.noreset_bits) ? "-" : fmt("%.1f", v.noreset_bits).c_str(),

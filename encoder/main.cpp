@@ -125,6 +125,11 @@ int main(int argc, char** argv) {
                  "change, or its prediction); 0..2, 0 or 0.5 = plain rounding")
       ->check(CLI::Range(0.0, fapstream::kMaxHold))
       ->capture_default_str();
+  st->add_option("--fap-transform", o.fap_transform,
+                 "Code the FAPs of a known clip as coefficients of a basis fitted to it and to "
+                 "the model's mesh (fapstream codec; live input is always coded FAP by FAP)")
+      ->check(CLI::IsMember({"on", "off"}))
+      ->capture_default_str();
   st->add_option("--intra-period", o.intra_period_s, "Seconds between intra frames")
       ->capture_default_str();
   st->add_flag("--live", o.live, "One shared timeline; late joiners start at the next intra frame");

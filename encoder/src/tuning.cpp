@@ -1,10 +1,16 @@
 #include "fapstream/encoder/tuning.hpp"
 
 #include <algorithm>
+#include <array>
+#include <cmath>
+#include <vector>
+
+#include <Eigen/Dense>
 
 #include <glm/geometric.hpp>
 
 #include "fapstream/common/fap_table.hpp"
+#include "fapstream/common/fat.hpp"
 
 namespace fapstream {
 
@@ -42,6 +48,171 @@ QuantTuning hold_tuning(const FaceModel& model, int fap_quant, double hold,
     if (fap_step_motion(model, fap, fap_quant) > max_step_pct_es0 / 100.0 * es0)
       t.exempt.set(static_cast<std::size_t>(fap - 1));
   return t;
+}
+
+bool fit_transform(CodecParams& p, const FaceModel& model, std::span<const FapFrame> frames) {
+  p.transform = FapTransform{};
+  const double es0 = model.fapu.ES0;
+  if (p.codec != CodecId::kFapstream || !(es0 > 0) || frames.empty()) return false;
+  std::vector<int> faps;
+  for (int fap = 3; fap <= kNumFaps; ++fap)
+    if (p.mask.test(static_cast<std::size_t>(fap - 1)) && (fap < 48 || fap > 50) &&
+        model.fat.find(fap))
+      faps.push_back(fap);
+  const auto n = static_cast<Eigen::Index>(faps.size());
+  if (n < 2) return false;
+  // The session's FAP vectors (an absent FAP keeps its last value, as the quantiser does).
+  Eigen::MatrixXd second = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd f = Eigen::VectorXd::Zero(n);
+  for (const FapFrame& fr : frames) {
+    for (Eigen::Index k = 0; k < n; ++k)
+      if (fr.has(faps[static_cast<std::size_t>(k)]))
+        f(k) = fr.get(faps[static_cast<std::size_t>(k)]);
+    second.selfadjointView<Eigen::Lower>().rankUpdate(f);
+  }
+  second = second.selfadjointView<Eigen::Lower>();
+  second /= static_cast<double>(frames.size());
+  // The mesh metric of a FAP change where the session's FAPs are: the FAT is piecewise linear,
+  // so its slope depends on the value. Each FAP's values fall in kBins bins (quantiles of the
+  // session); the slope at each bin's centre comes from central differences of the FAP's own
+  // table, and M = mean over frames of J(f_t)^T J(f_t), J(f_t) taking each FAP's slope at its
+  // bin in that frame.
+  constexpr int kBins = 5;
+  const std::size_t nv = model.mesh.positions.size();
+  // The vertices the FAT moves (at most ~8192 of them, every stride-th, estimate their sum:
+  // bounded memory and time on a large head); each table is evaluated on its own vertices.
+  std::vector<std::uint32_t> touched;
+  for (const int fap : faps) {
+    const FatTable& t = *model.fat.find(fap);
+    for (const FatMeshEntry& e : t.meshes)
+      for (const std::uint32_t v : e.vertices)
+        if (v < nv) touched.push_back(v);
+    for (const FatRigidEntry& r : t.rigids)
+      for (std::uint32_t v = r.first_vertex; v < r.first_vertex + r.vertex_count && v < nv; ++v)
+        touched.push_back(v);
+  }
+  std::sort(touched.begin(), touched.end());
+  touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
+  if (touched.empty()) return false;
+  const std::size_t stride = (touched.size() + 8191) / 8192;
+  std::vector<std::int32_t> row(nv, -1);
+  std::size_t ns = 0;
+  for (std::size_t k = 0; k < touched.size(); k += stride)
+    row[touched[k]] = static_cast<std::int32_t>(ns++);
+  const double weight = static_cast<double>(touched.size()) / static_cast<double>(ns) /
+                        static_cast<double>(nv);  // sampled sum -> mean over the mesh
+  const auto nb = n * kBins;
+  std::vector<std::vector<double>> values(static_cast<std::size_t>(n));
+  {
+    Eigen::VectorXd cur = Eigen::VectorXd::Zero(n);
+    for (const FapFrame& fr : frames)
+      for (Eigen::Index k = 0; k < n; ++k) {
+        if (fr.has(faps[static_cast<std::size_t>(k)]))
+          cur(k) = fr.get(faps[static_cast<std::size_t>(k)]);
+        values[static_cast<std::size_t>(k)].push_back(cur(k));
+      }
+  }
+  std::vector<std::array<double, kBins>> centre(static_cast<std::size_t>(n));
+  for (std::size_t k = 0; k < centre.size(); ++k) {
+    std::vector<double> v = values[k];
+    std::sort(v.begin(), v.end());
+    for (int b = 0; b < kBins; ++b)
+      centre[k][static_cast<std::size_t>(b)] =
+          v[std::min(v.size() - 1, static_cast<std::size_t>((b + 0.5) / kBins * v.size()))];
+  }
+  auto bin_of = [&](std::size_t k, double x) {
+    int best = 0;
+    for (int b = 1; b < kBins; ++b)
+      if (std::abs(x - centre[k][static_cast<std::size_t>(b)]) <
+          std::abs(x - centre[k][static_cast<std::size_t>(best)]))
+        best = b;
+    return best;
+  };
+  // Slope of one table at `value` (model units per FAP unit) into column `col`: its FaceDefMesh
+  // entries by central differences of fat_eval, its rotations by those of the turned vertex.
+  Eigen::MatrixXd slopes = Eigen::MatrixXd::Zero(3 * static_cast<Eigen::Index>(ns), nb);
+  auto add_slope = [&](const FatTable& t, double value, double h, Eigen::Index col) {
+    const double unit = model.fapu.unit_of_fap(t.fap);
+    for (const FatMeshEntry& e : t.meshes)
+      for (std::size_t m = 0; m < e.vertices.size(); ++m) {
+        if (e.vertices[m] >= nv || row[e.vertices[m]] < 0) continue;
+        const glm::vec3 d = fat_eval(e, m, static_cast<float>(value + h), unit) -
+                            fat_eval(e, m, static_cast<float>(value - h), unit);
+        for (int c = 0; c < 3; ++c) slopes(3 * row[e.vertices[m]] + c, col) += d[c] / (2 * h);
+      }
+    for (const FatRigidEntry& r : t.rigids) {
+      const auto angle = [&](double x) {
+        return static_cast<float>(double(r.angle_per_unit) * x * unit);
+      };
+      const glm::mat3 rp = axis_angle(r.axis, angle(value + h));
+      const glm::mat3 rm = axis_angle(r.axis, angle(value - h));
+      for (std::uint32_t v = r.first_vertex; v < r.first_vertex + r.vertex_count && v < nv; ++v) {
+        if (row[v] < 0) continue;
+        const glm::vec3 q = model.mesh.positions[v] - r.pivot;
+        const glm::vec3 d = rp * q - rm * q;
+        for (int c = 0; c < 3; ++c) slopes(3 * row[v] + c, col) += d[c] / (2 * h);
+      }
+    }
+  };
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const FatTable& t = *model.fat.find(faps[static_cast<std::size_t>(k)]);
+    const double h = std::max(1.0, 0.05 * std::sqrt(second(k, k)));
+    for (int b = 0; b < kBins; ++b)
+      add_slope(t, centre[static_cast<std::size_t>(k)][static_cast<std::size_t>(b)], h,
+                k * kBins + b);
+  }
+  const Eigen::MatrixXd gram = slopes.transpose() * slopes * weight;
+  Eigen::MatrixXd together = Eigen::MatrixXd::Zero(nb, nb);  // frames with bins (k,a) and (l,b)
+  std::vector<Eigen::Index> at(static_cast<std::size_t>(n));
+  for (std::size_t t = 0; t < frames.size(); ++t) {
+    for (std::size_t k = 0; k < at.size(); ++k)
+      at[k] = static_cast<Eigen::Index>(k) * kBins + bin_of(k, values[k][t]);
+    for (const Eigen::Index a : at)
+      for (const Eigen::Index b : at) together(a, b) += 1;
+  }
+  Eigen::MatrixXd metric(n, n);
+  for (Eigen::Index k = 0; k < n; ++k)
+    for (Eigen::Index l = 0; l < n; ++l)
+      metric(k, l) = (together.block(k * kBins, l * kBins, kBins, kBins).array() *
+                      gram.block(k * kBins, l * kBins, kBins, kBins).array())
+                         .sum() /
+                     static_cast<double>(frames.size());
+  // Why the floor: a FAP combination the linearisation says moves nothing would otherwise get
+  // an unbounded step, and the piecewise-linear FAT is not linear that far out.
+  metric.diagonal().array() += 1e-4 * metric.trace() / static_cast<double>(n);
+  const Eigen::LLT<Eigen::MatrixXd> llt(metric);
+  if (llt.info() != Eigen::Success) return false;
+  const Eigen::MatrixXd u = llt.matrixU();
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(u * second * u.transpose());
+  if (es.info() != Eigen::Success) return false;
+  // Largest variance first: the first slots carry the coefficients that move most.
+  const Eigen::MatrixXd e = es.eigenvectors().rowwise().reverse();
+  const double step = kTransformStepEs0 * p.fap_quant * es0;
+  const Eigen::MatrixXd analysis = e.transpose() * u / step;
+  const Eigen::MatrixXd basis = analysis.inverse() * double(1 << kTransformShift);
+  FapTransform t;
+  Eigen::MatrixXd rounded(n, n);
+  for (Eigen::Index j = 0; j < n; ++j)
+    for (Eigen::Index k = 0; k < n; ++k) {
+      const double b = std::clamp(std::round(basis(j, k)), -double(kMaxTransformEntry),
+                                  double(kMaxTransformEntry));
+      rounded(j, k) = b;
+      t.basis.push_back(static_cast<std::int32_t>(b));
+    }
+  // The encoder analyses with the exact inverse of what the decoder reconstructs with.
+  const Eigen::FullPivLU<Eigen::MatrixXd> lu(rounded / double(1 << kTransformShift));
+  if (!lu.isInvertible()) return false;
+  const Eigen::MatrixXd exact = lu.inverse();
+  for (Eigen::Index k = 0; k < n; ++k)
+    for (Eigen::Index j = 0; j < n; ++j) t.analysis.push_back(exact(k, j));
+  for (const int fap : faps) t.faps.push_back(static_cast<std::uint8_t>(fap));
+  p.predict.fill(FapPredictor{});
+  for (const int fap : faps) {
+    p.intra_max[static_cast<std::size_t>(fap - 1)] = kMaxCoefRange;
+    p.inter_max[static_cast<std::size_t>(fap - 1)] = kMaxCoefRange;
+  }
+  p.transform = std::move(t);
+  return true;
 }
 
 }  // namespace fapstream

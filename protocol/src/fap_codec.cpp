@@ -23,12 +23,51 @@ void check_codec_params(const CodecParams& p) {
     throw Error("codec: intra period " + std::to_string(p.intra_period) + " outside 1..65535");
   }
   if (p.mask.none()) throw Error("codec: empty FAP mask");
+  int last = 2;  // the transform's FAPs first: the range rules below depend on them
+  for (const std::uint8_t fap : p.transform.faps) {
+    if (fap <= last || fap > kNumFaps || !p.mask.test(static_cast<std::size_t>(fap - 1)))
+      throw Error("codec: transform FAP " + std::to_string(fap) +
+                  " (FAPs 3..68 in the mask, ascending, once each)");
+    last = fap;
+  }
   for (std::size_t i = 0; i < p.intra_max.size(); ++i)
     for (const std::uint16_t r : {p.intra_max[i], p.inter_max[i]})
-      if (r % kRangeDelta != 0 || r > kMaxRange || (r != 0 && i < 2))
+      if (!is_transformed(p, static_cast<int>(i) + 1) &&
+          (r % kRangeDelta != 0 || r > kMaxRange || (r != 0 && i < 2)))
         throw Error("codec: bad range " + std::to_string(r) + " for FAP " + std::to_string(i + 1) +
                     " (a multiple of 60 up to " + std::to_string(kMaxRange) + ", FAPs 3..68)");
   for (int fap = 1; fap <= kNumFaps; ++fap) check_predictor(p, fap);
+  const FapTransform& t = p.transform;
+  if (t.faps.empty() && t.basis.empty() && t.analysis.empty()) return;
+  const std::size_t n = t.faps.size();
+  if (p.codec != CodecId::kFapstream) throw Error("codec: only the fapstream codec transforms");
+  if (n == 0 || t.basis.size() != n * n || (!t.analysis.empty() && t.analysis.size() != n * n))
+    throw Error("codec: transform of " + std::to_string(n) + " FAPs with " +
+                std::to_string(t.basis.size()) + " basis entries (n x n)");
+  for (const std::uint8_t fap : t.faps) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    if (!p.intra_max[i] || !p.inter_max[i] || p.intra_max[i] > kMaxCoefRange ||
+        p.inter_max[i] > kMaxCoefRange)
+      throw Error("codec: transformed FAP " + std::to_string(fap) + " has coefficient ranges " +
+                  std::to_string(p.intra_max[i]) + " / " + std::to_string(p.inter_max[i]) +
+                  " (1.." + std::to_string(kMaxCoefRange) + ")");
+    if (p.predict[i] != FapPredictor{})
+      throw Error("codec: transformed FAP " + std::to_string(fap) + " has a predictor");
+  }
+  for (const std::int32_t b : t.basis)
+    if (b < -kMaxTransformEntry || b > kMaxTransformEntry)
+      throw Error("codec: transform basis entry " + std::to_string(b) + " beyond +-" +
+                  std::to_string(kMaxTransformEntry));
+  for (int fap = 3; fap <= kNumFaps; ++fap)
+    for (const std::uint8_t r : p.predict[static_cast<std::size_t>(fap - 1)].ref)
+      if (r && is_transformed(p, r))
+        throw Error("codec: predictor of FAP " + std::to_string(fap) +
+                    " refers to the transformed FAP " + std::to_string(r));
+}
+
+bool is_transformed(const CodecParams& p, int fap) {
+  const auto& f = p.transform.faps;
+  return std::binary_search(f.begin(), f.end(), static_cast<std::uint8_t>(fap));
 }
 
 void check_predictor(const CodecParams& p, int fap) {
@@ -83,11 +122,13 @@ int inter_range(int fap, int fap_quant) {
 
 int intra_range(const CodecParams& p, int fap) {
   const int o = p.intra_max[static_cast<std::size_t>(fap - 1)];
+  if (o && !p.transform.empty() && is_transformed(p, fap)) return o;
   return o ? std::max(1, o / p.fap_quant) : intra_range(fap, p.fap_quant);
 }
 
 int inter_range(const CodecParams& p, int fap) {
   const int o = p.inter_max[static_cast<std::size_t>(fap - 1)];
+  if (o && !p.transform.empty() && is_transformed(p, fap)) return o;
   return o ? std::max(1, o / p.fap_quant) : inter_range(fap, p.fap_quant);
 }
 
@@ -131,6 +172,8 @@ using Levels = std::array<std::int32_t, kNumFaps>;
 // fit all follow this one rule.
 int coded_twin(const CodecParams& p, int fap) {
   const int t = fap_info(fap).twin;
+  if (!p.transform.empty() && (is_transformed(p, fap) || (t > 0 && is_transformed(p, t))))
+    return 0;  // a slot of the transform carries a coefficient, not this FAP's level
   return t > 0 && t < fap && p.mask.test(static_cast<std::size_t>(t - 1)) ? t : 0;
 }
 
@@ -152,9 +195,26 @@ FapFrame apply_levels(const CodecParams& p, const Levels& levels, bool intra, co
                       const Expression& expr, ReconState& st) {
   FapFrame out;
   out.mask = p.mask;
+  const FapTransform& t = p.transform;
+  const std::size_t n = t.faps.size();
+  for (std::size_t k = 0; k < n; ++k) {
+    // Coefficients are kept within +-kMaxCoefRange, so the sums below stay far inside int64.
+    const auto i = static_cast<std::size_t>(t.faps[k] - 1);
+    st.coef[i] = static_cast<std::int32_t>(clampv<std::int64_t>(
+        (intra ? 0 : std::int64_t{st.coef[i]}) + levels[i], -kMaxCoefRange, kMaxCoefRange));
+  }
+  for (std::size_t j = 0; j < n; ++j) {
+    std::int64_t acc = std::int64_t{1} << (kTransformShift - 1);
+    for (std::size_t k = 0; k < n; ++k)
+      acc += std::int64_t{t.basis[j * n + k]} * st.coef[static_cast<std::size_t>(t.faps[k] - 1)];
+    const auto i = static_cast<std::size_t>(t.faps[j] - 1);
+    const std::int64_t v = clampv<std::int64_t>(acc >> kTransformShift, -kReconLimit, kReconLimit);
+    st.value[i] = static_cast<std::int32_t>(v);
+    out.value[i] = static_cast<float>(v);
+  }
   for (int fap = 3; fap <= kNumFaps; ++fap) {
     const auto i = static_cast<std::size_t>(fap - 1);
-    if (!p.mask.test(i)) continue;
+    if (!p.mask.test(i) || (n && is_transformed(p, fap))) continue;
     const std::int64_t step = fap_step(fap, p.fap_quant);
     const std::int64_t base = intra ? 0 : st.value[i];
     const std::int64_t v = clampv<std::int64_t>(base + levels[i] * step, -kReconLimit, kReconLimit);
@@ -181,10 +241,35 @@ FapFrame reconstruct(const CodecParams& p, const FapFrame& frame, bool intra, Re
   const bool hold = tuning.hold > 0.5;
   const bool fs = p.codec == CodecId::kFapstream;
   Levels levels{};
+  const FapTransform& t = p.transform;
+  const std::size_t n = t.faps.size();
+  if (n && t.analysis.size() != n * n)
+    throw Error("codec: the transform has no analysis matrix (the encoder's, never sent)");
+  if (n) {
+    // Coefficient levels: the analysis of the frame's values (absent FAPs hold theirs) minus
+    // the decoder's coefficients (inter), rounded, or held at 0 within `hold` of it.
+    std::array<double, kNumFaps> x{};
+    for (std::size_t j = 0; j < n; ++j) {
+      const auto i = static_cast<std::size_t>(t.faps[j] - 1);
+      const double prev = st.valid ? st.value[i] : 0.0;
+      const double v = frame.mask.test(i) ? static_cast<double>(frame.value[i]) : prev;
+      x[j] = v == v ? v : prev;
+    }
+    for (std::size_t k = 0; k < n; ++k) {
+      double c = 0;
+      for (std::size_t j = 0; j < n; ++j) c += t.analysis[k * n + j] * x[j];
+      const int fap = t.faps[k];
+      const auto i = static_cast<std::size_t>(fap - 1);
+      const double target = intra ? c : c - st.coef[i];
+      const int r = intra ? intra_range(p, fap) : inter_range(p, fap);
+      levels[i] = clampv(quantise(target, 1), -r, r);
+      if (hold && std::fabs(target) <= tuning.hold) levels[i] = 0;
+    }
+  }
   // Ascending FAP order, as the coders go: a prediction or twin reads only final levels.
   for (int fap = 3; fap <= kNumFaps; ++fap) {
     const auto i = static_cast<std::size_t>(fap - 1);
-    if (!p.mask.test(i)) continue;
+    if (!p.mask.test(i) || (n && is_transformed(p, fap))) continue;
     const int step = fap_step(fap, p.fap_quant);
     const double prev = st.valid ? st.value[i] : 0.0;
     // Absent FAPs hold their value: quantising the previous reconstruction gives exactly it.
@@ -241,8 +326,9 @@ void fit_ranges(CodecParams& p, std::span<const FapFrame> frames, const QuantTun
   for (int fap = 3; fap <= kNumFaps; ++fap) {
     const auto i = static_cast<std::size_t>(fap - 1);
     const bool on = p.mask.test(i);
-    p.intra_max[i] = on ? kMaxRange : 0;
-    p.inter_max[i] = on ? kMaxRange : 0;
+    const int widest = is_transformed(p, fap) ? kMaxCoefRange : kMaxRange;
+    p.intra_max[i] = static_cast<std::uint16_t>(on ? widest : 0);
+    p.inter_max[i] = static_cast<std::uint16_t>(on ? widest : 0);
   }
   std::array<std::int64_t, kNumFaps> need_i{}, need_p{};
   ReconState st;
@@ -255,6 +341,9 @@ void fit_ranges(CodecParams& p, std::span<const FapFrame> frames, const QuantTun
       if (!p.mask.test(i)) continue;
       auto& need = intra ? need_i[i] : need_p[i];
       need = std::max<std::int64_t>(need, std::abs(static_cast<std::int64_t>(lv[i])));
+      // Any frame's coefficients may start a joiner's stream (encode_following).
+      if (!p.transform.empty() && is_transformed(p, fap))
+        need_i[i] = std::max<std::int64_t>(need_i[i], std::abs(std::int64_t{st.coef[i]}));
     }
   }
   // Range r at fap_quant q codes levels up to r / q: an override R needs R >= q * level.
@@ -267,6 +356,15 @@ void fit_ranges(CodecParams& p, std::span<const FapFrame> frames, const QuantTun
   for (int fap = 3; fap <= kNumFaps; ++fap) {
     const auto i = static_cast<std::size_t>(fap - 1);
     if (!p.mask.test(i)) continue;
+    if (!p.transform.empty() && is_transformed(p, fap)) {
+      // A coefficient's range is in its own levels and always set (no table default).
+      auto coef = [](std::int64_t level) {
+        return static_cast<std::uint16_t>(std::clamp<std::int64_t>(level, 1, kMaxCoefRange));
+      };
+      p.intra_max[i] = coef(need_i[i]);
+      p.inter_max[i] = coef(need_p[i]);
+      continue;
+    }
     p.intra_max[i] = fit(need_i[i], intra_range(fap, p.fap_quant));
     p.inter_max[i] = fit(need_p[i], inter_range(fap, p.fap_quant));
   }
@@ -299,9 +397,10 @@ void fit_predictors(CodecParams& p, std::span<const FapFrame> frames, const Quan
   ReconState st;
   for (std::size_t k = 0; k < n; ++k)
     reconstruct(loop, frames[k], is_intra_index(k, p.intra_period), st, &levels[k], tuning);
-  std::vector<int> faps;
+  std::vector<int> faps;  // the FAPs coded one by one (a transform's slots have no predictors)
   for (int fap = 3; fap <= kNumFaps; ++fap)
-    if (p.mask.test(static_cast<std::size_t>(fap - 1))) faps.push_back(fap);
+    if (p.mask.test(static_cast<std::size_t>(fap - 1)) && !is_transformed(p, fap))
+      faps.push_back(fap);
   auto col = [&](int fap, std::size_t k) {
     return static_cast<double>(levels[k][static_cast<std::size_t>(fap - 1)]);
   };
@@ -627,6 +726,9 @@ class FapCodecImpl {
     prev_levels.fill(0);
   }
 
+  // Codes `lv` (the levels that took the state to `next`, whose reconstruction is `last`)
+  // into `out`, then makes `next` the state; returns `intra`.
+  bool write(const Levels& lv, bool intra, const ReconState& next, std::vector<std::uint8_t>& out);
   void write_mpeg4(BitWriter& bw, const Levels& lv, bool intra, const Viseme& vis,
                    const Expression& expr);
   Status read_mpeg4(BitReader& br, bool intra, Levels& lv, Viseme& vis, Expression& expr);
@@ -902,6 +1004,9 @@ Status FapCodecImpl::read_fs(ArithDecoder& dec, bool intra, Levels& lv, Viseme& 
 FapFrameEncoder::FapFrameEncoder(const CodecParams& params, const QuantTuning& tuning)
     : impl_(std::make_unique<FapCodecImpl>(params)) {
   check_tuning(tuning);
+  const std::size_t n = params.transform.faps.size();
+  if (params.transform.analysis.size() != n * n)
+    throw Error("codec: the transform has no analysis matrix (the encoder's, never sent)");
   impl_->tuning = tuning;
 }
 FapFrameEncoder::~FapFrameEncoder() = default;
@@ -919,6 +1024,41 @@ bool FapFrameEncoder::encode(const FapFrame& frame, bool intra, std::vector<std:
   // The coder needs the previous viseme/expression, so code before updating the state.
   ReconState next = s.state;
   s.last = reconstruct(s.params, frame, intra, next, &lv, s.tuning);
+  return s.write(lv, intra, next, out);
+}
+
+bool FapFrameEncoder::encode_following(const FapFrameEncoder& leader, bool intra,
+                                       std::vector<std::uint8_t>& out) {
+  FapCodecImpl& s = *impl_;
+  const ReconState& lead = leader.impl_->state;
+  if (!(leader.impl_->params == s.params)) throw Error("codec: the leader's params differ");
+  if (!lead.valid) throw Error("codec: the leader has coded no frame");
+  if (!s.state.valid) intra = true;
+  if (intra) s.reset_models();
+  // The levels that land exactly on the leader's state: its coefficients (a transform), its
+  // values on the quantiser grid (every other FAP), each as it stands or as the change from
+  // ours; clamped to the ranges like any level.
+  Levels lv{};
+  for (int fap : s.faps) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    const int r = intra ? intra_range(s.params, fap) : inter_range(s.params, fap);
+    std::int64_t l = 0;
+    if (!s.params.transform.empty() && is_transformed(s.params, fap)) {
+      l = std::int64_t{lead.coef[i]} - (intra ? 0 : s.state.coef[i]);
+    } else {
+      l = quantise(static_cast<double>(lead.value[i]) - (intra ? 0.0 : s.state.value[i]),
+                   fap_step(fap, s.params.fap_quant));
+    }
+    lv[i] = static_cast<std::int32_t>(clampv<std::int64_t>(l, -r, r));
+  }
+  ReconState next = s.state;
+  s.last = apply_levels(s.params, lv, intra, lead.viseme, lead.expression, next);
+  return s.write(lv, intra, next, out);
+}
+
+bool FapCodecImpl::write(const Levels& lv, bool intra, const ReconState& next,
+                         std::vector<std::uint8_t>& out) {
+  FapCodecImpl& s = *this;
   out.clear();
   BitWriter bw(out);
   if (s.params.codec == CodecId::kMpeg4) {

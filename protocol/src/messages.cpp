@@ -55,7 +55,11 @@ Hello decode_hello(std::span<const std::uint8_t> payload, std::string_view sourc
 // f64 fps, u32 frame_count, u8 codec, u8 fap_quant, u16 intra_period, 9 bytes mask (FAP n at
 // bit (n-1)%8 of byte (n-1)/8), 5 x f64 FAPU, u8 flags (bit0 head translation), u32 vertices,
 // u8 N range overrides, N x (u8 FAP, u8 intra range / 60, u8 inter range / 60), FAPs ascending;
-// u8 P predictors, P x (u8 FAP, u8 ref0, i16 gain0, u8 ref1, i16 gain1), FAPs ascending.
+// u8 P predictors, P x (u8 FAP, u8 ref0, i16 gain0, u8 ref1, i16 gain1), FAPs ascending;
+// u8 T transformed FAPs (0: none), T x (u8 FAP ascending, u16 intra range, u16 inter range:
+// the coefficient's, in levels; these FAPs are not in the override list), then the T x T
+// basis row by row,
+// each entry a zigzag LEB128 varint (at most 5 bytes; protocol 6).
 
 bool SessionInfo::operator==(const SessionInfo& o) const {
   return fps == o.fps && frame_count == o.frame_count && codec == o.codec &&
@@ -92,12 +96,12 @@ Bytes encode_session_info(const SessionInfo& m) {
   std::uint8_t n = 0;
   for (int fap = 3; fap <= kNumFaps; ++fap) {
     const auto i = static_cast<std::size_t>(fap - 1);
-    if (m.codec.intra_max[i] || m.codec.inter_max[i]) ++n;
+    if ((m.codec.intra_max[i] || m.codec.inter_max[i]) && !is_transformed(m.codec, fap)) ++n;
   }
   w.u8(n);
   for (int fap = 3; fap <= kNumFaps; ++fap) {
     const auto i = static_cast<std::size_t>(fap - 1);
-    if (!m.codec.intra_max[i] && !m.codec.inter_max[i]) continue;
+    if ((!m.codec.intra_max[i] && !m.codec.inter_max[i]) || is_transformed(m.codec, fap)) continue;
     w.u8(static_cast<std::uint8_t>(fap));
     w.u8(static_cast<std::uint8_t>(m.codec.intra_max[i] / kRangeDelta));
     w.u8(static_cast<std::uint8_t>(m.codec.inter_max[i] / kRangeDelta));
@@ -113,6 +117,22 @@ Bytes encode_session_info(const SessionInfo& m) {
       w.u8(pr.ref[static_cast<std::size_t>(k)]);
       w.u16(static_cast<std::uint16_t>(pr.gain[static_cast<std::size_t>(k)]));
     }
+  }
+  const FapTransform& t = m.codec.transform;
+  w.u8(static_cast<std::uint8_t>(t.faps.size()));
+  for (const std::uint8_t fap : t.faps) {
+    w.u8(fap);
+    w.u16(m.codec.intra_max[static_cast<std::size_t>(fap - 1)]);
+    w.u16(m.codec.inter_max[static_cast<std::size_t>(fap - 1)]);
+  }
+  for (const std::int32_t b : t.basis) {
+    // Zigzag, then 7 bits a byte: most entries are small multiples of 1/256 FAP unit.
+    auto z = (static_cast<std::uint32_t>(b) << 1) ^ static_cast<std::uint32_t>(b >> 31);
+    while (z >= 0x80) {
+      w.u8(static_cast<std::uint8_t>(z | 0x80));
+      z >>= 7;
+    }
+    w.u8(static_cast<std::uint8_t>(z));
   }
   return out;
 }
@@ -213,6 +233,52 @@ SessionInfo decode_session_info(std::span<const std::uint8_t> payload, std::stri
     } catch (const Error& e) {
       fail(source, at, e.what());
     }
+  }
+  const std::uint8_t nt = count("transformed FAPs");
+  FapTransform& t = m.codec.transform;
+  for (std::uint8_t k = 0; k < nt; ++k) {
+    const int fap = next_fap("transform");
+    if (!m.codec.mask.test(static_cast<std::size_t>(fap - 1)))
+      fail(source, at, "transformed FAP " + std::to_string(fap) + ", not in the mask");
+    t.faps.push_back(static_cast<std::uint8_t>(fap));
+    for (auto* range : {&m.codec.intra_max, &m.codec.inter_max}) {
+      at = r.offset();
+      const std::uint16_t levels = r.u16();
+      if (levels == 0 || levels > kMaxCoefRange)
+        fail(source, at,
+             "coefficient range " + std::to_string(levels) + " of transformed FAP " +
+                 std::to_string(fap) + " outside 1.." + std::to_string(kMaxCoefRange));
+      (*range)[static_cast<std::size_t>(fap - 1)] = levels;
+    }
+  }
+  // At most 66 x 66 entries: each at least one byte, so the count is bounded by the payload.
+  const std::size_t entries = std::size_t{nt} * nt;
+  if (entries > r.remaining())
+    fail(source, r.offset(),
+         std::to_string(entries) + " transform entries in " + std::to_string(r.remaining()) +
+             " bytes");
+  t.basis.reserve(entries);
+  for (std::size_t e = 0; e < entries; ++e) {
+    at = r.offset();
+    std::uint32_t z = 0;
+    for (int shift = 0;; shift += 7) {
+      const std::uint8_t b = r.u8();
+      if (shift == 28 && b > 0x0f) fail(source, at, "transform entry longer than 32 bits");
+      z |= static_cast<std::uint32_t>(b & 0x7f) << shift;
+      if (!(b & 0x80)) break;
+    }
+    const auto v = static_cast<std::int32_t>((z >> 1) ^ (0u - (z & 1u)));
+    if (v < -kMaxTransformEntry || v > kMaxTransformEntry)
+      fail(source, at,
+           "transform entry " + std::to_string(v) + " beyond +-" +
+               std::to_string(kMaxTransformEntry));
+    t.basis.push_back(v);
+  }
+  at = r.offset();
+  try {
+    check_codec_params(m.codec);  // the transform's rules (ranges set, no predictors on it)
+  } catch (const Error& e) {
+    fail(source, at, e.what());
   }
   r.expect_end();
   return m;

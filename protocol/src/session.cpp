@@ -188,6 +188,22 @@ bool BroadcastCoder::append(std::uint32_t index, const FapFrame& frame,
   return m.intra;
 }
 
+BroadcastCoder::Coded BroadcastCoder::code_following(const BroadcastCoder& leader,
+                                                     std::uint32_t index,
+                                                     const glm::vec3* head_translation,
+                                                     std::uint64_t send_time_us) {
+  FapFrameMessage m;
+  m.index = index;
+  m.send_time_us = send_time_us;
+  m.intra = encoder_.encode_following(leader.encoder_, coded_ == 0, scratch_);
+  m.payload = scratch_;
+  if (head_translation && config_.has_head_translation) m.head_translation = *head_translation;
+  auto framed = std::make_shared<Bytes>();
+  fapstream::append_frame(*framed, MsgType::kFapFrame, encode_fap_frame(m));
+  ++coded_;
+  return Coded{std::move(framed), m.intra};
+}
+
 void EncoderSession::append_end_of_stream(Bytes& out) {
   if (state_ != State::kStreaming) throw Error("EncoderSession: not streaming");
   fapstream::append_frame(out, MsgType::kEndOfStream,

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <glm/geometric.hpp>
 
 #include "e2e/e2e_util.hpp"
 #include "fapstream/common/face_model.hpp"
@@ -39,8 +40,9 @@ TEST(FacecapStream, OwnAnimationDecodesToTheExtractedFaps) {
   ASSERT_EQ(ex->wait(120), 0) << ex->log();
   // The FAT fitted on the clip itself (the stream's figure of docs/benchmarks.md §5); the FAP
   // stream does not depend on the FAT but the hold's exemptions do.
-  Encoder enc = start_encoder(
-      dir, {"--input", kGlb, "--fdp", kFdp, "--fat-source", "animation", "--clients", "1"});
+  // The scalar codec (every FAP on its own grid): --fap-transform off.
+  Encoder enc = start_encoder(dir, {"--input", kGlb, "--fdp", kFdp, "--fat-source", "animation",
+                                    "--clients", "1", "--fap-transform", "off"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
   auto dec = start_decoder(
       dir, enc.port, {"--save-fap", dir + "/got.fap", "--stats-json", dir + "/s.json"}, "dec");
@@ -70,6 +72,57 @@ TEST(FacecapStream, OwnAnimationDecodesToTheExtractedFaps) {
       differ += d > 0;
     }
   EXPECT_GT(differ, 0);  // the stream is quantised (steps 2, 4, 128, 170 show)
+}
+
+// The default stream (transform coding, docs/codec.md "Transform") of the own animation: its
+// FAPs no longer sit on per-FAP grids, so it is judged where it matters, on the mesh: the
+// extracted model deformed by the received FAPs against the same model deformed by the
+// extraction's, RMS over every vertex and frame (bench_rate_distortion measures 0.076% of
+// ES0 end to end at fap_quant 1 with the model's own error; this is the codec's share alone),
+// at fewer bits than the scalar codec's 124 per frame.
+TEST(FacecapStream, TransformCodedStreamStaysOnTheMesh) {
+  REQUIRE_FACECAP();
+  const std::string dir = fresh_dir();
+  auto ex = std::make_unique<Child>(
+      std::vector<std::string>{FAPSTREAM_ENCODER_EXE, "--input", kGlb, "--fdp", kFdp,
+                               "--fat-source", "animation", "--extract", dir + "/ex", "--quiet"},
+      dir + "/extract.log");
+  ASSERT_EQ(ex->wait(120), 0) << ex->log();
+  Encoder enc = start_encoder(
+      dir, {"--input", kGlb, "--fdp", kFdp, "--fat-source", "animation", "--clients", "1"});
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  EXPECT_NE(enc.child->log().find("FAPs transform-coded"), std::string::npos) << enc.child->log();
+  auto dec = start_decoder(
+      dir, enc.port, {"--save-fap", dir + "/got.fap", "--stats-json", dir + "/s.json"}, "dec");
+  ASSERT_EQ(dec->wait(120), 0) << dec->log();
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+  const std::string js = read_file(dir + "/s.json");
+  EXPECT_EQ(json_number(js, "frames"), 335);
+  EXPECT_LT(json_number(js, "fap_bits_per_frame"), 90);
+  EXPECT_GT(json_number(js, "fap_bits_per_frame"), 40);
+  const FaceModel model = load_model_dir(dir + "/ex");
+  const FapSequence want = read_fap_file(dir + "/ex/anim.fap");
+  const FapSequence got = read_fap_file(dir + "/got.fap");
+  ASSERT_EQ(got.frames.size(), want.frames.size());
+  const std::size_t nv = model.mesh.positions.size();
+  std::vector<glm::vec3> a(nv), b(nv);
+  double sq = 0;
+  for (std::size_t k = 0; k < want.frames.size(); ++k) {
+    FapFrame w = want.frames[k], g = got.frames[k];
+    for (int h = 48; h <= 50; ++h) {  // head rotation: not the codec's mesh error
+      w.clear(h);
+      g.clear(h);
+    }
+    deform_reference(model, w, nullptr, a);
+    deform_reference(model, g, nullptr, b);
+    for (std::size_t v = 0; v < nv; ++v) {
+      const glm::vec3 d = a[v] - b[v];
+      sq += glm::dot(d, d);
+    }
+  }
+  const double rms_pct = 100.0 * std::sqrt(sq / double(nv * want.frames.size())) / model.fapu.ES0;
+  EXPECT_LT(rms_pct, 0.08);
+  EXPECT_GT(rms_pct, 0.005);  // quantised
 }
 
 // A Live Link capture drives the head; the decoder dumps every frame of the received model.

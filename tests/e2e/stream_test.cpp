@@ -50,9 +50,12 @@ int error_code_of(const std::vector<std::uint8_t>& reply) {
   return reply[9] | (reply[10] << 8);
 }
 
+// The scalar codec's bounds (each FAP within the hold of the truth): --fap-transform off; the
+// transform-coded default is FacecapStream.TransformCodedStreamStaysOnTheMesh.
 TEST(Stream, ThreeDecodersReceiveIdenticalFapsWithinTheQuantiserStep) {
   const std::string dir = fresh_dir();
-  Encoder enc = start_encoder(dir, join(kSmall, {"--clients", "3", "--fap-quant", "2"}));
+  Encoder enc = start_encoder(
+      dir, join(kSmall, {"--clients", "3", "--fap-quant", "2", "--fap-transform", "off"}));
   ASSERT_GT(enc.port, 0) << enc.child->log();
   std::vector<std::unique_ptr<Child>> decs;
   for (int i = 0; i < 3; ++i) {

@@ -1,4 +1,5 @@
 // Clear errors for bad analysis inputs, and the rigid-fit / Euler helpers.
+#include <array>
 #include <cmath>
 #include <string>
 
@@ -149,6 +150,89 @@ TEST(HoldTuning, ExemptsFapsWhoseStepMovesTheMeshFar) {
   QuantTuning plain_hold;
   plain_hold.hold = 1.0;
   EXPECT_EQ(reconstruct(p, f, false, held, nullptr, plain_hold).get(3), 400.f);
+}
+
+// fit_transform on a model whose three FAPs each move one vertex (FAPU 1e-3 model units):
+// FAPs 3 and 4 always move together in the session, 5 on its own, 19 has no table and 48 is
+// the head. The transform covers 3, 4, 5; the decoder's basis and the encoder's analysis are
+// exact inverses; one coefficient level moves the mesh by kTransformStepEs0 x q x ES0 (RMS
+// over the vertices) in every direction; the direction FAPs 3 and 4 never take (their
+// difference) gets the last slot and never a level; the reconstruction stays within a step
+// of the mesh.
+TEST(TransformFit, MeshWhitenedBasisOfTheSessionsMotion) {
+  FaceModel m;
+  m.fapu.ES0 = 1.0;
+  m.fapu.MNS0 = 1.024;  // FAPs 3, 4, 5: 1e-3 model units per FAP unit
+  m.mesh.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0}};
+  auto table = [](int fap, std::uint32_t vertex, float dy) {
+    FatTable t;
+    t.fap = fap;
+    FatMeshEntry e;
+    e.borders = {-1000, 0, 1000};
+    e.vertices = {vertex};
+    e.displacements = {{0.f, dy, 0.f}, {0.f, dy, 0.f}};
+    t.meshes.push_back(e);
+    return t;
+  };
+  m.fat.tables = {table(3, 0, -1.f), table(4, 1, 2.f), table(5, 2, 1.f)};
+  std::vector<FapFrame> frames;
+  for (int k = 0; k < 120; ++k) {
+    FapFrame f;
+    const double t = k * 0.1;
+    f.set(3, static_cast<float>(std::round(100 * std::sin(t))));
+    f.set(4, f.get(3));
+    f.set(5, static_cast<float>(std::round(30 * std::cos(0.7 * t))));
+    f.set(19, 50.f);
+    f.set(48, static_cast<float>(k * 10));
+    frames.push_back(f);
+  }
+  for (int q : {1, 2}) {
+    CodecParams p;
+    p.fap_quant = q;
+    p.intra_period = 30;
+    for (int fap : {3, 4, 5, 19, 48}) p.mask.set(static_cast<std::size_t>(fap - 1));
+    ASSERT_TRUE(fit_transform(p, m, frames));
+    const FapTransform& t = p.transform;
+    ASSERT_EQ(t.faps, (std::vector<std::uint8_t>{3, 4, 5}));
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) {
+        double s = 0;
+        for (int j = 0; j < 3; ++j)
+          s += t.analysis[static_cast<std::size_t>(r * 3 + j)] *
+               t.basis[static_cast<std::size_t>(j * 3 + c)] / 256.0;
+        EXPECT_NEAR(s, r == c ? 1.0 : 0.0, 1e-9) << r << "," << c;
+      }
+    // Column k of the basis: FAP units per level of coefficient k -> vertex motion, RMS.
+    const std::array<double, 3> dy{-1e-3, 2e-3, 1e-3};
+    for (int k = 0; k < 3; ++k) {
+      double sq = 0;
+      for (int j = 0; j < 3; ++j) {
+        const double d =
+            dy[static_cast<std::size_t>(j)] * t.basis[static_cast<std::size_t>(j * 3 + k)] / 256.0;
+        sq += d * d;
+      }
+      EXPECT_NEAR(std::sqrt(sq / 4), kTransformStepEs0 * q, 0.02 * kTransformStepEs0 * q)
+          << "q" << q << " coefficient " << k;
+    }
+    fit_codec(p, frames);
+    EXPECT_EQ(p.intra_max[4], 1) << "q" << q;  // slot 3 (FAP 5's): the unused difference
+    EXPECT_EQ(p.inter_max[4], 1) << "q" << q;
+    const std::vector<FapFrame> rec = reconstruct_sequence(p, frames);
+    double sq = 0;
+    for (std::size_t f = 0; f < frames.size(); ++f)
+      for (int j = 0; j < 3; ++j) {
+        const int fap = 3 + j;
+        const double d = dy[static_cast<std::size_t>(j)] * (rec[f].get(fap) - frames[f].get(fap));
+        sq += d * d;
+      }
+    EXPECT_LT(std::sqrt(sq / (4.0 * frames.size())), kTransformStepEs0 * q) << "q" << q;
+    EXPECT_EQ(rec[7].get(19), 50.f);  // scalar FAPs as ever
+  }
+  CodecParams m4;
+  m4.codec = CodecId::kMpeg4;
+  m4.mask.set(2).set(3);
+  EXPECT_FALSE(fit_transform(m4, m, frames));
+  EXPECT_TRUE(m4.transform.empty());
 }
 
 TEST(AnalysisErrors, MissingFdpsAndBadNeutralFrame) {

@@ -3,7 +3,9 @@
 //   (fapstream): cross-FAP predictors, see below), u8 fap_quant (1 + b % 31), u16 intra period
 //   (1 + v % 65535), 9 bytes FAP mask (bit n-1 = FAP n; empty -> FAP 3 only);
 // with bit 2, one byte per masked FAP after the first: gain (int8 x 8, in 1/256) on the
-// previous masked FAP;
+// previous masked FAP; with bit 3 (fapstream, not with bit 2): a transform of the first
+// 1 + b % 8 masked FAPs (u8 b), its basis from int16 x 256 each (1/256 FAP units: up to
+// +-2^23), both coefficient ranges 1 + u16 % kMaxCoefRange;
 // then frames: u8 flags (bit 0 intra), u16 length (% (kMaxFapCodecPayload + 1)), payload.
 // Checks: decode never crashes; a decoded frame has the session mask, finite values within
 // kReconLimit; after a failure the decoder waits for an intra frame.
@@ -39,6 +41,19 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       if (g != 0) params.predict[i] = FapPredictor{{static_cast<std::uint8_t>(prev), 0}, {g, 0}};
     }
     prev = fap;
+  }
+  if ((flags & 8) && !(flags & 4) && params.codec == CodecId::kFapstream) {
+    const std::size_t want = 1 + in.u8() % 8;
+    for (int fap = 3; fap <= kNumFaps && params.transform.faps.size() < want; ++fap)
+      if (params.mask.test(static_cast<std::size_t>(fap - 1)))
+        params.transform.faps.push_back(static_cast<std::uint8_t>(fap));
+    const std::size_t n = params.transform.faps.size();
+    for (std::size_t e = 0; e < n * n; ++e)
+      params.transform.basis.push_back(static_cast<std::int16_t>(in.u16()) * 256);
+    for (const std::uint8_t fap : params.transform.faps) {
+      params.intra_max[fap - 1u] = static_cast<std::uint16_t>(1 + in.u16() % kMaxCoefRange);
+      params.inter_max[fap - 1u] = static_cast<std::uint16_t>(1 + in.u16() % kMaxCoefRange);
+    }
   }
   FapFrameDecoder dec(params);
   FapFrame out;

@@ -311,6 +311,35 @@ void run(const std::string& data) {
     }
     put("fap_codec", "fapstream_q1_joy_predicted", seed);
   }
+  {  // a transform of the first 4 masked FAPs: 10 FAP units per level each, ranges 1000
+    CodecParams p = params_for(CodecId::kFapstream, 1, 5, mask);
+    Bytes seed = codec_header(p, 8);
+    seed.push_back(3);  // 1 + 3 FAPs
+    for (int fap = 3; fap <= kNumFaps && p.transform.faps.size() < 4; ++fap)
+      if (mask.test(static_cast<std::size_t>(fap - 1)))
+        p.transform.faps.push_back(static_cast<std::uint8_t>(fap));
+    const std::size_t n = p.transform.faps.size();
+    for (std::size_t j = 0; j < n; ++j)
+      for (std::size_t k = 0; k < n; ++k) {
+        p.transform.basis.push_back(j == k ? 10 * 256 : 0);
+        p.transform.analysis.push_back(j == k ? 0.1 : 0.0);
+        u16(seed, j == k ? 10u : 0u);
+      }
+    for (const std::uint8_t fap : p.transform.faps) {
+      p.intra_max[fap - 1u] = p.inter_max[fap - 1u] = 1000;
+      u16(seed, 999);
+      u16(seed, 999);
+    }
+    FapFrameEncoder enc(p);
+    Bytes out;
+    for (std::size_t k = 0; k < frames.size(); ++k) {
+      const bool intra = enc.encode(frames[k], k % 5 == 0, out);
+      seed.push_back(intra ? 1 : 0);
+      u16(seed, static_cast<unsigned>(out.size()));
+      seed.insert(seed.end(), out.begin(), out.end());
+    }
+    put("fap_codec", "fapstream_transform", seed);
+  }
   {  // FAPs 1 and 2 (viseme, expression) in the mask
     std::bitset<kNumFaps> m2 = mask;
     m2.set(0);
@@ -384,6 +413,15 @@ void run(const std::string& data) {
   put("messages", "stream_to_encoder",
       cat({Bytes{0xC0 | 3}, frame_message(MsgType::kHello, encode_hello(hello))}));
   const SessionInfo info = make_session_info(cfg, &full);
+  SessionInfo transformed = info;  // protocol 6: a transform of the first 3 masked FAPs
+  for (int fap = 3; fap <= kNumFaps && transformed.codec.transform.faps.size() < 3; ++fap)
+    if (transformed.codec.mask.test(static_cast<std::size_t>(fap - 1))) {
+      transformed.codec.transform.faps.push_back(static_cast<std::uint8_t>(fap));
+      transformed.codec.intra_max[static_cast<std::size_t>(fap - 1)] = 700;
+      transformed.codec.inter_max[static_cast<std::size_t>(fap - 1)] = 90;
+    }
+  transformed.codec.predict.fill(FapPredictor{});
+  transformed.codec.transform.basis = {2560, 0, 0, -1280, 2560, 0, 300000, 7, 5120};
   FapFrameEncoder enc(cfg.codec);
   FapFrameMessage fm;
   fm.index = 3;
@@ -434,6 +472,9 @@ void run(const std::string& data) {
   for (const auto& [type, p] : payloads)
     put("messages", "payload_" + std::string(msg_type_name(type)),
         cat({Bytes{static_cast<std::uint8_t>(static_cast<int>(type) - 1)}, p}));
+  put("messages", "payload_SessionInfo_transform",
+      cat({Bytes{static_cast<std::uint8_t>(static_cast<int>(MsgType::kSessionInfo) - 1)},
+           encode_session_info(transformed)}));
 }
 
 }  // namespace

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/fap_file.hpp"
@@ -381,6 +382,127 @@ TEST(Codec, FapstreamBeatsMpeg4OnSynthetic) {
   const std::size_t m4 = round_trip(seq, params_for(CodecId::kMpeg4, 1, mask_of(seq)), "m4");
   const std::size_t fs = round_trip(seq, params_for(CodecId::kFapstream, 1, mask_of(seq)), "fs");
   EXPECT_LT(fs, m4);
+}
+
+// A hand-made transform of FAPs 3, 4, 5 (basis in FAP units per level: lower triangular, so
+// the analysis is its exact inverse), FAP 19 left scalar.
+CodecParams transform_params(int period) {
+  std::bitset<kNumFaps> m;
+  m.set(2).set(3).set(4).set(18);
+  CodecParams p = params_for(CodecId::kFapstream, 1, m, period);
+  p.transform.faps = {3, 4, 5};
+  p.transform.basis = {10 * 256, 0, 0, -5 * 256, 10 * 256, 0, 0, 0, 20 * 256};
+  p.transform.analysis = {0.1, 0, 0, 0.05, 0.1, 0, 0, 0, 0.05};
+  for (int fap : {3, 4, 5}) {
+    p.intra_max[static_cast<std::size_t>(fap - 1)] = kMaxCoefRange;
+    p.inter_max[static_cast<std::size_t>(fap - 1)] = kMaxCoefRange;
+  }
+  return p;
+}
+
+FapSequence transform_sequence(std::size_t frames) {
+  FapSequence seq;
+  for (std::size_t k = 0; k < frames; ++k) {
+    const double t = static_cast<double>(k) * 0.07;
+    FapFrame f;
+    f.set(3, static_cast<float>(std::round(900 * std::sin(t))));
+    f.set(4, static_cast<float>(std::round(-450 * std::sin(t) + 80 * std::cos(3 * t))));
+    f.set(5, static_cast<float>(std::round(1500 * std::cos(0.5 * t))));
+    f.set(19, static_cast<float>(std::round(300 * std::sin(2 * t))));
+    if (k % 7 == 3) f.clear(4);  // absent: holds its value
+    seq.frames.push_back(f);
+  }
+  return seq;
+}
+
+// Transform coding: decode(encode) is the reference bit for bit, a fresh decoder joins at any
+// intra frame, and a FAP's error is bounded by half a level of every coefficient it is made of
+// (plain rounding): FAP 3 0.5 x 10, FAP 4 0.5 x (5 + 10), FAP 5 0.5 x 20, plus the final
+// rounding to whole FAP units; the scalar FAP 19 within half its step (QP 2).
+TEST(Transform, DecodesExactlyWithinHalfALevelAndJoinsAtIntraFrames) {
+  const FapSequence seq = transform_sequence(160);
+  CodecParams p = transform_params(40);
+  fit_codec(p, seq.frames);
+  // 900 / 10: the largest coefficient of any frame (a joiner may start at any), in levels.
+  EXPECT_EQ(intra_range(p, 3), 90);
+  EXPECT_EQ(p.predict[18], FapPredictor{});
+  round_trip(seq, p, "transform");
+  const auto ref = reconstruct_sequence(p, seq.frames);
+  const std::map<int, double> bound{{3, 5.5}, {4, 8.0}, {5, 10.5}, {19, 1.0}};
+  float held4 = 0;
+  for (std::size_t k = 0; k < seq.frames.size(); ++k) {
+    if (seq.frames[k].has(4)) held4 = seq.frames[k].get(4);
+    for (const auto& [fap, b] : bound) {
+      const float want = fap == 4 ? held4 : seq.frames[k].get(fap);
+      ASSERT_LE(std::abs(ref[k].get(fap) - want), b) << "frame " << k << " FAP " << fap;
+    }
+  }
+  FapFrameEncoder enc(p);
+  std::vector<std::vector<std::uint8_t>> payloads;
+  std::vector<std::uint8_t> buf;
+  for (std::size_t k = 0; k < seq.frames.size(); ++k) {
+    enc.encode(seq.frames[k], is_intra_index(k, 40), buf);
+    payloads.push_back(buf);
+  }
+  for (std::size_t start : {40u, 120u}) {
+    FapFrameDecoder dec(p);
+    FapFrame out;
+    for (std::size_t k = start; k < seq.frames.size(); ++k) {
+      ASSERT_TRUE(dec.decode(payloads[k], is_intra_index(k, 40), out).ok) << k;
+      expect_same(ref[k], out, "join " + std::to_string(start) + " frame " + std::to_string(k));
+    }
+  }
+  // The decoder side has no analysis matrix and needs none.
+  CodecParams sent = p;
+  sent.transform.analysis.clear();
+  FapFrameDecoder dec(sent);
+  FapFrame out;
+  ASSERT_TRUE(dec.decode(payloads[0], true, out).ok);
+  expect_same(ref[0], out, "decoder without analysis");
+  // With the hold, coefficients within one level of no change stay: fewer bits, still exact.
+  CodecParams held = transform_params(40);
+  fit_codec(held, seq.frames, hold_of(1.0));
+  const std::size_t plain = round_trip(seq, p, "plain");
+  EXPECT_LT(round_trip(seq, held, "held", hold_of(1.0)), plain);
+}
+
+TEST(Transform, RulesAreChecked) {
+  const CodecParams good = transform_params(40);
+  EXPECT_NO_THROW(check_codec_params(good));
+  auto refused = [](CodecParams p, const char* what) {
+    try {
+      check_codec_params(p);
+      ADD_FAILURE() << "accepted " << what;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  CodecParams p = good;
+  p.codec = CodecId::kMpeg4;
+  refused(p, "only the fapstream codec transforms");
+  p = good;
+  p.transform.basis.pop_back();
+  refused(p, "8 basis entries");
+  p = good;
+  p.transform.faps = {3, 5, 4};
+  refused(p, "transform FAP 4");
+  p = good;
+  p.mask.reset(4);
+  refused(p, "transform FAP 5");
+  p = good;
+  p.inter_max[3] = 0;
+  refused(p, "coefficient ranges");
+  p = good;
+  p.transform.basis[4] = kMaxTransformEntry + 1;
+  refused(p, "basis entry");
+  p = good;
+  p.predict[18].ref = {4, 0};  // FAP 19 from the transformed FAP 4
+  p.predict[18].gain = {256, 0};
+  refused(p, "refers to the transformed FAP 4");
+  p = good;
+  p.transform.analysis.clear();
+  EXPECT_NO_THROW(check_codec_params(p));   // a decoder's params
+  EXPECT_THROW(FapFrameEncoder{p}, Error);  // the encoder needs it
 }
 
 TEST(Codec, InvalidParamsThrow) {

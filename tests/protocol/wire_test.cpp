@@ -75,7 +75,7 @@ TEST(Wire, FactsAreFixed) {
 
 TEST(Messages, HelloGoldenBytes) {
   const B p = encode_hello(Hello{kProtocolVersion, ClientMode::kHigher, "ab"});
-  const B want = {'F', 'A', 'P', 'S', 5, 0, 1, 2, 0, 'a', 'b'};  // version 5
+  const B want = {'F', 'A', 'P', 'S', 6, 0, 1, 2, 0, 'a', 'b'};  // version 6
   EXPECT_EQ(p, want);
   const B f = frame_message(MsgType::kHello, p);
   ASSERT_EQ(f.size(), 9 + p.size());
@@ -95,10 +95,10 @@ TEST(Messages, HelloVersionMismatchAndBadInput) {
   EXPECT_EQ(decode_hello(p).version, 9);
   B bad = {'F', 'A', 'P', 'X', 1, 0, 0, 0, 0};
   EXPECT_THROW(decode_hello(bad), Error);
-  B mode = {'F', 'A', 'P', 'S', 5, 0, 7, 0, 0};
+  B mode = {'F', 'A', 'P', 'S', 6, 0, 7, 0, 0};
   EXPECT_THROW(decode_hello(mode), Error);
   EXPECT_THROW(encode_hello(Hello{1, ClientMode::kLower, std::string(257, 'x')}), Error);
-  B longtok = {'F', 'A', 'P', 'S', 5, 0, 0, 0x01, 0x01};  // token length 257
+  B longtok = {'F', 'A', 'P', 'S', 6, 0, 0, 0x01, 0x01};  // token length 257
   longtok.resize(longtok.size() + 257, 'x');
   EXPECT_THROW(decode_hello(longtok), Error);
 }
@@ -115,9 +115,11 @@ TEST(Messages, SessionInfoRoundTrip) {
   s.has_head_translation = true;
   s.vertex_count = 1234;
   const B p = encode_session_info(s);
-  EXPECT_EQ(p.size(), 8 + 4 + 1 + 1 + 2 + 9 + 40 + 1 + 4 + 1 + 1u);  // no ranges, predictors
+  // No ranges, predictors or transform.
+  EXPECT_EQ(p.size(), 8 + 4 + 1 + 1 + 2 + 9 + 40 + 1 + 4 + 1 + 1 + 1u);
   EXPECT_EQ(p[70], 0);
   EXPECT_EQ(p[71], 0);
+  EXPECT_EQ(p[72], 0);
   EXPECT_EQ(p[16], 0x04);      // FAP 3 -> bit 2 of mask byte 0
   EXPECT_EQ(p[16 + 5], 0x80);  // FAP 48 -> bit 7 of byte 5
   EXPECT_EQ(p[16 + 8], 0x08);  // FAP 68 -> bit 3 of byte 8
@@ -152,7 +154,7 @@ TEST(Messages, SessionInfoRangeOverrides) {
   s.codec.inter_max[17] = 1140;         // 19 x 60
   s.codec.inter_max[47] = 3600;         // FAP 48: inter only, the largest allowed
   const B p = encode_session_info(s);
-  const B tail = {2, 18, 38, 19, 48, 0, 60, 0};  // 2 overrides, 0 predictors
+  const B tail = {2, 18, 38, 19, 48, 0, 60, 0, 0};  // 2 overrides, 0 predictors, no transform
   ASSERT_EQ(p.size(), 70u + tail.size());
   EXPECT_EQ(B(p.end() - static_cast<long>(tail.size()), p.end()), tail);
   const SessionInfo d = decode_session_info(p);
@@ -185,7 +187,7 @@ TEST(Messages, SessionInfoPredictors) {
   s.codec.predict[8].ref = {8, 4};  // FAP 9 = 0.98 x FAP 8 - 0.5 x FAP 4
   s.codec.predict[8].gain = {251, -128};
   const B p = encode_session_info(s);
-  const B tail = {0, 2, 8, 4, 0x00, 0x01, 0, 0, 0, 9, 8, 251, 0, 4, 0x80, 0xFF};
+  const B tail = {0, 2, 8, 4, 0x00, 0x01, 0, 0, 0, 9, 8, 251, 0, 4, 0x80, 0xFF, 0};
   ASSERT_EQ(p.size(), 70u + tail.size());
   EXPECT_EQ(B(p.begin() + 70, p.end()), tail);
   EXPECT_TRUE(decode_session_info(p) == s);
@@ -201,6 +203,50 @@ TEST(Messages, SessionInfoPredictors) {
   SessionInfo m4 = s;
   m4.codec.codec = CodecId::kMpeg4;
   EXPECT_THROW(encode_session_info(m4), Error);  // only fapstream predicts
+}
+
+// A transform of FAPs 3, 4, 5 (protocol 6): its FAPs with their coefficient ranges (u16 each,
+// not in the override list), then the basis as zigzag varints, row by row.
+TEST(Messages, SessionInfoTransform) {
+  SessionInfo s;
+  s.codec.codec = CodecId::kFapstream;
+  s.codec.mask.set(2).set(3).set(4).set(17);  // FAPs 3, 4, 5 transformed, 18 scalar
+  s.codec.transform.faps = {3, 4, 5};
+  s.codec.transform.basis = {2560, 0, 0, -1280, 2560, 0, 0, 0, 5120};
+  for (int fap : {3, 4, 5}) {
+    s.codec.intra_max[static_cast<std::size_t>(fap - 1)] = static_cast<std::uint16_t>(300 + fap);
+    s.codec.inter_max[static_cast<std::size_t>(fap - 1)] = 7;
+  }
+  s.codec.intra_max[17] = 120;  // FAP 18: an ordinary override
+  const B p = encode_session_info(s);
+  const B tail = {1,    18,   2,    0,    0,    3,    3,    0x2F, 0x01, 0x07, 0x00, 4,
+                  0x30, 0x01, 0x07, 0x00, 5,    0x31, 0x01, 0x07, 0x00, 0x80, 0x28, 0,
+                  0,    0xFF, 0x13, 0x80, 0x28, 0,    0,    0,    0x80, 0x50};
+  ASSERT_EQ(p.size(), 70u + tail.size());
+  EXPECT_EQ(B(p.begin() + 70, p.end()), tail);
+  const SessionInfo d = decode_session_info(p);
+  EXPECT_TRUE(d == s);
+  EXPECT_EQ(intra_range(d.codec, 3), 303);  // a coefficient's range: not divided, not x 60
+  EXPECT_EQ(inter_range(d.codec, 5), 7);
+  EXPECT_TRUE(is_transformed(d.codec, 4));
+  EXPECT_FALSE(is_transformed(d.codec, 18));
+  auto refused = [&](std::size_t at, std::uint8_t v, const char* what) {
+    expect_refused(p, at, v, what);
+  };
+  refused(76, 6, "not in the mask");      // FAP 3 -> 6
+  refused(81, 3, "ascending");            // FAP 4 -> 3: FAP 3 twice
+  refused(79, 0, "coefficient range 0");  // FAP 3's inter range (u16, little endian)
+  refused(75, 4, "FAP 128");              // a 4th transformed FAP: the basis's first byte
+  B longer = p;                           // a basis entry longer than 5 bytes
+  longer.insert(longer.begin() + 91, {0xFF, 0xFF, 0xFF, 0xFF, 0xFF});
+  longer.resize(p.size());
+  EXPECT_THROW(decode_session_info(longer), Error);
+  B cut = p;
+  cut.pop_back();
+  EXPECT_THROW(decode_session_info(cut), Error);
+  SessionInfo m4 = s;
+  m4.codec.codec = CodecId::kMpeg4;
+  EXPECT_THROW(encode_session_info(m4), Error);  // only fapstream transforms
 }
 
 TEST(Messages, FdpsRoundTrip) {

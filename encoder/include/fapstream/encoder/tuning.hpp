@@ -1,5 +1,7 @@
 // The encoder's level-choice policy for one model (QuantTuning, docs/codec.md "Hold").
 #pragma once
+#include <span>
+
 #include "fapstream/common/face_model.hpp"
 #include "fapstream/protocol/fap_codec.hpp"
 
@@ -21,5 +23,27 @@ double fap_step_motion(const FaceModel& model, int fap, int fap_quant);
 // model's ES0 (fap_step_motion), which are exempt. A model without an ES0 exempts nothing.
 QuantTuning hold_tuning(const FaceModel& model, int fap_quant, double hold,
                         double max_step_pct_es0 = kHoldMaxStepPctEs0);
+
+// Transform coding (docs/codec.md "Transform"). One coefficient level at fap_quant 1 is this
+// fraction of ES0 of mesh motion (RMS over the model's vertices, in the FAT's linearisation):
+// q = fap_quant scales it. 2.2e-4 puts fap_quant 1 near the scalar codec's error at its
+// default (Live Link S07 on Face Cap: 0.055% against 0.058% of ES0).
+inline constexpr double kTransformStepEs0 = 2.2e-4;
+
+// Fits params.transform (fapstream codec) for streaming `frames` on `model` at
+// params.fap_quant: every FAP of params.mask with a FAT table, except the head rotation
+// 48-50, is coded as coefficients of a mesh-whitened principal-component basis of the
+// frames' FAP vectors. M = the mean over frames of J^T J / vertices, J = the FAT's
+// displacement per FAP unit at each FAP's value in that frame (the piecewise-linear slope,
+// by central differences of the FAP's own table at 5 quantiles of its values, on at most
+// ~8192 of the vertices the FAT moves), plus 1e-4 of its mean diagonal; M = U^T U; the
+// eigenvectors E of U C U^T (C = the frames' second moment of the FAP vector), largest
+// first, give analysis = E^T U / (kTransformStepEs0 x fap_quant x ES0) and basis = its
+// inverse in 1/2^kTransformShift FAP units (the analysis is then the exact inverse of the
+// rounded basis). Clears the predictors (fit_codec refits them for the FAPs left scalar)
+// and sets the transformed FAPs' ranges to kMaxCoefRange for fit_codec to fit. Returns
+// false and leaves the transform empty for the mpeg4 codec, a model without ES0, fewer than
+// 2 such FAPs, no frames, or a metric that is not positive definite.
+bool fit_transform(CodecParams& params, const FaceModel& model, std::span<const FapFrame> frames);
 
 }  // namespace fapstream

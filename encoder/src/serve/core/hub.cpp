@@ -138,6 +138,9 @@ struct Hub::Impl final : public LiveSink {
       }
       const std::span<const FapFrame> fit = looped.empty() ? std::span(frames) : std::span(looped);
       config_.tuning = hold_tuning(src_.model, o_.fap_quant, o_.fap_hold);
+      // The transform is fitted to the motion it codes, so only a clip known in full gets one.
+      if (!src_.pushed && o_.fap_transform == "on" && !fit.empty())
+        transformed_ = fit_transform(config_.codec, src_.model, fit);
       if (!fit.empty()) fit_codec(config_.codec, fit, config_.tuning);
       if (src_.widen) src_.widen(config_.codec);
     }
@@ -185,11 +188,12 @@ struct Hub::Impl final : public LiveSink {
                     configured_ ? "" : "; decoders accepted from its first packet",
                     o_.codec.c_str(), o_.fap_quant, o_.fap_hold);
     else
-      std::snprintf(buf, sizeof buf,
-                    "%zu frames at %g fps, %s, fap_quant %d, hold %g, %zu FAPs exempt%s%s%s",
-                    src_.faps.frames.size(), config_.fps, o_.codec.c_str(), o_.fap_quant,
-                    o_.fap_hold, config_.tuning.exempt.count(), live_ ? ", live" : "",
-                    o_.realtime ? ", realtime" : "", o_.loop ? ", loop" : "");
+      std::snprintf(
+          buf, sizeof buf, "%zu frames at %g fps, %s, fap_quant %d, hold %g, %zu FAPs %s%s%s%s",
+          src_.faps.frames.size(), config_.fps, o_.codec.c_str(), o_.fap_quant, o_.fap_hold,
+          transformed_ ? config_.codec.transform.faps.size() : config_.tuning.exempt.count(),
+          transformed_ ? "transform-coded" : "exempt", live_ ? ", live" : "",
+          o_.realtime ? ", realtime" : "", o_.loop ? ", loop" : "");
     return buf;
   }
 
@@ -596,11 +600,7 @@ struct Hub::Impl final : public LiveSink {
         // It starts now, not at the next intra frame (up to --intra-period away): the
         // timeline's reconstruction re-coded exactly, intra first, decodes to what every
         // other viewer decodes.
-        if (!intra) {
-          ServerConfig exact = config_;
-          exact.tuning = {};
-          c->bridge.emplace(exact);
-        }
+        if (!intra) c->bridge.emplace(config_);
       }
       if (c->skipping) {
         if (intra && c->pending() <= queue_frames_ / 4) {
@@ -621,8 +621,8 @@ struct Hub::Impl final : public LiveSink {
       if (c->bridge && intra) c->bridge.reset();
       if (c->bridge) {
         code();
-        enqueue_coded(*c, c->bridge->code(static_cast<std::uint32_t>(k), coder_->reconstructed(),
-                                          ht, stamp, false));
+        enqueue_coded(*c,
+                      c->bridge->code_following(*coder_, static_cast<std::uint32_t>(k), ht, stamp));
         continue;
       }
       enqueue_coded(*c, code());
@@ -675,7 +675,7 @@ struct Hub::Impl final : public LiveSink {
   const EncoderOptions& o_;
   ServeSource src_;
   LiveInput* input_ = nullptr;
-  bool live_ = false, configured_ = false;
+  bool live_ = false, configured_ = false, transformed_ = false;
   bool pushed_any_ = false;
   std::uint64_t last_pushed_ = 0;
   FapSequence record_;

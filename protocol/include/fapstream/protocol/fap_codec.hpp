@@ -30,6 +30,32 @@ struct FapPredictor {
 };
 inline constexpr int kMaxPredictGain = 1024;  // 4.0
 
+// Transform coding (fapstream codec only; docs/codec.md "Transform"): the FAPs in `faps`
+// (n of them, ascending, in the mask) are not quantised one by one; the encoder codes n
+// integer coefficient levels instead, one in the slot of each of these FAPs (slot k is the
+// slot of faps[k]), and the reconstruction of FAP faps[j] is
+//   value_j = (sum_k basis[j * n + k] * coef_k + 2^(kTransformShift-1)) >> kTransformShift
+// in FAP units (integer maths: every decoder agrees bit for bit), where coef_k is the
+// coefficient's level (intra frames) or the running sum of its delta levels (inter frames).
+// So `basis` is FAP units per coefficient level in 1/2^kTransformShift. The encoder fits it
+// to the model's mesh metric and the session's motion (fit_transform, encoder/tuning.hpp):
+// one coefficient step moves the mesh about equally in every direction and most of the
+// session's motion lies in a few coefficients. `analysis` is the encoder's forward matrix
+// (coefficient levels per FAP unit, n x n, row k = coefficient k): never sent, empty on the
+// decoder side; the encoder needs it (FapFrameEncoder refuses a transform without it).
+inline constexpr int kTransformShift = 8;
+inline constexpr std::int32_t kMaxTransformEntry = 1 << 24;  // |basis| bound (16.7M / 256 units)
+// Largest coefficient range (levels): the fapstream coder's magnitudes reach 65535.
+inline constexpr int kMaxCoefRange = 32767;
+struct FapTransform {
+  std::vector<std::uint8_t> faps;
+  std::vector<std::int32_t> basis;
+  std::vector<double> analysis;
+  bool empty() const { return faps.empty(); }
+  // The bitstream's content: the analysis matrix is the encoder's own.
+  bool operator==(const FapTransform& o) const { return faps == o.faps && basis == o.basis; }
+};
+
 struct CodecParams {
   CodecId codec = CodecId::kFapstream;
   int fap_quant = 1;           // global quantiser 1..31 (kMaxFapQuant)
@@ -42,10 +68,14 @@ struct CodecParams {
   std::array<std::uint16_t, kNumFaps> inter_max{};
   // Per-FAP predictors (index fap-1); fapstream codec only, all empty for mpeg4.
   std::array<FapPredictor, kNumFaps> predict{};
+  // Transform coding of some FAPs (fapstream codec only); empty = every FAP on its own. A
+  // transformed FAP's slot has no predictor, no twin, and its ranges (intra_max/inter_max,
+  // both set, 1..kMaxCoefRange) are the coefficient's, in levels, not divided by fap_quant.
+  FapTransform transform;
   auto operator==(const CodecParams& o) const {
     return codec == o.codec && fap_quant == o.fap_quant && intra_period == o.intra_period &&
            mask == o.mask && intra_max == o.intra_max && inter_max == o.inter_max &&
-           predict == o.predict;
+           predict == o.predict && transform == o.transform;
   }
 };
 
@@ -53,8 +83,13 @@ struct CodecParams {
 // period outside 1..65535, an empty mask, a range override that is not a multiple of
 // kRangeDelta in [0, kMaxRange] (or set for FAP 1/2), or a predictor that is set for the mpeg4
 // codec, for a FAP outside 3..68 or the mask, refers to a FAP not before it in the mask (or
-// twice), or has a gain beyond +-kMaxPredictGain.
+// twice), or has a gain beyond +-kMaxPredictGain; or a transform that is set for the mpeg4
+// codec, names a FAP twice, out of order, outside 3..68 or the mask, has a basis that is not
+// n x n or an entry beyond +-kMaxTransformEntry, an analysis matrix that is neither empty nor
+// n x n, a transformed FAP without both range overrides, or a predictor on or from one.
 void check_codec_params(const CodecParams& params);
+// True when FAP `fap` (1..68) is carried by params.transform.
+bool is_transformed(const CodecParams& params, int fap);
 // The predictor rules of check_codec_params for FAP `fap` (1..68) alone, same Error.
 void check_predictor(const CodecParams& params, int fap);
 
@@ -105,7 +140,8 @@ inline constexpr int kRangeDelta = 60;
 inline constexpr int kMaxRange = 60 * kRangeDelta;
 int intra_range(int fap, int fap_quant);  // the table's default r: levels in [-r, r]
 int inter_range(int fap, int fap_quant);
-// The ranges in effect for a session: the override when set, else the default; / fap_quant.
+// The ranges in effect for a session: the override when set, else the default; / fap_quant
+// (a transformed FAP's slot: its coefficient's override, not divided).
 int intra_range(const CodecParams& params, int fap);
 int inter_range(const CodecParams& params, int fap);
 // Sets params.intra_max / inter_max (for FAPs in params.mask) so that coding `frames` with
@@ -140,6 +176,7 @@ std::int32_t quantise(double x, int step);
 // Per-FAP closed-loop state: the reconstructed value (integer FAP units) of the last frame.
 struct ReconState {
   std::array<std::int32_t, kNumFaps> value{};  // index fap-1; unused for FAPs 1/2
+  std::array<std::int32_t, kNumFaps> coef{};   // transform coefficient levels, by slot
   Viseme viseme;
   Expression expression;
   bool valid = false;  // false before the first intra frame
@@ -152,7 +189,8 @@ struct ReconState {
 // (0 before any); FAPs outside params.mask are dropped. Viseme/expression fields are copied
 // exactly (clamped to their field ranges). `state` is updated. Output mask = params.mask.
 // Precondition: params checked; an inter frame needs state.valid (else it is coded as intra).
-// `tuning` (checked by the caller) chooses levels as described at QuantTuning.
+// `tuning` (checked by the caller) chooses levels as described at QuantTuning. Throws Error
+// when params.transform is set without its analysis matrix.
 FapFrame reconstruct(const CodecParams& params, const FapFrame& frame, bool intra,
                      ReconState& state, std::array<std::int32_t, kNumFaps>* levels_out = nullptr,
                      const QuantTuning& tuning = {});
@@ -174,7 +212,8 @@ class FapCodecImpl;  // private (fap_codec.cpp)
 // Encodes frames of one stream. Not thread-safe; one per client stream.
 class FapFrameEncoder {
  public:
-  // Throws Error when params or tuning are invalid (check_codec_params, check_tuning).
+  // Throws Error when params or tuning are invalid (check_codec_params, check_tuning), or a
+  // transform comes without its analysis matrix.
   explicit FapFrameEncoder(const CodecParams& params, const QuantTuning& tuning = {});
   ~FapFrameEncoder();
   FapFrameEncoder(FapFrameEncoder&&) noexcept;
@@ -184,6 +223,14 @@ class FapFrameEncoder {
   // The first frame is always coded as intra (intra is forced when there is no state).
   // Returns whether the frame was coded as intra.
   bool encode(const FapFrame& frame, bool intra, std::vector<std::uint8_t>& out);
+  // Codes `leader`'s last reconstruction exactly (same params; throws Error when they differ
+  // or the leader has coded nothing): the levels that take this stream's state to the
+  // leader's (its transform coefficients, its values on the quantiser grid), no hold. How a
+  // viewer joins a live timeline between its intra frames: after an intra frame of this
+  // encoder, it decodes what the leader's viewers decode, frame for frame. Values beyond this
+  // stream's ranges are clamped like any level (fit_ranges fits the coefficients' intra
+  // ranges to every frame's coefficients, so a transform never is).
+  bool encode_following(const FapFrameEncoder& leader, bool intra, std::vector<std::uint8_t>& out);
   // The reconstruction of the last encoded frame (what the decoder outputs).
   const FapFrame& reconstructed() const;
   // Bits of the last payload before byte padding and trailing-zero trimming.

@@ -89,12 +89,15 @@ class BroadcastCoder {
   // As code(), appending the framed message to `out`; returns whether it was coded intra.
   bool append(std::uint32_t index, const FapFrame& frame, const glm::vec3* head_translation,
               std::uint64_t send_time_us, bool intra, Bytes& out);
+  // As code(), but the frame is `leader`'s last reconstruction, coded exactly
+  // (FapFrameEncoder::encode_following): a late joiner's own chain until the timeline's next
+  // intra frame. Same config.codec as the leader's (else Error).
+  Coded code_following(const BroadcastCoder& leader, std::uint32_t index,
+                       const glm::vec3* head_translation, std::uint64_t send_time_us);
   // Frames coded so far.
   std::uint64_t frames_coded() const { return coded_; }
   // What decoders output for the last coded frame (its closed-loop reconstruction, FAP units;
-  // mask = config.codec.mask). Coded again with hold 0 (plain rounding) by a coder of the same
-  // codec parameters, it decodes to the same values: how a viewer joins a timeline between its
-  // intra frames (the hub).
+  // mask = config.codec.mask).
   const FapFrame& reconstructed() const { return encoder_.reconstructed(); }
 
  private:
