@@ -19,7 +19,10 @@
 // (eyeLook weights zeroed), --no-head (no head-motion fit on the clips); fit settings of the
 // clip rows --intervals N --ridge R --coverage C --keep K --locality 0|1, of the shapes rows
 // --shape-intervals --shape-ridge --shape-coverage; drive --train-random N (per target)
-// --train-active A --train-pairs 0|1 --train-steps N.
+// --train-active A --train-pairs 0|1 --train-steps N; --fat-ridge-foreign X (and its threshold
+// --foreign-below T) the foreign-direction ridge of every row's lsq FAT fit
+// (AnalysisOptions::fat_foreign_ridge, encoder --fat-ridge-foreign; the shapes row's in-span
+// refit does not use it).
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -78,6 +81,7 @@ int main(int argc, char** argv) {
   bool no_gaze = false;
   bool no_head = false;
   double ridge = 1e-4;
+  double ridge_foreign = 0, foreign_below = AnalysisOptions{}.fat_foreign_below;
   std::size_t max_frames = 0;
   ShapeTrainingOptions training;
   for (int i = 1; i < argc; ++i) {
@@ -130,6 +134,10 @@ int main(int argc, char** argv) {
       no_head = true;
     else if (a == "--ridge")
       ridge = std::stod(next());
+    else if (a == "--fat-ridge-foreign")
+      ridge_foreign = std::stod(next());
+    else if (a == "--foreign-below")
+      foreign_below = std::stod(next());
     else {
       std::fprintf(stderr, "bench_generalisation: unknown option %s\n", a.c_str());
       return 2;
@@ -177,6 +185,8 @@ int main(int argc, char** argv) {
     ao.fat_coverage = coverage;
     ao.fat_locality = locality;
     ao.fat_ridge = ridge;
+    ao.fat_foreign_ridge = ridge_foreign;
+    ao.fat_foreign_below = foreign_below;
 
     std::map<std::string, Clip> clips;
     for (const std::string& n : cols) clips.emplace(n, load(n));

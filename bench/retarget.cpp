@@ -12,7 +12,8 @@
 //   bench_retarget [--json] [--data DIR] [--capture NAME] [--heads a,b,c]
 //                  [--picture OUT.png] [--gains] [--diag] [--fat-source S] [--frames] [--clamp]
 //                  [--fat-ridge R] [--eye-faps auto|mesh|capture] [--eye-axes fitted|head]
-//                  [--map-eyes 0|1] [--fat-ridge-foreign X]
+//                  [--map-eyes 0|1] [--fat-ridge-foreign X|head=X,...]
+//                  [--foreign-below T|head=T,...]
 // heads: facecap ict rpm (default all); capture: a CSV in DATA/livelinkface-csv (default
 // S07-001); --picture: one frame (the capture's most expressive on Face Cap) on every head,
 // top row driven directly, bottom row played from Face Cap's FAPs; --gains prints every FAP's
@@ -23,7 +24,12 @@
 // range to B's; --fat-ridge the heads' shapes/both FAT ridge (encoder --fat-ridge); --eye-faps
 // where the heads' eyeball FAPs come from (encoder --eye-faps; default auto); --eye-axes the
 // heads' eyeball rotation frames (encoder --eye-axes; default fitted); --map-eyes 0 keeps A's
-// eyeball angles 23-26 out of the --clamp range map (they are angles, the same on every head).
+// eyeball angles 23-26 out of the --clamp range map (they are angles, the same on every head);
+// --fat-ridge-foreign the heads' foreign-direction ridge (encoder --fat-ridge-foreign) and
+// --foreign-below its eigenvalue threshold (AnalysisOptions::fat_foreign_below), one value for
+// every head or per head (e.g. "ict=1e-1,facecap=1e-2"; heads not named keep the default).
+// --frames also prints the FAPUs in ES0 and the brow FAPs each brow shape gives at weight 1;
+// --shape-faps 22,37 (with --frames) the values of those FAPs per ARKit shape at weight 1.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -40,9 +46,11 @@
 
 #include "fapstream/common/builtin_face.hpp"
 #include "fapstream/common/error.hpp"
+#include "fapstream/common/fapu.hpp"
 #include "fapstream/common/files.hpp"
 #include "fapstream/decoder/deform.hpp"
 #include "fapstream/encoder/analysis.hpp"
+#include "fapstream/encoder/arkit.hpp"
 #include "fapstream/encoder/extract.hpp"
 #include "fapstream/encoder/fdp_auto.hpp"
 #include "fapstream/encoder/picture.hpp"
@@ -93,6 +101,19 @@ std::vector<Gain> fap_gains(const FapSequence& a, const FapSequence& b) {
   return out;
 }
 
+// "X" (every head) or "head=X,head=Y" (those heads; the others `fallback`): the value for `head`.
+double per_head(const std::string& spec, const std::string& head, double fallback) {
+  if (spec.empty()) return fallback;
+  if (spec.find('=') == std::string::npos) return std::stod(spec);
+  std::stringstream ss(spec);
+  for (std::string item; std::getline(ss, item, ',');) {
+    const auto eq = item.find('=');
+    if (eq == std::string::npos) throw Error("'" + item + "' is not head=value");
+    if (item.substr(0, eq) == head) return std::stod(item.substr(eq + 1));
+  }
+  return fallback;
+}
+
 // B's model deformed by one FAP frame (head FAPs cleared).
 std::vector<glm::vec3> deform_frame(const FaceModel& model, const FapFrame& fr) {
   const DeformPlan plan(model);
@@ -112,7 +133,9 @@ int main(int argc, char** argv) {
   std::string eye_faps = "auto";    // the encoder's default
   std::string eye_axes = "fitted";  // the encoder's default
   bool map_eyes = true;             // --map-eyes 0: the range map leaves FAPs 23-26
-  double ridge_foreign = 0;         // --fat-ridge-foreign (encoder's)
+  std::string ridge_foreign;        // --fat-ridge-foreign (encoder's): X or head=X,...
+  std::string foreign_below;        // --foreign-below: T or head=T,...
+  std::vector<int> shape_faps;      // --shape-faps: with --frames, FAP values per shape
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -135,8 +158,13 @@ int main(int argc, char** argv) {
     else if (a == "--fat-ridge")
       fat_ridge = std::stod(next());
     else if (a == "--fat-ridge-foreign")
-      ridge_foreign = std::stod(next());
-    else if (a == "--map-eyes")
+      ridge_foreign = next();
+    else if (a == "--foreign-below")
+      foreign_below = next();
+    else if (a == "--shape-faps") {
+      std::stringstream ss(next());
+      for (std::string x; std::getline(ss, x, ',');) shape_faps.push_back(std::stoi(x));
+    } else if (a == "--map-eyes")
       map_eyes = next() != "0";
     else if (a == "--eye-axes")
       eye_axes = next();
@@ -158,7 +186,8 @@ int main(int argc, char** argv) {
           "usage: bench_retarget [--json] [--data DIR] [--capture NAME] "
           "[--heads facecap,ict,rpm] [--picture OUT.png] [--gains] [--diag] [--fat-source S] "
           "[--frames] [--clamp] [--fat-ridge R] [--eye-faps auto|mesh|capture] [--eye-axes "
-          "fitted|head] [--map-eyes 0|1]\n");
+          "fitted|head] [--map-eyes 0|1] [--fat-ridge-foreign X|head=X,...] [--foreign-below "
+          "T|head=T,...] [--shape-faps N,...]\n");
       return 2;
     }
   }
@@ -182,7 +211,8 @@ int main(int argc, char** argv) {
       h.opt.fat_ridge = fat_ridge;
       h.opt.eye_faps = eye_faps;
       h.opt.eye_axes = eye_axes;
-      h.opt.fat_ridge_foreign = ridge_foreign;
+      h.opt.fat_ridge_foreign = per_head(ridge_foreign, n, 0.0);
+      h.opt.fat_ridge_foreign_below = per_head(foreign_below, n, h.opt.fat_ridge_foreign_below);
       h.opt.quiet = true;
       heads.push_back(std::move(h));
     }
@@ -224,6 +254,51 @@ int main(int argc, char** argv) {
           for (std::size_t v = 0; v < q.size(); ++v)
             q[v] = glm::transpose(pl.axes) * (head.rest.positions[v] - pl.origin);
           write_file_atomic(picture + "." + h.name + ".png", render_fdp_png(head.rest, q, pl.map));
+        }
+        {
+          // FAP units in ES0, and the brow FAPs each brow shape gives at weight 1: the FDP's
+          // displacement in the head frame over its FAPU (x 1024), against the largest the
+          // same shape gives on any skin vertex of the FDP's side ("best"), which tells a
+          // placement that misses the brow from a rig whose brows move less.
+          std::vector<glm::vec3> q(head.rest.positions.size());
+          for (std::size_t v = 0; v < q.size(); ++v) q[v] = pose.apply(head.rest.positions[v]);
+          const FapuValues u = compute_fapus(fdp_positions(pl.map, q));
+          std::printf("   FAPU / ES0: ENS0 %.3f, MNS0 %.3f, MW0 %.3f, IRISD0 %.3f (ES0 %.4g)\n",
+                      u.ENS0 / u.ES0, u.MNS0 / u.ES0, u.MW0 / u.ES0, u.IRISD0 / u.ES0, u.ES0);
+          for (const ArkitShapeDelta& s : head.shapes) {
+            const std::string name(arkit_shape_name(s.shape));
+            if (name.rfind("Brow", 0) != 0) continue;
+            std::printf("   %s:", name.c_str());
+            for (const char* id : {"4.1", "4.2", "4.3", "4.4", "4.5", "4.6"}) {
+              const auto v = pl.map.vertex(id);
+              if (!v) continue;
+              const float side = q[*v].x;
+              float best = 0;
+              for (std::size_t w = 0; w < q.size(); ++w)
+                if (q[w].x * side > 0 && q[w].y > q[*v].y - 0.3f * u.ES0)
+                  best = std::max(best, std::abs((pose.rotation * s.delta[w]).y));
+              const glm::vec3 d = pose.rotation * s.delta[*v];
+              std::printf(" %s y %+.0f x %+.0f (best |y| %.0f);", id, 1024 * d.y / u.ENS0,
+                          1024 * d.x / u.ES0, 1024 * best / u.ENS0);
+            }
+            std::printf("\n");
+          }
+          // --shape-faps: each listed translation FAP's value at weight 1 of every ARKit shape
+          // that moves its FDP by at least 20 units (the sign says which way the shape takes it).
+          for (const int fap : shape_faps) {
+            const FapInfo& info = fap_info(fap);
+            const auto v = pl.map.vertex(std::string(info.fdp));
+            if (info.motion != FapMotion::kTranslation || !v) continue;
+            std::printf("   FAP %d %s (%s):", fap, std::string(info.name).c_str(),
+                        std::string(info.fdp).c_str());
+            for (const ArkitShapeDelta& s : head.shapes) {
+              const double val =
+                  glm::dot(pose.rotation * s.delta[*v], fap_direction(fap)) / u.unit(info.fapu);
+              if (std::abs(val) >= 20)
+                std::printf(" %s %+.0f", std::string(arkit_shape_name(s.shape)).c_str(), val);
+            }
+            std::printf("\n");
+          }
         }
         for (const char* id : {"3.1", "3.3", "3.2", "3.4", "3.5", "3.6", "2.2", "2.3", "8.1", "8.2",
                                "2.1", "9.3", "4.1", "4.2", "11.1", "7.1"}) {
@@ -453,12 +528,14 @@ int main(int argc, char** argv) {
     }
     std::printf(
         "\n| head | vertices | frames | ES0 | own reconstruction %% ES0 | eye FAPs from (left, "
-        "right) | extraction s |\n|---|---:|---:|---:|---:|---|---:|\n");
+        "right) | foreign ridge (below) | extraction s "
+        "|\n|---|---:|---:|---:|---:|---|---|---:|\n");
     for (const Head& h : heads)
-      std::printf("| %s | %zu | %zu | %.4g | %.3f | %s, %s | %.1f |\n", h.name.c_str(),
+      std::printf("| %s | %zu | %zu | %.4g | %.3f | %s, %s | %g (%g) | %.1f |\n", h.name.c_str(),
                   h.direct.vertex_count(), h.r.faps.frames.size(), h.r.model.fapu.ES0,
                   h.r.recon_rms_pct_es0, h.r.eye_fap_source[0].c_str(),
-                  h.r.eye_fap_source[1].c_str(), h.seconds);
+                  h.r.eye_fap_source[1].c_str(), h.opt.fat_ridge_foreign,
+                  h.opt.fat_ridge_foreign_below, h.seconds);
     std::printf("\nFAP gains B/A (least squares) outside 0.67..1.5, per ordered pair:\n\n");
     for (std::size_t a = 0; a < n; ++a)
       for (std::size_t b = 0; b < n; ++b) {

@@ -34,6 +34,7 @@ AnalysisOptions analysis_options(const EncoderOptions& o) {
   a.progress = !o.quiet;
   a.fit_eye_axes = o.eye_axes != "head";
   a.fat_foreign_ridge = o.fat_ridge_foreign;
+  a.fat_foreign_below = o.fat_ridge_foreign_below;
   return a;
 }
 
@@ -547,7 +548,8 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
   j << "  \"training_frames\": " << r.training_frames << ",\n";
   j << "  \"fat_ridge\": " << num(r.fat_ridge) << ",\n";
   if (o.fat_ridge_foreign > 0)
-    j << "  \"fat_ridge_foreign\": " << num(o.fat_ridge_foreign) << ",\n";
+    j << "  \"fat_ridge_foreign\": " << num(o.fat_ridge_foreign) << ",\n"
+      << "  \"fat_ridge_foreign_below\": " << num(o.fat_ridge_foreign_below) << ",\n";
   if (r.fat_source != "animation") {
     j << "  \"empty_targets\": [";
     for (std::size_t i = 0; i < r.empty_targets.size(); ++i)

@@ -103,7 +103,7 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
                std::span<const std::uint32_t> component, const Adjacency& adj,
                const std::vector<FapColumns>& cols, const std::vector<float>& design,
                std::size_t total_cols, double es0, double keep_pct, bool locality, double ridge,
-               double foreign_ridge, int threads) {
+               double foreign_ridge, double foreign_below, int threads) {
   const std::size_t nv = neutral.size();
   const std::size_t nf = frames.frame_count();
   const std::size_t nc = cols.size();
@@ -251,7 +251,7 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
       // move together in the performance well posed.
       // Scaled per column (FAP columns differ in scale by orders of magnitude).
       // Foreign directions: combinations of this set's columns that the training motion hardly
-      // excites (eigenvalues of the diagonal-normalised Gram below 1e-3 of the largest) are
+      // excites (eigenvalues of the diagonal-normalised Gram below foreign_below x the largest) are
       // where a near-exact fit puts large entries that another head's stream amplifies; only
       // those are damped, the head's own motion keeps the small ridge.
       if (foreign_ridge > 0 && k > 1) {
@@ -262,7 +262,7 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
         const double top = es.eigenvalues().maxCoeff();
         Eigen::VectorXd add = Eigen::VectorXd::Zero(k);
         for (Eigen::Index x = 0; x < k; ++x)
-          if (es.eigenvalues()(x) < 1e-3 * top) add(x) = foreign_ridge;
+          if (es.eigenvalues()(x) < foreign_below * top) add(x) = foreign_ridge;
         const Eigen::MatrixXd extra =
             es.eigenvectors() * add.asDiagonal() * es.eigenvectors().transpose();
         g += d.asDiagonal() * extra * d.asDiagonal();
@@ -634,7 +634,7 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
   } else {
     lsq = fit_lsq(frames, neutral, component, adj, cols, design, total_cols, es0,
                   options.fat_keep_pct_es0, options.fat_locality, options.fat_ridge,
-                  options.fat_foreign_ridge, threads);
+                  options.fat_foreign_ridge, options.fat_foreign_below, threads);
   }
 
   for (std::size_t c = 0; c < cols.size(); ++c) {

@@ -46,9 +46,11 @@ struct AnalysisOptions {
   // lsq fit: ridge added to each column's own Gram diagonal, relative.
   double fat_ridge = 1e-4;
   // lsq fit: extra relative ridge on each vertex's "foreign" FAP-column directions only (the
-  // eigen-directions of its diagonal-normalised Gram block below 1e-3 of the largest: motion
-  // the head's training hardly has); 0 = off. --fat-ridge-foreign (docs/retargeting.md).
+  // eigen-directions of its diagonal-normalised Gram block whose eigenvalue is below
+  // fat_foreign_below x the largest: motion the head's training hardly has); 0 = off.
+  // --fat-ridge-foreign (docs/retargeting.md).
   double fat_foreign_ridge = 0;
+  double fat_foreign_below = 1e-3;  // the foreign directions' threshold, relative (0, 1)
   // Eyeball rotation frames: fitted per eye (fit_eye_axes; best for the head's own stream) or,
   // false, the head's axes (the frame other heads' streams and capture angles use).
   bool fit_eye_axes = true;
