@@ -16,7 +16,8 @@
 //                  [--foreign-below T|head=T,...]
 // heads: facecap ict rpm (default all); capture: a CSV in DATA/livelinkface-csv (default
 // S07-001); --picture: one frame (the capture's most expressive on Face Cap) on every head,
-// top row driven directly, bottom row played from Face Cap's FAPs; --gains prints every FAP's
+// top row driven directly, bottom row played from Face Cap's FAPs (through the range map with
+// --clamp), each column labelled with that pair's R; --gains prints every FAP's
 // gain per pair; --diag the error and motion per sub-mesh of B and the FAPs that hurt most
 // (stderr); --fat-source the heads' FAT source (default: the encoder's, auto); --frames only
 // places each head's FDPs and prints its head frame against the file's axes (no extraction);
@@ -462,10 +463,15 @@ int main(int argc, char** argv) {
                                           glm::vec3(225, 210, 195));
         draw_front(img, h.r.model.mesh, std::vector<glm::vec3>(src.begin(), src.end()), skin,
                    static_cast<int>(b) * size, 0, size, lo, hi);
-        draw_front(img, h.r.model.mesh, deform_frame(h.r.model, h0.r.faps.frames[best]), skin,
+        // With --clamp the frame goes through the range map (decoder --retarget-from), as the
+        // figure the goal is measured on; the label is that pair's R.
+        FapFrame shown = h0.r.faps.frames[best];
+        if (clamp && b != 0) FapRangeMap(h0.r.model.fat, h.r.model.fat).apply(shown);
+        draw_front(img, h.r.model.mesh, deform_frame(h.r.model, shown), skin,
                    static_cast<int>(b) * size, size, size, lo, hi);
         char label[32];
-        std::snprintf(label, sizeof label, "%.3f", cells[0][b].r);  // R of Face Cap's FAPs here
+        std::snprintf(label, sizeof label, "%.3f",
+                      clamp && b != 0 ? clamped[1][0][b] : cells[0][b].r);  // R of Face Cap's FAPs
         img.text(static_cast<int>(b) * size + 10, 2 * size + 8, label, 4);
       }
       const std::vector<std::uint8_t> bytes = img.png();

@@ -138,11 +138,75 @@ TEST(AnalysisBuiltin, ForeignRidgeKeepsTheOwnFit) {
   AnalysisOptions o;
   o.progress = false;
   o.fat_foreign_ridge = 1e-2;
+  o.fat_foreign_below = 1e-3;  // the first threshold
   r.result = analyse(anim, r.face.model.fdps, o);
-  std::printf("own reconstruction: %.4f%% ES0 plain, %.4f%% with the foreign ridge\n",
-              plain.result.recon_rms_pct_es0, r.result.recon_rms_pct_es0);
+  // The recommended setting for retargeting (docs/retargeting.md): X 1e-1 at the default
+  // threshold 1e-1 damps more directions, harder.
+  AnalysisOptions rec;
+  rec.progress = false;
+  rec.fat_foreign_ridge = 1e-1;
+  const AnalysisResult recommended = analyse(anim, r.face.model.fdps, rec);
+  std::printf(
+      "own reconstruction: %.4f%% ES0 plain, %.4f%% with the foreign ridge 1e-2 below "
+      "1e-3, %.4f%% with 1e-1 below 1e-1\n",
+      plain.result.recon_rms_pct_es0, r.result.recon_rms_pct_es0, recommended.recon_rms_pct_es0);
   EXPECT_EQ(r.result.model.fat.tables.size(), plain.result.model.fat.tables.size());
   EXPECT_LE(r.result.recon_rms_pct_es0, 1.1 * plain.result.recon_rms_pct_es0);  // 0.0168 / 0.0167
+  EXPECT_EQ(recommended.model.fat.tables.size(), plain.result.model.fat.tables.size());
+  // 0.0750 / 0.0167: this clip is the face's whole training, so every damped direction is its
+  // own; the real heads' own captures pay far less (docs/retargeting.md: 0.20-0.36% ES0).
+  EXPECT_LE(recommended.recon_rms_pct_es0, 5.0 * plain.result.recon_rms_pct_es0);
+}
+
+// The foreign ridge is X on the diagonal-normalised Gram's directions below fat_foreign_below
+// of its largest eigenvalue. With a threshold above every eigenvalue each direction is foreign:
+// D (X I) D = X diag(G), exactly a uniform relative ridge X (then fat_ridge on top:
+// (1 + X)(1 + ridge) - 1). Pins the threshold's use and the normalisation.
+TEST(AnalysisBuiltin, ForeignRidgeOnEveryDirectionIsTheUniformRidge) {
+  const BuiltinFace face = make_builtin_face(4000, 3);
+  const FapSequence truth = make_builtin_performance(face, 4.0, 25.0, 3);
+  AnimatedMesh anim = builtin_animated(face, truth);
+  AnalysisOptions o;
+  o.progress = false;
+  o.fat_foreign_ridge = 1e-2;
+  o.fat_foreign_below = 2;  // above the largest eigenvalue itself: every direction
+  const AnalysisResult every = analyse(anim, face.model.fdps, o);
+  AnalysisOptions u;
+  u.progress = false;
+  u.fat_ridge = (1 + 1e-2) * (1 + o.fat_ridge) - 1;
+  const AnalysisResult uniform = analyse(anim, face.model.fdps, u);
+  o.fat_foreign_below = AnalysisOptions{}.fat_foreign_below;
+  const AnalysisResult foreign = analyse(anim, face.model.fdps, o);
+  std::printf(
+      "own reconstruction: %.5f%% ES0 every direction, %.5f%% uniform ridge, %.5f%% "
+      "foreign directions only\n",
+      every.recon_rms_pct_es0, uniform.recon_rms_pct_es0, foreign.recon_rms_pct_es0);
+  ASSERT_EQ(every.model.fat.tables.size(), uniform.model.fat.tables.size());
+  double worst = 0, peak = 0;
+  for (std::size_t t = 0; t < every.model.fat.tables.size(); ++t) {
+    const FatTable& a = every.model.fat.tables[t];
+    const FatTable& b = uniform.model.fat.tables[t];
+    ASSERT_EQ(a.fap, b.fap);
+    ASSERT_EQ(a.meshes.size(), b.meshes.size()) << "FAP " << a.fap;
+    for (std::size_t e = 0; e < a.meshes.size(); ++e) {
+      ASSERT_EQ(a.meshes[e].vertices, b.meshes[e].vertices) << "FAP " << a.fap;
+      for (std::size_t i = 0; i < a.meshes[e].displacements.size(); ++i)
+        for (int k = 0; k < 3; ++k) {
+          worst = std::max(worst, double(std::abs(a.meshes[e].displacements[i][k] -
+                                                  b.meshes[e].displacements[i][k])));
+          peak = std::max(peak, double(std::abs(b.meshes[e].displacements[i][k])));
+        }
+    }
+  }
+  // Equal up to the solver's rounding (the Gram blocks' columns differ in scale by orders of
+  // magnitude; measured 3e-5 of the largest entry); a threshold that were ignored would leave
+  // most directions at the plain ridge, 1e-2 apart.
+  std::printf("largest FAT entry difference %.3g of %.3g\n", worst, peak);
+  EXPECT_GT(peak, 0);
+  EXPECT_LE(worst, 1e-3 * peak);
+  EXPECT_NEAR(every.recon_rms_pct_es0, uniform.recon_rms_pct_es0, 1e-4 * uniform.recon_rms_pct_es0);
+  // The default threshold damps fewer directions: the own clip is reconstructed better.
+  EXPECT_LT(foreign.recon_rms_pct_es0, every.recon_rms_pct_es0);
 }
 
 TEST(AnalysisBuiltin, HeadRotationWithinHalfDegree) {

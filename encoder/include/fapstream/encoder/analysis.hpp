@@ -50,7 +50,11 @@ struct AnalysisOptions {
   // fat_foreign_below x the largest: motion the head's training hardly has); 0 = off.
   // --fat-ridge-foreign (docs/retargeting.md).
   double fat_foreign_ridge = 0;
-  double fat_foreign_below = 1e-3;  // the foreign directions' threshold, relative (0, 1)
+  // The foreign directions' threshold, relative to the largest eigenvalue (> 0; above 1 makes
+  // every direction foreign, a uniform ridge X): 1e-1 with X = 1e-1 brings every pair of Face
+  // Cap, ICT and RPM to R <= 0.3 (the earlier 1e-3 left the pairs played on ICT at 0.34 and
+  // 0.28 even with X = 1; docs/retargeting.md). Only read when fat_foreign_ridge > 0.
+  double fat_foreign_below = 1e-1;
   // Eyeball rotation frames: fitted per eye (fit_eye_axes; best for the head's own stream) or,
   // false, the head's axes (the frame other heads' streams and capture angles use).
   bool fit_eye_axes = true;

@@ -36,7 +36,7 @@ struct EncoderOptions {
   // directions the head's own training motion hardly excites (retargeting, docs/retargeting.md).
   double fat_ridge_foreign = 0;
   // Its threshold: AnalysisOptions::fat_foreign_below (eigenvalue relative to the largest).
-  double fat_ridge_foreign_below = 1e-3;
+  double fat_ridge_foreign_below = 1e-1;
   // --eye-faps: where FAPs 23-26 come from with --weights (set_capture_eye_faps, extract.hpp):
   // auto (an eyeball's rotation where the head has an eyeball sub-mesh, the capture's eye
   // angles for an eye without one), mesh (never the capture), capture (the capture's angles for
