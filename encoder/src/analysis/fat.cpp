@@ -253,7 +253,8 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
       // Foreign directions: combinations of this set's columns that the training motion hardly
       // excites (eigenvalues of the diagonal-normalised Gram below foreign_below x the largest) are
       // where a near-exact fit puts large entries that another head's stream amplifies; only
-      // those are damped, the head's own motion keeps the small ridge.
+      // those are damped, the head's own motion keeps the small ridge. One-column blocks too:
+      // their one direction is the largest, foreign only for a threshold above 1.
       if (foreign_ridge > 0 && k > 0) {
         Eigen::VectorXd d(k);
         for (Eigen::Index x = 0; x < k; ++x) d(x) = std::sqrt(std::max(g(x, x), 1e-30));
