@@ -396,7 +396,7 @@ struct Versus {
 std::vector<Versus> versus(const std::vector<Row>& rows) {
   std::vector<Versus> out;
   for (const Row& r : rows) {
-    if (r.codec != "fapstream" && r.codec != "fapstream-scalar") continue;
+    if (r.codec.rfind("fapstream", 0) != 0) continue;  // the default, scalar and transform rows
     Versus v;
     v.row = &r;
     v.reset_bits = bits_at(rows, r.input, "blendshape", r.rms_pct);
@@ -559,24 +559,32 @@ int main(int argc, char** argv) {
       };
       add("floor", 0, 0, 0, measure(plan, r.faps.frames, src));
       std::vector<FapFrame> decoded;
-      // "fapstream" is the encoder's default for a known clip (transform coding, fit_transform);
-      // "fapstream-scalar" the same codec with every FAP on its own (--fap-transform off).
-      enum class Variant { kMpeg4, kScalar, kTransform };
-      for (Variant var : {Variant::kMpeg4, Variant::kScalar, Variant::kTransform})
+      // "fapstream" is the encoder's default for a known clip (choose_transform: the transform
+      // where it codes the clip better); "fapstream-scalar" every FAP on its own
+      // (--fap-transform off), "fapstream-transform" the transform always.
+      enum class Variant { kMpeg4, kScalar, kTransform, kDefault };
+      for (Variant var :
+           {Variant::kMpeg4, Variant::kScalar, Variant::kTransform, Variant::kDefault})
         for (int q : {1, 2, 4, 8, 16})
           for (double hold : holds) {
-            if (q == 16 && var != Variant::kTransform) continue;
+            if (q == 16 && (var == Variant::kMpeg4 || var == Variant::kScalar)) continue;
             const CodecId c = var == Variant::kMpeg4 ? CodecId::kMpeg4 : CodecId::kFapstream;
             p.codec = c;
             p.fap_quant = q;
             p.transform = {};
             p.predict.fill(FapPredictor{});
+            p.intra_max.fill(0);
+            p.inter_max.fill(0);
             const QuantTuning tuning = hold_tuning(model, q, hold);  // as the encoder does
-            if (var == Variant::kTransform) fit_transform(p, model, r.faps.frames);
-            fit_codec(p, r.faps.frames, tuning);
+            if (var == Variant::kDefault) {
+              choose_transform(p, model, r.faps.frames, tuning);
+            } else {
+              if (var == Variant::kTransform) fit_transform(p, model, r.faps.frames);
+              fit_codec(p, r.faps.frames, tuning);
+            }
             const std::size_t bytes = code(p, tuning, r.faps.frames, decoded);
             const bool heat = !heatmap.empty() && in.name == "facecap" &&
-                              var == Variant::kTransform && q == 1 && hold == heat_hold;
+                              var == Variant::kDefault && q == 1 && hold == heat_hold;
             ErrorStats e = measure(plan, decoded, src);
             if (heat) {
               std::vector<float> err;
@@ -587,8 +595,10 @@ int main(int argc, char** argv) {
                            heatmap.c_str(), e.worst_frame, 100.0 * e.worst_frame_rms / es0,
                            100.0 * *std::max_element(err.begin(), err.end()) / es0);
             }
-            add(var == Variant::kScalar ? "fapstream-scalar" : std::string(codec_name(c)), q, hold,
-                8.0 * static_cast<double>(bytes) / static_cast<double>(nf), e);
+            add(var == Variant::kScalar      ? "fapstream-scalar"
+                : var == Variant::kTransform ? "fapstream-transform"
+                                             : std::string(codec_name(c)),
+                q, hold, 8.0 * static_cast<double>(bytes) / static_cast<double>(nf), e);
           }
       // The blendshape baseline on the rigged head's own channels (not for the built-in face,
       // which has no blendshape rig).

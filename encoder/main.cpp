@@ -86,7 +86,7 @@ int main(int argc, char** argv) {
           "(0, 1]"));
   an->add_option("--fat-ridge-foreign", o.fat_ridge_foreign,
                  "Extra ridge of the lsq FAT fit on the directions the head's own training motion "
-                 "hardly excites only (0 = off; 1e-2: a model for other heads' streams, "
+                 "hardly excites only (0 = off; 1e-1: a model for other heads' streams, "
                  "docs/retargeting.md)")
       ->check(CLI::Range(0.0, 1.0));
   an->add_option("--eye-faps", o.eye_faps,

@@ -2,7 +2,7 @@
 // WebAssembly (wasm/fapstream.mjs, built by web/wasm/build-wasm), driven one fapstream
 // message at a time. No DOM and no WebSocket here, so Node runs it too (tests/web).
 //
-// Model and Fat payloads (protocol 5) are range-coded by the project's own coder, which is
+// Model and Fat payloads (protocol 5 and 6) are range-coded by the project's own coder, which is
 // part of the WASM build: every message, the preamble included, goes straight to the WASM
 // side and is decoded exactly as the native decoder does (docs/web.md).
 

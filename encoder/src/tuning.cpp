@@ -50,7 +50,12 @@ QuantTuning hold_tuning(const FaceModel& model, int fap_quant, double hold,
   return t;
 }
 
-bool fit_transform(CodecParams& p, const FaceModel& model, std::span<const FapFrame> frames) {
+namespace {
+
+// fit_transform, and the mesh metric it fitted (n x n, row-major, FAPs = p.transform.faps) in
+// `metric_out` when given.
+bool fit_transform_with(CodecParams& p, const FaceModel& model, std::span<const FapFrame> frames,
+                        std::vector<double>* metric_out) {
   p.transform = FapTransform{};
   const double es0 = model.fapu.ES0;
   if (p.codec != CodecId::kFapstream || !(es0 > 0) || frames.empty()) return false;
@@ -212,7 +217,71 @@ bool fit_transform(CodecParams& p, const FaceModel& model, std::span<const FapFr
     p.inter_max[static_cast<std::size_t>(fap - 1)] = kMaxCoefRange;
   }
   p.transform = std::move(t);
+  if (metric_out) {
+    metric_out->clear();
+    for (Eigen::Index j = 0; j < n; ++j)
+      for (Eigen::Index k = 0; k < n; ++k) metric_out->push_back(metric(j, k));
+  }
   return true;
+}
+
+}  // namespace
+
+bool fit_transform(CodecParams& p, const FaceModel& model, std::span<const FapFrame> frames) {
+  return fit_transform_with(p, model, frames, nullptr);
+}
+
+bool choose_transform(CodecParams& p, const FaceModel& model, std::span<const FapFrame> frames,
+                      const QuantTuning& tuning) {
+  CodecParams scalar = p;  // fit_codec refits ranges and predictors from scratch
+  scalar.transform = FapTransform{};
+  scalar.intra_max.fill(0);
+  scalar.inter_max.fill(0);
+  scalar.predict.fill(FapPredictor{});
+  fit_codec(scalar, frames, tuning);
+  CodecParams trans = p;
+  std::vector<double> metric;
+  if (!fit_transform_with(trans, model, frames, &metric)) {
+    p = scalar;
+    return false;
+  }
+  fit_codec(trans, frames, tuning);
+  // Each candidate coded once over the clip: its bits, and its error in the fitted metric
+  // (mean squared vertex motion between the frames and their reconstruction, model units).
+  const std::vector<std::uint8_t>& faps = trans.transform.faps;
+  const std::size_t n = faps.size();
+  auto trial = [&](const CodecParams& c, double& bits, double& err) {
+    FapFrameEncoder enc(c, tuning);
+    std::vector<std::uint8_t> out;
+    std::vector<double> x(n, 0.0), d(n);
+    bits = err = 0;
+    for (std::size_t k = 0; k < frames.size(); ++k) {
+      enc.encode(frames[k], is_intra_index(k, c.intra_period), out);
+      bits += 8.0 * static_cast<double>(out.size());
+      for (std::size_t j = 0; j < n; ++j) {
+        if (frames[k].has(faps[j])) x[j] = frames[k].get(faps[j]);
+        d[j] = enc.reconstructed().get(faps[j]) - x[j];
+      }
+      for (std::size_t j = 0; j < n; ++j)
+        for (std::size_t l = 0; l < n; ++l) err += d[j] * metric[j * n + l] * d[l];
+    }
+  };
+  double bits_s = 0, err_s = 0, bits_t = 0, err_t = 0;
+  trial(scalar, bits_s, err_s);
+  trial(trans, bits_t, err_t);
+  // The transform travels in SessionInfo once per session (docs/protocol.md): 5 bytes per FAP
+  // and a zigzag varint per basis entry. A short clip may not pay it back.
+  double table = 5.0 * static_cast<double>(n);
+  for (const std::int32_t b : trans.transform.basis) {
+    auto z = (static_cast<std::uint32_t>(b) << 1) ^ static_cast<std::uint32_t>(b >> 31);
+    for (table += 1; z >= 0x80; z >>= 7) table += 1;
+  }
+  bits_t += 8.0 * table;
+  // Why a product: along these codecs' curves halving the RMS error costs about twice the
+  // bits, so bits x RMS error compares two points that sit at different errors.
+  const bool take = bits_t * std::sqrt(err_t) < bits_s * std::sqrt(err_s);
+  p = take ? trans : scalar;
+  return take;
 }
 
 }  // namespace fapstream

@@ -74,22 +74,27 @@ TEST(FacecapStream, OwnAnimationDecodesToTheExtractedFaps) {
   EXPECT_GT(differ, 0);  // the stream is quantised (steps 2, 4, 128, 170 show)
 }
 
-// The default stream (transform coding, docs/codec.md "Transform") of the own animation: its
-// FAPs no longer sit on per-FAP grids, so it is judged where it matters, on the mesh: the
-// extracted model deformed by the received FAPs against the same model deformed by the
-// extraction's, RMS over every vertex and frame (bench_rate_distortion measures 0.076% of
-// ES0 end to end at fap_quant 1 with the model's own error; this is the codec's share alone),
-// at fewer bits than the scalar codec's 124 per frame.
+// The default stream of a long capture (Live Link S88 through --weights, 1,939 frames): the
+// encoder keeps the transform (docs/codec.md "Transform"; the 335 frames of the own animation
+// do not pay its 4 KB table back, so they stay FAP by FAP). Its FAPs no longer sit on per-FAP
+// grids, so it is judged where it matters, on the mesh: the extracted model deformed by the
+// received FAPs against the same model deformed by the extraction's, RMS over every vertex and
+// frame (bench_rate_distortion: 46.4 bits/frame at 0.063% ES0 end to end with the model's own
+// 0.036%; this is the codec's share alone), at about half the scalar codec's 85.6 bits/frame.
 TEST(FacecapStream, TransformCodedStreamStaysOnTheMesh) {
   REQUIRE_FACECAP();
   const std::string dir = fresh_dir();
-  auto ex = std::make_unique<Child>(
-      std::vector<std::string>{FAPSTREAM_ENCODER_EXE, "--input", kGlb, "--fdp", kFdp,
-                               "--fat-source", "animation", "--extract", dir + "/ex", "--quiet"},
-      dir + "/extract.log");
+  const std::string csv = std::string(FAPSTREAM_DATA_DIR) + "/livelinkface-csv/S88-001.csv";
+  const std::vector<std::string> head = {"--input",   kGlb, "--fdp",        kFdp,
+                                         "--weights", csv,  "--fat-source", "animation"};
+  std::vector<std::string> ex_args = {FAPSTREAM_ENCODER_EXE};
+  ex_args.insert(ex_args.end(), head.begin(), head.end());
+  ex_args.insert(ex_args.end(), {"--extract", dir + "/ex", "--quiet"});
+  auto ex = std::make_unique<Child>(ex_args, dir + "/extract.log");
   ASSERT_EQ(ex->wait(120), 0) << ex->log();
-  Encoder enc = start_encoder(
-      dir, {"--input", kGlb, "--fdp", kFdp, "--fat-source", "animation", "--clients", "1"});
+  std::vector<std::string> enc_args = head;
+  enc_args.insert(enc_args.end(), {"--clients", "1"});
+  Encoder enc = start_encoder(dir, enc_args);
   ASSERT_GT(enc.port, 0) << enc.child->log();
   EXPECT_NE(enc.child->log().find("FAPs transform-coded"), std::string::npos) << enc.child->log();
   auto dec = start_decoder(
@@ -97,9 +102,9 @@ TEST(FacecapStream, TransformCodedStreamStaysOnTheMesh) {
   ASSERT_EQ(dec->wait(120), 0) << dec->log();
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
   const std::string js = read_file(dir + "/s.json");
-  EXPECT_EQ(json_number(js, "frames"), 335);
-  EXPECT_LT(json_number(js, "fap_bits_per_frame"), 90);
-  EXPECT_GT(json_number(js, "fap_bits_per_frame"), 40);
+  EXPECT_EQ(json_number(js, "frames"), 1939);
+  EXPECT_LT(json_number(js, "fap_bits_per_frame"), 60);
+  EXPECT_GT(json_number(js, "fap_bits_per_frame"), 25);
   const FaceModel model = load_model_dir(dir + "/ex");
   const FapSequence want = read_fap_file(dir + "/ex/anim.fap");
   const FapSequence got = read_fap_file(dir + "/got.fap");
@@ -121,7 +126,7 @@ TEST(FacecapStream, TransformCodedStreamStaysOnTheMesh) {
     }
   }
   const double rms_pct = 100.0 * std::sqrt(sq / double(nv * want.frames.size())) / model.fapu.ES0;
-  EXPECT_LT(rms_pct, 0.08);
+  EXPECT_LT(rms_pct, 0.07);
   EXPECT_GT(rms_pct, 0.005);  // quantised
 }
 

@@ -233,6 +233,22 @@ TEST(TransformFit, MeshWhitenedBasisOfTheSessionsMotion) {
   m4.mask.set(2).set(3);
   EXPECT_FALSE(fit_transform(m4, m, frames));
   EXPECT_TRUE(m4.transform.empty());
+  // choose_transform keeps one of the two fits, each exactly as fit_transform + fit_codec or
+  // fit_codec alone make it: here the transform (one level moves a vertex 2.2e-4 model units,
+  // a scalar step of FAP 3 4e-3), and FAP by FAP for the mpeg4 codec.
+  CodecParams c;
+  c.intra_period = 30;
+  for (int fap : {3, 4, 5, 19, 48}) c.mask.set(static_cast<std::size_t>(fap - 1));
+  CodecParams want = c;
+  ASSERT_TRUE(fit_transform(want, m, frames));
+  fit_codec(want, frames);
+  EXPECT_TRUE(choose_transform(c, m, frames, {}));
+  EXPECT_TRUE(c == want);
+  CodecParams m4c = m4, m4want = m4;
+  fit_codec(m4want, frames);
+  EXPECT_FALSE(choose_transform(m4c, m, frames, {}));
+  EXPECT_TRUE(m4c == m4want);
+  EXPECT_TRUE(m4c.transform.empty());
 }
 
 TEST(AnalysisErrors, MissingFdpsAndBadNeutralFrame) {

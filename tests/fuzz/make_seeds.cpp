@@ -96,6 +96,19 @@ Bytes codec_header(const CodecParams& p, std::uint8_t flags = 0) {
   return b;
 }
 
+// Appends the fap_codec harness's frame records of `frames` coded with `p` (intra every 5th):
+// u8 intra, u16 length, payload.
+void append_codec_frames(Bytes& seed, const CodecParams& p, const std::vector<FapFrame>& frames) {
+  FapFrameEncoder enc(p);
+  Bytes out;
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    const bool intra = enc.encode(frames[k], k % 5 == 0, out);
+    seed.push_back(intra ? 1 : 0);
+    u16(seed, static_cast<unsigned>(out.size()));
+    seed.insert(seed.end(), out.begin(), out.end());
+  }
+}
+
 std::string base64(const Bytes& in) {
   static const char* t = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
   std::string out;
@@ -276,14 +289,8 @@ void run(const std::string& data) {
   for (CodecId codec : {CodecId::kFapstream, CodecId::kMpeg4})
     for (int quant : {1, 5}) {
       const CodecParams p = params_for(codec, quant, 5, mask);
-      FapFrameEncoder enc(p);
-      Bytes seed = codec_header(p), out;
-      for (std::size_t k = 0; k < frames.size(); ++k) {
-        const bool intra = enc.encode(frames[k], k % 5 == 0, out);
-        seed.push_back(intra ? 1 : 0);
-        u16(seed, static_cast<unsigned>(out.size()));
-        seed.insert(seed.end(), out.begin(), out.end());
-      }
+      Bytes seed = codec_header(p);
+      append_codec_frames(seed, p, frames);
       put("fap_codec", std::string(codec_name(codec)) + "_q" + std::to_string(quant) + "_joy",
           seed);
     }
@@ -301,14 +308,7 @@ void run(const std::string& data) {
       }
       prev = fap;
     }
-    FapFrameEncoder enc(p);
-    Bytes out;
-    for (std::size_t k = 0; k < frames.size(); ++k) {
-      const bool intra = enc.encode(frames[k], k % 5 == 0, out);
-      seed.push_back(intra ? 1 : 0);
-      u16(seed, static_cast<unsigned>(out.size()));
-      seed.insert(seed.end(), out.begin(), out.end());
-    }
+    append_codec_frames(seed, p, frames);
     put("fap_codec", "fapstream_q1_joy_predicted", seed);
   }
   {  // a transform of the first 4 masked FAPs: 10 FAP units per level each, ranges 1000
@@ -330,14 +330,7 @@ void run(const std::string& data) {
       u16(seed, 999);
       u16(seed, 999);
     }
-    FapFrameEncoder enc(p);
-    Bytes out;
-    for (std::size_t k = 0; k < frames.size(); ++k) {
-      const bool intra = enc.encode(frames[k], k % 5 == 0, out);
-      seed.push_back(intra ? 1 : 0);
-      u16(seed, static_cast<unsigned>(out.size()));
-      seed.insert(seed.end(), out.begin(), out.end());
-    }
+    append_codec_frames(seed, p, frames);
     put("fap_codec", "fapstream_transform", seed);
   }
   {  // FAPs 1 and 2 (viseme, expression) in the mask

@@ -322,19 +322,26 @@ TEST(Codec, BothCodecsReconstructTheSameValues) {
   for (std::size_t k = 0; k < a.size(); ++k) expect_same(a[k], b[k], "frame " + std::to_string(k));
 }
 
+// Every frame of `seq` coded by one encoder (intra every `period`): the payloads, in order.
+std::vector<std::vector<std::uint8_t>> payloads_of(const FapSequence& seq, const CodecParams& p,
+                                                   int period) {
+  FapFrameEncoder enc(p);
+  std::vector<std::vector<std::uint8_t>> payloads;
+  std::vector<std::uint8_t> buf;
+  for (std::size_t k = 0; k < seq.frames.size(); ++k) {
+    enc.encode(seq.frames[k], is_intra_index(k, period), buf);
+    payloads.push_back(buf);
+  }
+  return payloads;
+}
+
 // A decoder that joins at an intra frame (no earlier payloads) decodes exactly from there.
 TEST(Codec, FreshDecoderStartsAtAnyIntraFrame) {
   const FapSequence seq = testing_util::synthetic_sequence(200);
   for (CodecId codec : {CodecId::kMpeg4, CodecId::kFapstream}) {
     const CodecParams p = fitted(params_for(codec, 1, mask_of(seq), 25), seq);
     const auto ref = reconstruct_sequence(p, seq.frames);
-    FapFrameEncoder enc(p);
-    std::vector<std::vector<std::uint8_t>> payloads;
-    std::vector<std::uint8_t> buf;
-    for (std::size_t k = 0; k < seq.frames.size(); ++k) {
-      enc.encode(seq.frames[k], is_intra_index(k, 25), buf);
-      payloads.push_back(buf);
-    }
+    const auto payloads = payloads_of(seq, p, 25);
     for (std::size_t start = 25; start < seq.frames.size(); start += 50) {
       FapFrameDecoder dec(p);
       FapFrame out;
@@ -437,13 +444,7 @@ TEST(Transform, DecodesExactlyWithinHalfALevelAndJoinsAtIntraFrames) {
       ASSERT_LE(std::abs(ref[k].get(fap) - want), b) << "frame " << k << " FAP " << fap;
     }
   }
-  FapFrameEncoder enc(p);
-  std::vector<std::vector<std::uint8_t>> payloads;
-  std::vector<std::uint8_t> buf;
-  for (std::size_t k = 0; k < seq.frames.size(); ++k) {
-    enc.encode(seq.frames[k], is_intra_index(k, 40), buf);
-    payloads.push_back(buf);
-  }
+  const auto payloads = payloads_of(seq, p, 40);
   for (std::size_t start : {40u, 120u}) {
     FapFrameDecoder dec(p);
     FapFrame out;

@@ -122,7 +122,8 @@ EncoderOptions small_face(int clients) {
   o.vertices = 2000;
   o.seconds = 1.0;
   o.synth_fps = 25.0;
-  o.fap_hold = 0;  // plain rounding: every value within half a step
+  o.fap_hold = 0;           // plain rounding: every value within half a step...
+  o.fap_transform = "off";  // ...of its own FAP (the transform is pinned in tests/protocol)
   o.clients = clients;
   o.quiet = true;
   return o;

@@ -46,4 +46,14 @@ inline constexpr double kTransformStepEs0 = 2.2e-4;
 // 2 such FAPs, no frames, or a metric that is not positive definite.
 bool fit_transform(CodecParams& params, const FaceModel& model, std::span<const FapFrame> frames);
 
+// What the encoder does for a clip it knows in full: fits the codec (fit_codec with `tuning`)
+// both FAP by FAP and with a transform (fit_transform), codes the clip with each, and keeps in
+// `params` the one whose bits (the transform's with its SessionInfo table) x RMS error (in the
+// transform's mesh metric) is smaller: the
+// transform on real captures (S07 on Face Cap: 32.6 bits at 0.057% ES0 against 64.3 at 0.056%),
+// FAP by FAP on the smooth built-in performance (2.65 kbit/s at 0.030% against 2.70 at 0.066%).
+// Returns whether the transform was kept. Throws Error like fit_codec.
+bool choose_transform(CodecParams& params, const FaceModel& model, std::span<const FapFrame> frames,
+                      const QuantTuning& tuning);
+
 }  // namespace fapstream

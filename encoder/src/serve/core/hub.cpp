@@ -138,10 +138,12 @@ struct Hub::Impl final : public LiveSink {
       }
       const std::span<const FapFrame> fit = looped.empty() ? std::span(frames) : std::span(looped);
       config_.tuning = hold_tuning(src_.model, o_.fap_quant, o_.fap_hold);
-      // The transform is fitted to the motion it codes, so only a clip known in full gets one.
+      // The transform is fitted to the motion it codes, so only a clip known in full gets one,
+      // and only where it codes that clip better (choose_transform).
       if (!src_.pushed && o_.fap_transform == "on" && !fit.empty())
-        transformed_ = fit_transform(config_.codec, src_.model, fit);
-      if (!fit.empty()) fit_codec(config_.codec, fit, config_.tuning);
+        transformed_ = choose_transform(config_.codec, src_.model, fit, config_.tuning);
+      else if (!fit.empty())
+        fit_codec(config_.codec, fit, config_.tuning);
       if (src_.widen) src_.widen(config_.codec);
     }
     config_.fps = fps;
