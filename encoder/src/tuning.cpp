@@ -11,6 +11,7 @@
 
 #include "fapstream/common/fap_table.hpp"
 #include "fapstream/common/fat.hpp"
+#include "fapstream/protocol/messages.hpp"
 
 namespace fapstream {
 
@@ -66,17 +67,17 @@ bool fit_transform_with(CodecParams& p, const FaceModel& model, std::span<const 
       faps.push_back(fap);
   const auto n = static_cast<Eigen::Index>(faps.size());
   if (n < 2) return false;
-  // The session's FAP vectors (an absent FAP keeps its last value, as the quantiser does).
-  Eigen::MatrixXd second = Eigen::MatrixXd::Zero(n, n);
-  Eigen::VectorXd f = Eigen::VectorXd::Zero(n);
-  for (const FapFrame& fr : frames) {
-    for (Eigen::Index k = 0; k < n; ++k)
-      if (fr.has(faps[static_cast<std::size_t>(k)]))
-        f(k) = fr.get(faps[static_cast<std::size_t>(k)]);
-    second.selfadjointView<Eigen::Lower>().rankUpdate(f);
-  }
-  second = second.selfadjointView<Eigen::Lower>();
-  second /= static_cast<double>(frames.size());
+  // The session's FAP vectors, frame by frame (an absent FAP keeps its last value, as the
+  // quantiser does), and their second moment.
+  const auto nf = static_cast<Eigen::Index>(frames.size());
+  Eigen::MatrixXd held(nf, n);
+  for (Eigen::Index t = 0; t < nf; ++t)
+    for (Eigen::Index k = 0; k < n; ++k) {
+      const FapFrame& fr = frames[static_cast<std::size_t>(t)];
+      const int fap = faps[static_cast<std::size_t>(k)];
+      held(t, k) = fr.has(fap) ? fr.get(fap) : (t > 0 ? held(t - 1, k) : 0.0);
+    }
+  const Eigen::MatrixXd second = held.transpose() * held / static_cast<double>(nf);
   // The mesh metric of a FAP change where the session's FAPs are: the FAT is piecewise linear,
   // so its slope depends on the value. Each FAP's values fall in kBins bins (quantiles of the
   // session); the slope at each bin's centre comes from central differences of the FAP's own
@@ -107,19 +108,10 @@ bool fit_transform_with(CodecParams& p, const FaceModel& model, std::span<const 
   const double weight = static_cast<double>(touched.size()) / static_cast<double>(ns) /
                         static_cast<double>(nv);  // sampled sum -> mean over the mesh
   const auto nb = n * kBins;
-  std::vector<std::vector<double>> values(static_cast<std::size_t>(n));
-  {
-    Eigen::VectorXd cur = Eigen::VectorXd::Zero(n);
-    for (const FapFrame& fr : frames)
-      for (Eigen::Index k = 0; k < n; ++k) {
-        if (fr.has(faps[static_cast<std::size_t>(k)]))
-          cur(k) = fr.get(faps[static_cast<std::size_t>(k)]);
-        values[static_cast<std::size_t>(k)].push_back(cur(k));
-      }
-  }
   std::vector<std::array<double, kBins>> centre(static_cast<std::size_t>(n));
   for (std::size_t k = 0; k < centre.size(); ++k) {
-    std::vector<double> v = values[k];
+    const auto col = held.col(static_cast<Eigen::Index>(k));
+    std::vector<double> v(col.begin(), col.end());
     std::sort(v.begin(), v.end());
     for (int b = 0; b < kBins; ++b)
       centre[k][static_cast<std::size_t>(b)] =
@@ -171,7 +163,8 @@ bool fit_transform_with(CodecParams& p, const FaceModel& model, std::span<const 
   std::vector<Eigen::Index> at(static_cast<std::size_t>(n));
   for (std::size_t t = 0; t < frames.size(); ++t) {
     for (std::size_t k = 0; k < at.size(); ++k)
-      at[k] = static_cast<Eigen::Index>(k) * kBins + bin_of(k, values[k][t]);
+      at[k] = static_cast<Eigen::Index>(k) * kBins +
+              bin_of(k, held(static_cast<Eigen::Index>(t), static_cast<Eigen::Index>(k)));
     for (const Eigen::Index a : at)
       for (const Eigen::Index b : at) together(a, b) += 1;
   }
@@ -269,14 +262,13 @@ bool choose_transform(CodecParams& p, const FaceModel& model, std::span<const Fa
   double bits_s = 0, err_s = 0, bits_t = 0, err_t = 0;
   trial(scalar, bits_s, err_s);
   trial(trans, bits_t, err_t);
-  // The transform travels in SessionInfo once per session (docs/protocol.md): 5 bytes per FAP
-  // and a zigzag varint per basis entry. A short clip may not pay it back.
-  double table = 5.0 * static_cast<double>(n);
-  for (const std::int32_t b : trans.transform.basis) {
-    auto z = (static_cast<std::uint32_t>(b) << 1) ^ static_cast<std::uint32_t>(b >> 31);
-    for (table += 1; z >= 0x80; z >>= 7) table += 1;
-  }
-  bits_t += 8.0 * table;
+  // Each travels in SessionInfo once per session (docs/protocol.md), the transform with its
+  // basis: a short clip may not pay that back.
+  SessionInfo info;
+  info.codec = trans;
+  bits_t += 8.0 * static_cast<double>(encode_session_info(info).size());
+  info.codec = scalar;
+  bits_s += 8.0 * static_cast<double>(encode_session_info(info).size());
   // Why a product: along these codecs' curves halving the RMS error costs about twice the
   // bits, so bits x RMS error compares two points that sit at different errors.
   const bool take = bits_t * std::sqrt(err_t) < bits_s * std::sqrt(err_s);

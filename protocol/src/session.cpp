@@ -176,32 +176,32 @@ BroadcastCoder::Coded BroadcastCoder::code(std::uint32_t index, const FapFrame& 
 bool BroadcastCoder::append(std::uint32_t index, const FapFrame& frame,
                             const glm::vec3* head_translation, std::uint64_t send_time_us,
                             bool intra, Bytes& out) {
+  const bool want_intra = coded_ == 0 || intra || is_intra_index(index, config_.codec.intra_period);
+  const bool coded_intra = encoder_.encode(frame, want_intra, scratch_);
+  frame_payload(index, head_translation, send_time_us, coded_intra, out);
+  return coded_intra;
+}
+
+void BroadcastCoder::frame_payload(std::uint32_t index, const glm::vec3* head_translation,
+                                   std::uint64_t send_time_us, bool intra, Bytes& out) {
   FapFrameMessage m;
   m.index = index;
   m.send_time_us = send_time_us;
-  const bool want_intra = coded_ == 0 || intra || is_intra_index(index, config_.codec.intra_period);
-  m.intra = encoder_.encode(frame, want_intra, scratch_);
+  m.intra = intra;
   m.payload = scratch_;
   if (head_translation && config_.has_head_translation) m.head_translation = *head_translation;
   fapstream::append_frame(out, MsgType::kFapFrame, encode_fap_frame(m));
   ++coded_;
-  return m.intra;
 }
 
 BroadcastCoder::Coded BroadcastCoder::code_following(const BroadcastCoder& leader,
                                                      std::uint32_t index,
                                                      const glm::vec3* head_translation,
                                                      std::uint64_t send_time_us) {
-  FapFrameMessage m;
-  m.index = index;
-  m.send_time_us = send_time_us;
-  m.intra = encoder_.encode_following(leader.encoder_, coded_ == 0, scratch_);
-  m.payload = scratch_;
-  if (head_translation && config_.has_head_translation) m.head_translation = *head_translation;
   auto framed = std::make_shared<Bytes>();
-  fapstream::append_frame(*framed, MsgType::kFapFrame, encode_fap_frame(m));
-  ++coded_;
-  return Coded{std::move(framed), m.intra};
+  const bool intra = encoder_.encode_following(leader.encoder_, coded_ == 0, scratch_);
+  frame_payload(index, head_translation, send_time_us, intra, *framed);
+  return Coded{std::move(framed), intra};
 }
 
 void EncoderSession::append_end_of_stream(Bytes& out) {

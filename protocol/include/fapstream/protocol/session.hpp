@@ -101,6 +101,10 @@ class BroadcastCoder {
   const FapFrame& reconstructed() const { return encoder_.reconstructed(); }
 
  private:
+  // Frames scratch_ (the payload just coded) as timeline frame `index` into `out`.
+  void frame_payload(std::uint32_t index, const glm::vec3* head_translation,
+                     std::uint64_t send_time_us, bool intra, Bytes& out);
+
   ServerConfig config_;
   FapFrameEncoder encoder_;
   std::vector<std::uint8_t> scratch_;
