@@ -32,7 +32,14 @@ if(FAPSTREAM_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   # GCC 12 reports -Wmaybe-uninitialized false positives inside libstdc++ (std::function in
   # <regex>) when ASan instrumentation is on; the plain build keeps the warning as an error.
-  add_compile_options(-Wno-maybe-uninitialized)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    add_compile_options(-Wno-maybe-uninitialized)
+  endif()
+  # clang 14's -fsanitize=function (part of "undefined") fails on C++20 coroutines ("Cannot
+  # represent a difference across sections", the serving core); GCC has no such check either.
+  if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    add_compile_options(-fno-sanitize=function)
+  endif()
   add_link_options(-fsanitize=address,undefined)
 endif()
 

@@ -1,10 +1,11 @@
 // Shared by the benches that compare a decoded face with its source (bench_rate_distortion,
-// bench_retarget): the source frames as the analysis saw them, and the error of a FAP sequence
-// deformed by the decoder against them.
+// bench_retarget, bench_generalisation --codec): the source frames as the analysis saw them,
+// the error of a FAP sequence deformed by the decoder against them, and a checked coding.
 #pragma once
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <span>
 #include <string>
 #include <vector>
@@ -19,6 +20,7 @@
 #include "fapstream/encoder/extract.hpp"
 #include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/livelink.hpp"
+#include "fapstream/protocol/fap_codec.hpp"
 
 namespace fapstream::bench {
 
@@ -124,6 +126,27 @@ inline ErrorStats measure(const DeformPlan& plan, const std::vector<FapFrame>& f
     }
   }
   return acc.result();
+}
+
+// Encodes + decodes the whole sequence; returns payload bytes, fills `decoded`. Throws when a
+// decode fails or differs from the encoder's reconstruction.
+inline std::size_t code(const CodecParams& p, const QuantTuning& tuning,
+                        const std::vector<FapFrame>& frames, std::vector<FapFrame>& decoded) {
+  FapFrameEncoder enc(p, tuning);
+  FapFrameDecoder dec(p);
+  std::vector<std::uint8_t> payload;
+  std::size_t bytes = 0;
+  decoded.assign(frames.size(), FapFrame{});
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    const bool intra = enc.encode(frames[k], is_intra_index(k, p.intra_period), payload);
+    bytes += payload.size();
+    const Status st = dec.decode(payload, intra, decoded[k]);
+    if (!st) throw Error("decode failed at frame " + std::to_string(k) + ": " + st.reason);
+    const FapFrame& ref = enc.reconstructed();
+    if (decoded[k].mask != ref.mask || decoded[k].value != ref.value)
+      throw Error("decode differs from the encoder's reconstruction at frame " + std::to_string(k));
+  }
+  return bytes;
 }
 
 }  // namespace fapstream::bench

@@ -22,7 +22,12 @@
 // --train-active A --train-pairs 0|1 --train-steps N; --fat-ridge-foreign X (and its threshold
 // --foreign-below T) the foreign-direction ridge of every row's lsq FAT fit
 // (AnalysisOptions::fat_foreign_ridge, encoder --fat-ridge-foreign; the shapes row's in-span
-// refit does not use it).
+// refit does not use it). --codec also codes every cell's FAPs at q1 (default hold) three
+// ways and prints bits/frame and the error against the direct drive: "live" = FAP by FAP,
+// fitted on the row's training FAPs (what `encoder --livelink` does with that model),
+// "live-transform" = the transform fitted on the row's training FAPs, "file" = the encoder's
+// choice fitted on the clip itself (a file it knows in full).
+#include <array>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -41,6 +46,10 @@
 #include "fapstream/encoder/extract.hpp"
 #include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/livelink.hpp"
+#include "fapstream/encoder/tuning.hpp"
+#include "fapstream/protocol/fap_codec.hpp"
+
+#include "bench_source.hpp"
 
 using namespace fapstream;
 
@@ -62,7 +71,49 @@ struct Clip {
 struct Cell {
   double r = 0, pct = 0;
   std::size_t outside = 0, frames = 0;
+  // --codec: bits/frame and RMS error (% ES0) of the three codings (live, live-transform, file)
+  std::array<double, 3> bits{}, coded_pct{};
 };
+
+// Every range at its widest: a live stream's values are not known in advance, and the
+// fapstream codec's bits do not depend on the ranges (they only bound what a decoder accepts).
+void open_ranges(CodecParams& p) {
+  for (int fap = 3; fap <= kNumFaps; ++fap) {
+    const auto i = static_cast<std::size_t>(fap - 1);
+    if (!p.mask.test(i)) continue;
+    const int widest = is_transformed(p, fap) ? kMaxCoefRange : kMaxRange;
+    p.intra_max[i] = p.inter_max[i] = static_cast<std::uint16_t>(widest);
+  }
+}
+
+// The three codings of `faps` (the clip on the row's model) against `clip` (head frame, head
+// motion removed); `training` = the FAPs the row's model came with.
+void code_cell(const FaceModel& model, const std::vector<FapFrame>& training,
+               const std::vector<FapFrame>& faps, double fps, const AnimatedMesh& clip, Cell& c) {
+  const DeformPlan plan(model);
+  const QuantTuning tuning = hold_tuning(model, 1, kDefaultHold);
+  for (int v = 0; v < 3; ++v) {
+    CodecParams p;
+    p.codec = CodecId::kFapstream;
+    p.fap_quant = 1;
+    p.intra_period = intra_period_for(fps, 2.0);
+    for (const FapFrame& f : training) p.mask |= f.mask;
+    for (const FapFrame& f : faps) p.mask |= f.mask;
+    if (v == 2) {
+      choose_transform(p, model, faps, tuning);
+    } else {
+      if (v == 1) fit_transform(p, model, training);
+      fit_codec(p, training, tuning);
+      open_ranges(p);
+    }
+    std::vector<FapFrame> decoded;
+    const std::size_t bytes = bench::code(p, tuning, faps, decoded);
+    c.bits[static_cast<std::size_t>(v)] =
+        8.0 * static_cast<double>(bytes) / static_cast<double>(faps.size());
+    c.coded_pct[static_cast<std::size_t>(v)] =
+        100.0 * bench::measure(plan, decoded, clip).rms / model.fapu.ES0;
+  }
+}
 
 }  // namespace
 
@@ -80,6 +131,7 @@ int main(int argc, char** argv) {
   bool diag = false;
   bool no_gaze = false;
   bool no_head = false;
+  bool codec = false;
   double ridge = 1e-4;
   double ridge_foreign = 0, foreign_below = AnalysisOptions{}.fat_foreign_below;
   std::size_t max_frames = 0;
@@ -130,6 +182,8 @@ int main(int argc, char** argv) {
       diag = true;
     else if (a == "--no-gaze")
       no_gaze = true;
+    else if (a == "--codec")
+      codec = true;
     else if (a == "--no-head")
       no_head = true;
     else if (a == "--ridge")
@@ -251,6 +305,7 @@ int main(int argc, char** argv) {
           std::fprintf(stderr, "\n");
         }
         c.outside = r.frames_outside_fat_range;
+        if (codec) code_cell(r.model, models[i].faps.frames, r.faps.frames, r.faps.fps, clip, c);
       }
     if (json) {
       std::printf("{\"rows\": [");
@@ -283,6 +338,26 @@ int main(int argc, char** argv) {
       for (std::size_t j = 0; j < cols.size(); ++j)
         std::printf(" %.3f / %.3f%% / %zu |", cells[i][j].r, cells[i][j].pct, cells[i][j].outside);
       std::printf("\n");
+    }
+    if (codec) {
+      std::printf(
+          "\nq1, hold %g: bits/frame (RMS %% ES0) FAP by FAP fitted on the row's training FAPs "
+          "(live) / the transform fitted on them (live-transform) / the encoder's choice fitted "
+          "on the clip (file)\n\n| FAT source \\ FAPs of |",
+          kDefaultHold);
+      for (const std::string& c : cols) std::printf(" %s |", c.c_str());
+      std::printf("\n|---|");
+      for (std::size_t j = 0; j < cols.size(); ++j) std::printf("---|");
+      std::printf("\n");
+      for (std::size_t i = 0; i < rows.size(); ++i) {
+        std::printf("| %s |", rows[i].c_str());
+        for (std::size_t j = 0; j < cols.size(); ++j) {
+          const Cell& c = cells[i][j];
+          std::printf(" %.1f (%.3f) / %.1f (%.3f) / %.1f (%.3f) |", c.bits[0], c.coded_pct[0],
+                      c.bits[1], c.coded_pct[1], c.bits[2], c.coded_pct[2]);
+        }
+        std::printf("\n");
+      }
     }
     return 0;
   } catch (const std::exception& e) {

@@ -2,7 +2,7 @@
 // plus, for each of N decoders, what the server's writer does with the frame (EncoderSession
 // coding + framing), exactly as `encoder --livelink` does it, without the socket system calls
 // (those are in the process CPU that scripts/measure-latency --livelink reports).
-// Usage: bench_livelink [--decoders N] [--packets P] [--json]
+// Usage: bench_livelink [--decoders N] [--packets P] [--fap-transform on|off] [--json]
 // Data: the Face Cap head and S07 (data/, or $FAPSTREAM_DATA_DIR). Head: Face Cap
 // (Bannaflak); capture: Alexandre Donciu-Julin (MIT).
 #include <algorithm>
@@ -27,6 +27,7 @@ using Clock = std::chrono::steady_clock;
 int main(int argc, char** argv) {
   int decoders = 10, packets = 6000;
   bool json = false;
+  bool transform = true;  // --fap-transform, as encoder --livelink
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--decoders" && i + 1 < argc) {
@@ -35,8 +36,12 @@ int main(int argc, char** argv) {
       packets = std::clamp(std::atoi(argv[++i]), 1, 1000000);
     } else if (a == "--json") {
       json = true;
+    } else if (a == "--fap-transform" && i + 1 < argc) {
+      transform = std::string(argv[++i]) != "off";
     } else {
-      std::fprintf(stderr, "usage: bench_livelink [--decoders N] [--packets P] [--json]\n");
+      std::fprintf(stderr,
+                   "usage: bench_livelink [--decoders N] [--packets P] [--fap-transform on|off] "
+                   "[--json]\n");
       return 2;
     }
   }
@@ -61,6 +66,8 @@ int main(int argc, char** argv) {
     cfg.codec.intra_period = intra_period_for(60.0, 2.0);
     cfg.codec.mask = live.mask();
     cfg.tuning = hold_tuning(r.model, 1, kDefaultHold);
+    // As the hub does for live input: the transform fitted on the model's training FAPs.
+    if (transform) fit_transform(cfg.codec, r.model, r.faps.frames);
     fit_codec(cfg.codec, r.faps.frames, cfg.tuning);
     live.widen_ranges(cfg.codec);
     cfg.fps = 60;

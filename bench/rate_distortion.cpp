@@ -83,30 +83,10 @@ struct Baselines {
   bool neutral_rest = false;
 };
 
+using bench::code;
 using bench::ErrorStats;
 using bench::head_removed_source;
 using bench::measure;
-
-// Encodes + decodes the whole sequence; returns payload bytes, fills `decoded`. Throws when a
-// decode fails or differs from the encoder's reconstruction.
-std::size_t code(const CodecParams& p, const QuantTuning& tuning,
-                 const std::vector<FapFrame>& frames, std::vector<FapFrame>& decoded) {
-  FapFrameEncoder enc(p, tuning);
-  FapFrameDecoder dec(p);
-  std::vector<std::uint8_t> payload;
-  std::size_t bytes = 0;
-  decoded.assign(frames.size(), FapFrame{});
-  for (std::size_t k = 0; k < frames.size(); ++k) {
-    const bool intra = enc.encode(frames[k], is_intra_index(k, p.intra_period), payload);
-    bytes += payload.size();
-    const Status st = dec.decode(payload, intra, decoded[k]);
-    if (!st) throw Error("decode failed at frame " + std::to_string(k) + ": " + st.reason);
-    const FapFrame& ref = enc.reconstructed();
-    if (decoded[k].mask != ref.mask || decoded[k].value != ref.value)
-      throw Error("decode differs from the encoder's reconstruction at frame " + std::to_string(k));
-  }
-  return bytes;
-}
 
 // ---- Heat map: a small z-buffered rasteriser with per-vertex colours (orthographic). ----
 

@@ -126,8 +126,9 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, fapstream::kMaxHold))
       ->capture_default_str();
   st->add_option("--fap-transform", o.fap_transform,
-                 "Code the FAPs of a known clip as coefficients of a basis fitted to it and to "
-                 "the model's mesh (fapstream codec; live input is always coded FAP by FAP)")
+                 "Code the FAPs as coefficients of a basis fitted to the model's mesh and to the "
+                 "motion (fapstream codec): a known clip's own where it codes better, live "
+                 "input's from the model's training FAPs")
       ->check(CLI::IsMember({"on", "off"}))
       ->capture_default_str();
   st->add_option("--intra-period", o.intra_period_s, "Seconds between intra frames")

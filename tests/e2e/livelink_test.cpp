@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <csignal>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -19,10 +20,13 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <glm/geometric.hpp>
 
 #include "e2e/e2e_util.hpp"
+#include "fapstream/common/face_model.hpp"
 #include "fapstream/common/fap_file.hpp"
 #include "fapstream/common/fap_table.hpp"
+#include "fapstream/common/fat.hpp"
 
 namespace fapstream::e2e {
 namespace {
@@ -232,7 +236,10 @@ class LiveInput : public ::testing::Test {
 // decoded FAPs are the broadcast ones to the coder's hold (one step), the same in all three.
 TEST_F(LiveInput, ReplayToThreeDecodersEqualsTheCsvPath) {
   REQUIRE_FACECAP();
-  Encoder enc = start({"--fps", "30", "--record", dir + "/rec.fap", "--clients", "3"});
+  // Step bounds hold for the scalar codec (each FAP on its own grid); the transform-coded live
+  // stream is judged on the mesh (TransformCodedLiveStreamStaysOnTheMesh).
+  Encoder enc = start(
+      {"--fps", "30", "--record", dir + "/rec.fap", "--clients", "3", "--fap-transform", "off"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
   ASSERT_GT(udp_port, 0) << enc.child->log();
   std::vector<std::unique_ptr<Child>> decs;
@@ -285,7 +292,8 @@ TEST_F(LiveInput, ReplayToThreeDecodersEqualsTheCsvPath) {
 // and a resume; the first decoder's stream is the clean capture, the pause is in its stats.
 TEST_F(LiveInput, SurvivesGarbageASecondSubjectALateJoinerAndAPause) {
   REQUIRE_FACECAP();
-  Encoder enc = start({"--fps", "30", "--subject", "phone", "--intra-period", "1"});
+  Encoder enc = start({"--fps", "30", "--subject", "phone", "--intra-period", "1",
+                       "--fap-transform", "off"});  // step bounds: the scalar codec
   ASSERT_GT(enc.port, 0) << enc.child->log();
   ASSERT_GT(udp_port, 0) << enc.child->log();
   auto a = start_decoder(dir, enc.port,
@@ -379,6 +387,80 @@ TEST_F(LiveInput, SurvivesGarbageASecondSubjectALateJoinerAndAPause) {
   EXPECT_EQ(json_number(ja, "index_gaps"), 1);
   EXPECT_EQ(json_number(ja, "indices_missing"), 60);
   EXPECT_NEAR(json_number(ja, "longest_hold_s"), 61 / 30.0, 1e-4);
+}
+
+// By default live input is transform-coded with the basis fitted on the model's training FAPs
+// (here the capture's first kRows rows); the phone then sends the next kRows rows, which the
+// training never saw. Two decoders, the second joining mid-capture: from its first frame it
+// decodes exactly what the first decodes, and on the mesh the decoded stream stays within
+// kCodecPct of the broadcast FAPs (--record, the codec's input), the codec's share of the
+// error, for fewer bits than the scalar codec (measured: 84.7 bits/frame at 0.171% ES0; with
+// --fap-transform off the same packets take 101.0 bits/frame at 0.423%, failing both bounds).
+TEST_F(LiveInput, TransformCodedLiveStreamStaysOnTheMesh) {
+  REQUIRE_FACECAP();
+  constexpr double kCodecPct = 0.2;
+  const std::vector<std::vector<float>> all = capture_rows(2 * kRows);
+  ASSERT_EQ(all.size(), static_cast<std::size_t>(2 * kRows));
+  Encoder enc = start({"--fps", "30", "--record", dir + "/rec.fap"});
+  ASSERT_GT(enc.port, 0) << enc.child->log();
+  ASSERT_GT(udp_port, 0) << enc.child->log();
+  auto a = start_decoder(dir, enc.port,
+                         {"--frames", std::to_string(kRows), "--save-fap", dir + "/a.fap",
+                          "--stats-json", dir + "/a.json"},
+                         "a");
+  ASSERT_GE(wait_until([&] { return count_of(enc.child->log(), "streaming (") == 1; }, 60), 0);
+  EXPECT_NE(enc.child->log().find("FAPs transform-coded"), std::string::npos) << enc.child->log();
+  const Udp udp(udp_port);
+  auto send_rows = [&](int from, int to) {
+    for (int r = from; r < to; ++r) {
+      udp.send(packet("phone", r, &all[static_cast<std::size_t>(kRows + r)]));
+      pace_ms(4);
+    }
+  };
+  send_rows(0, 100);
+  auto b = start_decoder(dir, enc.port,
+                         {"--save-fap", dir + "/b.fap", "--stats-json", dir + "/b.json"}, "b");
+  ASSERT_GE(wait_until([&] { return count_of(enc.child->log(), "streaming (") == 2; }, 60), 0);
+  send_rows(100, kRows);
+  ASSERT_EQ(a->wait(60), 0) << a->log();
+  enc.child->signal(SIGINT);
+  ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
+  b->wait(30);  // B ends on the server's shutdown Error
+  const FapSequence fa = read_fap_file(dir + "/a.fap");
+  const FapSequence fb = read_fap_file(dir + "/b.fap");
+  const FapSequence rec = read_fap_file(dir + "/rec.fap");
+  ASSERT_EQ(fa.frames.size(), static_cast<std::size_t>(kRows)) << a->log();
+  ASSERT_EQ(rec.frames.size(), static_cast<std::size_t>(kRows));
+  const double first = json_number(read_file(dir + "/b.json"), "first_frame_index");
+  ASSERT_GE(first, 100);
+  ASSERT_LT(first, kRows);
+  const auto off = static_cast<std::size_t>(first);
+  ASSERT_GT(fb.frames.size(), 30u);
+  ASSERT_LE(off + fb.frames.size(), fa.frames.size());
+  for (std::size_t k = 0; k < fb.frames.size(); ++k)
+    for (int fap = 3; fap <= kNumFaps; ++fap)
+      ASSERT_EQ(fb.frames[k].get(fap), fa.frames[off + k].get(fap)) << k << " " << fap;
+  const double bits = json_number(read_file(dir + "/a.json"), "fap_bits_per_frame");
+  EXPECT_GT(bits, 40);
+  EXPECT_LT(bits, 95);
+  const FaceModel model = load_model_dir(dir + "/ex");
+  const std::size_t nv = model.mesh.positions.size();
+  std::vector<glm::vec3> want(nv), got(nv);
+  double sq = 0;
+  for (std::size_t k = 0; k < fa.frames.size(); ++k) {
+    FapFrame w = rec.frames[k], g = fa.frames[k];
+    for (int h = 48; h <= 50; ++h) {  // head rotation: not the codec's mesh error
+      w.clear(h);
+      g.clear(h);
+    }
+    deform_reference(model, w, nullptr, want);
+    deform_reference(model, g, nullptr, got);
+    for (std::size_t v = 0; v < nv; ++v) sq += glm::dot(want[v] - got[v], want[v] - got[v]);
+  }
+  const double pct = 100.0 * std::sqrt(sq / double(nv * fa.frames.size())) / model.fapu.ES0;
+  std::printf("transform-coded live: %.1f bits/frame, codec error %.3f%% ES0\n", bits, pct);
+  EXPECT_LT(pct, kCodecPct);
+  EXPECT_GT(pct, 0.005);  // quantised
 }
 
 // SIGINT while packets flow: the encoder exits 0 and the recording is a whole .fap file.

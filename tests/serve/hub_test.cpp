@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdint>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -30,6 +31,10 @@ struct Viewer {
   // a few: a byte stream whose buffer is nearly full).
   std::size_t takes_at_once = 0;
   std::size_t taken_at_once = 0;  // bytes its try_write took
+  // A link with a bug: its read after the Hello throws, or its write number `throw_at_write`
+  // (0 = the first) throws.
+  bool throw_on_read = false;
+  int throw_at_write = -1;
   void take() {
     DecodedFrame f;
     while (client.pop_frame(f)) frames.push_back(f);
@@ -50,6 +55,7 @@ class MemoryLink final : public Link {
       std::copy(hello.begin(), hello.end(), buf.begin());
       co_return hello.size();
     }
+    if (viewer_.throw_on_read) throw std::runtime_error("read broke");
     // The viewer sends nothing more; it ends when the hub half-closes (as a decoder does on
     // reading EndOfStream) or closes.
     while (!eof_ && !viewer_.closed) {
@@ -69,6 +75,7 @@ class MemoryLink final : public Link {
       ec = asio::error::broken_pipe;
       co_return;
     }
+    if (writes_++ == viewer_.throw_at_write) throw std::runtime_error("write broke");
     viewer_.client.feed(messages);
     viewer_.take();
     co_return;
@@ -94,6 +101,7 @@ class MemoryLink final : public Link {
   Viewer& viewer_;
   asio::steady_timer wait_;
   bool hello_sent_ = false, eof_ = false;
+  int writes_ = 0;
 };
 
 // Hands one MemoryLink per viewer to the hub when it starts accepting.
@@ -182,6 +190,29 @@ TEST(Hub, RefusesTheViewerBeyondMaxClients) {
   EXPECT_TRUE(second.client.failed());
   ASSERT_TRUE(second.client.server_error().has_value());
   EXPECT_EQ(second.client.server_error()->code, ErrorCode::kTooManyClients);
+}
+
+// A link whose code throws ends its own connection, with the reason, and never the others'.
+TEST(Hub, ALinkThatThrowsEndsItsOwnConnectionOnly) {
+  const EncoderOptions o = small_face(3);
+  Viewer reads(ClientMode::kLower), writes(ClientMode::kHigher), fine(ClientMode::kHigher);
+  reads.throw_on_read = true;
+  writes.throw_at_write = 3;  // SessionInfo + preamble, then two frames
+  MemoryTransport t({&reads, &writes, &fine});
+  ASSERT_EQ(serve(o, t), 0);  // --clients 3: each ended, the server stopped by itself
+  ASSERT_TRUE(fine.client.finish()) << fine.client.error();
+  EXPECT_EQ(fine.frames.size(), 25u);
+  // The reader failed while the writer ran: the viewer is told why, then the link is closed.
+  EXPECT_TRUE(reads.closed);
+  ASSERT_TRUE(reads.client.server_error().has_value());
+  EXPECT_EQ(reads.client.server_error()->code, ErrorCode::kInternal);
+  EXPECT_NE(reads.client.server_error()->text.find("internal error in the reader: read broke"),
+            std::string::npos)
+      << reads.client.server_error()->text;
+  // The writer failed: nothing can be written, the link is closed at once.
+  EXPECT_TRUE(writes.closed);
+  EXPECT_FALSE(writes.client.finish());
+  EXPECT_LT(writes.frames.size(), 25u);
 }
 
 // `at_once`: what viewer a's link takes per try_write (b's takes everything): the hub writes a

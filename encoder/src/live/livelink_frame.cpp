@@ -179,6 +179,7 @@ FapFrame LiveFrameAnalyser::frame(const LiveLinkSample& s, glm::vec3* head_trans
 void LiveFrameAnalyser::widen_ranges(CodecParams& p) const {
   auto widen = [&](int fap, double intra_units, double inter_units) {
     if (!p.mask.test(static_cast<std::size_t>(fap - 1))) return;
+    if (is_transformed(p, fap)) return;  // set below
     const double qp = fap_info(fap).quant_step;
     auto& im = p.intra_max[static_cast<std::size_t>(fap - 1)];
     auto& pm = p.inter_max[static_cast<std::size_t>(fap - 1)];
@@ -198,6 +199,12 @@ void LiveFrameAnalyser::widen_ranges(CodecParams& p) const {
     widen(e.pitch_fap, half_turn, 2 * half_turn);
   }
   for (int f = 48; f <= 50; ++f) widen(f, half_turn, 2 * half_turn);
+  // A coefficient's range is in its own levels; the widest costs no bits (it only bounds what a
+  // decoder accepts) and covers whatever the phone sends.
+  for (int fap : p.transform.faps) {
+    p.intra_max[static_cast<std::size_t>(fap - 1)] = kMaxCoefRange;
+    p.inter_max[static_cast<std::size_t>(fap - 1)] = kMaxCoefRange;
+  }
 }
 
 }  // namespace fapstream

@@ -81,18 +81,18 @@ class UdpInput final : public LiveInput {
   std::string summary() const override {
     char buf[512];
     const double cpu = frames_ > 0 ? 1e6 * (cpu_seconds() - cpu_at_first_) / frames_ : 0;
-    std::snprintf(buf, sizeof buf,
-                  "livelink: %llu packets, %llu frames, %llu no face, %llu other subject, %llu out "
-                  "of order or repeated, %llu malformed (truncated %llu, oversized %llu, version "
-                  "%llu, other %llu), %llu resyncs; analysis %.1f us/frame, process cpu %.1f "
-                  "us/frame",
-                  ull(packets_), ull(frames_), ull(count(LiveLinkParse::kNoFace)),
-                  ull(other_subject_), ull(stale_), ull(malformed()),
-                  ull(count(LiveLinkParse::kTruncated)), ull(count(LiveLinkParse::kOversized)),
-                  ull(count(LiveLinkParse::kBadVersion)),
-                  ull(malformed() - count(LiveLinkParse::kTruncated) -
-                      count(LiveLinkParse::kOversized) - count(LiveLinkParse::kBadVersion)),
-                  ull(resyncs_), frames_ > 0 ? 1e6 * analysis_s_ / frames_ : 0.0, cpu);
+    std::snprintf(
+        buf, sizeof buf,
+        "livelink: %llu packets, %llu frames, %llu no face, %llu other subject, %llu out "
+        "of order or repeated, %llu malformed (truncated %llu, oversized %llu, version "
+        "%llu, other %llu), %llu resyncs, %llu failed; analysis %.1f us/frame, process cpu %.1f "
+        "us/frame",
+        ull(packets_), ull(frames_), ull(count(LiveLinkParse::kNoFace)), ull(other_subject_),
+        ull(stale_), ull(malformed()), ull(count(LiveLinkParse::kTruncated)),
+        ull(count(LiveLinkParse::kOversized)), ull(count(LiveLinkParse::kBadVersion)),
+        ull(malformed() - count(LiveLinkParse::kTruncated) - count(LiveLinkParse::kOversized) -
+            count(LiveLinkParse::kBadVersion)),
+        ull(resyncs_), ull(failed_), frames_ > 0 ? 1e6 * analysis_s_ / frames_ : 0.0, cpu);
     return buf;
   }
 
@@ -120,7 +120,16 @@ class UdpInput final : public LiveInput {
       const std::uint64_t arrival = steady_now_us();
       if (stopped_ || ec == asio::error::operation_aborted) co_return;
       if (ec) continue;  // e.g. an ICMP error reported on the socket: nothing to read
-      handle(std::span<const std::uint8_t>(buf.data(), n), arrival);
+      // One packet that the analysis cannot take must not end the input (asio would drop the
+      // exception with this coroutine and the decoders would freeze): count it, say it once.
+      try {
+        handle(std::span<const std::uint8_t>(buf.data(), n), arrival);
+      } catch (const std::exception& e) {
+        if (failed_++ == 0 && !o_.quiet)
+          std::fprintf(stderr, "encoder: livelink packet from %s:%u dropped: %s\n",
+                       from.address().to_string().c_str(), static_cast<unsigned>(from.port()),
+                       e.what());
+      }
     }
   }
 
@@ -193,7 +202,8 @@ class UdpInput final : public LiveInput {
   bool have_last_ = false;
   long long last_index_ = -1;
   std::array<std::uint64_t, kLiveLinkParseResults> results_{};
-  std::uint64_t packets_ = 0, frames_ = 0, other_subject_ = 0, stale_ = 0, resyncs_ = 0;
+  std::uint64_t packets_ = 0, frames_ = 0, other_subject_ = 0, stale_ = 0, resyncs_ = 0,
+                failed_ = 0;
   double analysis_s_ = 0, cpu_at_first_ = 0;
   std::chrono::steady_clock::time_point last_report_;
 };

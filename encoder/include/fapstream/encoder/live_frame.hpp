@@ -53,6 +53,7 @@ class LiveFrameAnalyser {
   // Widens params.intra_max / inter_max so that every sample with weights in [0, 1] and angles
   // within +-pi/2 codes unclamped (the bound of each translation FAP is the sum of its
   // positive / negative shape coefficients): a live input has no clip to fit the ranges to.
+  // Transformed FAPs (params.transform) get the widest coefficient range, kMaxCoefRange.
   void widen_ranges(CodecParams& params) const;
 
  private:

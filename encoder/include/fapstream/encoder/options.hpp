@@ -67,8 +67,9 @@ struct EncoderOptions {
   std::string codec = "fapstream";  // fapstream | mpeg4
   int fap_quant = 1;
   double fap_hold = kDefaultHold;  // --fap-hold: QuantTuning::hold, quantiser steps 0..2
-  // --fap-transform on|off: transform coding (fit_transform) when the whole clip is known
-  // (files; never live input, whose motion the fit has not seen: docs/codec.md "Transform").
+  // --fap-transform on|off: transform coding (fit_transform): a clip known in full gets its own
+  // where it codes better (choose_transform); live input the one fitted on the model's
+  // training FAPs (docs/codec.md "Transform").
   std::string fap_transform = "on";
   double intra_period_s = 2.0;
   bool live = false;

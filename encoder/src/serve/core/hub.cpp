@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cstdio>
 #include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -138,12 +139,20 @@ struct Hub::Impl final : public LiveSink {
       }
       const std::span<const FapFrame> fit = looped.empty() ? std::span(frames) : std::span(looped);
       config_.tuning = hold_tuning(src_.model, o_.fap_quant, o_.fap_hold);
-      // The transform is fitted to the motion it codes, so only a clip known in full gets one,
-      // and only where it codes that clip better (choose_transform).
-      if (!src_.pushed && o_.fap_transform == "on" && !fit.empty())
-        transformed_ = choose_transform(config_.codec, src_.model, fit, config_.tuning);
-      else if (!fit.empty())
+      // The transform is fitted to the motion it codes: a clip known in full gets one where it
+      // codes that clip better (choose_transform); live input gets the one fitted on the
+      // model's training FAPs, which codes other captures of the head at about half the
+      // scalar codec's error for fewer bits (bench_generalisation --codec, docs/codec.md).
+      if (o_.fap_transform == "on" && !fit.empty()) {
+        if (!src_.pushed) {
+          transformed_ = choose_transform(config_.codec, src_.model, fit, config_.tuning);
+        } else {
+          transformed_ = fit_transform(config_.codec, src_.model, fit);
+          fit_codec(config_.codec, fit, config_.tuning);
+        }
+      } else if (!fit.empty()) {
         fit_codec(config_.codec, fit, config_.tuning);
+      }
       if (src_.widen) src_.widen(config_.codec);
     }
     config_.fps = fps;
@@ -162,7 +171,8 @@ struct Hub::Impl final : public LiveSink {
     if (!configured_) {
       configure(fps);
       if (!o_.quiet)
-        std::fprintf(stderr, "encoder: live input at %g fps; accepting decoders\n", fps);
+        std::fprintf(stderr, "encoder: live input at %g fps, %s; accepting decoders\n", fps,
+                     coding().c_str());
       for (Transport* t : transports_) t->accept();
     }
     return config_.fps;
@@ -182,13 +192,21 @@ struct Hub::Impl final : public LiveSink {
     broadcast(f->index, intra, f);
   }
 
+  // "50 FAPs transform-coded" or "FAP by FAP" (a pushed timeline's codec, once configured).
+  std::string coding() const {
+    return transformed_
+               ? std::to_string(config_.codec.transform.faps.size()) + " FAPs transform-coded"
+               : std::string("FAP by FAP");
+  }
+
   // What the transports print next to their address.
   std::string describe() const {
     char buf[256];
     if (src_.pushed)
-      std::snprintf(buf, sizeof buf, "live input%s, %s, fap_quant %d, hold %g",
+      std::snprintf(buf, sizeof buf, "live input%s, %s, fap_quant %d, hold %g%s%s",
                     configured_ ? "" : "; decoders accepted from its first packet",
-                    o_.codec.c_str(), o_.fap_quant, o_.fap_hold);
+                    o_.codec.c_str(), o_.fap_quant, o_.fap_hold, configured_ ? ", " : "",
+                    configured_ ? coding().c_str() : "");
     else
       std::snprintf(
           buf, sizeof buf, "%zu frames at %g fps, %s, fap_quant %d, hold %g, %zu FAPs %s%s%s%s",
@@ -207,10 +225,12 @@ struct Hub::Impl final : public LiveSink {
     });
     if (configured_)
       for (Transport* t : transports_) t->accept();
-    asio::co_spawn(io_, sweeper(), asio::detached);
+    asio::co_spawn(io_, sweeper(), hub_task("the connection sweeper"));
     if (input_) input_->start(io_, *this);
     io_.run();
     write_record();
+    // A failed core task stopped the server: the caller reports it like any other Error.
+    if (!failure_.empty()) throw Error("encoder: " + failure_);
     if (!o_.quiet && input_) std::fprintf(stderr, "encoder: %s\n", input_->summary().c_str());
     if (!o_.quiet)
       std::fprintf(stderr, "encoder: served %d stream%s\n", streams_ended_,
@@ -240,9 +260,48 @@ struct Hub::Impl final : public LiveSink {
       c->session.emplace(config_, &src_.model, preamble_, "client " + std::to_string(c->id));
       log(*c, "connected");
     }
-    asio::co_spawn(io_, reader(c), asio::detached);
-    asio::co_spawn(io_, writer(c), asio::detached);
+    asio::co_spawn(io_, reader(c), conn_task(c, "reader"));
+    asio::co_spawn(io_, writer(c), conn_task(c, "writer"));
   }
+
+  // Completion handlers for the coroutines. asio::detached would drop an exception and leave
+  // the connection (or every viewer, for the shared timeline) silently stuck; instead a
+  // connection's task failing closes that connection alone, with the reason in the log and, when
+  // its writer still runs, an Error(kInternal) to the viewer; a core task failing stops the
+  // server and run() throws.
+  static std::string what_of(const std::exception_ptr& e) {
+    try {
+      std::rethrow_exception(e);
+    } catch (const std::exception& x) {
+      return x.what();
+    } catch (...) {
+      return "unknown exception";
+    }
+  }
+  std::function<void(std::exception_ptr)> conn_task(ConnPtr c, const char* task) {
+    return [this, c, task](std::exception_ptr e) {
+      if (!e || c->closed) return;
+      const std::string why = std::string("internal error in the ") + task + ": " + what_of(e);
+      if (std::string(task) == "writer") {
+        close_conn(c, why);
+        return;
+      }
+      if (std::string(task) == "reader") c->reader_done = true;
+      c->queue.clear();
+      enqueue(*c, error_frame(ErrorCode::kInternal, why));
+      flush_then_close(c, why);
+    };
+  }
+  std::function<void(std::exception_ptr)> hub_task(const char* task) {
+    return [this, task](std::exception_ptr e) {
+      if (!e) return;
+      if (failure_.empty()) failure_ = std::string(task) + " failed: " + what_of(e);
+      if (!o_.quiet) std::fprintf(stderr, "encoder: %s\n", failure_.c_str());
+      shutdown(failure_, false);
+      io_.stop();
+    };
+  }
+  std::string failure_;
 
   // Stops accepting; open sessions get Error(kShuttingDown) after the frame being written.
   void shutdown(const std::string& why, bool signalled) {
@@ -490,10 +549,10 @@ struct Hub::Impl final : public LiveSink {
       for (const auto& [id, other] : conns_) streaming += other->streaming && !other->closed;
       if (!live_running_ && streaming >= static_cast<std::size_t>(o_.live_wait)) {
         live_running_ = true;
-        asio::co_spawn(io_, live_timeline(), asio::detached);
+        asio::co_spawn(io_, live_timeline(), hub_task("the shared timeline"));
       }
     } else {
-      asio::co_spawn(io_, own_timeline(c), asio::detached);
+      asio::co_spawn(io_, own_timeline(c), conn_task(c, "timeline"));
     }
   }
 
