@@ -37,6 +37,8 @@ if(FAPSTREAM_SANITIZE)
   endif()
   # clang 14's -fsanitize=function (part of "undefined") fails on C++20 coroutines ("Cannot
   # represent a difference across sections", the serving core); GCC has no such check either.
+  # (scripts/test keeps GCC for this build: clang 14 + libstdc++ 12 report a false
+  # alloc-dealloc-mismatch in std::stable_sort's temporary buffer.)
   if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     add_compile_options(-fno-sanitize=function)
   endif()
