@@ -1,11 +1,13 @@
 # The viewer's web root in the build folder (<build>/web), which `encoder --http` serves by
-# default: the page (index.html, viewer.js, decode_worker.js, fapstream.js), three.js from web/node_modules
-# (npm ci, pinned by web/package-lock.json; three.module.min.js and the orbit controls only), and
-# the WebAssembly decoder (wasm/, web/wasm/build-wasm with Debian's emcc). Without emcc or
-# node_modules the target still copies the page and says what is missing.
+# default: the page (index.html, viewer.js, decode_worker.js, render_worker.js, scene.js,
+# gl_context.js, fapstream.js), three.js from web/node_modules (npm ci, pinned by
+# web/package-lock.json; three.module.min.js only), and the WebAssembly decoder (wasm/,
+# web/wasm/build-wasm with Debian's emcc). Without emcc or node_modules the target still copies
+# the page and says what is missing.
 set(FAPSTREAM_WEB_OUT ${CMAKE_BINARY_DIR}/web)
 set(page ${CMAKE_CURRENT_SOURCE_DIR}/index.html ${CMAKE_CURRENT_SOURCE_DIR}/viewer.js
-    ${CMAKE_CURRENT_SOURCE_DIR}/decode_worker.js
+    ${CMAKE_CURRENT_SOURCE_DIR}/decode_worker.js ${CMAKE_CURRENT_SOURCE_DIR}/render_worker.js
+    ${CMAKE_CURRENT_SOURCE_DIR}/scene.js ${CMAKE_CURRENT_SOURCE_DIR}/gl_context.js
     ${CMAKE_CURRENT_SOURCE_DIR}/fapstream.js)
 set(three ${CMAKE_CURRENT_SOURCE_DIR}/node_modules/three)
 set(outputs)
@@ -18,9 +20,7 @@ foreach(f ${page})
 endforeach()
 if(EXISTS ${three}/build/three.module.min.js)
   # The minified build: half the bytes to fetch and parse before the page's script runs.
-  foreach(pair "build/three.module.min.js|three.module.min.js"
-               "examples/jsm/controls/OrbitControls.js|addons/controls/OrbitControls.js"
-               "LICENSE|LICENSE")
+  foreach(pair "build/three.module.min.js|three.module.min.js" "LICENSE|LICENSE")
     string(REPLACE "|" ";" pair ${pair})
     list(GET pair 0 from)
     list(GET pair 1 to)

@@ -1,21 +1,26 @@
 // The viewer's stream decoder, in a module worker: opens the WebSocket, feeds every message to
-// the WASM decoder (fapstream.js) and posts the page what it shows. Started by index.html
-// before three.js is fetched, so the preamble is fetched and decoded while the page's own
-// modules load and its GL program compiles: the page's main thread only draws (docs/web.md).
+// the WASM decoder (fapstream.js) and sends the deformed frames to whoever draws them: the render
+// worker (render_worker.js, over a MessageChannel: the page transferred its canvas there as an
+// OffscreenCanvas) or, without OffscreenCanvas, the page itself. Started by index.html at once,
+// so the preamble is fetched and decoded while three.js loads and the GL program compiles in
+// the drawing thread (docs/web.md).
 //
-// The worker's URL carries the page's parameters (token, ws, record, hold). Messages to the
-// page ({ type, ... }):
+// The worker's URL carries the page's parameters (token, ws, record, hold). The page's first
+// message says where frames go: drawer { port } (the render worker's MessageChannel port), or
+// drawer {} (the page). Messages to the page ({ type, ... }):
 //   mark     { key, at }                 a timing mark, at = timeOrigin + now() (ms, epoch)
 //   state    { state, refusal, message } connection state; message: text to show, or ''
 //   open     {}                          a WebSocket opened (the page counts connections)
+//   record   { frames: [{ index, values, mask, viseme, expression }] }  (record=1)
+//   held     { index, positions }        (hold=N) the held frame's deformed vertices, once
+//   stats    { stats }                   the decoder's figures
+//   closed   { timings }                 the preamble messages' decode times (ms, by type)
+// To the drawer (the port or the page):
 //   model    { vertexCount, index, positions, normals }  the neutral mesh (Uint32Array,
 //            Float32Array x2, transferred)
 //   frame    { index, positions, normals, stats }  a deformed frame to show (buffers from the
-//            pool, transferred: the page gives them back with `release`)
-//   record   { frames: [{ index, values, mask, viseme, expression }] }  (record=1)
-//   stats    { stats }                   the decoder's figures (also inside `frame`)
-//   closed   { timings }                 the preamble messages' decode times (ms, by type)
-// Messages from the page: release { positions, normals } (a shown frame's buffers).
+//            pool, transferred: the drawer gives them back with `release`)
+// From the drawer: release { positions, normals } (a shown frame's buffers).
 import { FapClient, State, loadModule } from './fapstream.js';
 
 const params = new URLSearchParams(self.location.search);
@@ -25,6 +30,12 @@ const record = params.get('record') === '1';
 const hold = params.has('hold') ? Number(params.get('hold')) : -1;
 
 const post = (m, transfer = []) => self.postMessage(m, transfer);
+// Where model and frames go: the render worker's port, or the page (set by the page's first
+// message, which is posted right after the worker is created: here before any stream message).
+let drawer = null;
+let setDrawer;
+const drawerPromise = new Promise((r) => { setDrawer = r; });
+const toDrawer = (m, transfer) => drawer.postMessage(m, transfer);
 const mark = (key) => post({ type: 'mark', key, at: performance.timeOrigin + performance.now() });
 const kRefusals = { 1: 'version mismatch', 2: 'bad token', 3: 'too many clients',
                     6: 'unsupported mode' };
@@ -53,21 +64,32 @@ function sendFrame() {
   positions.set(client.positions());
   normals.set(client.normals());
   waiting = false;
-  post({ type: 'frame', index: shownIndex, positions, normals, stats: stats() },
-       [positions.buffer, normals.buffer]);
+  toDrawer({ type: 'frame', index: shownIndex, positions, normals, stats: stats() },
+           [positions.buffer, normals.buffer]);
 }
 
-self.onmessage = (e) => {
-  const m = e.data;
+function onRelease(m) {
   if (m?.type !== 'release') return;
   // Buffers of an earlier mesh (a reconnect may bring another model) are dropped.
   if (m.positions.length !== 3 * vertexCount) return;
   free.push({ positions: m.positions, normals: m.normals });
   if (waiting) sendFrame();
+}
+
+self.onmessage = (e) => {
+  const m = e.data;
+  if (m?.type === 'drawer') {
+    drawer = m.port ?? self;
+    if (m.port) m.port.onmessage = (ev) => onRelease(ev.data);
+    setDrawer();
+  } else {
+    onRelease(m);
+  }
 };
 
 let shownIndex = -1;
 let retryMs = 500;
+let statsPosted = 0;
 
 function connect() {
   post({ type: 'state', state: 'connecting', refusal: '', message: '' });
@@ -83,7 +105,7 @@ function connect() {
     post({ type: 'state', state, refusal, message });
   };
   let records = [];
-  let chain = modulePromise.then((module) => {
+  let chain = Promise.all([modulePromise, drawerPromise]).then(([module]) => {
     if (client) client.close();  // the previous connection's decoder
     c = new FapClient(module, { higher: true, token, deform: hold < 0 });
     client = c;
@@ -96,8 +118,8 @@ function connect() {
               { positions: new Float32Array(n), normals: new Float32Array(n) }];
       const positions = new Float32Array(c.positions());
       const normals = new Float32Array(c.normals());
-      post({ type: 'model', vertexCount, index: model.index, positions, normals },
-           [model.index.buffer, positions.buffer, normals.buffer]);
+      toDrawer({ type: 'model', vertexCount, index: model.index, positions, normals },
+               [model.index.buffer, positions.buffer, normals.buffer]);
     };
     c.onFrame = (f) => {
       mark('first_frame');
@@ -107,6 +129,8 @@ function connect() {
       if (hold >= 0) {
         if (f.index !== hold || shownIndex >= 0) return;
         c.deformCurrent();
+        // For tests: the held frame's vertices, against the native decoder's dump.
+        post({ type: 'held', index: f.index, positions: new Float32Array(c.positions()) });
       }
       shownIndex = f.index;
       waiting = true;
@@ -137,6 +161,11 @@ function connect() {
         records = [];
       }
       if (waiting) sendFrame();
+      // The page's figures, when the frames (which carry them) go to the render worker.
+      if (drawer !== self && performance.now() - statsPosted >= 200) {
+        statsPosted = performance.now();
+        post({ type: 'stats', stats: stats() });
+      }
       const s = c.state();
       if (s === State.kPreamble) setState('preamble');
       if (s === State.kStreaming) setState('streaming');

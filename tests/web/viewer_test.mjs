@@ -7,6 +7,9 @@
 // 1. exact: the Face Cap head streamed by `encoder --http --listen` to the page and to
 //    `decoder --save-fap` at once: every FAP of every frame the page decoded (WASM) equals the
 //    native decoder's; the page's #stats agree with `decoder --stats-json`.
+//    The same for a transform-coded stream (protocol 6: the head driven by a Live Link capture
+//    through --weights); and the page's deformed vertices of a held frame equal the native
+//    decoder's OBJ dump of it, for both streams.
 // 2. render: the page holding frame 100 vs `decoder --dump` frame 100 (same size, same camera
 //    and shading): mean colour difference inside the face (pixels the native image does not
 //    leave at the background) below kMaxFaceDiff.
@@ -77,7 +80,8 @@ async function startEncoder(args, name, portFile) {
   fs.rmSync(portFile + '.http', { force: true });
   const enc = run(encoderExe, args, name);
   const httpFile = args.includes('--listen') ? portFile + '.http' : portFile;
-  await until(() => fs.existsSync(httpFile) || enc.exitCode !== null, 30000, `${name} port`);
+  // The Live Link capture's analysis takes 10-30 s on an idle machine.
+  await until(() => fs.existsSync(httpFile) || enc.exitCode !== null, 180000, `${name} port`);
   if (!fs.existsSync(httpFile)) throw new Error(`${name} exited: ${log(name)}`);
   const tcp = args.includes('--listen') ? Number(fs.readFileSync(portFile, 'utf8')) : 0;
   return { enc, http: Number(fs.readFileSync(httpFile, 'utf8')), tcp };
@@ -149,6 +153,45 @@ function readPng(buf) {
   return { w, h, rgb: out };
 }
 
+// The vertex positions of a decoder --dump OBJ (common/src/obj.cpp: %.9g, exact for a float).
+function readObjPositions(file) {
+  const out = [];
+  for (const line of fs.readFileSync(file, 'utf8').split('\n'))
+    if (line.startsWith('v ')) out.push(...line.slice(2).trim().split(/\s+/).map(Number));
+  return out;
+}
+
+// Every FAP of every frame the page recorded against decoder --save-fap: [compared, differ].
+function compareFaps(got, want) {
+  let mismatches = 0, compared = 0;
+  for (let i = 0; i < Math.min(got.length, want.length); i++) {
+    if (got[i].index !== i) mismatches++;
+    for (let f = 3; f <= 68; f++) {
+      if (got[i].mask[f - 1] !== want[i].mask[f - 1]) mismatches++;
+      if (!want[i].mask[f - 1]) continue;
+      compared++;
+      if (got[i].values[f - 1] !== want[i].values[f - 1]) mismatches++;
+    }
+  }
+  return [compared, mismatches];
+}
+
+// The held frame's vertices in the page (decode_worker.js `held`, float32) against the native
+// decoder's OBJ of the same frame: every coordinate must be the same float.
+async function compareHeld(page, objFile, what) {
+  const held = await until(() => page.evaluate(() => window.fapstreamHeld), 30000, 'held vertices');
+  const want = readObjPositions(objFile);
+  let differ = 0, maxd = 0;
+  for (let i = 0; i < want.length; i++) {
+    const d = Math.abs(Math.fround(want[i]) - held.positions[i]);
+    if (d !== 0) differ++;
+    maxd = Math.max(maxd, d);
+  }
+  check(held.positions.length === want.length && want.length > 0 && differ === 0,
+        `${what}: frame ${held.index}, all ${want.length / 3} vertices identical to decoder ` +
+        `--dump obj (${differ} coordinates differ, max ${maxd})`);
+}
+
 function percentile(v, p) {
   const s = [...v].sort((a, b) => a - b);
   return s.length ? s[Math.min(s.length - 1, Math.max(0, Math.ceil((p / 100) * s.length) - 1))] : 0;
@@ -173,12 +216,17 @@ try {
   const dump = run(decoderExe, ['--connect', `127.0.0.1:${s1.tcp}`, '--dump', path.join(tmp, 'png'),
                                 '--format', 'png', '--size', '320x240', '--frames',
                                 String(kHoldFrame + 1), '--quiet'], 'dump');
+  const dumpObj = run(decoderExe, ['--connect', `127.0.0.1:${s1.tcp}`, '--dump', path.join(tmp, 'obj'),
+                                   '--format', 'obj', '--frames', String(kHoldFrame + 1), '--quiet'],
+                      'dump-obj');
   // Small and without MSAA: this page is about decoding, and a software rasteriser busy with
   // large frames slows everything else on the page's main thread.
   const page = await browser.newPage({ viewport: { width: 320, height: 240 } });
   const t0 = Date.now();
   await page.goto(`http://127.0.0.1:${s1.http}/?record=1&aa=0`);
-  const renderer = await page.evaluate(() => window.fapstreamRenderer);
+  // The render worker reports its renderer once three.js is loaded there.
+  const renderer = await until(() => page.evaluate(() => window.fapstreamRenderer), 30000,
+                               'the WebGL renderer');
   check(/SwiftShader|llvmpipe|Mesa/i.test(renderer), `software WebGL renderer: ${renderer}`);
   await until(async () => JSON.parse(await page.textContent('#stats')).state === 'ended', 60000,
               'the page to end the stream');
@@ -190,16 +238,7 @@ try {
   const nativeStats = JSON.parse(fs.readFileSync(path.join(tmp, 'native.json'), 'utf8'));
   check(got.length === want.length && got.length === 335,
         `page decoded ${got.length} frames, decoder ${want.length}`);
-  let mismatches = 0, compared = 0;
-  for (let i = 0; i < Math.min(got.length, want.length); i++) {
-    if (got[i].index !== i) mismatches++;
-    for (let f = 3; f <= 68; f++) {
-      if (got[i].mask[f - 1] !== want[i].mask[f - 1]) mismatches++;
-      if (!want[i].mask[f - 1]) continue;
-      compared++;
-      if (got[i].values[f - 1] !== want[i].values[f - 1]) mismatches++;
-    }
-  }
+  const [compared, mismatches] = compareFaps(got, want);
   check(mismatches === 0 && compared > 0,
         `every FAP value identical to decoder --save-fap (${compared} values, ${mismatches} differ)`);
   for (const k of ['frames', 'preamble_bytes'])
@@ -224,6 +263,9 @@ try {
   const pagePng = readPng(await shot.screenshot({ type: 'png' }));
   const nativePng = readPng(fs.readFileSync(path.join(tmp, 'png', `frame_${String(kHoldFrame).padStart(6, '0')}.png`)));
   fs.writeFileSync(path.join(tmp, 'page.png'), await shot.screenshot({ type: 'png' }));
+  check((await dumpObj.done) === 0, 'decoder --dump obj finished');
+  await compareHeld(shot, path.join(tmp, 'obj', `frame_${String(kHoldFrame).padStart(6, '0')}.obj`),
+                    'own animation');
   check(pagePng.w === nativePng.w && pagePng.h === nativePng.h, `image sizes ${pagePng.w}x${pagePng.h}`);
   // The face: pixels the native image does not leave at its background gradient
   // (decoder/src/render/gl.cpp kBackgroundFs: bottom (0.10, 0.11, 0.14) to top (0.36, 0.40, 0.47)).
@@ -248,6 +290,56 @@ try {
   await page.close();
   s1.enc.kill('SIGTERM');
   check((await s1.enc.done) === 0, 'encoder 1 exited cleanly on SIGTERM');
+
+  // ---- 1b: a transform-coded stream (protocol 6) ----
+  // The head driven by a Live Link capture (--weights, 2,028 frames): the encoder codes its FAPs
+  // as coefficients of a basis sent in SessionInfo (docs/codec.md "Transform"; the own animation
+  // above stays FAP by FAP). The page must reconstruct the FAPs and the mesh as the native
+  // decoder does, bit for bit.
+  {
+    const csv = path.join(root, 'data/livelinkface-csv/S07-001.csv');
+    const head = ['--input', glb, '--fdp', fdp, '--weights', csv];
+    const st = await startEncoder([...head, '--listen', '127.0.0.1:0', '--http', '127.0.0.1:0',
+                                   '--port-file', portFile], 'enc-transform', portFile);
+    await until(() => /FAPs (transform-coded|exempt)/.test(log('enc-transform')), 10000, 'the hub log');
+    check(/\d+ FAPs transform-coded/.test(log('enc-transform')),
+          `the encoder transform-codes the capture: "${log('enc-transform').match(/\d+ FAPs [a-z-]+/)?.[0]}"`);
+    const hold = 1000;
+    const decT = run(decoderExe, ['--connect', `127.0.0.1:${st.tcp}`, '--save-fap',
+                                  path.join(tmp, 'native-t.fap'), '--stats-json',
+                                  path.join(tmp, 'native-t.json'), '--quiet'], 'dec-t');
+    const objT = run(decoderExe, ['--connect', `127.0.0.1:${st.tcp}`, '--dump', path.join(tmp, 'obj-t'),
+                                  '--format', 'obj', '--frames', String(hold + 1), '--quiet'], 'obj-t');
+    const pt = await browser.newPage({ viewport: { width: 320, height: 240 } });
+    await pt.goto(`http://127.0.0.1:${st.http}/?record=1&aa=0`);
+    await until(async () => JSON.parse(await pt.textContent('#stats')).state === 'ended', 90000,
+                'the page to end the transform-coded stream');
+    const statsT = JSON.parse(await pt.textContent('#stats'));
+    const gotT = await pt.evaluate(() => window.fapstreamFrames);
+    check((await decT.done) === 0, 'decoder --save-fap finished (transform-coded)');
+    const wantT = readFap(path.join(tmp, 'native-t.fap'));
+    const nativeT = JSON.parse(fs.readFileSync(path.join(tmp, 'native-t.json'), 'utf8'));
+    check(gotT.length === wantT.length && gotT.length === 2028,
+          `transform-coded: page decoded ${gotT.length} frames, decoder ${wantT.length}`);
+    const [comparedT, differT] = compareFaps(gotT, wantT);
+    check(differT === 0 && comparedT > 0,
+          `transform-coded: every FAP value identical to decoder --save-fap (${comparedT} values, ` +
+          `${differT} differ)`);
+    for (const k of ['frames', 'preamble_bytes'])
+      check(statsT[k] === nativeT[k], `transform-coded: stats.${k} = ${statsT[k]} (decoder: ${nativeT[k]})`);
+    check(Math.abs(statsT.fap_bits_per_frame - nativeT.fap_bits_per_frame) <= 1e-4 * nativeT.fap_bits_per_frame,
+          `transform-coded: stats.fap_bits_per_frame = ${statsT.fap_bits_per_frame.toFixed(3)} ` +
+          `(decoder: ${nativeT.fap_bits_per_frame})`);
+    await pt.close();
+    const ph = await browser.newPage({ viewport: { width: 320, height: 240 } });
+    await ph.goto(`http://127.0.0.1:${st.http}/?hold=${hold}&overlay=0&aa=0`);
+    check((await objT.done) === 0, 'decoder --dump obj finished (transform-coded)');
+    await compareHeld(ph, path.join(tmp, 'obj-t', `frame_${String(hold).padStart(6, '0')}.obj`),
+                      'transform-coded');
+    await ph.close();
+    st.enc.kill('SIGTERM');
+    check((await st.enc.done) === 0, 'encoder (transform-coded) exited cleanly on SIGTERM');
+  }
 
   // ---- 3: a token refusal; a restart of the encoder on the same port ----
   const s2 = await startEncoder([...model, '--http', '127.0.0.1:0', '--port-file', portFile,
