@@ -4,9 +4,10 @@
 // morph targets (data/threejs-facecap/facecap.meshopt.glb, 175,184 B), served by a plain HTTP
 // server over loopback. Each load is a fresh browser context (no HTTP or code cache).
 //
-//   node bench/bench_first_frame.mjs BUILD_DIR [--loads 5] [--size 640x480] [--aa 0|1]
+//   node bench/bench_first_frame.mjs BUILD_DIR [--loads 5] [--size 640x480] [--aa 0|1|auto]
 //        [--fat-source shapes|animation] [--fap FILE (the built-in face instead)] [--live]
 //        [--web-root DIR (serve another page, e.g. an older build's web root)]
+//        [--worker-draw (also the page with ?draw=worker: drawn in a worker on an OffscreenCanvas)]
 //
 // fapstream: `encoder --input facecap_decoded.glb --fdp examples/facecap/facecap.fdp --http
 // 127.0.0.1:0 --realtime --loop` (what a user runs; the analysis happens once, before the
@@ -33,9 +34,12 @@ const fatSource = opt('--fat-source', 'shapes');
 const fap = opt('--fap', '');
 const live = argv.includes('--live');
 const webRoot = opt('--web-root', '');  // another page to serve (e.g. an older build's)
-if (!(loads >= 1 && loads <= 100) || !(w > 0 && h > 0) || !['0', '1'].includes(aa) ||
+const workerDraw = argv.includes('--worker-draw');
+// auto: the page's default (no aa= parameter: MSAA unless WebGL is software), the baseline
+// without MSAA (what the page picks on SwiftShader).
+if (!(loads >= 1 && loads <= 100) || !(w > 0 && h > 0) || !['0', '1', 'auto'].includes(aa) ||
     !['shapes', 'animation'].includes(fatSource)) {
-  console.error('bench_first_frame: bad arguments (--loads 1..100, --size WxH, --aa 0|1, ' +
+  console.error('bench_first_frame: bad arguments (--loads 1..100, --size WxH, --aa 0|1|auto, ' +
                 '--fat-source shapes|animation)');
   process.exit(2);
 }
@@ -146,8 +150,9 @@ let code = 0;
 try {
   await until(() => fs.existsSync(portFile), 180000, 'the encoder\'s port file');
   const encPort = Number(fs.readFileSync(portFile, 'utf8'));
-  const sides = [['fapstream', `http://127.0.0.1:${encPort}/?aa=${aa}&size=${w}x${h}`],
-                 ['baseline', `http://127.0.0.1:${basePort}/`]];
+  const page = `http://127.0.0.1:${encPort}/?size=${w}x${h}${aa === 'auto' ? '' : '&aa=' + aa}`;
+  const sides = [['fapstream', page], ['baseline', `http://127.0.0.1:${basePort}/`]];
+  if (workerDraw) sides.push(['fapstream-worker', `${page}&draw=worker`]);
   // Interleaved, so that a change in the machine's load falls on both sides alike.
   for (let i = 0; i < loads; i++) {
     for (const [name, url] of sides) {

@@ -4,12 +4,13 @@
 // and the program compiles while the decoder worker decodes the preamble, and neither waits for
 // the page's thread (docs/web.md).
 //
-// From the page: canvas { canvas, port, width, height, dpr, aa } (first), then resize
+// From the page: canvas { canvas, port, width, height, dpr, aa (the aa= parameter or null) }
+// (first), then resize
 // { width, height, dpr }, rotate { dx, dy }, zoom { steps }, home {}.
 // From the decoder (port): model, frame (decode_worker.js); to it: release.
 // To the page: mark { key, at }, renderer { name }, drawn { index, intervals, frames, at },
 // error { message }.
-import { createContext } from './gl_context.js';
+import { createContext, wantMsaa } from './gl_context.js';
 
 const mark = (key) => self.postMessage({ type: 'mark', key,
                                          at: performance.timeOrigin + performance.now() });
@@ -23,7 +24,9 @@ let drawer = null;
 const early = [];  // view input before the drawer
 
 async function start(m) {
-  const context = createContext(m.canvas, m.aa);
+  const aa = wantMsaa(m.aa);
+  mark('probe');
+  const context = createContext(m.canvas, aa);
   if (!context) {
     self.postMessage({ type: 'error', message: 'no WebGL 2 in this browser' });
     return;
@@ -32,7 +35,7 @@ async function start(m) {
   const { Drawer } = await sceneModule;
   mark('modules');  // three.js fetched, parsed and run (in this worker)
   const port = m.port;
-  drawer = new Drawer(m.canvas, { width: m.width, height: m.height, dpr: m.dpr, aa: m.aa, context }, {
+  drawer = new Drawer(m.canvas, { width: m.width, height: m.height, dpr: m.dpr, aa, context }, {
     release: (f) => port.postMessage({ type: 'release', positions: f.positions,
                                        normals: f.normals },
                                      [f.positions.buffer, f.normals.buffer]),

@@ -59,6 +59,10 @@ export class FaceScene {
     this.renderer = new THREE.WebGLRenderer({ canvas, context: context ?? createContext(canvas, aa),
                                               antialias: aa, alpha: true });
     this.renderer.setClearColor(0x000000, 0);
+    // The shader writes gamma-encoded colour itself; linear output also gives the warm-up's
+    // render target and the canvas one program (three keys programs by output colour space).
+    this.renderer.outputColorSpace = THREE.LinearSRGBColorSpace;
+    this.aa = aa;
     const gl = this.renderer.getContext();
     const dbg = gl.getExtension('WEBGL_debug_renderer_info');
     this.rendererName = dbg ? gl.getParameter(dbg.UNMASKED_RENDERER_WEBGL)
@@ -83,11 +87,12 @@ export class FaceScene {
     this.placeCamera();
   }
 
-  // Compiles the program and draws one indexed triangle of a few pixels at the canvas's real
-  // size, as the face's draw will be: a software GL (SwiftShader) compiles its vertex and pixel
-  // routines at the first draw that covers pixels, hundreds of ms; done before the preamble is
-  // decoded, the GPU process does it meanwhile. Resolves once the program has linked
-  // (KHR_parallel_shader_compile: the thread is not blocked on the compile).
+  // Compiles the program and draws one indexed triangle of a few pixels into a render target of
+  // the canvas's size and sample count, as the face's draw will be: a software GL (SwiftShader)
+  // compiles its vertex and pixel routines at the first draw that covers pixels, hundreds of ms;
+  // done (gl.finish) before the preamble is decoded, that work is out of the way. Not on the
+  // canvas: a drawn canvas is read back at every commit of the page under software compositing,
+  // and that readback would wait on the GPU process on this thread just when the mesh arrives.
   async warmUp() {
     const warm = new THREE.Mesh(new THREE.BufferGeometry(), this.material);
     const d = 0.005;  // ~4 px at 480 px high, 1 unit in front of the camera
@@ -99,9 +104,15 @@ export class FaceScene {
     const scene = new THREE.Scene();
     scene.add(warm);
     const camera = new THREE.PerspectiveCamera(34, 1, 0.1, 10);
+    const size = this.renderer.getDrawingBufferSize(new THREE.Vector2());
+    const target = new THREE.WebGLRenderTarget(size.x, size.y, { samples: this.aa ? 4 : 0 });
+    this.renderer.setRenderTarget(target);
     await this.renderer.compileAsync(scene, camera);
     this.hooks?.mark('compiled');
     this.renderer.render(scene, camera);
+    this.renderer.setRenderTarget(null);
+    this.renderer.getContext().finish();
+    target.dispose();
     warm.geometry.dispose();
   }
 
@@ -231,15 +242,17 @@ export class Drawer {
 
   frame(now) {
     const view = this.view;
-    if (!view.mesh) return;  // nothing to draw before the mesh: the page's background shows
+    // Nothing to draw before the mesh's first decoded frame (the page's background shows): a
+    // draw of the neutral mesh would only delay that frame's arrival on this thread.
+    if (!view.mesh || (this.index < 0 && !this.shown)) return;
     if (this.shown) {
+      if (this.index < 0) this.hooks.mark('draw_call');  // the mesh's first frame
       view.setFrame(this.shown.positions, this.shown.normals);
       this.index = this.shown.index;
       this.hooks.release(this.shown);
       this.shown = null;
     }
     view.render();
-    if (this.index < 0) return;
     const b = this.batch;
     b.frames++;
     if (this.last) b.intervals.push(now - this.last);

@@ -1,14 +1,15 @@
-// The viewer page's own script: the overlay, #stats, refusal messages and the orbit camera's
-// input. The decoder worker (decode_worker.js: the encoder's WebSocket endpoint, same host and
-// port as the page, path /ws, and the WASM decoder) sends the deformed frames to the render
-// worker (render_worker.js), which draws them on the page's canvas, transferred to it as an
-// OffscreenCanvas by index.html; without OffscreenCanvas this script draws them here with the
-// same code (scene.js Drawer). docs/web.md.
+// The viewer page's own script: draws the face that the decoder worker (decode_worker.js: the
+// encoder's WebSocket endpoint, same host and port as the page, path /ws, and the WASM decoder)
+// deforms (scene.js Drawer), and keeps the overlay, #stats, refusal messages and the orbit
+// camera's input. With draw=worker (and OffscreenCanvas) the render worker (render_worker.js)
+// draws instead, on the canvas index.html transferred to it, and this script forwards the
+// input. docs/web.md.
 //
 // URL parameters: token=SECRET (the encoder's --token), ws=PATH (default /ws), record=1 (keep
 // every decoded frame in window.fapstreamFrames, for tests), hold=N (show frame N and stop
 // there, for screenshots), overlay=0 (no overlay), size=WxH (fixed canvas size in CSS pixels),
-// aa=0 (no MSAA), draw=page (draw on the page's thread, as without OffscreenCanvas).
+// aa=0|1 (MSAA off or on; default: on unless WebGL is a software rasteriser), draw=worker
+// (draw in a worker on an OffscreenCanvas).
 const params = new URLSearchParams(location.search);
 const overlayEl = document.getElementById('overlay');
 const statsEl = document.getElementById('stats');
@@ -78,7 +79,7 @@ function drawn(index, intervals, count, at) {
   updateOverlay(perf.renderedFrames === count);
 }
 
-// ---- the page draws (no OffscreenCanvas): the same Drawer as the render worker's ----
+// ---- the page draws (the default): the same Drawer as the render worker's ----
 let local = null;       // Drawer, once scene.js is loaded
 let pending = [];       // the decoder's model and newest frame, before the Drawer
 const cssSize = () => ({ width: canvas.clientWidth, height: canvas.clientHeight,
@@ -88,9 +89,10 @@ const release = (f) => boot.worker.postMessage({ type: 'release', positions: f.p
                                               [f.positions.buffer, f.normals.buffer]);
 
 async function startLocal() {
-  const { Drawer } = await import('./scene.js');
+  const [{ Drawer }, { wantMsaa }] = await Promise.all([boot.scene ?? import('./scene.js'),
+                                                       import('./gl_context.js')]);
   mark('modules');
-  const d = new Drawer(canvas, { ...cssSize(), aa: params.get('aa') !== '0' },
+  const d = new Drawer(canvas, { ...cssSize(), aa: wantMsaa(params.get('aa')) },
                        { release, drawn, mark });
   window.fapstreamRenderer = d.view.rendererName;
   mark('gl');

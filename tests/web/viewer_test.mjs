@@ -12,7 +12,8 @@
 //    decoder's OBJ dump of it, for both streams.
 // 2. render: the page holding frame 100 vs `decoder --dump` frame 100 (same size, same camera
 //    and shading): mean colour difference inside the face (pixels the native image does not
-//    leave at the background) below kMaxFaceDiff.
+//    leave at the background) below kMaxFaceDiff; drawn on the page's thread (the default) and
+//    in the render worker (?draw=worker, OffscreenCanvas).
 // 3. refusal + reconnect: a wrong ?token= shows the refusal and does not reconnect; a page
 //    whose encoder is restarted on the same port reconnects and decodes again.
 // 4. (--bench, also printed) page load to first rendered frame, render frame-time p50/p99 at
@@ -43,8 +44,9 @@ const tmp = fs.mkdtempSync(path.join(process.env.TMPDIR ?? path.join(build, 'tes
 // (web/viewer.js copies decoder/src/render/gl.cpp's shader and OrbitCamera::fit); they differ
 // in the native decoder's painted eyes, teeth and lips (the page has one skin colour), the
 // rasteriser (SwiftShader vs llvmpipe, MSAA edge pixels) and float rounding. Measured 1.72
-// (docs/benchmarks.md §11); 4 is a little over twice that: room for another software
-// rasteriser's edges, tight enough that a changed camera, shading or a different frame shows.
+// with MSAA, 2.18 without (the page's default on SwiftShader since 2026-12-18;
+// docs/benchmarks.md §12); 4 is about twice that: room for another software rasteriser's
+// edges, tight enough that a changed camera, shading or a different frame shows.
 const kMaxFaceDiff = 4;
 const kHoldFrame = 100;
 
@@ -255,38 +257,43 @@ try {
   check(perf1.firstFrameMs > 0, 'a frame was rendered');
 
   check((await dump.done) === 0, `decoder --dump finished`);
-  const shot = await browser.newPage({ viewport: { width: 320, height: 240 } });
-  await shot.goto(`http://127.0.0.1:${s1.http}/?hold=${kHoldFrame}&overlay=0`);
-  await until(async () => (await shot.evaluate(() => window.fapstreamPerf.renderedFrames)) > 3 &&
-                          JSON.parse(await shot.textContent('#stats')).frame === kHoldFrame,
-              30000, 'the held frame on screen');
-  const pagePng = readPng(await shot.screenshot({ type: 'png' }));
-  const nativePng = readPng(fs.readFileSync(path.join(tmp, 'png', `frame_${String(kHoldFrame).padStart(6, '0')}.png`)));
-  fs.writeFileSync(path.join(tmp, 'page.png'), await shot.screenshot({ type: 'png' }));
   check((await dumpObj.done) === 0, 'decoder --dump obj finished');
-  await compareHeld(shot, path.join(tmp, 'obj', `frame_${String(kHoldFrame).padStart(6, '0')}.obj`),
-                    'own animation');
-  check(pagePng.w === nativePng.w && pagePng.h === nativePng.h, `image sizes ${pagePng.w}x${pagePng.h}`);
-  // The face: pixels the native image does not leave at its background gradient
-  // (decoder/src/render/gl.cpp kBackgroundFs: bottom (0.10, 0.11, 0.14) to top (0.36, 0.40, 0.47)).
-  let face = 0, diff = 0;
-  for (let y = 0; y < nativePng.h; y++) {
-    const t = 1 - (y + 0.5) / nativePng.h;
-    const bg = [0.10 + 0.26 * t, 0.11 + 0.29 * t, 0.14 + 0.33 * t].map((c) => c * 255);
-    for (let x = 0; x < nativePng.w; x++) {
-      const i = (y * nativePng.w + x) * 3;
-      const n = nativePng.rgb.subarray(i, i + 3);
-      if (Math.abs(n[0] - bg[0]) + Math.abs(n[1] - bg[1]) + Math.abs(n[2] - bg[2]) < 24) continue;
-      face++;
-      diff += (Math.abs(n[0] - pagePng.rgb[i]) + Math.abs(n[1] - pagePng.rgb[i + 1]) +
-               Math.abs(n[2] - pagePng.rgb[i + 2])) / 3;
+  const nativePng = readPng(fs.readFileSync(path.join(tmp, 'png', `frame_${String(kHoldFrame).padStart(6, '0')}.png`)));
+  // Drawn on the page's thread (the default) and in the render worker on an OffscreenCanvas.
+  for (const [how, q] of [['page', ''], ['worker', '&draw=worker']]) {
+    const shot = await browser.newPage({ viewport: { width: 320, height: 240 } });
+    await shot.goto(`http://127.0.0.1:${s1.http}/?hold=${kHoldFrame}&overlay=0${q}`);
+    await until(async () => (await shot.evaluate(() => window.fapstreamPerf.renderedFrames)) > 3 &&
+                            JSON.parse(await shot.textContent('#stats')).frame === kHoldFrame,
+                30000, 'the held frame on screen');
+    check((await shot.evaluate(() => window.fapstreamDrawing)) === how, `drawn by the ${how}`);
+    const png = await shot.screenshot({ type: 'png' });
+    const pagePng = readPng(png);
+    fs.writeFileSync(path.join(tmp, `page-${how}.png`), png);
+    await compareHeld(shot, path.join(tmp, 'obj', `frame_${String(kHoldFrame).padStart(6, '0')}.obj`),
+                      'own animation');
+    check(pagePng.w === nativePng.w && pagePng.h === nativePng.h, `image sizes ${pagePng.w}x${pagePng.h}`);
+    // The face: pixels the native image does not leave at its background gradient
+    // (decoder/src/render/gl.cpp kBackgroundFs: bottom (0.10, 0.11, 0.14) to top (0.36, 0.40, 0.47)).
+    let face = 0, diff = 0;
+    for (let y = 0; y < nativePng.h; y++) {
+      const t = 1 - (y + 0.5) / nativePng.h;
+      const bg = [0.10 + 0.26 * t, 0.11 + 0.29 * t, 0.14 + 0.33 * t].map((c) => c * 255);
+      for (let x = 0; x < nativePng.w; x++) {
+        const i = (y * nativePng.w + x) * 3;
+        const n = nativePng.rgb.subarray(i, i + 3);
+        if (Math.abs(n[0] - bg[0]) + Math.abs(n[1] - bg[1]) + Math.abs(n[2] - bg[2]) < 24) continue;
+        face++;
+        diff += (Math.abs(n[0] - pagePng.rgb[i]) + Math.abs(n[1] - pagePng.rgb[i + 1]) +
+                 Math.abs(n[2] - pagePng.rgb[i + 2])) / 3;
+      }
     }
+    const meanDiff = face ? diff / face : Infinity;
+    check(face > 0.1 * nativePng.w * nativePng.h && meanDiff < kMaxFaceDiff,
+          `frame ${kHoldFrame} (${how}): mean colour difference inside the face ` +
+          `${meanDiff.toFixed(2)} (${face} px) < ${kMaxFaceDiff}`);
+    await shot.close();
   }
-  const meanDiff = face ? diff / face : Infinity;
-  check(face > 0.1 * nativePng.w * nativePng.h && meanDiff < kMaxFaceDiff,
-        `frame ${kHoldFrame}: mean colour difference inside the face ${meanDiff.toFixed(2)} ` +
-        `(${face} px) < ${kMaxFaceDiff}`);
-  await shot.close();
   await page.close();
   s1.enc.kill('SIGTERM');
   check((await s1.enc.done) === 0, 'encoder 1 exited cleanly on SIGTERM');
@@ -353,21 +360,6 @@ try {
   const live = await browser.newPage({ viewport: { width: 320, height: 240 } });
   await live.goto(`http://127.0.0.1:${s2.http}/?token=sesame&aa=0`);
   await until(async () => JSON.parse(await live.textContent('#stats')).frames > 30, 30000, 'frames');
-  if (bench) {
-    // Frame times at the display rate with the head animating (30 fps stream, looping), with
-    // and without MSAA (aa=0), at two sizes.
-    for (const [w, h, q] of [[640, 480, ''], [640, 480, '&aa=0'], [320, 240, '&aa=0']]) {
-      const p = await browser.newPage({ viewport: { width: w, height: h } });
-      await p.goto(`http://127.0.0.1:${s2.http}/?token=sesame${q}`);
-      await until(async () => JSON.parse(await p.textContent('#stats')).frames > 30, 15000, 'frames');
-      await p.evaluate(() => { window.fapstreamPerf.frameIntervalsMs.length = 0; });
-      await new Promise((r) => setTimeout(r, 5000));
-      const iv = await p.evaluate(() => window.fapstreamPerf.frameIntervalsMs);
-      console.log(`     render ${w}x${h}${q}: ${(iv.length / 5).toFixed(1)} fps, frame time ` +
-                  `p50 ${percentile(iv, 50).toFixed(2)} ms p99 ${percentile(iv, 99).toFixed(2)} ms`);
-      await p.close();
-    }
-  }
   const connections = await live.evaluate(() => window.fapstreamPerf.connections);
   s2.enc.kill('SIGTERM');
   await s2.enc.done;
@@ -384,10 +376,33 @@ try {
   check(true, 'the page reconnected to the restarted encoder and streams again');
   check(JSON.parse(await bad.textContent('#stats')).state === 'refused',
         'the refused page stayed refused (no reconnect loop)');
+  await bad.close();
+  await live.close();
+  if (bench) {
+    // Frame times at the display rate with the head animating (30 fps stream, looping): with
+    // MSAA (aa=1), the default (no MSAA on a software GL), at two sizes, drawn on the page and
+    // in the render worker. No other page is open (each page draws at the display rate, on
+    // the same two cores).
+    for (const [w, h, q] of [[640, 480, '&aa=1'], [640, 480, ''], [320, 240, ''],
+                             [640, 480, '&draw=worker'], [320, 240, '&draw=worker']]) {
+      const p = await browser.newPage({ viewport: { width: w, height: h } });
+      await p.goto(`http://127.0.0.1:${s3.http}/?token=sesame${q}`);
+      await until(async () => JSON.parse(await p.textContent('#stats')).frames > 30, 15000, 'frames');
+      await p.evaluate(() => { window.fapstreamPerf.frameIntervalsMs.length = 0; });
+      await new Promise((r) => setTimeout(r, 5000));
+      const iv = await p.evaluate(() => window.fapstreamPerf.frameIntervalsMs);
+      console.log(`     render ${w}x${h}${q}: ${(iv.length / 5).toFixed(1)} fps, frame time ` +
+                  `p50 ${percentile(iv, 50).toFixed(2)} ms p99 ${percentile(iv, 99).toFixed(2)} ms`);
+      await p.close();
+    }
+  }
   if (bench) {
     // WASM decode per frame: the page's module decoding a recorded stream (no deformation,
     // then with the FAT applied), 20 passes.
-    const r = await live.evaluate(async () => {
+    // In a page of the web root that draws nothing (a script file shown as text).
+    const wp = await browser.newPage({ viewport: { width: 320, height: 240 } });
+    await wp.goto(`http://127.0.0.1:${s3.http}/fapstream.js`);
+    const r = await wp.evaluate(async () => {
       const { FapClient, loadModule } = await import('./fapstream.js');
       const m = await loadModule(new URL('./wasm/fapstream.mjs', location.href).href);
       const ws = new WebSocket(`ws://${location.host}/ws`);
@@ -420,6 +435,7 @@ try {
     });
     console.log(`     WASM per frame: decode ${r.decode.toFixed(1)} us, decode + FAT + normals ` +
                 `${r.deform.toFixed(1)} us (Face Cap head, 4368 vertices)`);
+    await wp.close();
   }
   s3.enc.kill('SIGTERM');
   await s3.enc.done;
