@@ -8,6 +8,8 @@
 //        [--fat-source shapes|animation] [--fap FILE (the built-in face instead)] [--live]
 //        [--web-root DIR (serve another page, e.g. an older build's web root)]
 //        [--worker-draw (also the page with ?draw=worker: drawn in a worker on an OffscreenCanvas)]
+//        [--also PATH (also the page at PATH of the same encoder, e.g. /old/ for an older web
+//        root copied into build/web/old: interleaved in the same run)]
 //
 // fapstream: `encoder --input facecap_decoded.glb --fdp examples/facecap/facecap.fdp --http
 // 127.0.0.1:0 --realtime --loop` (what a user runs; the analysis happens once, before the
@@ -35,6 +37,7 @@ const fap = opt('--fap', '');
 const live = argv.includes('--live');
 const webRoot = opt('--web-root', '');  // another page to serve (e.g. an older build's)
 const workerDraw = argv.includes('--worker-draw');
+const also = opt('--also', '');
 // auto: the page's default (no aa= parameter: MSAA unless WebGL is software), the baseline
 // without MSAA (what the page picks on SwiftShader).
 if (!(loads >= 1 && loads <= 100) || !(w > 0 && h > 0) || !['0', '1', 'auto'].includes(aa) ||
@@ -153,6 +156,7 @@ try {
   const page = `http://127.0.0.1:${encPort}/?size=${w}x${h}${aa === 'auto' ? '' : '&aa=' + aa}`;
   const sides = [['fapstream', page], ['baseline', `http://127.0.0.1:${basePort}/`]];
   if (workerDraw) sides.push(['fapstream-worker', `${page}&draw=worker`]);
+  if (also) sides.push([`fapstream ${also}`, page.replace('/?', `${also}?`)]);
   // Interleaved, so that a change in the machine's load falls on both sides alike.
   for (let i = 0; i < loads; i++) {
     for (const [name, url] of sides) {

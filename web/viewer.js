@@ -112,6 +112,7 @@ function onWorker(m) {
   switch (m.type) {
     case 'mark':
       perf.marks[m.key] ??= Math.round(m.at - performance.timeOrigin);
+      if (m.key === 'open') boot.loadScene?.();  // index.html: three.js once the decoder runs
       break;
     case 'open':
       perf.connections++;
