@@ -61,11 +61,10 @@ function input(m) {
 }
 
 self.onmessage = (e) => {
-  if (e.data.type === 'canvas') {
-    start(e.data).catch((err) => self.postMessage({ type: 'error',
-                                                    message: `Could not start the renderer: ${err}` }));
-  }
-  else {
+  if (e.data.type !== 'canvas') {
     input(e.data);
+    return;
   }
+  start(e.data).catch((err) => self.postMessage({ type: 'error',
+                                                  message: `Could not start the renderer: ${err}` }));
 };

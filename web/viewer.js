@@ -112,7 +112,8 @@ function onWorker(m) {
   switch (m.type) {
     case 'mark':
       perf.marks[m.key] ??= Math.round(m.at - performance.timeOrigin);
-      if (m.key === 'open') boot.loadScene?.();  // index.html: three.js once the decoder runs
+      // index.html: three.js once the decoder's WebSocket is open (when this page draws).
+      if (m.key === 'open' && !boot.render) boot.loadScene?.();
       break;
     case 'open':
       perf.connections++;
