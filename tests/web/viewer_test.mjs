@@ -7,9 +7,13 @@
 // 1. exact: the Face Cap head streamed by `encoder --http --listen` to the page and to
 //    `decoder --save-fap` at once: every FAP of every frame the page decoded (WASM) equals the
 //    native decoder's; the page's #stats agree with `decoder --stats-json`.
+//    The same for a transform-coded stream (protocol 6: the head driven by a Live Link capture
+//    through --weights); and the page's deformed vertices of a held frame equal the native
+//    decoder's OBJ dump of it, for both streams.
 // 2. render: the page holding frame 100 vs `decoder --dump` frame 100 (same size, same camera
 //    and shading): mean colour difference inside the face (pixels the native image does not
-//    leave at the background) below kMaxFaceDiff.
+//    leave at the background) below kMaxFaceDiff; drawn on the page's thread (the default) and
+//    in the render worker (?draw=worker, OffscreenCanvas).
 // 3. refusal + reconnect: a wrong ?token= shows the refusal and does not reconnect; a page
 //    whose encoder is restarted on the same port reconnects and decodes again.
 // 4. (--bench, also printed) page load to first rendered frame, render frame-time p50/p99 at
@@ -40,8 +44,9 @@ const tmp = fs.mkdtempSync(path.join(process.env.TMPDIR ?? path.join(build, 'tes
 // (web/viewer.js copies decoder/src/render/gl.cpp's shader and OrbitCamera::fit); they differ
 // in the native decoder's painted eyes, teeth and lips (the page has one skin colour), the
 // rasteriser (SwiftShader vs llvmpipe, MSAA edge pixels) and float rounding. Measured 1.72
-// (docs/benchmarks.md §11); 4 is a little over twice that: room for another software
-// rasteriser's edges, tight enough that a changed camera, shading or a different frame shows.
+// with MSAA, 2.18 without (the page's default on SwiftShader since 2026-12-18;
+// docs/benchmarks.md §12); 4 is about twice that: room for another software rasteriser's
+// edges, tight enough that a changed camera, shading or a different frame shows.
 const kMaxFaceDiff = 4;
 const kHoldFrame = 100;
 
@@ -77,7 +82,8 @@ async function startEncoder(args, name, portFile) {
   fs.rmSync(portFile + '.http', { force: true });
   const enc = run(encoderExe, args, name);
   const httpFile = args.includes('--listen') ? portFile + '.http' : portFile;
-  await until(() => fs.existsSync(httpFile) || enc.exitCode !== null, 30000, `${name} port`);
+  // The Live Link capture's analysis takes 10-30 s on an idle machine.
+  await until(() => fs.existsSync(httpFile) || enc.exitCode !== null, 180000, `${name} port`);
   if (!fs.existsSync(httpFile)) throw new Error(`${name} exited: ${log(name)}`);
   const tcp = args.includes('--listen') ? Number(fs.readFileSync(portFile, 'utf8')) : 0;
   return { enc, http: Number(fs.readFileSync(httpFile, 'utf8')), tcp };
@@ -149,6 +155,45 @@ function readPng(buf) {
   return { w, h, rgb: out };
 }
 
+// The vertex positions of a decoder --dump OBJ (common/src/obj.cpp: %.9g, exact for a float).
+function readObjPositions(file) {
+  const out = [];
+  for (const line of fs.readFileSync(file, 'utf8').split('\n'))
+    if (line.startsWith('v ')) out.push(...line.slice(2).trim().split(/\s+/).map(Number));
+  return out;
+}
+
+// Every FAP of every frame the page recorded against decoder --save-fap: [compared, differ].
+function compareFaps(got, want) {
+  let mismatches = 0, compared = 0;
+  for (let i = 0; i < Math.min(got.length, want.length); i++) {
+    if (got[i].index !== i) mismatches++;
+    for (let f = 3; f <= 68; f++) {
+      if (got[i].mask[f - 1] !== want[i].mask[f - 1]) mismatches++;
+      if (!want[i].mask[f - 1]) continue;
+      compared++;
+      if (got[i].values[f - 1] !== want[i].values[f - 1]) mismatches++;
+    }
+  }
+  return [compared, mismatches];
+}
+
+// The held frame's vertices in the page (decode_worker.js `held`, float32) against the native
+// decoder's OBJ of the same frame: every coordinate must be the same float.
+async function compareHeld(page, objFile, what) {
+  const held = await until(() => page.evaluate(() => window.fapstreamHeld), 30000, 'held vertices');
+  const want = readObjPositions(objFile);
+  let differ = 0, maxd = 0;
+  for (let i = 0; i < want.length; i++) {
+    const d = Math.abs(Math.fround(want[i]) - held.positions[i]);
+    if (d !== 0) differ++;
+    maxd = Math.max(maxd, d);
+  }
+  check(held.positions.length === want.length && want.length > 0 && differ === 0,
+        `${what}: frame ${held.index}, all ${want.length / 3} vertices identical to decoder ` +
+        `--dump obj (${differ} coordinates differ, max ${maxd})`);
+}
+
 function percentile(v, p) {
   const s = [...v].sort((a, b) => a - b);
   return s.length ? s[Math.min(s.length - 1, Math.max(0, Math.ceil((p / 100) * s.length) - 1))] : 0;
@@ -173,12 +218,17 @@ try {
   const dump = run(decoderExe, ['--connect', `127.0.0.1:${s1.tcp}`, '--dump', path.join(tmp, 'png'),
                                 '--format', 'png', '--size', '320x240', '--frames',
                                 String(kHoldFrame + 1), '--quiet'], 'dump');
+  const dumpObj = run(decoderExe, ['--connect', `127.0.0.1:${s1.tcp}`, '--dump', path.join(tmp, 'obj'),
+                                   '--format', 'obj', '--frames', String(kHoldFrame + 1), '--quiet'],
+                      'dump-obj');
   // Small and without MSAA: this page is about decoding, and a software rasteriser busy with
   // large frames slows everything else on the page's main thread.
   const page = await browser.newPage({ viewport: { width: 320, height: 240 } });
   const t0 = Date.now();
   await page.goto(`http://127.0.0.1:${s1.http}/?record=1&aa=0`);
-  const renderer = await page.evaluate(() => window.fapstreamRenderer);
+  // The render worker reports its renderer once three.js is loaded there.
+  const renderer = await until(() => page.evaluate(() => window.fapstreamRenderer), 30000,
+                               'the WebGL renderer');
   check(/SwiftShader|llvmpipe|Mesa/i.test(renderer), `software WebGL renderer: ${renderer}`);
   await until(async () => JSON.parse(await page.textContent('#stats')).state === 'ended', 60000,
               'the page to end the stream');
@@ -190,16 +240,7 @@ try {
   const nativeStats = JSON.parse(fs.readFileSync(path.join(tmp, 'native.json'), 'utf8'));
   check(got.length === want.length && got.length === 335,
         `page decoded ${got.length} frames, decoder ${want.length}`);
-  let mismatches = 0, compared = 0;
-  for (let i = 0; i < Math.min(got.length, want.length); i++) {
-    if (got[i].index !== i) mismatches++;
-    for (let f = 3; f <= 68; f++) {
-      if (got[i].mask[f - 1] !== want[i].mask[f - 1]) mismatches++;
-      if (!want[i].mask[f - 1]) continue;
-      compared++;
-      if (got[i].values[f - 1] !== want[i].values[f - 1]) mismatches++;
-    }
-  }
+  const [compared, mismatches] = compareFaps(got, want);
   check(mismatches === 0 && compared > 0,
         `every FAP value identical to decoder --save-fap (${compared} values, ${mismatches} differ)`);
   for (const k of ['frames', 'preamble_bytes'])
@@ -216,38 +257,96 @@ try {
   check(perf1.firstFrameMs > 0, 'a frame was rendered');
 
   check((await dump.done) === 0, `decoder --dump finished`);
-  const shot = await browser.newPage({ viewport: { width: 320, height: 240 } });
-  await shot.goto(`http://127.0.0.1:${s1.http}/?hold=${kHoldFrame}&overlay=0`);
-  await until(async () => (await shot.evaluate(() => window.fapstreamPerf.renderedFrames)) > 3 &&
-                          JSON.parse(await shot.textContent('#stats')).frame === kHoldFrame,
-              30000, 'the held frame on screen');
-  const pagePng = readPng(await shot.screenshot({ type: 'png' }));
+  check((await dumpObj.done) === 0, 'decoder --dump obj finished');
   const nativePng = readPng(fs.readFileSync(path.join(tmp, 'png', `frame_${String(kHoldFrame).padStart(6, '0')}.png`)));
-  fs.writeFileSync(path.join(tmp, 'page.png'), await shot.screenshot({ type: 'png' }));
-  check(pagePng.w === nativePng.w && pagePng.h === nativePng.h, `image sizes ${pagePng.w}x${pagePng.h}`);
-  // The face: pixels the native image does not leave at its background gradient
-  // (decoder/src/render/gl.cpp kBackgroundFs: bottom (0.10, 0.11, 0.14) to top (0.36, 0.40, 0.47)).
-  let face = 0, diff = 0;
-  for (let y = 0; y < nativePng.h; y++) {
-    const t = 1 - (y + 0.5) / nativePng.h;
-    const bg = [0.10 + 0.26 * t, 0.11 + 0.29 * t, 0.14 + 0.33 * t].map((c) => c * 255);
-    for (let x = 0; x < nativePng.w; x++) {
-      const i = (y * nativePng.w + x) * 3;
-      const n = nativePng.rgb.subarray(i, i + 3);
-      if (Math.abs(n[0] - bg[0]) + Math.abs(n[1] - bg[1]) + Math.abs(n[2] - bg[2]) < 24) continue;
-      face++;
-      diff += (Math.abs(n[0] - pagePng.rgb[i]) + Math.abs(n[1] - pagePng.rgb[i + 1]) +
-               Math.abs(n[2] - pagePng.rgb[i + 2])) / 3;
+  // Drawn on the page's thread (the default) and in the render worker on an OffscreenCanvas.
+  for (const [how, q] of [['page', ''], ['worker', '&draw=worker']]) {
+    const shot = await browser.newPage({ viewport: { width: 320, height: 240 } });
+    await shot.goto(`http://127.0.0.1:${s1.http}/?hold=${kHoldFrame}&overlay=0${q}`);
+    await until(async () => (await shot.evaluate(() => window.fapstreamPerf.renderedFrames)) > 3 &&
+                            JSON.parse(await shot.textContent('#stats')).frame === kHoldFrame,
+                30000, 'the held frame on screen');
+    check((await shot.evaluate(() => window.fapstreamDrawing)) === how, `drawn by the ${how}`);
+    const png = await shot.screenshot({ type: 'png' });
+    const pagePng = readPng(png);
+    fs.writeFileSync(path.join(tmp, `page-${how}.png`), png);
+    await compareHeld(shot, path.join(tmp, 'obj', `frame_${String(kHoldFrame).padStart(6, '0')}.obj`),
+                      'own animation');
+    check(pagePng.w === nativePng.w && pagePng.h === nativePng.h, `image sizes ${pagePng.w}x${pagePng.h}`);
+    // The face: pixels the native image does not leave at its background gradient
+    // (decoder/src/render/gl.cpp kBackgroundFs: bottom (0.10, 0.11, 0.14) to top (0.36, 0.40, 0.47)).
+    let face = 0, diff = 0;
+    for (let y = 0; y < nativePng.h; y++) {
+      const t = 1 - (y + 0.5) / nativePng.h;
+      const bg = [0.10 + 0.26 * t, 0.11 + 0.29 * t, 0.14 + 0.33 * t].map((c) => c * 255);
+      for (let x = 0; x < nativePng.w; x++) {
+        const i = (y * nativePng.w + x) * 3;
+        const n = nativePng.rgb.subarray(i, i + 3);
+        if (Math.abs(n[0] - bg[0]) + Math.abs(n[1] - bg[1]) + Math.abs(n[2] - bg[2]) < 24) continue;
+        face++;
+        diff += (Math.abs(n[0] - pagePng.rgb[i]) + Math.abs(n[1] - pagePng.rgb[i + 1]) +
+                 Math.abs(n[2] - pagePng.rgb[i + 2])) / 3;
+      }
     }
+    const meanDiff = face ? diff / face : Infinity;
+    check(face > 0.1 * nativePng.w * nativePng.h && meanDiff < kMaxFaceDiff,
+          `frame ${kHoldFrame} (${how}): mean colour difference inside the face ` +
+          `${meanDiff.toFixed(2)} (${face} px) < ${kMaxFaceDiff}`);
+    await shot.close();
   }
-  const meanDiff = face ? diff / face : Infinity;
-  check(face > 0.1 * nativePng.w * nativePng.h && meanDiff < kMaxFaceDiff,
-        `frame ${kHoldFrame}: mean colour difference inside the face ${meanDiff.toFixed(2)} ` +
-        `(${face} px) < ${kMaxFaceDiff}`);
-  await shot.close();
   await page.close();
   s1.enc.kill('SIGTERM');
   check((await s1.enc.done) === 0, 'encoder 1 exited cleanly on SIGTERM');
+
+  // ---- 1b: a transform-coded stream (protocol 6) ----
+  // The head driven by a Live Link capture (--weights, 2,028 frames): the encoder codes its FAPs
+  // as coefficients of a basis sent in SessionInfo (docs/codec.md "Transform"; the own animation
+  // above stays FAP by FAP). The page must reconstruct the FAPs and the mesh as the native
+  // decoder does, bit for bit.
+  {
+    const csv = path.join(root, 'data/livelinkface-csv/S07-001.csv');
+    const head = ['--input', glb, '--fdp', fdp, '--weights', csv];
+    const st = await startEncoder([...head, '--listen', '127.0.0.1:0', '--http', '127.0.0.1:0',
+                                   '--port-file', portFile], 'enc-transform', portFile);
+    await until(() => /FAPs (transform-coded|exempt)/.test(log('enc-transform')), 10000, 'the hub log');
+    check(/\d+ FAPs transform-coded/.test(log('enc-transform')),
+          `the encoder transform-codes the capture: "${log('enc-transform').match(/\d+ FAPs [a-z-]+/)?.[0]}"`);
+    const hold = 1000;
+    const decT = run(decoderExe, ['--connect', `127.0.0.1:${st.tcp}`, '--save-fap',
+                                  path.join(tmp, 'native-t.fap'), '--stats-json',
+                                  path.join(tmp, 'native-t.json'), '--quiet'], 'dec-t');
+    const objT = run(decoderExe, ['--connect', `127.0.0.1:${st.tcp}`, '--dump', path.join(tmp, 'obj-t'),
+                                  '--format', 'obj', '--frames', String(hold + 1), '--quiet'], 'obj-t');
+    const pt = await browser.newPage({ viewport: { width: 320, height: 240 } });
+    await pt.goto(`http://127.0.0.1:${st.http}/?record=1&aa=0`);
+    await until(async () => JSON.parse(await pt.textContent('#stats')).state === 'ended', 90000,
+                'the page to end the transform-coded stream');
+    const statsT = JSON.parse(await pt.textContent('#stats'));
+    const gotT = await pt.evaluate(() => window.fapstreamFrames);
+    check((await decT.done) === 0, 'decoder --save-fap finished (transform-coded)');
+    const wantT = readFap(path.join(tmp, 'native-t.fap'));
+    const nativeT = JSON.parse(fs.readFileSync(path.join(tmp, 'native-t.json'), 'utf8'));
+    check(gotT.length === wantT.length && gotT.length === 2028,
+          `transform-coded: page decoded ${gotT.length} frames, decoder ${wantT.length}`);
+    const [comparedT, differT] = compareFaps(gotT, wantT);
+    check(differT === 0 && comparedT > 0,
+          `transform-coded: every FAP value identical to decoder --save-fap (${comparedT} values, ` +
+          `${differT} differ)`);
+    for (const k of ['frames', 'preamble_bytes'])
+      check(statsT[k] === nativeT[k], `transform-coded: stats.${k} = ${statsT[k]} (decoder: ${nativeT[k]})`);
+    check(Math.abs(statsT.fap_bits_per_frame - nativeT.fap_bits_per_frame) <= 1e-4 * nativeT.fap_bits_per_frame,
+          `transform-coded: stats.fap_bits_per_frame = ${statsT.fap_bits_per_frame.toFixed(3)} ` +
+          `(decoder: ${nativeT.fap_bits_per_frame})`);
+    await pt.close();
+    const ph = await browser.newPage({ viewport: { width: 320, height: 240 } });
+    await ph.goto(`http://127.0.0.1:${st.http}/?hold=${hold}&overlay=0&aa=0`);
+    check((await objT.done) === 0, 'decoder --dump obj finished (transform-coded)');
+    await compareHeld(ph, path.join(tmp, 'obj-t', `frame_${String(hold).padStart(6, '0')}.obj`),
+                      'transform-coded');
+    await ph.close();
+    st.enc.kill('SIGTERM');
+    check((await st.enc.done) === 0, 'encoder (transform-coded) exited cleanly on SIGTERM');
+  }
 
   // ---- 3: a token refusal; a restart of the encoder on the same port ----
   const s2 = await startEncoder([...model, '--http', '127.0.0.1:0', '--port-file', portFile,
@@ -261,21 +360,6 @@ try {
   const live = await browser.newPage({ viewport: { width: 320, height: 240 } });
   await live.goto(`http://127.0.0.1:${s2.http}/?token=sesame&aa=0`);
   await until(async () => JSON.parse(await live.textContent('#stats')).frames > 30, 30000, 'frames');
-  if (bench) {
-    // Frame times at the display rate with the head animating (30 fps stream, looping), with
-    // and without MSAA (aa=0), at two sizes.
-    for (const [w, h, q] of [[640, 480, ''], [640, 480, '&aa=0'], [320, 240, '&aa=0']]) {
-      const p = await browser.newPage({ viewport: { width: w, height: h } });
-      await p.goto(`http://127.0.0.1:${s2.http}/?token=sesame${q}`);
-      await until(async () => JSON.parse(await p.textContent('#stats')).frames > 30, 15000, 'frames');
-      await p.evaluate(() => { window.fapstreamPerf.frameIntervalsMs.length = 0; });
-      await new Promise((r) => setTimeout(r, 5000));
-      const iv = await p.evaluate(() => window.fapstreamPerf.frameIntervalsMs);
-      console.log(`     render ${w}x${h}${q}: ${(iv.length / 5).toFixed(1)} fps, frame time ` +
-                  `p50 ${percentile(iv, 50).toFixed(2)} ms p99 ${percentile(iv, 99).toFixed(2)} ms`);
-      await p.close();
-    }
-  }
   const connections = await live.evaluate(() => window.fapstreamPerf.connections);
   s2.enc.kill('SIGTERM');
   await s2.enc.done;
@@ -292,10 +376,33 @@ try {
   check(true, 'the page reconnected to the restarted encoder and streams again');
   check(JSON.parse(await bad.textContent('#stats')).state === 'refused',
         'the refused page stayed refused (no reconnect loop)');
+  await bad.close();
+  await live.close();
+  if (bench) {
+    // Frame times at the display rate with the head animating (30 fps stream, looping): with
+    // MSAA (aa=1), the default (no MSAA on a software GL), at two sizes, drawn on the page and
+    // in the render worker. No other page is open (each page draws at the display rate, on
+    // the same two cores).
+    for (const [w, h, q] of [[640, 480, '&aa=1'], [640, 480, ''], [320, 240, ''],
+                             [640, 480, '&draw=worker'], [320, 240, '&draw=worker']]) {
+      const p = await browser.newPage({ viewport: { width: w, height: h } });
+      await p.goto(`http://127.0.0.1:${s3.http}/?token=sesame${q}`);
+      await until(async () => JSON.parse(await p.textContent('#stats')).frames > 30, 15000, 'frames');
+      await p.evaluate(() => { window.fapstreamPerf.frameIntervalsMs.length = 0; });
+      await new Promise((r) => setTimeout(r, 5000));
+      const iv = await p.evaluate(() => window.fapstreamPerf.frameIntervalsMs);
+      console.log(`     render ${w}x${h}${q}: ${(iv.length / 5).toFixed(1)} fps, frame time ` +
+                  `p50 ${percentile(iv, 50).toFixed(2)} ms p99 ${percentile(iv, 99).toFixed(2)} ms`);
+      await p.close();
+    }
+  }
   if (bench) {
     // WASM decode per frame: the page's module decoding a recorded stream (no deformation,
     // then with the FAT applied), 20 passes.
-    const r = await live.evaluate(async () => {
+    // In a page of the web root that draws nothing (a script file shown as text).
+    const wp = await browser.newPage({ viewport: { width: 320, height: 240 } });
+    await wp.goto(`http://127.0.0.1:${s3.http}/fapstream.js`);
+    const r = await wp.evaluate(async () => {
       const { FapClient, loadModule } = await import('./fapstream.js');
       const m = await loadModule(new URL('./wasm/fapstream.mjs', location.href).href);
       const ws = new WebSocket(`ws://${location.host}/ws`);
@@ -328,6 +435,7 @@ try {
     });
     console.log(`     WASM per frame: decode ${r.decode.toFixed(1)} us, decode + FAT + normals ` +
                 `${r.deform.toFixed(1)} us (Face Cap head, 4368 vertices)`);
+    await wp.close();
   }
   s3.enc.kill('SIGTERM');
   await s3.enc.done;
