@@ -1,5 +1,8 @@
 #include "e2e/e2e_util.hpp"
 
+#include <glm/geometric.hpp>
+
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cmath>
@@ -266,6 +269,25 @@ std::vector<float> obj_positions(const std::string& path) {
     v.insert(v.end(), {x, y, z});
   }
   return v;
+}
+
+double mesh_rms_pct_es0(const FaceModel& model, const std::vector<FapFrame>& a,
+                        const std::vector<FapFrame>& b) {
+  const std::size_t nv = model.mesh.positions.size();
+  std::vector<glm::vec3> pa(nv), pb(nv);
+  double sq = 0;
+  for (std::size_t k = 0; k < a.size() && k < b.size(); ++k) {
+    FapFrame fa = a[k], fb = b[k];
+    for (int h = 48; h <= 50; ++h) {
+      fa.clear(h);
+      fb.clear(h);
+    }
+    deform_reference(model, fa, nullptr, pa);
+    deform_reference(model, fb, nullptr, pb);
+    for (std::size_t v = 0; v < nv; ++v) sq += glm::dot(pa[v] - pb[v], pa[v] - pb[v]);
+  }
+  const double n = static_cast<double>(nv * std::min(a.size(), b.size()));
+  return n > 0 ? 100.0 * std::sqrt(sq / n) / model.fapu.ES0 : 0.0;
 }
 
 }  // namespace fapstream::e2e

@@ -8,6 +8,9 @@
 #include <string>
 #include <vector>
 
+#include "fapstream/common/face_model.hpp"
+#include "fapstream/common/fap_frame.hpp"
+
 #include <sys/types.h>
 
 namespace fapstream::e2e {
@@ -87,6 +90,12 @@ std::vector<float> obj_positions(const std::string& path);
 
 // Monotonic seconds.
 double now_s();
+
+// RMS over every vertex and frame of `model` deformed by `a` against it deformed by `b`, head
+// FAPs 48-50 left out (head rotation is not a codec's mesh error), in % of ES0. The frames are
+// paired by index; `a` and `b` must have the same count.
+double mesh_rms_pct_es0(const FaceModel& model, const std::vector<FapFrame>& a,
+                        const std::vector<FapFrame>& b);
 
 // Polls `pred` every 20 ms until it holds or `timeout_s` passes; returns the seconds waited
 // (or a negative value on timeout). Polling a log is how these tests see the encoder's view.

@@ -9,13 +9,11 @@
 #include <vector>
 
 #include <gtest/gtest.h>
-#include <glm/geometric.hpp>
 
 #include "e2e/e2e_util.hpp"
 #include "fapstream/common/face_model.hpp"
 #include "fapstream/common/fap_file.hpp"
 #include "fapstream/common/fap_table.hpp"
-#include "fapstream/common/fat.hpp"
 #include "fapstream/protocol/fap_codec.hpp"
 
 namespace fapstream::e2e {
@@ -109,23 +107,7 @@ TEST(FacecapStream, TransformCodedStreamStaysOnTheMesh) {
   const FapSequence want = read_fap_file(dir + "/ex/anim.fap");
   const FapSequence got = read_fap_file(dir + "/got.fap");
   ASSERT_EQ(got.frames.size(), want.frames.size());
-  const std::size_t nv = model.mesh.positions.size();
-  std::vector<glm::vec3> a(nv), b(nv);
-  double sq = 0;
-  for (std::size_t k = 0; k < want.frames.size(); ++k) {
-    FapFrame w = want.frames[k], g = got.frames[k];
-    for (int h = 48; h <= 50; ++h) {  // head rotation: not the codec's mesh error
-      w.clear(h);
-      g.clear(h);
-    }
-    deform_reference(model, w, nullptr, a);
-    deform_reference(model, g, nullptr, b);
-    for (std::size_t v = 0; v < nv; ++v) {
-      const glm::vec3 d = a[v] - b[v];
-      sq += glm::dot(d, d);
-    }
-  }
-  const double rms_pct = 100.0 * std::sqrt(sq / double(nv * want.frames.size())) / model.fapu.ES0;
+  const double rms_pct = mesh_rms_pct_es0(model, want.frames, got.frames);
   EXPECT_LT(rms_pct, 0.07);
   EXPECT_GT(rms_pct, 0.005);  // quantised
 }

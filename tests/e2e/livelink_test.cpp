@@ -20,13 +20,11 @@
 #include <vector>
 
 #include <gtest/gtest.h>
-#include <glm/geometric.hpp>
 
 #include "e2e/e2e_util.hpp"
 #include "fapstream/common/face_model.hpp"
 #include "fapstream/common/fap_file.hpp"
 #include "fapstream/common/fap_table.hpp"
-#include "fapstream/common/fat.hpp"
 
 namespace fapstream::e2e {
 namespace {
@@ -226,6 +224,17 @@ class LiveInput : public ::testing::Test {
       udp_port = std::atoi(read_file(dir + "/udp.port").c_str());
     return e;
   }
+  // Decoder "a": the first kRows frames into a.fap / a.json; returns it once it streams (null
+  // if it does not within 60 s).
+  std::unique_ptr<Child> start_first_decoder(Encoder& enc) {
+    auto a = start_decoder(dir, enc.port,
+                           {"--frames", std::to_string(kRows), "--save-fap", dir + "/a.fap",
+                            "--stats-json", dir + "/a.json"},
+                           "a");
+    if (wait_until([&] { return count_of(enc.child->log(), "streaming (") == 1; }, 60) < 0)
+      return nullptr;
+    return a;
+  }
   std::string dir;
   std::vector<std::vector<float>> rows;
   int udp_port = 0;
@@ -296,11 +305,8 @@ TEST_F(LiveInput, SurvivesGarbageASecondSubjectALateJoinerAndAPause) {
                        "--fap-transform", "off"});  // step bounds: the scalar codec
   ASSERT_GT(enc.port, 0) << enc.child->log();
   ASSERT_GT(udp_port, 0) << enc.child->log();
-  auto a = start_decoder(dir, enc.port,
-                         {"--frames", std::to_string(kRows), "--save-fap", dir + "/a.fap",
-                          "--stats-json", dir + "/a.json"},
-                         "a");
-  ASSERT_GE(wait_until([&] { return count_of(enc.child->log(), "streaming (") == 1; }, 60), 0);
+  auto a = start_first_decoder(enc);
+  ASSERT_TRUE(a) << enc.child->log();
   const Udp udp(udp_port);
   const std::vector<std::uint8_t> good = packet("phone", 0, &rows[0]);
   std::vector<float> wide(61, 1.f);
@@ -404,11 +410,8 @@ TEST_F(LiveInput, TransformCodedLiveStreamStaysOnTheMesh) {
   Encoder enc = start({"--fps", "30", "--record", dir + "/rec.fap"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
   ASSERT_GT(udp_port, 0) << enc.child->log();
-  auto a = start_decoder(dir, enc.port,
-                         {"--frames", std::to_string(kRows), "--save-fap", dir + "/a.fap",
-                          "--stats-json", dir + "/a.json"},
-                         "a");
-  ASSERT_GE(wait_until([&] { return count_of(enc.child->log(), "streaming (") == 1; }, 60), 0);
+  auto a = start_first_decoder(enc);
+  ASSERT_TRUE(a) << enc.child->log();
   EXPECT_NE(enc.child->log().find("FAPs transform-coded"), std::string::npos) << enc.child->log();
   const Udp udp(udp_port);
   auto send_rows = [&](int from, int to) {
@@ -443,21 +446,7 @@ TEST_F(LiveInput, TransformCodedLiveStreamStaysOnTheMesh) {
   const double bits = json_number(read_file(dir + "/a.json"), "fap_bits_per_frame");
   EXPECT_GT(bits, 40);
   EXPECT_LT(bits, 95);
-  const FaceModel model = load_model_dir(dir + "/ex");
-  const std::size_t nv = model.mesh.positions.size();
-  std::vector<glm::vec3> want(nv), got(nv);
-  double sq = 0;
-  for (std::size_t k = 0; k < fa.frames.size(); ++k) {
-    FapFrame w = rec.frames[k], g = fa.frames[k];
-    for (int h = 48; h <= 50; ++h) {  // head rotation: not the codec's mesh error
-      w.clear(h);
-      g.clear(h);
-    }
-    deform_reference(model, w, nullptr, want);
-    deform_reference(model, g, nullptr, got);
-    for (std::size_t v = 0; v < nv; ++v) sq += glm::dot(want[v] - got[v], want[v] - got[v]);
-  }
-  const double pct = 100.0 * std::sqrt(sq / double(nv * fa.frames.size())) / model.fapu.ES0;
+  const double pct = mesh_rms_pct_es0(load_model_dir(dir + "/ex"), rec.frames, fa.frames);
   std::printf("transform-coded live: %.1f bits/frame, codec error %.3f%% ES0\n", bits, pct);
   EXPECT_LT(pct, kCodecPct);
   EXPECT_GT(pct, 0.005);  // quantised
