@@ -297,8 +297,7 @@ struct Hub::Impl final : public LiveSink {
       if (!e) return;
       if (failure_.empty()) failure_ = std::string(task) + " failed: " + what_of(e);
       if (!o_.quiet) std::fprintf(stderr, "encoder: %s\n", failure_.c_str());
-      shutdown(failure_, false);
-      io_.stop();
+      shutdown(failure_, false);  // viewers get Error(kShuttingDown); the linger bounds the rest
     };
   }
   std::string failure_;
