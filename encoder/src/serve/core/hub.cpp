@@ -230,7 +230,7 @@ struct Hub::Impl final : public LiveSink {
     io_.run();
     write_record();
     // A failed core task stopped the server: the caller reports it like any other Error.
-    if (!failure_.empty()) throw Error("encoder: " + failure_);
+    if (!failure_.empty()) throw Error(failure_);
     if (!o_.quiet && input_) std::fprintf(stderr, "encoder: %s\n", input_->summary().c_str());
     if (!o_.quiet)
       std::fprintf(stderr, "encoder: served %d stream%s\n", streams_ended_,
@@ -260,8 +260,8 @@ struct Hub::Impl final : public LiveSink {
       c->session.emplace(config_, &src_.model, preamble_, "client " + std::to_string(c->id));
       log(*c, "connected");
     }
-    asio::co_spawn(io_, reader(c), conn_task(c, "reader"));
-    asio::co_spawn(io_, writer(c), conn_task(c, "writer"));
+    asio::co_spawn(io_, reader(c), conn_task(c, Task::kReader));
+    asio::co_spawn(io_, writer(c), conn_task(c, Task::kWriter));
   }
 
   // Completion handlers for the coroutines. asio::detached would drop an exception and leave
@@ -278,15 +278,18 @@ struct Hub::Impl final : public LiveSink {
       return "unknown exception";
     }
   }
-  std::function<void(std::exception_ptr)> conn_task(ConnPtr c, const char* task) {
+  enum class Task { kReader, kWriter, kTimeline };
+  std::function<void(std::exception_ptr)> conn_task(ConnPtr c, Task task) {
     return [this, c, task](std::exception_ptr e) {
       if (!e || c->closed) return;
-      const std::string why = std::string("internal error in the ") + task + ": " + what_of(e);
-      if (std::string(task) == "writer") {
+      static constexpr const char* kName[] = {"reader", "writer", "timeline"};
+      const std::string why =
+          std::string("internal error in the ") + kName[static_cast<int>(task)] + ": " + what_of(e);
+      if (task == Task::kWriter) {
         close_conn(c, why);
         return;
       }
-      if (std::string(task) == "reader") c->reader_done = true;
+      if (task == Task::kReader) c->reader_done = true;
       c->queue.clear();
       enqueue(*c, error_frame(ErrorCode::kInternal, why));
       flush_then_close(c, why);
@@ -551,7 +554,7 @@ struct Hub::Impl final : public LiveSink {
         asio::co_spawn(io_, live_timeline(), hub_task("the shared timeline"));
       }
     } else {
-      asio::co_spawn(io_, own_timeline(c), conn_task(c, "timeline"));
+      asio::co_spawn(io_, own_timeline(c), conn_task(c, Task::kTimeline));
     }
   }
 
