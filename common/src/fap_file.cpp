@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <string>
 #include <vector>
 
@@ -30,6 +31,9 @@ std::uint8_t small_int(std::string_view tok, int max, const char* what, std::str
   return static_cast<std::uint8_t>(*d);
 }
 
+// Whole values as integers (MPEG-4's FAP values); a fraction (transform-coded FAPs, the
+// analysis's own values) as the shortest decimal that reads back as the same float, so a
+// .fap written by the decoder holds exactly what it played.
 std::string fmt_value(float v) {
   char buf[64];
   if (v == std::nearbyint(v) && std::abs(v) < 1e9f) {
@@ -37,11 +41,14 @@ std::string fmt_value(float v) {
     if (std::string_view(buf) == "-0") return "0";
     return buf;
   }
-  std::snprintf(buf, sizeof buf, "%.6f", double(v));
-  std::string s = buf;
-  while (!s.empty() && s.back() == '0') s.pop_back();
-  if (!s.empty() && s.back() == '.') s.pop_back();
-  return s;
+  // The fewest decimals that read back exactly (std::to_chars for float is missing from
+  // Emscripten's libc++, which builds this file for the browser page).
+  for (int d = 1; d <= 12; ++d) {
+    std::snprintf(buf, sizeof buf, "%.*f", d, double(v));
+    if (std::strtof(buf, nullptr) == v) return buf;
+  }
+  std::snprintf(buf, sizeof buf, "%.9g", double(v));
+  return buf;
 }
 
 }  // namespace

@@ -179,7 +179,8 @@ void fit_fat_in_target_span(AnalysisResult& r, const ShapeTraining& tr, double r
       a[Eigen::Index(c)] = 0;
       if (!frame.has(t.fap)) continue;
       w.assign(m.intervals(), 0.f);
-      fat_interval_weights(m.borders, frame.get(t.fap), w);
+      // Whole units, as build_fat fits (the drive's FAPs keep their fractions for the stream).
+      fat_interval_weights(m.borders, std::nearbyint(frame.get(t.fap)), w);
       a[Eigen::Index(c)] = double(w[cols[c].k]) * r.model.fapu.unit_of_fap(t.fap);
     }
     g.noalias() += a * a.transpose();

@@ -203,14 +203,19 @@ FapFrame apply_levels(const CodecParams& p, const Levels& levels, bool intra, co
     st.coef[i] = static_cast<std::int32_t>(clampv<std::int64_t>(
         (intra ? 0 : std::int64_t{st.coef[i]}) + levels[i], -kMaxCoefRange, kMaxCoefRange));
   }
+  constexpr std::int64_t kFracLimit = std::int64_t{kReconLimit} << kTransformShift;
   for (std::size_t j = 0; j < n; ++j) {
-    std::int64_t acc = std::int64_t{1} << (kTransformShift - 1);
+    std::int64_t acc = 0;
     for (std::size_t k = 0; k < n; ++k)
       acc += std::int64_t{t.basis[j * n + k]} * st.coef[static_cast<std::size_t>(t.faps[k] - 1)];
     const auto i = static_cast<std::size_t>(t.faps[j] - 1);
-    const std::int64_t v = clampv<std::int64_t>(acc >> kTransformShift, -kReconLimit, kReconLimit);
-    st.value[i] = static_cast<std::int32_t>(v);
-    out.value[i] = static_cast<float>(v);
+    acc = clampv<std::int64_t>(acc, -kFracLimit, kFracLimit);
+    // The value keeps its 1/256 fraction: on a FAT fitted on a rig's shapes a whole FAP unit
+    // moves the mesh by more than the fit's error. The division is exact in double and the
+    // conversion to float rounds to nearest in C++ and WebAssembly alike (exact below 2^15).
+    out.value[i] = static_cast<float>(static_cast<double>(acc) / (1 << kTransformShift));
+    st.value[i] =
+        static_cast<std::int32_t>((acc + (1 << (kTransformShift - 1))) >> kTransformShift);
   }
   for (int fap = 3; fap <= kNumFaps; ++fap) {
     const auto i = static_cast<std::size_t>(fap - 1);
@@ -273,7 +278,10 @@ FapFrame reconstruct(const CodecParams& p, const FapFrame& frame, bool intra, Re
     const int step = fap_step(fap, p.fap_quant);
     const double prev = st.valid ? st.value[i] : 0.0;
     // Absent FAPs hold their value: quantising the previous reconstruction gives exactly it.
-    const double x = frame.mask.test(i) ? static_cast<double>(frame.value[i]) : prev;
+    // Scalar coding is in whole FAP units, as MPEG-4's: a fractional value (the analysis keeps
+    // fractions) is rounded first, so the hold sees whole-unit distances as it was tuned on.
+    const double x =
+        frame.mask.test(i) ? std::nearbyint(static_cast<double>(frame.value[i])) : prev;
     const double target = intra ? x : x - prev;
     const int r = intra ? intra_range(p, fap) : inter_range(p, fap);
     levels[i] = clampv(quantise(target, step), -r, r);

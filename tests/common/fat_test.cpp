@@ -43,7 +43,10 @@ TEST(FatRange, OutermostBordersAndFramesOutside) {
   EXPECT_EQ(r3.hi, 300);
   EXPECT_TRUE(r3.contains(-50.f));
   EXPECT_TRUE(r3.contains(300.f));
-  EXPECT_FALSE(r3.contains(300.5f));
+  EXPECT_TRUE(
+      r3.contains(300.4f));  // a fraction that rounds into the range (fitted on whole units)
+  EXPECT_TRUE(r3.contains(-50.5f));
+  EXPECT_FALSE(r3.contains(300.6f));
   EXPECT_FALSE(r3.contains(-51.f));
   EXPECT_FALSE(fat_range(*fat.find(23)).covered);
   EXPECT_TRUE(fat_range(*fat.find(23)).contains(1e6f));

@@ -288,8 +288,10 @@ TEST_F(LiveInput, ReplayToThreeDecodersEqualsTheCsvPath) {
     EXPECT_EQ(json_number(js, "first_frame_index"), 0);
     EXPECT_EQ(json_number(js, "index_gaps"), 0);
   }
+  // The scalar codec rounds the analysis's fractional FAPs to whole units (half a step), then
+  // holds within one step of no change.
   for (int k = 0; k < kRows; ++k) {
-    EXPECT_LE(worst_steps(got[0].frames[k], rec.frames[k]), 1.0 + 1e-6) << k;
+    EXPECT_LE(worst_steps(got[0].frames[k], rec.frames[k]), 1.5 + 1e-6) << k;
     for (int i = 1; i < 3; ++i)
       for (int fap = 3; fap <= kNumFaps; ++fap)
         ASSERT_EQ(got[i].frames[k].get(fap), got[0].frames[k].get(fap)) << k << " " << fap;
@@ -400,11 +402,12 @@ TEST_F(LiveInput, SurvivesGarbageASecondSubjectALateJoinerAndAPause) {
 // training never saw. Two decoders, the second joining mid-capture: from its first frame it
 // decodes exactly what the first decodes, and on the mesh the decoded stream stays within
 // kCodecPct of the broadcast FAPs (--record, the codec's input), the codec's share of the
-// error, for fewer bits than the scalar codec (measured: 84.7 bits/frame at 0.171% ES0; with
-// --fap-transform off the same packets take 101.0 bits/frame at 0.423%, failing both bounds).
+// error, for fewer bits than the scalar codec (measured: 74.9 bits/frame at 0.065% ES0, the
+// 1/256-unit fractions kept since protocol 7; 84.7 at 0.171% when they were rounded away; with
+// --fap-transform off the same packets take 101.0 bits/frame at 0.453%, failing both bounds).
 TEST_F(LiveInput, TransformCodedLiveStreamStaysOnTheMesh) {
   REQUIRE_FACECAP();
-  constexpr double kCodecPct = 0.2;
+  constexpr double kCodecPct = 0.1;
   const std::vector<std::vector<float>> all = capture_rows(2 * kRows);
   ASSERT_EQ(all.size(), static_cast<std::size_t>(2 * kRows));
   Encoder enc = start({"--fps", "30", "--record", dir + "/rec.fap"});
@@ -445,7 +448,7 @@ TEST_F(LiveInput, TransformCodedLiveStreamStaysOnTheMesh) {
       ASSERT_EQ(fb.frames[k].get(fap), fa.frames[off + k].get(fap)) << k << " " << fap;
   const double bits = json_number(read_file(dir + "/a.json"), "fap_bits_per_frame");
   EXPECT_GT(bits, 40);
-  EXPECT_LT(bits, 95);
+  EXPECT_LT(bits, 85);
   const double pct = mesh_rms_pct_es0(load_model_dir(dir + "/ex"), rec.frames, fa.frames);
   std::printf("transform-coded live: %.1f bits/frame, codec error %.3f%% ES0\n", bits, pct);
   EXPECT_LT(pct, kCodecPct);

@@ -156,14 +156,14 @@ TEST(LiveFrame, EqualsTheCsvPathWithinOneStep) {
         worst_fap = fap;
       }
       ++compared;
-      exact += d == 0;
+      exact += d <= 1e-3;  // the two paths sum the same shapes in another order
     }
   }
   EXPECT_LE(worst_steps, 1) << "FAP " << worst_fap;
   EXPECT_GT(compared, 600u * 40);
   EXPECT_GT(double(exact) / compared, 0.5);
-  std::printf("live vs CSV path: %zu values, %.1f%% identical, worst %d step (FAP %d)\n", compared,
-              100.0 * exact / compared, worst_steps, worst_fap);
+  std::printf("live vs CSV path: %zu values, %.1f%% within 1e-3 units, worst %d step (FAP %d)\n",
+              compared, 100.0 * exact / compared, worst_steps, worst_fap);
   EXPECT_EQ(r.eye_fap_source[0], "mesh");  // Face Cap has eyeballs: --eye-faps auto keeps them
   EXPECT_EQ(r.eye_fap_source[1], "mesh");
 
@@ -239,12 +239,12 @@ TEST(CaptureEyeFaps, HeadWithoutEyeballsTakesTheCaptureAngles) {
     return std::atan2(std::sin(a.y), std::cos(a.y) * std::cos(a.x)) / 1e-5;
   };
   // Pure yaw and pure pitch: the angles themselves (0.2 rad = 20,000 AU).
-  EXPECT_EQ(faps.frames[0].get(23), -20000);
-  EXPECT_EQ(faps.frames[0].get(25), 0);
-  EXPECT_EQ(faps.frames[1].get(23), 0);
-  EXPECT_EQ(faps.frames[1].get(25), -10000);
-  EXPECT_EQ(faps.frames[0].get(24), 30000);
-  EXPECT_EQ(faps.frames[1].get(26), 25000);
+  EXPECT_NEAR(faps.frames[0].get(23), -20000, 0.01);
+  EXPECT_NEAR(faps.frames[0].get(25), 0, 0.01);
+  EXPECT_NEAR(faps.frames[1].get(23), 0, 0.01);
+  EXPECT_NEAR(faps.frames[1].get(25), -10000, 0.01);
+  EXPECT_NEAR(faps.frames[0].get(24), 30000, 0.01);
+  EXPECT_NEAR(faps.frames[1].get(26), 25000, 0.01);
   for (std::size_t f = 0; f < 4; ++f) {
     EXPECT_NEAR(faps.frames[f].get(23), yaw_au(left[f]), 1.0) << f;
     EXPECT_NEAR(faps.frames[f].get(25), pitch_au(left[f]), 1.0) << f;
@@ -283,14 +283,14 @@ TEST(CaptureEyeFaps, ModesAndErrors) {
   auto src = set_capture_eye_faps(a, eyes, glm::mat3(1.f), angles, angles, "auto");
   EXPECT_EQ(src[0], "mesh");
   EXPECT_EQ(src[1], "capture");
-  EXPECT_EQ(a.frames[1].get(23), 777);
-  EXPECT_EQ(a.frames[1].get(24), -10000);
+  EXPECT_NEAR(a.frames[1].get(23), 777, 0.01);
+  EXPECT_NEAR(a.frames[1].get(24), -10000, 0.01);
 
   FapSequence c = measured();
   src = set_capture_eye_faps(c, eyes, glm::mat3(1.f), angles, angles, "capture");
   EXPECT_EQ(src[0], "capture");
-  EXPECT_EQ(c.frames[1].get(23), -10000);
-  EXPECT_EQ(c.frames[1].get(25), 0);
+  EXPECT_NEAR(c.frames[1].get(23), -10000, 0.01);
+  EXPECT_NEAR(c.frames[1].get(25), 0, 0.01);
 
   FapSequence m = measured();
   src = set_capture_eye_faps(m, eyes, glm::mat3(1.f), angles, angles, "mesh");

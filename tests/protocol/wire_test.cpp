@@ -75,7 +75,7 @@ TEST(Wire, FactsAreFixed) {
 
 TEST(Messages, HelloGoldenBytes) {
   const B p = encode_hello(Hello{kProtocolVersion, ClientMode::kHigher, "ab"});
-  const B want = {'F', 'A', 'P', 'S', 6, 0, 1, 2, 0, 'a', 'b'};  // version 6
+  const B want = {'F', 'A', 'P', 'S', 7, 0, 1, 2, 0, 'a', 'b'};  // version 7
   EXPECT_EQ(p, want);
   const B f = frame_message(MsgType::kHello, p);
   ASSERT_EQ(f.size(), 9 + p.size());
@@ -95,10 +95,11 @@ TEST(Messages, HelloVersionMismatchAndBadInput) {
   EXPECT_EQ(decode_hello(p).version, 9);
   B bad = {'F', 'A', 'P', 'X', 1, 0, 0, 0, 0};
   EXPECT_THROW(decode_hello(bad), Error);
-  B mode = {'F', 'A', 'P', 'S', 6, 0, 7, 0, 0};
+  constexpr auto v = static_cast<std::uint8_t>(kProtocolVersion);  // the current version
+  B mode = {'F', 'A', 'P', 'S', v, 0, 7, 0, 0};
   EXPECT_THROW(decode_hello(mode), Error);
   EXPECT_THROW(encode_hello(Hello{1, ClientMode::kLower, std::string(257, 'x')}), Error);
-  B longtok = {'F', 'A', 'P', 'S', 6, 0, 0, 0x01, 0x01};  // token length 257
+  B longtok = {'F', 'A', 'P', 'S', v, 0, 0, 0x01, 0x01};  // token length 257
   longtok.resize(longtok.size() + 257, 'x');
   EXPECT_THROW(decode_hello(longtok), Error);
 }

@@ -102,7 +102,8 @@ function readFap(file) {
       if (!mask[fap - 1]) continue;
       if (fap === 1) k += 4;
       else if (fap === 2) k += 6;
-      else values[fap - 1] = vals[k++];
+      // The writer prints the shortest decimal that reads back as the same float32.
+      else values[fap - 1] = Math.fround(vals[k++]);
     }
     frames.push({ mask, values });
   }
@@ -163,19 +164,21 @@ function readObjPositions(file) {
   return out;
 }
 
-// Every FAP of every frame the page recorded against decoder --save-fap: [compared, differ].
+// Every FAP of every frame the page recorded against decoder --save-fap: [compared, differ,
+// values with a fraction (a transform-coded stream's 1/256 units)].
 function compareFaps(got, want) {
-  let mismatches = 0, compared = 0;
+  let mismatches = 0, compared = 0, fractional = 0;
   for (let i = 0; i < Math.min(got.length, want.length); i++) {
     if (got[i].index !== i) mismatches++;
     for (let f = 3; f <= 68; f++) {
       if (got[i].mask[f - 1] !== want[i].mask[f - 1]) mismatches++;
       if (!want[i].mask[f - 1]) continue;
       compared++;
+      if (!Number.isInteger(want[i].values[f - 1])) fractional++;
       if (got[i].values[f - 1] !== want[i].values[f - 1]) mismatches++;
     }
   }
-  return [compared, mismatches];
+  return [compared, mismatches, fractional];
 }
 
 // The held frame's vertices in the page (decode_worker.js `held`, float32) against the native
@@ -328,10 +331,10 @@ try {
     const nativeT = JSON.parse(fs.readFileSync(path.join(tmp, 'native-t.json'), 'utf8'));
     check(gotT.length === wantT.length && gotT.length === 2028,
           `transform-coded: page decoded ${gotT.length} frames, decoder ${wantT.length}`);
-    const [comparedT, differT] = compareFaps(gotT, wantT);
-    check(differT === 0 && comparedT > 0,
+    const [comparedT, differT, fracT] = compareFaps(gotT, wantT);
+    check(differT === 0 && comparedT > 0 && fracT > comparedT / 2,
           `transform-coded: every FAP value identical to decoder --save-fap (${comparedT} values, ` +
-          `${differT} differ)`);
+          `${fracT} with a fraction, ${differT} differ)`);
     for (const k of ['frames', 'preamble_bytes'])
       check(statsT[k] === nativeT[k], `transform-coded: stats.${k} = ${statsT[k]} (decoder: ${nativeT[k]})`);
     check(Math.abs(statsT.fap_bits_per_frame - nativeT.fap_bits_per_frame) <= 1e-4 * nativeT.fap_bits_per_frame,

@@ -179,8 +179,7 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
       const auto p = frames.frame(f);
       FapFrame& out = seq.frames[f];
       for (const Tr& t : tr)
-        out.set(t.fap, static_cast<float>(
-                           std::nearbyint(glm::dot(p[t.v] - neutral[t.v], t.dir) / t.unit)));
+        out.set(t.fap, static_cast<float>(glm::dot(p[t.v] - neutral[t.v], t.dir) / t.unit));
       for (std::size_t e = 0; e < eyes.size(); ++e) {
         pts.resize(fits[e].idx.size());
         for (std::size_t i = 0; i < pts.size(); ++i) pts[i] = p[fits[e].idx[i]];
@@ -197,9 +196,9 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
       }
       if (f < head.size()) {
         const glm::vec3 ang = head_angles(head[f].rotation);
-        out.set(48, static_cast<float>(std::nearbyint(ang.x / kAngleUnit)));
-        out.set(49, static_cast<float>(std::nearbyint(ang.y / kAngleUnit)));
-        out.set(50, static_cast<float>(std::nearbyint(ang.z / kAngleUnit)));
+        out.set(48, static_cast<float>(ang.x / kAngleUnit));
+        out.set(49, static_cast<float>(ang.y / kAngleUnit));
+        out.set(50, static_cast<float>(ang.z / kAngleUnit));
       }
     }
     const std::lock_guard<std::mutex> lock(mu);
@@ -220,8 +219,8 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
     const glm::mat3 tt = glm::transpose(t);
     for (std::size_t f = 0; f < nf; ++f) {
       const glm::vec2 yp = eye_yaw_pitch(tt * rot[e][f] * t);
-      seq.frames[f].set(eyes[e].yaw_fap, static_cast<float>(std::nearbyint(yp.x / kAngleUnit)));
-      seq.frames[f].set(eyes[e].pitch_fap, static_cast<float>(std::nearbyint(yp.y / kAngleUnit)));
+      seq.frames[f].set(eyes[e].yaw_fap, static_cast<float>(yp.x / kAngleUnit));
+      seq.frames[f].set(eyes[e].pitch_fap, static_cast<float>(yp.y / kAngleUnit));
     }
     if (!fit_eyes) continue;  // the model's centre stays: its FAT turns the eye about it
     // Ridge toward the centroid: rotations about one axis leave the centre free along it.

@@ -391,10 +391,23 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
 
 }  // namespace
 
+FapSequence whole_units(const FapSequence& faps) {
+  FapSequence out = faps;
+  for (FapFrame& f : out.frames)
+    for (int fap = 3; fap <= kNumFaps; ++fap)
+      if (f.has(fap)) f.set(fap, std::nearbyint(f.get(fap)));
+  return out;
+}
+
 Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, const Mesh& mesh,
-              const FdpMap& fdps, const FapuValues& fapu, const FapSequence& faps,
+              const FdpMap& fdps, const FapuValues& fapu, const FapSequence& measured,
               std::span<const EyeInfo> eyes, const AnalysisOptions& options,
               StageSeconds& seconds) {
+  // Fitted on whole units: a fit on the fractions leans on small FAP differences that a
+  // whole-unit stream rounds away (measured: the scalar codec's error on a shapes FAT 2.3x),
+  // while a whole-unit fit played with the fractions loses next to nothing (R 0.014 against
+  // 0.010 on S88): docs/extraction.md, "Fractional FAP values".
+  const FapSequence faps = whole_units(measured);
   const std::size_t nv = neutral.size();
   const std::size_t nf = frames.frame_count();
   const int threads = std::max(options.threads, 1);

@@ -22,7 +22,8 @@ glm::mat3 angles_matrix(glm::vec3 ypr, bool eye) {
   return glm::mat3_cast(livelink_rotation(ypr, eye));
 }
 
-float au(double radians) { return static_cast<float>(std::nearbyint(radians / kAngleUnit)); }
+// Not rounded: the analysis keeps fractional FAP values, as analyse_faps does.
+float au(double radians) { return static_cast<float>(radians / kAngleUnit); }
 
 int round_up_delta(double levels) {
   const int r = static_cast<int>(std::ceil(levels / kRangeDelta)) * kRangeDelta;
@@ -159,7 +160,7 @@ FapFrame LiveFrameAnalyser::frame(const LiveLinkSample& s, glm::vec3* head_trans
   for (const Translation& t : tr_) {
     double v = 0;
     for (std::size_t k = 0; k < kArkitShapes; ++k) v += double(t.coeff[k]) * s.weights[k];
-    out.set(t.fap, static_cast<float>(std::nearbyint(v)));
+    out.set(t.fap, static_cast<float>(v));
   }
   const glm::mat3 qt = glm::transpose(q_);
   for (const Eye& e : eyes_) {

@@ -17,7 +17,9 @@ FapSequence parse_fap(std::string_view text, std::string_view source);
 FapSequence read_fap_file(const std::string& path);
 
 // Writes version 2.1 with 68 mask entries; values printed as integers when they are
-// integral, otherwise with up to 6 significant decimals. The head-translation channel is
+// integral, otherwise as the shortest decimal that reads back as the same float (FAP values
+// with fractions: the analysis's, or a transform-coded stream's 1/256 units; MPEG-4 readers
+// that expect integers want `--codec mpeg4` streams). The head-translation channel is
 // written as a '# fapstream-head-translation' comment block after the frames, which other
 // readers ignore.
 std::string format_fap(const FapSequence& seq);

@@ -65,11 +65,15 @@ glm::vec3 fat_eval(const FatMeshEntry& entry, std::size_t m, float value, double
 // its mesh entries (the encoder's outermost borders are the extreme values of the motion the
 // FAT was fitted on, so a side never seen ends at 0). A table without mesh entries (rigid
 // only) has no range: `covered` false. Values outside the range are extrapolated linearly.
+// The encoder fits on whole units (build_fat), so a fractional value is inside when it rounds
+// into the range.
 struct FatRange {
   int fap = 0;
   bool covered = false;
   std::int32_t lo = 0, hi = 0;
-  bool contains(float value) const { return !covered || (value >= lo && value <= hi); }
+  bool contains(float value) const {
+    return !covered || (value >= float(lo) - 0.5f && value <= float(hi) + 0.5f);
+  }
 };
 FatRange fat_range(const FatTable& table);
 

@@ -147,11 +147,16 @@ std::vector<EyeInfo> find_eyes(const Mesh& mesh, const FdpMap& fdps);
 // every FAP whose FDP is mapped; eyeball yaw/pitch (23-26, AU) from the rigid fit of each
 // eye sub-mesh (R = T Rx(pitch) Ry(yaw) T^T, the FAT's order, T = EyeInfo::axes from
 // fit_eye_axes), which also sets EyeInfo::centre;
-// head FAPs 48-50 (AU) from `head` and head_translation from its translations. Values are
-// rounded to integers (FAP units), as the standard's .fap streams carry them.
+// head FAPs 48-50 (AU) from `head` and head_translation from its translations. Values keep
+// their fractions (FAP units, not rounded): the stream carries them where its codec can
+// (transform coding, 1/256 unit); the FAT is fitted on them rounded (build_fat).
 // fit_eyes false: `eyes` are kept as given (centre and axes of a model built before) and the
 // eye angles are read in those axes. fit_axes false (with fit_eyes): EyeInfo::axes = the head's
 // axes (identity) instead of fit_eye_axes.
+// `faps` with FAPs 3-68 rounded to whole units (nearest; FAPs 1-2 and the head-translation
+// channel as they are).
+FapSequence whole_units(const FapSequence& faps);
+
 FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
                          const FdpMap& fdps, const FapuValues& fapu,
                          std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes, int threads,
@@ -166,6 +171,9 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
 // peak motion is < options.fat_keep_pct_es0 % of ES0, or that are cut off from the FAP's FDP,
 // are dropped and the rest refitted, in rounds), and rigid entries for the eyeballs. Stage
 // times are added to `seconds`.
+// `faps` may carry fractions: the fit uses them rounded to whole units (whole_units), so the
+// FAT holds for a whole-unit stream (MPEG-4's, the scalar codec's) as well as for exact
+// values (docs/extraction.md, "Fractional FAP values").
 Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, const Mesh& mesh,
               const FdpMap& fdps, const FapuValues& fapu, const FapSequence& faps,
               std::span<const EyeInfo> eyes, const AnalysisOptions& options, StageSeconds& seconds);

@@ -34,8 +34,11 @@ inline constexpr int kMaxPredictGain = 1024;  // 4.0
 // (n of them, ascending, in the mask) are not quantised one by one; the encoder codes n
 // integer coefficient levels instead, one in the slot of each of these FAPs (slot k is the
 // slot of faps[k]), and the reconstruction of FAP faps[j] is
-//   value_j = (sum_k basis[j * n + k] * coef_k + 2^(kTransformShift-1)) >> kTransformShift
-// in FAP units (integer maths: every decoder agrees bit for bit), where coef_k is the
+//   value_j = (sum_k basis[j * n + k] * coef_k) / 2^kTransformShift
+// in FAP units: the sum in int64, the quotient a multiple of 1/256 unit, exact in double and
+// rounded to the nearest float (exact below 2^15 units), so every decoder agrees bit for bit.
+// Transformed FAPs thus carry fractions (since protocol 7); scalar-coded FAPs are whole units.
+// coef_k is the
 // coefficient's level (intra frames) or the running sum of its delta levels (inter frames).
 // So `basis` is FAP units per coefficient level in 1/2^kTransformShift. The encoder fits it
 // to the model's mesh metric and the session's motion (fit_transform, encoder/tuning.hpp):
@@ -167,7 +170,7 @@ void fit_predictors(CodecParams& params, std::span<const FapFrame> frames,
 void fit_codec(CodecParams& params, std::span<const FapFrame> frames,
                const QuantTuning& tuning = {});
 
-// Reconstructed values are kept in [-kReconLimit, kReconLimit] FAP units (exact in float).
+// Reconstructed values are kept in [-kReconLimit, kReconLimit] FAP units.
 inline constexpr std::int32_t kReconLimit = 1 << 23;
 
 // Rounding with no dead zone: level = sign(x) * floor(|x| / step + 1/2).
@@ -175,8 +178,9 @@ std::int32_t quantise(double x, int step);
 
 // Per-FAP closed-loop state: the reconstructed value (integer FAP units) of the last frame.
 struct ReconState {
-  std::array<std::int32_t, kNumFaps> value{};  // index fap-1; unused for FAPs 1/2
-  std::array<std::int32_t, kNumFaps> coef{};   // transform coefficient levels, by slot
+  // index fap-1; unused for FAPs 1/2; a transformed FAP's value rounded to whole units
+  std::array<std::int32_t, kNumFaps> value{};
+  std::array<std::int32_t, kNumFaps> coef{};  // transform coefficient levels, by slot
   Viseme viseme;
   Expression expression;
   bool valid = false;  // false before the first intra frame
