@@ -90,9 +90,10 @@ TEST(FacecapStream, TransformCodedStreamStaysOnTheMesh) {
   ex_args.insert(ex_args.end(), {"--extract", dir + "/ex", "--quiet"});
   auto ex = std::make_unique<Child>(ex_args, dir + "/extract.log");
   ASSERT_EQ(ex->wait(120), 0) << ex->log();
-  std::vector<std::string> enc_args = head;
-  enc_args.insert(enc_args.end(), {"--clients", "1"});
-  Encoder enc = start_encoder(dir, enc_args);
+  // The extraction's model and FAPs (the same analysis the encoder would run again: half this
+  // test's time under ASan): the .fap holds the analysis's fractions exactly.
+  Encoder enc = start_encoder(dir, {"--fap", dir + "/ex/anim.fap", "--model", dir + "/ex",
+                                    "--clients", "1"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
   EXPECT_NE(enc.child->log().find("FAPs transform-coded"), std::string::npos) << enc.child->log();
   auto dec = start_decoder(
