@@ -42,6 +42,9 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"png", "obj", "ply"}))
       ->capture_default_str();
   app.add_option("--save-fap", o.save_fap, "Write the received FAPs as a .fap file");
+  app.add_flag("--fap-integers", o.fap_integers,
+               "--save-fap in whole FAP units, for players that read only integers (default: "
+               "exactly the decoded values, 1/256 units for a transform-coded stream)");
   app.add_option("--stats-json", o.stats_json, "Write stream statistics as JSON");
   app.add_option("--token", o.token, "Shared secret for the encoder");
   app.add_flag("--reconnect", o.reconnect, "Reconnect to a live stream when it drops");

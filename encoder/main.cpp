@@ -59,6 +59,9 @@ int main(int argc, char** argv) {
   auto* an = app.add_option_group("Analysis");
   an->add_option("--extract", o.extract,
                  "Write DIR/model.obj face.fdp face.fat face.wrl anim.fap report.json");
+  app.add_flag("--fap-integers", o.fap_integers,
+               "Write .fap files (--extract's anim.fap, --record) in whole FAP units, for "
+               "players that read only integers (default: the analysis's fractions)");
   an->add_option("--fat-fit", o.fat_fit,
                  "FAT displacement fit: lsq (joint least squares) or paper (min/max frames)")
       ->check(CLI::IsMember({"lsq", "paper"}))

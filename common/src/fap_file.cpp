@@ -201,6 +201,14 @@ static void append_value(std::string& out, const std::string& value) {
   out += value;
 }
 
+FapSequence whole_units(const FapSequence& faps) {
+  FapSequence out = faps;
+  for (FapFrame& f : out.frames)
+    for (int fap = 3; fap <= kNumFaps; ++fap)
+      if (f.has(fap)) f.set(fap, std::nearbyint(f.get(fap)));
+  return out;
+}
+
 std::string format_fap(const FapSequence& seq) {
   std::string name = seq.name.empty() ? std::string("fapstream") : seq.name;
   for (char& c : name)

@@ -246,7 +246,7 @@ void StreamReceiver::finish(double seconds) {
   if (!o_.save_fap.empty() && !saved_.frames.empty()) {
     if (!saved_.head_translation.empty())
       saved_.head_translation.resize(saved_.frames.size(), glm::vec3(0.f));
-    write_fap_file(o_.save_fap, saved_);
+    write_fap_file(o_.save_fap, o_.fap_integers ? whole_units(saved_) : saved_);
   }
   if (!o_.stats_json.empty()) write_file_atomic(o_.stats_json, format_connect_stats_json(stats_));
 }

@@ -493,7 +493,7 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
   make_dirs(dir);
   save_model_dir(dir, r.model);
   write_file_atomic(dir + "/face.wrl", format_fat_vrml(r.model.fat, r.model.mesh));
-  write_fap_file(dir + "/anim.fap", r.faps);
+  write_fap_file(dir + "/anim.fap", o.fap_integers ? whole_units(r.faps) : r.faps);
   // The FDPs drawn on the neutral (head frame), whichever way they were chosen; with --fdp auto
   // face.fdp also carries each point's rule and the missing points as comments.
   write_file_atomic(dir + "/fdp.png",

@@ -93,6 +93,38 @@ TEST(FapFile, RoundTripKeepsEverything) {
   EXPECT_NE(text.find("\n1 100 -2.5 12345\n"), std::string::npos) << text;
 }
 
+// Fractional values (the analysis's, a transform-coded stream's 1/256 units) read back as the
+// same float, printed with the fewest decimals that do; whole_units rounds FAPs 3-68 only.
+TEST(FapFile, FractionsReadBackExactlyAndWholeUnitsRounds) {
+  FapSequence s;
+  const float vals[] = {1234.00390625f, -0.00390625f, 0.1f, -7.3f, 1e-7f, 32767.99609375f};
+  for (float v : vals) {
+    FapFrame f;
+    f.set(3, v);
+    f.set(48, -v);
+    f.mask.set(0);
+    f.viseme = {5, 9, 63, 1};
+    s.frames.push_back(f);
+  }
+  const std::string text = format_fap(s);
+  EXPECT_NE(text.find(" 1234.0039 "), std::string::npos) << text;  // the float nearest to it
+  EXPECT_NE(text.find(" 0.1 "), std::string::npos) << text;
+  const FapSequence b = parse_fap(text, "frac.fap");
+  ASSERT_EQ(b.frames.size(), s.frames.size());
+  for (std::size_t i = 0; i < s.frames.size(); ++i) {
+    EXPECT_EQ(b.frames[i].get(3), s.frames[i].get(3)) << i;
+    EXPECT_EQ(b.frames[i].get(48), s.frames[i].get(48)) << i;
+  }
+  const FapSequence w = whole_units(s);
+  EXPECT_EQ(w.frames[0].get(3), 1234.f);
+  EXPECT_EQ(w.frames[3].get(3), -7.f);
+  EXPECT_EQ(w.frames[3].get(48), 7.f);
+  EXPECT_EQ(w.frames[5].get(3), 32768.f);
+  EXPECT_EQ(w.frames[0].viseme, s.frames[0].viseme);
+  EXPECT_EQ(w.frames[0].mask, s.frames[0].mask);
+  EXPECT_EQ(format_fap(w).find('.', format_fap(w).find("\n0 ")), std::string::npos);
+}
+
 TEST(FapFile, MalformedInputsNameTheLine) {
   const std::string m3 = mask_line({3});
   expect_error([] { parse_fap("", "e.fap"); }, "e.fap: empty .fap file");

@@ -92,13 +92,16 @@ TEST(FacecapStream, TransformCodedStreamStaysOnTheMesh) {
   ASSERT_EQ(ex->wait(120), 0) << ex->log();
   // The extraction's model and FAPs (the same analysis the encoder would run again: half this
   // test's time under ASan): the .fap holds the analysis's fractions exactly.
-  Encoder enc = start_encoder(dir, {"--fap", dir + "/ex/anim.fap", "--model", dir + "/ex",
-                                    "--clients", "1"});
+  Encoder enc =
+      start_encoder(dir, {"--fap", dir + "/ex/anim.fap", "--model", dir + "/ex", "--clients", "2"});
   ASSERT_GT(enc.port, 0) << enc.child->log();
   EXPECT_NE(enc.child->log().find("FAPs transform-coded"), std::string::npos) << enc.child->log();
   auto dec = start_decoder(
       dir, enc.port, {"--save-fap", dir + "/got.fap", "--stats-json", dir + "/s.json"}, "dec");
+  auto whole =
+      start_decoder(dir, enc.port, {"--save-fap", dir + "/int.fap", "--fap-integers"}, "int");
   ASSERT_EQ(dec->wait(120), 0) << dec->log();
+  ASSERT_EQ(whole->wait(120), 0) << whole->log();
   ASSERT_EQ(enc.child->wait(30), 0) << enc.child->log();
   const std::string js = read_file(dir + "/s.json");
   EXPECT_EQ(json_number(js, "frames"), 1939);
@@ -111,6 +114,20 @@ TEST(FacecapStream, TransformCodedStreamStaysOnTheMesh) {
   const double rms_pct = mesh_rms_pct_es0(model, want.frames, got.frames);
   EXPECT_LT(rms_pct, 0.07);
   EXPECT_GT(rms_pct, 0.005);  // quantised
+  // The decoded values carry the transform's 1/256 fractions; --fap-integers writes them
+  // rounded to whole units (what an integer-only .fap reader wants).
+  const FapSequence ints = read_fap_file(dir + "/int.fap");
+  ASSERT_EQ(ints.frames.size(), got.frames.size());
+  std::size_t fractional = 0, values = 0;
+  for (std::size_t k = 0; k < got.frames.size(); ++k)
+    for (int fap = 3; fap <= kNumFaps; ++fap) {
+      if (!got.frames[k].has(fap)) continue;
+      ++values;
+      const float v = got.frames[k].get(fap);
+      fractional += v != std::nearbyint(v);
+      ASSERT_EQ(ints.frames[k].get(fap), std::nearbyint(v)) << k << " " << fap;
+    }
+  EXPECT_GT(fractional, values / 2);
 }
 
 // A Live Link capture drives the head; the decoder dumps every frame of the received model.

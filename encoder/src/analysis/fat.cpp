@@ -14,6 +14,7 @@
 #include <Eigen/Dense>
 #include <glm/geometric.hpp>
 
+#include "fapstream/common/fap_file.hpp"
 #include "fapstream/common/fap_table.hpp"
 #include "fapstream/common/progress.hpp"
 #include "fapstream/encoder/analysis.hpp"
@@ -390,14 +391,6 @@ LsqOut fit_lsq(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
 }
 
 }  // namespace
-
-FapSequence whole_units(const FapSequence& faps) {
-  FapSequence out = faps;
-  for (FapFrame& f : out.frames)
-    for (int fap = 3; fap <= kNumFaps; ++fap)
-      if (f.has(fap)) f.set(fap, std::nearbyint(f.get(fap)));
-  return out;
-}
 
 Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, const Mesh& mesh,
               const FdpMap& fdps, const FapuValues& fapu, const FapSequence& measured,

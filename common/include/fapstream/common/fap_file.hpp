@@ -18,11 +18,15 @@ FapSequence read_fap_file(const std::string& path);
 
 // Writes version 2.1 with 68 mask entries; values printed as integers when they are
 // integral, otherwise as the shortest decimal that reads back as the same float (FAP values
-// with fractions: the analysis's, or a transform-coded stream's 1/256 units; MPEG-4 readers
-// that expect integers want `--codec mpeg4` streams). The head-translation channel is
+// with fractions: the analysis's, or a transform-coded stream's 1/256 units; for readers that
+// expect integers the tools take --fap-integers: whole_units). The head-translation channel is
 // written as a '# fapstream-head-translation' comment block after the frames, which other
 // readers ignore.
 std::string format_fap(const FapSequence& seq);
+
+// `faps` with FAPs 3-68 rounded to whole units (nearest), FAPs 1-2 and the head-translation
+// channel as they are: what MPEG-4's integer FAP values (and a reader like Greta's) want.
+FapSequence whole_units(const FapSequence& faps);
 void write_fap_file(const std::string& path, const FapSequence& seq);  // atomic
 
 }  // namespace fapstream

@@ -21,8 +21,9 @@ struct DecoderOptions {
   std::string dump;            // --dump DIR
   std::string format = "png";  // png | obj | ply
   int width = 640, height = 480;
-  std::string save_fap;    // --save-fap FILE.fap
-  std::string stats_json;  // --stats-json FILE
+  std::string save_fap;       // --save-fap FILE.fap
+  bool fap_integers = false;  // --fap-integers: --save-fap in whole FAP units
+  std::string stats_json;     // --stats-json FILE
   std::string token;
   bool reconnect = false;
   std::uint64_t max_frames = 0;  // --frames N: stop after N decoded frames (0 = to the end)

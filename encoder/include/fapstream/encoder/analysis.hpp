@@ -153,10 +153,6 @@ std::vector<EyeInfo> find_eyes(const Mesh& mesh, const FdpMap& fdps);
 // fit_eyes false: `eyes` are kept as given (centre and axes of a model built before) and the
 // eye angles are read in those axes. fit_axes false (with fit_eyes): EyeInfo::axes = the head's
 // axes (identity) instead of fit_eye_axes.
-// `faps` with FAPs 3-68 rounded to whole units (nearest; FAPs 1-2 and the head-translation
-// channel as they are).
-FapSequence whole_units(const FapSequence& faps);
-
 FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
                          const FdpMap& fdps, const FapuValues& fapu,
                          std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes, int threads,

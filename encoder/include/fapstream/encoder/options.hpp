@@ -54,12 +54,13 @@ struct EncoderOptions {
   double synth_fps = 25.0;
 
   // Modes.
-  std::string synth_out;  // --synth-out DIR
-  std::string extract;    // --extract DIR
-  std::string listen;     // --listen [HOST:]PORT: TCP decoders (serve/tcp)
-  std::string http;       // --http [HOST:]PORT: the viewer page + WebSocket (serve/websocket)
-  std::string web_root;   // --web-root DIR: the page's files (default: the installed/built web/)
-  std::string publish;    // --publish nats://HOST:PORT: NATS fan-out (serve/nats), --subject NAME
+  std::string synth_out;      // --synth-out DIR
+  std::string extract;        // --extract DIR
+  bool fap_integers = false;  // --fap-integers: anim.fap and --record in whole FAP units
+  std::string listen;         // --listen [HOST:]PORT: TCP decoders (serve/tcp)
+  std::string http;           // --http [HOST:]PORT: the viewer page + WebSocket (serve/websocket)
+  std::string web_root;  // --web-root DIR: the page's files (default: the installed/built web/)
+  std::string publish;   // --publish nats://HOST:PORT: NATS fan-out (serve/nats), --subject NAME
 
   // Streaming.
   std::string fap_file;             // --fap FILE.fap

@@ -725,7 +725,8 @@ struct Hub::Impl final : public LiveSink {
         if (!o_.quiet) std::fprintf(stderr, "encoder: --record: nothing was broadcast, no file\n");
         return;
       }
-      write_fap_file(o_.record, record_);  // temp file + rename: whole or absent
+      // temp file + rename: whole or absent
+      write_fap_file(o_.record, o_.fap_integers ? whole_units(record_) : record_);
       if (!o_.quiet)
         std::fprintf(stderr, "encoder: recorded %zu frames to %s\n", record_.frames.size(),
                      o_.record.c_str());
