@@ -37,9 +37,9 @@ inline constexpr int kMaxPredictGain = 1024;  // 4.0
 //   value_j = (sum_k basis[j * n + k] * coef_k) / 2^kTransformShift
 // in FAP units: the sum in int64, the quotient a multiple of 1/256 unit, exact in double and
 // rounded to the nearest float (exact below 2^15 units), so every decoder agrees bit for bit.
-// Transformed FAPs thus carry fractions (since protocol 7); scalar-coded FAPs are whole units.
-// coef_k is the
-// coefficient's level (intra frames) or the running sum of its delta levels (inter frames).
+// Transformed FAPs thus carry fractions (since protocol 7); scalar-coded FAPs are whole units
+// (reconstruct rounds their input first). coef_k is the coefficient's level (intra frames) or
+// the running sum of its delta levels (inter frames).
 // So `basis` is FAP units per coefficient level in 1/2^kTransformShift. The encoder fits it
 // to the model's mesh metric and the session's motion (fit_transform, encoder/tuning.hpp):
 // one coefficient step moves the mesh about equally in every direction and most of the
