@@ -3,6 +3,7 @@
 // Head: Face Cap (Bannaflak, Niels Jansson); captures: Alexandre Donciu-Julin (MIT).
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <string>
 
@@ -64,6 +65,23 @@ TEST(ShapeTraining, FacecapDriveCoversEveryTargetAndCouplesTheGaze) {
   EXPECT_FLOAT_EQ(w[target(d, "eyeLookOut_L")], 0.f);
   EXPECT_NEAR(w[target(d, "eyeLookDown_L")], 0.652f, 1e-6);
   EXPECT_FLOAT_EQ(w[target(d, "eyeLookUp_R")], 0.f);
+  // The mixtures that look somewhere turn the right eye in by ARKit's vergence (LeftEyeYaw -
+  // RightEyeYaw = -0.063 rad in every capture), +-0.03, and pitch it +-0.01 apart; each eye's
+  // gaze shapes follow its own angles.
+  std::size_t verged = 0;
+  for (std::size_t f = 0; f < nf; ++f) {
+    const glm::vec3 l = d.left_eye[f], r = d.right_eye[f];
+    if (l == r) continue;
+    ++verged;
+    EXPECT_GE(r.x - l.x, 0.033f - 1e-6f) << f;
+    EXPECT_LE(r.x - l.x, 0.093f + 1e-6f) << f;
+    EXPECT_LE(std::fabs(r.y - l.y), 0.01f + 1e-6f) << f;
+    const float* wf = d.weights.data() + f * nt;
+    EXPECT_FLOAT_EQ(wf[target(d, "eyeLookOut_R")], std::min(1.f, 1.1f * std::max(r.x, 0.f)));
+    EXPECT_FLOAT_EQ(wf[target(d, "eyeLookIn_L")], std::min(1.f, 2.2f * std::max(l.x, 0.f)));
+  }
+  EXPECT_GT(verged, t.random / 3);
+  EXPECT_LT(verged, t.random * 2 / 3);
   // Same options, same drive.
   EXPECT_EQ(make_shape_training(kGlb, facecap_fdps()).drive.weights, d.weights);
 }
@@ -101,8 +119,10 @@ double ratio(AnalysisResult model, AnimatedMesh clip) {
 }
 
 // The promise of the higher mode: a model made once plays a capture it has never seen. S88's
-// first 600 frames (eye angles kept, head still) on the shapes FAT and on the FAT fitted to
-// the head's own animation (measured R 0.067 and 0.99; the whole matrix: bench_generalisation).
+// first 600 frames (eye angles kept, head still) on the shapes FAT, on the FAT fitted to the
+// head's own animation and on the drive + own animation together (`--fat-source both` without
+// --weights; measured R 0.020, 1.55 and 0.027; the last was 0.90 while the drive's eyes had no
+// vergence, docs/extraction.md item 9; the whole matrix: bench_generalisation).
 TEST(ShapesFat, PlaysACaptureItWasNotFittedOn) {
   REQUIRE_FACECAP();
   const FdpMap fdps = facecap_fdps();
@@ -119,6 +139,13 @@ TEST(ShapesFat, PlaysACaptureItWasNotFittedOn) {
   const double r_own = ratio(own_fat, s88);
   EXPECT_LT(r_shapes, 0.12);
   EXPECT_LT(r_shapes, 0.3 * r_own) << "own-animation FAT: R " << r_own;
+  AnimatedMesh own_clip = import_gltf(kGlb);
+  const AnalysisResult both = analyse_shapes(kGlb, fdps, ao, {}, &own_clip);
+  EXPECT_EQ(both.fat_source, "both");
+  const double r_both = ratio(both, s88);
+  EXPECT_LT(r_both, 0.06);
+  std::printf("R on S88's first 600 frames: shapes %.4f, own animation %.4f, both %.4f\n",
+              r_shapes, r_own, r_both);
   // Every FAP of the capture stays inside the range the shapes FAT was fitted on.
   AnalysisResult played = shapes;
   AnimatedMesh clip = s88;

@@ -55,6 +55,11 @@ constexpr Gaze kGaze[] = {
     {"eyelookoutright", false, 0, 1.1f, true}, {"eyelookinright", false, 0, 2.2f, false},
     {"eyelookupright", false, 1, 2.2f, false}, {"eyelookdownright", false, 1, 1.63f, true}};
 
+constexpr float kSame = 1e30f;  // a gaze angle of the right eye that means "as the left"
+// LeftEyeYaw - RightEyeYaw in every Live Link capture in shared/data: -0.063 rad, sd 0.002-0.005
+// (ARKit's eyes converge by a fixed angle); their pitches are equal.
+constexpr double kVergence = 0.063;
+
 }  // namespace
 
 ShapeTraining make_shape_training(const std::string& path, const FdpMap& fdps,
@@ -143,16 +148,21 @@ ShapeTraining make_shape_training(const std::string& path, const FdpMap& fdps,
   MorphDrive& d = out.drive;
   d.fps = 30.0;
   d.targets = rig.targets;
-  // A new frame at rest; with eyes, its gaze (yaw, pitch) in radians, gaze shapes set from it.
-  auto frame = [&](float yaw = 0.f, float pitch = 0.f) -> std::span<float> {
+  // A new frame at rest; with eyes, each eye's gaze (yaw, pitch) in radians, gaze shapes set
+  // from that eye's angles.
+  auto frame = [&](float yaw = 0.f, float pitch = 0.f, float yaw_r = kSame,
+                   float pitch_r = kSame) -> std::span<float> {
+    if (yaw_r == kSame) yaw_r = yaw;
+    if (pitch_r == kSame) pitch_r = pitch;
     d.weights.resize(d.weights.size() + nt, 0.f);
     const std::span<float> w{d.weights.data() + d.weights.size() - nt, nt};
     if (eyes) {
       d.left_eye.emplace_back(yaw, pitch, 0.f);
-      d.right_eye.emplace_back(yaw, pitch, 0.f);
+      d.right_eye.emplace_back(yaw_r, pitch_r, 0.f);
       for (std::size_t g = 0; g < std::size(kGaze); ++g) {
         if (gaze_target[g] < 0) continue;
-        const float a = kGaze[g].angle == 0 ? yaw : pitch;
+        const float a = kGaze[g].angle == 0 ? (kGaze[g].left ? yaw : yaw_r)
+                                            : (kGaze[g].left ? pitch : pitch_r);
         const float on = kGaze[g].positive ? std::max(a, 0.f) : std::max(-a, 0.f);
         w[static_cast<std::size_t>(gaze_target[g])] = std::min(1.f, kGaze[g].gain * on);
       }
@@ -190,13 +200,18 @@ ShapeTraining make_shape_training(const std::string& path, const FdpMap& fdps,
       static_cast<std::size_t>(std::max(o.random_per_target, 0)) * live.size();
   const double p_on = std::min(1.0, o.random_active / static_cast<double>(live.size()));
   for (std::size_t r = 0; r < n_random; ++r) {
-    // Half of the mixtures look somewhere (yaw +-0.5, pitch +-0.4 rad), as a face does.
-    float yaw = 0.f, pitch = 0.f;
+    // Half of the mixtures look somewhere (yaw +-0.5, pitch +-0.4 rad), as a face does, the
+    // right eye turned in by ARKit's vergence +-0.03 rad and pitched +-0.01 apart: with both
+    // eyes always alike their FAPs are collinear, and a clip fitted with the drive then split
+    // the lid skin between them by its own small vergence (docs/extraction.md item 9).
+    float yaw = 0.f, pitch = 0.f, yaw_r = 0.f, pitch_r = 0.f;
     if (eyes && rng.uniform() < 0.5) {
       yaw = static_cast<float>(rng.uniform() - 0.5);
       pitch = static_cast<float>(0.8 * (rng.uniform() - 0.5));
+      yaw_r = yaw + static_cast<float>(kVergence + 0.06 * (rng.uniform() - 0.5));
+      pitch_r = pitch + static_cast<float>(0.02 * (rng.uniform() - 0.5));
     }
-    const std::span<float> w = frame(yaw, pitch);
+    const std::span<float> w = frame(yaw, pitch, yaw_r, pitch_r);
     for (std::size_t t : live)
       if (rng.uniform() < p_on) w[t] = static_cast<float>(1.0 - rng.uniform());  // (0, 1]
     ++out.random;
