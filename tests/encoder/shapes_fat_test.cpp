@@ -144,8 +144,8 @@ TEST(ShapesFat, PlaysACaptureItWasNotFittedOn) {
   EXPECT_EQ(both.fat_source, "both");
   const double r_both = ratio(both, s88);
   EXPECT_LT(r_both, 0.06);
-  std::printf("R on S88's first 600 frames: shapes %.4f, own animation %.4f, both %.4f\n",
-              r_shapes, r_own, r_both);
+  std::printf("R on S88's first 600 frames: shapes %.4f, own animation %.4f, both %.4f\n", r_shapes,
+              r_own, r_both);
   // Every FAP of the capture stays inside the range the shapes FAT was fitted on.
   AnalysisResult played = shapes;
   AnimatedMesh clip = s88;

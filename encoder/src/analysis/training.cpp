@@ -161,8 +161,8 @@ ShapeTraining make_shape_training(const std::string& path, const FdpMap& fdps,
       d.right_eye.emplace_back(yaw_r, pitch_r, 0.f);
       for (std::size_t g = 0; g < std::size(kGaze); ++g) {
         if (gaze_target[g] < 0) continue;
-        const float a = kGaze[g].angle == 0 ? (kGaze[g].left ? yaw : yaw_r)
-                                            : (kGaze[g].left ? pitch : pitch_r);
+        const float a =
+            kGaze[g].angle == 0 ? (kGaze[g].left ? yaw : yaw_r) : (kGaze[g].left ? pitch : pitch_r);
         const float on = kGaze[g].positive ? std::max(a, 0.f) : std::max(-a, 0.f);
         w[static_cast<std::size_t>(gaze_target[g])] = std::min(1.f, kGaze[g].gain * on);
       }
