@@ -13,7 +13,9 @@
 //   bench_generalisation [--json] [--data DIR] [--fdp MAP] [--rows a,b] [--cols a,b]
 //                        [--max-frames N]
 // names: shapes own s07 s88 apfel alex (default all, rows and columns); a row "shapes+NAME"
-// fits the FAT on the drive and that clip together; --max-frames cuts
+// fits the FAT on the drive and that clip together (a capture's with its weights: in the
+// targets' span; --free-both: without, as before 2026-12-23); --preamble prints each row's
+// coded Model and Fat payload bytes; --max-frames cuts
 // every capture to its first N frames (0 = whole). --eyes keep leaves the captures' eye angles
 // in. Diagnosis (docs/extraction.md "FAT source"): --diag (error per sub-mesh), --no-gaze
 // (eyeLook weights zeroed), --no-head (no head-motion fit on the clips); fit settings of the
@@ -48,6 +50,7 @@
 #include "fapstream/encoder/livelink.hpp"
 #include "fapstream/encoder/tuning.hpp"
 #include "fapstream/protocol/fap_codec.hpp"
+#include "fapstream/protocol/preamble.hpp"
 
 #include "bench_source.hpp"
 
@@ -66,6 +69,7 @@ std::vector<std::string> split(const std::string& s) {
 struct Clip {
   std::string name;
   AnimatedMesh world;  // as imported
+  MorphDrive drive;    // the weights that made it (captures; empty for the own animation)
 };
 
 struct Cell {
@@ -131,6 +135,8 @@ int main(int argc, char** argv) {
   bool diag = false;
   bool no_gaze = false;
   bool no_head = false;
+  bool free_both = false;  // "shapes+NAME" rows without the in-span refit (as before)
+  bool print_preamble = false;
   bool codec = false;
   double ridge = 1e-4;
   double ridge_foreign = 0, foreign_below = AnalysisOptions{}.fat_foreign_below;
@@ -186,6 +192,10 @@ int main(int argc, char** argv) {
       codec = true;
     else if (a == "--no-head")
       no_head = true;
+    else if (a == "--free-both")
+      free_both = true;
+    else if (a == "--preamble")
+      print_preamble = true;
     else if (a == "--ridge")
       ridge = std::stod(next());
     else if (a == "--fat-ridge-foreign")
@@ -224,9 +234,12 @@ int main(int argc, char** argv) {
           d.right_eye.clear();
         }
         c.world = import_gltf_driven(glb, d);
+        c.drive = std::move(d);
       }
       if (max_frames && c.world.frame_count() > max_frames) {
         c.world.frames.resize(max_frames * c.world.vertex_count());
+        if (c.drive.frames() > max_frames)
+          c.drive.weights.resize(max_frames * c.drive.targets.size());
       }
       return c;
     };
@@ -252,7 +265,8 @@ int main(int argc, char** argv) {
         models.push_back(analyse_shapes(glb, fdps, ao, training));
       } else if (n.rfind("shapes+", 0) == 0) {  // the drive and a clip together
         Clip c = load(n.substr(7));
-        models.push_back(analyse_shapes(glb, fdps, ao, training, &c.world));
+        models.push_back(analyse_shapes(glb, fdps, ao, training, &c.world,
+                                        c.drive.frames() && !free_both ? &c.drive : nullptr));
       } else {
         Clip c = load(n);
         models.push_back(analyse_animation(c.world, fdps, ao, true));
@@ -267,6 +281,11 @@ int main(int argc, char** argv) {
                    "entries, %.1f s\n",
                    n.c_str(), models.back().training_frames, models.back().recon_rms_pct_es0,
                    entries, build_s.back());
+      if (print_preamble) {
+        const CodedPreamble cp = code_preamble(models.back().model);
+        std::fprintf(stderr, "  preamble: Model %zu + Fat %zu bytes\n", cp.model_payload.size(),
+                     cp.fat_payload.size());
+      }
     }
     std::vector<std::vector<Cell>> cells(rows.size(), std::vector<Cell>(cols.size()));
     for (std::size_t j = 0; j < cols.size(); ++j)

@@ -226,7 +226,8 @@ void fit_fat_in_target_span(AnalysisResult& r, const ShapeTraining& tr, double r
 
 AnalysisResult analyse_shapes(const std::string& gltf_path, const FdpMap& fdps,
                               const AnalysisOptions& ao,
-                              const ShapeTrainingOptions& training_options, AnimatedMesh* clip) {
+                              const ShapeTrainingOptions& training_options, AnimatedMesh* clip,
+                              const MorphDrive* clip_drive) {
   const ShapeTraining training = make_shape_training(gltf_path, fdps, training_options);
   AnimatedMesh train = import_gltf_driven(gltf_path, training.drive, training_options.meshes);
   AnalysisOptions sao = ao;
@@ -290,6 +291,33 @@ AnalysisResult analyse_shapes(const std::string& gltf_path, const FdpMap& fdps,
   both_faps.frames.insert(both_faps.frames.end(), faps.frames.begin(), faps.frames.end());
   r.model.fat = build_fat(both, r.model.mesh.positions, r.model.mesh, fdps, r.model.fapu, both_faps,
                           r.eyes, sao, r.seconds);
+  // Not with the foreign-direction ridge (retargeting, --fat-ridge-foreign): the in-span
+  // refit has no such term.
+  if (clip_drive && training_options.in_target_span && !(ao.fat_foreign_ridge > 0) &&
+      clip_drive->frames() == clip->frame_count()) {
+    // The clip is the same rig driven by known weights: refit in the targets' span on both,
+    // the drive's weights followed by the clip's (by name; a target the clip lacks stays 0).
+    ShapeTraining both_training = training;
+    MorphDrive& bd = both_training.drive;
+    const std::size_t nt = bd.targets.size(), nc = clip_drive->targets.size();
+    std::vector<std::ptrdiff_t> from(nt, -1);
+    for (std::size_t t = 0; t < nt; ++t)
+      for (std::size_t c = 0; c < nc; ++c)
+        if (clip_drive->targets[c] == bd.targets[t]) from[t] = static_cast<std::ptrdiff_t>(c);
+    for (std::size_t f = 0; f < clip_drive->frames(); ++f)
+      for (std::size_t t = 0; t < nt; ++t)
+        bd.weights.push_back(from[t] < 0 ? 0.f
+                                         : clip_drive->weights[f * nc + std::size_t(from[t])]);
+    // Kept only where it reproduces the clip at least as well: a rig whose frames are not
+    // sums of its targets (skinned jaws: Ready Player Me) is better served by the free fit.
+    Fat free = r.model.fat;
+    const double free_rms = reconstruction_error(r.model, faps, *clip, ao.threads).first;
+    std::swap(r.faps, both_faps);
+    fit_fat_in_target_span(r, both_training, sao.fat_ridge);
+    std::swap(r.faps, both_faps);
+    const double span_rms = reconstruction_error(r.model, faps, *clip, ao.threads).first;
+    if (!(span_rms <= 1.05 * free_rms)) r.model.fat = std::move(free);
+  }
   r.fat_source = "both";
   r.training_frames = both.frame_count();
   take_clip(r, std::move(faps), std::move(head), *clip, ao.threads);
@@ -363,6 +391,7 @@ AnalysisResult extract(const EncoderOptions& o) {
   std::string name = "fapstream";
   std::size_t face_lost = 0;
   std::vector<glm::vec3> capture_left_eye, capture_right_eye;  // --weights: for --eye-faps
+  MorphDrive capture_drive;  // --weights: the weights that drive the head (both's in-span refit)
   const std::string source = resolve_fat_source(o);
   // No --fdp (or --fdp auto) for an input: the FDPs are placed from its ARKit shapes, before the
   // long import, so a head that is not a face is refused early; or, without ARKit names, from
@@ -402,9 +431,9 @@ AnalysisResult extract(const EncoderOptions& o) {
       face_lost = cap.face_lost_frames;
       capture_left_eye = cap.left_eye;
       capture_right_eye = cap.right_eye;
-      MorphDrive drive = drive_from_livelink(cap);
-      if (o.fps > 0) drive.fps = o.fps;
-      anim = import_gltf_driven(o.input, drive, o.meshes);
+      capture_drive = drive_from_livelink(cap);
+      if (o.fps > 0) capture_drive.fps = o.fps;
+      anim = import_gltf_driven(o.input, capture_drive, o.meshes);
     } else {
       anim = import_animated(o.input, o.cache, o.fps, o.meshes);
     }
@@ -446,7 +475,10 @@ AnalysisResult extract(const EncoderOptions& o) {
   if (source == "both" && clip) {
     // The drive and the capture together: the rig's whole space, and a real performance's
     // mix of shapes (bench_generalisation: better than either alone on every held-out clip).
-    r = analyse_shapes(o.input, fdps, ao, training, &anim);
+    // With --weights the capture's weights are known, so the FAT stays in the targets' span
+    // (a third of the preamble, and better on held-out clips: docs/extraction.md item 10).
+    r = analyse_shapes(o.input, fdps, ao, training, &anim,
+                       capture_drive.frames() ? &capture_drive : nullptr);
   } else if (source != "animation") {
     // The FAT from the head's own shapes; the clip (capture or own animation) only makes the
     // FAP stream, measured on that FAT. A file without animation streams the training motion.

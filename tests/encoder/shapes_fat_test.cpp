@@ -155,6 +155,38 @@ TEST(ShapesFat, PlaysACaptureItWasNotFittedOn) {
   EXPECT_EQ(range.frames_outside(), 0u);
 }
 
+// --fat-source both with --weights: the capture's weights are known, so the FAT fitted on the
+// drive and the capture is refitted in the targets' span too. Measured on S07's first 300
+// frames (head still, eyes kept): Fat payload 109,731 against 357,972 bytes, the capture's own
+// error 0.046 against 0.051% ES0, S88's first 300 (never seen) R 0.025 against 0.034
+// (docs/extraction.md item 10).
+TEST(ShapesFat, BothWithKnownWeightsStaysInTheTargetsSpan) {
+  REQUIRE_FACECAP();
+  const FdpMap fdps = facecap_fdps();
+  AnalysisOptions ao;
+  ao.progress = false;
+  auto capture = [](const char* csv) {
+    MorphDrive d = drive_from_livelink(read_livelink_csv(kCsvDir + csv, 300));
+    d.head.clear();
+    return d;
+  };
+  const MorphDrive s07 = capture("S07-001.csv");
+  const AnimatedMesh s88 = import_gltf_driven(kGlb, capture("S88-001.csv"));
+  AnimatedMesh clip = import_gltf_driven(kGlb, s07), clip2 = clip;
+  const AnalysisResult span = analyse_shapes(kGlb, fdps, ao, {}, &clip, &s07);
+  const AnalysisResult free = analyse_shapes(kGlb, fdps, ao, {}, &clip2);
+  ASSERT_EQ(span.fat_source, "both");
+  const std::size_t span_bytes = code_preamble(span.model).fat_payload.size();
+  const std::size_t free_bytes = code_preamble(free.model).fat_payload.size();
+  const double r_span = ratio(span, s88), r_free = ratio(free, s88);
+  std::printf("Fat payload %zu / %zu B, S07 %.4f / %.4f%% ES0, S88 R %.4f / %.4f\n", span_bytes,
+              free_bytes, span.recon_rms_pct_es0, free.recon_rms_pct_es0, r_span, r_free);
+  EXPECT_LT(span_bytes, free_bytes / 2);
+  EXPECT_LE(span.recon_rms_pct_es0, 1.05 * free.recon_rms_pct_es0);
+  EXPECT_LT(span.recon_rms_pct_es0, 0.06);
+  EXPECT_LT(r_span, 0.03);
+}
+
 // The shapes FAT is refitted inside the span of the head's targets (rounded to the Fat
 // payload's basis grid), and the model carries them: the Fat payload with them as its basis
 // is a fraction of protocol 4's coding of the same FAT and decodes to the same FAT bit for bit

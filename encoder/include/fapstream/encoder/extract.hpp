@@ -26,11 +26,14 @@ AnalysisResult analyse_animation(AnimatedMesh& anim, const FdpMap& fdps, Analysi
 // With `clip` (world space, the model's vertex order): the clip's FAPs are measured on the
 // drive's model and the FAT is refitted on the drive and the clip together (fat_source
 // "shapes+clip"); faps, head_motion and the reconstruction error are then the clip's, and
-// `clip` ends in the head frame with head motion removed.
+// `clip` ends in the head frame with head motion removed. `clip_drive` (optional): the
+// weights that made `clip` (one frame per clip frame, targets by name); with it the FAT is
+// refitted inside the targets' span on the drive and the clip together, as the shapes FAT is,
+// and the model keeps the targets as the Fat payload's basis.
 AnalysisResult analyse_shapes(const std::string& gltf_path, const FdpMap& fdps,
                               const AnalysisOptions& options,
                               const ShapeTrainingOptions& training_options = {},
-                              AnimatedMesh* clip = nullptr);
+                              AnimatedMesh* clip = nullptr, const MorphDrive* clip_drive = nullptr);
 
 // Plays `clip` (world space, the model's vertex order) on the model in `r`: faps, head_motion,
 // active_faps and the reconstruction error become the clip's (analyse_clip; `clip` ends in the

@@ -53,7 +53,9 @@ struct ShapeTraining {
 // sparse random mixtures (each target on with probability random_active / targets, weight
 // uniform in (0, 1]) so that co-activation is seen beyond pairs. With eye nodes (eyeLeft /
 // eyeRight) both eyes also turn: a 5 x 5 yaw x pitch grid (+-0.5 rad yaw, +-0.4 rad pitch)
-// and half of the mixtures at a random gaze; the eight ARKit gaze shapes (eyeLook{In,Out,Up,
+// and half of the mixtures at a random gaze (there the right eye turned in by ARKit's
+// vergence, 0.063 +- 0.03 rad, and pitched +-0.01 rad apart, so that the two eyes' FAPs are not
+// collinear); the eight ARKit gaze shapes (eyeLook{In,Out,Up,
 // Down}{Left,Right}, any spelling) are then never set alone but follow the eye angles with
 // the gains ARKit uses (measured on the Live Link captures), so that the skin motion of a gaze
 // rides on the eyeball FAPs. Weights never exceed 1. Throws Error naming the file when it has
