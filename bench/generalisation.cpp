@@ -217,7 +217,7 @@ int main(int argc, char** argv) {
       Clip c;
       c.name = n;
       if (n == "own") {
-        c.world = import_gltf(glb);
+        c.world = import_gltf(glb, 0, {}, &c.drive);
       } else {
         const auto it = csv.find(n);
         if (it == csv.end()) throw Error("unknown clip '" + n + "'");

@@ -391,7 +391,9 @@ AnalysisResult extract(const EncoderOptions& o) {
   std::string name = "fapstream";
   std::size_t face_lost = 0;
   std::vector<glm::vec3> capture_left_eye, capture_right_eye;  // --weights: for --eye-faps
-  MorphDrive capture_drive;  // --weights: the weights that drive the head (both's in-span refit)
+  // The weights that make the clip (--weights, or a glTF's own animation with both): both's
+  // in-span refit.
+  MorphDrive clip_drive;
   const std::string source = resolve_fat_source(o);
   // No --fdp (or --fdp auto) for an input: the FDPs are placed from its ARKit shapes, before the
   // long import, so a head that is not a face is refused early; or, without ARKit names, from
@@ -431,11 +433,13 @@ AnalysisResult extract(const EncoderOptions& o) {
       face_lost = cap.face_lost_frames;
       capture_left_eye = cap.left_eye;
       capture_right_eye = cap.right_eye;
-      capture_drive = drive_from_livelink(cap);
-      if (o.fps > 0) capture_drive.fps = o.fps;
-      anim = import_gltf_driven(o.input, capture_drive, o.meshes);
+      clip_drive = drive_from_livelink(cap);
+      if (o.fps > 0) clip_drive.fps = o.fps;
+      anim = import_gltf_driven(o.input, clip_drive, o.meshes);
     } else {
-      anim = import_animated(o.input, o.cache, o.fps, o.meshes);
+      anim = source == "both" && is_gltf(o.input)
+                 ? import_gltf(o.input, o.fps, o.meshes, &clip_drive)
+                 : import_animated(o.input, o.cache, o.fps, o.meshes);
     }
     if (!auto_fdp) {
       fdps = read_fdp_map(o.fdp, anim.vertex_count());
@@ -475,10 +479,11 @@ AnalysisResult extract(const EncoderOptions& o) {
   if (source == "both" && clip) {
     // The drive and the capture together: the rig's whole space, and a real performance's
     // mix of shapes (bench_generalisation: better than either alone on every held-out clip).
-    // With --weights the capture's weights are known, so the FAT stays in the targets' span
-    // (a third of the preamble, and better on held-out clips: docs/extraction.md item 10).
+    // The clip's weights are known (the capture's, or the glTF animation's), so the FAT stays
+    // in the targets' span (a third of the preamble, and better on held-out clips:
+    // docs/extraction.md item 10).
     r = analyse_shapes(o.input, fdps, ao, training, &anim,
-                       capture_drive.frames() ? &capture_drive : nullptr);
+                       clip_drive.frames() ? &clip_drive : nullptr);
   } else if (source != "animation") {
     // The FAT from the head's own shapes; the clip (capture or own animation) only makes the
     // FAP stream, measured on that FAT. A file without animation streams the training motion.

@@ -21,6 +21,7 @@
 #include "fapstream/common/progress.hpp"
 #include "fapstream/encoder/arkit.hpp"
 #include "fapstream/encoder/import.hpp"
+#include "fapstream/encoder/livelink.hpp"
 #include "gltf_compression.hpp"
 
 namespace fapstream {
@@ -361,13 +362,14 @@ void load_gltf_model(const std::string& path, tinygltf::Model& m,
 }
 
 AnimatedMesh import_gltf(const std::string& path, double fps,
-                         const std::vector<std::string>& meshes) {
+                         const std::vector<std::string>& meshes, MorphDrive* weights_out) {
   tinygltf::Model m;
   load_gltf_model(path, m, meshes);
-  return import_gltf_model(m, path, fps);
+  return import_gltf_model(m, path, fps, weights_out);
 }
 
-AnimatedMesh import_gltf_model(const tinygltf::Model& m, const std::string& path, double fps) {
+AnimatedMesh import_gltf_model(const tinygltf::Model& m, const std::string& path, double fps,
+                               MorphDrive* weights_out) {
   if (m.scenes.empty()) fail(path, "no scene");
   const int scene =
       m.defaultScene >= 0 && static_cast<std::size_t>(m.defaultScene) < m.scenes.size()
@@ -682,6 +684,26 @@ AnimatedMesh import_gltf_model(const tinygltf::Model& m, const std::string& path
         std::memcpy(glm::value_ptr(inv_bind[s][j]), ib.data() + 16 * j, 64);
     }
   }
+  // The weights handed out: those of the first part whose mesh names its targets.
+  const Part* named = nullptr;
+  if (weights_out) {
+    *weights_out = MorphDrive{};
+    weights_out->fps = fps;
+    for (const Part& part : parts) {
+      const tinygltf::Node& nd = m.nodes[static_cast<std::size_t>(part.node)];
+      const tinygltf::Value& tn =
+          m.meshes[static_cast<std::size_t>(nd.mesh)].extras.Get("targetNames");
+      if (part.targets.empty() || !tn.IsArray() || tn.ArrayLen() != part.targets.size())
+        continue;
+      for (std::size_t k = 0; k < tn.ArrayLen(); ++k) {
+        const tinygltf::Value& n = tn.Get(static_cast<int>(k));
+        weights_out->targets.push_back(n.IsString() ? n.Get<std::string>() : std::string());
+      }
+      named = &part;
+      weights_out->weights.reserve(frames * part.targets.size());
+      break;
+    }
+  }
   Progress progress("glTF sampling", frames);
   std::vector<float> tmp(64);
   for (std::size_t f = 0; f < frames; ++f) {
@@ -731,6 +753,11 @@ AnimatedMesh import_gltf_model(const tinygltf::Model& m, const std::string& path
       const int p = parent[static_cast<std::size_t>(n)];
       world[static_cast<std::size_t>(n)] =
           p >= 0 ? world[static_cast<std::size_t>(p)] * local : local;
+    }
+    if (named) {
+      const std::vector<float>& w = weights[static_cast<std::size_t>(named->node)];
+      for (std::size_t k = 0; k < named->targets.size(); ++k)
+        weights_out->weights.push_back(k < w.size() ? w[k] : 0.f);
     }
     glm::vec3* dst = out.frames.data() + f * nv;
     for (const Part& part : parts) {

@@ -14,6 +14,8 @@ class Model;
 
 namespace fapstream {
 
+struct MorphDrive;  // livelink.hpp
+
 // glTF 2.0 (.gltf or .glb). Every mesh primitive reachable from the default scene (scene 0
 // when none is set) is merged into one vertex array in node traversal order: the scene's root
 // nodes in order, each node depth-first pre-order (node, then its children in order), each
@@ -31,8 +33,13 @@ namespace fapstream {
 // EXT_mesh_gpu_instancing), corrupt compressed data, and malformed accessors.
 // `meshes` (--meshes): import only the nodes whose mesh or node name is listed, instead of the
 // automatic choice; a name the file does not have is an Error listing the names it has.
+// `weights` (optional): the morph weights of every sampled frame, targets named as the first
+// mesh with extras.targetNames names them (that mesh's first node's weights; empty when no
+// mesh names its targets): the drive that makes the file's own animation, head and eye
+// angles left empty (they are node motion, in the frames).
 AnimatedMesh import_gltf(const std::string& path, double fps = 0,
-                         const std::vector<std::string>& meshes = {});
+                         const std::vector<std::string>& meshes = {},
+                         MorphDrive* weights = nullptr);
 
 // The two halves of import_gltf, for callers that replace the animation (import_gltf_driven,
 // livelink.hpp): load_gltf_model reads the file (images not decoded; same errors, and refuses
@@ -40,7 +47,7 @@ AnimatedMesh import_gltf(const std::string& path, double fps = 0,
 void load_gltf_model(const std::string& path, tinygltf::Model& out,
                      const std::vector<std::string>& meshes = {});
 AnimatedMesh import_gltf_model(const tinygltf::Model& model, const std::string& path,
-                               double fps = 0);
+                               double fps = 0, MorphDrive* weights = nullptr);
 
 // import_gltf on bytes in memory (.glb when they start with "glTF", else .gltf JSON); `name`
 // stands for the path in errors. External buffer/image URIs are refused (data: URIs work), so
