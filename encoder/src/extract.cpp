@@ -346,7 +346,9 @@ std::string resolve_fat_source(const EncoderOptions& o) {
   }
   if (o.fat_source == "animation") return "animation";
   if (!gltf || inspect_gltf_rig(o.input, o.meshes).targets.empty()) return "animation";  // auto
-  return o.weights.empty() ? "shapes" : "both";
+  // Both: the drive spans the rig, the clip (capture or the file's own animation) brings a real
+  // performance's mix of shapes (docs/extraction.md "FAT source", items 9-10).
+  return "both";
 }
 
 std::array<std::string, 2> set_capture_eye_faps(FapSequence& faps, std::span<const EyeInfo> eyes,

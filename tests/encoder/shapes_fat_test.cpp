@@ -247,8 +247,9 @@ TEST(ShapesFat, ExtractReportsSourceAndRanges) {
   EXPECT_EQ(r.fat_source, "both");
   EXPECT_EQ(r.faps.frames.size(), 2028u);
   EXPECT_GT(r.training_frames, 2028u + 1000u);
-  // Measured 0.171% ES0 (fitted on S07 alone: 0.042%; on the drive alone: 0.20%).
-  EXPECT_LT(r.recon_rms_pct_es0, 0.2);
+  // Measured 0.040% ES0 in the targets' span (the free fit 0.047%; on S07 alone 0.035%).
+  std::printf("S07: %.4f%% ES0\n", r.recon_rms_pct_es0);
+  EXPECT_LT(r.recon_rms_pct_es0, 0.05);
   const std::string report = read_text_file(dir + "/report.json");
   EXPECT_NE(report.find("\"fat_source\": \"both\""), std::string::npos);
   EXPECT_NE(report.find("\"empty_targets\": [\"tongueOut\"]"), std::string::npos);
@@ -257,7 +258,19 @@ TEST(ShapesFat, ExtractReportsSourceAndRanges) {
   EXPECT_NE(
       report.find("\"frames_outside_fat_range\": " + std::to_string(r.frames_outside_fat_range)),
       std::string::npos);
+  // Without --weights the file's own animation is the clip: both again, in the targets' span
+  // (measured 0.117% ES0 on the own clip, the shapes FAT 0.307%; preamble 139,511 B).
   o.weights.clear();
+  ASSERT_EQ(resolve_fat_source(o), "both");
+  const AnalysisResult own = extract(o);
+  EXPECT_EQ(own.fat_source, "both");
+  EXPECT_EQ(own.faps.frames.size(), 335u);
+  const CodedPreamble c = code_preamble(own.model);
+  std::printf("own animation: %.4f%% ES0, preamble %zu B\n", own.recon_rms_pct_es0,
+              c.model_payload.size() + c.fat_payload.size());
+  EXPECT_LT(own.recon_rms_pct_es0, 0.15);
+  EXPECT_LT(c.model_payload.size() + c.fat_payload.size(), 166000u);
+  o.fat_source = "shapes";
   EXPECT_EQ(resolve_fat_source(o), "shapes");
   o.fat_source = "animation";
   EXPECT_EQ(resolve_fat_source(o), "animation");

@@ -693,8 +693,7 @@ AnimatedMesh import_gltf_model(const tinygltf::Model& m, const std::string& path
       const tinygltf::Node& nd = m.nodes[static_cast<std::size_t>(part.node)];
       const tinygltf::Value& tn =
           m.meshes[static_cast<std::size_t>(nd.mesh)].extras.Get("targetNames");
-      if (part.targets.empty() || !tn.IsArray() || tn.ArrayLen() != part.targets.size())
-        continue;
+      if (part.targets.empty() || !tn.IsArray() || tn.ArrayLen() != part.targets.size()) continue;
       for (std::size_t k = 0; k < tn.ArrayLen(); ++k) {
         const tinygltf::Value& n = tn.Get(static_cast<int>(k));
         weights_out->targets.push_back(n.IsString() ? n.Get<std::string>() : std::string());
