@@ -68,9 +68,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   an->add_option("--fat-source", o.fat_source,
                  "What the FAT is fitted on: shapes (the glTF's own morph targets alone, in "
-                 "pairs and mixtures: holds for any capture), both (those and the --weights "
-                 "capture), animation (the clip itself); auto = both with --weights, shapes "
-                 "for other glTF with named morph targets, else animation")
+                 "pairs and mixtures: holds for any capture), both (those and the clip: the "
+                 "--weights capture or the file's own animation), animation (the clip itself); "
+                 "auto = both for a glTF with named morph targets, else animation")
       ->check(CLI::IsMember({"auto", "shapes", "both", "animation"}))
       ->capture_default_str();
   an->add_option("--fat-ridge", o.fat_ridge,
