@@ -55,7 +55,6 @@ constexpr Gaze kGaze[] = {
     {"eyelookoutright", false, 0, 1.1f, true}, {"eyelookinright", false, 0, 2.2f, false},
     {"eyelookupright", false, 1, 2.2f, false}, {"eyelookdownright", false, 1, 1.63f, true}};
 
-constexpr float kSame = 1e30f;  // a gaze angle of the right eye that means "as the left"
 // LeftEyeYaw - RightEyeYaw in every Live Link capture in shared/data: -0.063 rad, sd 0.002-0.005
 // (ARKit's eyes converge by a fixed angle); their pitches are equal.
 constexpr double kVergence = 0.063;
@@ -148,12 +147,9 @@ ShapeTraining make_shape_training(const std::string& path, const FdpMap& fdps,
   MorphDrive& d = out.drive;
   d.fps = 30.0;
   d.targets = rig.targets;
-  // A new frame at rest; with eyes, each eye's gaze (yaw, pitch) in radians, gaze shapes set
-  // from that eye's angles.
-  auto frame = [&](float yaw = 0.f, float pitch = 0.f, float yaw_r = kSame,
-                   float pitch_r = kSame) -> std::span<float> {
-    if (yaw_r == kSame) yaw_r = yaw;
-    if (pitch_r == kSame) pitch_r = pitch;
+  // A new frame at rest; with eyes, each eye's gaze (yaw, pitch) in radians, its gaze shapes
+  // set from its own angles.
+  auto verged_frame = [&](float yaw, float pitch, float yaw_r, float pitch_r) -> std::span<float> {
     d.weights.resize(d.weights.size() + nt, 0.f);
     const std::span<float> w{d.weights.data() + d.weights.size() - nt, nt};
     if (eyes) {
@@ -168,6 +164,10 @@ ShapeTraining make_shape_training(const std::string& path, const FdpMap& fdps,
       }
     }
     return w;
+  };
+  // Both eyes alike.
+  auto frame = [&](float yaw = 0.f, float pitch = 0.f) {
+    return verged_frame(yaw, pitch, yaw, pitch);
   };
   frame();  // rest
   const int steps = std::max(o.single_steps, 1);
@@ -211,7 +211,7 @@ ShapeTraining make_shape_training(const std::string& path, const FdpMap& fdps,
       yaw_r = yaw + static_cast<float>(kVergence + 0.06 * (rng.uniform() - 0.5));
       pitch_r = pitch + static_cast<float>(0.02 * (rng.uniform() - 0.5));
     }
-    const std::span<float> w = frame(yaw, pitch, yaw_r, pitch_r);
+    const std::span<float> w = verged_frame(yaw, pitch, yaw_r, pitch_r);
     for (std::size_t t : live)
       if (rng.uniform() < p_on) w[t] = static_cast<float>(1.0 - rng.uniform());  // (0, 1]
     ++out.random;
