@@ -2,6 +2,7 @@
 // Head and animation: Face Cap (Bannaflak, Niels Jansson); CSVs: Alexandre Donciu-Julin (MIT).
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -14,6 +15,7 @@
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/fapu.hpp"
 #include "fapstream/common/files.hpp"
+#include "fapstream/encoder/analysis.hpp"
 #include "fapstream/encoder/extract.hpp"
 #include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/livelink.hpp"
@@ -171,6 +173,52 @@ TEST(LiveLink, DriveMovesTheNamedTargetsAndTheHead) {
   EXPECT_GT(a.frame(2)[nose].x - a.frame(0)[nose].x, 0.1f);
   d.targets = {"noSuchShape"};
   EXPECT_THROW(import_gltf_driven(kGlb, d), Error);
+}
+
+// import_gltf hands out the weights of the file's own animation (what --fat-source both fits
+// in the targets' span): one frame per sampled frame, named as the rig names its targets, and
+// re-driving the head with them gives the animation's skin up to the head node's rigid motion.
+TEST(LiveLink, OwnAnimationWeightsRedriveTheSkin) {
+  REQUIRE_FACECAP();
+  MorphDrive w;
+  const AnimatedMesh own = import_gltf(kGlb, 0, {}, &w);
+  ASSERT_EQ(w.targets, inspect_gltf_rig(kGlb).targets);
+  ASSERT_EQ(w.frames(), own.frame_count());
+  ASSERT_EQ(w.frames(), 335u);
+  EXPECT_TRUE(w.head.empty() && w.left_eye.empty() && w.right_eye.empty());
+  float peak = 0;
+  for (float x : w.weights) {
+    EXPECT_GE(x, 0.f);
+    EXPECT_LE(x, 1.f);
+    peak = std::max(peak, x);
+  }
+  EXPECT_GT(peak, 0.5f);
+  const AnimatedMesh again = import_gltf_driven(kGlb, w);
+  ASSERT_EQ(again.frame_count(), own.frame_count());
+  const SubMesh* skin = nullptr;
+  for (const SubMesh& sm : own.mesh.submeshes)
+    if (sm.name == "head") skin = &sm;
+  ASSERT_NE(skin, nullptr);
+  const FdpMap map = read_fdp_map(kFdp, own.vertex_count());
+  const double size = glm::length(own.mesh.positions[*map.vertex("3.5")] -
+                                  own.mesh.positions[*map.vertex("3.6")]);  // the eyes' distance
+  double worst = 0;
+  for (std::size_t f = 0; f < own.frame_count(); f += 37) {
+    const auto a = again.frame(f), b = own.frame(f);
+    std::vector<glm::vec3> pa(a.begin() + skin->first_vertex,
+                              a.begin() + skin->first_vertex + skin->vertex_count),
+        pb(b.begin() + skin->first_vertex, b.begin() + skin->first_vertex + skin->vertex_count);
+    const RigidMotion m = fit_rigid(pa, pb);
+    double sum = 0;
+    for (std::size_t v = 0; v < pa.size(); ++v) {
+      const glm::vec3 d = m.rotation * pa[v] + m.translation - pb[v];
+      sum += glm::dot(d, d);
+    }
+    worst = std::max(worst, std::sqrt(sum / double(pa.size())) / size);
+  }
+  std::printf("re-driven skin: worst frame %.2e of the eye distance off after a rigid fit\n",
+              worst);
+  EXPECT_LT(worst, 1e-4);
 }
 
 double report_value(const std::string& dir, const std::string& key) {
