@@ -13,13 +13,13 @@
 //   bench_generalisation [--json] [--data DIR] [--fdp MAP] [--rows a,b] [--cols a,b]
 //                        [--max-frames N]
 // names: shapes own s07 s88 apfel alex (default all, rows and columns); a row "shapes+NAME"
-// fits the FAT on the drive and that clip together (a capture's with its weights: in the
-// targets' span; --free-both: without, as before 2026-12-23); --preamble prints each row's
-// coded Model and Fat payload bytes; --max-frames cuts
-// every capture to its first N frames (0 = whole). --eyes keep leaves the captures' eye angles
-// in. Diagnosis (docs/extraction.md "FAT source"): --diag (error per sub-mesh), --no-gaze
-// (eyeLook weights zeroed), --no-head (no head-motion fit on the clips); fit settings of the
-// clip rows --intervals N --ridge R --coverage C --keep K --locality 0|1, of the shapes rows
+// fits the FAT on the drive and that clip together (with the clip's weights, as the encoder
+// does: in the targets' span; --free-both: without, as before 2026-12-23); --preamble prints each
+// row's coded Model and Fat payload bytes; --max-frames cuts every capture to its first N frames (0
+// = whole). --eyes keep leaves the captures' eye angles in. Diagnosis (docs/extraction.md "FAT
+// source"): --diag (error per sub-mesh), --no-gaze (eyeLook weights zeroed), --no-head (no
+// head-motion fit on the clips); fit settings of the clip rows --intervals N --ridge R --coverage C
+// --keep K --locality 0|1, of the shapes rows
 // --shape-intervals --shape-ridge --shape-coverage; drive --train-random N (per target)
 // --train-active A --train-pairs 0|1 --train-steps N; --fat-ridge-foreign X (and its threshold
 // --foreign-below T) the foreign-direction ridge of every row's lsq FAT fit
@@ -69,7 +69,7 @@ std::vector<std::string> split(const std::string& s) {
 struct Clip {
   std::string name;
   AnimatedMesh world;  // as imported
-  MorphDrive drive;    // the weights that made it (captures; empty for the own animation)
+  MorphDrive drive;    // the weights that made it
 };
 
 struct Cell {
