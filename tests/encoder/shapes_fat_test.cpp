@@ -120,9 +120,10 @@ double ratio(AnalysisResult model, AnimatedMesh clip) {
 
 // The promise of the higher mode: a model made once plays a capture it has never seen. S88's
 // first 600 frames (eye angles kept, head still) on the shapes FAT, on the FAT fitted to the
-// head's own animation and on the drive + own animation together (`--fat-source both` without
-// --weights; measured R 0.020, 1.55 and 0.027; the last was 0.90 while the drive's eyes had no
-// vergence, docs/extraction.md item 9; the whole matrix: bench_generalisation).
+// head's own animation and on the drive + own animation together (the default without
+// --weights, in the targets' span; measured R 0.020, 1.55 and 0.021; the last was 0.90 while
+// the drive's eyes had no vergence and the fit was free, docs/extraction.md items 9-10; the
+// whole matrix: bench_generalisation).
 TEST(ShapesFat, PlaysACaptureItWasNotFittedOn) {
   REQUIRE_FACECAP();
   const FdpMap fdps = facecap_fdps();
@@ -139,8 +140,9 @@ TEST(ShapesFat, PlaysACaptureItWasNotFittedOn) {
   const double r_own = ratio(own_fat, s88);
   EXPECT_LT(r_shapes, 0.12);
   EXPECT_LT(r_shapes, 0.3 * r_own) << "own-animation FAT: R " << r_own;
-  AnimatedMesh own_clip = import_gltf(kGlb);
-  const AnalysisResult both = analyse_shapes(kGlb, fdps, ao, {}, &own_clip);
+  MorphDrive own_weights;  // as the encoder fits it: in the targets' span
+  AnimatedMesh own_clip = import_gltf(kGlb, 0, {}, &own_weights);
+  const AnalysisResult both = analyse_shapes(kGlb, fdps, ao, {}, &own_clip, &own_weights);
   EXPECT_EQ(both.fat_source, "both");
   const double r_both = ratio(both, s88);
   EXPECT_LT(r_both, 0.06);
