@@ -297,8 +297,12 @@ AnalysisResult analyse_shapes(const std::string& gltf_path, const FdpMap& fdps,
       clip_drive->frames() == clip->frame_count()) {
     // The clip is the same rig driven by known weights: refit in the targets' span on both,
     // the drive's weights followed by the clip's (by name; a target the clip lacks stays 0).
-    ShapeTraining both_training = training;
+    // Only what the refit reads: the drive's names, weights and the targets' index in them.
+    ShapeTraining both_training;
+    both_training.target_index = training.target_index;
     MorphDrive& bd = both_training.drive;
+    bd.targets = training.drive.targets;
+    bd.weights = training.drive.weights;
     const std::size_t nt = bd.targets.size(), nc = clip_drive->targets.size();
     std::vector<std::ptrdiff_t> from(nt, -1);
     for (std::size_t t = 0; t < nt; ++t)
