@@ -2,7 +2,9 @@
 // plus, for each of N decoders, what the server's writer does with the frame (EncoderSession
 // coding + framing), exactly as `encoder --livelink` does it, without the socket system calls
 // (those are in the process CPU that scripts/measure-latency --livelink reports).
-// Usage: bench_livelink [--decoders N] [--packets P] [--fap-transform on|off] [--json]
+// Usage: bench_livelink [--decoders N] [--packets P] [--fap-transform on|off]
+//                       [--fap-fit mesh|fdp] [--json]
+// --fap-fit: the per-packet fit through the FAT (encoder --fap-fit, default mesh) or not.
 // Data: the Face Cap head and S07 (data/, or $FAPSTREAM_DATA_DIR). Head: Face Cap
 // (Bannaflak); capture: Alexandre Donciu-Julin (MIT).
 #include <algorithm>
@@ -28,6 +30,7 @@ int main(int argc, char** argv) {
   int decoders = 10, packets = 6000;
   bool json = false;
   bool transform = true;  // --fap-transform, as encoder --livelink
+  bool fap_fit = true;    // --fap-fit, as encoder --livelink
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--decoders" && i + 1 < argc) {
@@ -38,10 +41,12 @@ int main(int argc, char** argv) {
       json = true;
     } else if (a == "--fap-transform" && i + 1 < argc) {
       transform = std::string(argv[++i]) != "off";
+    } else if (a == "--fap-fit" && i + 1 < argc) {
+      fap_fit = std::string(argv[++i]) != "fdp";
     } else {
       std::fprintf(stderr,
                    "usage: bench_livelink [--decoders N] [--packets P] [--fap-transform on|off] "
-                   "[--json]\n");
+                   "[--fap-fit mesh|fdp] [--json]\n");
       return 2;
     }
   }
@@ -56,7 +61,9 @@ int main(int argc, char** argv) {
   o.quiet = true;
   try {
     const AnalysisResult r = extract(o);
-    const LiveFrameAnalyser live(o.input, r.model);
+    FapRefineOptions fit;
+    fit.prior = AnalysisOptions{}.fap_fit_prior;
+    const LiveFrameAnalyser live(o.input, r.model, {}, fap_fit ? &fit : nullptr);
     const LiveLinkCapture cap = read_livelink_csv(o.weights);
     std::vector<LiveLinkSample> samples;
     for (std::size_t k = 0; k < cap.rows(); ++k) samples.push_back(sample_from_capture(cap, k));

@@ -104,6 +104,12 @@ int main(int argc, char** argv) {
                  "mean them; docs/retargeting.md)")
       ->check(CLI::IsMember({"fitted", "head"}))
       ->capture_default_str();
+  an->add_option("--fap-fit", o.fap_fit,
+                 "The stream's FAPs: mesh (read at the FDPs, then moved to the values whose FAT "
+                 "deformation is nearest the source mesh; the FAT itself is fitted on the FDP "
+                 "readings) or fdp (the FDP readings alone; docs/extraction.md)")
+      ->check(CLI::IsMember({"mesh", "fdp"}))
+      ->capture_default_str();
   an->add_option("--head-motion", o.head_motion,
                  "Head motion removal: lsq (rigid fit) or three-point (the paper)")
       ->check(CLI::IsMember({"lsq", "three-point"}))

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <sstream>
 #include <string>
 
@@ -35,6 +36,7 @@ AnalysisOptions analysis_options(const EncoderOptions& o) {
   a.fit_eye_axes = o.eye_axes != "head";
   a.fat_foreign_ridge = o.fat_ridge_foreign;
   a.fat_foreign_below = o.fat_ridge_foreign_below;
+  a.fap_fit_mesh = o.fap_fit != "fdp";
   return a;
 }
 
@@ -87,6 +89,23 @@ std::string num(double v) {
 
 namespace {
 
+// The stream's FAPs fitted through the FAT (AnalysisOptions::fap_fit_mesh) against `clip`
+// (head frame, head motion removed); the FAT itself stays as fitted on the FDP readings.
+void fit_faps_through_fat(AnalysisResult& r, const AnimatedMesh& clip, const AnalysisOptions& ao) {
+  if (!ao.fap_fit_mesh) {
+    r.fap_fit = "fdp";
+    return;
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  FapRefineOptions ro;
+  ro.threads = ao.threads;
+  ro.prior = ao.fap_fit_prior;
+  r.fap_refine = refine_faps_in_mesh(r.model, r.faps, clip, ro);
+  r.fap_fit = "mesh";
+  r.seconds.reconstruction +=
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
 // The clip's frames outside the FAT's fitted ranges: there the FAT extrapolates.
 void count_outside(AnalysisResult& r) {
   FatRangeCounter outside(r.model.fat);
@@ -111,6 +130,12 @@ AnalysisResult analyse_animation(AnimatedMesh& anim, const FdpMap& fdps, Analysi
   r.fat_ridge = ao.fat_ridge;
   r.neutral_rest = rest;
   if (!rest) {
+    if (ao.fap_fit_mesh) {
+      fit_faps_through_fat(r, anim, ao);
+      const auto [rms, worst] = reconstruction_error(r.model, r.faps, anim, ao.threads);
+      r.recon_rms_pct_es0 = 100.0 * rms / r.model.fapu.ES0;
+      r.recon_max_pct_es0 = 100.0 * worst / r.model.fapu.ES0;
+    }
     count_outside(r);
     return r;
   }
@@ -120,6 +145,7 @@ AnalysisResult analyse_animation(AnimatedMesh& anim, const FdpMap& fdps, Analysi
   if (!r.faps.head_translation.empty())
     r.faps.head_translation.erase(r.faps.head_translation.begin());
   r.head_motion.erase(r.head_motion.begin());
+  fit_faps_through_fat(r, anim, ao);
   const auto t1 = std::chrono::steady_clock::now();
   const auto [rms, worst] = reconstruction_error(r.model, r.faps, anim, ao.threads);
   r.recon_rms_pct_es0 = 100.0 * rms / r.model.fapu.ES0;
@@ -135,11 +161,12 @@ namespace {
 
 // The clip's FAPs and head motion become the result's, with its reconstruction error.
 void take_clip(AnalysisResult& r, FapSequence faps, std::vector<RigidMotion> head,
-               const AnimatedMesh& clip, int threads) {
+               const AnimatedMesh& clip, const AnalysisOptions& ao) {
   r.faps = std::move(faps);
   r.head_motion = std::move(head);
+  fit_faps_through_fat(r, clip, ao);
   r.active_faps = moving_faps(r.faps, r.model.fapu);
-  const auto [rms, worst] = reconstruction_error(r.model, r.faps, clip, threads);
+  const auto [rms, worst] = reconstruction_error(r.model, r.faps, clip, ao.threads);
   r.recon_rms_pct_es0 = 100.0 * rms / r.model.fapu.ES0;
   r.recon_max_pct_es0 = 100.0 * worst / r.model.fapu.ES0;
   count_outside(r);
@@ -324,7 +351,7 @@ AnalysisResult analyse_shapes(const std::string& gltf_path, const FdpMap& fdps,
   }
   r.fat_source = "both";
   r.training_frames = both.frame_count();
-  take_clip(r, std::move(faps), std::move(head), *clip, ao.threads);
+  take_clip(r, std::move(faps), std::move(head), *clip, ao);
   r.seconds.fat_fit += std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
   return r;
 }
@@ -333,7 +360,7 @@ void play_clip(AnalysisResult& r, AnimatedMesh& clip, const AnalysisOptions& ao)
   const auto t1 = std::chrono::steady_clock::now();
   std::vector<RigidMotion> head;
   FapSequence faps = analyse_clip(clip, r.model, r.pose, r.eyes, ao, &head);
-  take_clip(r, std::move(faps), std::move(head), clip, ao.threads);
+  take_clip(r, std::move(faps), std::move(head), clip, ao);
   const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
   r.seconds.reconstruction += dt;
   r.seconds.total += dt;
@@ -642,6 +669,19 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
       }
   }
   j << "]},\n";
+  {
+    // How the stream's FAPs were made: read at the FDPs, then (mesh) fitted through the FAT.
+    const double es0 = r.model.fapu.ES0 > 0 ? r.model.fapu.ES0 : 1.0;
+    const FapRefineStats& fs = r.fap_refine;
+    j << "  \"fap_fit\": {\"method\": \"" << r.fap_fit << "\"";
+    if (r.fap_fit == "mesh")
+      j << ", \"fdp_rms_pct_es0\": " << num(100.0 * fs.rms_before / es0)
+        << ", \"mesh_rms_pct_es0\": " << num(100.0 * fs.rms_after / es0)
+        << ", \"frames_moved\": " << fs.frames_moved
+        << ", \"fdp_shift_rms_pct_es0\": " << num(100.0 * fs.shift_rms / es0)
+        << ", \"fdp_motion_rms_pct_es0\": " << num(100.0 * fs.value_rms / es0);
+    j << "},\n";
+  }
   j << "  \"recon_rms_pct_es0\": " << num(r.recon_rms_pct_es0) << ",\n";
   j << "  \"recon_max_pct_es0\": " << num(r.recon_max_pct_es0) << ",\n";
   const StageSeconds& s = r.seconds;
@@ -676,6 +716,13 @@ int run_extract(const EncoderOptions& o) {
   if (!o.quiet)
     std::fprintf(stderr, "FAT fitted on: %s (%zu frames)\n", r.fat_source.c_str(),
                  r.training_frames);
+  if (!o.quiet && r.fap_fit == "mesh")
+    std::fprintf(stderr,
+                 "FAPs fitted through the FAT: %.3f%% -> %.3f%% ES0 where it moves the mesh "
+                 "(%zu frames; the FDPs' motion moved by %.3f%% ES0 rms)\n",
+                 100.0 * r.fap_refine.rms_before / r.model.fapu.ES0,
+                 100.0 * r.fap_refine.rms_after / r.model.fapu.ES0, r.fap_refine.frames_moved,
+                 100.0 * r.fap_refine.shift_rms / r.model.fapu.ES0);
   if (!o.quiet && r.frames_outside_fat_range > 0)
     std::fprintf(stderr, "%zu of %zu frames have a FAP outside the FAT's fitted range\n",
                  r.frames_outside_fat_range, r.faps.frames.size());

@@ -122,13 +122,43 @@ TEST(LiveLinkPacket, RejectsEveryMalformedShape) {
   EXPECT_STREQ(livelink_parse_name(LiveLinkParse::kOversized), "oversized");
 }
 
-// The CSV path and the per-packet path on the same capture, frame for frame.
+// The CSV path and the per-packet path on the same capture, frame for frame: the FDP readings
+// (--fap-fit fdp) within one quantiser step, and the FAPs fitted through the FAT (--fap-fit mesh,
+// the default: the CSV path projects the driven mesh, the live path the weights' precomputed
+// projection; the same fit on the same numbers up to summation order) within `mesh_steps`.
+struct LivePathDiff {
+  std::size_t compared = 0, exact = 0;
+  int worst_steps = 0, worst_fap = 0;
+};
+LivePathDiff compare_live(const AnalysisResult& r, const LiveLinkCapture& cap,
+                          const LiveFrameAnalyser& live) {
+  LivePathDiff out;
+  for (std::size_t f = 0; f < cap.rows(); ++f) {
+    const FapFrame got = live.frame(sample_from_capture(cap, f));
+    const FapFrame& want = r.faps.frames[f];
+    for (int fap = 3; fap <= kNumFaps; ++fap) {
+      EXPECT_EQ(got.has(fap), want.has(fap)) << "FAP " << fap;
+      if (!want.has(fap)) continue;
+      const double d = std::abs(double(got.get(fap)) - want.get(fap));
+      const int steps = static_cast<int>(std::ceil(d / fap_step(fap, 1)));
+      if (steps > out.worst_steps) {
+        out.worst_steps = steps;
+        out.worst_fap = fap;
+      }
+      ++out.compared;
+      out.exact += d <= 1e-3;  // the two paths sum the same shapes in another order
+    }
+  }
+  return out;
+}
+
 TEST(LiveFrame, EqualsTheCsvPathWithinOneStep) {
   REQUIRE_FACECAP();
   EncoderOptions o;
   o.input = kGlb;
   o.fdp = kFdp;
   o.quiet = true;
+  o.fap_fit = "fdp";
   // A 600-row prefix keeps the test short; the model is built from it, as --weights does.
   std::istringstream in(read_text_file(kCsvDir + "S07-001.csv"));
   std::string line, text;
@@ -139,31 +169,31 @@ TEST(LiveFrame, EqualsTheCsvPathWithinOneStep) {
   const AnalysisResult r = extract(o);
   const LiveLinkCapture cap = parse_livelink_csv(text, "s07");
   ASSERT_EQ(r.faps.frames.size(), cap.rows());
+  EXPECT_EQ(r.fap_fit, "fdp");
 
   const LiveFrameAnalyser live(kGlb, r.model);
-  std::size_t compared = 0, exact = 0;
-  int worst_steps = 0, worst_fap = 0;
-  for (std::size_t f = 0; f < cap.rows(); ++f) {
-    const FapFrame got = live.frame(sample_from_capture(cap, f));
-    const FapFrame& want = r.faps.frames[f];
-    for (int fap = 3; fap <= kNumFaps; ++fap) {
-      ASSERT_EQ(got.has(fap), want.has(fap)) << "FAP " << fap;
-      if (!want.has(fap)) continue;
-      const double d = std::abs(double(got.get(fap)) - want.get(fap));
-      const int steps = static_cast<int>(std::ceil(d / fap_step(fap, 1)));
-      if (steps > worst_steps) {
-        worst_steps = steps;
-        worst_fap = fap;
-      }
-      ++compared;
-      exact += d <= 1e-3;  // the two paths sum the same shapes in another order
-    }
-  }
-  EXPECT_LE(worst_steps, 1) << "FAP " << worst_fap;
-  EXPECT_GT(compared, 600u * 40);
-  EXPECT_GT(double(exact) / compared, 0.5);
-  std::printf("live vs CSV path: %zu values, %.1f%% within 1e-3 units, worst %d step (FAP %d)\n",
-              compared, 100.0 * exact / compared, worst_steps, worst_fap);
+  const LivePathDiff fdp = compare_live(r, cap, live);
+  EXPECT_LE(fdp.worst_steps, 1) << "FAP " << fdp.worst_fap;
+  EXPECT_GT(fdp.compared, 600u * 40);
+  EXPECT_GT(double(fdp.exact) / fdp.compared, 0.5);
+  std::printf(
+      "live vs CSV path (fdp): %zu values, %.1f%% within 1e-3 units, worst %d step (FAP %d)\n",
+      fdp.compared, 100.0 * fdp.exact / fdp.compared, fdp.worst_steps, fdp.worst_fap);
+
+  // Fitted through the FAT on both paths (the same model: the fit never changes the FAT).
+  EncoderOptions om = o;
+  om.fap_fit = "mesh";
+  const AnalysisResult rm = extract(om);
+  EXPECT_EQ(rm.fap_fit, "mesh");
+  EXPECT_LT(rm.recon_rms_pct_es0, 0.8 * r.recon_rms_pct_es0);
+  FapRefineOptions fit;
+  fit.prior = AnalysisOptions{}.fap_fit_prior;
+  const LiveFrameAnalyser live_fit(kGlb, rm.model, {}, &fit);
+  const LivePathDiff mesh = compare_live(rm, cap, live_fit);
+  std::printf(
+      "live vs CSV path (mesh): %zu values, %.1f%% within 1e-3 units, worst %d step (FAP %d)\n",
+      mesh.compared, 100.0 * mesh.exact / mesh.compared, mesh.worst_steps, mesh.worst_fap);
+  EXPECT_LE(mesh.worst_steps, 1) << "FAP " << mesh.worst_fap;
   EXPECT_EQ(r.eye_fap_source[0], "mesh");  // Face Cap has eyeballs: --eye-faps auto keeps them
   EXPECT_EQ(r.eye_fap_source[1], "mesh");
 
@@ -358,6 +388,7 @@ TEST(LiveFrame, HeadAnglesMatchTheFittedHeadMotion) {
   o.fdp = kFdp;
   o.weights = csv;
   o.quiet = true;
+  o.fap_fit = "fdp";  // the readings: the fit through the FAT is EqualsTheCsvPathWithinOneStep's
   const AnalysisResult r = extract(o);
   const LiveLinkCapture cap = parse_livelink_csv(text, "s07 head");
   const LiveFrameAnalyser live(kGlb, r.model);

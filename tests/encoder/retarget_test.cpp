@@ -71,8 +71,9 @@ double retarget_r(const Head& a, const Head& b) {
 // With --fat-ridge-foreign 1e-1 at its threshold 1e-1 both pairs play under the goal
 // R <= 0.3 (bench_retarget, every frame: 0.262 / 0.216; at the old threshold 1e-3 0.301 / 0.238,
 // with --fat-ridge 1e-3 instead 0.337 / 0.460),
-// and each head's own S07 stays within the goals (0.218% / 0.359% ES0; Face Cap's was 0.202%
-// before the drive's eyes got their vergence, docs/extraction.md item 9).
+// and each head's own S07 stays within the goals (0.112% / 0.322% ES0 with the FAPs fitted
+// through the FAT, --fap-fit mesh; 0.218% / 0.359% with the FDP readings alone, which played
+// the other head at 0.259 / 0.217; docs/extraction.md items 9 and 11).
 TEST(Retarget, ForeignRidgeModelsPlayEachOthersStreamsUnderTheGoal) {
   const Head fc = extract_head("threejs-facecap/facecap_decoded.glb", 1e-1);
   const Head rpm = extract_head("heads/rpm-visage-male/male.glb", 1e-1);
@@ -83,10 +84,10 @@ TEST(Retarget, ForeignRidgeModelsPlayEachOthersStreamsUnderTheGoal) {
       fc_rpm, rpm_fc, fc.r.recon_rms_pct_es0, rpm.r.recon_rms_pct_es0);
   EXPECT_LE(fc_rpm, 0.3);
   EXPECT_LE(rpm_fc, 0.3);
-  EXPECT_NEAR(fc_rpm, 0.259, 0.01);  // every 4th frame: 0.2593
-  EXPECT_NEAR(rpm_fc, 0.217, 0.01);  // 0.2167
-  EXPECT_NEAR(fc.r.recon_rms_pct_es0, 0.218, 0.01);
-  EXPECT_NEAR(rpm.r.recon_rms_pct_es0, 0.359, 0.01);
+  EXPECT_NEAR(fc_rpm, 0.263, 0.01);  // every 4th frame: 0.2632
+  EXPECT_NEAR(rpm_fc, 0.216, 0.01);  // 0.2159
+  EXPECT_NEAR(fc.r.recon_rms_pct_es0, 0.112, 0.01);
+  EXPECT_NEAR(rpm.r.recon_rms_pct_es0, 0.322, 0.01);
 }
 
 }  // namespace

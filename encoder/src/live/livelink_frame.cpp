@@ -1,7 +1,9 @@
 // Per-packet analysis of a live face (live_frame.hpp): the CSV path's arithmetic, restricted to
 // the FDP vertices and precomputed per shape, so a packet costs a few thousand multiply-adds.
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <memory>
 #include <string>
 
 #include <glm/geometric.hpp>
@@ -32,8 +34,11 @@ int round_up_delta(double levels) {
 
 }  // namespace
 
+LiveFrameAnalyser::~LiveFrameAnalyser() = default;
+
 LiveFrameAnalyser::LiveFrameAnalyser(const std::string& gltf_path, const FaceModel& model,
-                                     const std::vector<std::string>& meshes) {
+                                     const std::vector<std::string>& meshes,
+                                     const FapRefineOptions* fap_fit) {
   const auto names = livelink_packet_value_names();
   // The head driven through the same importer as the CSV path: frame 0 the rest pose, frame
   // 1 + s shape s alone at weight 1, then two head rotations about different axes (for the
@@ -153,6 +158,32 @@ LiveFrameAnalyser::LiveFrameAnalyser(const std::string& gltf_path, const FaceMod
     if (std::isfinite(g.x) && std::isfinite(g.y) && std::isfinite(g.z))
       pivot_ = pose.apply(glm::vec3(g));
   }
+
+  // The fit through the FAT: the skin is sum_s w_s delta_s (head frame) wherever the FAT moves
+  // it, so b = columns^T y is proj_ w. Eyeball vertices (rigid) count as y = 0: the shapes do
+  // not move them, and the FAT's rotation is the rigid fit's.
+  if (fap_fit) {
+    auto fit = std::make_unique<FapMeshFit>(model, *fap_fit);
+    if (fit->columns() > 0 && fit->free_faps() > 0) {
+      const std::size_t nc = fit->columns();
+      proj_.assign(nc * kArkitShapes, 0.0);
+      shape_gram_.assign(kArkitShapes * kArkitShapes, 0.0);
+      const auto& by_vertex = fit->by_vertex();
+      std::array<glm::dvec3, kArkitShapes> d;
+      for (std::size_t v = 0; v < nv; ++v) {
+        if (by_vertex[v].empty() || fit->rigid(v)) continue;
+        for (std::size_t s = 0; s < kArkitShapes; ++s)
+          d[s] = glm::dmat3(q_) * (glm::dvec3(anim.frame(1 + s)[v]) - glm::dvec3(rest[v]));
+        for (const auto& [c, dc] : by_vertex[v])
+          for (std::size_t s = 0; s < kArkitShapes; ++s)
+            proj_[c * kArkitShapes + s] += glm::dot(glm::dvec3(dc), d[s]);
+        for (std::size_t s = 0; s < kArkitShapes; ++s)
+          for (std::size_t t = 0; t < kArkitShapes; ++t)
+            shape_gram_[s * kArkitShapes + t] += glm::dot(d[s], d[t]);
+      }
+      fit_ = std::move(fit);
+    }
+  }
 }
 
 FapFrame LiveFrameAnalyser::frame(const LiveLinkSample& s, glm::vec3* head_translation) const {
@@ -174,6 +205,24 @@ FapFrame LiveFrameAnalyser::frame(const LiveLinkSample& s, glm::vec3* head_trans
   out.set(49, au(ang.y));
   out.set(50, au(ang.z));
   if (head_translation) *head_translation = pivot_ - rh * pivot_;
+  if (fit_) {
+    const std::size_t nc = fit_->columns();
+    std::vector<double> b(nc, 0.0);
+    for (std::size_t c = 0; c < nc; ++c) {
+      const double* p = &proj_[c * kArkitShapes];
+      double x = 0;
+      for (std::size_t k = 0; k < kArkitShapes; ++k) x += p[k] * s.weights[k];
+      b[c] = x;
+    }
+    double yy = 0;
+    for (std::size_t k = 0; k < kArkitShapes; ++k) {
+      double x = 0;
+      for (std::size_t t = 0; t < kArkitShapes; ++t)
+        x += shape_gram_[k * kArkitShapes + t] * s.weights[t];
+      yy += x * s.weights[k];
+    }
+    fit_->refine(out, b, yy);
+  }
   return out;
 }
 

@@ -243,7 +243,11 @@ int run_livelink(const EncoderOptions& o, Transports transports) {
     src.model = std::move(r.model);
     src.faps = std::move(r.faps);
   }
-  const LiveFrameAnalyser analyser(o.input, src.model, o.meshes);
+  // Each packet's FAPs fitted through the model's FAT as a file's are (--fap-fit mesh).
+  FapRefineOptions fit;
+  fit.prior = AnalysisOptions{}.fap_fit_prior;
+  const LiveFrameAnalyser analyser(o.input, src.model, o.meshes,
+                                   o.fap_fit == "fdp" ? nullptr : &fit);
   src.pushed = true;
   src.mask = analyser.mask();
   src.widen = [&analyser](CodecParams& p) { analyser.widen_ranges(p); };

@@ -58,7 +58,13 @@ struct AnalysisOptions {
   // Eyeball rotation frames: fitted per eye (fit_eye_axes; best for the head's own stream) or,
   // false, the head's axes (the frame other heads' streams and capture angles use).
   bool fit_eye_axes = true;
-  bool progress = true;  // progress line on a terminal (stderr)
+  // The clip's FAPs fitted through the FAT in mesh space (FapMeshFit, refine_faps_in_mesh; the
+  // encoder's --fap-fit mesh) after they are read at the FDPs; false = the FDP readings alone
+  // (--fap-fit fdp). Applied by extract.hpp's analyse_animation / analyse_shapes / play_clip to
+  // the stream's FAPs only: the FAT is always fitted on the FDP readings.
+  bool fap_fit_mesh = true;
+  double fap_fit_prior = 30;  // FapRefineOptions::prior
+  bool progress = true;       // progress line on a terminal (stderr)
 };
 
 // World -> head frame: head = rotation * (world - origin). origin = FDP 7.1 of the neutral
@@ -174,6 +180,83 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
               const FdpMap& fdps, const FapuValues& fapu, const FapSequence& faps,
               std::span<const EyeInfo> eyes, const AnalysisOptions& options, StageSeconds& seconds);
 
+// FAP values fitted through the FAT (docs/extraction.md, "FAPs fitted through the FAT"): the
+// encoder knows the table the decoder applies, so each frame's FAPs can be the values whose
+// deformation is nearest the source rather than the FDP readings alone. Per frame, Gauss-Newton
+// on the squared mesh error of neutral + FAT(FAPs) over every FAP with mesh entries but the
+// eyeballs' (23-26, the rigid fit's gaze) and the head's (48-50), from the measured values,
+// each kept inside its table's fitted range (fat_range), plus a prior on the FDP motion; a
+// step is kept only when it lowers the frame's error, so the error never rises.
+struct FapRefineOptions {
+  int iterations = 2;   // Gauss-Newton steps per frame (each with a halving line search)
+  double ridge = 1e-6;  // relative, on the normal equations' diagonal
+  // Weight of sum over FAPs of ((P - P_measured) x FAPU)^2 against the summed squared vertex
+  // error (model units^2): 0 = none; n holds each FDP's motion as firmly as n vertices' error.
+  double prior = 30;
+  int threads = 1;
+};
+
+// The fit's core, in the FAT's column space (one column per table, mesh entry and interval:
+// the mesh is linear in the interval weights a, so the squared error is a^T G a - 2 a^T b +
+// |y|^2 with G the columns' Gram matrix over the vertices and b = columns^T y). Built once per
+// model; refine() is const and thread-safe. An adapter supplies b and |y|^2 per frame: from a
+// mesh (refine_faps_in_mesh) or from shape weights (the live path).
+class FapMeshFit {
+ public:
+  FapMeshFit(const FaceModel& model, const FapRefineOptions& options);
+  std::size_t columns() const { return columns_; }
+  std::size_t free_faps() const { return free_; }
+  // Per vertex: (column, displacement in model units per unit interval weight).
+  const std::vector<std::vector<std::pair<std::uint32_t, glm::vec3>>>& by_vertex() const {
+    return by_vertex_;
+  }
+  // True for a vertex a rigid entry turns (an eyeball): its y needs the rotation.
+  bool rigid(std::size_t v) const { return rigid_[v] != 0; }
+  struct Result {
+    double before = 0, after = 0;   // squared error (+ prior), model units^2
+    double shift2 = 0, value2 = 0;  // sums of ((P - P_measured) FAPU)^2 and (P_measured FAPU)^2
+    std::size_t values = 0;         // free FAP values in the frame
+  };
+  // Moves the free FAPs of `fr` (present ones only) given b (columns() long) and |y|^2, y the
+  // frame's motion after the rigid entries (source - neutral turned by the eyeball FAPs).
+  Result refine(FapFrame& fr, std::span<const double> b, double yy) const;
+
+ private:
+  struct Entry {
+    std::size_t first = 0;  // its first column
+    const std::vector<std::int32_t>* borders = nullptr;
+  };
+  struct Table {
+    int fap = 0;
+    double unit = 0;
+    bool free = false, covered = false;
+    float lo = 0, hi = 0;
+    std::vector<Entry> entries;
+  };
+  void weights(const FapFrame& fr, std::vector<double>& a, std::vector<float>& w) const;
+  Fat fat_;  // a copy: the entries' borders point into it
+  FapuValues fapu_;
+  FapRefineOptions options_;
+  std::vector<Table> tables_;
+  std::size_t columns_ = 0, free_ = 0;
+  std::vector<std::vector<std::pair<std::uint32_t, glm::vec3>>> by_vertex_;
+  std::vector<char> rigid_;
+  std::vector<double> gram_;  // columns() x columns(), column-major
+};
+
+struct FapRefineStats {
+  // RMS over all vertices and frames (model units) of the error where the FAT moves vertices.
+  double rms_before = 0, rms_after = 0;
+  std::size_t frames_moved = 0;
+  // RMS over the free FAP values of (P - P_measured) x FAPU and of P_measured x FAPU (model
+  // units): how far the FDPs' motion moved.
+  double shift_rms = 0, value_rms = 0;
+};
+// The file adapter: every frame of `faps` refined against `frames` (head frame, head motion
+// removed, as reconstruction_error compares them), in place.
+FapRefineStats refine_faps_in_mesh(const FaceModel& model, FapSequence& faps,
+                                   const AnimatedMesh& frames, const FapRefineOptions& options);
+
 struct AnalysisResult {
   FaceModel model;   // neutral mesh (head frame, vertex order kept), FDPs, FAPUs, FAT
   FapSequence faps;  // per frame; 48-50 and head_translation carry the head motion
@@ -195,6 +278,10 @@ struct AnalysisResult {
   double fat_ridge = 0;                      // the FAT fit's relative ridge (AnalysisOptions)
   std::vector<std::string> empty_targets;    // shapes source: morph targets that move nothing
   std::size_t frames_outside_fat_range = 0;  // clip frames with a FAP outside fat_range()
+  // How the stream's FAPs were made (set by extract.hpp's functions): "fdp" (read at the FDPs)
+  // or "mesh" (then fitted through the FAT, AnalysisOptions::fap_fit_mesh), and what that did.
+  std::string fap_fit = "fdp";
+  FapRefineStats fap_refine;
   // Where the eyeball FAPs came from (set by extract(); set_capture_eye_faps): [0] the left eye
   // (23, 25), [1] the right (24, 26): "mesh" (the eyeball sub-mesh's rotation), "capture" (the
   // --weights capture's eye angles) or "none" (no eyeball and no capture angles).

@@ -14,10 +14,15 @@
 //   - eyeball FAPs 23-26 from each eye's angles in its own rotation frame T (the axes of the
 //     model's rigid FAT entries): eye_yaw_pitch(T^T Q R_eye Q^T T), as extract_faps reads them;
 //     an eye without an eyeball sub-mesh takes T = the head's axes (extract()'s --eye-faps auto).
-// Values are rounded to integers (FAP units), as extract_faps does.
+// Values keep their fractions, as extract_faps does. With a FapRefineOptions (the encoder's
+// --fap-fit mesh, the default) the frame is then fitted through the model's FAT as
+// refine_faps_in_mesh fits a file's frames: the head's skin at the sample's weights is known
+// (the same shapes, every vertex), so its projection on the FAT's columns is a precomputed
+// columns x 52 product, and the fit works in column space (FapMeshFit).
 #pragma once
 #include <bitset>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -26,6 +31,7 @@
 
 #include "fapstream/common/face_model.hpp"
 #include "fapstream/common/fap_frame.hpp"
+#include "fapstream/encoder/analysis.hpp"
 #include "fapstream/encoder/livelink_packet.hpp"
 #include "fapstream/protocol/fap_codec.hpp"
 
@@ -38,11 +44,15 @@ class LiveFrameAnalyser {
   // default --neutral-frame for a glTF with morph targets). Throws Error when a shape or node
   // is missing (import_gltf_driven's errors) or when the model's neutral does not match the
   // head's rest pose at the FDPs (a model of another head, or one built from frame 0).
+  // `fap_fit`: fit each frame through the FAT (FapMeshFit); null = the FDP readings alone.
   LiveFrameAnalyser(const std::string& gltf_path, const FaceModel& model,
-                    const std::vector<std::string>& meshes = {});
+                    const std::vector<std::string>& meshes = {},
+                    const FapRefineOptions* fap_fit = nullptr);
+  ~LiveFrameAnalyser();
 
   // One sample -> one frame (mask() set, values in FAP units). `head_translation` (optional)
-  // receives the head translation, model units, head frame. About 52 x 50 multiply-adds.
+  // receives the head translation, model units, head frame. About 52 x 50 multiply-adds, plus
+  // the fit through the FAT when it is on (columns x 52, then a few small solves).
   FapFrame frame(const LiveLinkSample& s, glm::vec3* head_translation = nullptr) const;
 
   // The FAPs every frame carries (the translation FAPs whose FDP is mapped, the eyeball FAPs
@@ -71,6 +81,12 @@ class LiveFrameAnalyser {
   glm::mat3 q_{1.f};      // world -> head frame
   glm::vec3 pivot_{0.f};  // head group origin, head frame
   std::bitset<kNumFaps> mask_;
+  // The fit through the FAT: its core, and per column the projection of each shape's skin
+  // displacement (head frame) on it, proj_[c * kArkitShapes + s], and the shapes' Gram matrix
+  // over the same vertices (for |y|^2).
+  std::unique_ptr<const FapMeshFit> fit_;
+  std::vector<double> proj_;
+  std::vector<double> shape_gram_;
 };
 
 }  // namespace fapstream

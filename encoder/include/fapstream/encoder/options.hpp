@@ -46,6 +46,9 @@ struct EncoderOptions {
   // the head's own stream plays best) or head (the head's axes: other heads' streams and
   // capture angles turn its eyes as their rig did; docs/retargeting.md).
   std::string eye_axes = "fitted";
+  // --fap-fit: the stream's FAPs read at the FDPs and then fitted through the FAT in mesh space
+  // (mesh, AnalysisOptions::fap_fit_mesh) or the FDP readings alone (fdp).
+  std::string fap_fit = "mesh";
 
   // Built-in face.
   std::uint32_t vertices = 20000;
