@@ -15,7 +15,9 @@
 // names: shapes own s07 s88 apfel alex (default all, rows and columns); a row "shapes+NAME"
 // fits the FAT on the drive and that clip together (with the clip's weights, as the encoder
 // does: in the targets' span; --free-both: without, as before 2026-12-23); --preamble prints each
-// row's coded Model and Fat payload bytes; --max-frames cuts every capture to its first N frames (0
+// row's coded Model and Fat payload bytes; --fap-fit fdp plays the FDP readings (what a stream
+// made without this FAT carries) instead of the FAPs fitted through the FAT (the encoder's
+// default, --fap-fit mesh); --max-frames cuts every capture to its first N frames (0
 // = whole). --eyes keep leaves the captures' eye angles in. Diagnosis (docs/extraction.md "FAT
 // source"): --diag (error per sub-mesh), --no-gaze (eyeLook weights zeroed), --no-head (no
 // head-motion fit on the clips); fit settings of the clip rows --intervals N --ridge R --coverage C
@@ -136,6 +138,7 @@ int main(int argc, char** argv) {
   bool no_gaze = false;
   bool no_head = false;
   bool free_both = false;  // "shapes+NAME" rows without the in-span refit (as before)
+  bool fap_fit = true;     // --fap-fit mesh|fdp: the played FAPs fitted through the FAT (encoder)
   bool print_preamble = false;
   bool codec = false;
   double ridge = 1e-4;
@@ -194,6 +197,8 @@ int main(int argc, char** argv) {
       no_head = true;
     else if (a == "--free-both")
       free_both = true;
+    else if (a == "--fap-fit")
+      fap_fit = std::string(next()) != "fdp";
     else if (a == "--preamble")
       print_preamble = true;
     else if (a == "--ridge")
@@ -254,6 +259,7 @@ int main(int argc, char** argv) {
     ao.fat_ridge = ridge;
     ao.fat_foreign_ridge = ridge_foreign;
     ao.fat_foreign_below = foreign_below;
+    ao.fap_fit_mesh = fap_fit;
 
     std::map<std::string, Clip> clips;
     for (const std::string& n : cols) clips.emplace(n, load(n));

@@ -13,12 +13,14 @@
 //
 //   bench_rate_distortion [--json] [--data DIR] [--source DIR] [--inputs a,b,c]
 //                         [--heatmap OUT.png] [--holds H1,H2,...] [--fat-source S]
+//                         [--fap-fit mesh|fdp]
 // inputs: builtin, facecap, s07 (default all three). --holds: the encoder's QuantTuning::hold
-// values to measure (default 0 = plain rounding and kDefaultHold). --heatmap: per-vertex error
-// of the worst frame (largest frame RMS) of the Face Cap animation at the default setting
-// (fapstream, fap_quant 1, kDefaultHold), front view; left the source (head removed), right
-// the decoded face coloured blue (0) -> red (that frame's max error). Exits 1 when a decode is
-// not bit-exact.
+// values to measure (default 0 = plain rounding and kDefaultHold). --fap-fit: the encoder's
+// option (default mesh: the FAPs fitted through the FAT; fdp: the FDP readings alone).
+// --heatmap: per-vertex error of the worst frame (largest frame RMS) of the Face Cap animation
+// at the default setting (fapstream, fap_quant 1, kDefaultHold), front view; left the source
+// (head removed), right the decoded face coloured blue (0) -> red (that frame's max error).
+// Exits 1 when a decode is not bit-exact.
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -412,6 +414,7 @@ int main(int argc, char** argv) {
   // The Face Cap rows' FAT: the clip fit by default, so these rows stay the codec's figures on
   // the model fitted to them (the encoder's own default is --fat-source auto).
   std::string fat_source = "animation";
+  std::string fap_fit = "mesh";  // --fap-fit: as the encoder's (mesh: fitted through the FAT)
   std::vector<double> holds{0.0, kDefaultHold};
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -425,6 +428,8 @@ int main(int argc, char** argv) {
       which = argv[++i];
     else if (a == "--fat-source" && i + 1 < argc)
       fat_source = argv[++i];
+    else if (a == "--fap-fit" && i + 1 < argc)
+      fap_fit = argv[++i];
     else if (a == "--heatmap" && i + 1 < argc)
       heatmap = argv[++i];
     else if (a == "--holds" && i + 1 < argc) {
@@ -458,6 +463,7 @@ int main(int argc, char** argv) {
     Input in;
     in.name = n;
     in.opt.quiet = true;
+    in.opt.fap_fit = fap_fit;
     if (n == "builtin") {
       in.name = "built-in (20k v, 10 s)";
     } else if (n == "facecap" || captures.count(n)) {

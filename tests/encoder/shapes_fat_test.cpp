@@ -249,7 +249,8 @@ TEST(ShapesFat, ExtractReportsSourceAndRanges) {
   EXPECT_EQ(r.fat_source, "both");
   EXPECT_EQ(r.faps.frames.size(), 2028u);
   EXPECT_GT(r.training_frames, 2028u + 1000u);
-  // Measured 0.040% ES0 in the targets' span (the free fit 0.047%; on S07 alone 0.035%).
+  // Measured 0.040% ES0 in the targets' span with the FDP readings (the free fit 0.047%; on S07
+  // alone 0.035%), 0.031% with the FAPs fitted through the FAT.
   std::printf("S07: %.4f%% ES0\n", r.recon_rms_pct_es0);
   EXPECT_LT(r.recon_rms_pct_es0, 0.05);
   const std::string report = read_text_file(dir + "/report.json");
@@ -260,8 +261,18 @@ TEST(ShapesFat, ExtractReportsSourceAndRanges) {
   EXPECT_NE(
       report.find("\"frames_outside_fat_range\": " + std::to_string(r.frames_outside_fat_range)),
       std::string::npos);
+  // The stream's FAPs fitted through the FAT (--fap-fit mesh, the default): report.json says
+  // how far, and the error it states is the fitted one (measured 0.029 -> 0.015% ES0 where the
+  // FAT moves the mesh; the FDPs' motion moved by 0.008% ES0 rms of its 4.85%).
+  EXPECT_EQ(r.fap_fit, "mesh");
+  EXPECT_GT(r.fap_refine.frames_moved, 2000u);
+  EXPECT_LT(r.fap_refine.rms_after, 0.8 * r.fap_refine.rms_before);
+  EXPECT_LT(r.fap_refine.shift_rms, 0.01 * r.fap_refine.value_rms);
+  EXPECT_NE(report.find("\"fap_fit\": {\"method\": \"mesh\", \"fdp_rms_pct_es0\": "),
+            std::string::npos);
   // Without --weights the file's own animation is the clip: both again, in the targets' span
-  // (measured 0.117% ES0 on the own clip, the shapes FAT 0.307%; preamble 139,511 B).
+  // (measured 0.091% ES0 on the own clip, 0.117% with the FDP readings, the shapes FAT 0.307%;
+  // preamble 139,511 B).
   o.weights.clear();
   ASSERT_EQ(resolve_fat_source(o), "both");
   const AnalysisResult own = extract(o);

@@ -5,7 +5,6 @@
 // costs one projection of its mesh (or of its shape weights) and then a few small solves.
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <mutex>
 #include <vector>
 
@@ -18,18 +17,19 @@
 namespace fapstream {
 
 FapMeshFit::FapMeshFit(const FaceModel& model, const FapRefineOptions& options)
-    : fat_(model.fat), fapu_(model.fapu), options_(options) {
+    : fapu_(model.fapu), options_(options) {
+  const Fat& fat = model.fat;
   const std::size_t nv = model.mesh.vertex_count();
   by_vertex_.resize(nv);
   rigid_.assign(nv, 0);
-  for (const FatTable& t : fat_.tables)
+  for (const FatTable& t : fat.tables)
     for (const FatRigidEntry& r : t.rigids) {
       const std::size_t end =
           std::min<std::size_t>(nv, std::size_t{r.first_vertex} + r.vertex_count);
       for (std::size_t v = r.first_vertex; v < end; ++v) rigid_[v] = 1;
     }
-  for (std::size_t t = 0; t < fat_.tables.size(); ++t) {
-    const FatTable& tab = fat_.tables[t];
+  for (std::size_t t = 0; t < fat.tables.size(); ++t) {
+    const FatTable& tab = fat.tables[t];
     Table out;
     out.fap = tab.fap;
     out.unit = fapu_.unit_of_fap(tab.fap);
@@ -42,7 +42,7 @@ FapMeshFit::FapMeshFit(const FaceModel& model, const FapRefineOptions& options)
     out.free = !tab.meshes.empty() && !(tab.fap >= 23 && tab.fap <= 26) &&
                !(tab.fap >= 48 && tab.fap <= 50);
     for (const FatMeshEntry& e : tab.meshes) {
-      out.entries.push_back({columns_, &e.borders});
+      out.entries.push_back({columns_, e.borders});
       for (std::size_t k = 0; k < e.intervals(); ++k) {
         const std::size_t n = e.intervals();
         for (std::size_t i = 0; i < e.vertices.size(); ++i)
@@ -71,8 +71,8 @@ void FapMeshFit::weights(const FapFrame& fr, std::vector<double>& a, std::vector
     if (!fr.has(t.fap)) continue;
     const float p = fr.get(t.fap);
     for (const Entry& e : t.entries) {
-      w.assign(e.borders->size() - 1, 0.f);
-      fat_interval_weights(*e.borders, p, w);
+      w.assign(e.borders.size() - 1, 0.f);
+      fat_interval_weights(e.borders, p, w);
       for (std::size_t k = 0; k < w.size(); ++k) a[e.first + k] = w[k];
     }
   }
@@ -135,11 +135,11 @@ FapMeshFit::Result FapMeshFit::refine(FapFrame& fr, std::span<const double> b, d
       const float p = fr.get(t.fap);
       constexpr float h = 0.25f;
       for (const Entry& en : t.entries) {
-        const std::size_t n = en.borders->size() - 1;
+        const std::size_t n = en.borders.size() - 1;
         sc.wp.assign(n, 0.f);
         sc.wm.assign(n, 0.f);
-        fat_interval_weights(*en.borders, p + h, sc.wp);
-        fat_interval_weights(*en.borders, p - h, sc.wm);
+        fat_interval_weights(en.borders, p + h, sc.wp);
+        fat_interval_weights(en.borders, p - h, sc.wm);
         for (std::size_t k = 0; k < n; ++k)
           if (sc.wp[k] != sc.wm[k]) {
             sc.nz_col.push_back(static_cast<std::uint32_t>(en.first + k));
@@ -191,8 +191,12 @@ FapMeshFit::Result FapMeshFit::refine(FapFrame& fr, std::span<const double> b, d
         const auto qq = Eigen::Index(q++);
         if (!trial.has(t.fap)) continue;
         float p = trial.get(t.fap) + static_cast<float>(scale * sc.step[qq]);
-        // Inside the fitted range: the FAT knows nothing beyond it.
-        if (t.covered) p = std::clamp(p, t.lo, t.hi);
+        // Never further out than the fitted range or the reading: the FAT knows nothing
+        // beyond its range, and a reading already outside stays counted as outside.
+        if (t.covered) {
+          const float m = measured.get(t.fap);
+          p = std::clamp(p, std::min(t.lo, m), std::max(t.hi, m));
+        }
         trial.set(t.fap, p);
       }
       weights(trial, sc.ta, sc.w);

@@ -185,8 +185,9 @@ Fat build_fat(const AnimatedMesh& frames, std::span<const glm::vec3> neutral, co
 // deformation is nearest the source rather than the FDP readings alone. Per frame, Gauss-Newton
 // on the squared mesh error of neutral + FAT(FAPs) over every FAP with mesh entries but the
 // eyeballs' (23-26, the rigid fit's gaze) and the head's (48-50), from the measured values,
-// each kept inside its table's fitted range (fat_range), plus a prior on the FDP motion; a
-// step is kept only when it lowers the frame's error, so the error never rises.
+// each kept inside its table's fitted range (fat_range) or no further out than its reading,
+// plus a prior on the FDP motion; a step is kept only when it lowers the frame's error, so the
+// error never rises.
 struct FapRefineOptions {
   int iterations = 2;   // Gauss-Newton steps per frame (each with a halving line search)
   double ridge = 1e-6;  // relative, on the normal equations' diagonal
@@ -224,7 +225,7 @@ class FapMeshFit {
  private:
   struct Entry {
     std::size_t first = 0;  // its first column
-    const std::vector<std::int32_t>* borders = nullptr;
+    std::vector<std::int32_t> borders;
   };
   struct Table {
     int fap = 0;
@@ -234,7 +235,6 @@ class FapMeshFit {
     std::vector<Entry> entries;
   };
   void weights(const FapFrame& fr, std::vector<double>& a, std::vector<float>& w) const;
-  Fat fat_;  // a copy: the entries' borders point into it
   FapuValues fapu_;
   FapRefineOptions options_;
   std::vector<Table> tables_;
