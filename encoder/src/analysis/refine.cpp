@@ -246,18 +246,7 @@ FapRefineStats refine_faps_in_mesh(const FaceModel& model, FapSequence& faps,
       FapFrame& fr = faps.frames[f];
       // The rigid entries first (deform_reference's order): y = source - rigidly turned neutral.
       std::copy(model.mesh.positions.begin(), model.mesh.positions.end(), rest.begin());
-      for (const FatTable& t : model.fat.tables) {
-        if (t.rigids.empty() || (t.fap >= 48 && t.fap <= 50) || !fr.has(t.fap)) continue;
-        const double unit = model.fapu.unit_of_fap(t.fap);
-        for (const FatRigidEntry& r : t.rigids) {
-          const glm::mat3 rot = axis_angle(
-              r.axis, static_cast<float>(double(r.angle_per_unit) * fr.get(t.fap) * unit));
-          const std::size_t end =
-              std::min<std::size_t>(nv, std::size_t{r.first_vertex} + r.vertex_count);
-          for (std::size_t v = r.first_vertex; v < end; ++v)
-            rest[v] = rot * (rest[v] - r.pivot) + r.pivot;
-        }
-      }
+      apply_rigid_entries(model, fr, rest);
       const auto src = frames.frame(f);
       std::fill(b.begin(), b.end(), 0.0);
       double yy = 0;
