@@ -1,5 +1,6 @@
 // Per-packet analysis of a live face (live_frame.hpp): the CSV path's arithmetic, restricted to
-// the FDP vertices and precomputed per shape, so a packet costs a few thousand multiply-adds.
+// the FDP vertices and precomputed per shape, so the readings cost a few thousand multiply-adds;
+// the fit through the FAT adds a columns x 52 product and two small solves (FapMeshFit).
 #include <algorithm>
 #include <array>
 #include <cmath>
