@@ -17,7 +17,7 @@
 namespace fapstream {
 
 FapMeshFit::FapMeshFit(const FaceModel& model, const FapRefineOptions& options)
-    : fapu_(model.fapu), options_(options) {
+    : options_(options) {
   const Fat& fat = model.fat;
   const std::size_t nv = model.mesh.vertex_count();
   by_vertex_.resize(nv);
@@ -32,7 +32,7 @@ FapMeshFit::FapMeshFit(const FaceModel& model, const FapRefineOptions& options)
     const FatTable& tab = fat.tables[t];
     Table out;
     out.fap = tab.fap;
-    out.unit = fapu_.unit_of_fap(tab.fap);
+    out.unit = model.fapu.unit_of_fap(tab.fap);
     const FatRange r = fat_range(tab);
     out.covered = r.covered;
     out.lo = float(r.lo);

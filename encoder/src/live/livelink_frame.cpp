@@ -207,8 +207,10 @@ FapFrame LiveFrameAnalyser::frame(const LiveLinkSample& s, glm::vec3* head_trans
   out.set(50, au(ang.z));
   if (head_translation) *head_translation = pivot_ - rh * pivot_;
   if (fit_) {
+    // Per-thread, as FapMeshFit::refine's scratch: no allocation per packet.
+    thread_local std::vector<double> b;
     const std::size_t nc = fit_->columns();
-    std::vector<double> b(nc, 0.0);
+    b.resize(nc);
     for (std::size_t c = 0; c < nc; ++c) {
       const double* p = &proj_[c * kArkitShapes];
       double x = 0;

@@ -235,7 +235,6 @@ class FapMeshFit {
     std::vector<Entry> entries;
   };
   void weights(const FapFrame& fr, std::vector<double>& a, std::vector<float>& w) const;
-  FapuValues fapu_;
   FapRefineOptions options_;
   std::vector<Table> tables_;
   std::size_t columns_ = 0, free_ = 0;
