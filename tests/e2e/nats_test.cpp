@@ -248,25 +248,29 @@ TEST(Nats, SlowConsumerIsToldAndCatchesUpAtTheNextIntraFrame) {
 
 // Three nats-servers with routes on loopback: the encoder publishes on node 1, decoders on
 // nodes 2 and 3 receive identical FAPs.
+// Node i (0-based) of a three-node JetStream cluster on cluster ports `cp`, not waited for.
+std::unique_ptr<NatsServer> cluster_node(const std::string& dir, const std::vector<int>& cp,
+                                         int i) {
+  std::string routes;
+  for (int j = 0; j < 3; ++j)
+    if (j != i)
+      routes += (routes.empty() ? "" : ",") + std::string("nats://127.0.0.1:") +
+                std::to_string(cp[static_cast<std::size_t>(j)]);
+  return std::make_unique<NatsServer>(
+      dir + "/n" + std::to_string(i + 1), "n" + std::to_string(i + 1), -1,
+      std::vector<std::string>{
+          "--cluster_name", "e2e", "--cluster",
+          "nats://127.0.0.1:" + std::to_string(cp[static_cast<std::size_t>(i)]), "--routes",
+          routes},
+      false);
+}
+
 TEST(Nats, ThreeNodeClusterDeliversIdenticalFapsOnEveryNode) {
   const std::string dir = fresh_dir();
   const std::vector<int> cp = free_tcp_ports(3);
   ASSERT_EQ(cp.size(), 3u);
   std::vector<std::unique_ptr<NatsServer>> nodes;
-  for (int i = 0; i < 3; ++i) {
-    std::string routes;
-    for (int j = 0; j < 3; ++j)
-      if (j != i)
-        routes += (routes.empty() ? "" : ",") + std::string("nats://127.0.0.1:") +
-                  std::to_string(cp[static_cast<std::size_t>(j)]);
-    nodes.push_back(std::make_unique<NatsServer>(
-        dir + "/n" + std::to_string(i + 1), "n" + std::to_string(i + 1), -1,
-        std::vector<std::string>{
-            "--cluster_name", "e2e", "--cluster",
-            "nats://127.0.0.1:" + std::to_string(cp[static_cast<std::size_t>(i)]), "--routes",
-            routes},
-        false));
-  }
+  for (int i = 0; i < 3; ++i) nodes.push_back(cluster_node(dir, cp, i));
   for (auto& n : nodes) ASSERT_TRUE(n->wait_ready(60)) << n->child().log();
   auto enc = start_publisher(dir, nodes[0]->url(), kSubject, kLiveFace);
   ASSERT_TRUE(enc->running()) << enc->log();
@@ -284,6 +288,40 @@ TEST(Nats, ThreeNodeClusterDeliversIdenticalFapsOnEveryNode) {
   }
   EXPECT_EQ(json_number(ra.json, "preamble_bytes"), json_number(rb.json, "preamble_bytes"));
   EXPECT_GT(expect_same_frames(ra, rb), 20u);
+}
+
+// An encoder started while its cluster has no quorum yet (one node of three up) waits for
+// JetStream instead of failing, and publishes once the other two nodes join.
+TEST(Nats, PublisherWaitsForAClusterStillFormingItsQuorum) {
+  const std::string dir = fresh_dir();
+  const std::vector<int> cp = free_tcp_ports(3);
+  ASSERT_EQ(cp.size(), 3u);
+  std::vector<std::unique_ptr<NatsServer>> nodes;
+  nodes.push_back(cluster_node(dir, cp, 0));
+  // Without a quorum the node never reports healthy, but its client port is open.
+  ASSERT_TRUE(nodes[0]->wait_listening(30)) << nodes[0]->child().log();
+  const std::string url = nodes[0]->url();
+  std::vector<std::string> argv = {FAPSTREAM_ENCODER_EXE, "--publish", url, "--subject", kSubject};
+  argv.insert(argv.end(), kLiveFace.begin(), kLiveFace.end());
+  Child enc(argv, dir + "/enc.log");
+  wait_until(
+      [&] { return !enc.running() || enc.log().find("JetStream not ready") != std::string::npos; },
+      30);
+  ASSERT_TRUE(enc.running()) << enc.log();
+  ASSERT_NE(enc.log().find("JetStream not ready"), std::string::npos) << enc.log();
+  for (int i = 1; i < 3; ++i) nodes.push_back(cluster_node(dir, cp, i));
+  for (auto& n : nodes) ASSERT_TRUE(n->wait_ready(60)) << n->child().log();
+  wait_until(
+      [&] { return !enc.running() || enc.log().find("stored (SessionInfo") != std::string::npos; },
+      60);
+  ASSERT_TRUE(enc.running()) << enc.log();
+  auto a =
+      start_subscriber(dir, nodes[2]->url(), kSubject, outputs(dir, "a", {"--frames", "30"}), "a");
+  ASSERT_EQ(a->wait(60), 0) << a->log() << enc.log();
+  const Received ra = result(dir, "a");
+  EXPECT_EQ(json_number(ra.json, "frames"), 30);
+  EXPECT_EQ(json_number(ra.json, "messages_lost"), 0);
+  EXPECT_EQ(json_number(ra.json, "sessions"), 1);
 }
 
 }  // namespace

@@ -66,7 +66,7 @@ NatsServer::NatsServer(const std::string& dir, const std::string& name, int port
   if (wait) wait_ready(30);
 }
 
-bool NatsServer::wait_ready(double timeout_s) {
+bool NatsServer::wait_listening(double timeout_s, int* monitor_port) {
   const double end = now_s() + timeout_s;
   if (!wait_for_file(ports_file_, timeout_s, child_.get())) return false;
   // The file is written once; a partial read (no monitoring entry yet) is retried.
@@ -79,12 +79,21 @@ bool NatsServer::wait_ready(double timeout_s) {
         return nats > 0 && monitor > 0;
       },
       std::max(0.1, end - now_s()));
-  if (nats <= 0 || monitor <= 0) return false;
+  if (nats <= 0 || monitor <= 0 || !child_->running()) return false;
+  port_ = nats;
+  if (monitor_port) *monitor_port = monitor;
+  return true;
+}
+
+bool NatsServer::wait_ready(double timeout_s) {
+  const double end = now_s() + timeout_s;
+  int monitor = 0;
+  if (!wait_listening(timeout_s, &monitor)) return false;
   if (wait_until([&] { return !child_->running() || healthy(monitor); },
                  std::max(0.1, end - now_s())) < 0)
     return false;
-  if (child_->running()) port_ = nats;
-  return port_ > 0;
+  healthy_ = child_->running();
+  return healthy_;
 }
 
 NatsServer::~NatsServer() {

@@ -21,13 +21,16 @@ class NatsServer {
   // first and waited for after); ok() says whether it came.
   NatsServer(const std::string& dir, const std::string& name, int port = -1,
              const std::vector<std::string>& extra = {}, bool wait = true);
-  // Waits for the ports file and /healthz; true when healthy.
+  // Waits for the ports file (the client port is open); true when it came. Optionally
+  // returns the monitoring port.
+  bool wait_listening(double timeout_s, int* monitor_port = nullptr);
+  // wait_listening, then /healthz; true when healthy.
   bool wait_ready(double timeout_s);
   ~NatsServer();  // SIGTERM, then SIGKILL after 5 s
   NatsServer(const NatsServer&) = delete;
   NatsServer& operator=(const NatsServer&) = delete;
 
-  bool ok() const { return port_ > 0; }
+  bool ok() const { return healthy_; }  // wait_ready succeeded
   int port() const { return port_; }
   std::string url() const { return "nats://127.0.0.1:" + std::to_string(port_); }
   Child& child() { return *child_; }
@@ -37,6 +40,7 @@ class NatsServer {
   std::unique_ptr<Child> child_;
   std::string ports_file_;
   int port_ = 0;
+  bool healthy_ = false;
 };
 
 // n distinct free TCP ports on 127.0.0.1 (bound together, then released): the cluster ports of

@@ -146,7 +146,7 @@ class Publisher {
     if (s != NATS_OK)
       throw Error("--publish " + o_.publish + ": cannot connect to NATS: " + status_text(s));
     check(natsConnection_JetStream(&js_, nc_, nullptr), "JetStream context");
-    create_stream();
+    create_stream(6);
     const std::int64_t max_payload = natsConnection_GetMaxPayload(nc_);
     if (max_payload < static_cast<std::int64_t>(kMinNatsChunkBytes + kNatsChunkOverhead))
       throw Error("--publish " + o_.publish + ": the server's max_payload (" +
@@ -210,7 +210,9 @@ class Publisher {
     if (s != NATS_OK) throw Error("--publish " + o_.publish + ": " + what + ": " + status_text(s));
   }
 
-  void create_stream() {
+  // `attempts` > 1 only at start: on a reconnect this runs on the io thread, which must not
+  // stall other clients for long.
+  void create_stream(int attempts) {
     const std::string session = nats_session_subject(subject_);
     const std::string preamble = nats_preamble_wildcard(subject_);
     const char* subjects[] = {session.c_str(), preamble.c_str()};
@@ -225,13 +227,25 @@ class Publisher {
     // disk would only keep a dead encoder's session alive across server restarts.
     cfg.Storage = js_MemoryStorage;
     cfg.Replicas = 1;
-    jsStreamInfo* si = nullptr;
+    natsStatus s = NATS_OK;
     jsErrCode jerr = static_cast<jsErrCode>(0);
-    natsStatus s = js_AddStream(&si, js_, &cfg, nullptr, &jerr);
-    if (s != NATS_OK && jerr == JSStreamNameExistErr) {
-      s = js_UpdateStream(&si, js_, &cfg, nullptr, &jerr);
+    // A cluster that has just formed (or a loaded one) may not answer the first request within
+    // the context's 5 s, or say its JetStream is not available yet: retry a bounded number of
+    // times (6 at start: at most ~30 s). No responders means no JetStream at all: fail at once.
+    for (int attempt = 1;; ++attempt) {
+      jsStreamInfo* si = nullptr;
+      jerr = static_cast<jsErrCode>(0);
+      s = js_AddStream(&si, js_, &cfg, nullptr, &jerr);
+      if (s != NATS_OK && jerr == JSStreamNameExistErr)
+        s = js_UpdateStream(&si, js_, &cfg, nullptr, &jerr);
+      if (si) jsStreamInfo_Destroy(si);
+      const bool transient = s == NATS_TIMEOUT || jerr == JSClusterNotAvailErr;
+      if (s == NATS_OK || !transient || attempt >= attempts) break;
+      if (!o_.quiet)
+        std::fprintf(stderr, "encoder: --publish %s: JetStream not ready (%s), retrying (%d/%d)\n",
+                     o_.publish.c_str(), status_text(s).c_str(), attempt, attempts - 1);
+      if (jerr == JSClusterNotAvailErr) nats_Sleep(1000);  // answered at once: pace the retries
     }
-    if (si) jsStreamInfo_Destroy(si);
     if (s == NATS_OK) return;
     std::string why = status_text(s);
     if (jerr == JSNotEnabledErr || jerr == JSNotEnabledForAccountErr || s == NATS_NO_RESPONDERS ||
@@ -345,7 +359,7 @@ class Publisher {
     // The server (or the node we reached) may have lost the stored session: store it again.
     if (!session_info_.empty()) {
       try {
-        create_stream();
+        create_stream(1);
       } catch (const Error& e) {
         if (!o_.quiet) std::fprintf(stderr, "encoder: %s\n", e.what());
       }
