@@ -9,11 +9,13 @@
 #include <string>
 
 #include <gtest/gtest.h>
+#include <glm/gtc/quaternion.hpp>
 
 #include "encoder/facecap_data.hpp"
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/fapu.hpp"
+#include "fapstream/common/fat.hpp"
 #include "fapstream/common/files.hpp"
 #include "fapstream/encoder/analysis.hpp"
 #include "fapstream/encoder/extract.hpp"
@@ -114,6 +116,36 @@ TEST(LiveLink, ParsesCaptureHoldsAndCountsFaceLostRows) {
   EXPECT_GE(held, 277u);
 }
 
+// Live Link's eyes turn yaw first, then pitch (R = Rx(p) Ry(-y), the FAT's order): the roll it
+// writes is that order's Euler by-product, which livelink_eye_angles reproduces.
+TEST(LiveLink, EyeRollIsTheByProductOfYawThenPitch) {
+  REQUIRE_FACECAP();
+  // The rotation has no (0, 1) element, as Rx Ry has none, and is Rx(p) Ry(-y) in full.
+  for (const auto& [y, p] : {std::pair{0.5f, 0.4f}, std::pair{-0.3f, 0.2f}, {0.1f, -0.35f}}) {
+    const glm::mat3 r = glm::mat3_cast(livelink_rotation(livelink_eye_angles(y, p), true));
+    const glm::vec2 yp = eye_yaw_pitch(r);  // the FAT's (yaw, pitch) of Rx Ry
+    const glm::mat3 want = axis_angle({1, 0, 0}, yp.y) * axis_angle({0, 1, 0}, yp.x);
+    for (int c = 0; c < 3; ++c)
+      for (int k = 0; k < 3; ++k) EXPECT_NEAR(r[c][k], want[c][k], 1e-6f) << y << " " << p;
+    EXPECT_NEAR(r[1][0], 0.f, 1e-6f);
+  }
+  // The captures' own rolls, both eyes of every row.
+  for (const auto& [name, rms_max] : {std::pair{"S07-001.csv", 0.0015}, {"S88-001.csv", 0.0005}}) {
+    const LiveLinkCapture c = read_livelink_csv(kCsvDir + name);
+    double sum = 0, roll = 0;
+    std::size_t n = 0;
+    for (const auto* eye : {&c.left_eye, &c.right_eye})
+      for (const glm::vec3& a : *eye) {
+        const double d = a.z - livelink_eye_angles(a.x, a.y).z;
+        sum += d * d;
+        roll += double(a.z) * a.z;
+        ++n;
+      }
+    ASSERT_GT(n, 1000u);
+    EXPECT_LT(std::sqrt(sum / n), rms_max) << name;
+    EXPECT_GT(std::sqrt(roll / n), 5 * rms_max) << name;  // the roll is not noise-level
+  }
+}
 TEST(LiveLink, ErrorsNameFileAndLine) {
   REQUIRE_FACECAP();
   const std::string good = csv_prefix("S07-001.csv", 5);

@@ -161,7 +161,9 @@ TEST(ShapesFat, PlaysACaptureItWasNotFittedOn) {
 // drive and the capture is refitted in the targets' span too. Measured on S07's first 300
 // frames (head still, eyes kept): Fat payload 109,731 against 357,972 bytes, the capture's own
 // error 0.046 against 0.051% ES0, S88's first 300 (never seen) R 0.025 against 0.034
-// (docs/extraction.md item 10).
+// (docs/extraction.md item 10); 0.030% / R 0.0128 with the FAPs fitted through the FAT, and
+// 0.0138% / R 0.0118 since the drive's eyes turn as Live Link's (its roll; the bounds below
+// fail with the drive's old roll 0).
 TEST(ShapesFat, BothWithKnownWeightsStaysInTheTargetsSpan) {
   REQUIRE_FACECAP();
   const FdpMap fdps = facecap_fdps();
@@ -185,8 +187,8 @@ TEST(ShapesFat, BothWithKnownWeightsStaysInTheTargetsSpan) {
               free_bytes, span.recon_rms_pct_es0, free.recon_rms_pct_es0, r_span, r_free);
   EXPECT_LT(span_bytes, free_bytes / 2);
   EXPECT_LE(span.recon_rms_pct_es0, 1.05 * free.recon_rms_pct_es0);
-  EXPECT_LT(span.recon_rms_pct_es0, 0.06);
-  EXPECT_LT(r_span, 0.03);
+  EXPECT_LT(span.recon_rms_pct_es0, 0.02);
+  EXPECT_LT(r_span, 0.0125);
 }
 
 // The shapes FAT is refitted inside the span of the head's targets (rounded to the Fat

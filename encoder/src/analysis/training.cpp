@@ -11,6 +11,7 @@
 #include <glm/geometric.hpp>
 
 #include "fapstream/common/error.hpp"
+#include "fapstream/encoder/livelink.hpp"
 
 namespace fapstream {
 namespace {
@@ -153,8 +154,11 @@ ShapeTraining make_shape_training(const std::string& path, const FdpMap& fdps,
     d.weights.resize(d.weights.size() + nt, 0.f);
     const std::span<float> w{d.weights.data() + d.weights.size() - nt, nt};
     if (eyes) {
-      d.left_eye.emplace_back(yaw, pitch, 0.f);
-      d.right_eye.emplace_back(yaw_r, pitch_r, 0.f);
+      // With the roll Live Link reports for that gaze (its eyes turn yaw first, then pitch,
+      // as the FAT's rigid entries do): the eye axes fitted on this drive then hold for the
+      // captures.
+      d.left_eye.push_back(livelink_eye_angles(yaw, pitch));
+      d.right_eye.push_back(livelink_eye_angles(yaw_r, pitch_r));
       for (std::size_t g = 0; g < std::size(kGaze); ++g) {
         if (gaze_target[g] < 0) continue;
         const float a =

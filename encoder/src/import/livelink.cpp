@@ -358,6 +358,12 @@ glm::quat livelink_rotation(glm::vec3 ypr, bool eye) {
          glm::angleAxis(s * ypr.z, glm::vec3(0, 0, 1));
 }
 
+glm::vec3 livelink_eye_angles(float yaw, float pitch) {
+  // Ry(a) Rx(b) Rz(c) has no (0, 1) element only when tan c = tan a sin b, and Rx Ry has none:
+  // with a = -yaw, b = pitch, c = -roll (livelink_rotation's eye signs) that is the roll below.
+  return {yaw, pitch, std::atan(std::tan(yaw) * std::sin(pitch))};
+}
+
 glm::vec2 livelink_eye_fap_angles(glm::vec3 ypr, const glm::mat3& q, const glm::mat3& axes) {
   // The eye's rotation seen in the head frame, then in the eye's own frame: the angles
   // extract_faps reads from a rigid eyeball turned by the same rotation.

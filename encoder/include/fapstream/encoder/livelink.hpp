@@ -81,6 +81,13 @@ MorphDrive drive_from_livelink(const LiveLinkCapture& capture);
 // import_gltf_driven and LiveFrameAnalyser both turn angles into rotations with this.
 glm::quat livelink_rotation(glm::vec3 ypr, bool eye);
 
+// The full Live Link eye angles (yaw, pitch, roll; radians) of an eye at Live Link's `yaw` and
+// `pitch`: roll = atan(tan(yaw) sin(pitch)), so that livelink_rotation gives R = Rx(pitch')
+// Ry(-yaw'), an eye turned about the head's vertical first and then pitched about its own
+// turned x axis, the FAT's order. That is how Live Link Face's eyes turn: this roll matches the
+// captures' to 0.0002-0.0018 rad rms (S88, S07, alex_rom_3; their roll itself is 0.007-0.022).
+glm::vec3 livelink_eye_angles(float yaw, float pitch);
+
 // The eyeball FAP angles of Live Link eye angles `ypr` (yaw, pitch, roll; radians, as the CSV
 // gives them): returns (yaw, pitch) in radians as FAPs 23/24 and 25/26 measure them (the FAT's
 // R = T Rx(pitch) Ry(yaw) T^T; yaw positive toward the face's left, pitch positive looking

@@ -52,7 +52,8 @@ struct ShapeTraining {
 // vertex by at least 10% of each one's peak motion, the pair at (1, 1), (1, 1/2) and (1/2, 1);
 // sparse random mixtures (each target on with probability random_active / targets, weight
 // uniform in (0, 1]) so that co-activation is seen beyond pairs. With eye nodes (eyeLeft /
-// eyeRight) both eyes also turn: a 5 x 5 yaw x pitch grid (+-0.5 rad yaw, +-0.4 rad pitch)
+// eyeRight) both eyes also turn (Live Link's angles, with the roll it would write for them:
+// livelink_eye_angles): a 5 x 5 yaw x pitch grid (+-0.5 rad yaw, +-0.4 rad pitch)
 // and half of the mixtures at a random gaze (there the right eye turned in by ARKit's
 // vergence, 0.063 +- 0.03 rad, and pitched +-0.01 rad apart, so that the two eyes' FAPs are not
 // collinear); the eight ARKit gaze shapes (eyeLook{In,Out,Up,
