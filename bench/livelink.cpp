@@ -1,9 +1,12 @@
 // Encoder CPU per Live Link packet, in process: the per-packet analysis (LiveFrameAnalyser)
-// plus, for each of N decoders, what the server's writer does with the frame (EncoderSession
-// coding + framing), exactly as `encoder --livelink` does it, without the socket system calls
-// (those are in the process CPU that scripts/measure-latency --livelink reports).
+// plus the fan-out to N decoders as the hub does it (serve/core/hub.cpp broadcast()): the frame
+// coded once by a BroadcastCoder and, per decoder, counted by its EncoderSession (note_coded) and
+// queued as a shared buffer; without the socket system calls (those are in the process CPU that
+// scripts/measure-latency --livelink reports). --fan-out per-session codes the frame in every
+// decoder's own EncoderSession instead (what the hub did before the broadcast coder, and what a
+// server without one pays).
 // Usage: bench_livelink [--decoders N] [--packets P] [--fap-transform on|off]
-//                       [--fap-fit mesh|fdp] [--json]
+//                       [--fap-fit mesh|fdp] [--fan-out shared|per-session] [--json]
 // --fap-fit: the per-packet fit through the FAT (encoder --fap-fit, default mesh) or not.
 // Data: the Face Cap head and S07 (data/, or $FAPSTREAM_DATA_DIR). Head: Face Cap
 // (Bannaflak); capture: Alexandre Donciu-Julin (MIT).
@@ -11,6 +14,8 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <deque>
+#include <memory>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -31,6 +36,7 @@ int main(int argc, char** argv) {
   bool json = false;
   bool transform = true;  // --fap-transform, as encoder --livelink
   bool fap_fit = true;    // --fap-fit, as encoder --livelink
+  bool shared = true;     // --fan-out, as the hub
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--decoders" && i + 1 < argc) {
@@ -43,10 +49,12 @@ int main(int argc, char** argv) {
       transform = std::string(argv[++i]) != "off";
     } else if (a == "--fap-fit" && i + 1 < argc) {
       fap_fit = std::string(argv[++i]) != "fdp";
+    } else if (a == "--fan-out" && i + 1 < argc) {
+      shared = std::string(argv[++i]) != "per-session";
     } else {
       std::fprintf(stderr,
                    "usage: bench_livelink [--decoders N] [--packets P] [--fap-transform on|off] "
-                   "[--fap-fit mesh|fdp] [--json]\n");
+                   "[--fap-fit mesh|fdp] [--fan-out shared|per-session] [--json]\n");
       return 2;
     }
   }
@@ -88,6 +96,8 @@ int main(int argc, char** argv) {
       Bytes out;
       sessions.back().on_received(hb, out);
     }
+    BroadcastCoder coder(cfg);
+    std::vector<std::deque<std::shared_ptr<const Bytes>>> queues(sessions.size());
     std::vector<double> analysis_us, total_us;
     Bytes out;
     out.reserve(4096);
@@ -97,9 +107,19 @@ int main(int argc, char** argv) {
       const FapFrame f = live.frame(samples[static_cast<std::size_t>(k) % samples.size()], &ht);
       const auto t1 = Clock::now();
       const bool intra = is_intra_index(static_cast<std::uint64_t>(k), cfg.codec.intra_period);
-      for (EncoderSession& s : sessions) {
-        out.clear();
-        s.append_frame(static_cast<std::uint32_t>(k), f, &ht, steady_now_us(), out, intra);
+      if (shared) {
+        const BroadcastCoder::Coded coded =
+            coder.code(static_cast<std::uint32_t>(k), f, &ht, steady_now_us(), intra);
+        for (std::size_t d = 0; d < sessions.size(); ++d) {
+          sessions[d].note_coded(coded.intra);
+          queues[d].push_back(coded.framed);  // the writer's queue entry
+          if (queues[d].size() > 4) queues[d].pop_front();
+        }
+      } else {
+        for (EncoderSession& s : sessions) {
+          out.clear();
+          s.append_frame(static_cast<std::uint32_t>(k), f, &ht, steady_now_us(), out, intra);
+        }
       }
       const auto t2 = Clock::now();
       analysis_us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
@@ -116,18 +136,19 @@ int main(int argc, char** argv) {
     };
     if (json) {
       std::printf(
-          "{\n  \"decoders\": %d,\n  \"packets\": %d,\n  \"analysis_us_mean\": %.2f,\n"
+          "{\n  \"decoders\": %d,\n  \"fan_out\": \"%s\",\n  \"packets\": %d,\n"
+          "  \"analysis_us_mean\": %.2f,\n"
           "  \"analysis_us_p50\": %.2f,\n  \"total_us_mean\": %.2f,\n  \"total_us_p50\": %.2f,\n"
           "  \"total_us_p99\": %.2f\n}\n",
-          decoders, packets, mean(analysis_us), pct(analysis_us, 50), mean(total_us),
-          pct(total_us, 50), pct(total_us, 99));
+          decoders, shared ? "shared" : "per-session", packets, mean(analysis_us),
+          pct(analysis_us, 50), mean(total_us), pct(total_us, 50), pct(total_us, 99));
     } else {
       std::printf(
-          "| decoders | packets | analysis us (mean / p50) | analysis + coding + framing "
-          "us (mean / p50 / p99) |\n|---:|---:|---:|---:|\n");
-      std::printf("| %d | %d | %.2f / %.2f | %.2f / %.2f / %.2f |\n", decoders, packets,
-                  mean(analysis_us), pct(analysis_us, 50), mean(total_us), pct(total_us, 50),
-                  pct(total_us, 99));
+          "| decoders | fan-out | packets | analysis us (mean / p50) | analysis + coding + "
+          "framing us (mean / p50 / p99) |\n|---:|---|---:|---:|---:|\n");
+      std::printf("| %d | %s | %d | %.2f / %.2f | %.2f / %.2f / %.2f |\n", decoders,
+                  shared ? "shared" : "per-session", packets, mean(analysis_us),
+                  pct(analysis_us, 50), mean(total_us), pct(total_us, 50), pct(total_us, 99));
     }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_livelink: %s\n", e.what());
