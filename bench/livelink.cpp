@@ -15,8 +15,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <deque>
-#include <memory>
 #include <filesystem>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -49,8 +49,10 @@ int main(int argc, char** argv) {
       transform = std::string(argv[++i]) != "off";
     } else if (a == "--fap-fit" && i + 1 < argc) {
       fap_fit = std::string(argv[++i]) != "fdp";
-    } else if (a == "--fan-out" && i + 1 < argc) {
-      shared = std::string(argv[++i]) != "per-session";
+    } else if (a == "--fan-out" && i + 1 < argc &&
+               (std::string(argv[i + 1]) == "shared" ||
+                std::string(argv[i + 1]) == "per-session")) {
+      shared = std::string(argv[++i]) == "shared";
     } else {
       std::fprintf(stderr,
                    "usage: bench_livelink [--decoders N] [--packets P] [--fap-transform on|off] "

@@ -85,7 +85,8 @@ glm::quat livelink_rotation(glm::vec3 ypr, bool eye);
 // `pitch`: roll = atan(tan(yaw) sin(pitch)), so that livelink_rotation gives R = Rx(pitch')
 // Ry(-yaw'), an eye turned about the head's vertical first and then pitched about its own
 // turned x axis, the FAT's order. That is how Live Link Face's eyes turn: this roll matches the
-// captures' to 0.0002-0.0018 rad rms (S88, S07, alex_rom_3; their roll itself is 0.007-0.022).
+// captures' to 0.0002-0.0046 rad rms (S88, S07, alex_rom_3, apfel; their roll itself is
+// 0.007-0.022 rad rms).
 glm::vec3 livelink_eye_angles(float yaw, float pitch);
 
 // The eyeball FAP angles of Live Link eye angles `ypr` (yaw, pitch, roll; radians, as the CSV
