@@ -44,26 +44,31 @@ void validate_face_model(const FaceModel& model, std::string_view source) {
   validate_fat(model.fat, nv, source);
 }
 
+void apply_rigid_entries(const FaceModel& model, const FapFrame& frame, std::span<glm::vec3> pos,
+                         bool head_faps) {
+  for (const FatTable& t : model.fat.tables) {
+    const float p = value_or_zero(frame, t.fap);
+    if (p == 0.f || t.rigids.empty() || (!head_faps && t.fap >= 48 && t.fap <= 50)) continue;
+    const double unit = model.fapu.unit_of_fap(t.fap);
+    for (const FatRigidEntry& r : t.rigids) {
+      const glm::mat3 rot =
+          axis_angle(r.axis, static_cast<float>(double(r.angle_per_unit) * p * unit));
+      const std::size_t end =
+          std::min<std::size_t>(pos.size(), std::size_t{r.first_vertex} + r.vertex_count);
+      for (std::size_t v = r.first_vertex; v < end; ++v)
+        pos[v] = rot * (pos[v] - r.pivot) + r.pivot;
+    }
+  }
+}
+
 void deform_reference(const FaceModel& model, const FapFrame& frame,
                       const glm::vec3* head_translation, std::span<glm::vec3> out) {
   const auto& neutral = model.mesh.positions;
   const std::size_t n = std::min(neutral.size(), out.size());
   for (std::size_t i = 0; i < n; ++i) out[i] = neutral[i];
 
-  // 1. Rigid entries (eyeballs...), ascending FAP order, each rotating the current positions.
-  for (const FatTable& t : model.fat.tables) {
-    const float p = value_or_zero(frame, t.fap);
-    if (p == 0.f || t.rigids.empty()) continue;
-    const double unit = model.fapu.unit_of_fap(t.fap);
-    for (const FatRigidEntry& r : t.rigids) {
-      const glm::mat3 rot =
-          axis_angle(r.axis, static_cast<float>(double(r.angle_per_unit) * p * unit));
-      const std::size_t end =
-          std::min<std::size_t>(n, std::size_t{r.first_vertex} + r.vertex_count);
-      for (std::size_t v = r.first_vertex; v < end; ++v)
-        out[v] = rot * (out[v] - r.pivot) + r.pivot;
-    }
-  }
+  // 1. Rigid entries (eyeballs...).
+  apply_rigid_entries(model, frame, out.first(n));
   // 2. FaceDefMesh displacements superpose.
   for (const FatTable& t : model.fat.tables) {
     const float p = value_or_zero(frame, t.fap);

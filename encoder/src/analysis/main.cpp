@@ -43,23 +43,6 @@ void remove_head_motion(AnimatedMesh& anim, std::span<const RigidMotion> head, i
 }
 }  // namespace
 
-void apply_rigid_entries(const FaceModel& model, const FapFrame& frame, std::span<glm::vec3> pos) {
-  for (const FatTable& t : model.fat.tables) {
-    if (t.rigids.empty() || (t.fap >= 48 && t.fap <= 50) || !frame.has(t.fap) ||
-        frame.get(t.fap) == 0.f)
-      continue;
-    const double unit = model.fapu.unit_of_fap(t.fap);
-    for (const FatRigidEntry& r : t.rigids) {
-      const glm::mat3 rot = axis_angle(
-          r.axis, static_cast<float>(double(r.angle_per_unit) * frame.get(t.fap) * unit));
-      const std::size_t end =
-          std::min<std::size_t>(pos.size(), std::size_t{r.first_vertex} + r.vertex_count);
-      for (std::size_t v = r.first_vertex; v < end; ++v)
-        pos[v] = rot * (pos[v] - r.pivot) + r.pivot;
-    }
-  }
-}
-
 std::pair<double, double> reconstruction_error(const FaceModel& model, const FapSequence& faps,
                                                const AnimatedMesh& frames, int threads) {
   const std::size_t nv = std::min(model.mesh.vertex_count(), frames.vertex_count());
@@ -79,7 +62,7 @@ std::pair<double, double> reconstruction_error(const FaceModel& model, const Fap
     for (std::size_t f = b; f < e; ++f) {
       const FapFrame& fr = faps.frames[f];
       std::copy(neutral.begin(), neutral.begin() + static_cast<std::ptrdiff_t>(nv), out.begin());
-      apply_rigid_entries(model, fr, out);
+      apply_rigid_entries(model, fr, out, /*head_faps=*/false);
       for (const FatTable& t : model.fat.tables) {
         if (t.meshes.empty() || (t.fap >= 48 && t.fap <= 50) || !fr.has(t.fap) ||
             fr.get(t.fap) == 0.f)

@@ -246,7 +246,7 @@ FapRefineStats refine_faps_in_mesh(const FaceModel& model, FapSequence& faps,
       FapFrame& fr = faps.frames[f];
       // The rigid entries first (deform_reference's order): y = source - rigidly turned neutral.
       std::copy(model.mesh.positions.begin(), model.mesh.positions.end(), rest.begin());
-      apply_rigid_entries(model, fr, rest);
+      apply_rigid_entries(model, fr, rest, /*head_faps=*/false);
       const auto src = frames.frame(f);
       std::fill(b.begin(), b.end(), 0.0);
       double yy = 0;

@@ -38,6 +38,13 @@ struct FaceModel {
 // Throws Error when the mesh, the FAT or the FDP indices are inconsistent.
 void validate_face_model(const FaceModel& model, std::string_view source);
 
+// deform_reference's first step: the model's rigid FAT entries (eyeballs) at `frame`'s values
+// turn `pos` (model units) in place about their pivots, ascending FAP order, each rotating the
+// current positions; FAPs absent from the mask count as 0. `head_faps` false leaves tables
+// 48-50 out (the analysis compares frames with the head motion removed).
+void apply_rigid_entries(const FaceModel& model, const FapFrame& frame, std::span<glm::vec3> pos,
+                         bool head_faps = true);
+
 // Reference evaluation of one frame (docs/fat.md):
 //   1. p = neutral; rigid entries rotate their ranges about their pivots (ascending FAP order);
 //   2. p += sum over masked FAPs with a table of the FaceDefMesh displacements;

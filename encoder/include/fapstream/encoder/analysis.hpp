@@ -317,11 +317,6 @@ std::vector<int> moving_faps(const FapSequence& faps, const FapuValues& fapu);
 // once head motion is removed, the denominator of the generalisation ratio R.
 double motion_rms(std::span<const glm::vec3> neutral, const AnimatedMesh& frames);
 
-// The model's rigid FAT entries (eyeballs) at `frame`'s values turn `pos` in place, in
-// ascending FAP order about their pivots, as deform_reference's first step; the head FAPs
-// 48-50 are left out (the analysis compares head-removed frames).
-void apply_rigid_entries(const FaceModel& model, const FapFrame& frame, std::span<glm::vec3> pos);
-
 // Reconstruction error of `model` driven by `faps` (head rotation and translation zeroed)
 // against `frames` (head frame, head motion removed): {rms, max} in model units.
 std::pair<double, double> reconstruction_error(const FaceModel& model, const FapSequence& faps,
