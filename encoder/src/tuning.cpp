@@ -176,8 +176,13 @@ bool fit_transform_with(CodecParams& p, const FaceModel& model, std::span<const 
                          .sum() /
                      static_cast<double>(frames.size());
   // Why the floor: a FAP combination the linearisation says moves nothing would otherwise get
-  // an unbounded step, and the piecewise-linear FAT is not linear that far out.
-  metric.diagonal().array() += 1e-4 * metric.trace() / static_cast<double>(n);
+  // an unbounded step, and the piecewise-linear FAT is not linear that far out. It is absolute
+  // (one level of such a combination moves the FAPs by at most kTransformFloorFapUnits at q1),
+  // not a share of the trace: a FAT with steep, cancelling columns (the in-span refit) has a
+  // trace 500x its median eigenvalue, and a floor scaled by it coarsened the session's real
+  // directions (S07 on the default model: 58.8 -> 33.0 bits at equal error, docs/codec.md).
+  const double floor = kTransformStepEs0 * es0 / kTransformFloorFapUnits;
+  metric.diagonal().array() += floor * floor;
   const Eigen::LLT<Eigen::MatrixXd> llt(metric);
   if (llt.info() != Eigen::Success) return false;
   const Eigen::MatrixXd u = llt.matrixU();

@@ -251,6 +251,64 @@ TEST(TransformFit, MeshWhitenedBasisOfTheSessionsMotion) {
   EXPECT_TRUE(m4c.transform.empty());
 }
 
+// One steep FAP (FAP 6 moves its vertex 200x as far per unit as the others: the steep, cancelling
+// columns of an in-span refit) leaves the other directions' levels as they were: one level of
+// each still moves the mesh by kTransformStepEs0 x ES0. A floor scaled by the metric's trace
+// (before 2026-12-24) gave them 0.71-0.85 of that, and so finer steps and more bits than the mesh
+// needs.
+TEST(TransformFit, OneSteepFapDoesNotRefineTheOthers) {
+  FaceModel m;
+  m.fapu.ES0 = 1.0;
+  m.fapu.MNS0 = 1.024;  // 1e-3 model units per FAP unit (FAPs 3-5)
+  m.fapu.MW0 = 1.024;   // FAP 6
+  m.mesh.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0}};
+  auto table = [](int fap, std::uint32_t vertex, float dy) {
+    FatTable t;
+    t.fap = fap;
+    FatMeshEntry e;
+    e.borders = {-1000, 0, 1000};
+    e.vertices = {vertex};
+    e.displacements = {{0.f, dy, 0.f}, {0.f, dy, 0.f}};
+    t.meshes.push_back(e);
+    return t;
+  };
+  const std::array<double, 4> dy{1e-3, 2e-3, 1e-3, 0.2};  // model units per FAP unit
+  m.fat.tables = {table(3, 0, 1.f), table(4, 1, 2.f), table(5, 2, 1.f), table(6, 3, 200.f)};
+  std::vector<FapFrame> frames;
+  for (int k = 0; k < 200; ++k) {
+    FapFrame f;
+    const double t = k * 0.1;
+    f.set(3, static_cast<float>(std::round(100 * std::sin(t))));
+    f.set(4, static_cast<float>(std::round(60 * std::sin(1.3 * t + 1))));
+    f.set(5, static_cast<float>(std::round(30 * std::cos(0.7 * t))));
+    f.set(6, static_cast<float>(std::round(20 * std::sin(0.45 * t + 2))));
+    frames.push_back(f);
+  }
+  CodecParams p;
+  p.intra_period = 30;
+  for (int fap : {3, 4, 5, 6}) p.mask.set(static_cast<std::size_t>(fap - 1));
+  ASSERT_TRUE(fit_transform(p, m, frames));
+  const FapTransform& t = p.transform;
+  ASSERT_EQ(t.faps, (std::vector<std::uint8_t>{3, 4, 5, 6}));
+  // Column k: FAP units per level -> vertex motion RMS. Slot 0 is FAP 6's (largest motion), its
+  // basis entry ~0.56/256 FAP units rounds coarsely; the other three are the gentle FAPs'.
+
+  int gentle = 0;
+  for (int k = 0; k < 4; ++k) {
+    if (t.basis[static_cast<std::size_t>(3 * 4 + k)] != 0) continue;  // moves FAP 6
+    double sq = 0;
+    for (int j = 0; j < 4; ++j) {
+      const double d = dy[static_cast<std::size_t>(j)] *
+                       t.basis[static_cast<std::size_t>(j * 4 + k)] / 256.0;
+      sq += d * d;
+    }
+    EXPECT_NEAR(std::sqrt(sq / 4), kTransformStepEs0, 0.02 * kTransformStepEs0)
+        << "coefficient " << k;
+    ++gentle;
+  }
+  EXPECT_EQ(gentle, 3);
+}
+
 TEST(AnalysisErrors, MissingFdpsAndBadNeutralFrame) {
   const BuiltinFace face = make_builtin_face(2000, 1);
   const FapSequence perf = make_builtin_performance(face, 0.4, 25.0, 1);

@@ -29,6 +29,10 @@ QuantTuning hold_tuning(const FaceModel& model, int fap_quant, double hold,
 // q = fap_quant scales it. 2.2e-4 puts fap_quant 1 near the scalar codec's error at its
 // default (Live Link S07 on Face Cap: 0.055% against 0.058% of ES0).
 inline constexpr double kTransformStepEs0 = 2.2e-4;
+// The metric's floor: a FAP combination the FAT's linearisation barely moves still moves the
+// mesh by one level (kTransformStepEs0 x ES0) per this many FAP units, so at fap_quant 1 one
+// level changes no FAP combination by more than this (FAP units).
+inline constexpr double kTransformFloorFapUnits = 1024;
 
 // Fits params.transform (fapstream codec) for streaming `frames` on `model` at
 // params.fap_quant: every FAP of params.mask with a FAT table, except the head rotation
@@ -36,7 +40,8 @@ inline constexpr double kTransformStepEs0 = 2.2e-4;
 // frames' FAP vectors. M = the mean over frames of J^T J / vertices, J = the FAT's
 // displacement per FAP unit at each FAP's value in that frame (the piecewise-linear slope,
 // by central differences of the FAP's own table at 5 quantiles of its values, on at most
-// ~8192 of the vertices the FAT moves), plus 1e-4 of its mean diagonal; M = U^T U; the
+// ~8192 of the vertices the FAT moves), plus (kTransformStepEs0 x ES0 / kTransformFloorFapUnits)^2
+// on the diagonal; M = U^T U; the
 // eigenvectors E of U C U^T (C = the frames' second moment of the FAP vector), largest
 // first, give analysis = E^T U / (kTransformStepEs0 x fap_quant x ES0) and basis = its
 // inverse in 1/2^kTransformShift FAP units (the analysis is then the exact inverse of the
