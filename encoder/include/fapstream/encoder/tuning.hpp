@@ -55,7 +55,8 @@ bool fit_transform(CodecParams& params, const FaceModel& model, std::span<const 
 // both FAP by FAP and with a transform (fit_transform), codes the clip with each, and keeps in
 // `params` the one whose bits (each with its SessionInfo, the transform's with its basis) x RMS
 // error (in the transform's mesh metric) is smaller: the
-// transform on real captures (S07 on Face Cap: 32.6 bits at 0.057% ES0 against 64.3 at 0.056%),
+// transform on real captures (S07 on Face Cap, its clip's FAT: 31.7 bits at 0.054% ES0 against
+// 64.8 at 0.053%),
 // FAP by FAP on the smooth built-in performance (2.65 kbit/s at 0.030% against 2.70 at 0.066%).
 // Returns whether the transform was kept. Throws Error like fit_codec.
 bool choose_transform(CodecParams& params, const FaceModel& model, std::span<const FapFrame> frames,
