@@ -402,9 +402,10 @@ TEST_F(LiveInput, SurvivesGarbageASecondSubjectALateJoinerAndAPause) {
 // training never saw. Two decoders, the second joining mid-capture: from its first frame it
 // decodes exactly what the first decodes, and on the mesh the decoded stream stays within
 // kCodecPct of the broadcast FAPs (--record, the codec's input), the codec's share of the
-// error, for fewer bits than the scalar codec (measured: 74.9 bits/frame at 0.065% ES0, the
-// 1/256-unit fractions kept since protocol 7; 84.7 at 0.171% when they were rounded away; with
-// --fap-transform off the same packets take 101.0 bits/frame at 0.453%, failing both bounds).
+// error, for fewer bits than the scalar codec (measured: 52.1 bits/frame at 0.064% ES0 since the
+// transform metric's floor is absolute, 74.9 at 0.065% before, which the bits bound now fails;
+// 84.7 at 0.171% when the 1/256-unit fractions were rounded away; with --fap-transform off the
+// same packets take 101.0 bits/frame at 0.453%, failing both bounds).
 TEST_F(LiveInput, TransformCodedLiveStreamStaysOnTheMesh) {
   REQUIRE_FACECAP();
   constexpr double kCodecPct = 0.1;
@@ -447,8 +448,8 @@ TEST_F(LiveInput, TransformCodedLiveStreamStaysOnTheMesh) {
     for (int fap = 3; fap <= kNumFaps; ++fap)
       ASSERT_EQ(fb.frames[k].get(fap), fa.frames[off + k].get(fap)) << k << " " << fap;
   const double bits = json_number(read_file(dir + "/a.json"), "fap_bits_per_frame");
-  EXPECT_GT(bits, 40);
-  EXPECT_LT(bits, 85);
+  EXPECT_GT(bits, 35);
+  EXPECT_LT(bits, 65);
   const double pct = mesh_rms_pct_es0(load_model_dir(dir + "/ex"), rec.frames, fa.frames);
   std::printf("transform-coded live: %.1f bits/frame, codec error %.3f%% ES0\n", bits, pct);
   EXPECT_LT(pct, kCodecPct);
