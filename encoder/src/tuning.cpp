@@ -179,8 +179,9 @@ bool fit_transform_with(CodecParams& p, const FaceModel& model, std::span<const 
   // an unbounded step, and the piecewise-linear FAT is not linear that far out. It is absolute
   // (one level of such a combination moves the FAPs by at most kTransformFloorFapUnits at q1),
   // not a share of the trace: a FAT with steep, cancelling columns (the in-span refit) has a
-  // trace 500x its median eigenvalue, and a floor scaled by it coarsened the session's real
-  // directions (S07 on the default model: 58.8 -> 33.0 bits at equal error, docs/codec.md).
+  // trace 500x its median eigenvalue, and a floor scaled by it made every gentle direction's
+  // levels finer than the mesh needs (S07 on the default model: 58.8 -> 33.0 bits at equal
+  // error, docs/codec.md).
   const double floor = kTransformStepEs0 * es0 / kTransformFloorFapUnits;
   metric.diagonal().array() += floor * floor;
   const Eigen::LLT<Eigen::MatrixXd> llt(metric);

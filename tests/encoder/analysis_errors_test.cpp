@@ -152,6 +152,18 @@ TEST(HoldTuning, ExemptsFapsWhoseStepMovesTheMeshFar) {
   EXPECT_EQ(reconstruct(p, f, false, held, nullptr, plain_hold).get(3), 400.f);
 }
 
+// A FAT table moving one vertex along y by dy per FAPU, the same slope on both sides of 0.
+FatTable one_vertex_table(int fap, std::uint32_t vertex, float dy) {
+  FatTable t;
+  t.fap = fap;
+  FatMeshEntry e;
+  e.borders = {-1000, 0, 1000};
+  e.vertices = {vertex};
+  e.displacements = {{0.f, dy, 0.f}, {0.f, dy, 0.f}};
+  t.meshes.push_back(e);
+  return t;
+}
+
 // fit_transform on a model whose three FAPs each move one vertex (FAPU 1e-3 model units):
 // FAPs 3 and 4 always move together in the session, 5 on its own, 19 has no table and 48 is
 // the head. The transform covers 3, 4, 5; the decoder's basis and the encoder's analysis are
@@ -164,17 +176,8 @@ TEST(TransformFit, MeshWhitenedBasisOfTheSessionsMotion) {
   m.fapu.ES0 = 1.0;
   m.fapu.MNS0 = 1.024;  // FAPs 3, 4, 5: 1e-3 model units per FAP unit
   m.mesh.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0}};
-  auto table = [](int fap, std::uint32_t vertex, float dy) {
-    FatTable t;
-    t.fap = fap;
-    FatMeshEntry e;
-    e.borders = {-1000, 0, 1000};
-    e.vertices = {vertex};
-    e.displacements = {{0.f, dy, 0.f}, {0.f, dy, 0.f}};
-    t.meshes.push_back(e);
-    return t;
-  };
-  m.fat.tables = {table(3, 0, -1.f), table(4, 1, 2.f), table(5, 2, 1.f)};
+  m.fat.tables = {one_vertex_table(3, 0, -1.f), one_vertex_table(4, 1, 2.f),
+                  one_vertex_table(5, 2, 1.f)};
   std::vector<FapFrame> frames;
   for (int k = 0; k < 120; ++k) {
     FapFrame f;
@@ -262,18 +265,9 @@ TEST(TransformFit, OneSteepFapDoesNotRefineTheOthers) {
   m.fapu.MNS0 = 1.024;  // 1e-3 model units per FAP unit (FAPs 3-5)
   m.fapu.MW0 = 1.024;   // FAP 6
   m.mesh.positions = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0}};
-  auto table = [](int fap, std::uint32_t vertex, float dy) {
-    FatTable t;
-    t.fap = fap;
-    FatMeshEntry e;
-    e.borders = {-1000, 0, 1000};
-    e.vertices = {vertex};
-    e.displacements = {{0.f, dy, 0.f}, {0.f, dy, 0.f}};
-    t.meshes.push_back(e);
-    return t;
-  };
   const std::array<double, 4> dy{1e-3, 2e-3, 1e-3, 0.2};  // model units per FAP unit
-  m.fat.tables = {table(3, 0, 1.f), table(4, 1, 2.f), table(5, 2, 1.f), table(6, 3, 200.f)};
+  m.fat.tables = {one_vertex_table(3, 0, 1.f), one_vertex_table(4, 1, 2.f),
+                  one_vertex_table(5, 2, 1.f), one_vertex_table(6, 3, 200.f)};
   std::vector<FapFrame> frames;
   for (int k = 0; k < 200; ++k) {
     FapFrame f;
@@ -298,8 +292,8 @@ TEST(TransformFit, OneSteepFapDoesNotRefineTheOthers) {
     if (t.basis[static_cast<std::size_t>(3 * 4 + k)] != 0) continue;  // moves FAP 6
     double sq = 0;
     for (int j = 0; j < 4; ++j) {
-      const double d = dy[static_cast<std::size_t>(j)] *
-                       t.basis[static_cast<std::size_t>(j * 4 + k)] / 256.0;
+      const double d =
+          dy[static_cast<std::size_t>(j)] * t.basis[static_cast<std::size_t>(j * 4 + k)] / 256.0;
       sq += d * d;
     }
     EXPECT_NEAR(std::sqrt(sq / 4), kTransformStepEs0, 0.02 * kTransformStepEs0)

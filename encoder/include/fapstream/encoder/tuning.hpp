@@ -40,15 +40,14 @@ inline constexpr double kTransformFloorFapUnits = 1024;
 // frames' FAP vectors. M = the mean over frames of J^T J / vertices, J = the FAT's
 // displacement per FAP unit at each FAP's value in that frame (the piecewise-linear slope,
 // by central differences of the FAP's own table at 5 quantiles of its values, on at most
-// ~8192 of the vertices the FAT moves), plus (kTransformStepEs0 x ES0 / kTransformFloorFapUnits)^2
-// on the diagonal; M = U^T U; the
-// eigenvectors E of U C U^T (C = the frames' second moment of the FAP vector), largest
-// first, give analysis = E^T U / (kTransformStepEs0 x fap_quant x ES0) and basis = its
-// inverse in 1/2^kTransformShift FAP units (the analysis is then the exact inverse of the
-// rounded basis). Clears the predictors (fit_codec refits them for the FAPs left scalar)
-// and sets the transformed FAPs' ranges to kMaxCoefRange for fit_codec to fit. Returns
-// false and leaves the transform empty for the mpeg4 codec, a model without ES0, fewer than
-// 2 such FAPs, no frames, or a metric that is not positive definite.
+// ~8192 of the vertices the FAT moves), plus (kTransformStepEs0 x ES0 /
+// kTransformFloorFapUnits)^2 on the diagonal; M = U^T U; the eigenvectors E of U C U^T (C = the
+// frames' second moment of the FAP vector), largest first, give analysis = E^T U /
+// (kTransformStepEs0 x fap_quant x ES0) and basis = its inverse in 1/2^kTransformShift FAP units
+// (the analysis is then the exact inverse of the rounded basis). Clears the predictors (fit_codec
+// refits them for the FAPs left scalar) and sets the transformed FAPs' ranges to kMaxCoefRange for
+// fit_codec to fit. Returns false and leaves the transform empty for the mpeg4 codec, a model
+// without ES0, fewer than 2 such FAPs, no frames, or a metric that is not positive definite.
 bool fit_transform(CodecParams& params, const FaceModel& model, std::span<const FapFrame> frames);
 
 // What the encoder does for a clip it knows in full: fits the codec (fit_codec with `tuning`)
