@@ -14,7 +14,8 @@
 //                        [--max-frames N]
 // names: shapes own s07 s88 apfel alex (default all, rows and columns); a row "shapes+NAME"
 // fits the FAT on the drive and that clip together (with the clip's weights, as the encoder
-// does: in the targets' span; --free-both: without, as before 2026-12-23); --preamble prints each
+// does: in the targets' span; --free-both: without, as before 2026-12-23; --eye-axes-clip: its
+// eyes on the clip's axes, encoder --eye-axes clip); --preamble prints each
 // row's coded Model and Fat payload bytes; --fap-fit fdp plays the FDP readings (what a stream
 // made without this FAT carries) instead of the FAPs fitted through the FAT (the encoder's
 // default, --fap-fit mesh); --max-frames cuts every capture to its first N frames (0
@@ -137,8 +138,9 @@ int main(int argc, char** argv) {
   bool diag = false;
   bool no_gaze = false;
   bool no_head = false;
-  bool free_both = false;  // "shapes+NAME" rows without the in-span refit (as before)
-  bool fap_fit = true;     // --fap-fit mesh|fdp: the played FAPs fitted through the FAT (encoder)
+  bool free_both = false;      // "shapes+NAME" rows without the in-span refit (as before)
+  bool eye_axes_clip = false;  // --eye-axes clip: "shapes+NAME" rows' eyes on the clip's axes
+  bool fap_fit = true;  // --fap-fit mesh|fdp: the played FAPs fitted through the FAT (encoder)
   bool print_preamble = false;
   bool codec = false;
   double ridge = 1e-4;
@@ -197,6 +199,8 @@ int main(int argc, char** argv) {
       no_head = true;
     else if (a == "--free-both")
       free_both = true;
+    else if (a == "--eye-axes-clip")
+      eye_axes_clip = true;
     else if (a == "--fap-fit")
       fap_fit = std::string(next()) != "fdp";
     else if (a == "--preamble")
@@ -260,6 +264,7 @@ int main(int argc, char** argv) {
     ao.fat_foreign_ridge = ridge_foreign;
     ao.fat_foreign_below = foreign_below;
     ao.fap_fit_mesh = fap_fit;
+    ao.eye_axes_from_clip = eye_axes_clip;
 
     std::map<std::string, Clip> clips;
     for (const std::string& n : cols) clips.emplace(n, load(n));

@@ -99,10 +99,12 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"auto", "mesh", "capture"}))
       ->capture_default_str();
   an->add_option("--eye-axes", o.eye_axes,
-                 "Eyeball rotation frames of the model: fitted (per eye, best for its own "
-                 "stream) or head (the head's axes, as other heads' streams and capture angles "
-                 "mean them; docs/retargeting.md)")
-      ->check(CLI::IsMember({"fitted", "head"}))
+                 "Eyeball rotation frames of the model: fitted (per eye, on the training "
+                 "drive: best for captures and live input), clip (with --fat-source both: "
+                 "fitted on the clip where that halves its eyes' residual, best for a glTF's "
+                 "own animation; docs/extraction.md) or head (the head's axes, as other heads' "
+                 "streams and capture angles mean them; docs/retargeting.md)")
+      ->check(CLI::IsMember({"fitted", "clip", "head"}))
       ->capture_default_str();
   an->add_option("--fap-fit", o.fap_fit,
                  "The stream's FAPs: mesh (read at the FDPs, then moved to the values whose FAT "

@@ -33,6 +33,7 @@ AnalysisOptions analysis_options(const EncoderOptions& o) {
   a.fat_fit = o.fat_fit == "paper" ? FatFitMethod::kPaper : FatFitMethod::kLeastSquares;
   a.progress = !o.quiet;
   a.fit_eye_axes = o.eye_axes != "head";
+  a.eye_axes_from_clip = o.eye_axes == "clip";
   a.fat_foreign_ridge = o.fat_ridge_foreign;
   a.fat_foreign_below = o.fat_ridge_foreign_below;
   a.fap_fit_mesh = o.fap_fit != "fdp";
@@ -307,7 +308,26 @@ AnalysisResult analyse_shapes(const std::string& gltf_path, const FdpMap& fdps,
   // together: the clip's own detail without losing what the rest of the rig does.
   const auto t1 = std::chrono::steady_clock::now();
   std::vector<RigidMotion> head;
-  FapSequence faps = analyse_clip(*clip, r.model, r.pose, r.eyes, ao, &head);
+  std::vector<EyeInfo> clip_eyes;
+  FapSequence faps = analyse_clip(*clip, r.model, r.pose, r.eyes, ao, &head,
+                                  ao.eye_axes_from_clip ? &clip_eyes : nullptr);
+  // --eye-axes clip: the eyes turn about the clip's axes where they explain its eyes far better
+  // than the drive's (a clip that turns its eyes in the other order: Face Cap's own
+  // animation); the drive's eye angles are then read again in them, so that both halves of
+  // the FAT's data agree.
+  bool eyes_moved = false;
+  for (std::size_t e = 0; e < clip_eyes.size() && e < r.eyes.size(); ++e)
+    eyes_moved = eyes_moved || clip_eyes[e].axes != r.eyes[e].axes;
+  if (eyes_moved) {
+    r.eyes = clip_eyes;
+    const FapSequence drive_eyes = extract_faps(train, r.model.mesh.positions, fdps, r.model.fapu,
+                                                {}, r.eyes, ao.threads, false);
+    for (std::size_t f = 0; f < r.faps.frames.size() && f < drive_eyes.frames.size(); ++f)
+      for (const EyeInfo& e : r.eyes)
+        for (const int fap : {e.yaw_fap, e.pitch_fap})
+          if (drive_eyes.frames[f].has(fap))
+            r.faps.frames[f].set(fap, drive_eyes.frames[f].get(fap));
+  }
   AnimatedMesh both;
   both.mesh = train.mesh;
   both.fps = train.fps;
@@ -613,7 +633,7 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
   j << "],\n";
   j << "  \"eye_faps\": {\"mode\": \"" << json_escape(o.eye_faps) << "\", \"left\": \""
     << r.eye_fap_source[0] << "\", \"right\": \"" << r.eye_fap_source[1] << "\", \"axes\": \""
-    << (o.eye_axes == "head" ? "head" : "fitted") << "\"},\n";
+    << json_escape(o.eye_axes) << "\"},\n";
   j << "  \"fat_source\": \"" << r.fat_source << "\",\n";
   j << "  \"training_frames\": " << r.training_frames << ",\n";
   j << "  \"fat_ridge\": " << num(r.fat_ridge) << ",\n";

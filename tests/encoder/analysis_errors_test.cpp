@@ -54,10 +54,10 @@ TEST(AnalysisHelpers, EyeAxesRecoverATiltedEyeFrame) {
   const glm::mat3 t = axis_angle({1, 0, 0}, 0.15f) * axis_angle({0, 1, 0}, 0.08f);
   const std::vector<glm::mat3> r = eye_path(t, 600);
   const glm::mat3 got = fit_eye_axes(r);
-  // Pitch and yaw axes within 0.3 degree (0.1 before the fit kept to small turns and gave up
-  // the roll: fewer frames, and x/y steps alone reach this tilt only approximately).
+  // Pitch and yaw axes within 0.02 degree (0.3 while the search composed float steps onto its
+  // frame, which drifted in scale and reached this tilt only approximately; measured < 0.01).
   for (int c = 0; c < 2; ++c)
-    EXPECT_GT(glm::dot(got[c], t[c]), std::cos(0.3 * 3.14159265 / 180)) << "axis " << c;
+    EXPECT_GT(glm::dot(got[c], t[c]), std::cos(0.02 * 3.14159265 / 180)) << "axis " << c;
   // The angles in the fitted frame are the path's, to 3 mrad (the axes' error times the yaw).
   const glm::vec2 yp = eye_yaw_pitch(glm::transpose(got) * r[40] * got);
   EXPECT_NEAR(yp.x, 0.4f * std::sin(0.05f * 40), 3e-3);

@@ -157,6 +157,38 @@ TEST(ShapesFat, PlaysACaptureItWasNotFittedOn) {
   EXPECT_EQ(range.frames_outside(), 0u);
 }
 
+// Face Cap's own animation turns its eyes pitch first, the drive (Live Link) yaw first: with
+// --eye-axes clip the `both` model's eyes take the clip's axes (tilted ~14 degrees, which
+// absorb the other order's roll) and the clip plays at 0.026% ES0 instead of 0.102 (measured;
+// the eyeballs 0.011 / 0.010% against 0.061 / 0.079), and a capture's eyes pay for it (S88's
+// first 600 frames, eyes kept: R 0.076 against 0.021; docs/extraction.md).
+TEST(ShapesFat, EyeAxesFromTheClipPlayItsOwnEyes) {
+  REQUIRE_FACECAP();
+  const FdpMap fdps = facecap_fdps();
+  AnalysisOptions ao;
+  ao.progress = false;
+  MorphDrive own_weights;
+  AnimatedMesh own_clip = import_gltf(kGlb, 0, {}, &own_weights);
+  AnimatedMesh again = own_clip;
+  const AnalysisResult drive_axes = analyse_shapes(kGlb, fdps, ao, {}, &own_clip, &own_weights);
+  ao.eye_axes_from_clip = true;
+  const AnalysisResult clip_axes = analyse_shapes(kGlb, fdps, ao, {}, &again, &own_weights);
+  EXPECT_GT(drive_axes.recon_rms_pct_es0, 0.08);
+  EXPECT_LT(clip_axes.recon_rms_pct_es0, 0.035);
+  ASSERT_EQ(clip_axes.eyes.size(), 2u);
+  for (std::size_t e = 0; e < 2; ++e) {
+    // The yaw axis (column 1) leans back: ~7 degrees on the drive, ~14 on the clip.
+    const double tilt_drive = std::acos(drive_axes.eyes[e].axes[1][1]) * 180 / 3.14159265;
+    const double tilt_clip = std::acos(clip_axes.eyes[e].axes[1][1]) * 180 / 3.14159265;
+    EXPECT_NEAR(tilt_drive, 7.3, 1.0) << "eye " << e;
+    EXPECT_NEAR(tilt_clip, 14.2, 1.0) << "eye " << e;
+    // The centre is the drive's either way (the FAT's pivot, fitted on the larger turns).
+    EXPECT_EQ(clip_axes.eyes[e].centre, drive_axes.eyes[e].centre);
+  }
+  std::printf("own animation on both: %.4f%% ES0 (drive's eye axes), %.4f%% (the clip's)\n",
+              drive_axes.recon_rms_pct_es0, clip_axes.recon_rms_pct_es0);
+}
+
 // --fat-source both with --weights: the capture's weights are known, so the FAT fitted on the
 // drive and the capture is refitted in the targets' span too. Measured on S07's first 300
 // frames (head still, eyes kept): Fat payload 109,731 against 357,972 bytes, the capture's own

@@ -75,22 +75,26 @@ double eye_axes_cost(std::span<const glm::dmat3> r, const glm::dmat3& t) {
   return sum;
 }
 
+// Exact in double: fit_eye_axes multiplies hundreds of these, and the float rotations it used
+// (before 2026-12-24) grew its frame's scale by ~2e-5, which lowers eye_axes_cost by as much
+// as a real roll of 0.5 degrees: the search then chased the scale.
 glm::dmat3 rotation_about(int axis, double angle) {
-  glm::dvec3 a(0.0);
-  a[axis] = 1.0;
-  return glm::dmat3(axis_angle(glm::vec3(a), static_cast<float>(angle)));
+  const double c = std::cos(angle), s = std::sin(angle);
+  const int i = (axis + 1) % 3, j = (axis + 2) % 3;
+  glm::dmat3 r(1.0);  // glm: r[column][row]
+  r[i][i] = c;
+  r[j][j] = c;
+  r[i][j] = s;
+  r[j][i] = -s;
+  return r;
 }
 
-}  // namespace
-
-glm::vec2 eye_yaw_pitch(const glm::mat3& q) { return glm::vec2(yaw_pitch_of(q)); }
-
-glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) {
-  if (r.empty()) return glm::mat3(1.f);
-  // Small turns only (<= 0.3 rad, when at least 4 frames turn that little but visibly): a rig
-  // that turns its eyes as Ry Rx (Live Link's order) differs from the FAT's Rx Ry at second
-  // order, and over large turns the fit rolls the frame to absorb that (Face Cap: 29 degrees on
-  // its +-0.5 rad training grid) instead of finding the rig's axes.
+// The frames fit_eye_axes fits on. Small turns only (<= 0.3 rad, when at least 4 frames turn
+// that little but visibly): a rig that turns its eyes as Ry Rx (Live Link's order) differs
+// from the FAT's Rx Ry at second order, and over large turns the fit rolls the frame to absorb
+// that (Face Cap: 29 degrees on its +-0.5 rad training grid) instead of finding the rig's axes.
+// At most 4,000, evenly spaced.
+std::vector<glm::dmat3> eye_fit_frames(std::span<const glm::mat3> r) {
   std::vector<glm::mat3> small;
   for (const glm::mat3& m : r) {
     const float c = (m[0][0] + m[1][1] + m[2][2] - 1.f) / 2.f;
@@ -99,39 +103,74 @@ glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) {
   if (small.size() >= 4) r = small;
   const std::size_t n = std::min<std::size_t>(r.size(), 4000);
   std::vector<glm::dmat3> q(n);
-  for (std::size_t k = 0; k < n; ++k) q[k] = glm::dmat3(r[k * r.size() / n]);
+  for (std::size_t k = 0; k < n; ++k) {
+    // Orthonormal in double (Gram-Schmidt): a float rotation's trace is off by ~1e-7, as much
+    // as the residual of a rig that turns exactly as the FAT does.
+    glm::dmat3 m(r[k * r.size() / n]);
+    m[0] = glm::normalize(m[0]);
+    m[1] = glm::normalize(m[1] - glm::dot(m[1], m[0]) * m[0]);
+    m[2] = glm::cross(m[0], m[1]);
+    q[k] = m;
+  }
+  return q;
+}
+
+}  // namespace
+
+glm::vec2 eye_yaw_pitch(const glm::mat3& q) { return glm::vec2(yaw_pitch_of(q)); }
+
+double eye_axes_residual(std::span<const glm::mat3> r, const glm::mat3& t) {
+  const std::vector<glm::dmat3> q = eye_fit_frames(r);
+  if (q.empty()) return 0;
+  // 3 - trace(E) ~ angle^2 / 2 for a small rotation E.
+  return std::sqrt(std::max(0.0, 2.0 * eye_axes_cost(q, glm::dmat3(t))) /
+                   static_cast<double>(q.size()));
+}
+
+glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) {
+  if (r.empty()) return glm::mat3(1.f);
+  const std::vector<glm::dmat3> q = eye_fit_frames(r);
+  const std::size_t n = q.size();
   const double base = eye_axes_cost(q, glm::dmat3(1.0));
   if (!(base > static_cast<double>(n) * 1e-6)) return glm::mat3(1.f);  // rms residual < 1 mrad
-  // Coordinate descent over small rotations about the current frame's own axes, the step
-  // halving when no move helps: the cost is smooth in the tilt, and starting at the head
-  // frame finds the nearest minimum.
-  glm::dmat3 t(1.0);
-  double best = base, step = 4.0 * 3.14159265358979 / 180.0;
-  double travelled = 0;
-  while (step > 0.02 * 3.14159265358979 / 180.0 && travelled < 0.6) {
+  // Coordinate descent over the frame T = Rx(a) Ry(b), the step halving when no move helps:
+  // the cost is smooth in the tilt, and starting at the head frame finds the nearest minimum.
+  // Tilts about x and y only: a roll about the gaze (z) leaves Rx Ry exact to first order, so
+  // the data hardly decide it and a rig of another order pulls it to the search's limit. The
+  // angles are absolute (not steps composed onto the frame, as before 2026-12-24): no drift,
+  // and a tilted frame is reached exactly.
+  constexpr double kDeg = 3.14159265358979 / 180.0;
+  double ab[2] = {0, 0};
+  auto frame = [](const double* x) { return rotation_about(0, x[0]) * rotation_about(1, x[1]); };
+  double best = base, step = 4.0 * kDeg;
+  while (step > 0.005 * kDeg) {
     bool moved = false;
-    // Tilts about x and y only: a roll about the gaze (z) leaves Rx Ry exact to first order,
-    // so the data hardly decide it and a rig of another order pulls it to the search's limit.
-    for (int axis = 0; axis < 2; ++axis)
+    for (int k = 0; k < 2; ++k)
       for (double s : {step, -step}) {
-        const glm::dmat3 c = t * rotation_about(axis, s);
-        const double cost = eye_axes_cost(q, c);
+        double c[2] = {ab[0], ab[1]};
+        c[k] += s;
+        if (std::abs(c[k]) > 30 * kDeg) continue;
+        const double cost = eye_axes_cost(q, frame(c));
         if (cost < best) {
           best = cost;
-          t = c;
+          ab[0] = c[0];
+          ab[1] = c[1];
           moved = true;
-          travelled += step;
         }
       }
     if (!moved) step /= 2;
   }
+  const glm::dmat3 t = frame(ab);
   return best < 0.8 * base ? glm::mat3(t) : glm::mat3(1.f);
 }
+
+// refit_axes: the given axes stay when they leave less than this (rad rms, ~0.06 degrees).
+constexpr double kEyeRefitMinResidual = 1e-3;
 
 FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
                          const FdpMap& fdps, const FapuValues& fapu,
                          std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes, int threads,
-                         bool fit_eyes, bool fit_axes) {
+                         bool fit_eyes, bool fit_axes, bool refit_axes) {
   const std::size_t nf = frames.frame_count();
   FapSequence seq;
   seq.fps = frames.fps;
@@ -213,8 +252,15 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
     // part of every yaw into a roll the FAPs cannot carry.
     // fit_axes false: the head's own axes, the frame the standard defines 23-26 in and the one
     // another head's stream (or a capture's angles) speaks.
-    const glm::mat3 t =
-        fit_eyes ? (fit_axes ? fit_eye_axes(rot[e]) : glm::mat3(1.f)) : eyes[e].axes;
+    glm::mat3 t = fit_eyes ? (fit_axes ? fit_eye_axes(rot[e]) : glm::mat3(1.f)) : eyes[e].axes;
+    if (!fit_eyes && refit_axes) {
+      // Another clip of the model's head may turn its eyes another way (Face Cap's own
+      // animation: pitch first, Live Link yaw first): its own axes absorb most of that roll.
+      // Kept only when clearly better: a clip with little eye motion keeps the model's axes.
+      const glm::mat3 own = fit_eye_axes(rot[e]);
+      const double given = eye_axes_residual(rot[e], t), refit = eye_axes_residual(rot[e], own);
+      if (given > kEyeRefitMinResidual && refit <= 0.5 * given) t = own;
+    }
     eyes[e].axes = t;
     const glm::mat3 tt = glm::transpose(t);
     for (std::size_t f = 0; f < nf; ++f) {

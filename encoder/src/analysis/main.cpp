@@ -141,7 +141,7 @@ double motion_rms(std::span<const glm::vec3> neutral, const AnimatedMesh& frames
 
 FapSequence analyse_clip(AnimatedMesh& anim, const FaceModel& model, const NeutralPose& pose,
                          std::span<const EyeInfo> eyes, const AnalysisOptions& options,
-                         std::vector<RigidMotion>* head_motion) {
+                         std::vector<RigidMotion>* head_motion, std::vector<EyeInfo>* clip_eyes) {
   const std::size_t nv = anim.vertex_count();
   const std::size_t nf = anim.frame_count();
   if (nv == 0 || nf == 0) throw Error("analysis: the clip has no vertices or no frames");
@@ -159,10 +159,11 @@ FapSequence analyse_clip(AnimatedMesh& anim, const FaceModel& model, const Neutr
       estimate_head_motion(anim, neutral, model.fdps, options.head_motion, eye_sub, threads);
   remove_head_motion(anim, head, threads);
   std::vector<EyeInfo> fixed(eyes.begin(), eyes.end());
-  FapSequence faps =
-      extract_faps(anim, neutral, model.fdps, model.fapu, head, fixed, threads, false);
+  FapSequence faps = extract_faps(anim, neutral, model.fdps, model.fapu, head, fixed, threads,
+                                  false, true, clip_eyes != nullptr);
   faps.fps = anim.fps;
   if (head_motion) *head_motion = std::move(head);
+  if (clip_eyes) *clip_eyes = std::move(fixed);
   return faps;
 }
 

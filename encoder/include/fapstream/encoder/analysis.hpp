@@ -58,6 +58,11 @@ struct AnalysisOptions {
   // Eyeball rotation frames: fitted per eye (fit_eye_axes; best for the head's own stream) or,
   // false, the head's axes (the frame other heads' streams and capture angles use).
   bool fit_eye_axes = true;
+  // analyse_shapes with a clip (`both`, encoder --eye-axes clip): the eye axes are refitted on
+  // the clip where that halves its eyes' residual (extract_faps' refit_axes) and the drive's
+  // eye angles read again in them: a clip that turns its eyes in another order than the drive
+  // (Face Cap's own animation) then plays its eyes at their best, captures' eyes worse.
+  bool eye_axes_from_clip = false;
   // The clip's FAPs fitted through the FAT in mesh space (FapMeshFit, refine_faps_in_mesh; the
   // encoder's --fap-fit mesh) after they are read at the FDPs; false = the FDP readings alone
   // (--fap-fit fdp). Applied by extract.hpp's analyse_animation / analyse_shapes / play_clip to
@@ -158,11 +163,17 @@ std::vector<EyeInfo> find_eyes(const Mesh& mesh, const FdpMap& fdps);
 // (transform coding, 1/256 unit); the FAT is fitted on them rounded (build_fat).
 // fit_eyes false: `eyes` are kept as given (centre and axes of a model built before) and the
 // eye angles are read in those axes. fit_axes false (with fit_eyes): EyeInfo::axes = the head's
-// axes (identity) instead of fit_eye_axes.
+// axes (identity) instead of fit_eye_axes. refit_axes (with fit_eyes false): each eye's axes
+// are refitted on these frames (fit_eye_axes) and replace the given ones when they leave at most
+// half of their residual (eye_axes_residual), the centre kept; the angles are read in the axes
+// kept.
 FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
                          const FdpMap& fdps, const FapuValues& fapu,
                          std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes, int threads,
-                         bool fit_eyes = true, bool fit_axes = true);
+                         bool fit_eyes = true, bool fit_axes = true, bool refit_axes = false);
+// What R = T Rx(pitch) Ry(yaw) T^T leaves over of the eye rotations `r` (head frame) in the
+// frame `t`: the rms angle, radians (small-angle measure), over the frames fit_eye_axes uses.
+double eye_axes_residual(std::span<const glm::mat3> r, const glm::mat3& t);
 
 // FAT from the head-removed frames and the FAPs (docs/extraction.md): stage 1 (a vertex
 // depends on a FAP when it is displaced by > 0.1% ES0 in >= 90% of the frames where the FAP
@@ -303,11 +314,14 @@ AnalysisResult analyse(AnimatedMesh& anim, const FdpMap& fdps, const AnalysisOpt
 // model) is transformed IN PLACE with `pose` into the head frame and its head motion against
 // model.mesh.positions (the neutral) is removed; FAPs by eq. 1 with the model's FDPs and
 // FAPUs, eye angles in the model's eye axes (`eyes`, not refitted). `head_motion`, when not
-// null, receives the per-frame head motion. Throws Error like analyse() for FDPs out of range
-// or a vertex count that differs from the model's.
+// null, receives the per-frame head motion. `clip_eyes`, when not null: the eye axes are
+// refitted on the clip where that halves their residual (extract_faps' refit_axes), the angles
+// read in them, and the eyes (centres kept) written there. Throws Error like analyse() for FDPs
+// out of range or a vertex count that differs from the model's.
 FapSequence analyse_clip(AnimatedMesh& anim, const FaceModel& model, const NeutralPose& pose,
                          std::span<const EyeInfo> eyes, const AnalysisOptions& options,
-                         std::vector<RigidMotion>* head_motion = nullptr);
+                         std::vector<RigidMotion>* head_motion = nullptr,
+                         std::vector<EyeInfo>* clip_eyes = nullptr);
 
 // FAPs of `faps` that move: peak |value| x FAPU >= 0.1% of ES0 (translations) or >= 0.1
 // degree (rotations), ascending.

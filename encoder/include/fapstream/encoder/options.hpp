@@ -42,9 +42,11 @@ struct EncoderOptions {
   // angles for an eye without one), mesh (never the capture), capture (the capture's angles for
   // both eyes).
   std::string eye_faps = "auto";
-  // --eye-axes: the eyeball rotation frames of the model: fitted (fit_eye_axes, the default:
-  // the head's own stream plays best) or head (the head's axes: other heads' streams and
-  // capture angles turn its eyes as their rig did; docs/retargeting.md).
+  // --eye-axes: the eyeball rotation frames of the model: fitted (fit_eye_axes on the training
+  // drive, the default: captures and live input play best), clip (with `both`: refitted on the
+  // clip where that halves its eyes' residual, AnalysisOptions::eye_axes_from_clip: a glTF's own
+  // animation plays best) or head (the head's axes: other heads' streams and capture angles
+  // turn its eyes as their rig did; docs/retargeting.md).
   std::string eye_axes = "fitted";
   // --fap-fit: the stream's FAPs read at the FDPs and then fitted through the FAT in mesh space
   // (mesh, AnalysisOptions::fap_fit_mesh) or the FDP readings alone (fdp).
