@@ -13,7 +13,7 @@
 //
 //   bench_rate_distortion [--json] [--data DIR] [--source DIR] [--inputs a,b,c]
 //                         [--heatmap OUT.png] [--holds H1,H2,...] [--fat-source S]
-//                         [--fap-fit mesh|fdp] [--fat-ridge X]
+//                         [--fap-fit mesh|fdp] [--fat-ridge X] [--eye-axes fitted|clip|head]
 // inputs: builtin, facecap, s07 (default all three). --holds: the encoder's QuantTuning::hold
 // values to measure (default 0 = plain rounding and kDefaultHold). --fap-fit: the encoder's
 // option (default mesh: the FAPs fitted through the FAT; fdp: the FDP readings alone).
@@ -416,6 +416,7 @@ int main(int argc, char** argv) {
   std::string fat_source = "animation";
   std::string fap_fit = "mesh";  // --fap-fit: as the encoder's (mesh: fitted through the FAT)
   double fat_ridge = 0;          // --fat-ridge: as the encoder's (0 = its default)
+  std::string eye_axes = "fitted";  // --eye-axes: as the encoder's
   std::vector<double> holds{0.0, kDefaultHold};
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -433,6 +434,8 @@ int main(int argc, char** argv) {
       fap_fit = argv[++i];
     else if (a == "--fat-ridge" && i + 1 < argc)
       fat_ridge = std::strtod(argv[++i], nullptr);
+    else if (a == "--eye-axes" && i + 1 < argc)
+      eye_axes = argv[++i];
     else if (a == "--heatmap" && i + 1 < argc)
       heatmap = argv[++i];
     else if (a == "--holds" && i + 1 < argc) {
@@ -478,6 +481,7 @@ int main(int argc, char** argv) {
       in.opt.fdp = fdp;
       in.opt.fat_source = fat_source;
       in.opt.fat_ridge = fat_ridge;
+      in.opt.eye_axes = eye_axes;
       in.name = "facecap";
       if (const auto c = captures.find(n); c != captures.end()) {
         in.opt.weights = data + "/livelinkface-csv/" + c->second + ".csv";
