@@ -414,8 +414,8 @@ int main(int argc, char** argv) {
   // The Face Cap rows' FAT: the clip fit by default, so these rows stay the codec's figures on
   // the model fitted to them (the encoder's own default is --fat-source auto).
   std::string fat_source = "animation";
-  std::string fap_fit = "mesh";  // --fap-fit: as the encoder's (mesh: fitted through the FAT)
-  double fat_ridge = 0;          // --fat-ridge: as the encoder's (0 = its default)
+  std::string fap_fit = "mesh";     // --fap-fit: as the encoder's (mesh: fitted through the FAT)
+  double fat_ridge = 0;             // --fat-ridge: as the encoder's (0 = its default)
   std::string eye_axes = "fitted";  // --eye-axes: as the encoder's
   std::vector<double> holds{0.0, kDefaultHold};
   for (int i = 1; i < argc; ++i) {

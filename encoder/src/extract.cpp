@@ -541,6 +541,10 @@ AnalysisResult extract(const EncoderOptions& o) {
     // FAP stream, measured on that FAT. A file without animation streams the training motion.
     r = analyse_shapes(o.input, fdps, ao, training);
     if (clip) play_clip(r, anim, ao);
+    if (o.eye_axes == "clip" && !o.quiet)
+      std::fprintf(stderr,
+                   "note: --eye-axes clip has no clip to fit on with --fat-source shapes (the "
+                   "FAT is the drive's); the drive's eye axes are kept\n");
   } else {
     const bool rest = o.neutral_frame == EncoderOptions::kNeutralRest ||
                       (o.neutral_frame == EncoderOptions::kNeutralAuto &&

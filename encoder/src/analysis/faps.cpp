@@ -143,7 +143,8 @@ glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) {
   double ab[2] = {0, 0};
   auto frame = [](const double* x) { return rotation_about(0, x[0]) * rotation_about(1, x[1]); };
   double best = base, step = 4.0 * kDeg;
-  while (step > 0.005 * kDeg) {
+  int moves = 0;  // bounded work on any input: a smooth cost needs a few hundred
+  while (step > 0.005 * kDeg && moves < 4000) {
     bool moved = false;
     for (int k = 0; k < 2; ++k)
       for (double s : {step, -step}) {
@@ -156,6 +157,7 @@ glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) {
           ab[0] = c[0];
           ab[1] = c[1];
           moved = true;
+          ++moves;
         }
       }
     if (!moved) step /= 2;
