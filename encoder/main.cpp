@@ -102,9 +102,10 @@ int main(int argc, char** argv) {
                  "Eyeball rotation frames of the model: fitted (per eye, on the training "
                  "drive: best for captures and live input), clip (with --fat-source both: "
                  "fitted on the clip where that halves its eyes' residual, best for a glTF's "
-                 "own animation; docs/extraction.md) or head (the head's axes, as other heads' "
-                 "streams and capture angles mean them; docs/retargeting.md)")
-      ->check(CLI::IsMember({"fitted", "clip", "head"}))
+                 "own animation; docs/extraction.md), head (the head's axes, as other heads' "
+                 "streams and capture angles mean them; docs/retargeting.md) or auto (clip "
+                 "when streaming a file with --listen/--publish/--http, fitted otherwise)")
+      ->check(CLI::IsMember({"auto", "fitted", "clip", "head"}))
       ->capture_default_str();
   an->add_option("--fap-fit", o.fap_fit,
                  "The stream's FAPs: mesh (read at the FDPs, then moved to the values whose FAT "

@@ -33,7 +33,7 @@ AnalysisOptions analysis_options(const EncoderOptions& o) {
   a.fat_fit = o.fat_fit == "paper" ? FatFitMethod::kPaper : FatFitMethod::kLeastSquares;
   a.progress = !o.quiet;
   a.fit_eye_axes = o.eye_axes != "head";
-  a.eye_axes_from_clip = o.eye_axes == "clip";
+  a.eye_axes_from_clip = resolve_eye_axes(o) == "clip";
   a.fat_foreign_ridge = o.fat_ridge_foreign;
   a.fat_foreign_below = o.fat_ridge_foreign_below;
   a.fap_fit_mesh = o.fap_fit != "fdp";
@@ -385,6 +385,15 @@ void play_clip(AnalysisResult& r, AnimatedMesh& clip, const AnalysisOptions& ao)
   r.seconds.total += dt;
 }
 
+std::string resolve_eye_axes(const EncoderOptions& o) {
+  if (o.eye_axes != "auto") return o.eye_axes;
+  // Streaming the clip it analyses, the model serves that clip: its eyes on the clip's axes.
+  const bool streams_clip = !o.input.empty() && o.synth_out.empty() && o.extract.empty() &&
+                            o.livelink.empty() &&
+                            (!o.listen.empty() || !o.publish.empty() || !o.http.empty());
+  return streams_clip ? "clip" : "fitted";
+}
+
 std::string resolve_fat_source(const EncoderOptions& o) {
   if (o.input.empty()) return "animation";  // the built-in face: its performance
   const bool gltf = is_gltf(o.input);
@@ -541,7 +550,7 @@ AnalysisResult extract(const EncoderOptions& o) {
     // FAP stream, measured on that FAT. A file without animation streams the training motion.
     r = analyse_shapes(o.input, fdps, ao, training);
     if (clip) play_clip(r, anim, ao);
-    if (o.eye_axes == "clip" && !o.quiet)
+    if (o.eye_axes == "clip" && !o.quiet)  // asked for, not auto
       std::fprintf(stderr,
                    "note: --eye-axes clip has no clip to fit on with --fat-source shapes (the "
                    "FAT is the drive's); the drive's eye axes are kept\n");
@@ -637,7 +646,7 @@ void write_extraction(const std::string& dir, const AnalysisResult& r, const Enc
   j << "],\n";
   j << "  \"eye_faps\": {\"mode\": \"" << json_escape(o.eye_faps) << "\", \"left\": \""
     << r.eye_fap_source[0] << "\", \"right\": \"" << r.eye_fap_source[1] << "\", \"axes\": \""
-    << json_escape(o.eye_axes) << "\"},\n";
+    << resolve_eye_axes(o) << "\"},\n";
   j << "  \"fat_source\": \"" << r.fat_source << "\",\n";
   j << "  \"training_frames\": " << r.training_frames << ",\n";
   j << "  \"fat_ridge\": " << num(r.fat_ridge) << ",\n";

@@ -189,6 +189,31 @@ TEST(ShapesFat, EyeAxesFromTheClipPlayItsOwnEyes) {
               drive_axes.recon_rms_pct_es0, clip_axes.recon_rms_pct_es0);
 }
 
+// --eye-axes auto: the clip's axes only where the run streams the clip it analyses.
+TEST(ShapesFat, EyeAxesAutoFollowTheRun) {
+  EncoderOptions o;
+  o.input = "head.glb";
+  EXPECT_EQ(resolve_eye_axes(o), "fitted");  // no mode: nothing is streamed
+  o.listen = "127.0.0.1:0";
+  EXPECT_EQ(resolve_eye_axes(o), "clip");
+  o.extract = "out";  // --extract wins: its model may serve a phone later
+  EXPECT_EQ(resolve_eye_axes(o), "fitted");
+  o.extract.clear();
+  o.livelink = "127.0.0.1:11111";  // live input speaks the captures' convention
+  EXPECT_EQ(resolve_eye_axes(o), "fitted");
+  o.livelink.clear();
+  o.listen.clear();
+  o.publish = "nats://127.0.0.1:4222";
+  EXPECT_EQ(resolve_eye_axes(o), "clip");
+  o.publish.clear();
+  o.http = "127.0.0.1:0";
+  EXPECT_EQ(resolve_eye_axes(o), "clip");
+  for (const char* given : {"fitted", "clip", "head"}) {
+    o.eye_axes = given;
+    EXPECT_EQ(resolve_eye_axes(o), given);
+  }
+}
+
 // --fat-source both with --weights: the capture's weights are known, so the FAT fitted on the
 // drive and the capture is refitted in the targets' span too. Measured on S07's first 300
 // frames (head still, eyes kept): Fat payload 109,731 against 357,972 bytes, the capture's own

@@ -48,6 +48,11 @@ void play_clip(AnalysisResult& r, AnimatedMesh& clip, const AnalysisOptions& opt
 // Error for shapes/both on an input that is not glTF, or when the glTF cannot be read.
 std::string resolve_fat_source(const EncoderOptions& o);
 
+// --eye-axes as extract() applies it: "fitted", "clip" or "head" as given; "auto" (the default)
+// is "clip" for a run that streams the clip it analyses (--listen, --publish or --http of an
+// --input, no --extract, --synth-out or --livelink) and "fitted" otherwise.
+std::string resolve_eye_axes(const EncoderOptions& o);
+
 // Eyeball FAPs from a capture's eye angles (--eye-faps; docs/retargeting.md). A head without an
 // eyeball sub-mesh (ICT-FaceKit) measures no eye rotation, so its stream would leave the eyes
 // of every head that plays it still; a capture carries the gaze itself. `left_eye` /

@@ -43,11 +43,13 @@ struct EncoderOptions {
   // both eyes).
   std::string eye_faps = "auto";
   // --eye-axes: the eyeball rotation frames of the model: fitted (fit_eye_axes on the training
-  // drive, the default: captures and live input play best), clip (with `both`: refitted on the
-  // clip where that halves its eyes' residual, AnalysisOptions::eye_axes_from_clip: a glTF's own
-  // animation plays best) or head (the head's axes: other heads' streams and capture angles
-  // turn its eyes as their rig did; docs/retargeting.md).
-  std::string eye_axes = "fitted";
+  // drive: captures and live input play best), clip (with `both`: refitted on the clip where
+  // that halves its eyes' residual, AnalysisOptions::eye_axes_from_clip: a glTF's own animation
+  // plays best), head (the head's axes: other heads' streams and capture angles turn its eyes as
+  // their rig did; docs/retargeting.md) or auto (the default: clip when the run streams the clip
+  // it analyses, --listen / --publish / --http of a file, fitted otherwise: --extract writes a
+  // model a phone may play on later, --livelink is one).
+  std::string eye_axes = "auto";
   // --fap-fit: the stream's FAPs read at the FDPs and then fitted through the FAT in mesh space
   // (mesh, AnalysisOptions::fap_fit_mesh) or the FDP readings alone (fdp).
   std::string fap_fit = "mesh";
