@@ -14,11 +14,11 @@
 //                        [--max-frames N]
 // names: shapes own s07 s88 apfel alex (default all, rows and columns); a row "shapes+NAME"
 // fits the FAT on the drive and that clip together (with the clip's weights, as the encoder
-// does: in the targets' span; --free-both: without, as before 2026-12-23; --eye-axes-clip: its
-// eyes on the clip's axes, encoder --eye-axes clip); --preamble prints each
-// row's coded Model and Fat payload bytes; --fap-fit fdp plays the FDP readings (what a stream
-// made without this FAT carries) instead of the FAPs fitted through the FAT (the encoder's
-// default, --fap-fit mesh); --max-frames cuts every capture to its first N frames (0
+// does: in the targets' span; --free-both: without, as before 2026-12-23; --eye-axes clip: its
+// eyes on the clip's axes, as the encoder's --eye-axes clip; fitted, the default: the drive's);
+// --preamble prints each row's coded Model and Fat payload bytes; --fap-fit fdp plays the FDP
+// readings (what a stream made without this FAT carries) instead of the FAPs fitted through the FAT
+// (the encoder's default, --fap-fit mesh); --max-frames cuts every capture to its first N frames (0
 // = whole). --eyes keep leaves the captures' eye angles in. Diagnosis (docs/extraction.md "FAT
 // source"): --diag (error per sub-mesh), --no-gaze (eyeLook weights zeroed), --no-head (no
 // head-motion fit on the clips); fit settings of the clip rows --intervals N --ridge R --coverage C
@@ -139,7 +139,7 @@ int main(int argc, char** argv) {
   bool no_gaze = false;
   bool no_head = false;
   bool free_both = false;      // "shapes+NAME" rows without the in-span refit (as before)
-  bool eye_axes_clip = false;  // --eye-axes clip: "shapes+NAME" rows' eyes on the clip's axes
+  bool eye_axes_clip = false;  // --eye-axes clip|fitted: "shapes+NAME" rows' eyes on the clip's
   bool fap_fit = true;  // --fap-fit mesh|fdp: the played FAPs fitted through the FAT (encoder)
   bool print_preamble = false;
   bool codec = false;
@@ -199,8 +199,8 @@ int main(int argc, char** argv) {
       no_head = true;
     else if (a == "--free-both")
       free_both = true;
-    else if (a == "--eye-axes-clip")
-      eye_axes_clip = true;
+    else if (a == "--eye-axes")
+      eye_axes_clip = std::string(next()) == "clip";
     else if (a == "--fap-fit")
       fap_fit = std::string(next()) != "fdp";
     else if (a == "--preamble")

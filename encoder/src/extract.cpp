@@ -32,8 +32,9 @@ AnalysisOptions analysis_options(const EncoderOptions& o) {
                                                  : HeadMotionMethod::kLeastSquares;
   a.fat_fit = o.fat_fit == "paper" ? FatFitMethod::kPaper : FatFitMethod::kLeastSquares;
   a.progress = !o.quiet;
-  a.fit_eye_axes = o.eye_axes != "head";
-  a.eye_axes_from_clip = resolve_eye_axes(o) == "clip";
+  const std::string eye_axes = resolve_eye_axes(o);
+  a.fit_eye_axes = eye_axes != "head";
+  a.eye_axes_from_clip = eye_axes == "clip";
   a.fat_foreign_ridge = o.fat_ridge_foreign;
   a.fat_foreign_below = o.fat_ridge_foreign_below;
   a.fap_fit_mesh = o.fap_fit != "fdp";

@@ -115,21 +115,17 @@ std::vector<glm::dmat3> eye_fit_frames(std::span<const glm::mat3> r) {
   return q;
 }
 
-}  // namespace
-
-glm::vec2 eye_yaw_pitch(const glm::mat3& q) { return glm::vec2(yaw_pitch_of(q)); }
-
-double eye_axes_residual(std::span<const glm::mat3> r, const glm::mat3& t) {
-  const std::vector<glm::dmat3> q = eye_fit_frames(r);
+// What R = T Rx(pitch) Ry(yaw) T^T leaves over of the rotations `q` (eye_fit_frames) in the
+// frame `t`: the rms angle, radians.
+double axes_residual(const std::vector<glm::dmat3>& q, const glm::dmat3& t) {
   if (q.empty()) return 0;
   // 3 - trace(E) ~ angle^2 / 2 for a small rotation E.
-  return std::sqrt(std::max(0.0, 2.0 * eye_axes_cost(q, glm::dmat3(t))) /
-                   static_cast<double>(q.size()));
+  return std::sqrt(std::max(0.0, 2.0 * eye_axes_cost(q, t)) / static_cast<double>(q.size()));
 }
 
-glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) {
-  if (r.empty()) return glm::mat3(1.f);
-  const std::vector<glm::dmat3> q = eye_fit_frames(r);
+// fit_eye_axes on frames eye_fit_frames prepared.
+glm::mat3 fit_axes_on(const std::vector<glm::dmat3>& q) {
+  if (q.empty()) return glm::mat3(1.f);
   const std::size_t n = q.size();
   const double base = eye_axes_cost(q, glm::dmat3(1.0));
   if (!(base > static_cast<double>(n) * 1e-6)) return glm::mat3(1.f);  // rms residual < 1 mrad
@@ -165,6 +161,11 @@ glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) {
   const glm::dmat3 t = frame(ab);
   return best < 0.8 * base ? glm::mat3(t) : glm::mat3(1.f);
 }
+}  // namespace
+
+glm::vec2 eye_yaw_pitch(const glm::mat3& q) { return glm::vec2(yaw_pitch_of(q)); }
+
+glm::mat3 fit_eye_axes(std::span<const glm::mat3> r) { return fit_axes_on(eye_fit_frames(r)); }
 
 // refit_axes: the given axes stay when they leave less than this (rad rms, ~0.06 degrees).
 constexpr double kEyeRefitMinResidual = 1e-3;
@@ -259,8 +260,10 @@ FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> 
       // Another clip of the model's head may turn its eyes another way (Face Cap's own
       // animation: pitch first, Live Link yaw first): its own axes absorb most of that roll.
       // Kept only when clearly better: a clip with little eye motion keeps the model's axes.
-      const glm::mat3 own = fit_eye_axes(rot[e]);
-      const double given = eye_axes_residual(rot[e], t), refit = eye_axes_residual(rot[e], own);
+      const std::vector<glm::dmat3> q = eye_fit_frames(rot[e]);
+      const glm::mat3 own = fit_axes_on(q);
+      const double given = axes_residual(q, glm::dmat3(t));
+      const double refit = axes_residual(q, glm::dmat3(own));
       if (given > kEyeRefitMinResidual && refit <= 0.5 * given) t = own;
     }
     eyes[e].axes = t;

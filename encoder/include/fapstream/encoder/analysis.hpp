@@ -165,15 +165,13 @@ std::vector<EyeInfo> find_eyes(const Mesh& mesh, const FdpMap& fdps);
 // eye angles are read in those axes. fit_axes false (with fit_eyes): EyeInfo::axes = the head's
 // axes (identity) instead of fit_eye_axes. refit_axes (with fit_eyes false): each eye's axes
 // are refitted on these frames (fit_eye_axes) and replace the given ones when they leave at most
-// half of their residual (eye_axes_residual), the centre kept; the angles are read in the axes
+// half of their residual (rms angle the FAT's order leaves over, on fit_eye_axes' frames) and the
+// given axes leave more than 1 mrad, the centre kept; the angles are read in the axes
 // kept.
 FapSequence extract_faps(const AnimatedMesh& frames, std::span<const glm::vec3> neutral,
                          const FdpMap& fdps, const FapuValues& fapu,
                          std::span<const RigidMotion> head, std::vector<EyeInfo>& eyes, int threads,
                          bool fit_eyes = true, bool fit_axes = true, bool refit_axes = false);
-// What R = T Rx(pitch) Ry(yaw) T^T leaves over of the eye rotations `r` (head frame) in the
-// frame `t`: the rms angle, radians (small-angle measure), over the frames fit_eye_axes uses.
-double eye_axes_residual(std::span<const glm::mat3> r, const glm::mat3& t);
 
 // FAT from the head-removed frames and the FAPs (docs/extraction.md): stage 1 (a vertex
 // depends on a FAP when it is displaced by > 0.1% ES0 in >= 90% of the frames where the FAP
