@@ -76,6 +76,7 @@ struct Row {
   double rms_pct = 0, max_pct = 0;
   std::size_t worst_frame = 0;
   double worst_frame_rms_pct = 0;
+  std::size_t session_bytes = 0;  // SessionInfo (ranges, predictors, transform basis), once
 };
 
 struct Baselines {
@@ -593,6 +594,9 @@ int main(int argc, char** argv) {
                 : var == Variant::kTransform ? "fapstream-transform"
                                              : std::string(codec_name(c)),
                 q, hold, 8.0 * static_cast<double>(bytes) / static_cast<double>(nf), e);
+            SessionInfo info;
+            info.codec = p;
+            rows.back().session_bytes = encode_session_info(info).size();
           }
       // The blendshape baseline on the rigged head's own channels (not for the built-in face,
       // which has no blendshape rig).
@@ -649,10 +653,11 @@ int main(int argc, char** argv) {
           "\"vertices\": %zu, "
           "\"fps\": %.4g, \"faps\": %d, \"bits_per_frame\": %.2f, \"kbit_per_s\": %.4f, "
           "\"rms_pct_es0\": %.4f, "
-          "\"max_pct_es0\": %.4f, \"worst_frame\": %zu, \"worst_frame_rms_pct_es0\": %.4f}%s\n",
+          "\"max_pct_es0\": %.4f, \"worst_frame\": %zu, \"worst_frame_rms_pct_es0\": %.4f, "
+          "\"session_info_bytes\": %zu}%s\n",
           r.input.c_str(), r.codec.c_str(), r.q, r.hold, r.frames, r.vertices, r.fps, r.faps,
           r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct, r.worst_frame, r.worst_frame_rms_pct,
-          i + 1 < rows.size() ? "," : "");
+          r.session_bytes, i + 1 < rows.size() ? "," : "");
     }
     std::printf("  ],\n  \"vs_baseline\": [\n");
     const std::vector<Versus> vs = versus(rows);
@@ -674,16 +679,18 @@ int main(int argc, char** argv) {
   std::printf(
       "| input | frames | vertices | fps | FAPs | codec | q | hold | bits/frame | kbit/s | rms %% "
       "ES0 | "
-      "max %% ES0 | worst frame (rms %%) |\n");
-  std::printf("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|\n");
+      "max %% ES0 | worst frame (rms %%) | SessionInfo B |\n");
+  std::printf("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   for (const Row& r : rows)
     std::printf(
-        "| %s | %zu | %zu | %.4g | %d | %s | %s | %s | %.1f | %.2f | %.3f | %.2f | %zu (%.3f) |\n",
+        "| %s | %zu | %zu | %.4g | %d | %s | %s | %s | %.1f | %.2f | %.3f | %.2f | %zu (%.3f) | "
+        "%s |\n",
         r.input.c_str(), r.frames, r.vertices, r.fps, r.faps,
         r.codec == "floor" ? "unquantised (floor)" : r.codec.c_str(),
         r.q ? std::to_string(r.q).c_str() : "-",
         r.q && r.codec.rfind("blendshape", 0) != 0 ? hold_text(r.hold).c_str() : "-",
-        r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct, r.worst_frame, r.worst_frame_rms_pct);
+        r.bits_per_frame, r.kbps, r.rms_pct, r.max_pct, r.worst_frame, r.worst_frame_rms_pct,
+        r.session_bytes ? std::to_string(r.session_bytes).c_str() : "-");
   std::printf(
       "\n| input | codec | q | hold | rms %% ES0 | bits/frame | blendshape bits/frame at that "
       "error | ratio | blendshape without refresh | ratio |\n");

@@ -638,6 +638,14 @@ int pred_class(int cls, std::int64_t pred) {
   return std::max(cls, pcl);
 }
 
+// A transform's coefficients share zero-flag and sign contexts in groups by their index k
+// (0, 1, 2-3, 4-7, 8-15, 16-31, 32+): the basis orders them by variance, so the index says how
+// active a coefficient is, and a shared context learns within an intra period where 50 contexts
+// of their own would still be relearning (protocol 8; S07 q1 32.9 -> 30.7 bits/frame).
+constexpr int kCoefGroups = 7;
+
+int coef_group(std::size_t k) { return std::min(static_cast<int>(std::bit_width(k)), kCoefGroups - 1); }
+
 // Contexts of the fapstream coder. Index [m] is 0 for inter, 1 for intra frames.
 struct FsContexts {
   BitCtx zero[2][kNumFaps][3][2];    // [m][fap][prev-delta class 0..2][previous FAP nonzero]
@@ -647,20 +655,34 @@ struct FsContexts {
   BitCtx prefix[2][2][kClasses][kMaxExp + 1];  // [m][twin residual][class][position]
   BitCtx suffix[2][kMaxExp + 1][2];            // [m][exponent][first bit / others]
   BitCtx vis_same[2];                          // [0 viseme, 1 expression] inter only
+  BitCtx coef_zero[2][kCoefGroups][3][2];      // as zero, per coefficient group
+  BitCtx coef_sign[2][kCoefGroups][3];         // as sign, per coefficient group
+
+  // The zero flag's P(nonzero): intra values are mostly nonzero; inter deltas follow the
+  // previous one. cls = previous delta class 0..2, a = previously coded FAP nonzero.
+  static BitCtx zero_prior(int m, int cls, int a) {
+    return prior(m ? 0.6 : (cls == 0 ? (a ? 0.45 : 0.2) : (a ? 0.8 : 0.6)), 2, 30);
+  }
+  // The sign follows the previous delta's (cls: none, +, -).
+  static BitCtx sign_prior(int cls) {
+    return prior(cls == 1 ? 0.25 : (cls == 2 ? 0.75 : 0.5), cls == 0 ? 0 : 2, 30);
+  }
 
   void reset() {
     for (int m = 0; m < 2; ++m) {
       for (int f = 0; f < kNumFaps; ++f) {
         for (int c = 0; c < 3; ++c) {
-          for (int a = 0; a < 2; ++a) {
-            // P(nonzero): intra values are mostly nonzero; inter deltas follow the previous one.
-            const double p = m ? 0.6 : (c == 0 ? (a ? 0.45 : 0.2) : (a ? 0.8 : 0.6));
-            zero[m][f][c][a] = prior(p, 2, 30);
-          }
-          sign[m][f][c] = prior(c == 1 ? 0.25 : (c == 2 ? 0.75 : 0.5), c == 0 ? 0 : 2, 30);
+          for (int a = 0; a < 2; ++a) zero[m][f][c][a] = zero_prior(m, c, a);
+          sign[m][f][c] = sign_prior(c);
         }
         twin_same[m][f][0] = prior(0.85, 2, 40);
         twin_same[m][f][1] = prior(0.9, 2, 40);
+      }
+      for (int g = 0; g < kCoefGroups; ++g) {
+        for (int c = 0; c < 3; ++c) {
+          for (int a = 0; a < 2; ++a) coef_zero[m][g][c][a] = zero_prior(m, c, a);
+          coef_sign[m][g][c] = sign_prior(c);
+        }
       }
       for (auto& s : twin_sign[m]) s = prior(0.5, 0, 30);
       for (auto& t : prefix[m]) {
@@ -718,6 +740,21 @@ class FapCodecImpl {
       faps.push_back(fap);
       twin_of[i] = coded_twin(p, fap);
     }
+    group.fill(-1);
+    for (std::size_t k = 0; k < p.transform.faps.size(); ++k)
+      group[static_cast<std::size_t>(p.transform.faps[k] - 1)] =
+          static_cast<std::int8_t>(coef_group(k));
+  }
+
+  // The zero-flag and sign contexts of FAP slot i: its own, or its coefficient group's.
+  BitCtx& zero_ctx(int m, std::size_t i, int cls, int prev_nonzero) {
+    const int g = group[i];
+    const int c = std::min(cls, 2);
+    return g >= 0 ? fs->coef_zero[m][g][c][prev_nonzero] : fs->zero[m][i][c][prev_nonzero];
+  }
+  BitCtx& sign_ctx(int m, std::size_t i, int sc) {
+    const int g = group[i];
+    return g >= 0 ? fs->coef_sign[m][g][sc] : fs->sign[m][i][sc];
   }
 
   void reset_models() {
@@ -748,6 +785,7 @@ class FapCodecImpl {
   QuantTuning tuning;     // encoder only
   std::vector<int> faps;  // masked low-level FAPs, ascending
   Levels twin_of{};       // earlier masked twin per FAP (index fap-1), 0 if none
+  std::array<std::int8_t, kNumFaps> group{};  // coefficient group per FAP slot, -1 if none
   ReconState state;
   FapFrame last;
   std::size_t last_bits = 0;
@@ -920,10 +958,10 @@ void FapCodecImpl::write_fs(ArithEncoder& enc, const Levels& lv, bool intra, con
         put_mag(enc, c, m, 1, cls, static_cast<std::uint32_t>(d < 0 ? -d : d));
       }
     } else {
-      put_bit(enc, c.zero[m][i][std::min(cls, 2)][prev_nonzero], v != 0 ? 1 : 0);
+      put_bit(enc, zero_ctx(m, i, cls, prev_nonzero), v != 0 ? 1 : 0);
       if (v != 0) {
         const std::int32_t pl = prev_levels[i];
-        put_bit(enc, c.sign[m][i][intra || pl == 0 ? 0 : (pl > 0 ? 1 : 2)], v < 0 ? 1 : 0);
+        put_bit(enc, sign_ctx(m, i, intra || pl == 0 ? 0 : (pl > 0 ? 1 : 2)), v < 0 ? 1 : 0);
         put_mag(enc, c, m, 0, cls, static_cast<std::uint32_t>(v < 0 ? -v : v));
       }
     }
@@ -989,9 +1027,9 @@ Status FapCodecImpl::read_fs(ArithDecoder& dec, bool intra, Levels& lv, Viseme& 
         get_mag(dec, c, m, 1, cls, a);
         v = static_cast<std::int64_t>(tv) + (neg ? -static_cast<std::int64_t>(a) : a);
       }
-    } else if (get_bit(dec, c.zero[m][i][std::min(cls, 2)][prev_nonzero])) {
+    } else if (get_bit(dec, zero_ctx(m, i, cls, prev_nonzero))) {
       const std::int32_t pl = prev_levels[i];
-      const int neg = get_bit(dec, c.sign[m][i][intra || pl == 0 ? 0 : (pl > 0 ? 1 : 2)]);
+      const int neg = get_bit(dec, sign_ctx(m, i, intra || pl == 0 ? 0 : (pl > 0 ? 1 : 2)));
       std::uint32_t a = 0;
       get_mag(dec, c, m, 0, cls, a);
       v = neg ? -static_cast<std::int64_t>(a) : a;

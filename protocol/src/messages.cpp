@@ -1,12 +1,14 @@
 #include "fapstream/protocol/messages.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <string>
 
 #include "fapstream/common/error.hpp"
 #include "fapstream/protocol/byte_io.hpp"
+#include "range_coder.hpp"
 
 namespace fapstream {
 namespace {
@@ -58,8 +60,7 @@ Hello decode_hello(std::span<const std::uint8_t> payload, std::string_view sourc
 // u8 P predictors, P x (u8 FAP, u8 ref0, i16 gain0, u8 ref1, i16 gain1), FAPs ascending;
 // u8 T transformed FAPs (0: none), T x (u8 FAP ascending, u16 intra range, u16 inter range:
 // the coefficient's, in levels; these FAPs are not in the override list), then the T x T
-// basis row by row,
-// each entry a zigzag LEB128 varint (at most 5 bytes; protocol 6).
+// basis row by row through the range coder to the end of the payload (protocol 8).
 
 bool SessionInfo::operator==(const SessionInfo& o) const {
   return fps == o.fps && frame_count == o.frame_count && codec == o.codec &&
@@ -125,14 +126,27 @@ Bytes encode_session_info(const SessionInfo& m) {
     w.u16(m.codec.intra_max[static_cast<std::size_t>(fap - 1)]);
     w.u16(m.codec.inter_max[static_cast<std::size_t>(fap - 1)]);
   }
-  for (const std::int32_t b : t.basis) {
-    // Zigzag, then 7 bits a byte: most entries are small multiples of 1/256 FAP unit.
-    auto z = (static_cast<std::uint32_t>(b) << 1) ^ static_cast<std::uint32_t>(b >> 31);
-    while (z >= 0x80) {
-      w.u8(static_cast<std::uint8_t>(z | 0x80));
-      z >>= 7;
+  if (!t.faps.empty()) {
+    // The basis, row by row (FAP j): the row's common power of two, then its entries over it,
+    // through the preamble's adaptive range coder. The encoder rounds each row to a few
+    // significant bits (kTransformBasisBits), so the entries are small (protocol 8; protocol 7's
+    // varints took 4.3-5.4 KB on Face Cap, a short clip's bits several times over).
+    const std::size_t n = t.faps.size();
+    Bytes coded;
+    rc::Encoder e(coded);
+    rc::UInt shift_ctx;
+    rc::SInt entry_ctx;
+    for (std::size_t j = 0; j < n; ++j) {
+      int shift = kMaxBasisShift;
+      for (std::size_t k = 0; k < n; ++k) {
+        const std::int32_t b = t.basis[j * n + k];
+        if (b != 0) shift = std::min(shift, std::countr_zero(static_cast<std::uint32_t>(b)));
+      }
+      shift_ctx.put(e, static_cast<std::uint32_t>(shift));
+      for (std::size_t k = 0; k < n; ++k) entry_ctx.put(e, t.basis[j * n + k] / (1 << shift));
     }
-    w.u8(static_cast<std::uint8_t>(z));
+    e.finish();
+    w.bytes(coded);
   }
   return out;
 }
@@ -251,28 +265,41 @@ SessionInfo decode_session_info(std::span<const std::uint8_t> payload, std::stri
       (*range)[static_cast<std::size_t>(fap - 1)] = levels;
     }
   }
-  // At most 66 x 66 entries: each at least one byte, so the count is bounded by the payload.
-  const std::size_t entries = std::size_t{nt} * nt;
-  if (entries > r.remaining())
-    fail(source, r.offset(),
-         std::to_string(entries) + " transform entries in " + std::to_string(r.remaining()) +
-             " bytes");
-  t.basis.reserve(entries);
-  for (std::size_t e = 0; e < entries; ++e) {
-    at = r.offset();
-    std::uint32_t z = 0;
-    for (int shift = 0;; shift += 7) {
-      const std::uint8_t b = r.u8();
-      if (shift == 28 && b > 0x0f) fail(source, at, "transform entry longer than 32 bits");
-      z |= static_cast<std::uint32_t>(b & 0x7f) << shift;
-      if (!(b & 0x80)) break;
+  if (nt > 0) {
+    // At most 66 x 66 entries, each a bounded number of decisions: the work is bounded by nt,
+    // the allocation by nt^2, whatever the bytes say.
+    const std::size_t n = nt;
+    const std::size_t base = r.offset();
+    const std::span<const std::uint8_t> coded = r.bytes(r.remaining());
+    rc::Decoder d(coded);
+    rc::UInt shift_ctx;
+    rc::SInt entry_ctx;
+    t.basis.assign(n * n, 0);
+    for (std::size_t j = 0; j < n; ++j) {
+      std::uint32_t shift = 0;
+      if (!shift_ctx.get(d, shift, 5) || shift > kMaxBasisShift)
+        fail(source, base + std::min(d.position(), d.size()),
+             "transform basis row " + std::to_string(j) + ": shift beyond " +
+                 std::to_string(kMaxBasisShift));
+      for (std::size_t k = 0; k < n; ++k) {
+        std::int32_t q = 0;
+        const std::int64_t v =
+            entry_ctx.get(d, q) ? std::int64_t{q} * (std::int64_t{1} << shift) : std::int64_t{1} << 40;
+        if (v < -kMaxTransformEntry || v > kMaxTransformEntry)
+          fail(source, base + std::min(d.position(), d.size()),
+               "transform entry (" + std::to_string(j) + ", " + std::to_string(k) +
+                   ") beyond +-" + std::to_string(kMaxTransformEntry));
+        t.basis[j * n + k] = static_cast<std::int32_t>(v);
+      }
+      if (d.overrun())
+        fail(source, base + coded.size(),
+             "transform basis ends inside row " + std::to_string(j) + " (truncated?)");
     }
-    const auto v = static_cast<std::int32_t>((z >> 1) ^ (0u - (z & 1u)));
-    if (v < -kMaxTransformEntry || v > kMaxTransformEntry)
-      fail(source, at,
-           "transform entry " + std::to_string(v) + " beyond +-" +
-               std::to_string(kMaxTransformEntry));
-    t.basis.push_back(v);
+    if (d.position() != d.size())
+      fail(source, base + std::min(d.position(), d.size()),
+           d.position() > d.size() ? std::string("transform basis truncated")
+                                   : std::to_string(d.size() - d.position()) +
+                                         " trailing bytes after the transform basis");
   }
   at = r.offset();
   try {

@@ -467,6 +467,39 @@ TEST(Transform, DecodesExactlyWithinHalfALevelAndJoinsAtIntraFrames) {
   EXPECT_LT(round_trip(seq, held, "held", hold_of(1.0)), plain);
 }
 
+// Protocol 8's payload: the golden bytes of a four-coefficient transform, intra every 4 frames.
+// Coefficients 2 and 3 share their zero-flag and sign contexts (group 2-3 of the index groups,
+// docs/codec.md "Coefficient groups"), 0 and 1 have their own; protocol 7 coded every
+// coefficient with its own contexts and gave other bytes for five of these eight frames.
+TEST(Transform, GoldenPayloadsOfCoefficientGroups) {
+  std::bitset<kNumFaps> m;
+  m.set(2).set(3).set(4).set(5);
+  CodecParams p = params_for(CodecId::kFapstream, 1, m, 4);
+  p.transform.faps = {3, 4, 5, 6};
+  p.transform.basis = {10 * 256, 0, 0, 0, 0, 10 * 256, 0, 0, 0, 0, 10 * 256, 0, 0, 0, 0, 10 * 256};
+  p.transform.analysis = {0.1, 0, 0, 0, 0, 0.1, 0, 0, 0, 0, 0.1, 0, 0, 0, 0, 0.1};
+  for (int fap : {3, 4, 5, 6}) {
+    p.intra_max[static_cast<std::size_t>(fap - 1)] = 100;
+    p.inter_max[static_cast<std::size_t>(fap - 1)] = 100;
+  }
+  FapSequence seq;
+  const int lv[8][4] = {{40, -7, 3, 2},  {42, -7, 4, 3},  {45, -6, 6, 5},  {45, -6, 7, 4},
+                        {47, -5, 9, 6},  {50, -5, 11, 8}, {50, -4, 13, 9}, {53, -4, 15, 12}};
+  for (const auto& row : lv) {
+    FapFrame f;
+    for (int j = 0; j < 4; ++j) f.set(3 + j, static_cast<float>(10 * row[j]));
+    seq.frames.push_back(f);
+  }
+  const auto payloads = payloads_of(seq, p, 4);
+  std::string hex;
+  for (const auto& pl : payloads) {
+    for (std::uint8_t b : pl) hex += "0123456789abcdef"[b >> 4], hex += "0123456789abcdef"[b & 15];
+    hex += ' ';
+  }
+  EXPECT_EQ(hex, "92cdee6c e034 a908 0e40 940cd9ca e2f8 52f8 d718 ");
+  round_trip(seq, p, "golden transform");
+}
+
 TEST(Transform, RulesAreChecked) {
   const CodecParams good = transform_params(40);
   EXPECT_NO_THROW(check_codec_params(good));

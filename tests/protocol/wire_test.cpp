@@ -75,7 +75,7 @@ TEST(Wire, FactsAreFixed) {
 
 TEST(Messages, HelloGoldenBytes) {
   const B p = encode_hello(Hello{kProtocolVersion, ClientMode::kHigher, "ab"});
-  const B want = {'F', 'A', 'P', 'S', 7, 0, 1, 2, 0, 'a', 'b'};  // version 7
+  const B want = {'F', 'A', 'P', 'S', 8, 0, 1, 2, 0, 'a', 'b'};  // version 8
   EXPECT_EQ(p, want);
   const B f = frame_message(MsgType::kHello, p);
   ASSERT_EQ(f.size(), 9 + p.size());
@@ -142,6 +142,16 @@ void expect_refused(const B& p, std::size_t at, std::uint8_t v, const char* what
   b[at] = v;
   try {
     decode_session_info(b);
+    ADD_FAILURE() << "accepted " << what;
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+  }
+}
+
+// SessionInfo payload `p` is refused with an error naming `what`.
+void expect_message(const B& p, const char* what) {
+  try {
+    decode_session_info(p);
     ADD_FAILURE() << "accepted " << what;
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
@@ -220,9 +230,11 @@ TEST(Messages, SessionInfoTransform) {
   }
   s.codec.intra_max[17] = 120;  // FAP 18: an ordinary override
   const B p = encode_session_info(s);
-  const B tail = {1,    18,   2,    0,    0,    3,    3,    0x2F, 0x01, 0x07, 0x00, 4,
-                  0x30, 0x01, 0x07, 0x00, 5,    0x31, 0x01, 0x07, 0x00, 0x80, 0x28, 0,
-                  0,    0xFF, 0x13, 0x80, 0x28, 0,    0,    0,    0x80, 0x50};
+  // Protocol 8: the ranges as before, then the basis range-coded row by row (row 0 is 5 x 2^9,
+  // row 1 -5 x 2^8 and 10 x 2^8, row 2 5 x 2^10): 10 bytes where protocol 7's varints took 13.
+  const B tail = {1,    18,   2,    0,    0,    3,    3,    0x2F, 0x01, 0x07, 0x00,
+                  4,    0x30, 0x01, 0x07, 0x00, 5,    0x31, 0x01, 0x07, 0x00, 0xE5,
+                  0x64, 0xD2, 0x7C, 0xE3, 0x74, 0xB1, 0xCE, 0x57, 0x88};
   ASSERT_EQ(p.size(), 70u + tail.size());
   EXPECT_EQ(B(p.begin() + 70, p.end()), tail);
   const SessionInfo d = decode_session_info(p);
@@ -237,14 +249,26 @@ TEST(Messages, SessionInfoTransform) {
   refused(76, 6, "not in the mask");      // FAP 3 -> 6
   refused(81, 3, "ascending");            // FAP 4 -> 3: FAP 3 twice
   refused(79, 0, "coefficient range 0");  // FAP 3's inter range (u16, little endian)
-  refused(75, 4, "FAP 128");              // a 4th transformed FAP: the basis's first byte
-  B longer = p;                           // a basis entry longer than 5 bytes
-  longer.insert(longer.begin() + 91, {0xFF, 0xFF, 0xFF, 0xFF, 0xFF});
-  longer.resize(p.size());
-  EXPECT_THROW(decode_session_info(longer), Error);
-  B cut = p;
-  cut.pop_back();
-  EXPECT_THROW(decode_session_info(cut), Error);
+  refused(75, 4, "FAP 229");              // a 4th transformed FAP: the basis's first byte
+  B longer = p;  // a byte after the coded basis
+  longer.push_back(0);
+  expect_message(longer, "trailing bytes after the transform basis");
+  for (std::size_t n = 91; n < p.size(); ++n) {  // cut anywhere inside the basis
+    const B cut(p.begin(), p.begin() + static_cast<std::ptrdiff_t>(n));
+    EXPECT_THROW(decode_session_info(cut), Error) << n << " bytes";
+  }
+  // Any bytes in the basis: a basis within the bounds, or an error; never more than T^2 entries.
+  for (int v = 0; v < 256; ++v) {
+    B bad = p;
+    bad[93] = static_cast<std::uint8_t>(v);
+    try {
+      const SessionInfo got = decode_session_info(bad);
+      ASSERT_EQ(got.codec.transform.basis.size(), 9u);
+      for (const std::int32_t b : got.codec.transform.basis) EXPECT_LE(std::abs(b), kMaxTransformEntry);
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("offset"), std::string::npos) << e.what();
+    }
+  }
   SessionInfo m4 = s;
   m4.codec.codec = CodecId::kMpeg4;
   EXPECT_THROW(encode_session_info(m4), Error);  // only fapstream transforms

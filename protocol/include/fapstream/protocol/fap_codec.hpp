@@ -48,6 +48,8 @@ inline constexpr int kMaxPredictGain = 1024;  // 4.0
 // decoder side; the encoder needs it (FapFrameEncoder refuses a transform without it).
 inline constexpr int kTransformShift = 8;
 inline constexpr std::int32_t kMaxTransformEntry = 1 << 24;  // |basis| bound (16.7M / 256 units)
+// Largest power of two a basis column is sent over (SessionInfo, docs/protocol.md).
+inline constexpr int kMaxBasisShift = 24;
 // Largest coefficient range (levels): the fapstream coder's magnitudes reach 65535.
 inline constexpr int kMaxCoefRange = 32767;
 struct FapTransform {

@@ -15,7 +15,7 @@ namespace fapstream {
 inline constexpr std::array<std::uint8_t, 4> kProtocolMagic = {'F', 'A', 'P', 'S'};
 // Bumped on any incompatible change. Hello's magic + version stay at payload offsets 0..5 in
 // every version, so a peer can always answer a mismatch with Error(kVersionMismatch).
-inline constexpr std::uint16_t kProtocolVersion = 7;
+inline constexpr std::uint16_t kProtocolVersion = 8;
 
 // u8 type + u32 length + u32 CRC-32.
 inline constexpr std::size_t kFrameHeaderSize = 9;
