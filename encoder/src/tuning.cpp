@@ -195,25 +195,14 @@ bool fit_transform_with(CodecParams& p, const FaceModel& model, std::span<const 
   const Eigen::MatrixXd analysis = e.transpose() * u / step;
   const Eigen::MatrixXd basis = analysis.inverse() * double(1 << kTransformShift);
   FapTransform t;
-  // Each row (a FAP's motion per level of every coefficient) rounded to kTransformBasisBits
-  // significant bits of its largest entry: the decoder builds exactly what is sent and the
-  // analysis below is its exact inverse, so the rounding only makes the basis a little less
-  // compact, and SessionInfo sends the row as small integers over one power of two. Without
-  // it the entries carry the step's bits too: 4.3-5.4 KB of varints on Face Cap at q1-q16,
-  // 3.4 KB coded and rounded (docs/codec.md "The basis in SessionInfo").
   Eigen::MatrixXd rounded(n, n);
-  for (Eigen::Index j = 0; j < n; ++j) {
-    const double top = std::min(basis.row(j).cwiseAbs().maxCoeff(), double(kMaxTransformEntry));
-    const int width = std::max(0, static_cast<int>(std::ceil(std::log2(top + 1))) -
-                                      kTransformBasisBits);
-    const double st = std::ldexp(1.0, std::min(width, kMaxBasisShift));
+  for (Eigen::Index j = 0; j < n; ++j)
     for (Eigen::Index k = 0; k < n; ++k) {
-      const double b = std::clamp(std::round(basis(j, k) / st) * st, -double(kMaxTransformEntry),
+      const double b = std::clamp(std::round(basis(j, k)), -double(kMaxTransformEntry),
                                   double(kMaxTransformEntry));
       rounded(j, k) = b;
       t.basis.push_back(static_cast<std::int32_t>(b));
     }
-  }
   // The encoder analyses with the exact inverse of what the decoder reconstructs with.
   const Eigen::FullPivLU<Eigen::MatrixXd> lu(rounded / double(1 << kTransformShift));
   if (!lu.isInvertible()) return false;

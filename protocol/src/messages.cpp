@@ -128,9 +128,9 @@ Bytes encode_session_info(const SessionInfo& m) {
   }
   if (!t.faps.empty()) {
     // The basis, row by row (FAP j): the row's common power of two, then its entries over it,
-    // through the preamble's adaptive range coder. The encoder rounds each row to a few
-    // significant bits (kTransformBasisBits), so the entries are small (protocol 8; protocol 7's
-    // varints took 4.3-5.4 KB on Face Cap, a short clip's bits several times over).
+    // through the preamble's adaptive range coder (protocol 8: 3.6-4.9 KB on Face Cap at
+    // q1-q16, where protocol 7's varints took 4.3-5.4 KB). Lossless: the default model's
+    // steep FAT needs every 1/256 unit (docs/codec.md "The basis in SessionInfo").
     const std::size_t n = t.faps.size();
     Bytes coded;
     rc::Encoder e(coded);

@@ -33,10 +33,6 @@ inline constexpr double kTransformStepEs0 = 2.2e-4;
 // mesh by one level (kTransformStepEs0 x ES0) per this many FAP units, so at fap_quant 1 one
 // level changes no FAP combination by more than this (FAP units).
 inline constexpr double kTransformFloorFapUnits = 1024;
-// Significant bits each row of the basis keeps (of its largest entry) when it is rounded for
-// SessionInfo: 10 codes Face Cap and S07 as the unrounded basis does (within 0.001% ES0, 0.3
-// bits/frame), 9 costs 0.004% ES0 on Face Cap.
-inline constexpr int kTransformBasisBits = 10;
 
 // Fits params.transform (fapstream codec) for streaming `frames` on `model` at
 // params.fap_quant: every FAP of params.mask with a FAT table, except the head rotation
@@ -47,9 +43,8 @@ inline constexpr int kTransformBasisBits = 10;
 // ~8192 of the vertices the FAT moves), plus (kTransformStepEs0 x ES0 /
 // kTransformFloorFapUnits)^2 on the diagonal; M = U^T U; the eigenvectors E of U C U^T (C = the
 // frames' second moment of the FAP vector), largest first, give analysis = E^T U /
-// (kTransformStepEs0 x fap_quant x ES0) and basis = its inverse in 1/2^kTransformShift FAP units,
-// each row rounded to kTransformBasisBits significant bits (the analysis is then the exact
-// inverse of the rounded basis). Clears the predictors (fit_codec
+// (kTransformStepEs0 x fap_quant x ES0) and basis = its inverse in 1/2^kTransformShift FAP units
+// (the analysis is then the exact inverse of the rounded basis). Clears the predictors (fit_codec
 // refits them for the FAPs left scalar) and sets the transformed FAPs' ranges to kMaxCoefRange for
 // fit_codec to fit. Returns false and leaves the transform empty for the mpeg4 codec, a model
 // without ES0, fewer than 2 such FAPs, no frames, or a metric that is not positive definite.
