@@ -693,16 +693,21 @@ int main(int argc, char** argv) {
         r.session_bytes ? std::to_string(r.session_bytes).c_str() : "-");
   std::printf(
       "\n| input | codec | q | hold | rms %% ES0 | bits/frame | blendshape bits/frame at that "
-      "error | ratio | blendshape without refresh | ratio |\n");
-  std::printf("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+      "error | ratio | blendshape without refresh | ratio | ratio with SessionInfo once per "
+      "pass |\n");
+  std::printf("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   for (const Versus& v : versus(rows)) {
     const Row& r = *v.row;
-    std::printf("| %s | %s | %d | %s | %.3f | %.1f | %s | %s | %s | %s |\n", r.input.c_str(),
+    // A viewer who watches the clip once pays the SessionInfo (the transform's basis) too.
+    const double once = r.bits_per_frame +
+                        8.0 * static_cast<double>(r.session_bytes) / static_cast<double>(r.frames);
+    std::printf("| %s | %s | %d | %s | %.3f | %.1f | %s | %s | %s | %s | %s |\n", r.input.c_str(),
                 r.codec.c_str(), r.q, hold_text(r.hold).c_str(), r.rms_pct, r.bits_per_frame,
                 std::isnan(v.reset_bits) ? "-" : fmt("%.1f", v.reset_bits).c_str(),
                 ratio_text(r.bits_per_frame, v.reset_bits).c_str(),
                 std::isnan(v.noreset_bits) ? "-" : fmt("%.1f", v.noreset_bits).c_str(),
-                ratio_text(r.bits_per_frame, v.noreset_bits).c_str());
+                ratio_text(r.bits_per_frame, v.noreset_bits).c_str(),
+                ratio_text(once, v.reset_bits).c_str());
   }
   std::printf(
       "\n| input | neutral | extraction s | extraction rms / max %% ES0 | raw xyz kbit/s | ARKit "

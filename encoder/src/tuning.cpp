@@ -195,14 +195,43 @@ bool fit_transform_with(CodecParams& p, const FaceModel& model, std::span<const 
   const Eigen::MatrixXd analysis = e.transpose() * u / step;
   const Eigen::MatrixXd basis = analysis.inverse() * double(1 << kTransformShift);
   FapTransform t;
+  // Column k moves the FAPs per level of coefficient k, whose second moment in levels^2 is its
+  // eigenvalue / step^2. The analysis is the exact inverse of what is sent, so rounding a
+  // column by d changes no reconstruction, but it leaks mesh motion |U d|^2 x that moment into
+  // the other coefficients, which then cost bits. Each column is rounded to the coarsest power
+  // of two whose leak stays under kTransformBasisError of one level's quantisation noise
+  // (step^2 / 12): rarely moving coefficients need few bits, the first ones all of theirs.
+  // Face Cap q1 / q16: 3,579 / 4,853 -> 3,190 / 2,509 B at equal bits and error (docs/codec.md
+  // "The basis in SessionInfo").
+  const Eigen::VectorXd lambda = es.eigenvalues().reverse();
   Eigen::MatrixXd rounded(n, n);
-  for (Eigen::Index j = 0; j < n; ++j)
-    for (Eigen::Index k = 0; k < n; ++k) {
-      const double b = std::clamp(std::round(basis(j, k)), -double(kMaxTransformEntry),
-                                  double(kMaxTransformEntry));
-      rounded(j, k) = b;
-      t.basis.push_back(static_cast<std::int32_t>(b));
+  const double unit = double(1 << kTransformShift);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const double moment = std::max(0.0, lambda(k)) / (step * step);  // levels^2
+    const double budget = kTransformBasisError * step * step / 12.0;
+    Eigen::VectorXd col(n), best(n);
+    for (Eigen::Index j = 0; j < n; ++j)
+      best(j) = std::clamp(std::round(basis(j, k)), -double(kMaxTransformEntry),
+                           double(kMaxTransformEntry));
+    // Every column keeps kTransformBasisMinBits of its largest entry, so the basis stays
+    // invertible and well conditioned whatever its coefficient's moment.
+    const double top = basis.col(k).cwiseAbs().maxCoeff();
+    const int width = static_cast<int>(std::floor(std::log2(std::max(top, 1.0)))) + 1;
+    const int max_shift = std::min(kMaxBasisShift, std::max(0, width - kTransformBasisMinBits));
+    for (int sh = 1; sh <= max_shift; ++sh) {
+      const double q = std::ldexp(1.0, sh);
+      for (Eigen::Index j = 0; j < n; ++j)
+        col(j) = std::clamp(std::round(basis(j, k) / q) * q, -double(kMaxTransformEntry),
+                            double(kMaxTransformEntry));
+      const double added = moment * (u * ((col - basis.col(k)) / unit)).squaredNorm();
+      if (added > budget) break;
+      best = col;
     }
+    rounded.col(k) = best;
+  }
+  for (Eigen::Index j = 0; j < n; ++j)
+    for (Eigen::Index k = 0; k < n; ++k)
+      t.basis.push_back(static_cast<std::int32_t>(rounded(j, k)));
   // The encoder analyses with the exact inverse of what the decoder reconstructs with.
   const Eigen::FullPivLU<Eigen::MatrixXd> lu(rounded / double(1 << kTransformShift));
   if (!lu.isInvertible()) return false;

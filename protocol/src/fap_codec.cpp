@@ -644,7 +644,9 @@ int pred_class(int cls, std::int64_t pred) {
 // of their own would still be relearning (protocol 8; S07 q1 32.9 -> 30.7 bits/frame).
 constexpr int kCoefGroups = 7;
 
-int coef_group(std::size_t k) { return std::min(static_cast<int>(std::bit_width(k)), kCoefGroups - 1); }
+int coef_group(std::size_t k) {
+  return std::min(static_cast<int>(std::bit_width(k)), kCoefGroups - 1);
+}
 
 // Contexts of the fapstream coder. Index [m] is 0 for inter, 1 for intra frames.
 struct FsContexts {

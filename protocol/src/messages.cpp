@@ -60,7 +60,7 @@ Hello decode_hello(std::span<const std::uint8_t> payload, std::string_view sourc
 // u8 P predictors, P x (u8 FAP, u8 ref0, i16 gain0, u8 ref1, i16 gain1), FAPs ascending;
 // u8 T transformed FAPs (0: none), T x (u8 FAP ascending, u16 intra range, u16 inter range:
 // the coefficient's, in levels; these FAPs are not in the override list), then the T x T
-// basis row by row through the range coder to the end of the payload (protocol 8).
+// basis column by column through the range coder to the end of the payload (protocol 8).
 
 bool SessionInfo::operator==(const SessionInfo& o) const {
   return fps == o.fps && frame_count == o.frame_count && codec == o.codec &&
@@ -127,23 +127,23 @@ Bytes encode_session_info(const SessionInfo& m) {
     w.u16(m.codec.inter_max[static_cast<std::size_t>(fap - 1)]);
   }
   if (!t.faps.empty()) {
-    // The basis, row by row (FAP j): the row's common power of two, then its entries over it,
-    // through the preamble's adaptive range coder (protocol 8: 3.6-4.9 KB on Face Cap at
-    // q1-q16, where protocol 7's varints took 4.3-5.4 KB). Lossless: the default model's
-    // steep FAT needs every 1/256 unit (docs/codec.md "The basis in SessionInfo").
+    // The basis, column by column (coefficient k): the column's common power of two, then its
+    // entries over it, through the preamble's adaptive range coder. The encoder rounds each
+    // column as coarsely as its coefficient's moment allows (fit_transform), so the shifts
+    // carry what protocol 7's varints spelt out (Face Cap q1-q16: 4.3-5.4 KB -> 2.5-3.2 KB).
     const std::size_t n = t.faps.size();
     Bytes coded;
     rc::Encoder e(coded);
     rc::UInt shift_ctx;
     rc::SInt entry_ctx;
-    for (std::size_t j = 0; j < n; ++j) {
+    for (std::size_t k = 0; k < n; ++k) {
       int shift = kMaxBasisShift;
-      for (std::size_t k = 0; k < n; ++k) {
+      for (std::size_t j = 0; j < n; ++j) {
         const std::int32_t b = t.basis[j * n + k];
         if (b != 0) shift = std::min(shift, std::countr_zero(static_cast<std::uint32_t>(b)));
       }
       shift_ctx.put(e, static_cast<std::uint32_t>(shift));
-      for (std::size_t k = 0; k < n; ++k) entry_ctx.put(e, t.basis[j * n + k] / (1 << shift));
+      for (std::size_t j = 0; j < n; ++j) entry_ctx.put(e, t.basis[j * n + k] / (1 << shift));
     }
     e.finish();
     w.bytes(coded);
@@ -275,25 +275,25 @@ SessionInfo decode_session_info(std::span<const std::uint8_t> payload, std::stri
     rc::UInt shift_ctx;
     rc::SInt entry_ctx;
     t.basis.assign(n * n, 0);
-    for (std::size_t j = 0; j < n; ++j) {
+    for (std::size_t k = 0; k < n; ++k) {
       std::uint32_t shift = 0;
       if (!shift_ctx.get(d, shift, 5) || shift > kMaxBasisShift)
         fail(source, base + std::min(d.position(), d.size()),
-             "transform basis row " + std::to_string(j) + ": shift beyond " +
+             "transform basis column " + std::to_string(k) + ": shift beyond " +
                  std::to_string(kMaxBasisShift));
-      for (std::size_t k = 0; k < n; ++k) {
+      for (std::size_t j = 0; j < n; ++j) {
         std::int32_t q = 0;
-        const std::int64_t v =
-            entry_ctx.get(d, q) ? std::int64_t{q} * (std::int64_t{1} << shift) : std::int64_t{1} << 40;
+        const std::int64_t v = entry_ctx.get(d, q) ? std::int64_t{q} * (std::int64_t{1} << shift)
+                                                   : std::int64_t{1} << 40;
         if (v < -kMaxTransformEntry || v > kMaxTransformEntry)
           fail(source, base + std::min(d.position(), d.size()),
-               "transform entry (" + std::to_string(j) + ", " + std::to_string(k) +
-                   ") beyond +-" + std::to_string(kMaxTransformEntry));
+               "transform entry (" + std::to_string(j) + ", " + std::to_string(k) + ") beyond +-" +
+                   std::to_string(kMaxTransformEntry));
         t.basis[j * n + k] = static_cast<std::int32_t>(v);
       }
       if (d.overrun())
         fail(source, base + coded.size(),
-             "transform basis ends inside row " + std::to_string(j) + " (truncated?)");
+             "transform basis ends inside column " + std::to_string(k) + " (truncated?)");
     }
     if (d.position() != d.size())
       fail(source, base + std::min(d.position(), d.size()),

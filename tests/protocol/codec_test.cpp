@@ -483,8 +483,8 @@ TEST(Transform, GoldenPayloadsOfCoefficientGroups) {
     p.inter_max[static_cast<std::size_t>(fap - 1)] = 100;
   }
   FapSequence seq;
-  const int lv[8][4] = {{40, -7, 3, 2},  {42, -7, 4, 3},  {45, -6, 6, 5},  {45, -6, 7, 4},
-                        {47, -5, 9, 6},  {50, -5, 11, 8}, {50, -4, 13, 9}, {53, -4, 15, 12}};
+  const int lv[8][4] = {{40, -7, 3, 2}, {42, -7, 4, 3},  {45, -6, 6, 5},  {45, -6, 7, 4},
+                        {47, -5, 9, 6}, {50, -5, 11, 8}, {50, -4, 13, 9}, {53, -4, 15, 12}};
   for (const auto& row : lv) {
     FapFrame f;
     for (int j = 0; j < 4; ++j) f.set(3 + j, static_cast<float>(10 * row[j]));

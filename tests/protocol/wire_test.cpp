@@ -230,11 +230,12 @@ TEST(Messages, SessionInfoTransform) {
   }
   s.codec.intra_max[17] = 120;  // FAP 18: an ordinary override
   const B p = encode_session_info(s);
-  // Protocol 8: the ranges as before, then the basis range-coded row by row (row 0 is 5 x 2^9,
-  // row 1 -5 x 2^8 and 10 x 2^8, row 2 5 x 2^10): 10 bytes where protocol 7's varints took 13.
+  // Protocol 8: the ranges as before, then the basis range-coded column by column (column 0 is
+  // 10 and -5 x 2^8, column 1 5 x 2^9, column 2 5 x 2^10): 10 bytes where protocol 7's varints
+  // took 13.
   const B tail = {1,    18,   2,    0,    0,    3,    3,    0x2F, 0x01, 0x07, 0x00,
-                  4,    0x30, 0x01, 0x07, 0x00, 5,    0x31, 0x01, 0x07, 0x00, 0xE5,
-                  0x64, 0xD2, 0x7C, 0xE3, 0x74, 0xB1, 0xCE, 0x57, 0x88};
+                  4,    0x30, 0x01, 0x07, 0x00, 5,    0x31, 0x01, 0x07, 0x00, 0xE3,
+                  0x72, 0xE9, 0xE9, 0xEF, 0x74, 0x23, 0x44, 0xAF, 0xFB};
   ASSERT_EQ(p.size(), 70u + tail.size());
   EXPECT_EQ(B(p.begin() + 70, p.end()), tail);
   const SessionInfo d = decode_session_info(p);
@@ -249,8 +250,8 @@ TEST(Messages, SessionInfoTransform) {
   refused(76, 6, "not in the mask");      // FAP 3 -> 6
   refused(81, 3, "ascending");            // FAP 4 -> 3: FAP 3 twice
   refused(79, 0, "coefficient range 0");  // FAP 3's inter range (u16, little endian)
-  refused(75, 4, "FAP 229");              // a 4th transformed FAP: the basis's first byte
-  B longer = p;  // a byte after the coded basis
+  refused(75, 4, "FAP 227");              // a 4th transformed FAP: the basis's first byte
+  B longer = p;                           // a byte after the coded basis
   longer.push_back(0);
   expect_message(longer, "trailing bytes after the transform basis");
   for (std::size_t n = 91; n < p.size(); ++n) {  // cut anywhere inside the basis
@@ -264,7 +265,8 @@ TEST(Messages, SessionInfoTransform) {
     try {
       const SessionInfo got = decode_session_info(bad);
       ASSERT_EQ(got.codec.transform.basis.size(), 9u);
-      for (const std::int32_t b : got.codec.transform.basis) EXPECT_LE(std::abs(b), kMaxTransformEntry);
+      for (const std::int32_t b : got.codec.transform.basis)
+        EXPECT_LE(std::abs(b), kMaxTransformEntry);
     } catch (const Error& e) {
       EXPECT_NE(std::string(e.what()).find("offset"), std::string::npos) << e.what();
     }

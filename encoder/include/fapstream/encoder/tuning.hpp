@@ -33,6 +33,11 @@ inline constexpr double kTransformStepEs0 = 2.2e-4;
 // mesh by one level (kTransformStepEs0 x ES0) per this many FAP units, so at fap_quant 1 one
 // level changes no FAP combination by more than this (FAP units).
 inline constexpr double kTransformFloorFapUnits = 1024;
+// How much error rounding the basis for SessionInfo may add, per coefficient, as a share of
+// one level's uniform quantisation noise (step^2 / 12).
+inline constexpr double kTransformBasisError = 0.01;
+// Significant bits of its largest entry every basis column keeps whatever its moment.
+inline constexpr int kTransformBasisMinBits = 6;
 
 // Fits params.transform (fapstream codec) for streaming `frames` on `model` at
 // params.fap_quant: every FAP of params.mask with a FAT table, except the head rotation
@@ -43,8 +48,10 @@ inline constexpr double kTransformFloorFapUnits = 1024;
 // ~8192 of the vertices the FAT moves), plus (kTransformStepEs0 x ES0 /
 // kTransformFloorFapUnits)^2 on the diagonal; M = U^T U; the eigenvectors E of U C U^T (C = the
 // frames' second moment of the FAP vector), largest first, give analysis = E^T U /
-// (kTransformStepEs0 x fap_quant x ES0) and basis = its inverse in 1/2^kTransformShift FAP units
-// (the analysis is then the exact inverse of the rounded basis). Clears the predictors (fit_codec
+// (kTransformStepEs0 x fap_quant x ES0) and basis = its inverse in 1/2^kTransformShift FAP units,
+// each column rounded to the coarsest power of two whose leak into the other coefficients stays
+// under kTransformBasisError of a level's noise, keeping kTransformBasisMinBits (the analysis is
+// then the exact inverse of the rounded basis). Clears the predictors (fit_codec
 // refits them for the FAPs left scalar) and sets the transformed FAPs' ranges to kMaxCoefRange for
 // fit_codec to fit. Returns false and leaves the transform empty for the mpeg4 codec, a model
 // without ES0, fewer than 2 such FAPs, no frames, or a metric that is not positive definite.
