@@ -206,9 +206,9 @@ bool fit_transform_with(CodecParams& p, const FaceModel& model, std::span<const 
   const Eigen::VectorXd lambda = es.eigenvalues().reverse();
   Eigen::MatrixXd rounded(n, n);
   const double unit = double(1 << kTransformShift);
+  const double budget = kTransformBasisError * step * step / 12.0;
   for (Eigen::Index k = 0; k < n; ++k) {
     const double moment = std::max(0.0, lambda(k)) / (step * step);  // levels^2
-    const double budget = kTransformBasisError * step * step / 12.0;
     Eigen::VectorXd col(n), best(n);
     for (Eigen::Index j = 0; j < n; ++j)
       best(j) = std::clamp(std::round(basis(j, k)), -double(kMaxTransformEntry),

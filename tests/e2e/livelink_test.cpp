@@ -402,10 +402,10 @@ TEST_F(LiveInput, SurvivesGarbageASecondSubjectALateJoinerAndAPause) {
 // training never saw. Two decoders, the second joining mid-capture: from its first frame it
 // decodes exactly what the first decodes, and on the mesh the decoded stream stays within
 // kCodecPct of the broadcast FAPs (--record, the codec's input), the codec's share of the
-// error, for fewer bits than the scalar codec (measured: 52.1 bits/frame at 0.064% ES0 since the
-// transform metric's floor is absolute, 74.9 at 0.065% before, which the bits bound now fails;
-// 84.7 at 0.171% when the 1/256-unit fractions were rounded away; with --fap-transform off the
-// same packets take 101.0 bits/frame at 0.453%, failing both bounds).
+// error, for fewer bits than the scalar codec (measured in protocol 7: 52.1 bits/frame at 0.064%
+// ES0 since the transform metric's floor is absolute, 74.9 at 0.065% before, which the bits bound
+// now fails; 84.7 at 0.171% when the 1/256-unit fractions were rounded away; with --fap-transform
+// off the same packets take 101.0 bits/frame at 0.453%, failing both bounds).
 TEST_F(LiveInput, TransformCodedLiveStreamStaysOnTheMesh) {
   REQUIRE_FACECAP();
   constexpr double kCodecPct = 0.1;
