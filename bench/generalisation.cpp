@@ -110,7 +110,7 @@ void code_cell(const FaceModel& model, const std::vector<FapFrame>& training,
       choose_transform(p, model, faps, tuning);
     } else {
       if (v == 1) fit_transform(p, model, training);
-      fit_codec(p, training, tuning);
+      fit_codec(p, training, tuning, false);  // as the hub does for live input: no priors
       open_ranges(p);
     }
     std::vector<FapFrame> decoded;

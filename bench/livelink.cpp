@@ -85,7 +85,7 @@ int main(int argc, char** argv) {
     cfg.tuning = hold_tuning(r.model, 1, kDefaultHold);
     // As the hub does for live input: the transform fitted on the model's training FAPs.
     if (transform) fit_transform(cfg.codec, r.model, r.faps.frames);
-    fit_codec(cfg.codec, r.faps.frames, cfg.tuning);
+    fit_codec(cfg.codec, r.faps.frames, cfg.tuning, false);  // live: no trained priors
     live.widen_ranges(cfg.codec);
     cfg.fps = 60;
     cfg.has_head_translation = true;

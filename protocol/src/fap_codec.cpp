@@ -3,10 +3,13 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstdlib>
 #include <string>
+#include <unordered_map>
 
 #include "arith.hpp"
 #include "fapstream/common/error.hpp"
+#include "fapstream/protocol/messages.hpp"
 
 namespace fapstream {
 
@@ -37,6 +40,16 @@ void check_codec_params(const CodecParams& p) {
         throw Error("codec: bad range " + std::to_string(r) + " for FAP " + std::to_string(i + 1) +
                     " (a multiple of 60 up to " + std::to_string(kMaxRange) + ", FAPs 3..68)");
   for (int fap = 1; fap <= kNumFaps; ++fap) check_predictor(p, fap);
+  if (!p.priors.empty()) {
+    if (p.codec != CodecId::kFapstream) throw Error("codec: only the fapstream codec has priors");
+    if (p.priors.size() != kTrainedContexts)
+      throw Error("codec: " + std::to_string(p.priors.size()) + " context priors (0 or " +
+                  std::to_string(kTrainedContexts) + ")");
+    for (std::size_t i = 0; i < p.priors.size(); ++i)
+      if (p.priors[i] > kMaxPriorIndex)
+        throw Error("codec: context prior " + std::to_string(i) + " index " +
+                    std::to_string(p.priors[i]) + " beyond " + std::to_string(kMaxPriorIndex));
+  }
   const FapTransform& t = p.transform;
   if (t.faps.empty() && t.basis.empty() && t.analysis.empty()) return;
   const std::size_t n = t.faps.size();
@@ -493,7 +506,8 @@ void fit_predictors(CodecParams& p, std::span<const FapFrame> frames, const Quan
   }
 }
 
-void fit_codec(CodecParams& p, std::span<const FapFrame> frames, const QuantTuning& tuning) {
+void fit_codec(CodecParams& p, std::span<const FapFrame> frames, const QuantTuning& tuning,
+               bool priors) {
   check_tuning(tuning);
   fit_ranges(p, frames);
   fit_predictors(p, frames);
@@ -503,6 +517,11 @@ void fit_codec(CodecParams& p, std::span<const FapFrame> frames, const QuantTuni
     fit_ranges(p, frames, tuning);
     fit_predictors(p, frames, tuning);
     fit_ranges(p, frames, tuning);
+  }
+  if (priors) {
+    fit_priors(p, frames, tuning);
+  } else {
+    p.priors.clear();
   }
 }
 
@@ -648,6 +667,54 @@ int coef_group(std::size_t k) {
   return std::min(static_cast<int>(std::bit_width(k)), kCoefGroups - 1);
 }
 
+// P(bit = 1) in 1/65536 of a trained prior's index: round(65536 / (1 + exp(-(s - 32) / 6.4))),
+// s = 1..63 (index 0 unused). Logistic steps of 0.16 in log-odds: the coding loss of the
+// rounding is far below a bit per context over an intra period.
+constexpr std::array<std::uint16_t, kMaxPriorIndex + 1> kPriorP1 = {
+    0,     512,   598,   698,   815,   951,   1109,  1292,  1506,  1754,  2041,  2374,  2758,
+    3202,  3713,  4299,  4971,  5739,  6611,  7600,  8714,  9964,  11357, 12899, 14595, 16444,
+    18442, 20582, 22849, 25226, 27689, 30213, 32768, 35323, 37847, 40310, 42687, 44954, 47094,
+    49092, 50941, 52637, 54179, 55572, 56822, 57936, 58925, 59797, 60565, 61237, 61823, 62334,
+    62778, 63162, 63495, 63782, 64030, 64244, 64427, 64585, 64721, 64838, 64938, 65024};
+
+// The index whose probability is nearest p1 (1/65536).
+int nearest_prior_index(int p1) {
+  int best = 1;
+  for (int s = 2; s <= kMaxPriorIndex; ++s)
+    if (std::abs(kPriorP1[static_cast<std::size_t>(s)] - p1) <
+        std::abs(kPriorP1[static_cast<std::size_t>(best)] - p1))
+      best = s;
+  return best;
+}
+
+// One context's bits over a clip, as fit_priors records them.
+constexpr std::uint8_t kTraceReset = 2;
+struct BitTrace {
+  std::uint32_t generation = ~0u;
+  std::vector<std::uint8_t> bits;  // 0, 1, or kTraceReset
+};
+
+// The ideal code length (bits) of a trace whose context starts every period at `init`.
+double trace_cost(const std::vector<std::uint8_t>& bits, const BitCtx& init) {
+  static const std::vector<double> cost = [] {
+    std::vector<double> t(kBinTotal + 1, 0.0);
+    for (std::uint32_t x = 1; x <= kBinTotal; ++x) t[x] = -std::log2(x / double{kBinTotal});
+    return t;
+  }();
+  BitCtx c = init;
+  double total = 0;
+  for (const std::uint8_t b : bits) {
+    if (b == kTraceReset) {
+      c = init;
+      continue;
+    }
+    const std::uint32_t p0 = p0_of(c);
+    total += cost[b ? kBinTotal - p0 : p0];
+    update(c, b);
+  }
+  return total;
+}
+
 // Contexts of the fapstream coder. Index [m] is 0 for inter, 1 for intra frames.
 struct FsContexts {
   BitCtx zero[2][kNumFaps][3][2];    // [m][fap][prev-delta class 0..2][previous FAP nonzero]
@@ -659,6 +726,42 @@ struct FsContexts {
   BitCtx vis_same[2];                          // [0 viseme, 1 expression] inter only
   BitCtx coef_zero[2][kCoefGroups][3][2];      // as zero, per coefficient group
   BitCtx coef_sign[2][kCoefGroups][3];         // as sign, per coefficient group
+  // Training only (fit_priors): every coded bit recorded by its context, a kTraceReset before
+  // the first bit after each reset (intra frame); else null.
+  std::unordered_map<const BitCtx*, BitTrace>* tally = nullptr;
+  std::uint32_t generation = 0;  // resets so far
+
+  void put(ArithEncoder& enc, BitCtx& ctx, int bit) {
+    if (tally) {
+      BitTrace& t = (*tally)[&ctx];
+      if (t.generation != generation) {
+        t.generation = generation;
+        t.bits.push_back(kTraceReset);
+      }
+      t.bits.push_back(static_cast<std::uint8_t>(bit));
+    }
+    put_bit(enc, ctx, bit);
+  }
+
+  // The trained contexts in SessionInfo's order (kTrainedContexts of them): f(index, context).
+  template <class F>
+  void for_each_trained(F&& f) {
+    std::size_t i = 0;
+    for (auto& a : prefix)
+      for (auto& b : a)
+        for (auto& cl : b)
+          for (BitCtx& x : cl) f(i++, x);
+    for (auto& a : suffix)
+      for (auto& b : a)
+        for (BitCtx& x : b) f(i++, x);
+    for (auto& a : coef_zero)
+      for (auto& b : a)
+        for (auto& cl : b)
+          for (BitCtx& x : cl) f(i++, x);
+    for (auto& a : coef_sign)
+      for (auto& b : a)
+        for (BitCtx& x : b) f(i++, x);
+  }
 
   // The zero flag's P(nonzero): intra values are mostly nonzero; inter deltas follow the
   // previous one. cls = previous delta class 0..2, a = previously coded FAP nonzero.
@@ -671,6 +774,7 @@ struct FsContexts {
   }
 
   void reset() {
+    ++generation;
     for (int m = 0; m < 2; ++m) {
       for (int f = 0; f < kNumFaps; ++f) {
         for (int c = 0; c < 3; ++c) {
@@ -705,16 +809,29 @@ struct FsContexts {
     vis_same[0] = prior(0.8, 2, 30);
     vis_same[1] = prior(0.8, 2, 30);
   }
+  // The defaults, then the session's trained priors (empty: none) at full confidence.
+  void reset(const std::vector<std::uint8_t>& priors) {
+    reset();
+    if (priors.empty()) return;
+    for_each_trained([&](std::size_t i, BitCtx& c) {
+      if (!priors[i]) return;
+      c.p1 = kPriorP1[priors[i]];
+      c.n = c.limit;
+    });
+  }
 };
+static_assert(sizeof(FsContexts::prefix) + sizeof(FsContexts::suffix) +
+                  sizeof(FsContexts::coef_zero) + sizeof(FsContexts::coef_sign) ==
+              kTrainedContexts * sizeof(BitCtx));
 
 // Magnitude >= 1: Elias-gamma binarisation (unary exponent, then the bits below the top one),
 // every bit through an adaptive context.
 void put_mag(ArithEncoder& enc, FsContexts& c, int m, int twin, int cls, std::uint32_t a) {
   const int k = static_cast<int>(std::bit_width(a)) - 1;
-  for (int j = 0; j < k; ++j) put_bit(enc, c.prefix[m][twin][cls][j], 1);
-  if (k < kMaxExp) put_bit(enc, c.prefix[m][twin][cls][k], 0);
+  for (int j = 0; j < k; ++j) c.put(enc, c.prefix[m][twin][cls][j], 1);
+  if (k < kMaxExp) c.put(enc, c.prefix[m][twin][cls][k], 0);
   for (int b = k - 1; b >= 0; --b) {
-    put_bit(enc, c.suffix[m][k][b == k - 1 ? 0 : 1], static_cast<int>((a >> b) & 1u));
+    c.put(enc, c.suffix[m][k][b == k - 1 ? 0 : 1], static_cast<int>((a >> b) & 1u));
   }
 }
 
@@ -768,7 +885,7 @@ class FapCodecImpl {
       }
     } else {
       if (!fs) fs = std::make_unique<FsContexts>();
-      fs->reset();
+      fs->reset(params.priors);
     }
     prev_levels.fill(0);
   }
@@ -916,7 +1033,7 @@ void FapCodecImpl::write_fs(ArithEncoder& enc, const Levels& lv, bool intra, con
   const int m = intra ? 1 : 0;
   if (params.mask.test(0)) {
     const bool same = !intra && vis == state.viseme;
-    if (!intra) put_bit(enc, c.vis_same[0], same ? 1 : 0);
+    if (!intra) c.put(enc, c.vis_same[0], same ? 1 : 0);
     if (!same) {
       put_raw(enc, vis.select1, 4);
       put_raw(enc, vis.select2, 4);
@@ -926,7 +1043,7 @@ void FapCodecImpl::write_fs(ArithEncoder& enc, const Levels& lv, bool intra, con
   }
   if (params.mask.test(1)) {
     const bool same = !intra && expr == state.expression;
-    if (!intra) put_bit(enc, c.vis_same[1], same ? 1 : 0);
+    if (!intra) c.put(enc, c.vis_same[1], same ? 1 : 0);
     if (!same) {
       put_raw(enc, expr.select1, 3);
       put_raw(enc, expr.intensity1, 6);
@@ -945,25 +1062,25 @@ void FapCodecImpl::write_fs(ArithEncoder& enc, const Levels& lv, bool intra, con
       const std::int64_t pred = predict_level(params.predict[i], lv);
       const std::int64_t d = v - pred;
       const int pc = pred_class(cls, pred);
-      put_bit(enc, c.zero[m][i][std::min(pc, 2)][prev_nonzero], d != 0 ? 1 : 0);
+      c.put(enc, c.zero[m][i][std::min(pc, 2)][prev_nonzero], d != 0 ? 1 : 0);
       if (d != 0) {
-        put_bit(enc, c.sign[m][i][pred == 0 ? 0 : (pred > 0 ? 1 : 2)], d < 0 ? 1 : 0);
+        c.put(enc, c.sign[m][i][pred == 0 ? 0 : (pred > 0 ? 1 : 2)], d < 0 ? 1 : 0);
         put_mag(enc, c, m, 1, pc, static_cast<std::uint32_t>(d < 0 ? -d : d));
       }
     } else if (const int t = twin_of[i]) {
       const std::int32_t tv = lv[static_cast<std::size_t>(t - 1)];
       const bool same = v == tv;
-      put_bit(enc, c.twin_same[m][i][tv == 0 ? 1 : 0], same ? 1 : 0);
+      c.put(enc, c.twin_same[m][i][tv == 0 ? 1 : 0], same ? 1 : 0);
       if (!same) {
         const std::int32_t d = v - tv;
-        put_bit(enc, c.twin_sign[m][tv == 0 ? 0 : (tv > 0 ? 1 : 2)], d < 0 ? 1 : 0);
+        c.put(enc, c.twin_sign[m][tv == 0 ? 0 : (tv > 0 ? 1 : 2)], d < 0 ? 1 : 0);
         put_mag(enc, c, m, 1, cls, static_cast<std::uint32_t>(d < 0 ? -d : d));
       }
     } else {
-      put_bit(enc, zero_ctx(m, i, cls, prev_nonzero), v != 0 ? 1 : 0);
+      c.put(enc, zero_ctx(m, i, cls, prev_nonzero), v != 0 ? 1 : 0);
       if (v != 0) {
         const std::int32_t pl = prev_levels[i];
-        put_bit(enc, sign_ctx(m, i, intra || pl == 0 ? 0 : (pl > 0 ? 1 : 2)), v < 0 ? 1 : 0);
+        c.put(enc, sign_ctx(m, i, intra || pl == 0 ? 0 : (pl > 0 ? 1 : 2)), v < 0 ? 1 : 0);
         put_mag(enc, c, m, 0, cls, static_cast<std::uint32_t>(v < 0 ? -v : v));
       }
     }
@@ -1163,6 +1280,88 @@ Status FapFrameDecoder::decode(std::span<const std::uint8_t> payload, bool intra
     s.prev_levels[i] = intra ? 0 : lv[i];
   }
   return st;
+}
+
+// ---------------- Trained priors ----------------
+
+std::uint16_t prior_probability(int s) {
+  if (s < 1 || s > kMaxPriorIndex)
+    throw Error("codec: prior index " + std::to_string(s) + " outside 1..63");
+  return kPriorP1[static_cast<std::size_t>(s)];
+}
+
+int default_prior_index(std::size_t i) {
+  static const std::vector<int> table = [] {
+    std::vector<int> t(kTrainedContexts);
+    auto c = std::make_unique<FsContexts>();
+    c->reset();
+    c->for_each_trained([&](std::size_t k, BitCtx& x) { t[k] = nearest_prior_index(x.p1); });
+    return t;
+  }();
+  if (i >= table.size()) throw Error("codec: trained context " + std::to_string(i) + " of 510");
+  return table[i];
+}
+
+// What one trained prior costs in SessionInfo, about: its flag and its index's distance.
+constexpr double kPriorEntryBits = 8.0;
+
+void fit_priors(CodecParams& p, std::span<const FapFrame> frames, const QuantTuning& tuning) {
+  check_tuning(tuning);
+  p.priors.clear();
+  if (p.codec != CodecId::kFapstream || frames.empty()) return;
+  if (!p.transform.empty() && p.transform.analysis.empty()) return;  // a decoder's params
+  auto code = [&](const CodecParams& c, FapFrameEncoder& enc) {
+    std::vector<std::uint8_t> out;
+    double bits = 0;
+    for (std::size_t k = 0; k < frames.size(); ++k) {
+      enc.encode(frames[k], is_intra_index(k, c.intra_period), out);
+      bits += 8.0 * static_cast<double>(out.size());
+    }
+    SessionInfo info;
+    info.codec = c;
+    return bits + 8.0 * static_cast<double>(encode_session_info(info).size());
+  };
+  std::unordered_map<const BitCtx*, BitTrace> tally;
+  FapFrameEncoder plain(p, tuning);
+  plain.impl_->fs = std::make_unique<FsContexts>();
+  plain.impl_->fs->tally = &tally;
+  const double bits_plain = code(p, plain);
+  // The symbols a context codes do not depend on its probabilities, so each context's trace
+  // gives the exact ideal cost of any starting state: per context the index that codes its
+  // trace cheapest (searched around its frequency), kept when it saves more than its
+  // SessionInfo entry costs (~8 bits).
+  FsContexts defaults;
+  defaults.reset();
+  std::vector<BitCtx> def;
+  defaults.for_each_trained([&](std::size_t, BitCtx& c) { def.push_back(c); });
+  CodecParams trained = p;
+  trained.priors.assign(kTrainedContexts, 0);
+  plain.impl_->fs->for_each_trained([&](std::size_t i, BitCtx& c) {
+    const auto it = tally.find(&c);
+    if (it == tally.end()) return;
+    const std::vector<std::uint8_t>& bits = it->second.bits;
+    double n1 = 0, n = 0;
+    for (const std::uint8_t b : bits)
+      if (b != kTraceReset) n1 += b, n += 1;
+    const int guess =
+        nearest_prior_index(static_cast<int>(std::lround((n1 + 0.4) / (n + 0.8) * 65536.0)));
+    const double base = trace_cost(bits, def[i]);
+    double best = base - kPriorEntryBits;
+    for (int sidx = std::max(1, guess - 12); sidx <= std::min(kMaxPriorIndex, guess + 12); ++sidx) {
+      BitCtx init = def[i];
+      init.p1 = kPriorP1[static_cast<std::size_t>(sidx)];
+      init.n = init.limit;
+      const double cost = trace_cost(bits, init);
+      if (cost < best) {
+        best = cost;
+        trained.priors[i] = static_cast<std::uint8_t>(sidx);
+      }
+    }
+  });
+  if (std::none_of(trained.priors.begin(), trained.priors.end(), [](auto x) { return x; })) return;
+  FapFrameEncoder enc(trained, tuning);
+  // SessionInfo's priors cost ~100 bytes: a clip of a few intra periods may not pay them back.
+  if (code(trained, enc) < bits_plain) p.priors = std::move(trained.priors);
 }
 
 }  // namespace fapstream

@@ -13,6 +13,12 @@
 namespace fapstream {
 namespace {
 
+// SessionInfo's trained priors come in four families (fap_codec.cpp's order: the magnitudes'
+// prefixes and suffixes, the coefficient groups' zero flags and signs), each with its own
+// "trained" flag context: the families differ in how many of their contexts a session uses.
+constexpr int kPriorFamilies = 4;
+int prior_family(std::size_t i) { return i < 320 ? 0 : i < 384 ? 1 : i < 468 ? 2 : 3; }
+
 [[noreturn]] void fail(std::string_view source, std::size_t offset, const std::string& why) {
   fail_at_offset(source, offset, why);
 }
@@ -59,8 +65,9 @@ Hello decode_hello(std::span<const std::uint8_t> payload, std::string_view sourc
 // u8 N range overrides, N x (u8 FAP, u8 intra range / 60, u8 inter range / 60), FAPs ascending;
 // u8 P predictors, P x (u8 FAP, u8 ref0, i16 gain0, u8 ref1, i16 gain1), FAPs ascending;
 // u8 T transformed FAPs (0: none), T x (u8 FAP ascending, u16 intra range, u16 inter range:
-// the coefficient's, in levels; these FAPs are not in the override list), then the T x T
-// basis column by column through the range coder to the end of the payload (protocol 8).
+// the coefficient's, in levels; these FAPs are not in the override list), u8 flags (bit 0:
+// trained context priors, protocol 9), then through one range coder to the end of the
+// payload: the T x T basis column by column (T > 0) and the 510 priors (flag set).
 
 bool SessionInfo::operator==(const SessionInfo& o) const {
   return fps == o.fps && frame_count == o.frame_count && codec == o.codec &&
@@ -126,14 +133,16 @@ Bytes encode_session_info(const SessionInfo& m) {
     w.u16(m.codec.intra_max[static_cast<std::size_t>(fap - 1)]);
     w.u16(m.codec.inter_max[static_cast<std::size_t>(fap - 1)]);
   }
-  if (!t.faps.empty()) {
+  const std::vector<std::uint8_t>& pri = m.codec.priors;
+  w.u8(pri.empty() ? 0 : 1);
+  if (!t.faps.empty() || !pri.empty()) {
+    Bytes coded;
+    rc::Encoder e(coded);
     // The basis, column by column (coefficient k): the column's common power of two, then its
     // entries over it, through the preamble's adaptive range coder. The encoder rounds each
     // column as coarsely as its coefficient's moment allows (fit_transform), so the shifts
     // carry what protocol 7's varints spelt out (Face Cap q1-q16: 4.3-5.4 KB -> 2.5-3.2 KB).
     const std::size_t n = t.faps.size();
-    Bytes coded;
-    rc::Encoder e(coded);
     rc::UInt shift_ctx;
     rc::SInt entry_ctx;
     for (std::size_t k = 0; k < n; ++k) {
@@ -144,6 +153,16 @@ Bytes encode_session_info(const SessionInfo& m) {
       }
       shift_ctx.put(e, static_cast<std::uint32_t>(shift));
       for (std::size_t j = 0; j < n; ++j) entry_ctx.put(e, t.basis[j * n + k] / (1 << shift));
+    }
+    // The priors: per context a "trained" flag (one context per family: most contexts are
+    // never used and cost ~0.05 bit), then the index's distance from the default's.
+    if (!pri.empty()) {
+      rc::Bit used[kPriorFamilies];
+      rc::SInt delta_ctx;
+      for (std::size_t i = 0; i < kTrainedContexts; ++i) {
+        e.bit(used[prior_family(i)], pri[i] != 0);
+        if (pri[i]) delta_ctx.put(e, int{pri[i]} - default_prior_index(i));
+      }
     }
     e.finish();
     w.bytes(coded);
@@ -265,9 +284,12 @@ SessionInfo decode_session_info(std::span<const std::uint8_t> payload, std::stri
       (*range)[static_cast<std::size_t>(fap - 1)] = levels;
     }
   }
-  if (nt > 0) {
-    // At most 66 x 66 entries, each a bounded number of decisions: the work is bounded by nt,
-    // the allocation by nt^2, whatever the bytes say.
+  at = r.offset();
+  const std::uint8_t tables = r.u8();
+  if (tables > 1) fail(source, at, "unknown SessionInfo table flags " + std::to_string(tables));
+  if (nt > 0 || tables) {
+    // At most 66 x 66 entries and 510 priors, each a bounded number of decisions: the work is
+    // bounded by nt, the allocation by nt^2, whatever the bytes say.
     const std::size_t n = nt;
     const std::size_t base = r.offset();
     const std::span<const std::uint8_t> coded = r.bytes(r.remaining());
@@ -295,11 +317,28 @@ SessionInfo decode_session_info(std::span<const std::uint8_t> payload, std::stri
         fail(source, base + coded.size(),
              "transform basis ends inside column " + std::to_string(k) + " (truncated?)");
     }
+    if (tables & 1) {
+      rc::Bit used[kPriorFamilies];
+      rc::SInt delta_ctx;
+      m.codec.priors.assign(kTrainedContexts, 0);
+      for (std::size_t i = 0; i < kTrainedContexts; ++i) {
+        if (!d.bit(used[prior_family(i)])) continue;
+        std::int32_t q = 0;
+        const bool ok = delta_ctx.get(d, q);
+        const std::int64_t s = std::int64_t{default_prior_index(i)} + q;
+        if (!ok || s < 1 || s > kMaxPriorIndex)
+          fail(source, base + std::min(d.position(), d.size()),
+               "context prior " + std::to_string(i) + ": index outside 1.." +
+                   std::to_string(kMaxPriorIndex));
+        m.codec.priors[i] = static_cast<std::uint8_t>(s);
+      }
+      if (d.overrun()) fail(source, base + coded.size(), "context priors end early (truncated?)");
+    }
     if (d.position() != d.size())
       fail(source, base + std::min(d.position(), d.size()),
-           d.position() > d.size() ? std::string("transform basis truncated")
+           d.position() > d.size() ? std::string("session tables truncated")
                                    : std::to_string(d.size() - d.position()) +
-                                         " trailing bytes after the transform basis");
+                                         " trailing bytes after the session tables");
   }
   at = r.offset();
   try {

@@ -468,6 +468,14 @@ void run(const std::string& data) {
   put("messages", "payload_SessionInfo_transform",
       cat({Bytes{static_cast<std::uint8_t>(static_cast<int>(MsgType::kSessionInfo) - 1)},
            encode_session_info(transformed)}));
+  // Protocol 9: trained priors after the basis, some in every family.
+  SessionInfo primed = transformed;
+  primed.codec.priors.assign(kTrainedContexts, 0);
+  for (std::size_t i = 0; i < kTrainedContexts; i += 7)
+    primed.codec.priors[i] = static_cast<std::uint8_t>(1 + (i * 13) % kMaxPriorIndex);
+  put("messages", "payload_SessionInfo_priors",
+      cat({Bytes{static_cast<std::uint8_t>(static_cast<int>(MsgType::kSessionInfo) - 1)},
+           encode_session_info(primed)}));
 }
 
 }  // namespace

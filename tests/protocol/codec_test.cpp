@@ -7,6 +7,7 @@
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/fap_file.hpp"
 #include "fapstream/protocol/fap_codec.hpp"
+#include "fapstream/protocol/messages.hpp"
 #include "test_util.hpp"
 
 namespace fapstream {
@@ -498,6 +499,140 @@ TEST(Transform, GoldenPayloadsOfCoefficientGroups) {
   }
   EXPECT_EQ(hex, "92cdee6c e034 a908 0e40 940cd9ca e2f8 52f8 d718 ");
   round_trip(seq, p, "golden transform");
+}
+
+// Trained priors (protocol 9): fit_priors keeps them where the clip pays their SessionInfo
+// bytes back, the priors travel in SessionInfo, and a decoder built from the decoded
+// SessionInfo (no analysis matrix) reproduces the encoder's reconstruction bit for bit, also
+// when it joins at a later intra frame.
+TEST(Priors, TrainedOnTheClipCodeItCheaperAndDecodeExactly) {
+  const FapSequence seq = transform_sequence(1200);
+  CodecParams p = transform_params(30);
+  fit_priors(p, seq.frames);
+  ASSERT_EQ(p.priors.size(), kTrainedContexts);
+  const auto used = std::count_if(p.priors.begin(), p.priors.end(), [](auto s) { return s; });
+  EXPECT_GT(used, 20);
+  EXPECT_LT(used, 200);  // only the contexts this clip uses
+  CodecParams plain = p;
+  plain.priors.clear();
+  SessionInfo info;
+  info.codec = p;
+  const std::vector<std::uint8_t> si = encode_session_info(info);
+  info.codec = plain;
+  const std::size_t si_plain = encode_session_info(info).size();
+  std::size_t with = 0, without = 0;
+  for (const auto& pl : payloads_of(seq, p, 30)) with += pl.size();
+  for (const auto& pl : payloads_of(seq, plain, 30)) without += pl.size();
+  EXPECT_GT(si.size(), si_plain);
+  EXPECT_LT(with + si.size(), without + si_plain);
+  EXPECT_LT(static_cast<double>(with), 0.97 * static_cast<double>(without))
+      << with << " bytes with priors, " << without << " without";
+
+  const SessionInfo got = decode_session_info(si);
+  EXPECT_EQ(got.codec.priors, p.priors);
+  EXPECT_TRUE(got.codec.transform.analysis.empty());
+  const auto payloads = payloads_of(seq, p, 30);
+  FapFrameEncoder enc(p);
+  std::vector<std::uint8_t> buf;
+  FapFrameDecoder dec(got.codec), late(got.codec);
+  std::vector<FapFrame> recon;
+  for (std::size_t k = 0; k < seq.frames.size(); ++k) {
+    const bool intra = is_intra_index(k, 30);
+    enc.encode(seq.frames[k], intra, buf);
+    recon.push_back(enc.reconstructed());
+    ASSERT_EQ(buf, payloads[k]) << k;
+    FapFrame out;
+    ASSERT_TRUE(dec.decode(buf, intra, out).ok) << k;
+    expect_same(enc.reconstructed(), out, "frame " + std::to_string(k));
+    if (k >= 300) {
+      ASSERT_TRUE(late.decode(buf, intra, out).ok) << k;
+      expect_same(enc.reconstructed(), out, "late frame " + std::to_string(k));
+    }
+  }
+  // The same contexts without the priors decode differently: they are in the bitstream.
+  FapFrameDecoder wrong(plain);
+  FapFrame out;
+  std::size_t differ = 0;
+  for (std::size_t k = 0; k < 60; ++k) {
+    const bool ok = wrong.decode(payloads[k], is_intra_index(k, 30), out).ok;
+    bool same = ok;
+    for (int fap : {3, 4, 5, 19}) same = same && out.get(fap) == recon[k].get(fap);
+    differ += same ? 0 : 1;
+  }
+  EXPECT_GT(differ, 30u);
+
+  // A clip of two intra periods does not pay ~100 bytes back: no priors.
+  const FapSequence short_seq = transform_sequence(60);
+  CodecParams q = transform_params(30);
+  fit_priors(q, short_seq.frames);
+  EXPECT_TRUE(q.priors.empty());
+  // The mpeg4 codec has no such contexts.
+  CodecParams m4 = params_for(CodecId::kMpeg4, 1, mask_of(seq));
+  fit_priors(m4, seq.frames);
+  EXPECT_TRUE(m4.priors.empty());
+}
+
+// The priors' effect on the bitstream, pinned: the golden clip above with every coefficient
+// group's inter zero flags trained to P(nonzero) = 0.93 (index 49) and the magnitudes' first
+// intra prefix bit to 0.07 (index 15).
+TEST(Priors, GoldenPayloadsWithTrainedPriors) {
+  std::bitset<kNumFaps> m;
+  m.set(2).set(3).set(4).set(5);
+  CodecParams p = params_for(CodecId::kFapstream, 1, m, 4);
+  p.transform.faps = {3, 4, 5, 6};
+  p.transform.basis = {10 * 256, 0, 0, 0, 0, 10 * 256, 0, 0, 0, 0, 10 * 256, 0, 0, 0, 0, 10 * 256};
+  p.transform.analysis = {0.1, 0, 0, 0, 0, 0.1, 0, 0, 0, 0, 0.1, 0, 0, 0, 0, 0.1};
+  for (int fap : {3, 4, 5, 6}) {
+    p.intra_max[static_cast<std::size_t>(fap - 1)] = 100;
+    p.inter_max[static_cast<std::size_t>(fap - 1)] = 100;
+  }
+  p.priors.assign(kTrainedContexts, 0);
+  for (std::size_t i = 384; i < 384 + 42; ++i) p.priors[i] = 49;  // coef_zero[0][*][*][*]
+  for (std::size_t i = 160; i < 160 + 80; ++i) p.priors[i] = 15;  // prefix[1][0][*][*]
+  FapSequence seq;
+  const int lv[8][4] = {{40, -7, 3, 2}, {42, -7, 4, 3},  {45, -6, 6, 5},  {45, -6, 7, 4},
+                        {47, -5, 9, 6}, {50, -5, 11, 8}, {50, -4, 13, 9}, {53, -4, 15, 12}};
+  for (const auto& row : lv) {
+    FapFrame f;
+    for (int j = 0; j < 4; ++j) f.set(3 + j, static_cast<float>(10 * row[j]));
+    seq.frames.push_back(f);
+  }
+  std::string hex;
+  for (const auto& pl : payloads_of(seq, p, 4)) {
+    for (std::uint8_t b : pl) hex += "0123456789abcdef"[b >> 4], hex += "0123456789abcdef"[b & 15];
+    hex += ' ';
+  }
+  EXPECT_EQ(hex, "b337fbc90dbbc0 64b0 7180 002c b337fd5878157e58 73d2 0198 9d70 ");
+  round_trip(seq, p, "golden priors");
+  EXPECT_EQ(prior_probability(49), 61237);
+  EXPECT_EQ(prior_probability(15), 4299);
+  EXPECT_EQ(prior_probability(32), 32768);
+  EXPECT_THROW(prior_probability(64), Error);
+  EXPECT_EQ(default_prior_index(384), 23);  // inter zero flag, class 0, after a zero: 0.2
+  EXPECT_THROW(default_prior_index(kTrainedContexts), Error);
+}
+
+TEST(Priors, RulesAreChecked) {
+  CodecParams p = transform_params(30);
+  p.priors.assign(kTrainedContexts, 0);
+  EXPECT_NO_THROW(check_codec_params(p));
+  auto refused = [](CodecParams c, const char* what) {
+    try {
+      check_codec_params(c);
+      ADD_FAILURE() << "accepted " << what;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  CodecParams c = p;
+  c.priors.pop_back();
+  refused(c, "509 context priors");
+  c = p;
+  c.priors[7] = 64;
+  refused(c, "context prior 7 index 64");
+  c = params_for(CodecId::kMpeg4, 1, p.mask);
+  c.priors.assign(kTrainedContexts, 0);
+  refused(c, "only the fapstream codec has priors");
 }
 
 TEST(Transform, RulesAreChecked) {

@@ -176,7 +176,7 @@ TEST(Session, RefusalsAreErrorMessages) {
                                                   ClientMode::kLower, "secret"})),
                  ErrorCode::kVersionMismatch, ClientMode::kLower);
   // A protocol 2 peer (zlib preamble) is refused the same way.
-  static_assert(kProtocolVersion == 8);
+  static_assert(kProtocolVersion == 9);
   expect_refused(frame_message(MsgType::kHello,
                                B{'F', 'A', 'P', 'S', 2, 0, 0, 6, 0, 's', 'e', 'c', 'r', 'e', 't'}),
                  ErrorCode::kVersionMismatch, ClientMode::kLower);

@@ -75,7 +75,7 @@ TEST(Wire, FactsAreFixed) {
 
 TEST(Messages, HelloGoldenBytes) {
   const B p = encode_hello(Hello{kProtocolVersion, ClientMode::kHigher, "ab"});
-  const B want = {'F', 'A', 'P', 'S', 8, 0, 1, 2, 0, 'a', 'b'};  // version 8
+  const B want = {'F', 'A', 'P', 'S', 9, 0, 1, 2, 0, 'a', 'b'};  // version 9
   EXPECT_EQ(p, want);
   const B f = frame_message(MsgType::kHello, p);
   ASSERT_EQ(f.size(), 9 + p.size());
@@ -91,8 +91,8 @@ TEST(Messages, HelloGoldenBytes) {
 }
 
 TEST(Messages, HelloVersionMismatchAndBadInput) {
-  B p = {'F', 'A', 'P', 'S', 9, 0, 0xEE, 0xEE};  // foreign version: the rest is not parsed
-  EXPECT_EQ(decode_hello(p).version, 9);
+  B p = {'F', 'A', 'P', 'S', 10, 0, 0xEE, 0xEE};  // foreign version: the rest is not parsed
+  EXPECT_EQ(decode_hello(p).version, 10);
   B bad = {'F', 'A', 'P', 'X', 1, 0, 0, 0, 0};
   EXPECT_THROW(decode_hello(bad), Error);
   constexpr auto v = static_cast<std::uint8_t>(kProtocolVersion);  // the current version
@@ -116,11 +116,12 @@ TEST(Messages, SessionInfoRoundTrip) {
   s.has_head_translation = true;
   s.vertex_count = 1234;
   const B p = encode_session_info(s);
-  // No ranges, predictors or transform.
-  EXPECT_EQ(p.size(), 8 + 4 + 1 + 1 + 2 + 9 + 40 + 1 + 4 + 1 + 1 + 1u);
+  // No ranges, predictors, transform or trained priors.
+  EXPECT_EQ(p.size(), 8 + 4 + 1 + 1 + 2 + 9 + 40 + 1 + 4 + 1 + 1 + 1 + 1u);
   EXPECT_EQ(p[70], 0);
   EXPECT_EQ(p[71], 0);
   EXPECT_EQ(p[72], 0);
+  EXPECT_EQ(p[73], 0);
   EXPECT_EQ(p[16], 0x04);      // FAP 3 -> bit 2 of mask byte 0
   EXPECT_EQ(p[16 + 5], 0x80);  // FAP 48 -> bit 7 of byte 5
   EXPECT_EQ(p[16 + 8], 0x08);  // FAP 68 -> bit 3 of byte 8
@@ -165,7 +166,8 @@ TEST(Messages, SessionInfoRangeOverrides) {
   s.codec.inter_max[17] = 1140;         // 19 x 60
   s.codec.inter_max[47] = 3600;         // FAP 48: inter only, the largest allowed
   const B p = encode_session_info(s);
-  const B tail = {2, 18, 38, 19, 48, 0, 60, 0, 0};  // 2 overrides, 0 predictors, no transform
+  // 2 overrides, 0 predictors, no transform, no priors
+  const B tail = {2, 18, 38, 19, 48, 0, 60, 0, 0, 0};
   ASSERT_EQ(p.size(), 70u + tail.size());
   EXPECT_EQ(B(p.end() - static_cast<long>(tail.size()), p.end()), tail);
   const SessionInfo d = decode_session_info(p);
@@ -198,7 +200,7 @@ TEST(Messages, SessionInfoPredictors) {
   s.codec.predict[8].ref = {8, 4};  // FAP 9 = 0.98 x FAP 8 - 0.5 x FAP 4
   s.codec.predict[8].gain = {251, -128};
   const B p = encode_session_info(s);
-  const B tail = {0, 2, 8, 4, 0x00, 0x01, 0, 0, 0, 9, 8, 251, 0, 4, 0x80, 0xFF, 0};
+  const B tail = {0, 2, 8, 4, 0x00, 0x01, 0, 0, 0, 9, 8, 251, 0, 4, 0x80, 0xFF, 0, 0};
   ASSERT_EQ(p.size(), 70u + tail.size());
   EXPECT_EQ(B(p.begin() + 70, p.end()), tail);
   EXPECT_TRUE(decode_session_info(p) == s);
@@ -230,12 +232,12 @@ TEST(Messages, SessionInfoTransform) {
   }
   s.codec.intra_max[17] = 120;  // FAP 18: an ordinary override
   const B p = encode_session_info(s);
-  // Protocol 8: the ranges as before, then the basis range-coded column by column (column 0 is
-  // 10 and -5 x 2^8, column 1 5 x 2^9, column 2 5 x 2^10): 10 bytes where protocol 7's varints
-  // took 13.
+  // Protocol 8: the ranges as before, then (protocol 9) the table flags, 0: no priors, then the
+  // basis range-coded column by column (column 0 is 10 and -5 x 2^8, column 1 5 x 2^9, column
+  // 2 5 x 2^10): 10 bytes where protocol 7's varints took 13.
   const B tail = {1,    18,   2,    0,    0,    3,    3,    0x2F, 0x01, 0x07, 0x00,
-                  4,    0x30, 0x01, 0x07, 0x00, 5,    0x31, 0x01, 0x07, 0x00, 0xE3,
-                  0x72, 0xE9, 0xE9, 0xEF, 0x74, 0x23, 0x44, 0xAF, 0xFB};
+                  4,    0x30, 0x01, 0x07, 0x00, 5,    0x31, 0x01, 0x07, 0x00, 0x00,
+                  0xE3, 0x72, 0xE9, 0xE9, 0xEF, 0x74, 0x23, 0x44, 0xAF, 0xFB};
   ASSERT_EQ(p.size(), 70u + tail.size());
   EXPECT_EQ(B(p.begin() + 70, p.end()), tail);
   const SessionInfo d = decode_session_info(p);
@@ -250,18 +252,19 @@ TEST(Messages, SessionInfoTransform) {
   refused(76, 6, "not in the mask");      // FAP 3 -> 6
   refused(81, 3, "ascending");            // FAP 4 -> 3: FAP 3 twice
   refused(79, 0, "coefficient range 0");  // FAP 3's inter range (u16, little endian)
-  refused(75, 4, "FAP 227");              // a 4th transformed FAP: the basis's first byte
+  refused(75, 4, "FAP 0");                // a 4th transformed FAP: the table flags byte
+  refused(91, 2, "table flags 2");        // an unknown table
   B longer = p;                           // a byte after the coded basis
   longer.push_back(0);
-  expect_message(longer, "trailing bytes after the transform basis");
-  for (std::size_t n = 91; n < p.size(); ++n) {  // cut anywhere inside the basis
+  expect_message(longer, "trailing bytes after the session tables");
+  for (std::size_t n = 92; n < p.size(); ++n) {  // cut anywhere inside the basis
     const B cut(p.begin(), p.begin() + static_cast<std::ptrdiff_t>(n));
     EXPECT_THROW(decode_session_info(cut), Error) << n << " bytes";
   }
   // Any bytes in the basis: a basis within the bounds, or an error; never more than T^2 entries.
   for (int v = 0; v < 256; ++v) {
     B bad = p;
-    bad[93] = static_cast<std::uint8_t>(v);
+    bad[94] = static_cast<std::uint8_t>(v);
     try {
       const SessionInfo got = decode_session_info(bad);
       ASSERT_EQ(got.codec.transform.basis.size(), 9u);
@@ -274,6 +277,49 @@ TEST(Messages, SessionInfoTransform) {
   SessionInfo m4 = s;
   m4.codec.codec = CodecId::kMpeg4;
   EXPECT_THROW(encode_session_info(m4), Error);  // only fapstream transforms
+}
+
+// Trained context priors (protocol 9): table flag bit 0, then after the basis (none here) per
+// context a "trained" flag and the index's distance from the default's.
+TEST(Messages, SessionInfoPriors) {
+  SessionInfo s;
+  s.codec.codec = CodecId::kFapstream;
+  s.codec.mask.set(2).set(3);
+  s.codec.priors.assign(kTrainedContexts, 0);
+  s.codec.priors[0] = 40;
+  s.codec.priors[321] = 5;
+  s.codec.priors[509] = 63;
+  const B p = encode_session_info(s);
+  std::string hex;
+  for (std::size_t i = 70; i < p.size(); ++i)
+    hex += "0123456789abcdef"[p[i] >> 4], hex += "0123456789abcdef"[p[i] & 15];
+  EXPECT_EQ(hex, "00000001dd3ff800006706cdde0000000000001865c2c11a00");
+  const SessionInfo d = decode_session_info(p);
+  EXPECT_TRUE(d == s);
+  EXPECT_EQ(d.codec.priors, s.codec.priors);
+  B longer = p;
+  longer.push_back(0);
+  expect_message(longer, "trailing bytes after the session tables");
+  for (std::size_t n = 74; n < p.size(); ++n) {  // cut anywhere inside the priors
+    const B cut(p.begin(), p.begin() + static_cast<std::ptrdiff_t>(n));
+    EXPECT_THROW(decode_session_info(cut), Error) << n << " bytes";
+  }
+  // Any value of any coded byte: 510 priors within 0..63, or an error naming an offset.
+  for (std::size_t at = 74; at < p.size(); ++at)
+    for (int v = 0; v < 256; ++v) {
+      B bad = p;
+      bad[at] = static_cast<std::uint8_t>(v);
+      try {
+        const SessionInfo got = decode_session_info(bad);
+        ASSERT_EQ(got.codec.priors.size(), kTrainedContexts);
+        for (const std::uint8_t x : got.codec.priors) EXPECT_LE(x, kMaxPriorIndex);
+      } catch (const Error& e) {
+        EXPECT_NE(std::string(e.what()).find("offset"), std::string::npos) << e.what();
+      }
+    }
+  SessionInfo m4 = s;
+  m4.codec.codec = CodecId::kMpeg4;
+  EXPECT_THROW(encode_session_info(m4), Error);  // only fapstream has priors
 }
 
 TEST(Messages, FdpsRoundTrip) {

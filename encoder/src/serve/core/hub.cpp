@@ -148,10 +148,11 @@ struct Hub::Impl final : public LiveSink {
           transformed_ = choose_transform(config_.codec, src_.model, fit, config_.tuning);
         } else {
           transformed_ = fit_transform(config_.codec, src_.model, fit);
-          fit_codec(config_.codec, fit, config_.tuning);
+          // No trained priors: the training FAPs only stand in for what the phone will send.
+          fit_codec(config_.codec, fit, config_.tuning, false);
         }
       } else if (!fit.empty()) {
-        fit_codec(config_.codec, fit, config_.tuning);
+        fit_codec(config_.codec, fit, config_.tuning, !src_.pushed);
       }
       if (src_.widen) src_.widen(config_.codec);
     }

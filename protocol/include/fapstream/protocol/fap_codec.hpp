@@ -61,6 +61,21 @@ struct FapTransform {
   bool operator==(const FapTransform& o) const { return faps == o.faps && basis == o.basis; }
 };
 
+// Session-trained context priors (fapstream codec only, protocol 9; docs/codec.md "Trained
+// priors"): the state every intra frame restores in the coder's shared contexts (the
+// magnitudes' unary prefixes and suffix bits, the coefficient groups' zero flags and signs), in
+// the fixed order of docs/protocol.md. Each entry is 0 (the protocol's default prior) or a
+// probability index s in 1..kMaxPriorIndex: P(bit = 1) = prior_probability(s) / 65536, at full
+// confidence (the context adapts over its window from there).
+inline constexpr std::size_t kTrainedContexts = 510;
+inline constexpr int kMaxPriorIndex = 63;
+// P(bit = 1) in 1/65536 of index s (1..63): round(65536 / (1 + exp(-(s - 32) / 6.4))), a
+// table (no libm on the decode path). Throws Error outside 1..63.
+std::uint16_t prior_probability(int s);
+// The index 1..63 nearest the protocol's default P(bit = 1) of trained context i (0..509):
+// what SessionInfo codes the trained index against. Throws Error for i out of range.
+int default_prior_index(std::size_t i);
+
 struct CodecParams {
   CodecId codec = CodecId::kFapstream;
   int fap_quant = 1;           // global quantiser 1..31 (kMaxFapQuant)
@@ -77,10 +92,12 @@ struct CodecParams {
   // transformed FAP's slot has no predictor, no twin, and its ranges (intra_max/inter_max,
   // both set, 1..kMaxCoefRange) are the coefficient's, in levels, not divided by fap_quant.
   FapTransform transform;
+  // Trained priors (fapstream codec only): empty, or kTrainedContexts indices 0..63 (above).
+  std::vector<std::uint8_t> priors;
   auto operator==(const CodecParams& o) const {
     return codec == o.codec && fap_quant == o.fap_quant && intra_period == o.intra_period &&
            mask == o.mask && intra_max == o.intra_max && inter_max == o.inter_max &&
-           predict == o.predict && transform == o.transform;
+           predict == o.predict && transform == o.transform && priors == o.priors;
   }
 };
 
@@ -91,7 +108,9 @@ struct CodecParams {
 // twice), or has a gain beyond +-kMaxPredictGain; or a transform that is set for the mpeg4
 // codec, names a FAP twice, out of order, outside 3..68 or the mask, has a basis that is not
 // n x n or an entry beyond +-kMaxTransformEntry, an analysis matrix that is neither empty nor
-// n x n, a transformed FAP without both range overrides, or a predictor on or from one.
+// n x n, a transformed FAP without both range overrides, or a predictor on or from one; or
+// priors that are set for the mpeg4 codec, are neither empty nor kTrainedContexts long, or
+// hold an index beyond kMaxPriorIndex.
 void check_codec_params(const CodecParams& params);
 // True when FAP `fap` (1..68) is carried by params.transform.
 bool is_transformed(const CodecParams& params, int fap);
@@ -165,12 +184,21 @@ void fit_ranges(CodecParams& params, std::span<const FapFrame> frames,
 // are those of the held closed loop, which follows the predictors params holds on entry.
 void fit_predictors(CodecParams& params, std::span<const FapFrame> frames,
                     const QuantTuning& tuning = {});
+// Sets params.priors for the fapstream codec (clears them for mpeg4): codes `frames` once with
+// the protocol's default priors, counts every trained context's bits, and keeps the index
+// nearest each used context's frequency when coding `frames` with them saves more bits than
+// their SessionInfo field costs; else leaves them empty. Call last (after ranges, predictors,
+// transform). Throws Error on invalid params or tuning.
+void fit_priors(CodecParams& params, std::span<const FapFrame> frames,
+                const QuantTuning& tuning = {});
 // What an encoder does before a session: fit_ranges, fit_predictors, and with a hold
 // (tuning.hold > 0.5) fit_ranges, fit_predictors and fit_ranges again along the held closed
-// loop (the hold follows the predictors and may need wider ranges). Throws Error on invalid
-// params or tuning.
+// loop (the hold follows the predictors and may need wider ranges); then, with `priors`,
+// fit_priors. Pass priors = false when `frames` only stand in for the motion to be coded (a
+// live stream fitted on a model's training FAPs): priors trained on other motion cost more
+// than they save (docs/codec.md "Trained priors"). Throws Error on invalid params or tuning.
 void fit_codec(CodecParams& params, std::span<const FapFrame> frames,
-               const QuantTuning& tuning = {});
+               const QuantTuning& tuning = {}, bool priors = true);
 
 // Reconstructed values are kept in [-kReconLimit, kReconLimit] FAP units.
 inline constexpr std::int32_t kReconLimit = 1 << 23;
@@ -244,6 +272,7 @@ class FapFrameEncoder {
   const CodecParams& params() const;
 
  private:
+  friend void fit_priors(CodecParams&, std::span<const FapFrame>, const QuantTuning&);
   std::unique_ptr<FapCodecImpl> impl_;
 };
 

@@ -15,7 +15,7 @@ namespace fapstream {
 inline constexpr std::array<std::uint8_t, 4> kProtocolMagic = {'F', 'A', 'P', 'S'};
 // Bumped on any incompatible change. Hello's magic + version stay at payload offsets 0..5 in
 // every version, so a peer can always answer a mismatch with Error(kVersionMismatch).
-inline constexpr std::uint16_t kProtocolVersion = 8;
+inline constexpr std::uint16_t kProtocolVersion = 9;
 
 // u8 type + u32 length + u32 CRC-32.
 inline constexpr std::size_t kFrameHeaderSize = 9;
@@ -83,8 +83,9 @@ inline constexpr std::uint32_t kMaxFapCodecPayload = kMaxFapFramePayload - 32;
 inline constexpr std::uint32_t kMaxFdpsPayload = 2 + 84 * 6;
 inline constexpr std::uint32_t kMaxHelloPayload = 4 + 2 + 1 + 2 + kMaxTokenBytes;
 inline constexpr std::uint32_t kMaxErrorPayload = 2 + 2 + kMaxErrorTextBytes;
-// SessionInfo: the fixed 70 bytes, 66 range overrides (3 B), 66 predictors (7 B) and a
-// transform of 66 FAPs (5 B each, 66 x 66 entries of at most 5 B): 22,843 B at most.
+// SessionInfo: the fixed 74 bytes, 66 range overrides (3 B), 66 predictors (7 B), a transform
+// of 66 FAPs (5 B each, then the range-coded basis: 2.5-3.2 KB for 50 FAPs) and the trained
+// priors (range-coded, under 1 KB for all 510).
 inline constexpr std::uint32_t kMaxSessionInfoPayload = 24 * 1024;
 inline constexpr std::uint32_t kMaxEndOfStreamPayload = 4;
 // Intra period and quantiser bounds (SessionInfo).
