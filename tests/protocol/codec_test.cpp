@@ -468,11 +468,9 @@ TEST(Transform, DecodesExactlyWithinHalfALevelAndJoinsAtIntraFrames) {
   EXPECT_LT(round_trip(seq, held, "held", hold_of(1.0)), plain);
 }
 
-// Protocol 8's payload: the golden bytes of a four-coefficient transform, intra every 4 frames.
-// Coefficients 2 and 3 share their zero-flag and sign contexts (group 2-3 of the index groups,
-// docs/codec.md "Coefficient groups"), 0 and 1 have their own; protocol 7 coded every
-// coefficient with its own contexts and gave other bytes for five of these eight frames.
-TEST(Transform, GoldenPayloadsOfCoefficientGroups) {
+// The golden clip: four transformed FAPs (a diagonal basis of 10 units a level, ranges 100),
+// intra every 4 frames, eight frames of slowly moving levels.
+CodecParams golden_transform_params() {
   std::bitset<kNumFaps> m;
   m.set(2).set(3).set(4).set(5);
   CodecParams p = params_for(CodecId::kFapstream, 1, m, 4);
@@ -483,6 +481,9 @@ TEST(Transform, GoldenPayloadsOfCoefficientGroups) {
     p.intra_max[static_cast<std::size_t>(fap - 1)] = 100;
     p.inter_max[static_cast<std::size_t>(fap - 1)] = 100;
   }
+  return p;
+}
+FapSequence golden_transform_sequence() {
   FapSequence seq;
   const int lv[8][4] = {{40, -7, 3, 2}, {42, -7, 4, 3},  {45, -6, 6, 5},  {45, -6, 7, 4},
                         {47, -5, 9, 6}, {50, -5, 11, 8}, {50, -4, 13, 9}, {53, -4, 15, 12}};
@@ -491,14 +492,37 @@ TEST(Transform, GoldenPayloadsOfCoefficientGroups) {
     for (int j = 0; j < 4; ++j) f.set(3 + j, static_cast<float>(10 * row[j]));
     seq.frames.push_back(f);
   }
-  const auto payloads = payloads_of(seq, p, 4);
+  return seq;
+}
+// The payloads of `seq` (intra every 4 frames) in hex, one space after each.
+std::string hex_payloads(const FapSequence& seq, const CodecParams& p) {
   std::string hex;
-  for (const auto& pl : payloads) {
+  for (const auto& pl : payloads_of(seq, p, 4)) {
     for (std::uint8_t b : pl) hex += "0123456789abcdef"[b >> 4], hex += "0123456789abcdef"[b & 15];
     hex += ' ';
   }
-  EXPECT_EQ(hex, "92cdee6c e034 a908 0e40 940cd9ca e2f8 52f8 d718 ");
+  return hex;
+}
+
+// Protocol 8's payload: the golden bytes of a four-coefficient transform, intra every 4 frames.
+// Coefficients 2 and 3 share their zero-flag and sign contexts (group 2-3 of the index groups,
+// docs/codec.md "Coefficient groups"), 0 and 1 have their own; protocol 7 coded every
+// coefficient with its own contexts and gave other bytes for five of these eight frames.
+TEST(Transform, GoldenPayloadsOfCoefficientGroups) {
+  const CodecParams p = golden_transform_params();
+  const FapSequence seq = golden_transform_sequence();
+  EXPECT_EQ(hex_payloads(seq, p), "92cdee6c e034 a908 0e40 940cd9ca e2f8 52f8 d718 ");
   round_trip(seq, p, "golden transform");
+}
+
+// check_codec_params refuses `p` with an error naming `what`.
+void expect_params_refused(const CodecParams& p, const char* what) {
+  try {
+    check_codec_params(p);
+    ADD_FAILURE() << "accepted " << what;
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+  }
 }
 
 // Trained priors (protocol 9): fit_priors keeps them where the clip pays their SessionInfo
@@ -576,33 +600,12 @@ TEST(Priors, TrainedOnTheClipCodeItCheaperAndDecodeExactly) {
 // group's inter zero flags trained to P(nonzero) = 0.93 (index 49) and the magnitudes' first
 // intra prefix bit to 0.07 (index 15).
 TEST(Priors, GoldenPayloadsWithTrainedPriors) {
-  std::bitset<kNumFaps> m;
-  m.set(2).set(3).set(4).set(5);
-  CodecParams p = params_for(CodecId::kFapstream, 1, m, 4);
-  p.transform.faps = {3, 4, 5, 6};
-  p.transform.basis = {10 * 256, 0, 0, 0, 0, 10 * 256, 0, 0, 0, 0, 10 * 256, 0, 0, 0, 0, 10 * 256};
-  p.transform.analysis = {0.1, 0, 0, 0, 0, 0.1, 0, 0, 0, 0, 0.1, 0, 0, 0, 0, 0.1};
-  for (int fap : {3, 4, 5, 6}) {
-    p.intra_max[static_cast<std::size_t>(fap - 1)] = 100;
-    p.inter_max[static_cast<std::size_t>(fap - 1)] = 100;
-  }
+  CodecParams p = golden_transform_params();
   p.priors.assign(kTrainedContexts, 0);
   for (std::size_t i = 384; i < 384 + 42; ++i) p.priors[i] = 49;  // coef_zero[0][*][*][*]
   for (std::size_t i = 160; i < 160 + 80; ++i) p.priors[i] = 15;  // prefix[1][0][*][*]
-  FapSequence seq;
-  const int lv[8][4] = {{40, -7, 3, 2}, {42, -7, 4, 3},  {45, -6, 6, 5},  {45, -6, 7, 4},
-                        {47, -5, 9, 6}, {50, -5, 11, 8}, {50, -4, 13, 9}, {53, -4, 15, 12}};
-  for (const auto& row : lv) {
-    FapFrame f;
-    for (int j = 0; j < 4; ++j) f.set(3 + j, static_cast<float>(10 * row[j]));
-    seq.frames.push_back(f);
-  }
-  std::string hex;
-  for (const auto& pl : payloads_of(seq, p, 4)) {
-    for (std::uint8_t b : pl) hex += "0123456789abcdef"[b >> 4], hex += "0123456789abcdef"[b & 15];
-    hex += ' ';
-  }
-  EXPECT_EQ(hex, "b337fbc90dbbc0 64b0 7180 002c b337fd5878157e58 73d2 0198 9d70 ");
+  const FapSequence seq = golden_transform_sequence();
+  EXPECT_EQ(hex_payloads(seq, p), "b337fbc90dbbc0 64b0 7180 002c b337fd5878157e58 73d2 0198 9d70 ");
   round_trip(seq, p, "golden priors");
   EXPECT_EQ(prior_probability(49), 61237);
   EXPECT_EQ(prior_probability(15), 4299);
@@ -616,14 +619,7 @@ TEST(Priors, RulesAreChecked) {
   CodecParams p = transform_params(30);
   p.priors.assign(kTrainedContexts, 0);
   EXPECT_NO_THROW(check_codec_params(p));
-  auto refused = [](CodecParams c, const char* what) {
-    try {
-      check_codec_params(c);
-      ADD_FAILURE() << "accepted " << what;
-    } catch (const Error& e) {
-      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
-    }
-  };
+  const auto refused = expect_params_refused;
   CodecParams c = p;
   c.priors.pop_back();
   refused(c, "509 context priors");
@@ -638,14 +634,7 @@ TEST(Priors, RulesAreChecked) {
 TEST(Transform, RulesAreChecked) {
   const CodecParams good = transform_params(40);
   EXPECT_NO_THROW(check_codec_params(good));
-  auto refused = [](CodecParams p, const char* what) {
-    try {
-      check_codec_params(p);
-      ADD_FAILURE() << "accepted " << what;
-    } catch (const Error& e) {
-      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
-    }
-  };
+  const auto refused = expect_params_refused;
   CodecParams p = good;
   p.codec = CodecId::kMpeg4;
   refused(p, "only the fapstream codec transforms");
