@@ -419,10 +419,14 @@ int main(int argc, char** argv) {
   double fat_ridge = 0;             // --fat-ridge: as the encoder's (0 = its default)
   std::string eye_axes = "fitted";  // --eye-axes: as the encoder's
   std::vector<double> holds{0.0, kDefaultHold};
+  bool train_priors = false;
+  std::vector<double> prior_sum;  // --train-priors: prior_costs summed over the transform rows
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json")
       json = true;
+    else if (a == "--train-priors")
+      train_priors = true;
     else if (a == "--data" && i + 1 < argc)
       data = argv[++i];
     else if (a == "--source" && i + 1 < argc)
@@ -456,7 +460,7 @@ int main(int argc, char** argv) {
       std::fprintf(stderr,
                    "usage: bench_rate_distortion [--json] [--data DIR] [--source DIR] [--inputs "
                    "builtin,facecap,s07,s88,apfel,alex] "
-                   "[--heatmap OUT.png] [--holds H1,H2,...]\n");
+                   "[--heatmap OUT.png] [--holds H1,H2,...] [--train-priors]\n");
       return 2;
     }
   }
@@ -577,6 +581,11 @@ int main(int argc, char** argv) {
               if (var == Variant::kTransform) fit_transform(p, model, r.faps.frames);
               fit_codec(p, r.faps.frames, tuning);
             }
+            if (train_priors && var == Variant::kTransform && hold == kDefaultHold && q <= 4) {
+              const std::vector<double> c = prior_costs(p, r.faps.frames, tuning);
+              if (prior_sum.empty()) prior_sum.assign(c.size(), 0.0);
+              for (std::size_t k = 0; k < c.size(); ++k) prior_sum[k] += c[k];
+            }
             const std::size_t bytes = code(p, tuning, r.faps.frames, decoded);
             const bool heat = !heatmap.empty() && in.name == "facecap" &&
                               var == Variant::kDefault && q == 1 && hold == heat_hold;
@@ -630,6 +639,23 @@ int main(int argc, char** argv) {
     return 1;
   }
 
+  if (train_priors) {
+    // Per trained context the index that codes the pooled symbols cheapest (0: the hand-set
+    // default is as good), as a C++ table for fap_codec.cpp.
+    std::printf("// bench_rate_distortion --train-priors --inputs %s\n", which.c_str());
+    const std::size_t w = kMaxPriorIndex + 1;
+    double saved = 0;
+    for (std::size_t i = 0; i < kTrainedContexts; ++i) {
+      int best = 0;
+      for (int s = 1; s < static_cast<int>(w); ++s)
+        if (prior_sum[i * w + static_cast<std::size_t>(s)] < prior_sum[i * w + best] - 1.0)
+          best = s;
+      saved += prior_sum[i * w] - prior_sum[i * w + static_cast<std::size_t>(best)];
+      std::printf("%d,%s", best, i % 20 == 19 ? "\n" : " ");
+    }
+    std::printf("\n// %.0f bits saved over the pooled rows\n", saved);
+    return 0;
+  }
   if (json) {
     std::printf("{\n  \"inputs\": [\n");
     for (std::size_t i = 0; i < base.size(); ++i) {

@@ -1302,6 +1302,41 @@ int default_prior_index(std::size_t i) {
   return table[i];
 }
 
+std::vector<double> prior_costs(const CodecParams& p, std::span<const FapFrame> frames,
+                                const QuantTuning& tuning) {
+  check_tuning(tuning);
+  if (p.codec != CodecId::kFapstream) throw Error("codec: only the fapstream codec has priors");
+  CodecParams plain = p;
+  plain.priors.clear();
+  std::unordered_map<const BitCtx*, BitTrace> tally;
+  FapFrameEncoder enc(plain, tuning);
+  enc.impl_->fs = std::make_unique<FsContexts>();
+  enc.impl_->fs->tally = &tally;
+  std::vector<std::uint8_t> out;
+  for (std::size_t k = 0; k < frames.size(); ++k)
+    enc.encode(frames[k], is_intra_index(k, plain.intra_period), out);
+  // The symbols a context codes do not depend on its probabilities, so each context's trace
+  // gives the exact ideal cost of any starting state.
+  std::vector<double> cost(kTrainedContexts * (kMaxPriorIndex + 1), 0.0);
+  FsContexts defaults;
+  defaults.reset();
+  std::vector<BitCtx> def;
+  defaults.for_each_trained([&](std::size_t, BitCtx& c) { def.push_back(c); });
+  enc.impl_->fs->for_each_trained([&](std::size_t i, BitCtx& c) {
+    const auto it = tally.find(&c);
+    if (it == tally.end()) return;
+    double* row = &cost[i * (kMaxPriorIndex + 1)];
+    row[0] = trace_cost(it->second.bits, def[i]);
+    for (int s = 1; s <= kMaxPriorIndex; ++s) {
+      BitCtx init = def[i];
+      init.p1 = kPriorP1[static_cast<std::size_t>(s)];
+      init.n = init.limit;
+      row[s] = trace_cost(it->second.bits, init);
+    }
+  });
+  return cost;
+}
+
 // What one trained prior costs in SessionInfo, about: its flag and its index's distance.
 constexpr double kPriorEntryBits = 8.0;
 
@@ -1310,7 +1345,8 @@ void fit_priors(CodecParams& p, std::span<const FapFrame> frames, const QuantTun
   p.priors.clear();
   if (p.codec != CodecId::kFapstream || frames.empty()) return;
   if (!p.transform.empty() && p.transform.analysis.empty()) return;  // a decoder's params
-  auto code = [&](const CodecParams& c, FapFrameEncoder& enc) {
+  auto code = [&](const CodecParams& c) {
+    FapFrameEncoder enc(c, tuning);
     std::vector<std::uint8_t> out;
     double bits = 0;
     for (std::size_t k = 0; k < frames.size(); ++k) {
@@ -1321,47 +1357,23 @@ void fit_priors(CodecParams& p, std::span<const FapFrame> frames, const QuantTun
     info.codec = c;
     return bits + 8.0 * static_cast<double>(encode_session_info(info).size());
   };
-  std::unordered_map<const BitCtx*, BitTrace> tally;
-  FapFrameEncoder plain(p, tuning);
-  plain.impl_->fs = std::make_unique<FsContexts>();
-  plain.impl_->fs->tally = &tally;
-  const double bits_plain = code(p, plain);
-  // The symbols a context codes do not depend on its probabilities, so each context's trace
-  // gives the exact ideal cost of any starting state: per context the index that codes its
-  // trace cheapest (searched around its frequency), kept when it saves more than its
-  // SessionInfo entry costs (~8 bits).
-  FsContexts defaults;
-  defaults.reset();
-  std::vector<BitCtx> def;
-  defaults.for_each_trained([&](std::size_t, BitCtx& c) { def.push_back(c); });
+  // Per context the index that codes its trace cheapest, kept when it saves more than its
+  // SessionInfo entry costs.
+  const std::vector<double> cost = prior_costs(p, frames, tuning);
   CodecParams trained = p;
   trained.priors.assign(kTrainedContexts, 0);
-  plain.impl_->fs->for_each_trained([&](std::size_t i, BitCtx& c) {
-    const auto it = tally.find(&c);
-    if (it == tally.end()) return;
-    const std::vector<std::uint8_t>& bits = it->second.bits;
-    double n1 = 0, n = 0;
-    for (const std::uint8_t b : bits)
-      if (b != kTraceReset) n1 += b, n += 1;
-    const int guess =
-        nearest_prior_index(static_cast<int>(std::lround((n1 + 0.4) / (n + 0.8) * 65536.0)));
-    const double base = trace_cost(bits, def[i]);
-    double best = base - kPriorEntryBits;
-    for (int sidx = std::max(1, guess - 12); sidx <= std::min(kMaxPriorIndex, guess + 12); ++sidx) {
-      BitCtx init = def[i];
-      init.p1 = kPriorP1[static_cast<std::size_t>(sidx)];
-      init.n = init.limit;
-      const double cost = trace_cost(bits, init);
-      if (cost < best) {
-        best = cost;
-        trained.priors[i] = static_cast<std::uint8_t>(sidx);
+  for (std::size_t i = 0; i < kTrainedContexts; ++i) {
+    const double* row = &cost[i * (kMaxPriorIndex + 1)];
+    double best = row[0] - kPriorEntryBits;
+    for (int s = 1; s <= kMaxPriorIndex; ++s)
+      if (row[s] < best) {
+        best = row[s];
+        trained.priors[i] = static_cast<std::uint8_t>(s);
       }
-    }
-  });
+  }
   if (std::none_of(trained.priors.begin(), trained.priors.end(), [](auto x) { return x; })) return;
-  FapFrameEncoder enc(trained, tuning);
   // SessionInfo's priors cost ~100 bytes: a clip of a few intra periods may not pay them back.
-  if (code(trained, enc) < bits_plain) p.priors = std::move(trained.priors);
+  if (code(trained) < code(p)) p.priors = std::move(trained.priors);
 }
 
 }  // namespace fapstream

@@ -191,6 +191,14 @@ void fit_predictors(CodecParams& params, std::span<const FapFrame> frames,
 // transform). Throws Error on invalid params or tuning.
 void fit_priors(CodecParams& params, std::span<const FapFrame> frames,
                 const QuantTuning& tuning = {});
+// The exact ideal cost (bits) of every trained context's symbols when `frames` are coded with
+// `params` (its priors ignored), for each starting state: kTrainedContexts rows of
+// kMaxPriorIndex + 1, row i entry 0 = the protocol's default, entry s = index s at full
+// confidence; rows of unused contexts are 0. What fit_priors chooses from, and what the
+// protocol's default priors were trained on (bench_rate_distortion --train-priors). Throws Error
+// for the mpeg4 codec or a transform without its analysis matrix.
+std::vector<double> prior_costs(const CodecParams& params, std::span<const FapFrame> frames,
+                                const QuantTuning& tuning = {});
 // What an encoder does before a session: fit_ranges, fit_predictors, and with a hold
 // (tuning.hold > 0.5) fit_ranges, fit_predictors and fit_ranges again along the held closed
 // loop (the hold follows the predictors and may need wider ranges); then, with `priors`,
@@ -272,7 +280,8 @@ class FapFrameEncoder {
   const CodecParams& params() const;
 
  private:
-  friend void fit_priors(CodecParams&, std::span<const FapFrame>, const QuantTuning&);
+  friend std::vector<double> prior_costs(const CodecParams&, std::span<const FapFrame>,
+                                         const QuantTuning&);
   std::unique_ptr<FapCodecImpl> impl_;
 };
 
