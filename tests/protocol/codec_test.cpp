@@ -537,6 +537,21 @@ TEST(Priors, TrainedOnTheClipCodeItCheaperAndDecodeExactly) {
   const auto used = std::count_if(p.priors.begin(), p.priors.end(), [](auto s) { return s; });
   EXPECT_GT(used, 20);
   EXPECT_LT(used, 200);  // only the contexts this clip uses
+  // Each kept index saves more than its ~8-bit entry on the clip's own symbols, is the cheapest
+  // start of its context, and a context the clip never uses has no costs at all.
+  const std::vector<double> cost = prior_costs(p, seq.frames);
+  ASSERT_EQ(cost.size(), kTrainedContexts * (kMaxPriorIndex + 1));
+  for (std::size_t i = 0; i < kTrainedContexts; ++i) {
+    const double* row = &cost[i * (kMaxPriorIndex + 1)];
+    const double lowest = *std::min_element(row + 1, row + kMaxPriorIndex + 1);
+    if (p.priors[i]) {
+      EXPECT_LT(row[p.priors[i]], row[0] - 8.0) << i;
+      EXPECT_EQ(row[p.priors[i]], lowest) << i;
+    } else if (row[0] == 0) {
+      EXPECT_EQ(lowest, 0.0) << i;
+    }
+  }
+  EXPECT_THROW(prior_costs(params_for(CodecId::kMpeg4, 1, mask_of(seq)), seq.frames), Error);
   CodecParams plain = p;
   plain.priors.clear();
   SessionInfo info;
