@@ -253,6 +253,34 @@ bool fit_transform_with(CodecParams& p, const FaceModel& model, std::span<const 
   return true;
 }
 
+// Zeroes the basis column and the analysis row of every coefficient that coding `frames` with
+// `p` never gives a level (intra or inter): it stays 0 all the same, so every reconstruction is
+// unchanged, and its column costs a few bits in SessionInfo instead of ~30 bytes (about half of
+// a clip's coefficients: the last ones, whose motion the hold never codes). Returns whether any.
+bool drop_silent_coefficients(CodecParams& p, std::span<const FapFrame> frames,
+                              const QuantTuning& tuning) {
+  FapTransform& t = p.transform;
+  const std::size_t n = t.faps.size();
+  std::vector<bool> used(n, false);
+  ReconState st;
+  std::array<std::int32_t, kNumFaps> levels{};
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    reconstruct(p, frames[k], is_intra_index(k, p.intra_period), st, &levels, tuning);
+    for (std::size_t c = 0; c < n; ++c)
+      if (levels[static_cast<std::size_t>(t.faps[c] - 1)] != 0) used[c] = true;
+  }
+  bool any = false;
+  for (std::size_t c = 0; c < n; ++c) {
+    if (used[c]) continue;
+    any = true;
+    for (std::size_t j = 0; j < n; ++j) {
+      t.basis[j * n + c] = 0;
+      t.analysis[c * n + j] = 0;
+    }
+  }
+  return any;
+}
+
 }  // namespace
 
 bool fit_transform(CodecParams& p, const FaceModel& model, std::span<const FapFrame> frames) {
@@ -274,6 +302,7 @@ bool choose_transform(CodecParams& p, const FaceModel& model, std::span<const Fa
     return false;
   }
   fit_codec(trans, frames, tuning);
+  if (drop_silent_coefficients(trans, frames, tuning)) fit_codec(trans, frames, tuning);
   // Each candidate coded once over the clip: its bits, and its error in the fitted metric
   // (mean squared vertex motion between the frames and their reconstruction, model units).
   const std::vector<std::uint8_t>& faps = trans.transform.faps;

@@ -11,6 +11,7 @@
 #include "fapstream/encoder/analysis.hpp"
 #include "fapstream/encoder/import.hpp"
 #include "fapstream/encoder/tuning.hpp"
+#include "fapstream/protocol/messages.hpp"
 
 namespace fapstream {
 namespace {
@@ -238,15 +239,38 @@ TEST(TransformFit, MeshWhitenedBasisOfTheSessionsMotion) {
   EXPECT_TRUE(m4.transform.empty());
   // choose_transform keeps one of the two fits, each exactly as fit_transform + fit_codec or
   // fit_codec alone make it: here the transform (one level moves a vertex 2.2e-4 model units,
-  // a scalar step of FAP 3 4e-3), and FAP by FAP for the mpeg4 codec.
+  // a scalar step of FAP 3 4e-3), and FAP by FAP for the mpeg4 codec. For the clip it knows in
+  // full it drops the coefficient the clip never codes (the difference of FAPs 3 and 4, slot
+  // 3): its column is sent as zeros, its analysis row is zero, and every reconstruction is what
+  // the full basis gives.
   CodecParams c;
   c.intra_period = 30;
   for (int fap : {3, 4, 5, 19, 48}) c.mask.set(static_cast<std::size_t>(fap - 1));
   CodecParams want = c;
   ASSERT_TRUE(fit_transform(want, m, frames));
+  CodecParams full = want;
+  for (int j = 0; j < 3; ++j) {
+    want.transform.basis[static_cast<std::size_t>(j * 3 + 2)] = 0;
+    want.transform.analysis[static_cast<std::size_t>(2 * 3 + j)] = 0;
+  }
   fit_codec(want, frames);
+  fit_codec(full, frames);
   EXPECT_TRUE(choose_transform(c, m, frames, {}));
   EXPECT_TRUE(c == want);
+  for (int j = 0; j < 3; ++j) {
+    EXPECT_EQ(c.transform.basis[static_cast<std::size_t>(j * 3 + 2)], 0) << j;
+    EXPECT_EQ(c.transform.analysis[static_cast<std::size_t>(2 * 3 + j)], 0.0) << j;
+    EXPECT_NE(c.transform.basis[static_cast<std::size_t>(j * 3)], 0) << j;  // the first kept
+  }
+  const std::vector<FapFrame> dropped = reconstruct_sequence(c, frames);
+  const std::vector<FapFrame> kept = reconstruct_sequence(full, frames);
+  for (std::size_t f = 0; f < frames.size(); ++f)
+    for (int fap : {3, 4, 5, 19})
+      EXPECT_EQ(dropped[f].get(fap), kept[f].get(fap)) << f << " " << fap;
+  SessionInfo with, without;
+  with.codec = c;
+  without.codec = full;
+  EXPECT_LT(encode_session_info(with).size(), encode_session_info(without).size());
   CodecParams m4c = m4, m4want = m4;
   fit_codec(m4want, frames);
   EXPECT_FALSE(choose_transform(m4c, m, frames, {}));

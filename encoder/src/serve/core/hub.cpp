@@ -193,11 +193,20 @@ struct Hub::Impl final : public LiveSink {
     broadcast(f->index, intra, f);
   }
 
-  // "50 FAPs transform-coded" or "FAP by FAP" (a pushed timeline's codec, once configured).
+  // "50 FAPs transform-coded (27 coefficients)" or "FAP by FAP" (a pushed timeline's codec,
+  // once configured). A coefficient counts when its basis column is not all zeros.
   std::string coding() const {
-    return transformed_
-               ? std::to_string(config_.codec.transform.faps.size()) + " FAPs transform-coded"
-               : std::string("FAP by FAP");
+    if (!transformed_) return "FAP by FAP";
+    const FapTransform& t = config_.codec.transform;
+    const std::size_t n = t.faps.size();
+    std::size_t live = 0;
+    for (std::size_t k = 0; k < n; ++k)
+      for (std::size_t j = 0; j < n; ++j)
+        if (t.basis[j * n + k] != 0) {
+          ++live;
+          break;
+        }
+    return std::to_string(n) + " FAPs transform-coded (" + std::to_string(live) + " coefficients)";
   }
 
   // What the transports print next to their address.
@@ -210,11 +219,11 @@ struct Hub::Impl final : public LiveSink {
                     configured_ ? coding().c_str() : "");
     else
       std::snprintf(
-          buf, sizeof buf, "%zu frames at %g fps, %s, fap_quant %d, hold %g, %zu FAPs %s%s%s%s",
+          buf, sizeof buf, "%zu frames at %g fps, %s, fap_quant %d, hold %g, %s%s%s%s",
           src_.faps.frames.size(), config_.fps, o_.codec.c_str(), o_.fap_quant, o_.fap_hold,
-          transformed_ ? config_.codec.transform.faps.size() : config_.tuning.exempt.count(),
-          transformed_ ? "transform-coded" : "exempt", live_ ? ", live" : "",
-          o_.realtime ? ", realtime" : "", o_.loop ? ", loop" : "");
+          transformed_ ? coding().c_str()
+                       : (std::to_string(config_.tuning.exempt.count()) + " FAPs exempt").c_str(),
+          live_ ? ", live" : "", o_.realtime ? ", realtime" : "", o_.loop ? ", loop" : "");
     return buf;
   }
 
