@@ -78,6 +78,23 @@ void check_codec_params(const CodecParams& p) {
                     " refers to the transformed FAP " + std::to_string(r));
 }
 
+namespace {
+// True when column k of the transform's basis is all zeros.
+bool silent_column(const FapTransform& t, std::size_t k) {
+  const std::size_t n = t.faps.size();
+  for (std::size_t j = 0; j < n; ++j)
+    if (t.basis[j * n + k] != 0) return false;
+  return true;
+}
+}  // namespace
+
+bool is_silent(const CodecParams& p, int fap) {
+  const auto& f = p.transform.faps;
+  const auto it = std::lower_bound(f.begin(), f.end(), static_cast<std::uint8_t>(fap));
+  if (it == f.end() || *it != fap || p.transform.basis.size() != f.size() * f.size()) return false;
+  return silent_column(p.transform, static_cast<std::size_t>(it - f.begin()));
+}
+
 bool is_transformed(const CodecParams& p, int fap) {
   const auto& f = p.transform.faps;
   return std::binary_search(f.begin(), f.end(), static_cast<std::uint8_t>(fap));
@@ -282,6 +299,7 @@ FapFrame reconstruct(const CodecParams& p, const FapFrame& frame, bool intra, Re
       const int r = intra ? intra_range(p, fap) : inter_range(p, fap);
       levels[i] = clampv(quantise(target, 1), -r, r);
       if (hold && std::fabs(target) <= tuning.hold) levels[i] = 0;
+      if (silent_column(t, k)) levels[i] = 0;  // not in the bitstream
     }
   }
   // Ascending FAP order, as the coders go: a prediction or twin reads only final levels.
@@ -855,7 +873,9 @@ class FapCodecImpl {
     check_codec_params(p);
     for (int fap = 3; fap <= kNumFaps; ++fap) {
       const auto i = static_cast<std::size_t>(fap - 1);
-      if (!p.mask.test(i)) continue;
+      // A silent coefficient (its basis column all zeros) carries nothing: its slot is not in
+      // the bitstream and its level is 0 (protocol 9).
+      if (!p.mask.test(i) || is_silent(p, fap)) continue;
       faps.push_back(fap);
       twin_of[i] = coded_twin(p, fap);
     }

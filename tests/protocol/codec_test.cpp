@@ -515,6 +515,25 @@ TEST(Transform, GoldenPayloadsOfCoefficientGroups) {
   round_trip(seq, p, "golden transform");
 }
 
+// A silent coefficient (its basis column all zeros, protocol 9) is not in the bitstream: the
+// golden clip with coefficient 3 (FAP 6's slot) silent codes three coefficients, FAP 6 plays 0
+// whatever the analysis says, and every decode is the encoder's reconstruction.
+TEST(Transform, SilentCoefficientsAreNotCoded) {
+  CodecParams p = golden_transform_params();
+  p.transform.basis[3 * 4 + 3] = 0;  // FAP 6 moved only by coefficient 3
+  EXPECT_TRUE(is_silent(p, 6));
+  EXPECT_FALSE(is_silent(p, 5));
+  EXPECT_FALSE(is_silent(p, 19));  // not transformed
+  const FapSequence seq = golden_transform_sequence();
+  EXPECT_EQ(hex_payloads(seq, p), "92cdee80 e030 a9 0e 940cda e2f8 5380 d6 ");
+  round_trip(seq, p, "silent coefficient");
+  for (const FapFrame& f : reconstruct_sequence(p, seq.frames)) EXPECT_EQ(f.get(6), 0.f);
+  // Three coefficients' symbols only: never more bytes than the four-coefficient clip.
+  const CodecParams full = golden_transform_params();
+  const auto a = payloads_of(seq, p, 4), b = payloads_of(seq, full, 4);
+  for (std::size_t k = 0; k < a.size(); ++k) EXPECT_LE(a[k].size(), b[k].size()) << k;
+}
+
 // check_codec_params refuses `p` with an error naming `what`.
 void expect_params_refused(const CodecParams& p, const char* what) {
   try {

@@ -114,6 +114,10 @@ struct CodecParams {
 void check_codec_params(const CodecParams& params);
 // True when FAP `fap` (1..68) is carried by params.transform.
 bool is_transformed(const CodecParams& params, int fap);
+// True when `fap` is transformed and its slot's coefficient is silent: its basis column is all
+// zeros, so it carries nothing and is not in the bitstream (its level is always 0; protocol 9).
+// The encoder sends a coefficient no frame of a clip uses so (choose_transform).
+bool is_silent(const CodecParams& params, int fap);
 // The predictor rules of check_codec_params for FAP `fap` (1..68) alone, same Error.
 void check_predictor(const CodecParams& params, int fap);
 
