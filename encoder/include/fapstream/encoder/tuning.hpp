@@ -62,7 +62,7 @@ bool fit_transform(CodecParams& params, const FaceModel& model, std::span<const 
 // `params` the one whose bits (each with its SessionInfo, the transform's with its basis) x RMS
 // error (in the transform's mesh metric) is smaller (a transform coefficient the clip never
 // codes, at every frame level 0, has its basis column sent as zeros and its analysis row zeroed:
-// the same reconstruction for fewer SessionInfo bytes, Face Cap q1 2,680 -> 1,952 B): the
+// the same reconstruction for fewer SessionInfo bytes, Face Cap q1 2.7 -> 2.0 KB): the
 // transform on real captures (S07 on Face Cap, its clip's FAT: 31.7 bits at 0.054% ES0 against
 // 64.8 at 0.053%),
 // FAP by FAP on the smooth built-in performance (2.65 kbit/s at 0.030% against 2.70 at 0.066%).

@@ -194,19 +194,14 @@ struct Hub::Impl final : public LiveSink {
   }
 
   // "50 FAPs transform-coded (27 coefficients)" or "FAP by FAP" (a pushed timeline's codec,
-  // once configured). A coefficient counts when its basis column is not all zeros.
+  // once configured): the coefficients that are not silent (docs/codec.md).
   std::string coding() const {
     if (!transformed_) return "FAP by FAP";
-    const FapTransform& t = config_.codec.transform;
-    const std::size_t n = t.faps.size();
-    std::size_t live = 0;
-    for (std::size_t k = 0; k < n; ++k)
-      for (std::size_t j = 0; j < n; ++j)
-        if (t.basis[j * n + k] != 0) {
-          ++live;
-          break;
-        }
-    return std::to_string(n) + " FAPs transform-coded (" + std::to_string(live) + " coefficients)";
+    const std::vector<std::uint8_t>& faps = config_.codec.transform.faps;
+    const auto coded = std::count_if(faps.begin(), faps.end(),
+                                     [&](std::uint8_t f) { return !is_silent(config_.codec, f); });
+    return std::to_string(faps.size()) + " FAPs transform-coded (" + std::to_string(coded) +
+           " coefficients)";
   }
 
   // What the transports print next to their address.
