@@ -256,8 +256,8 @@ bool fit_transform_with(CodecParams& p, const FaceModel& model, std::span<const 
 // Zeroes the basis column and the analysis row of every coefficient that coding `frames` with
 // `p` never gives a level (intra or inter): it stays 0 all the same, so every reconstruction is
 // unchanged, and its column costs a few bits in SessionInfo instead of ~30 bytes (about half of
-// a clip's coefficients: the last ones, whose motion the hold never codes). Returns whether any.
-bool drop_silent_coefficients(CodecParams& p, std::span<const FapFrame> frames,
+// a clip's coefficients: the last ones, whose motion the hold never codes).
+void drop_silent_coefficients(CodecParams& p, std::span<const FapFrame> frames,
                               const QuantTuning& tuning) {
   FapTransform& t = p.transform;
   const std::size_t n = t.faps.size();
@@ -269,16 +269,13 @@ bool drop_silent_coefficients(CodecParams& p, std::span<const FapFrame> frames,
     for (std::size_t c = 0; c < n; ++c)
       if (levels[static_cast<std::size_t>(t.faps[c] - 1)] != 0) used[c] = true;
   }
-  bool any = false;
   for (std::size_t c = 0; c < n; ++c) {
     if (used[c]) continue;
-    any = true;
     for (std::size_t j = 0; j < n; ++j) {
       t.basis[j * n + c] = 0;
       t.analysis[c * n + j] = 0;
     }
   }
-  return any;
 }
 
 }  // namespace
@@ -301,8 +298,11 @@ bool choose_transform(CodecParams& p, const FaceModel& model, std::span<const Fa
     p = scalar;
     return false;
   }
-  fit_codec(trans, frames, tuning);
-  if (drop_silent_coefficients(trans, frames, tuning)) fit_codec(trans, frames, tuning);
+  // Dropping silent coefficients changes no level, so ranges and predictors stand; only the
+  // priors, trained on the bits, are fitted after it.
+  fit_codec(trans, frames, tuning, false);
+  drop_silent_coefficients(trans, frames, tuning);
+  fit_priors(trans, frames, tuning);
   // Each candidate coded once over the clip: its bits, and its error in the fitted metric
   // (mean squared vertex motion between the frames and their reconstruction, model units).
   const std::vector<std::uint8_t>& faps = trans.transform.faps;

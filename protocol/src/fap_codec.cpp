@@ -299,7 +299,9 @@ FapFrame reconstruct(const CodecParams& p, const FapFrame& frame, bool intra, Re
       const int r = intra ? intra_range(p, fap) : inter_range(p, fap);
       levels[i] = clampv(quantise(target, 1), -r, r);
       if (hold && std::fabs(target) <= tuning.hold) levels[i] = 0;
-      if (silent_column(t, k)) levels[i] = 0;  // not in the bitstream
+      // Not in the bitstream. The encoder zeroes a silent coefficient's analysis row too, so
+      // the column is scanned only in the rare frame another encoder's row gives it a level.
+      if (levels[i] != 0 && silent_column(t, k)) levels[i] = 0;
     }
   }
   // Ascending FAP order, as the coders go: a prediction or twin reads only final levels.
@@ -838,9 +840,15 @@ struct FsContexts {
     });
   }
 };
-static_assert(sizeof(FsContexts::prefix) + sizeof(FsContexts::suffix) +
-                  sizeof(FsContexts::coef_zero) + sizeof(FsContexts::coef_sign) ==
-              kTrainedContexts * sizeof(BitCtx));
+// for_each_trained's order is the header's families.
+static_assert(sizeof(FsContexts::prefix) == kPriorFamilyStart[1] * sizeof(BitCtx));
+static_assert(sizeof(FsContexts::suffix) ==
+              (kPriorFamilyStart[2] - kPriorFamilyStart[1]) * sizeof(BitCtx));
+static_assert(sizeof(FsContexts::coef_zero) ==
+              (kPriorFamilyStart[3] - kPriorFamilyStart[2]) * sizeof(BitCtx));
+static_assert(sizeof(FsContexts::coef_sign) ==
+              (kPriorFamilyStart[4] - kPriorFamilyStart[3]) * sizeof(BitCtx));
+static_assert(kPriorFamilyStart[4] == kTrainedContexts);
 
 // Magnitude >= 1: Elias-gamma binarisation (unary exponent, then the bits below the top one),
 // every bit through an adaptive context.
@@ -1323,7 +1331,7 @@ int default_prior_index(std::size_t i) {
 }
 
 std::vector<double> prior_costs(const CodecParams& p, std::span<const FapFrame> frames,
-                                const QuantTuning& tuning) {
+                                const QuantTuning& tuning, double* plain_bits) {
   check_tuning(tuning);
   if (p.codec != CodecId::kFapstream) throw Error("codec: only the fapstream codec has priors");
   CodecParams plain = p;
@@ -1333,8 +1341,12 @@ std::vector<double> prior_costs(const CodecParams& p, std::span<const FapFrame> 
   enc.impl_->fs = std::make_unique<FsContexts>();
   enc.impl_->fs->tally = &tally;
   std::vector<std::uint8_t> out;
-  for (std::size_t k = 0; k < frames.size(); ++k)
+  double bits = 0;
+  for (std::size_t k = 0; k < frames.size(); ++k) {
     enc.encode(frames[k], is_intra_index(k, plain.intra_period), out);
+    bits += 8.0 * static_cast<double>(out.size());
+  }
+  if (plain_bits) *plain_bits = bits;
   // The symbols a context codes do not depend on its probabilities, so each context's trace
   // gives the exact ideal cost of any starting state.
   std::vector<double> cost(kTrainedContexts * (kMaxPriorIndex + 1), 0.0);
@@ -1365,6 +1377,11 @@ void fit_priors(CodecParams& p, std::span<const FapFrame> frames, const QuantTun
   p.priors.clear();
   if (p.codec != CodecId::kFapstream || frames.empty()) return;
   if (!p.transform.empty() && p.transform.analysis.empty()) return;  // a decoder's params
+  auto info_bits = [](const CodecParams& c) {
+    SessionInfo info;
+    info.codec = c;
+    return 8.0 * static_cast<double>(encode_session_info(info).size());
+  };
   auto code = [&](const CodecParams& c) {
     FapFrameEncoder enc(c, tuning);
     std::vector<std::uint8_t> out;
@@ -1373,13 +1390,12 @@ void fit_priors(CodecParams& p, std::span<const FapFrame> frames, const QuantTun
       enc.encode(frames[k], is_intra_index(k, c.intra_period), out);
       bits += 8.0 * static_cast<double>(out.size());
     }
-    SessionInfo info;
-    info.codec = c;
-    return bits + 8.0 * static_cast<double>(encode_session_info(info).size());
+    return bits + info_bits(c);
   };
   // Per context the index that codes its trace cheapest, kept when it saves more than its
-  // SessionInfo entry costs.
-  const std::vector<double> cost = prior_costs(p, frames, tuning);
+  // SessionInfo entry costs. The trace's pass also gives the plain coding's bits.
+  double plain_bits = 0;
+  const std::vector<double> cost = prior_costs(p, frames, tuning, &plain_bits);
   CodecParams trained = p;
   trained.priors.assign(kTrainedContexts, 0);
   for (std::size_t i = 0; i < kTrainedContexts; ++i) {
@@ -1393,7 +1409,7 @@ void fit_priors(CodecParams& p, std::span<const FapFrame> frames, const QuantTun
   }
   if (std::none_of(trained.priors.begin(), trained.priors.end(), [](auto x) { return x; })) return;
   // SessionInfo's priors cost ~100 bytes: a clip of a few intra periods may not pay them back.
-  if (code(trained) < code(p)) p.priors = std::move(trained.priors);
+  if (code(trained) < plain_bits + info_bits(p)) p.priors = std::move(trained.priors);
 }
 
 }  // namespace fapstream

@@ -13,12 +13,6 @@
 namespace fapstream {
 namespace {
 
-// SessionInfo's trained priors come in four families (fap_codec.cpp's order: the magnitudes'
-// prefixes and suffixes, the coefficient groups' zero flags and signs), each with its own
-// "trained" flag context: the families differ in how many of their contexts a session uses.
-constexpr int kPriorFamilies = 4;
-int prior_family(std::size_t i) { return i < 320 ? 0 : i < 384 ? 1 : i < 468 ? 2 : 3; }
-
 [[noreturn]] void fail(std::string_view source, std::size_t offset, const std::string& why) {
   fail_at_offset(source, offset, why);
 }

@@ -544,6 +544,11 @@ void expect_params_refused(const CodecParams& p, const char* what) {
   }
 }
 
+// The four families of trained contexts (SessionInfo's "trained" flags) and their borders.
+static_assert(prior_family(0) == 0 && prior_family(319) == 0 && prior_family(320) == 1 &&
+              prior_family(383) == 1 && prior_family(384) == 2 && prior_family(467) == 2 &&
+              prior_family(468) == 3 && prior_family(kTrainedContexts - 1) == 3);
+
 // Trained priors (protocol 9): fit_priors keeps them where the clip pays their SessionInfo
 // bytes back, the priors travel in SessionInfo, and a decoder built from the decoded
 // SessionInfo (no analysis matrix) reproduces the encoder's reconstruction bit for bit, also
@@ -581,6 +586,9 @@ TEST(Priors, TrainedOnTheClipCodeItCheaperAndDecodeExactly) {
   std::size_t with = 0, without = 0;
   for (const auto& pl : payloads_of(seq, p, 30)) with += pl.size();
   for (const auto& pl : payloads_of(seq, plain, 30)) without += pl.size();
+  double plain_bits = 0;
+  prior_costs(p, seq.frames, {}, &plain_bits);  // the trace's own pass, priors ignored
+  EXPECT_EQ(plain_bits, 8.0 * static_cast<double>(without));
   EXPECT_GT(si.size(), si_plain);
   EXPECT_LT(with + si.size(), without + si_plain);
   EXPECT_LT(static_cast<double>(with), 0.97 * static_cast<double>(without))

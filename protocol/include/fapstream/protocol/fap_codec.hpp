@@ -69,6 +69,20 @@ struct FapTransform {
 // confidence (the context adapts over its window from there).
 inline constexpr std::size_t kTrainedContexts = 510;
 inline constexpr int kMaxPriorIndex = 63;
+// The four families of trained contexts, in order (SessionInfo gives each its own "trained"
+// flag context): the magnitudes' prefixes [0, 320), their suffixes [320, 384), the coefficient
+// groups' zero flags [384, 468) and signs [468, 510).
+inline constexpr std::size_t kPriorFamilies = 4;
+inline constexpr std::array<std::size_t, kPriorFamilies + 1> kPriorFamilyStart = {0, 320, 384, 468,
+                                                                                  510};
+// The family 0..3 of trained context i (0..509).
+constexpr int prior_family(std::size_t i) {
+  int f = 0;
+  while (f + 1 < static_cast<int>(kPriorFamilies) &&
+         i >= kPriorFamilyStart[static_cast<std::size_t>(f + 1)])
+    ++f;
+  return f;
+}
 // P(bit = 1) in 1/65536 of index s (1..63): round(65536 / (1 + exp(-(s - 32) / 6.4))), a
 // table (no libm on the decode path). Throws Error outside 1..63.
 std::uint16_t prior_probability(int s);
@@ -200,9 +214,10 @@ void fit_priors(CodecParams& params, std::span<const FapFrame> frames,
 // kMaxPriorIndex + 1, row i entry 0 = the protocol's default, entry s = index s at full
 // confidence; rows of unused contexts are 0. What fit_priors chooses from, and what the
 // protocol's default priors were trained on (bench_rate_distortion --train-priors). Throws Error
-// for the mpeg4 codec or a transform without its analysis matrix.
+// for the mpeg4 codec or a transform without its analysis matrix. With `plain_bits`, also
+// stores the frames' coded size (bits, the default priors) there.
 std::vector<double> prior_costs(const CodecParams& params, std::span<const FapFrame> frames,
-                                const QuantTuning& tuning = {});
+                                const QuantTuning& tuning = {}, double* plain_bits = nullptr);
 // What an encoder does before a session: fit_ranges, fit_predictors, and with a hold
 // (tuning.hold > 0.5) fit_ranges, fit_predictors and fit_ranges again along the held closed
 // loop (the hold follows the predictors and may need wider ranges); then, with `priors`,
@@ -285,7 +300,7 @@ class FapFrameEncoder {
 
  private:
   friend std::vector<double> prior_costs(const CodecParams&, std::span<const FapFrame>,
-                                         const QuantTuning&);
+                                         const QuantTuning&, double*);
   std::unique_ptr<FapCodecImpl> impl_;
 };
 
