@@ -10,8 +10,9 @@
 //   (steps in ES0)
 //
 // Heads: the built-in face (20k vertices unless --vertices, its 10 s performance) and the Face
-// Cap head as `encoder --listen` serves it (default options: the shapes FAT; its own animation,
-// and with the S07 Live Link capture), and with `--fat-source animation` (facecap-animation,
+// Cap head as `encoder --listen` serves it (default options, `--fat-source auto`: the `both` FAT
+// with its own animation, and with the S07 Live Link capture; the eyes' axes as --listen's
+// auto resolves them, clip), and with `--fat-source animation` (facecap-animation,
 // the FAT the web viewer's test streams). Added error: RMS over every vertex and frame of the
 // head's animation of the decoded face with the protocol 4 model minus with the original one
 // (head FAPs cleared), in % of ES0. Decode time: best of 5 (Model + Fat payloads). --stats
@@ -219,6 +220,7 @@ int main(int argc, char** argv) {
       o.fdp = source + "/examples/facecap/facecap.fdp";
       if (n == "s07") o.weights = data + "/livelinkface-csv/S07-001.csv";
       if (n == "facecap-animation") o.fat_source = "animation";
+      o.eye_axes = "clip";  // what `encoder --listen` makes of its default (auto) for a file
       AnalysisResult r = extract(o);
       model_error = r.recon_rms_pct_es0;
       model = std::move(r.model);

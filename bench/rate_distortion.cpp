@@ -14,9 +14,11 @@
 //   bench_rate_distortion [--json] [--data DIR] [--source DIR] [--inputs a,b,c]
 //                         [--heatmap OUT.png] [--holds H1,H2,...] [--fat-source S]
 //                         [--fap-fit mesh|fdp] [--fat-ridge X] [--eye-axes fitted|clip|head]
-// inputs: builtin, facecap, s07 (default all three). --holds: the encoder's QuantTuning::hold
+// inputs: builtin, facecap, s07, s88, apfel, alex (default all). --holds: the encoder's QuantTuning::hold
 // values to measure (default 0 = plain rounding and kDefaultHold). --fap-fit: the encoder's
 // option (default mesh: the FAPs fitted through the FAT; fdp: the FDP readings alone).
+// --eye-axes: the encoder's option (default clip, what its auto means for a streamed file;
+// fitted is what --extract makes; they differ only with --fat-source auto / both).
 // --heatmap: per-vertex error of the worst frame (largest frame RMS) of the Face Cap animation
 // at the default setting (fapstream, fap_quant 1, kDefaultHold), front view; left the source
 // (head removed), right the decoded face coloured blue (0) -> red (that frame's max error).
@@ -417,7 +419,8 @@ int main(int argc, char** argv) {
   std::string fat_source = "animation";
   std::string fap_fit = "mesh";     // --fap-fit: as the encoder's (mesh: fitted through the FAT)
   double fat_ridge = 0;             // --fat-ridge: as the encoder's (0 = its default)
-  std::string eye_axes = "fitted";  // --eye-axes: as the encoder's
+  // --eye-axes: as `encoder --listen` resolves its default (auto) for a streamed file: "clip".
+  std::string eye_axes = "clip";
   std::vector<double> holds{0.0, kDefaultHold};
   bool train_priors = false;
   std::vector<double> prior_sum;  // --train-priors: prior_costs summed over the transform rows
