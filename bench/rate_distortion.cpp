@@ -14,9 +14,9 @@
 //   bench_rate_distortion [--json] [--data DIR] [--source DIR] [--inputs a,b,c]
 //                         [--heatmap OUT.png] [--holds H1,H2,...] [--fat-source S]
 //                         [--fap-fit mesh|fdp] [--fat-ridge X] [--eye-axes fitted|clip|head]
-// inputs: builtin, facecap, s07, s88, apfel, alex (default all). --holds: the encoder's QuantTuning::hold
-// values to measure (default 0 = plain rounding and kDefaultHold). --fap-fit: the encoder's
-// option (default mesh: the FAPs fitted through the FAT; fdp: the FDP readings alone).
+// inputs: builtin, facecap, s07, s88, apfel, alex (default all). --holds: the encoder's
+// QuantTuning::hold values to measure (default 0 = plain rounding and kDefaultHold). --fap-fit: the
+// encoder's option (default mesh: the FAPs fitted through the FAT; fdp: the FDP readings alone).
 // --eye-axes: the encoder's option (default clip, what its auto means for a streamed file;
 // fitted is what --extract makes; they differ only with --fat-source auto / both).
 // --heatmap: per-vertex error of the worst frame (largest frame RMS) of the Face Cap animation
@@ -417,8 +417,8 @@ int main(int argc, char** argv) {
   // The Face Cap rows' FAT: the clip fit by default, so these rows stay the codec's figures on
   // the model fitted to them (the encoder's own default is --fat-source auto).
   std::string fat_source = "animation";
-  std::string fap_fit = "mesh";     // --fap-fit: as the encoder's (mesh: fitted through the FAT)
-  double fat_ridge = 0;             // --fat-ridge: as the encoder's (0 = its default)
+  std::string fap_fit = "mesh";  // --fap-fit: as the encoder's (mesh: fitted through the FAT)
+  double fat_ridge = 0;          // --fat-ridge: as the encoder's (0 = its default)
   // --eye-axes: as `encoder --listen` resolves its default (auto) for a streamed file: "clip".
   std::string eye_axes = "clip";
   std::vector<double> holds{0.0, kDefaultHold};
