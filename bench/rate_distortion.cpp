@@ -14,11 +14,15 @@
 //   bench_rate_distortion [--json] [--data DIR] [--source DIR] [--inputs a,b,c]
 //                         [--heatmap OUT.png] [--holds H1,H2,...] [--fat-source S]
 //                         [--fap-fit mesh|fdp] [--fat-ridge X] [--eye-axes fitted|clip|head]
+//                         [--no-head]
 // inputs: builtin, facecap, s07, s88, apfel, alex (default all). --holds: the encoder's
 // QuantTuning::hold values to measure (default 0 = plain rounding and kDefaultHold). --fap-fit: the
 // encoder's option (default mesh: the FAPs fitted through the FAT; fdp: the FDP readings alone).
 // --eye-axes: the encoder's option (default clip, what its auto means for a streamed file;
 // fitted is what --extract makes; they differ only with --fat-source auto / both).
+// --no-head: head rotation left out of both sides' bits (FAPs 48-50 out of the mask, the
+// baseline without the head's yaw/pitch/roll channels); neither side's error counts the head,
+// so this shows what the face alone costs.
 // --heatmap: per-vertex error of the worst frame (largest frame RMS) of the Face Cap animation
 // at the default setting (fapstream, fap_quant 1, kDefaultHold), front view; left the source
 // (head removed), right the decoded face coloured blue (0) -> red (that frame's max error).
@@ -250,7 +254,9 @@ double baseline_bits(const Levels& l, std::uint32_t intra_period, bool reset) {
 
 // The Face Cap glTF's own animation as a drive: the morph-weight channel and the eye groups'
 // and head group's rotation channels, one frame per key (the file keys every frame), angles =
-// the Euler YXZ (yaw, pitch, roll) of the rotation relative to the node's rest rotation.
+// the Euler YXZ (yaw, pitch, roll) of the rotation relative to the node's rest rotation. The
+// file keeps them in four animations of one take (weights; grp_eyeLeft; grp_eyeRight;
+// grp_transform), so every animation's channels are read, rotations in that order.
 // Returns the loaded model too, so the quantised drive can be written back into it.
 struct OwnAnimation {
   tinygltf::Model model;
@@ -283,43 +289,43 @@ OwnAnimation own_animation(const std::string& glb, std::size_t frames) {
   OwnAnimation o;
   load_gltf_model(glb, o.model);
   if (o.model.animations.empty()) throw Error(glb + ": no animation");
-  const tinygltf::Animation& an = o.model.animations.front();
   std::size_t nt = 0;
   std::vector<glm::vec3>* tracks[] = {&o.drive.left_eye, &o.drive.right_eye, &o.drive.head};
   std::size_t next_track = 0;
-  for (const tinygltf::AnimationChannel& ch : an.channels) {
-    const tinygltf::AnimationSampler& sm = an.samplers.at(static_cast<std::size_t>(ch.sampler));
-    const tinygltf::Accessor& out = o.model.accessors.at(static_cast<std::size_t>(sm.output));
-    const tinygltf::Node& nd = o.model.nodes.at(static_cast<std::size_t>(ch.target_node));
-    if (ch.target_path == "weights") {
-      const tinygltf::Mesh& mesh = o.model.meshes.at(static_cast<std::size_t>(nd.mesh));
-      nt = mesh.weights.size() ? mesh.weights.size() : mesh.primitives.at(0).targets.size();
-      if (nt == 0 || out.count != frames * nt)
-        throw Error(glb + ": weights channel does not key every frame");
-      if (mesh.extras.Has("targetNames"))
-        for (std::size_t k = 0; k < nt; ++k)
-          o.drive.targets.push_back(
-              mesh.extras.Get("targetNames").Get(static_cast<int>(k)).Get<std::string>());
-      else
-        for (std::size_t k = 0; k < nt; ++k) o.drive.targets.push_back("t" + std::to_string(k));
-      const float* w = accessor_floats(o.model, sm.output, 1);
-      o.drive.weights.assign(w, w + frames * nt);
-      o.weight_accessor.push_back(sm.output);
-    } else if (ch.target_path == "rotation") {
-      if (out.count != frames || next_track == 3)
-        throw Error(glb + ": rotation channel does not key every frame");
-      const float* q = accessor_floats(o.model, sm.output, 4);
-      const glm::quat rest_inv = glm::inverse(rest_rotation(nd));
-      std::vector<glm::vec3>& t = *tracks[next_track++];
-      for (std::size_t f = 0; f < frames; ++f) {
-        const glm::quat l(q[4 * f + 3], q[4 * f], q[4 * f + 1], q[4 * f + 2]);
-        float y = 0, x = 0, z = 0;
-        glm::extractEulerAngleYXZ(glm::mat4_cast(rest_inv * l), y, x, z);
-        t.emplace_back(y, x, z);
+  for (const tinygltf::Animation& an : o.model.animations)
+    for (const tinygltf::AnimationChannel& ch : an.channels) {
+      const tinygltf::AnimationSampler& sm = an.samplers.at(static_cast<std::size_t>(ch.sampler));
+      const tinygltf::Accessor& out = o.model.accessors.at(static_cast<std::size_t>(sm.output));
+      const tinygltf::Node& nd = o.model.nodes.at(static_cast<std::size_t>(ch.target_node));
+      if (ch.target_path == "weights") {
+        const tinygltf::Mesh& mesh = o.model.meshes.at(static_cast<std::size_t>(nd.mesh));
+        nt = mesh.weights.size() ? mesh.weights.size() : mesh.primitives.at(0).targets.size();
+        if (nt == 0 || out.count != frames * nt)
+          throw Error(glb + ": weights channel does not key every frame");
+        if (mesh.extras.Has("targetNames"))
+          for (std::size_t k = 0; k < nt; ++k)
+            o.drive.targets.push_back(
+                mesh.extras.Get("targetNames").Get(static_cast<int>(k)).Get<std::string>());
+        else
+          for (std::size_t k = 0; k < nt; ++k) o.drive.targets.push_back("t" + std::to_string(k));
+        const float* w = accessor_floats(o.model, sm.output, 1);
+        o.drive.weights.assign(w, w + frames * nt);
+        o.weight_accessor.push_back(sm.output);
+      } else if (ch.target_path == "rotation") {
+        if (out.count != frames || next_track == 3)
+          throw Error(glb + ": rotation channel does not key every frame");
+        const float* q = accessor_floats(o.model, sm.output, 4);
+        const glm::quat rest_inv = glm::inverse(rest_rotation(nd));
+        std::vector<glm::vec3>& t = *tracks[next_track++];
+        for (std::size_t f = 0; f < frames; ++f) {
+          const glm::quat l(q[4 * f + 3], q[4 * f], q[4 * f + 1], q[4 * f + 2]);
+          float y = 0, x = 0, z = 0;
+          glm::extractEulerAngleYXZ(glm::mat4_cast(rest_inv * l), y, x, z);
+          t.emplace_back(y, x, z);
+        }
+        o.rotation.emplace_back(sm.output, ch.target_node);
       }
-      o.rotation.emplace_back(sm.output, ch.target_node);
     }
-  }
   return o;
 }
 
@@ -423,11 +429,14 @@ int main(int argc, char** argv) {
   std::string eye_axes = "clip";
   std::vector<double> holds{0.0, kDefaultHold};
   bool train_priors = false;
+  bool no_head = false;
   std::vector<double> prior_sum;  // --train-priors: prior_costs summed over the transform rows
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json")
       json = true;
+    else if (a == "--no-head")
+      no_head = true;
     else if (a == "--train-priors")
       train_priors = true;
     else if (a == "--data" && i + 1 < argc)
@@ -463,7 +472,9 @@ int main(int argc, char** argv) {
       std::fprintf(stderr,
                    "usage: bench_rate_distortion [--json] [--data DIR] [--source DIR] [--inputs "
                    "builtin,facecap,s07,s88,apfel,alex] "
-                   "[--heatmap OUT.png] [--holds H1,H2,...] [--train-priors]\n");
+                   "[--heatmap OUT.png] [--holds H1,H2,...] [--fat-source S] [--fap-fit "
+                   "mesh|fdp] [--fat-ridge X] [--eye-axes fitted|clip|head] [--no-head] "
+                   "[--train-priors]\n");
       return 2;
     }
   }
@@ -540,6 +551,8 @@ int main(int argc, char** argv) {
       CodecParams p;
       p.intra_period = intra_period_for(fps, 2.0);
       for (const FapFrame& f : r.faps.frames) p.mask |= f.mask;
+      if (no_head)
+        for (int h = 48; h <= 50; ++h) p.mask.reset(static_cast<std::size_t>(h - 1));
       auto add = [&](const std::string& codec, int q, double hold, double bits,
                      const ErrorStats& e) {
         Row row;
@@ -626,6 +639,7 @@ int main(int argc, char** argv) {
         }
         for (int n : kBaselineLevels) {
           MorphDrive dq = exact;
+          if (no_head) dq.head.clear();  // quantise_drive codes the tracks that are there
           const Levels lv = quantise_drive(dq, n);
           dq.head = exact.head;  // head motion costs bits but is not part of the error
           const AnimatedMesh qm =
