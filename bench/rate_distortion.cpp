@@ -256,13 +256,18 @@ double baseline_bits(const Levels& l, std::uint32_t intra_period, bool reset) {
 // and head group's rotation channels, one frame per key (the file keys every frame), angles =
 // the Euler YXZ (yaw, pitch, roll) of the rotation relative to the node's rest rotation. The
 // file keeps them in four animations of one take (weights; grp_eyeLeft; grp_eyeRight;
-// grp_transform), so every animation's channels are read, rotations in that order.
+// grp_transform), so every animation's channels are read; a rotated node named *eyeLeft* or
+// *eyeRight* is that eye, any other the head.
 // Returns the loaded model too, so the quantised drive can be written back into it.
 struct OwnAnimation {
   tinygltf::Model model;
   MorphDrive drive;
-  std::vector<int> weight_accessor;           // per weights channel
-  std::vector<std::pair<int, int>> rotation;  // (accessor, node) per rotation channel
+  std::vector<int> weight_accessor;  // per weights channel
+  struct Rotation {
+    int accessor, node;
+    std::size_t track;  // 0 left eye, 1 right eye, 2 head
+  };
+  std::vector<Rotation> rotation;  // per rotation channel
 };
 
 float* accessor_floats(tinygltf::Model& m, int accessor, std::size_t components) {
@@ -291,7 +296,6 @@ OwnAnimation own_animation(const std::string& glb, std::size_t frames) {
   if (o.model.animations.empty()) throw Error(glb + ": no animation");
   std::size_t nt = 0;
   std::vector<glm::vec3>* tracks[] = {&o.drive.left_eye, &o.drive.right_eye, &o.drive.head};
-  std::size_t next_track = 0;
   for (const tinygltf::Animation& an : o.model.animations)
     for (const tinygltf::AnimationChannel& ch : an.channels) {
       const tinygltf::AnimationSampler& sm = an.samplers.at(static_cast<std::size_t>(ch.sampler));
@@ -312,18 +316,22 @@ OwnAnimation own_animation(const std::string& glb, std::size_t frames) {
         o.drive.weights.assign(w, w + frames * nt);
         o.weight_accessor.push_back(sm.output);
       } else if (ch.target_path == "rotation") {
-        if (out.count != frames || next_track == 3)
-          throw Error(glb + ": rotation channel does not key every frame");
+        if (out.count != frames)
+          throw Error(glb + ": rotation channel of '" + nd.name + "' does not key every frame");
+        const std::size_t track = nd.name.find("eyeLeft") != std::string::npos    ? 0
+                                  : nd.name.find("eyeRight") != std::string::npos ? 1
+                                                                                  : 2;
+        std::vector<glm::vec3>& t = *tracks[track];
+        if (!t.empty()) throw Error(glb + ": a second rotation channel for '" + nd.name + "'");
         const float* q = accessor_floats(o.model, sm.output, 4);
         const glm::quat rest_inv = glm::inverse(rest_rotation(nd));
-        std::vector<glm::vec3>& t = *tracks[next_track++];
         for (std::size_t f = 0; f < frames; ++f) {
           const glm::quat l(q[4 * f + 3], q[4 * f], q[4 * f + 1], q[4 * f + 2]);
           float y = 0, x = 0, z = 0;
           glm::extractEulerAngleYXZ(glm::mat4_cast(rest_inv * l), y, x, z);
           t.emplace_back(y, x, z);
         }
-        o.rotation.emplace_back(sm.output, ch.target_node);
+        o.rotation.push_back({sm.output, ch.target_node, track});
       }
     }
   return o;
@@ -334,12 +342,12 @@ AnimatedMesh import_own(OwnAnimation& o, const MorphDrive& d, const std::string&
   for (int acc : o.weight_accessor)
     std::copy(d.weights.begin(), d.weights.end(), accessor_floats(o.model, acc, 1));
   const std::vector<glm::vec3>* tracks[] = {&d.left_eye, &d.right_eye, &d.head};
-  for (std::size_t i = 0; i < o.rotation.size(); ++i) {
-    float* q = accessor_floats(o.model, o.rotation[i].first, 4);
-    const glm::quat rest =
-        rest_rotation(o.model.nodes.at(static_cast<std::size_t>(o.rotation[i].second)));
-    for (std::size_t f = 0; f < tracks[i]->size(); ++f) {
-      const glm::vec3 a = (*tracks[i])[f];
+  for (const OwnAnimation::Rotation& r : o.rotation) {
+    float* q = accessor_floats(o.model, r.accessor, 4);
+    const glm::quat rest = rest_rotation(o.model.nodes.at(static_cast<std::size_t>(r.node)));
+    const std::vector<glm::vec3>& t = *tracks[r.track];
+    for (std::size_t f = 0; f < t.size(); ++f) {
+      const glm::vec3 a = t[f];
       const glm::quat l = rest * glm::quat_cast(glm::eulerAngleYXZ(a.x, a.y, a.z));
       q[4 * f] = l.x;
       q[4 * f + 1] = l.y;
