@@ -23,3 +23,10 @@ if(TARGET bench_fanout)
       FAPSTREAM_NATS_SERVER="${FAPSTREAM_NATS_SERVER_EXE}" FAPSTREAM_ENCODER_EXE="$<TARGET_FILE:encoder>")
   add_dependencies(bench_fanout encoder)
 endif()
+# The rate-distortion headline on Face Cap, checked (a few seconds): bench/check_rate_distortion.cmake.
+if(FAPSTREAM_TESTS AND EXISTS "${FAPSTREAM_DATA_DIR}/threejs-facecap/facecap_decoded.glb")
+  add_test(NAME Bench.RateDistortionFaceCap
+           COMMAND ${CMAKE_COMMAND} -DBENCH=$<TARGET_FILE:bench_rate_distortion>
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/check_rate_distortion.cmake)
+  set_tests_properties(Bench.RateDistortionFaceCap PROPERTIES TIMEOUT 300 LABELS bench)
+endif()
