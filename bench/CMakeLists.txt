@@ -24,7 +24,7 @@ if(TARGET bench_fanout)
   add_dependencies(bench_fanout encoder)
 endif()
 # The rate-distortion headline on Face Cap, checked (a few seconds): bench/check_rate_distortion.cmake.
-if(FAPSTREAM_TESTS AND EXISTS "${FAPSTREAM_DATA_DIR}/threejs-facecap/facecap_decoded.glb")
+if(FAPSTREAM_TESTS)  # a missing data file fails it, as every test
   add_test(NAME Bench.RateDistortionFaceCap
            COMMAND ${CMAKE_COMMAND} -DBENCH=$<TARGET_FILE:bench_rate_distortion>
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/check_rate_distortion.cmake)
