@@ -24,6 +24,14 @@
 
 namespace fapstream::bench {
 
+// The eye axes `encoder --listen` gives options `o` by default (--eye-axes auto, resolved by the
+// encoder's own rule): the benches measure what a streamed file gets.
+inline std::string eye_axes_as_listen(EncoderOptions o) {
+  o.eye_axes = "auto";
+  o.listen = "127.0.0.1:0";
+  return resolve_eye_axes(o);
+}
+
 // The source frames of `o` after head-motion removal: the same import as extract() (the
 // built-in face, a glTF driven by --weights, or the animated input), then the analysis' head
 // frame (r.pose) and the inverse of each frame's rigid head motion. Model units, head frame.

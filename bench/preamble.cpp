@@ -28,6 +28,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_source.hpp"
 #include "fapstream/common/builtin_face.hpp"
 #include "fapstream/common/error.hpp"
 #include "fapstream/common/fat_file.hpp"
@@ -220,7 +221,7 @@ int main(int argc, char** argv) {
       o.fdp = source + "/examples/facecap/facecap.fdp";
       if (n == "s07") o.weights = data + "/livelinkface-csv/S07-001.csv";
       if (n == "facecap-animation") o.fat_source = "animation";
-      o.eye_axes = "clip";  // what `encoder --listen` makes of its default (auto) for a file
+      o.eye_axes = bench::eye_axes_as_listen(o);  // as `encoder --listen` serves it
       AnalysisResult r = extract(o);
       model_error = r.recon_rms_pct_es0;
       model = std::move(r.model);

@@ -18,8 +18,9 @@
 // inputs: builtin, facecap, s07, s88, apfel, alex (default all). --holds: the encoder's
 // QuantTuning::hold values to measure (default 0 = plain rounding and kDefaultHold). --fap-fit: the
 // encoder's option (default mesh: the FAPs fitted through the FAT; fdp: the FDP readings alone).
-// --eye-axes: the encoder's option (default clip, what its auto means for a streamed file;
-// fitted is what --extract makes; they differ only with --fat-source auto / both).
+// --eye-axes: the encoder's option (default: what `encoder --listen` resolves its auto to for
+// the input, clip for a file; fitted is what --extract makes; they differ only with
+// --fat-source auto / both).
 // --no-head: head rotation left out of both sides' bits (FAPs 48-50 out of the mask, the
 // baseline without the head's yaw/pitch/roll channels); neither side's error counts the head,
 // so this shows what the face alone costs.
@@ -433,8 +434,8 @@ int main(int argc, char** argv) {
   std::string fat_source = "animation";
   std::string fap_fit = "mesh";  // --fap-fit: as the encoder's (mesh: fitted through the FAT)
   double fat_ridge = 0;          // --fat-ridge: as the encoder's (0 = its default)
-  // --eye-axes: as `encoder --listen` resolves its default (auto) for a streamed file: "clip".
-  std::string eye_axes = "clip";
+  // --eye-axes: empty = as `encoder --listen` resolves its default for each input.
+  std::string eye_axes;
   std::vector<double> holds{0.0, kDefaultHold};
   bool train_priors = false;
   bool no_head = false;
@@ -508,12 +509,12 @@ int main(int argc, char** argv) {
       in.opt.fdp = fdp;
       in.opt.fat_source = fat_source;
       in.opt.fat_ridge = fat_ridge;
-      in.opt.eye_axes = eye_axes;
       in.name = "facecap";
       if (const auto c = captures.find(n); c != captures.end()) {
         in.opt.weights = data + "/livelinkface-csv/" + c->second + ".csv";
         in.name = "livelink/" + c->second;
       }
+      in.opt.eye_axes = eye_axes.empty() ? bench::eye_axes_as_listen(in.opt) : eye_axes;
     } else {
       std::fprintf(stderr, "unknown input '%s'\n", n.c_str());
       return 2;
