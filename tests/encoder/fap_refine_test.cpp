@@ -1,5 +1,6 @@
 // refine_faps_in_mesh: FAP values fitted through the FAT in mesh space (analysis.hpp).
 #include <cmath>
+#include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -147,4 +148,70 @@ TEST(FapRefine, ThePriorKeepsTheFdpMotion) {
   // half-way: (2 x 1e-6 x (v - 200) + 1e3 x 1e-6 x (v - 260)) = 0 -> v = 259.88.
   EXPECT_NEAR(held_v, 259.88f, 0.01);
   EXPECT_LT(held_st.shift_rms, free_st.shift_rms / 20);
+}
+
+// refine() keeps factorised normal equations per interval pattern in a per-thread cache: a
+// frame refined by a fit that has seen its pattern before (a hit), or after another fit's
+// frames (whose factors must not be taken), gives the bits a fresh fit gives.
+TEST(FapRefine, TheFactorCacheGivesWhatAFreshFitGives) {
+  const FaceModel m = model();
+  FaceModel other = m;  // same shape of tables, other displacements: other factors
+  for (glm::vec3& d : other.fat.tables[0].meshes[0].displacements) d *= 1.5f;
+  std::vector<FapFrame> truth, measured;
+  for (int k = 0; k < 24; ++k) {
+    FapFrame t;
+    t.set(3, float(-500 + 60 * k));  // crosses the borders 0 and 500
+    t.set(4, float(200 - 20 * k));   // crosses 0
+    truth.push_back(t);
+    FapFrame f = t;
+    f.set(3, t.get(3) + 23.f);
+    f.set(4, t.get(4) - 41.f);
+    measured.push_back(f);
+  }
+  const AnimatedMesh src = frames_of(m, truth);
+  FapRefineOptions o;
+  o.prior = 1;
+  // b = columns^T y and |y|^2 for frame k (no rigid vertices move here: FAP 23 is absent).
+  auto inputs = [&](const FapMeshFit& fit, std::size_t k, std::vector<double>& b, double& yy) {
+    b.assign(fit.columns(), 0.0);
+    yy = 0;
+    for (std::size_t v = 0; v < m.mesh.vertex_count(); ++v) {
+      const glm::vec3 y = src.frame(k)[v] - m.mesh.positions[v];
+      yy += double(glm::dot(y, y));
+      for (const auto& [c, d] : fit.by_vertex()[v]) b[c] += double(glm::dot(d, y));
+    }
+  };
+  auto refine_all = [&](const FapMeshFit& fit) {
+    std::vector<FapFrame> out;
+    std::vector<double> b;
+    double yy = 0;
+    for (std::size_t k = 0; k < measured.size(); ++k) {
+      FapFrame f = measured[k];
+      inputs(fit, k, b, yy);
+      fit.refine(f, b, yy);
+      out.push_back(f);
+    }
+    return out;
+  };
+  const FapMeshFit fit(m, o);
+  const FapMeshFit fit_other(other, o);
+  // A new thread starts with an empty cache: what every call must give.
+  std::vector<FapFrame> cold;
+  std::thread([&] { cold = refine_all(fit); }).join();
+  const std::vector<FapFrame> theirs = refine_all(fit_other);  // same patterns, other factors
+  const std::vector<FapFrame> after_other = refine_all(fit);
+  const std::vector<FapFrame> warm = refine_all(fit);  // every pattern seen before
+  std::size_t moved = 0, differs = 0;
+  for (std::size_t k = 0; k < measured.size(); ++k) {
+    for (int fap : {3, 4}) {
+      EXPECT_EQ(after_other[k].get(fap), cold[k].get(fap)) << k << " " << fap;
+      EXPECT_EQ(warm[k].get(fap), cold[k].get(fap)) << k << " " << fap;
+      moved += cold[k].get(fap) != measured[k].get(fap);
+      differs += theirs[k].get(fap) != cold[k].get(fap);
+    }
+    // Nearer the truth than the reading (the prior holds it back from reaching it).
+    EXPECT_LT(std::abs(cold[k].get(3) - truth[k].get(3)), 0.6 * 23.0) << k;
+  }
+  EXPECT_GE(moved, 40u);    // the fit did move the readings
+  EXPECT_GE(differs, 10u);  // and the other model's fit gives other values
 }

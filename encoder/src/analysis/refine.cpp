@@ -4,6 +4,8 @@
 // (table, entry, interval)): the mesh error is quadratic in the interval weights, so a frame
 // costs one projection of its mesh (or of its shape weights) and then a few small solves.
 #include <algorithm>
+#include <atomic>
+#include <bit>
 #include <cmath>
 #include <mutex>
 #include <vector>
@@ -16,8 +18,23 @@
 
 namespace fapstream {
 
+namespace {
+
+std::atomic<std::uint64_t> g_fit_ids{0};
+
+// A factorised H = S^T G S (+ ridge and prior) for one interval pattern (refine's cache).
+struct Factor {
+  std::uint64_t hash = 0, used = 0;
+  std::vector<std::uint32_t> key;  // the pattern: nonzeros of d a / d P, FAPs present
+  std::vector<char> dead;          // per free FAP: moves no vertex (its gradient is zeroed)
+  Eigen::LDLT<Eigen::MatrixXd> ldlt;
+};
+constexpr std::size_t kFactorCache = 32;  // patterns kept per thread
+
+}  // namespace
+
 FapMeshFit::FapMeshFit(const FaceModel& model, const FapRefineOptions& options)
-    : options_(options) {
+    : options_(options), id_(++g_fit_ids) {
   const Fat& fat = model.fat;
   const std::size_t nv = model.mesh.vertex_count();
   by_vertex_.resize(nv);
@@ -90,9 +107,16 @@ FapMeshFit::Result FapMeshFit::refine(FapFrame& fr, std::span<const double> b, d
     std::vector<double> nz_val;
     Eigen::MatrixXd hess;
     Eigen::VectorXd grad, step;
-    Eigen::LDLT<Eigen::MatrixXd> ldlt;
+    std::vector<std::uint32_t> key;
+    // Factorised normal equations by interval pattern, for the fit that owns them (id_).
+    std::uint64_t owner = 0, clock = 0;
+    std::vector<Factor> factors;
   };
   thread_local Scratch sc;
+  if (sc.owner != id_) {
+    sc.owner = id_;
+    sc.factors.clear();
+  }
   const FapFrame measured = fr;
   const double* g = gram_.data();  // column-major: G(r, c) = g[c * nc + r]
   const Eigen::Map<const Eigen::MatrixXd> gm(g, Eigen::Index(nc), Eigen::Index(nc));
@@ -148,40 +172,80 @@ FapMeshFit::Result FapMeshFit::refine(FapFrame& fr, std::span<const double> b, d
       }
     }
     sc.nz_first.push_back(static_cast<std::uint32_t>(sc.nz_col.size()));
-    // Gauss-Newton: H = S^T G S (gathered from G), gradient S^T (G a - b) + the prior's.
-    for (std::size_t q = 0; q < free_; ++q) {
-      double gr = 0;
-      for (std::uint32_t z = sc.nz_first[q]; z < sc.nz_first[q + 1]; ++z)
-        gr += sc.nz_val[z] * (sc.ga[sc.nz_col[z]] - b[sc.nz_col[z]]);
-      sc.grad[Eigen::Index(q)] = gr;
-      for (std::size_t r = q; r < free_; ++r) {
-        double h = 0;
-        for (std::uint32_t z = sc.nz_first[q]; z < sc.nz_first[q + 1]; ++z) {
-          const double* col = g + std::size_t(sc.nz_col[z]) * nc;
-          for (std::uint32_t y = sc.nz_first[r]; y < sc.nz_first[r + 1]; ++y)
-            h += sc.nz_val[z] * sc.nz_val[y] * col[sc.nz_col[y]];
+    // H depends only on which intervals hold the values (and which FAPs are present), so its
+    // factor is looked up by that pattern: a live face stays within a few patterns for many
+    // frames, and the factorisation is most of a step's cost.
+    sc.key.assign(sc.nz_first.begin(), sc.nz_first.end());
+    sc.key.insert(sc.key.end(), sc.nz_col.begin(), sc.nz_col.end());
+    for (double v : sc.nz_val) {
+      const auto u = std::bit_cast<std::uint64_t>(v);
+      sc.key.push_back(static_cast<std::uint32_t>(u));
+      sc.key.push_back(static_cast<std::uint32_t>(u >> 32));
+    }
+    for (const Table& t : tables_)
+      if (t.free) sc.key.push_back(fr.has(t.fap) ? 1u : 0u);
+    std::uint64_t hash = 1469598103934665603ull;  // FNV-1a
+    for (std::uint32_t k : sc.key) hash = (hash ^ k) * 1099511628211ull;
+    Factor* f = nullptr;
+    for (Factor& c : sc.factors)
+      if (c.hash == hash && c.key == sc.key) f = &c;
+    if (!f) {
+      if (sc.factors.size() < kFactorCache) {
+        f = &sc.factors.emplace_back();
+      } else {
+        f = &*std::min_element(sc.factors.begin(), sc.factors.end(),
+                               [](const Factor& x, const Factor& y) { return x.used < y.used; });
+      }
+      f->hash = hash;
+      f->key = sc.key;
+      // Gauss-Newton: H = S^T G S (gathered from G) + the prior's diagonal.
+      for (std::size_t q = 0; q < free_; ++q)
+        for (std::size_t r = q; r < free_; ++r) {
+          double h = 0;
+          for (std::uint32_t z = sc.nz_first[q]; z < sc.nz_first[q + 1]; ++z) {
+            const double* col = g + std::size_t(sc.nz_col[z]) * nc;
+            for (std::uint32_t y = sc.nz_first[r]; y < sc.nz_first[r + 1]; ++y)
+              h += sc.nz_val[z] * sc.nz_val[y] * col[sc.nz_col[y]];
+          }
+          sc.hess(Eigen::Index(r), Eigen::Index(q)) = h;
+          sc.hess(Eigen::Index(q), Eigen::Index(r)) = h;
         }
-        sc.hess(Eigen::Index(r), Eigen::Index(q)) = h;
-        sc.hess(Eigen::Index(q), Eigen::Index(r)) = h;
+      f->dead.assign(free_, 0);
+      std::size_t j = 0;
+      for (const Table& t : tables_) {
+        if (!t.free) continue;
+        const auto jj = Eigen::Index(j);
+        const double d = sc.hess(jj, jj);
+        sc.hess(jj, jj) = d > 0 ? d * (1 + options_.ridge) : 1;
+        f->dead[j++] = !(d > 0);
+        if (options_.prior > 0 && fr.has(t.fap))
+          sc.hess(jj, jj) += options_.prior * t.unit * t.unit;
+      }
+      f->ldlt.compute(sc.hess);
+    }
+    f->used = ++sc.clock;
+    // The gradient S^T (G a - b), zero where the FAP moves nothing, + the prior's.
+    {
+      std::size_t j = 0;
+      for (const Table& t : tables_) {
+        if (!t.free) continue;
+        double gr = 0;
+        for (std::uint32_t z = sc.nz_first[j]; z < sc.nz_first[j + 1]; ++z)
+          gr += sc.nz_val[z] * (sc.ga[sc.nz_col[z]] - b[sc.nz_col[z]]);
+        if (f->dead[j]) gr = 0;
+        // The prior keeps the FAP's FDP motion (value x FAPU) near the measured one.
+        if (options_.prior > 0 && fr.has(t.fap))
+          gr += options_.prior * t.unit * t.unit *
+                (double(fr.get(t.fap)) - double(measured.get(t.fap)));
+        sc.grad[Eigen::Index(j++)] = gr;
       }
     }
-    std::size_t j = 0;
-    for (const Table& t : tables_) {
-      if (!t.free) continue;
-      const auto jj = Eigen::Index(j++);
-      const double d = sc.hess(jj, jj);
-      sc.hess(jj, jj) = d > 0 ? d * (1 + options_.ridge) : 1;
-      if (!(d > 0)) sc.grad[jj] = 0;
-      // The prior keeps the FAP's FDP motion (value x FAPU) near the measured one.
-      if (options_.prior > 0 && fr.has(t.fap)) {
-        const double k = options_.prior * t.unit * t.unit;
-        sc.hess(jj, jj) += k;
-        sc.grad[jj] += k * (double(fr.get(t.fap)) - double(measured.get(t.fap)));
-      }
-    }
-    sc.ldlt.compute(sc.hess);
-    sc.step = sc.ldlt.solve(-sc.grad);
+    sc.step = f->ldlt.solve(-sc.grad);
     if (!sc.step.allFinite()) break;
+    // The error is quadratic in the values while they stay in their intervals, so the step
+    // lowers it by about -grad.step / 2: below the acceptance margin (a step from the last
+    // iteration's minimum) the five trials would move nothing worth a bit, so none is made.
+    if (!(-sc.grad.dot(sc.step) > 2e-12 * yy)) break;
     bool better = false;
     for (double scale = 1; scale >= 1.0 / 16 && !better; scale /= 2) {
       FapFrame trial = fr;

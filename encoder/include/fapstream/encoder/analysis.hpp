@@ -245,6 +245,7 @@ class FapMeshFit {
   };
   void weights(const FapFrame& fr, std::vector<double>& a, std::vector<float>& w) const;
   FapRefineOptions options_;
+  std::uint64_t id_ = 0;  // names this fit's factors in a thread's cache
   std::vector<Table> tables_;
   std::size_t columns_ = 0, free_ = 0;
   std::vector<std::vector<std::pair<std::uint32_t, glm::vec3>>> by_vertex_;
