@@ -62,6 +62,7 @@
 #include "fapstream/protocol/preamble.hpp"
 
 #include "bench_source.hpp"
+#include "blendshape_baseline.hpp"
 
 using namespace fapstream;
 
@@ -152,9 +153,10 @@ void write_heatmap(const std::string& png, const Mesh& mesh, std::span<const glm
 // The rig's own channels, per frame: every morph weight quantised to 1/N, every eye and head
 // angle (yaw, pitch, roll) to kAngleStepRad / N (0.5 rad over N steps, the weights' relative
 // resolution over a gaze's range), temporal deltas of the integer levels, each channel with its
-// own adaptive binary models (zero flag with the previous delta's zero-ness as context, sign,
-// unary magnitude bins, Exp-Golomb escape at 1 bit per bin), cost = the ideal adaptive
-// arithmetic-coding cost sum(-log2 p). `reset` = the same service as our stream: an intra frame
+// own adaptive binary models (blendshape_baseline.hpp), cost = the ideal adaptive
+// arithmetic-coding cost sum(-log2 p) ("blendshape", "blendshape-noreset") and the real cost
+// of the same symbols coded one packet per frame, whole bytes, as our frames are
+// ("blendshape-real", with refresh). `reset` = the same service as our stream: an intra frame
 // (levels, not deltas) every intra period with every model restarted, so a viewer can join
 // there; without it only frame 0 is intra and the models learn over the whole clip. Head
 // translation is left out of both sides. The receiver has the same rig, so the baseline has no
@@ -164,53 +166,9 @@ void write_heatmap(const std::string& png, const Mesh& mesh, std::span<const glm
 constexpr double kAngleStepRad = 0.5;
 constexpr std::array<int, 9> kBaselineLevels = {16, 24, 32, 48, 64, 96, 128, 192, 255};
 
-// Count-based adaptive bit model (KT start, counts halved past 1024 to follow the signal).
-struct BitModel {
-  double c0 = 0.5, c1 = 0.5;
-  double cost(bool bit) {
-    const double p = (bit ? c1 : c0) / (c0 + c1);
-    (bit ? c1 : c0) += 1;
-    if (c0 + c1 > 1024) {
-      c0 *= 0.5;
-      c1 *= 0.5;
-    }
-    return -std::log2(p);
-  }
-};
-
-struct ChannelCoder {
-  static constexpr int kBins = 14;
-  std::array<BitModel, 2> zero;
-  BitModel sign;
-  std::array<BitModel, kBins> mag;
-  bool last_zero = true;
-  double code(long v) {
-    double bits = zero[last_zero ? 1 : 0].cost(v == 0);
-    last_zero = v == 0;
-    if (v == 0) return bits;
-    bits += sign.cost(v < 0);
-    const unsigned long m = static_cast<unsigned long>(v < 0 ? -v : v) - 1;  // >= 0
-    const unsigned long unary = std::min<unsigned long>(m, kBins);
-    for (unsigned long k = 0; k < unary; ++k) bits += mag[k].cost(true);
-    if (m < static_cast<unsigned long>(kBins)) return bits + mag[m].cost(false);
-    // Exp-Golomb order 0 of the rest, bypass bits.
-    const unsigned long rest = m - kBins + 1;
-    int len = 0;
-    while ((rest >> len) > 1) ++len;
-    return bits + 2.0 * len + 1;
-  }
-};
-
-// Integer levels of a drive's channels: frames x channels (weights, then 3 per present angle
-// track: left eye, right eye, head).
-struct Levels {
-  std::size_t frames = 0, channels = 0;
-  std::vector<long> v;
-};
-
-Levels quantise_drive(MorphDrive& d, int n) {
+bench::Levels quantise_drive(MorphDrive& d, int n) {
   const double astep = kAngleStepRad / n;
-  Levels l;
+  bench::Levels l;
   l.frames = d.frames();
   const std::size_t nt = d.targets.size();
   std::vector<std::vector<glm::vec3>*> angles;
@@ -234,23 +192,6 @@ Levels quantise_drive(MorphDrive& d, int n) {
       }
   }
   return l;
-}
-
-double baseline_bits(const Levels& l, std::uint32_t intra_period, bool reset) {
-  std::vector<ChannelCoder> inter(l.channels), intra(l.channels);
-  double bits = 0;
-  for (std::size_t f = 0; f < l.frames; ++f) {
-    const bool is_intra = f == 0 || (reset && is_intra_index(f, intra_period));
-    if (is_intra && reset) {
-      inter.assign(l.channels, ChannelCoder{});
-      intra.assign(l.channels, ChannelCoder{});
-    }
-    for (std::size_t c = 0; c < l.channels; ++c) {
-      const long cur = l.v[f * l.channels + c];
-      bits += is_intra ? intra[c].code(cur) : inter[c].code(cur - l.v[(f - 1) * l.channels + c]);
-    }
-  }
-  return bits;
 }
 
 // The Face Cap glTF's own animation as a drive: the morph-weight channel and the eye groups'
@@ -391,7 +332,8 @@ double bits_at(const std::vector<Row>& rows, const std::string& input, const std
 // One line of the comparison: a fapstream setting against the baselines at its error.
 struct Versus {
   const Row* row = nullptr;
-  double reset_bits = 0, noreset_bits = 0;  // NaN when outside the baseline's measured range
+  // NaN when outside the baseline's measured range.
+  double reset_bits = 0, noreset_bits = 0, real_bits = 0;
 };
 std::vector<Versus> versus(const std::vector<Row>& rows) {
   std::vector<Versus> out;
@@ -401,6 +343,7 @@ std::vector<Versus> versus(const std::vector<Row>& rows) {
     v.row = &r;
     v.reset_bits = bits_at(rows, r.input, "blendshape", r.rms_pct);
     v.noreset_bits = bits_at(rows, r.input, "blendshape-noreset", r.rms_pct);
+    v.real_bits = bits_at(rows, r.input, "blendshape-real", r.rms_pct);
     bool any = false;
     for (const Row& b : rows) any = any || (b.input == r.input && b.codec == "blendshape");
     if (any) out.push_back(v);
@@ -649,14 +592,16 @@ int main(int argc, char** argv) {
         for (int n : kBaselineLevels) {
           MorphDrive dq = exact;
           if (no_head) dq.head.clear();  // quantise_drive codes the tracks that are there
-          const Levels lv = quantise_drive(dq, n);
+          const bench::Levels lv = quantise_drive(dq, n);
           dq.head = exact.head;  // head motion costs bits but is not part of the error
           const AnimatedMesh qm =
               own ? import_own(*own, dq, in.opt.input, fps) : import_gltf_driven(in.opt.input, dq);
           const ErrorStats e = compare(qm, ref);
           const double per = 1.0 / static_cast<double>(nf);
-          add("blendshape", n, 0, baseline_bits(lv, p.intra_period, true) * per, e);
-          add("blendshape-noreset", n, 0, baseline_bits(lv, p.intra_period, false) * per, e);
+          const auto intra = [&](std::size_t f) { return is_intra_index(f, p.intra_period); };
+          add("blendshape", n, 0, bench::baseline_bits(lv, true, intra) * per, e);
+          add("blendshape-noreset", n, 0, bench::baseline_bits(lv, false, intra) * per, e);
+          add("blendshape-real", n, 0, bench::baseline_real_bits(lv, true, intra) * per, e);
         }
       }
     }
@@ -720,10 +665,10 @@ int main(int argc, char** argv) {
           "    {\"input\": \"%s\", \"codec\": \"%s\", \"fap_quant\": %d, \"hold\": %.3g, "
           "\"rms_pct_es0\": %.4f, "
           "\"bits_per_frame\": %.2f, \"blendshape_bits_per_frame\": %s, "
-          "\"blendshape_noreset_bits_per_frame\": %s}%s\n",
+          "\"blendshape_noreset_bits_per_frame\": %s, \"blendshape_real_bits_per_frame\": %s}%s\n",
           r.input.c_str(), r.codec.c_str(), r.q, r.hold, r.rms_pct, r.bits_per_frame,
           num(vs[i].reset_bits).c_str(), num(vs[i].noreset_bits).c_str(),
-          i + 1 < vs.size() ? "," : "");
+          num(vs[i].real_bits).c_str(), i + 1 < vs.size() ? "," : "");
     }
     std::printf("  ]\n}\n");
     return 0;
@@ -746,20 +691,23 @@ int main(int argc, char** argv) {
   std::printf(
       "\n| input | codec | q | hold | rms %% ES0 | bits/frame | blendshape bits/frame at that "
       "error | ratio | blendshape without refresh | ratio | ratio with SessionInfo once per "
-      "pass |\n");
-  std::printf("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+      "pass | blendshape coded for real (packets) | ratio |\n");
+  std::printf("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
   for (const Versus& v : versus(rows)) {
     const Row& r = *v.row;
     // A viewer who watches the clip once pays the SessionInfo (the transform's basis) too.
     const double once = r.bits_per_frame +
                         8.0 * static_cast<double>(r.session_bytes) / static_cast<double>(r.frames);
-    std::printf("| %s | %s | %d | %s | %.3f | %.1f | %s | %s | %s | %s | %s |\n", r.input.c_str(),
-                r.codec.c_str(), r.q, hold_text(r.hold).c_str(), r.rms_pct, r.bits_per_frame,
+    std::printf("| %s | %s | %d | %s | %.3f | %.1f | %s | %s | %s | %s | %s | %s | %s |\n",
+                r.input.c_str(), r.codec.c_str(), r.q, hold_text(r.hold).c_str(), r.rms_pct,
+                r.bits_per_frame,
                 std::isnan(v.reset_bits) ? "-" : fmt("%.1f", v.reset_bits).c_str(),
                 ratio_text(r.bits_per_frame, v.reset_bits).c_str(),
                 std::isnan(v.noreset_bits) ? "-" : fmt("%.1f", v.noreset_bits).c_str(),
                 ratio_text(r.bits_per_frame, v.noreset_bits).c_str(),
-                ratio_text(once, v.reset_bits).c_str());
+                ratio_text(once, v.reset_bits).c_str(),
+                std::isnan(v.real_bits) ? "-" : fmt("%.1f", v.real_bits).c_str(),
+                ratio_text(r.bits_per_frame, v.real_bits).c_str());
   }
   std::printf(
       "\n| input | neutral | extraction s | extraction rms / max %% ES0 | raw xyz kbit/s | ARKit "
