@@ -15,7 +15,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <cstdio>
 #include <span>
 #include <string>
 #include <vector>
@@ -60,7 +59,14 @@ struct IdealCost {
   }
 };
 
-// Binary arithmetic coder on 32-bit low/high with pending bits, MSB first.
+// The real coder's interval: 32-bit low/high, scaled by halves and the middle half (pending
+// bits), MSB first; a 1 takes the lower part [low, split] of probability p1 / 4096.
+inline constexpr std::uint64_t kAcHalf32 = 1ull << 31, kAcQ1_32 = 1ull << 30, kAcQ3_32 = 3ull << 30;
+
+inline std::uint64_t real_split(std::uint64_t low, std::uint64_t high, std::uint32_t p1) {
+  return low + (((high - low + 1) * p1) >> 12) - 1;
+}
+
 class RealEncoder {
  public:
   explicit RealEncoder(std::vector<std::uint8_t>& out) : out_(out) {}
@@ -83,25 +89,23 @@ class RealEncoder {
   }
 
  private:
-  static constexpr std::uint64_t kHalf = 1ull << 31, kQ1 = 1ull << 30, kQ3 = 3ull << 30;
   void code(std::uint32_t p1, bool b) {
-    const std::uint64_t range = high_ - low_ + 1;
-    const std::uint64_t split = low_ + ((range * p1) >> 12) - 1;  // 1 takes [low, split]
+    const std::uint64_t split = real_split(low_, high_, p1);
     if (b)
       high_ = split;
     else
       low_ = split + 1;
     for (;;) {
-      if (high_ < kHalf) {
+      if (high_ < kAcHalf32) {
         emit(0);
-      } else if (low_ >= kHalf) {
+      } else if (low_ >= kAcHalf32) {
         emit(1);
-        low_ -= kHalf;
-        high_ -= kHalf;
-      } else if (low_ >= kQ1 && high_ < kQ3) {
+        low_ -= kAcHalf32;
+        high_ -= kAcHalf32;
+      } else if (low_ >= kAcQ1_32 && high_ < kAcQ3_32) {
         ++pending_;
-        low_ -= kQ1;
-        high_ -= kQ1;
+        low_ -= kAcQ1_32;
+        high_ -= kAcQ1_32;
       } else {
         break;
       }
@@ -140,7 +144,6 @@ class RealDecoder {
   bool bypass(bool) { return decode(2048); }
 
  private:
-  static constexpr std::uint64_t kHalf = 1ull << 31, kQ1 = 1ull << 30, kQ3 = 3ull << 30;
   std::uint64_t next() {
     const std::size_t byte = pos_ >> 3;
     const std::uint64_t b = byte < in_.size() ? (in_[byte] >> (7 - (pos_ & 7))) & 1u : 0u;
@@ -148,23 +151,23 @@ class RealDecoder {
     return b;
   }
   bool decode(std::uint32_t p1) {
-    const std::uint64_t range = high_ - low_ + 1;
-    const std::uint64_t split = low_ + ((range * p1) >> 12) - 1;
+    const std::uint64_t split = real_split(low_, high_, p1);
     const bool b = value_ <= split;
     if (b)
       high_ = split;
     else
       low_ = split + 1;
     for (;;) {
-      if (high_ < kHalf) {
-      } else if (low_ >= kHalf) {
-        low_ -= kHalf;
-        high_ -= kHalf;
-        value_ -= kHalf;
-      } else if (low_ >= kQ1 && high_ < kQ3) {
-        low_ -= kQ1;
-        high_ -= kQ1;
-        value_ -= kQ1;
+      if (high_ < kAcHalf32) {
+        // the lower half: nothing to subtract
+      } else if (low_ >= kAcHalf32) {
+        low_ -= kAcHalf32;
+        high_ -= kAcHalf32;
+        value_ -= kAcHalf32;
+      } else if (low_ >= kAcQ1_32 && high_ < kAcQ3_32) {
+        low_ -= kAcQ1_32;
+        high_ -= kAcQ1_32;
+        value_ -= kAcQ1_32;
       } else {
         break;
       }

@@ -116,6 +116,7 @@ FapMeshFit::Result FapMeshFit::refine(FapFrame& fr, std::span<const double> b, d
   if (sc.owner != id_) {
     sc.owner = id_;
     sc.factors.clear();
+    sc.factors.reserve(kFactorCache);  // no factor moves while the cache fills
   }
   const FapFrame measured = fr;
   const double* g = gram_.data();  // column-major: G(r, c) = g[c * nc + r]
