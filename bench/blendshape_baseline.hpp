@@ -59,13 +59,45 @@ struct IdealCost {
   }
 };
 
-// The real coder's interval: 32-bit low/high, scaled by halves and the middle half (pending
-// bits), MSB first; a 1 takes the lower part [low, split] of probability p1 / 4096.
-inline constexpr std::uint64_t kAcHalf32 = 1ull << 31, kAcQ1_32 = 1ull << 30, kAcQ3_32 = 3ull << 30;
-
-inline std::uint64_t real_split(std::uint64_t low, std::uint64_t high, std::uint32_t p1) {
-  return low + (((high - low + 1) * p1) >> 12) - 1;
-}
+// The real coder's interval, shared by its encoder and decoder: 32-bit low/high, a 1 takes the
+// lower part [low, split] with probability p1 / 4096; after each decision the interval is
+// rescaled (doubled) while it lies in a half (E1/E2: that bit is known) or straddles the middle
+// half (E3: the bit is pending), MSB first. Kept apart from the protocol's own coder so that a
+// fault in ours cannot favour both sides.
+struct RealInterval {
+  static constexpr std::uint64_t kHalf = 1ull << 31, kQ1 = 1ull << 30, kQ3 = 3ull << 30;
+  std::uint64_t low = 0, high = 0xFFFFFFFFull;
+  enum class Shift { kLow, kHigh, kMiddle };
+  // Narrows to the decision `b` (true = 1) and rescales, calling on(shift) before each doubling.
+  template <class F>
+  void narrow(std::uint32_t p1, bool b, F&& on) {
+    const std::uint64_t split = this->split(p1);
+    if (b)
+      high = split;
+    else
+      low = split + 1;
+    for (;;) {
+      Shift sh;
+      if (high < kHalf) {
+        sh = Shift::kLow;
+      } else if (low >= kHalf) {
+        sh = Shift::kHigh;
+        low -= kHalf;
+        high -= kHalf;
+      } else if (low >= kQ1 && high < kQ3) {
+        sh = Shift::kMiddle;
+        low -= kQ1;
+        high -= kQ1;
+      } else {
+        break;
+      }
+      on(sh);
+      low <<= 1;
+      high = (high << 1) | 1u;
+    }
+  }
+  std::uint64_t split(std::uint32_t p1) const { return low + (((high - low + 1) * p1) >> 12) - 1; }
+};
 
 class RealEncoder {
  public:
@@ -79,7 +111,7 @@ class RealEncoder {
     code(2048, b);
     return b;
   }
-  // The value 1000... lies in [low, high] after the scaling loop, so one 1 (its pending 0s
+  // The value 1000... lies in [low, high] after the rescaling, so one 1 (its pending 0s
   // follow as padding) pins it; then the trailing zero bytes go.
   void finish() {
     emit(1);
@@ -90,28 +122,12 @@ class RealEncoder {
 
  private:
   void code(std::uint32_t p1, bool b) {
-    const std::uint64_t split = real_split(low_, high_, p1);
-    if (b)
-      high_ = split;
-    else
-      low_ = split + 1;
-    for (;;) {
-      if (high_ < kAcHalf32) {
-        emit(0);
-      } else if (low_ >= kAcHalf32) {
-        emit(1);
-        low_ -= kAcHalf32;
-        high_ -= kAcHalf32;
-      } else if (low_ >= kAcQ1_32 && high_ < kAcQ3_32) {
+    iv_.narrow(p1, b, [&](RealInterval::Shift sh) {
+      if (sh == RealInterval::Shift::kMiddle)
         ++pending_;
-        low_ -= kAcQ1_32;
-        high_ -= kAcQ1_32;
-      } else {
-        break;
-      }
-      low_ <<= 1;
-      high_ = (high_ << 1) | 1u;
-    }
+      else
+        emit(sh == RealInterval::Shift::kHigh ? 1u : 0u);
+    });
   }
   void emit(unsigned b) {
     put(b);
@@ -126,7 +142,8 @@ class RealEncoder {
   }
   std::vector<std::uint8_t>& out_;
   std::size_t start_ = out_.size();
-  std::uint64_t low_ = 0, high_ = 0xFFFFFFFFull, pending_ = 0;
+  RealInterval iv_;
+  std::uint64_t pending_ = 0;
   std::uint8_t cur_ = 0;
   int n_ = 0;
 };
@@ -144,6 +161,7 @@ class RealDecoder {
   bool bypass(bool) { return decode(2048); }
 
  private:
+  // Zeros past the end, as the encoder's flush assumes.
   std::uint64_t next() {
     const std::size_t byte = pos_ >> 3;
     const std::uint64_t b = byte < in_.size() ? (in_[byte] >> (7 - (pos_ & 7))) & 1u : 0u;
@@ -151,35 +169,19 @@ class RealDecoder {
     return b;
   }
   bool decode(std::uint32_t p1) {
-    const std::uint64_t split = real_split(low_, high_, p1);
-    const bool b = value_ <= split;
-    if (b)
-      high_ = split;
-    else
-      low_ = split + 1;
-    for (;;) {
-      if (high_ < kAcHalf32) {
-        // the lower half: nothing to subtract
-      } else if (low_ >= kAcHalf32) {
-        low_ -= kAcHalf32;
-        high_ -= kAcHalf32;
-        value_ -= kAcHalf32;
-      } else if (low_ >= kAcQ1_32 && high_ < kAcQ3_32) {
-        low_ -= kAcQ1_32;
-        high_ -= kAcQ1_32;
-        value_ -= kAcQ1_32;
-      } else {
-        break;
-      }
-      low_ <<= 1;
-      high_ = (high_ << 1) | 1u;
+    const bool b = value_ <= iv_.split(p1);
+    iv_.narrow(p1, b, [&](RealInterval::Shift sh) {
+      // value follows low: the same subtraction, then the same doubling with the next bit.
+      if (sh == RealInterval::Shift::kHigh) value_ -= RealInterval::kHalf;
+      if (sh == RealInterval::Shift::kMiddle) value_ -= RealInterval::kQ1;
       value_ = (value_ << 1) | next();
-    }
+    });
     return b;
   }
   std::span<const std::uint8_t> in_;
   std::size_t pos_ = 0;
-  std::uint64_t low_ = 0, high_ = 0xFFFFFFFFull, value_ = 0;
+  RealInterval iv_;
+  std::uint64_t value_ = 0;
 };
 
 // One channel's models. code() codes v (an encoder or the ideal cost) or decodes a value (a
@@ -221,6 +223,19 @@ struct Levels {
   std::vector<long> v;
 };
 
+// Frame f's channels through `c`: the levels in an intra frame, else the deltas from frame f - 1.
+template <class C>
+void code_frame(const Levels& l, std::size_t f, bool intra, std::vector<ChannelCoder>& intra_m,
+                std::vector<ChannelCoder>& inter_m, C& c) {
+  for (std::size_t ch = 0; ch < l.channels; ++ch) {
+    const long cur = l.v[f * l.channels + ch];
+    if (intra)
+      intra_m[ch].code(cur, c);
+    else
+      inter_m[ch].code(cur - l.v[(f - 1) * l.channels + ch], c);
+  }
+}
+
 // An intra frame (levels, models restarted when `reset`) at frame 0 and, with `reset`, wherever
 // is_intra(f) says; the others send deltas. Ideal bits of the whole clip.
 template <class IsIntra>
@@ -233,13 +248,7 @@ double baseline_bits(const Levels& l, bool reset, IsIntra is_intra) {
       inter.assign(l.channels, ChannelCoder{});
       intra.assign(l.channels, ChannelCoder{});
     }
-    for (std::size_t c = 0; c < l.channels; ++c) {
-      const long cur = l.v[f * l.channels + c];
-      if (i)
-        intra[c].code(cur, cost);
-      else
-        inter[c].code(cur - l.v[(f - 1) * l.channels + c], cost);
-    }
+    code_frame(l, f, i, intra, inter, cost);
   }
   return cost.bits;
 }
@@ -260,13 +269,7 @@ double baseline_real_bits(const Levels& l, bool reset, IsIntra is_intra) {
     }
     packet.clear();
     RealEncoder enc(packet);
-    for (std::size_t c = 0; c < l.channels; ++c) {
-      const long cur = l.v[f * l.channels + c];
-      if (i)
-        intra[c].code(cur, enc);
-      else
-        inter[c].code(cur - l.v[(f - 1) * l.channels + c], enc);
-    }
+    code_frame(l, f, i, intra, inter, enc);
     enc.finish();
     bytes += packet.size();
     RealDecoder dec(packet);
