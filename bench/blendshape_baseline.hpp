@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "fapstream/common/error.hpp"
+#include "fapstream/protocol/fap_codec.hpp"
 
 namespace fapstream::bench {
 
@@ -236,14 +237,14 @@ void code_frame(const Levels& l, std::size_t f, bool intra, std::vector<ChannelC
   }
 }
 
-// An intra frame (levels, models restarted when `reset`) at frame 0 and, with `reset`, wherever
-// is_intra(f) says; the others send deltas. Ideal bits of the whole clip.
-template <class IsIntra>
-double baseline_bits(const Levels& l, bool reset, IsIntra is_intra) {
+// An intra frame (levels, models restarted when `reset`) at frame 0 and, with `reset`, every
+// `intra_period` frames as our stream's (is_intra_index); the others send deltas. Ideal bits of
+// the whole clip.
+inline double baseline_bits(const Levels& l, bool reset, int intra_period) {
   std::vector<ChannelCoder> inter(l.channels), intra(l.channels);
   IdealCost cost;
   for (std::size_t f = 0; f < l.frames; ++f) {
-    const bool i = f == 0 || (reset && is_intra(f));
+    const bool i = f == 0 || (reset && is_intra_index(f, intra_period));
     if (i && reset) {
       inter.assign(l.channels, ChannelCoder{});
       intra.assign(l.channels, ChannelCoder{});
@@ -255,15 +256,14 @@ double baseline_bits(const Levels& l, bool reset, IsIntra is_intra) {
 
 // The same symbols coded for real, one packet per frame: total bits (whole bytes) of the clip.
 // Every frame is decoded again with a second set of models; a level that differs throws.
-template <class IsIntra>
-double baseline_real_bits(const Levels& l, bool reset, IsIntra is_intra) {
+inline double baseline_real_bits(const Levels& l, bool reset, int intra_period) {
   std::vector<ChannelCoder> inter(l.channels), intra(l.channels);
   std::vector<ChannelCoder> dinter(l.channels), dintra(l.channels);
   std::vector<std::uint8_t> packet;
   std::vector<long> prev(l.channels, 0);
   std::uint64_t bytes = 0;
   for (std::size_t f = 0; f < l.frames; ++f) {
-    const bool i = f == 0 || (reset && is_intra(f));
+    const bool i = f == 0 || (reset && is_intra_index(f, intra_period));
     if (i && reset) {
       for (auto* s : {&inter, &intra, &dinter, &dintra}) s->assign(l.channels, ChannelCoder{});
     }

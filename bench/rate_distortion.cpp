@@ -598,10 +598,10 @@ int main(int argc, char** argv) {
               own ? import_own(*own, dq, in.opt.input, fps) : import_gltf_driven(in.opt.input, dq);
           const ErrorStats e = compare(qm, ref);
           const double per = 1.0 / static_cast<double>(nf);
-          const auto intra = [&](std::size_t f) { return is_intra_index(f, p.intra_period); };
-          add("blendshape", n, 0, bench::baseline_bits(lv, true, intra) * per, e);
-          add("blendshape-noreset", n, 0, bench::baseline_bits(lv, false, intra) * per, e);
-          add("blendshape-real", n, 0, bench::baseline_real_bits(lv, true, intra) * per, e);
+          const int period = p.intra_period;
+          add("blendshape", n, 0, bench::baseline_bits(lv, true, period) * per, e);
+          add("blendshape-noreset", n, 0, bench::baseline_bits(lv, false, period) * per, e);
+          add("blendshape-real", n, 0, bench::baseline_real_bits(lv, true, period) * per, e);
         }
       }
     }
