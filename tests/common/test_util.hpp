@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "fapstream/common/error.hpp"
+#include "temp_dirs.hpp"
 
 namespace fapstream::testing_util {
 
@@ -18,13 +19,15 @@ inline bool data_file_exists(const std::string& rel) {
   return std::filesystem::exists(data_dir() + "/" + rel);
 }
 
-// A fresh, empty folder under the GoogleTest temp dir, unique per test.
+// A fresh, empty folder under the GoogleTest temp dir, unique per test; removed when the test
+// passes.
 inline std::string fresh_temp_dir() {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
   std::string dir =
       ::testing::TempDir() + "/fapstream_common_" + info->test_suite_name() + "_" + info->name();
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
+  test_temp::remove_when_passed(dir);
   return dir;
 }
 

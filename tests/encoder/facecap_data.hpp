@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include "temp_dirs.hpp"
+
 namespace fapstream::test_data {
 
 inline const std::string kData = FAPSTREAM_DATA_DIR;
@@ -13,11 +15,13 @@ inline const std::string kGlb = kData + "/threejs-facecap/facecap_decoded.glb";
 inline const std::string kCsvDir = kData + "/livelinkface-csv/";
 inline const std::string kFdp = std::string(FAPSTREAM_SOURCE_DIR) + "/examples/facecap/facecap.fdp";
 
-// An empty folder ::testing::TempDir()/fapstream_<room>_<name> (emptied when it exists).
+// An empty folder ::testing::TempDir()/fapstream_<room>_<name> (emptied when it exists),
+// removed when the test that made it passes.
 inline std::string fresh_temp_dir(const std::string& room, const std::string& name) {
   const std::string d = ::testing::TempDir() + "/fapstream_" + room + "_" + name;
   std::filesystem::remove_all(d);
   std::filesystem::create_directories(d);
+  test_temp::remove_when_passed(d);
   return d;
 }
 
